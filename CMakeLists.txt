@@ -1,0 +1,82 @@
+cmake_minimum_required(VERSION 3.25)
+project(stereodist VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+
+option(STEREODIST_WERROR "Treat warnings as errors" OFF)
+option(STEREODIST_BUILD_TESTS "Build the tests" ON)
+set(STEREODIST_SANITIZE "" CACHE STRING "address|undefined|thread or empty")
+
+add_compile_options(-Wall -Wextra -Wpedantic)
+if(STEREODIST_WERROR)
+  add_compile_options(-Werror)
+endif()
+if(STEREODIST_SANITIZE)
+  add_compile_options(-fsanitize=${STEREODIST_SANITIZE} -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${STEREODIST_SANITIZE})
+endif()
+
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs calib3d objdetect features2d)
+find_package(OpenCV 4 QUIET OPTIONAL_COMPONENTS ximgproc)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(spdlog REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(yaml-cpp REQUIRED)
+find_package(Threads REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBV4L2 REQUIRED IMPORTED_TARGET libv4l2)
+
+# Where opencv-data puts the Haar cascades on Debian.
+set(STEREODIST_CASCADE_DIR "/usr/share/opencv4/haarcascades" CACHE PATH "Haar cascade folder")
+
+# stereodist_add_library(NAME SRCS ... DEPS ...): one static library per module.
+function(stereodist_add_library name)
+  cmake_parse_arguments(ARG "" "" "SRCS;DEPS" ${ARGN})
+  add_library(stereodist_${name} STATIC ${ARG_SRCS})
+  target_include_directories(stereodist_${name} PUBLIC ${PROJECT_SOURCE_DIR}/include)
+  target_link_libraries(stereodist_${name} PUBLIC ${ARG_DEPS})
+  target_compile_definitions(stereodist_${name} PRIVATE
+    STEREODIST_CASCADE_DIR="${STEREODIST_CASCADE_DIR}"
+    STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endfunction()
+
+# stereodist_add_test(NAME SRCS ... DEPS ... [LABELS ...]): one GoogleTest binary.
+function(stereodist_add_test name)
+  if(NOT STEREODIST_BUILD_TESTS)
+    return()
+  endif()
+  cmake_parse_arguments(ARG "" "TIMEOUT" "SRCS;DEPS;LABELS" ${ARGN})
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 300)
+  endif()
+  if(NOT ARG_LABELS)
+    set(ARG_LABELS unit)
+  endif()
+  add_executable(${name} ${ARG_SRCS})
+  target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gmock GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    STEREODIST_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
+    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}"
+    STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS "${ARG_LABELS}" TIMEOUT "${ARG_TIMEOUT}")
+endfunction()
+
+if(STEREODIST_BUILD_TESTS)
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+  enable_testing()
+endif()
+
+add_subdirectory(src)
+add_subdirectory(tools)
+if(STEREODIST_BUILD_TESTS)
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,36 @@
+// File helpers: atomic writes, whole-file reads, natural sort, globbing.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "stereodist/base/result.h"
+
+namespace stereodist {
+
+// Writes `data` to `path` through a temporary file in the same folder and rename(2), so a
+// reader never sees a half-written file. Fails with kInvalidArgument if `path` exists and
+// !overwrite.
+Status WriteFileAtomic(const std::filesystem::path& path, std::string_view data, bool overwrite);
+
+// Reads a whole file.
+Result<std::string> ReadFile(const std::filesystem::path& path);
+Result<std::vector<uint8_t>> ReadFileBytes(const std::filesystem::path& path);
+
+// "frame2" < "frame10": digit runs compare by value.
+bool NaturalLess(std::string_view a, std::string_view b);
+
+// Expands a shell glob ('dir/left*.png'); the matches naturally sorted. An empty match is an
+// error naming the pattern.
+Result<std::vector<std::string>> ExpandGlob(const std::string& pattern);
+
+// Monotonic clock (CLOCK_MONOTONIC) in nanoseconds, the clock V4L2 timestamps use.
+int64_t MonotonicNowNs();
+
+// Current UTC time as ISO 8601, e.g. "2026-12-12T10:48:44Z".
+std::string UtcNowIso8601();
+
+}  // namespace stereodist

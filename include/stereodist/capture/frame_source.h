@@ -1,0 +1,51 @@
+// The one interface the pipeline, the daemon and the tests see for every frame backend.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+
+#include "stereodist/base/result.h"
+#include "stereodist/capture/frame.h"
+#include "stereodist/io/session.h"
+
+namespace stereodist {
+
+// Counters a source keeps; read at any time from any thread.
+struct SourceStats {
+  uint64_t pairs_delivered = 0;
+  uint64_t frames_dropped = 0;     // sequence gaps and frames with no partner in time
+  uint64_t decode_failures = 0;    // frames that could not be decoded (skipped)
+  uint64_t device_errors = 0;      // unplug, stall, reopen events
+};
+
+// A stream of stereo frame pairs. Next() is called from one consumer thread; Stop() is safe
+// from any thread and makes a blocked Next() return kCancelled promptly.
+class FrameSource {
+ public:
+  virtual ~FrameSource() = default;
+
+  // Opens devices or files and starts streaming. Errors are one-line, naming the device/file.
+  virtual Status Start() = 0;
+
+  // The next pair. Errors: kEndOfStream (a finite source is done), kTimeout (nothing within
+  // `timeout_ms`; a live source keeps going), kCancelled (Stop() was called), or a fatal error.
+  virtual Result<StereoFrame> Next(int timeout_ms) = 0;
+
+  // Ends streaming; thread-safe and idempotent.
+  virtual void Stop() = 0;
+
+  // What the cameras are (for the manifest of a recording). Valid after Start().
+  virtual std::array<CameraInfo, 2> Cameras() const = 0;
+  virtual std::string TimestampSource() const { return "end-of-frame"; }
+
+  virtual SourceStats Stats() const = 0;
+
+  // A short description for logs ("replay of DIR", "live /dev/video0 + /dev/video1").
+  virtual std::string Describe() const = 0;
+
+  // True for live cameras (pairs may be dropped to stay fresh).
+  virtual bool IsLive() const { return false; }
+};
+
+}  // namespace stereodist

@@ -1,0 +1,48 @@
+// The stereo calibration file: OpenCV FileStorage YAML with the keys OpenCV's stereo samples
+// write (M1 D1 M2 D2 R T R1 R2 P1 P2 Q, image_width, image_height), lengths in metres
+// unless a `units` key says mm.
+#pragma once
+
+#include <filesystem>
+#include <map>
+#include <string>
+
+#include <opencv2/core.hpp>
+
+#include "stereodist/base/result.h"
+
+namespace stereodist {
+
+// A calibrated pair. All matrices CV_64F; lengths (T, P2(0,3), Q) in metres.
+// right_from_left: X_right = R * X_left + T.
+struct StereoCalibration {
+  cv::Mat M1, D1, M2, D2;  // intrinsics 3x3, distortion 1xN (N in 4,5,8,12,14)
+  cv::Mat R, T;            // 3x3, 3x1
+  cv::Mat R1, R2, P1, P2, Q;  // rectification (3x3, 3x3, 3x4, 3x4, 4x4)
+  cv::Size image_size;
+  // Free metadata written as extra keys (date, board, square_mm, rms, camera ids, ...).
+  std::map<std::string, std::string> metadata;
+
+  // Rectified focal length (px) and baseline (m), from P1/P2.
+  double FocalPx() const;
+  double BaselineM() const;
+};
+
+// Loads and validates: every matrix's shape and type, units, image size. If R1..Q are
+// absent they are computed with stereoRectify (alpha 0). Errors name the file and the key.
+Result<StereoCalibration> LoadCalibration(const std::filesystem::path& path);
+
+// Checks that `size` matches the calibration's image size; the error names the file.
+Status CheckImageSize(const StereoCalibration& calib, cv::Size size, const std::string& what);
+
+// Computes R1 R2 P1 P2 Q from M1 D1 M2 D2 R T (cv::stereoRectify, CALIB_ZERO_DISPARITY).
+Status ComputeRectification(StereoCalibration* calib, double alpha = 0.0);
+
+// Writes the file atomically in metres; refuses to replace an existing file unless `force`.
+Status SaveCalibration(const std::filesystem::path& path, const StereoCalibration& calib,
+                       bool force);
+
+// Serialises to the YAML text SaveCalibration writes (for tests and atomic writes).
+std::string CalibrationToYaml(const StereoCalibration& calib);
+
+}  // namespace stereodist

@@ -1,0 +1,7 @@
+# Each subcommand's dependencies are listed beside it.
+stereodist_add_library(app
+  SRCS cmd_run.cpp cmd_record.cpp cmd_calibrate.cpp cmd_check_calib.cpp cmd_devices.cpp
+       cmd_calc.cpp cmd_depthmap.cpp
+  DEPS stereodist_io CLI11::CLI11)
+add_executable(stereodist main.cpp)
+target_link_libraries(stereodist PRIVATE stereodist_app stereodist_base CLI11::CLI11)

@@ -1,0 +1,158 @@
+#include "stereodist/base/files.h"
+
+#include <fcntl.h>
+#include <glob.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cerrno>
+#include <chrono>
+#include <cstring>
+#include <ctime>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+namespace stereodist {
+
+namespace fs = std::filesystem;
+
+Status WriteFileAtomic(const fs::path& path, std::string_view data, bool overwrite) {
+  std::error_code ec;
+  if (!overwrite && fs::exists(path, ec)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     path.string() + ": exists; pass --force to overwrite it");
+  }
+  fs::path dir = path.parent_path();
+  if (dir.empty()) dir = ".";
+  std::string tmpl = (dir / ("." + path.filename().string() + ".tmpXXXXXX")).string();
+  std::vector<char> name(tmpl.begin(), tmpl.end());
+  name.push_back('\0');
+  int fd = ::mkstemp(name.data());
+  if (fd < 0) {
+    return MakeError(ErrorCode::kIo, path.string() + ": cannot create a temporary file: " +
+                                         std::strerror(errno));
+  }
+  const char* p = data.data();
+  size_t left = data.size();
+  while (left > 0) {
+    ssize_t n = ::write(fd, p, left);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      int err = errno;
+      ::close(fd);
+      ::unlink(name.data());
+      return MakeError(ErrorCode::kIo, path.string() + ": write failed: " + std::strerror(err));
+    }
+    p += n;
+    left -= static_cast<size_t>(n);
+  }
+  ::fchmod(fd, 0644);
+  if (::fsync(fd) != 0 || ::close(fd) != 0) {
+    ::unlink(name.data());
+    return MakeError(ErrorCode::kIo, path.string() + ": cannot flush: " + std::strerror(errno));
+  }
+  if (!overwrite) {
+    // link(2) fails if the target appeared meanwhile, so a concurrent writer is never clobbered.
+    if (::link(name.data(), path.c_str()) != 0) {
+      int err = errno;
+      ::unlink(name.data());
+      return MakeError(err == EEXIST ? ErrorCode::kInvalidArgument : ErrorCode::kIo,
+                       path.string() + (err == EEXIST ? ": exists; pass --force to overwrite it"
+                                                      : std::string(": ") + std::strerror(err)));
+    }
+    ::unlink(name.data());
+  } else if (::rename(name.data(), path.c_str()) != 0) {
+    int err = errno;
+    ::unlink(name.data());
+    return MakeError(ErrorCode::kIo, path.string() + ": rename failed: " + std::strerror(err));
+  }
+  return OkStatus();
+}
+
+Result<std::string> ReadFile(const fs::path& path) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) return MakeError(ErrorCode::kNotFound, path.string() + ": no such file");
+  if (fs::is_directory(path, ec)) {
+    return MakeError(ErrorCode::kInvalidArgument, path.string() + ": is a directory, not a file");
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return MakeError(ErrorCode::kIo, path.string() + ": cannot open for reading");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  if (in.bad()) return MakeError(ErrorCode::kIo, path.string() + ": read failed");
+  return ss.str();
+}
+
+Result<std::vector<uint8_t>> ReadFileBytes(const fs::path& path) {
+  auto s = ReadFile(path);
+  if (!s) return s.error();
+  return std::vector<uint8_t>(s->begin(), s->end());
+}
+
+bool NaturalLess(std::string_view a, std::string_view b) {
+  size_t i = 0, j = 0;
+  while (i < a.size() && j < b.size()) {
+    if (std::isdigit(static_cast<unsigned char>(a[i])) &&
+        std::isdigit(static_cast<unsigned char>(b[j]))) {
+      size_t i0 = i, j0 = j;
+      while (i0 < a.size() && a[i0] == '0') ++i0;
+      while (j0 < b.size() && b[j0] == '0') ++j0;
+      size_t i1 = i0, j1 = j0;
+      while (i1 < a.size() && std::isdigit(static_cast<unsigned char>(a[i1]))) ++i1;
+      while (j1 < b.size() && std::isdigit(static_cast<unsigned char>(b[j1]))) ++j1;
+      if (i1 - i0 != j1 - j0) return i1 - i0 < j1 - j0;
+      int c = a.substr(i0, i1 - i0).compare(b.substr(j0, j1 - j0));
+      if (c != 0) return c < 0;
+      // Equal values: fewer leading zeros first, for a total order.
+      if (i1 - i != j1 - j) return i1 - i < j1 - j;
+      i = i1;
+      j = j1;
+    } else {
+      if (a[i] != b[j]) return static_cast<unsigned char>(a[i]) < static_cast<unsigned char>(b[j]);
+      ++i;
+      ++j;
+    }
+  }
+  return a.size() - i < b.size() - j;
+}
+
+Result<std::vector<std::string>> ExpandGlob(const std::string& pattern) {
+  glob_t g{};
+  int r = ::glob(pattern.c_str(), GLOB_NOSORT, nullptr, &g);
+  std::vector<std::string> out;
+  if (r == 0) {
+    for (size_t i = 0; i < g.gl_pathc; ++i) {
+      std::error_code ec;
+      if (fs::is_regular_file(g.gl_pathv[i], ec)) out.emplace_back(g.gl_pathv[i]);
+    }
+  }
+  globfree(&g);
+  if (r != 0 && r != GLOB_NOMATCH) {
+    return MakeError(ErrorCode::kIo, "'" + pattern + "': cannot read the folder");
+  }
+  if (out.empty()) return MakeError(ErrorCode::kNotFound, "'" + pattern + "': matches no file");
+  std::sort(out.begin(), out.end(), [](const std::string& a, const std::string& b) {
+    return NaturalLess(a, b);
+  });
+  return out;
+}
+
+int64_t MonotonicNowNs() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
+}
+
+std::string UtcNowIso8601() {
+  std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+}  // namespace stereodist

@@ -1,0 +1,1 @@
+# Module calib: owner fills in.

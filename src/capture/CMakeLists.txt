@@ -1,0 +1,1 @@
+# Module capture: owner fills in.

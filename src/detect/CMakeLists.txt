@@ -1,0 +1,1 @@
+# Module detect: owner fills in.

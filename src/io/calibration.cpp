@@ -1,0 +1,260 @@
+#include "stereodist/io/calibration.h"
+
+#include <cmath>
+
+#include <opencv2/calib3d.hpp>
+
+#include "stereodist/base/files.h"
+
+namespace stereodist {
+
+namespace fs = std::filesystem;
+
+double StereoCalibration::FocalPx() const { return P1.empty() ? 0.0 : P1.at<double>(0, 0); }
+
+double StereoCalibration::BaselineM() const {
+  if (P2.empty() || P2.at<double>(0, 0) == 0.0) return 0.0;
+  return -P2.at<double>(0, 3) / P2.at<double>(0, 0);
+}
+
+namespace {
+
+const char* kMatrixKeys[] = {"M1", "D1", "M2", "D2", "R", "T", "R1", "R2", "P1", "P2", "Q"};
+const char* kMetaSkip[] = {"image_width", "image_height", "units"};
+
+std::string Shape(const cv::Mat& m) {
+  return std::to_string(m.rows) + "x" + std::to_string(m.cols);
+}
+
+// Reads one matrix; `required` says whether absence is an error.
+Status ReadMatrix(const cv::FileStorage& fs, const std::string& file, const char* key,
+                  bool required, cv::Mat* out) {
+  cv::FileNode n = fs[key];
+  if (n.empty() || n.isNone()) {
+    if (required) return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' is missing");
+    return OkStatus();
+  }
+  if (!n.isMap()) {
+    return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' is not an opencv-matrix");
+  }
+  cv::Mat m;
+  try {
+    n >> m;
+  } catch (const cv::Exception& e) {
+    return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' cannot be read as a matrix");
+  }
+  if (m.empty()) return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' is empty");
+  if (m.channels() != 1 || (m.depth() != CV_64F && m.depth() != CV_32F)) {
+    return MakeError(ErrorCode::kCorrupt, file + ": key '" + key +
+                                              "' must be a single-channel float or double matrix");
+  }
+  m.convertTo(*out, CV_64F);
+  for (auto it = out->begin<double>(); it != out->end<double>(); ++it) {
+    if (!std::isfinite(*it)) {
+      return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' holds a non-finite value");
+    }
+  }
+  return OkStatus();
+}
+
+Status ExpectShape(const std::string& file, const char* key, const cv::Mat& m, int rows, int cols) {
+  if (m.rows != rows || m.cols != cols) {
+    return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' must be " +
+                                              std::to_string(rows) + "x" + std::to_string(cols) +
+                                              ", found " + Shape(m));
+  }
+  return OkStatus();
+}
+
+Status CheckIntrinsics(const std::string& file, const char* key, const cv::Mat& m) {
+  if (Status s = ExpectShape(file, key, m, 3, 3); !s) return s;
+  if (m.at<double>(0, 0) <= 0 || m.at<double>(1, 1) <= 0 || m.at<double>(2, 2) != 1.0 ||
+      m.at<double>(1, 0) != 0 || m.at<double>(2, 0) != 0 || m.at<double>(2, 1) != 0) {
+    return MakeError(ErrorCode::kCorrupt, file + ": key '" + key +
+                                              "' is not a camera matrix (fx, fy > 0, last row 0 0 1)");
+  }
+  return OkStatus();
+}
+
+Status CheckDistortion(const std::string& file, const char* key, cv::Mat* m) {
+  if (m->rows != 1 && m->cols != 1) {
+    return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' must be a vector, found " + Shape(*m));
+  }
+  *m = m->reshape(1, 1);
+  int n = m->cols;
+  if (n != 4 && n != 5 && n != 8 && n != 12 && n != 14) {
+    return MakeError(ErrorCode::kCorrupt, file + ": key '" + key +
+                                              "' must have 4, 5, 8, 12 or 14 coefficients, found " +
+                                              std::to_string(n));
+  }
+  return OkStatus();
+}
+
+Status CheckRotation(const std::string& file, const char* key, const cv::Mat& m) {
+  if (Status s = ExpectShape(file, key, m, 3, 3); !s) return s;
+  cv::Mat should_be_identity = m * m.t();
+  double err = cv::norm(should_be_identity, cv::Mat::eye(3, 3, CV_64F), cv::NORM_INF);
+  if (err > 1e-3 || cv::determinant(m) < 0) {
+    return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' is not a rotation matrix");
+  }
+  return OkStatus();
+}
+
+}  // namespace
+
+Status ComputeRectification(StereoCalibration* c, double alpha) {
+  try {
+    cv::stereoRectify(c->M1, c->D1, c->M2, c->D2, c->image_size, c->R, c->T, c->R1, c->R2, c->P1,
+                      c->P2, c->Q, cv::CALIB_ZERO_DISPARITY, alpha, c->image_size);
+  } catch (const cv::Exception& e) {
+    return MakeError(ErrorCode::kInvalidArgument, std::string("stereoRectify failed: ") + e.what());
+  }
+  return OkStatus();
+}
+
+Result<StereoCalibration> LoadCalibration(const fs::path& path) {
+  const std::string file = path.string();
+  std::error_code ec;
+  if (!fs::exists(path, ec)) return MakeError(ErrorCode::kNotFound, file + ": no such calibration file");
+  if (fs::is_directory(path, ec)) {
+    return MakeError(ErrorCode::kInvalidArgument, file + ": is a directory, not a calibration file");
+  }
+  cv::FileStorage fs;
+  try {
+    if (!fs.open(file, cv::FileStorage::READ)) {
+      return MakeError(ErrorCode::kCorrupt, file + ": cannot be parsed as OpenCV YAML/XML");
+    }
+  } catch (const cv::Exception& e) {
+    return MakeError(ErrorCode::kCorrupt, file + ": cannot be parsed as OpenCV YAML/XML");
+  }
+  StereoCalibration c;
+  cv::Mat* mats[] = {&c.M1, &c.D1, &c.M2, &c.D2, &c.R, &c.T, &c.R1, &c.R2, &c.P1, &c.P2, &c.Q};
+  for (int i = 0; i < 11; ++i) {
+    if (Status s = ReadMatrix(fs, file, kMatrixKeys[i], i < 6, mats[i]); !s) return s.error();
+  }
+  if (Status s = CheckIntrinsics(file, "M1", c.M1); !s) return s.error();
+  if (Status s = CheckIntrinsics(file, "M2", c.M2); !s) return s.error();
+  if (Status s = CheckDistortion(file, "D1", &c.D1); !s) return s.error();
+  if (Status s = CheckDistortion(file, "D2", &c.D2); !s) return s.error();
+  if (Status s = CheckRotation(file, "R", c.R); !s) return s.error();
+  if (c.T.total() != 3) {
+    return MakeError(ErrorCode::kCorrupt, file + ": key 'T' must be 3x1, found " + Shape(c.T));
+  }
+  c.T = c.T.reshape(1, 3);
+  if (cv::norm(c.T) <= 0) return MakeError(ErrorCode::kCorrupt, file + ": key 'T' is zero (no baseline)");
+
+  auto read_int = [&](const char* key, int* out) -> Status {
+    cv::FileNode n = fs[key];
+    if (n.empty() || n.isNone()) {
+      return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' is missing");
+    }
+    if (!n.isInt() || static_cast<int>(n) <= 0) {
+      return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' must be a positive integer");
+    }
+    *out = static_cast<int>(n);
+    return OkStatus();
+  };
+  if (Status s = read_int("image_width", &c.image_size.width); !s) return s.error();
+  if (Status s = read_int("image_height", &c.image_size.height); !s) return s.error();
+
+  double to_m = 1.0;
+  cv::FileNode units = fs["units"];
+  if (!units.empty() && !units.isNone()) {
+    std::string u = units.isString() ? static_cast<std::string>(units) : "";
+    if (u == "mm") {
+      to_m = 1e-3;
+    } else if (u != "m") {
+      return MakeError(ErrorCode::kCorrupt, file + ": key 'units' must be 'm' or 'mm'");
+    }
+  }
+
+  const bool has_rect = !c.R1.empty() || !c.R2.empty() || !c.P1.empty() || !c.P2.empty() || !c.Q.empty();
+  if (has_rect) {
+    for (int i = 6; i < 11; ++i) {
+      if (mats[i]->empty()) {
+        return MakeError(ErrorCode::kCorrupt, file + ": key '" + kMatrixKeys[i] +
+                                                  "' is missing (give all of R1 R2 P1 P2 Q or none)");
+      }
+    }
+    if (Status s = CheckRotation(file, "R1", c.R1); !s) return s.error();
+    if (Status s = CheckRotation(file, "R2", c.R2); !s) return s.error();
+    if (Status s = ExpectShape(file, "P1", c.P1, 3, 4); !s) return s.error();
+    if (Status s = ExpectShape(file, "P2", c.P2, 3, 4); !s) return s.error();
+    if (Status s = ExpectShape(file, "Q", c.Q, 4, 4); !s) return s.error();
+  }
+  // Scale lengths to metres.
+  c.T *= to_m;
+  if (has_rect) {
+    c.P1.at<double>(0, 3) *= to_m;
+    c.P1.at<double>(1, 3) *= to_m;
+    c.P2.at<double>(0, 3) *= to_m;
+    c.P2.at<double>(1, 3) *= to_m;
+    c.Q.at<double>(3, 2) /= to_m;
+    c.Q.at<double>(3, 3) /= to_m;
+  } else if (Status s = ComputeRectification(&c); !s) {
+    return MakeError(ErrorCode::kCorrupt, file + ": " + s.error().message);
+  }
+  if (c.P1.at<double>(0, 0) <= 0 || c.P2.at<double>(0, 0) <= 0) {
+    return MakeError(ErrorCode::kCorrupt, file + ": keys 'P1'/'P2' have no positive focal length");
+  }
+  if (std::abs(c.P2.at<double>(1, 3)) > 1e-9 * std::abs(c.P2.at<double>(0, 3)) + 1e-12) {
+    return MakeError(ErrorCode::kUnsupported,
+                     file + ": key 'P2' describes a vertical rig; stereodist needs the cameras side by side");
+  }
+  if (c.BaselineM() == 0.0) {
+    return MakeError(ErrorCode::kCorrupt, file + ": key 'P2' has no baseline (P2[0][3] is 0)");
+  }
+
+  for (cv::FileNodeIterator it = fs.root().begin(); it != fs.root().end(); ++it) {
+    cv::FileNode n = *it;
+    std::string name = n.name();
+    bool skip = false;
+    for (const char* k : kMatrixKeys) skip |= name == k;
+    for (const char* k : kMetaSkip) skip |= name == k;
+    if (skip) continue;
+    if (n.isString()) {
+      c.metadata[name] = static_cast<std::string>(n);
+    } else if (n.isReal()) {
+      c.metadata[name] = cv::format("%.9g", static_cast<double>(n));
+    } else if (n.isInt()) {
+      c.metadata[name] = std::to_string(static_cast<int>(n));
+    }
+  }
+  return c;
+}
+
+Status CheckImageSize(const StereoCalibration& calib, cv::Size size, const std::string& what) {
+  if (size != calib.image_size) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     what + ": frames are " + std::to_string(size.width) + "x" +
+                         std::to_string(size.height) + " but the calibration is for " +
+                         std::to_string(calib.image_size.width) + "x" +
+                         std::to_string(calib.image_size.height));
+  }
+  return OkStatus();
+}
+
+std::string CalibrationToYaml(const StereoCalibration& c) {
+  cv::FileStorage fs(".yaml", cv::FileStorage::WRITE | cv::FileStorage::MEMORY);
+  fs << "image_width" << c.image_size.width;
+  fs << "image_height" << c.image_size.height;
+  fs << "units" << "m";
+  const cv::Mat* mats[] = {&c.M1, &c.D1, &c.M2, &c.D2, &c.R, &c.T, &c.R1, &c.R2, &c.P1, &c.P2, &c.Q};
+  for (int i = 0; i < 11; ++i) {
+    if (!mats[i]->empty()) fs << kMatrixKeys[i] << *mats[i];
+  }
+  for (const auto& [k, v] : c.metadata) fs << k << v;
+  return fs.releaseAndGetString();
+}
+
+Status SaveCalibration(const fs::path& path, const StereoCalibration& calib, bool force) {
+  std::string text;
+  try {
+    text = CalibrationToYaml(calib);
+  } catch (const cv::Exception& e) {
+    return MakeError(ErrorCode::kInternal, path.string() + ": cannot serialise: " + e.what());
+  }
+  return WriteFileAtomic(path, text, force);
+}
+
+}  // namespace stereodist

@@ -1,0 +1,1 @@
+# Module pipeline: owner fills in.

@@ -1,0 +1,1 @@
+# Module stereo: owner fills in.

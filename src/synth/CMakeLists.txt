@@ -1,0 +1,1 @@
+# Module synth: owner fills in.
