@@ -22,11 +22,7 @@ int main(int argc, char** argv) {
   stereodist::RegisterDepthmapCommand(app, &exit_code);
   try {
     app.parse(argc, argv);
-  } catch (const CLI::Success& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForAllHelp& e) {
+  } catch (const CLI::Success& e) {  // --help, --version
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
     // One line naming the argument, exit code 2, as for every other bad input.

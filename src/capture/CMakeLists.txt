@@ -1,1 +1,1 @@
-# Module capture: owner fills in.
+# Module capture
