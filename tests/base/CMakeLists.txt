@@ -1,1 +1,3 @@
-# Tests of module base.
+stereodist_add_test(base_test
+  SRCS bounded_queue_test.cpp files_test.cpp event_test.cpp
+  DEPS stereodist_base)

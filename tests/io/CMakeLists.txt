@@ -1,1 +1,3 @@
-# Tests of module io.
+stereodist_add_test(io_test
+  SRCS session_test.cpp calibration_test.cpp
+  DEPS stereodist_io opencv_calib3d)

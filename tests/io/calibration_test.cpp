@@ -1,0 +1,136 @@
+#include "stereodist/io/calibration.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <regex>
+
+#include <opencv2/calib3d.hpp>
+
+#include "stereodist/base/files.h"
+
+namespace stereodist {
+namespace {
+
+namespace fs = std::filesystem;
+
+fs::path TempDir(const std::string& name) {
+  fs::path d = fs::temp_directory_path() / ("stereodist_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+// A typical webcam pair: f = 600 px, 60 mm baseline, slight rotation and distortion.
+StereoCalibration Rig() {
+  StereoCalibration c;
+  c.image_size = {640, 480};
+  c.M1 = (cv::Mat_<double>(3, 3) << 600, 0, 322, 0, 601, 238, 0, 0, 1);
+  c.M2 = (cv::Mat_<double>(3, 3) << 602, 0, 317, 0, 603, 243, 0, 0, 1);
+  c.D1 = (cv::Mat_<double>(1, 5) << -0.1, 0.03, 0.0005, -0.0003, 0);
+  c.D2 = (cv::Mat_<double>(1, 5) << -0.11, 0.035, -0.0002, 0.0004, 0);
+  cv::Mat rvec = (cv::Mat_<double>(3, 1) << 0.004, -0.006, 0.003);
+  cv::Rodrigues(rvec, c.R);
+  c.T = (cv::Mat_<double>(3, 1) << -0.060, 0.0004, 0.0002);
+  EXPECT_TRUE(ComputeRectification(&c));
+  return c;
+}
+
+TEST(Calibration, SaveLoadRoundTrip) {
+  fs::path d = TempDir("calib_rt");
+  StereoCalibration c = Rig();
+  c.metadata["board"] = "9x6";
+  ASSERT_TRUE(SaveCalibration(d / "c.yaml", c, false));
+  auto back = LoadCalibration(d / "c.yaml");
+  ASSERT_TRUE(back) << back.error().message;
+  EXPECT_EQ(back->image_size, cv::Size(640, 480));
+  EXPECT_LT(cv::norm(back->P2, c.P2, cv::NORM_INF), 1e-9);
+  EXPECT_NEAR(back->BaselineM(), 0.060, 1e-3);
+  EXPECT_GT(back->FocalPx(), 500);
+  EXPECT_EQ(back->metadata.at("board"), "9x6");
+  // Never overwritten without force.
+  EXPECT_FALSE(SaveCalibration(d / "c.yaml", c, false));
+  EXPECT_TRUE(SaveCalibration(d / "c.yaml", c, true));
+}
+
+TEST(Calibration, RectificationComputedWhenAbsentAndMillimetres) {
+  fs::path d = TempDir("calib_mm");
+  StereoCalibration c = Rig();
+  {
+    cv::FileStorage fs((d / "mm.yaml").string(), cv::FileStorage::WRITE);
+    fs << "image_width" << 640 << "image_height" << 480 << "units" << "mm";
+    fs << "M1" << c.M1 << "D1" << c.D1 << "M2" << c.M2 << "D2" << c.D2 << "R" << c.R
+       << "T" << cv::Mat(c.T * 1000.0);
+  }
+  auto back = LoadCalibration(d / "mm.yaml");
+  ASSERT_TRUE(back) << back.error().message;
+  EXPECT_NEAR(cv::norm(back->T), cv::norm(c.T), 1e-12);
+  EXPECT_NEAR(back->BaselineM(), c.BaselineM(), 1e-9);
+  EXPECT_LT(cv::norm(back->P1, c.P1, cv::NORM_INF), 1e-6);
+  EXPECT_NEAR(back->Q.at<double>(3, 2), c.Q.at<double>(3, 2), 1e-9);
+}
+
+// Each kind of bad file gives one line naming the file and the key.
+TEST(Calibration, BadFilesNameFileAndKey) {
+  fs::path d = TempDir("calib_bad");
+  StereoCalibration good = Rig();
+  const std::string text = CalibrationToYaml(good);
+  struct Case {
+    std::string name, key_regex, replacement, expect;
+  };
+  const std::vector<Case> cases = {
+      {"missing_m1", "M1: !!opencv-matrix", "X1: !!opencv-matrix", "key 'M1' is missing"},
+      {"shape_r", "R: !!opencv-matrix\n   rows: 3\n   cols: 3", "R: !!opencv-matrix\n   rows: 1\n   cols: 9",
+       "key 'R' must be 3x3, found 1x9"},
+      {"int_t", "T: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d",
+       "T: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: i", "key 'T' must be a single-channel float"},
+      {"units", "units: m", "units: inches", "key 'units' must be 'm' or 'mm'"},
+      {"width", "image_width: 640", "image_width: -5", "key 'image_width' must be a positive integer"},
+      {"nowidth", "image_width: 640\n", "", "key 'image_width' is missing"},
+      {"not_matrix", "Q: !!opencv-matrix", "Q: 3\nQQ: !!opencv-matrix", "key 'Q' is not an opencv-matrix"},
+  };
+  for (const Case& c : cases) {
+    std::string t = text;
+    size_t pos = t.find(c.key_regex);
+    ASSERT_NE(pos, std::string::npos) << c.name;
+    t.replace(pos, c.key_regex.size(), c.replacement);
+    fs::path f = d / (c.name + ".yaml");
+    std::ofstream(f) << t;
+    auto r = LoadCalibration(f);
+    ASSERT_FALSE(r) << c.name;
+    EXPECT_NE(r.error().message.find(f.string() + ": "), std::string::npos) << r.error().message;
+    EXPECT_NE(r.error().message.find(c.expect), std::string::npos) << r.error().message;
+    EXPECT_EQ(r.error().message.find('\n'), std::string::npos) << "one line: " << r.error().message;
+  }
+  auto garbage = d / "garbage.yaml";
+  std::ofstream(garbage) << "%YAML:1.0\n[[[ not yaml";
+  EXPECT_FALSE(LoadCalibration(garbage));
+  EXPECT_FALSE(LoadCalibration(d / "absent.yaml"));
+}
+
+TEST(Calibration, ImageSizeMustMatchFrames) {
+  StereoCalibration c = Rig();
+  EXPECT_TRUE(CheckImageSize(c, {640, 480}, "x"));
+  Status s = CheckImageSize(c, {1280, 720}, "replay of s");
+  ASSERT_FALSE(s);
+  EXPECT_EQ(s.error().message, "replay of s: frames are 1280x720 but the calibration is for 640x480");
+}
+
+TEST(Calibration, ReadsOpenCvSampleStyleFile) {
+  // OpenCV's stereo_calib sample writes intrinsics.yml/extrinsics.yml style keys; a merged file
+  // with M1..T only (no units: metres) loads and gets R1..Q.
+  fs::path d = TempDir("calib_cv");
+  StereoCalibration c = Rig();
+  {
+    cv::FileStorage fs((d / "cv.yml").string(), cv::FileStorage::WRITE);
+    fs << "M1" << c.M1 << "D1" << c.D1 << "M2" << c.M2 << "D2" << c.D2;
+    fs << "R" << c.R << "T" << c.T << "image_width" << 640 << "image_height" << 480;
+  }
+  auto back = LoadCalibration(d / "cv.yml");
+  ASSERT_TRUE(back) << back.error().message;
+  EXPECT_EQ(back->R1.size(), cv::Size(3, 3));
+  EXPECT_EQ(back->P2.size(), cv::Size(4, 3));
+}
+
+}  // namespace
+}  // namespace stereodist
