@@ -1,0 +1,216 @@
+#include "stereodist/capture/replay_source.h"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <fstream>
+#include <thread>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "stereodist/base/files.h"
+
+namespace stereodist {
+namespace {
+
+namespace fs = std::filesystem;
+
+const fs::path kCalibData = fs::path(STEREODIST_TEST_DATA_DIR) / "opencv-stereo-calib";
+
+fs::path TempDir(const std::string& name) {
+  fs::path d = fs::temp_directory_path() / ("stereodist_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+std::vector<StereoFrame> Drain(FrameSource& src) {
+  std::vector<StereoFrame> out;
+  for (;;) {
+    auto f = src.Next(1000);
+    if (!f) {
+      EXPECT_EQ(f.error().code, ErrorCode::kEndOfStream) << f.error().message;
+      break;
+    }
+    out.push_back(std::move(*f));
+  }
+  return out;
+}
+
+// OpenCV's real stereo calibration images, through their own image list.
+TEST(ReplaySource, OpenCvImageList) {
+  auto src = OpenImageListReplay(kCalibData / "stereo_calib.xml", ReplayOptions{});
+  ASSERT_TRUE(src) << src.error().message;
+  ASSERT_TRUE((*src)->Start());
+  auto frames = Drain(**src);
+  ASSERT_EQ(frames.size(), 13u);
+  EXPECT_EQ(frames[0].left.gray.size(), cv::Size(640, 480));
+  EXPECT_EQ(frames[0].left.gray.type(), CV_8UC1);
+  // Pair 9 is left11/right11 (the list skips 10).
+  cv::Mat l11 = cv::imread((kCalibData / "left11.jpg").string(), cv::IMREAD_GRAYSCALE);
+  EXPECT_EQ(cv::norm(frames[9].left.gray, l11, cv::NORM_INF), 0.0);
+  EXPECT_EQ(frames[12].pair_id, 12u);
+  EXPECT_EQ((*src)->Cameras()[0].width, 640);
+}
+
+TEST(ReplaySource, ImageGlobsNaturallySortedWithFpsTimestamps) {
+  ReplayOptions opt;
+  opt.fps = 25;
+  auto src = OpenImageSequenceReplay((kCalibData / "left*.jpg").string(),
+                                     (kCalibData / "right*.jpg").string(), opt);
+  ASSERT_TRUE(src) << src.error().message;
+  ASSERT_TRUE((*src)->Start());
+  auto frames = Drain(**src);
+  ASSERT_EQ(frames.size(), 13u);
+  EXPECT_EQ(frames[3].left.timestamp_ns, 3 * 40000000);
+  EXPECT_EQ(frames[3].skew_ms, 0.0);
+  cv::Mat r14 = cv::imread((kCalibData / "right14.jpg").string(), cv::IMREAD_GRAYSCALE);
+  EXPECT_EQ(cv::norm(frames[12].right.gray, r14, cv::NORM_INF), 0.0);
+}
+
+TEST(ReplaySource, MaxFramesLoopAndDeterminism) {
+  ReplayOptions opt;
+  opt.loop = true;
+  opt.max_frames = 30;
+  auto run = [&] {
+    auto src = OpenImageListReplay(kCalibData / "stereo_calib.xml", opt);
+    EXPECT_TRUE(src);
+    EXPECT_TRUE((*src)->Start());
+    return Drain(**src);
+  };
+  auto a = run();
+  auto b = run();
+  ASSERT_EQ(a.size(), 30u);
+  ASSERT_EQ(b.size(), 30u);
+  for (size_t i = 1; i < a.size(); ++i) {
+    EXPECT_GT(a[i].timestamp_ns, a[i - 1].timestamp_ns) << i;  // loops keep time increasing
+    EXPECT_GT(a[i].pair_id, a[i - 1].pair_id);
+    EXPECT_EQ(a[i].timestamp_ns, b[i].timestamp_ns);
+    EXPECT_EQ(cv::norm(a[i].left.gray, b[i].left.gray, cv::NORM_INF), 0.0);
+  }
+  EXPECT_EQ(cv::norm(a[13].left.gray, a[0].left.gray, cv::NORM_INF), 0.0);
+}
+
+TEST(ReplaySource, RealtimePacingHonoursTimestampsAndStops) {
+  ReplayOptions opt;
+  opt.pace = Pace::kRealtime;
+  opt.fps = 50;
+  opt.max_frames = 6;
+  auto src = OpenImageListReplay(kCalibData / "stereo_calib.xml", opt);
+  ASSERT_TRUE(src);
+  ASSERT_TRUE((*src)->Start());
+  const auto t0 = std::chrono::steady_clock::now();
+  auto frames = Drain(**src);
+  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_EQ(frames.size(), 6u);
+  EXPECT_GE(elapsed, 5 * 0.020 * 0.95);  // 5 intervals of 20 ms
+  // Stop() from another thread ends a paced wait promptly.
+  opt.fps = 0.5;
+  opt.max_frames = 0;
+  auto slow = OpenImageListReplay(kCalibData / "stereo_calib.xml", opt);
+  ASSERT_TRUE((*slow)->Start());
+  ASSERT_TRUE((*slow)->Next(1000));
+  std::thread stopper([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    (*slow)->Stop();
+  });
+  const auto t1 = std::chrono::steady_clock::now();
+  auto next = (*slow)->Next(5000);
+  stopper.join();
+  ASSERT_FALSE(next);
+  EXPECT_EQ(next.error().code, ErrorCode::kCancelled);
+  EXPECT_LT(std::chrono::steady_clock::now() - t1, std::chrono::milliseconds(1000));
+}
+
+TEST(ReplaySource, SessionCutOffMidWriteReplaysCompleteFrames) {
+  fs::path dir = TempDir("replay_cut");
+  Manifest m;
+  for (auto& c : m.cameras) {
+    c.pixel_format = "MJPG";
+    c.width = 640;
+    c.height = 480;
+    c.fps = 30;
+  }
+  {
+    auto w = SessionWriter::Create(dir, m, false);
+    ASSERT_TRUE(w);
+    for (uint64_t i = 0; i < 4; ++i) {
+      auto l = ReadFileBytes(kCalibData / cv::format("left0%d.jpg", static_cast<int>(i) + 1));
+      auto r = ReadFileBytes(kCalibData / cv::format("right0%d.jpg", static_cast<int>(i) + 1));
+      IndexCamera lm{i, static_cast<int64_t>(i) * 33000000, ""};
+      IndexCamera rm{i, static_cast<int64_t>(i) * 33000000 + 2000000, ""};
+      ASSERT_TRUE((*w)->Append(i, lm, *l, "jpg", rm, *r, "jpg"));
+    }
+  }
+  // What a SIGKILL between the frame files and the end of the index line leaves behind.
+  std::ofstream(dir / kIndexFile, std::ios::app) << "4,4,132000000,left_000004.jpg,4,13";
+  ReplayOptions opt;
+  opt.keep_stored = true;
+  auto src = OpenSessionReplay(dir, opt);
+  ASSERT_TRUE(src) << src.error().message;
+  ASSERT_NE(ReplayedSession(**src), nullptr);
+  ASSERT_TRUE((*src)->Start());
+  auto frames = Drain(**src);
+  ASSERT_EQ(frames.size(), 4u);
+  EXPECT_DOUBLE_EQ(frames[2].skew_ms, 2.0);
+  EXPECT_EQ(frames[2].left.stored_ext, "jpg");
+  EXPECT_EQ(frames[2].left.stored, *ReadFileBytes(kCalibData / "left03.jpg"));  // bytes unchanged
+}
+
+TEST(ReplaySource, UndecodableFrameIsSkippedAndCounted) {
+  fs::path dir = TempDir("replay_bad");
+  fs::copy_file(kCalibData / "left01.jpg", dir / "left1.jpg");
+  fs::copy_file(kCalibData / "right01.jpg", dir / "right1.jpg");
+  std::ofstream(dir / "left2.jpg") << "not a jpeg";
+  fs::copy_file(kCalibData / "right02.jpg", dir / "right2.jpg");
+  fs::copy_file(kCalibData / "left03.jpg", dir / "left3.jpg");
+  fs::copy_file(kCalibData / "right03.jpg", dir / "right3.jpg");
+  auto src = OpenImageSequenceReplay((dir / "left*.jpg").string(), (dir / "right*.jpg").string(), {});
+  ASSERT_TRUE(src);
+  ASSERT_TRUE((*src)->Start());
+  auto frames = Drain(**src);
+  EXPECT_EQ(frames.size(), 2u);
+  EXPECT_EQ((*src)->Stats().decode_failures, 1u);
+}
+
+TEST(ReplaySource, BadInputNamesWhatIsWrong) {
+  fs::path dir = TempDir("replay_input");
+  auto empty = OpenImageSequenceReplay((dir / "left*.png").string(), (dir / "right*.png").string(), {});
+  ASSERT_FALSE(empty);
+  EXPECT_NE(empty.error().message.find("--left-images"), std::string::npos);
+  EXPECT_NE(empty.error().message.find("matches no file"), std::string::npos);
+
+  // Left and right of different sizes.
+  cv::imwrite((dir / "left1.png").string(), cv::Mat(480, 640, CV_8UC1, cv::Scalar(9)));
+  cv::imwrite((dir / "right1.png").string(), cv::Mat(240, 320, CV_8UC1, cv::Scalar(9)));
+  auto sizes = OpenImageSequenceReplay((dir / "left*.png").string(), (dir / "right*.png").string(), {});
+  ASSERT_FALSE(sizes);
+  EXPECT_NE(sizes.error().message.find("320x240"), std::string::npos) << sizes.error().message;
+
+  // Different lengths: stop at the shorter.
+  cv::imwrite((dir / "right1.png").string(), cv::Mat(480, 640, CV_8UC1, cv::Scalar(9)));
+  cv::imwrite((dir / "left2.png").string(), cv::Mat(480, 640, CV_8UC1, cv::Scalar(9)));
+  auto shorter = OpenImageSequenceReplay((dir / "left*.png").string(), (dir / "right*.png").string(), {});
+  ASSERT_TRUE(shorter);
+  ASSERT_TRUE((*shorter)->Start());
+  EXPECT_EQ(Drain(**shorter).size(), 1u);
+
+  auto missing = OpenSessionReplay(dir / "nope", {});
+  ASSERT_FALSE(missing);
+  EXPECT_NE(missing.error().message.find("nope"), std::string::npos);
+
+  ReplayOptions bad;
+  bad.fps = 0;
+  auto badfps = OpenImageListReplay(kCalibData / "stereo_calib.xml", bad);
+  ASSERT_FALSE(badfps);
+  EXPECT_NE(badfps.error().message.find("fps"), std::string::npos);
+
+  std::ofstream(dir / "list.xml") << "<?xml version=\"1.0\"?>\n<opencv_storage>\n<imagelist>\n"
+                                     "\"left1.png\"\n\"missing.png\"\n</imagelist>\n</opencv_storage>\n";
+  auto list = OpenImageListReplay(dir / "list.xml", {});
+  ASSERT_FALSE(list);
+  EXPECT_NE(list.error().message.find("missing.png"), std::string::npos) << list.error().message;
+}
+
+}  // namespace
+}  // namespace stereodist
