@@ -61,6 +61,7 @@ function(stereodist_add_test name)
   endif()
   add_executable(${name} ${ARG_SRCS})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gmock GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests)
   target_compile_definitions(${name} PRIVATE
     STEREODIST_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
     STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}"

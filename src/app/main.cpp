@@ -1,8 +1,7 @@
 // stereodist: face distance from two webcams. Parses, wires and runs a subcommand.
+#include <CLI/CLI.hpp>
 #include <cstdio>
 #include <exception>
-
-#include <CLI/CLI.hpp>
 
 #include "stereodist/app/commands.h"
 #include "stereodist/base/logging.h"

@@ -32,8 +32,8 @@ Status WriteFileAtomic(const fs::path& path, std::string_view data, bool overwri
   name.push_back('\0');
   int fd = ::mkstemp(name.data());
   if (fd < 0) {
-    return MakeError(ErrorCode::kIo, path.string() + ": cannot create a temporary file: " +
-                                         std::strerror(errno));
+    return MakeError(ErrorCode::kIo,
+                     path.string() + ": cannot create a temporary file: " + std::strerror(errno));
   }
   const char* p = data.data();
   size_t left = data.size();
@@ -74,7 +74,8 @@ Status WriteFileAtomic(const fs::path& path, std::string_view data, bool overwri
 
 Result<std::string> ReadFile(const fs::path& path) {
   std::error_code ec;
-  if (!fs::exists(path, ec)) return MakeError(ErrorCode::kNotFound, path.string() + ": no such file");
+  if (!fs::exists(path, ec))
+    return MakeError(ErrorCode::kNotFound, path.string() + ": no such file");
   if (fs::is_directory(path, ec)) {
     return MakeError(ErrorCode::kInvalidArgument, path.string() + ": is a directory, not a file");
   }
@@ -134,9 +135,8 @@ Result<std::vector<std::string>> ExpandGlob(const std::string& pattern) {
     return MakeError(ErrorCode::kIo, "'" + pattern + "': cannot read the folder");
   }
   if (out.empty()) return MakeError(ErrorCode::kNotFound, "'" + pattern + "': matches no file");
-  std::sort(out.begin(), out.end(), [](const std::string& a, const std::string& b) {
-    return NaturalLess(a, b);
-  });
+  std::sort(out.begin(), out.end(),
+            [](const std::string& a, const std::string& b) { return NaturalLess(a, b); });
   return out;
 }
 

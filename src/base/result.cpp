@@ -4,18 +4,30 @@ namespace stereodist {
 
 const char* ErrorCodeName(ErrorCode code) {
   switch (code) {
-    case ErrorCode::kInvalidArgument: return "invalid argument";
-    case ErrorCode::kNotFound: return "not found";
-    case ErrorCode::kIo: return "I/O error";
-    case ErrorCode::kCorrupt: return "corrupt";
-    case ErrorCode::kUnsupported: return "unsupported";
-    case ErrorCode::kBusy: return "busy";
-    case ErrorCode::kNoDevice: return "no device";
-    case ErrorCode::kBandwidth: return "USB bandwidth";
-    case ErrorCode::kTimeout: return "timeout";
-    case ErrorCode::kEndOfStream: return "end of stream";
-    case ErrorCode::kCancelled: return "cancelled";
-    case ErrorCode::kInternal: return "internal error";
+    case ErrorCode::kInvalidArgument:
+      return "invalid argument";
+    case ErrorCode::kNotFound:
+      return "not found";
+    case ErrorCode::kIo:
+      return "I/O error";
+    case ErrorCode::kCorrupt:
+      return "corrupt";
+    case ErrorCode::kUnsupported:
+      return "unsupported";
+    case ErrorCode::kBusy:
+      return "busy";
+    case ErrorCode::kNoDevice:
+      return "no device";
+    case ErrorCode::kBandwidth:
+      return "USB bandwidth";
+    case ErrorCode::kTimeout:
+      return "timeout";
+    case ErrorCode::kEndOfStream:
+      return "end of stream";
+    case ErrorCode::kCancelled:
+      return "cancelled";
+    case ErrorCode::kInternal:
+      return "internal error";
   }
   return "unknown";
 }

@@ -3,7 +3,6 @@
 #include <atomic>
 #include <cmath>
 #include <mutex>
-
 #include <opencv2/imgcodecs.hpp>
 
 #include "stereodist/base/event.h"
@@ -98,7 +97,8 @@ class ReplaySource final : public FrameSource {
         }
         try {
           f.gray = cv::imdecode(*bytes, cv::IMREAD_GRAYSCALE);
-          if (options_.want_color && !f.gray.empty()) f.color = cv::imdecode(*bytes, cv::IMREAD_COLOR);
+          if (options_.want_color && !f.gray.empty())
+            f.color = cv::imdecode(*bytes, cv::IMREAD_COLOR);
         } catch (const cv::Exception&) {
           f.gray.release();
         }
@@ -202,7 +202,8 @@ Result<std::array<CameraInfo, 2>> ProbeImages(const fs::path& left, const fs::pa
     } catch (const cv::Exception&) {
     }
     if (img.empty()) {
-      return MakeError(ErrorCode::kInvalidArgument, paths[i]->string() + ": cannot be read as an image");
+      return MakeError(ErrorCode::kInvalidArgument,
+                       paths[i]->string() + ": cannot be read as an image");
     }
     cams[i].name = "image files";
     cams[i].device = *devs[i];
@@ -245,7 +246,8 @@ Result<std::unique_ptr<FrameSource>> OpenSessionReplay(const fs::path& dir,
   if (!session) return session.error();
   for (const std::string& w : session->warnings) spdlog::warn("{}", w);
   if (session->entries.empty()) {
-    return MakeError(ErrorCode::kInvalidArgument, dir.string() + ": session has no complete frames");
+    return MakeError(ErrorCode::kInvalidArgument,
+                     dir.string() + ": session has no complete frames");
   }
   std::vector<ReplayItem> items;
   items.reserve(session->entries.size());
@@ -273,7 +275,8 @@ Result<std::unique_ptr<FrameSource>> OpenImageSequenceReplay(const std::string& 
   auto left = ExpandGlob(left_glob);
   if (!left) return MakeError(ErrorCode::kInvalidArgument, "--left-images " + left.error().message);
   auto right = ExpandGlob(right_glob);
-  if (!right) return MakeError(ErrorCode::kInvalidArgument, "--right-images " + right.error().message);
+  if (!right)
+    return MakeError(ErrorCode::kInvalidArgument, "--right-images " + right.error().message);
   if (left->size() != right->size()) {
     spdlog::warn("--left-images matches {} files but --right-images {}; stopping at the shorter",
                  left->size(), right->size());
@@ -291,22 +294,28 @@ Result<std::unique_ptr<FrameSource>> OpenImageListReplay(const fs::path& list,
                                                          const ReplayOptions& options) {
   if (Status s = CheckOptions(options); !s) return s.error();
   std::error_code ec;
-  if (!fs::exists(list, ec)) return MakeError(ErrorCode::kNotFound, list.string() + ": no such image list");
+  if (!fs::exists(list, ec))
+    return MakeError(ErrorCode::kNotFound, list.string() + ": no such image list");
   std::vector<std::string> names;
   try {
     cv::FileStorage fsr(list.string(), cv::FileStorage::READ);
     if (!fsr.isOpened()) {
-      return MakeError(ErrorCode::kCorrupt, list.string() + ": cannot be parsed as an OpenCV XML/YAML list");
+      return MakeError(ErrorCode::kCorrupt,
+                       list.string() + ": cannot be parsed as an OpenCV XML/YAML list");
     }
     cv::FileNode n = fsr.getFirstTopLevelNode();
     if (n.type() != cv::FileNode::SEQ) {
-      return MakeError(ErrorCode::kCorrupt, list.string() + ": first node is not a sequence of file names");
+      return MakeError(ErrorCode::kCorrupt,
+                       list.string() + ": first node is not a sequence of file names");
     }
-    for (cv::FileNodeIterator it = n.begin(); it != n.end(); ++it) names.push_back(static_cast<std::string>(*it));
+    for (cv::FileNodeIterator it = n.begin(); it != n.end(); ++it)
+      names.push_back(static_cast<std::string>(*it));
   } catch (const cv::Exception&) {
-    return MakeError(ErrorCode::kCorrupt, list.string() + ": cannot be parsed as an OpenCV XML/YAML list");
+    return MakeError(ErrorCode::kCorrupt,
+                     list.string() + ": cannot be parsed as an OpenCV XML/YAML list");
   }
-  if (names.size() < 2) return MakeError(ErrorCode::kInvalidArgument, list.string() + ": lists fewer than 2 images");
+  if (names.size() < 2)
+    return MakeError(ErrorCode::kInvalidArgument, list.string() + ": lists fewer than 2 images");
   if (names.size() % 2 != 0) {
     spdlog::warn("{}: lists an odd number of images; the last one is ignored", list.string());
   }
@@ -317,17 +326,17 @@ Result<std::unique_ptr<FrameSource>> OpenImageListReplay(const fs::path& list,
       // Relative names are resolved against the list's folder, then the working directory.
       if (p.is_relative() && fs::exists(list.parent_path() / p, ec)) p = list.parent_path() / p;
       if (!fs::exists(p, ec)) {
-        return MakeError(ErrorCode::kNotFound, list.string() + ": lists '" + names[i + k] +
-                                                   "', which does not exist");
+        return MakeError(ErrorCode::kNotFound,
+                         list.string() + ": lists '" + names[i + k] + "', which does not exist");
       }
       (k == 0 ? l : r).push_back(p);
     }
   }
   auto cams = ProbeImages(l[0], r[0], list.string(), list.string(), options.fps);
   if (!cams) return cams.error();
-  std::unique_ptr<FrameSource> src = std::make_unique<ReplaySource>(
-      ItemsFromPairs(l, r, options.fps), *cams, "synthetic", "image list " + list.string(), options,
-      std::nullopt);
+  std::unique_ptr<FrameSource> src =
+      std::make_unique<ReplaySource>(ItemsFromPairs(l, r, options.fps), *cams, "synthetic",
+                                     "image list " + list.string(), options, std::nullopt);
   return src;
 }
 

@@ -1,7 +1,6 @@
 #include "stereodist/io/calibration.h"
 
 #include <cmath>
-
 #include <opencv2/calib3d.hpp>
 
 #include "stereodist/base/files.h"
@@ -45,8 +44,8 @@ Status ReadMatrix(const cv::FileStorage& fs, const std::string& file, const char
   }
   if (m.empty()) return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' is empty");
   if (m.channels() != 1 || (m.depth() != CV_64F && m.depth() != CV_32F)) {
-    return MakeError(ErrorCode::kCorrupt, file + ": key '" + key +
-                                              "' must be a single-channel float or double matrix");
+    return MakeError(ErrorCode::kCorrupt,
+                     file + ": key '" + key + "' must be a single-channel float or double matrix");
   }
   m.convertTo(*out, CV_64F);
   for (auto it = out->begin<double>(); it != out->end<double>(); ++it) {
@@ -70,15 +69,17 @@ Status CheckIntrinsics(const std::string& file, const char* key, const cv::Mat& 
   if (Status s = ExpectShape(file, key, m, 3, 3); !s) return s;
   if (m.at<double>(0, 0) <= 0 || m.at<double>(1, 1) <= 0 || m.at<double>(2, 2) != 1.0 ||
       m.at<double>(1, 0) != 0 || m.at<double>(2, 0) != 0 || m.at<double>(2, 1) != 0) {
-    return MakeError(ErrorCode::kCorrupt, file + ": key '" + key +
-                                              "' is not a camera matrix (fx, fy > 0, last row 0 0 1)");
+    return MakeError(
+        ErrorCode::kCorrupt,
+        file + ": key '" + key + "' is not a camera matrix (fx, fy > 0, last row 0 0 1)");
   }
   return OkStatus();
 }
 
 Status CheckDistortion(const std::string& file, const char* key, cv::Mat* m) {
   if (m->rows != 1 && m->cols != 1) {
-    return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' must be a vector, found " + Shape(*m));
+    return MakeError(ErrorCode::kCorrupt,
+                     file + ": key '" + key + "' must be a vector, found " + Shape(*m));
   }
   *m = m->reshape(1, 1);
   int n = m->cols;
@@ -115,9 +116,11 @@ Status ComputeRectification(StereoCalibration* c, double alpha) {
 Result<StereoCalibration> LoadCalibration(const fs::path& path) {
   const std::string file = path.string();
   std::error_code ec;
-  if (!fs::exists(path, ec)) return MakeError(ErrorCode::kNotFound, file + ": no such calibration file");
+  if (!fs::exists(path, ec))
+    return MakeError(ErrorCode::kNotFound, file + ": no such calibration file");
   if (fs::is_directory(path, ec)) {
-    return MakeError(ErrorCode::kInvalidArgument, file + ": is a directory, not a calibration file");
+    return MakeError(ErrorCode::kInvalidArgument,
+                     file + ": is a directory, not a calibration file");
   }
   cv::FileStorage fs;
   try {
@@ -141,7 +144,8 @@ Result<StereoCalibration> LoadCalibration(const fs::path& path) {
     return MakeError(ErrorCode::kCorrupt, file + ": key 'T' must be 3x1, found " + Shape(c.T));
   }
   c.T = c.T.reshape(1, 3);
-  if (cv::norm(c.T) <= 0) return MakeError(ErrorCode::kCorrupt, file + ": key 'T' is zero (no baseline)");
+  if (cv::norm(c.T) <= 0)
+    return MakeError(ErrorCode::kCorrupt, file + ": key 'T' is zero (no baseline)");
 
   auto read_int = [&](const char* key, int* out) -> Status {
     cv::FileNode n = fs[key];
@@ -149,7 +153,8 @@ Result<StereoCalibration> LoadCalibration(const fs::path& path) {
       return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' is missing");
     }
     if (!n.isInt() || static_cast<int>(n) <= 0) {
-      return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' must be a positive integer");
+      return MakeError(ErrorCode::kCorrupt,
+                       file + ": key '" + key + "' must be a positive integer");
     }
     *out = static_cast<int>(n);
     return OkStatus();
@@ -168,12 +173,14 @@ Result<StereoCalibration> LoadCalibration(const fs::path& path) {
     }
   }
 
-  const bool has_rect = !c.R1.empty() || !c.R2.empty() || !c.P1.empty() || !c.P2.empty() || !c.Q.empty();
+  const bool has_rect =
+      !c.R1.empty() || !c.R2.empty() || !c.P1.empty() || !c.P2.empty() || !c.Q.empty();
   if (has_rect) {
     for (int i = 6; i < 11; ++i) {
       if (mats[i]->empty()) {
-        return MakeError(ErrorCode::kCorrupt, file + ": key '" + kMatrixKeys[i] +
-                                                  "' is missing (give all of R1 R2 P1 P2 Q or none)");
+        return MakeError(
+            ErrorCode::kCorrupt,
+            file + ": key '" + kMatrixKeys[i] + "' is missing (give all of R1 R2 P1 P2 Q or none)");
       }
     }
     if (Status s = CheckRotation(file, "R1", c.R1); !s) return s.error();
@@ -198,8 +205,9 @@ Result<StereoCalibration> LoadCalibration(const fs::path& path) {
     return MakeError(ErrorCode::kCorrupt, file + ": keys 'P1'/'P2' have no positive focal length");
   }
   if (std::abs(c.P2.at<double>(1, 3)) > 1e-9 * std::abs(c.P2.at<double>(0, 3)) + 1e-12) {
-    return MakeError(ErrorCode::kUnsupported,
-                     file + ": key 'P2' describes a vertical rig; stereodist needs the cameras side by side");
+    return MakeError(
+        ErrorCode::kUnsupported,
+        file + ": key 'P2' describes a vertical rig; stereodist needs the cameras side by side");
   }
   if (c.BaselineM() == 0.0) {
     return MakeError(ErrorCode::kCorrupt, file + ": key 'P2' has no baseline (P2[0][3] is 0)");
@@ -238,8 +246,10 @@ std::string CalibrationToYaml(const StereoCalibration& c) {
   cv::FileStorage fs(".yaml", cv::FileStorage::WRITE | cv::FileStorage::MEMORY);
   fs << "image_width" << c.image_size.width;
   fs << "image_height" << c.image_size.height;
-  fs << "units" << "m";
-  const cv::Mat* mats[] = {&c.M1, &c.D1, &c.M2, &c.D2, &c.R, &c.T, &c.R1, &c.R2, &c.P1, &c.P2, &c.Q};
+  fs << "units"
+     << "m";
+  const cv::Mat* mats[] = {&c.M1, &c.D1, &c.M2, &c.D2, &c.R, &c.T,
+                           &c.R1, &c.R2, &c.P1, &c.P2, &c.Q};
   for (int i = 0; i < 11; ++i) {
     if (!mats[i]->empty()) fs << kMatrixKeys[i] << *mats[i];
   }

@@ -18,9 +18,9 @@ namespace fs = std::filesystem;
 namespace {
 
 nlohmann::json CameraToJson(const CameraInfo& c) {
-  return {{"name", c.name},       {"device", c.device}, {"bus", c.bus},
-          {"pixel_format", c.pixel_format}, {"width", c.width}, {"height", c.height},
-          {"fps", c.fps}};
+  return {
+      {"name", c.name},   {"device", c.device}, {"bus", c.bus}, {"pixel_format", c.pixel_format},
+      {"width", c.width}, {"height", c.height}, {"fps", c.fps}};
 }
 
 Result<CameraInfo> CameraFromJson(const nlohmann::json& j, const std::string& where) {
@@ -92,26 +92,28 @@ bool ValidFileName(const std::string& f) {
 }  // namespace
 
 nlohmann::json ToJson(const Manifest& m) {
-  return {{"format_version", m.format_version},
-          {"kind", m.kind},
-          {"cameras", {{"left", CameraToJson(m.cameras[0])}, {"right", CameraToJson(m.cameras[1])}}},
-          {"calibration", m.calibration},
-          {"created_utc", m.created_utc},
-          {"timestamp_source", m.timestamp_source},
-          {"extra", m.extra}};
+  return {
+      {"format_version", m.format_version},
+      {"kind", m.kind},
+      {"cameras", {{"left", CameraToJson(m.cameras[0])}, {"right", CameraToJson(m.cameras[1])}}},
+      {"calibration", m.calibration},
+      {"created_utc", m.created_utc},
+      {"timestamp_source", m.timestamp_source},
+      {"extra", m.extra}};
 }
 
 Result<Manifest> ManifestFromJson(const nlohmann::json& j, const std::string& where) {
   if (!j.is_object()) return MakeError(ErrorCode::kCorrupt, where + ": not a JSON object");
   Manifest m;
   if (!j.contains("format_version") || !j["format_version"].is_number_integer()) {
-    return MakeError(ErrorCode::kCorrupt, where + ": key 'format_version' missing or not an integer");
+    return MakeError(ErrorCode::kCorrupt,
+                     where + ": key 'format_version' missing or not an integer");
   }
   m.format_version = j["format_version"].get<int>();
   if (m.format_version != kSessionFormatVersion) {
-    return MakeError(ErrorCode::kUnsupported,
-                     where + ": format_version " + std::to_string(m.format_version) +
-                         " is not supported (this build reads version 1)");
+    return MakeError(ErrorCode::kUnsupported, where + ": format_version " +
+                                                  std::to_string(m.format_version) +
+                                                  " is not supported (this build reads version 1)");
   }
   if (!j.contains("cameras") || !j["cameras"].is_object()) {
     return MakeError(ErrorCode::kCorrupt, where + ": key 'cameras' missing or not an object");
@@ -145,7 +147,8 @@ std::string IndexHeader() {
 std::string FormatIndexLine(const IndexEntry& e) {
   std::ostringstream ss;
   ss << e.pair_id;
-  for (const IndexCamera& c : e.cams) ss << ',' << c.sequence << ',' << c.timestamp_ns << ',' << c.file;
+  for (const IndexCamera& c : e.cams)
+    ss << ',' << c.sequence << ',' << c.timestamp_ns << ',' << c.file;
   ss << '\n';
   return ss.str();
 }
@@ -168,8 +171,8 @@ Result<IndexEntry> ParseIndexLine(const std::string& line, const std::string& wh
                        where + ": " + side + "_sequence '" + f[1 + 3 * i] + "' is not a number");
     }
     if (!ParseNumber(f[2 + 3 * i], &c.timestamp_ns)) {
-      return MakeError(ErrorCode::kCorrupt,
-                       where + ": " + side + "_timestamp_ns '" + f[2 + 3 * i] + "' is not a number");
+      return MakeError(ErrorCode::kCorrupt, where + ": " + side + "_timestamp_ns '" + f[2 + 3 * i] +
+                                                "' is not a number");
     }
     c.file = f[3 + 3 * i];
     if (!ValidFileName(c.file)) {
@@ -185,7 +188,8 @@ Result<std::unique_ptr<SessionWriter>> SessionWriter::Create(const fs::path& dir
   std::error_code ec;
   if (fs::exists(dir, ec)) {
     if (!fs::is_directory(dir, ec)) {
-      return MakeError(ErrorCode::kInvalidArgument, dir.string() + ": exists and is not a directory");
+      return MakeError(ErrorCode::kInvalidArgument,
+                       dir.string() + ": exists and is not a directory");
     }
     bool empty = fs::is_empty(dir, ec);
     if (!empty && !force) {
@@ -196,8 +200,9 @@ Result<std::unique_ptr<SessionWriter>> SessionWriter::Create(const fs::path& dir
       // Only ever remove something that is a session, never an arbitrary folder.
       if (!fs::exists(dir / kManifestFile, ec)) {
         return MakeError(ErrorCode::kInvalidArgument,
-                         dir.string() + ": is not a stereodist session (no manifest.json); "
-                                        "refusing to replace it even with --force");
+                         dir.string() +
+                             ": is not a stereodist session (no manifest.json); "
+                             "refusing to replace it even with --force");
       }
       fs::remove_all(dir, ec);
       if (ec) return MakeError(ErrorCode::kIo, dir.string() + ": cannot remove: " + ec.message());
@@ -246,7 +251,8 @@ Status SessionWriter::Append(uint64_t pair_id, const IndexCamera& left_meta,
     if (Status s = WriteFileAtomic(dir_ / name, bytes, false); !s) return s;
     bytes_written_ += bytes.size();
   }
-  if (Status s = WriteAll(index_fd_, FormatIndexLine(e), (dir_ / kIndexFile).string()); !s) return s;
+  if (Status s = WriteAll(index_fd_, FormatIndexLine(e), (dir_ / kIndexFile).string()); !s)
+    return s;
   ++frames_written_;
   return OkStatus();
 }
@@ -323,7 +329,8 @@ Status ReadGroundTruth(const fs::path& path, Session* session) {
 
 Result<Session> ReadSession(const fs::path& dir) {
   std::error_code ec;
-  if (!fs::exists(dir, ec)) return MakeError(ErrorCode::kNotFound, dir.string() + ": no such session directory");
+  if (!fs::exists(dir, ec))
+    return MakeError(ErrorCode::kNotFound, dir.string() + ": no such session directory");
   if (!fs::is_directory(dir, ec)) {
     return MakeError(ErrorCode::kInvalidArgument, dir.string() + ": is not a directory");
   }
@@ -352,22 +359,24 @@ Result<Session> ReadSession(const fs::path& dir) {
       session.warnings.push_back(ipath.string() + ": empty or torn header; no frames");
       return session;
     }
-    return MakeError(ErrorCode::kCorrupt, ipath.string() + ":1: unexpected header '" + lines[0] + "'");
+    return MakeError(ErrorCode::kCorrupt,
+                     ipath.string() + ":1: unexpected header '" + lines[0] + "'");
   }
   for (size_t i = 1; i < lines.size(); ++i) {
     std::string where = ipath.string() + ":" + std::to_string(i + 1);
     bool last = i + 1 == lines.size();
     if (last && lines[i].empty()) break;
     auto e = ParseIndexLine(lines[i], where);
-    bool files_ok = e && fs::exists(dir / e->cams[0].file, ec) && fs::exists(dir / e->cams[1].file, ec);
+    bool files_ok =
+        e && fs::exists(dir / e->cams[0].file, ec) && fs::exists(dir / e->cams[1].file, ec);
     if (last && (!complete || !e || !files_ok)) {
       session.warnings.push_back(where + ": torn last line ignored (recording was cut off)");
       break;
     }
     if (!e) return e.error();
     if (!session.entries.empty() && e->pair_id <= session.entries.back().pair_id) {
-      return MakeError(ErrorCode::kCorrupt, where + ": pair_id " + std::to_string(e->pair_id) +
-                                                " does not increase");
+      return MakeError(ErrorCode::kCorrupt,
+                       where + ": pair_id " + std::to_string(e->pair_id) + " does not increase");
     }
     session.entries.push_back(*e);
   }

@@ -5,22 +5,19 @@
 #include <algorithm>
 #include <fstream>
 
+#include "test_util.h"
+
 namespace stereodist {
 namespace {
 
 namespace fs = std::filesystem;
-
-fs::path TempDir(const std::string& name) {
-  fs::path d = fs::temp_directory_path() / ("stereodist_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
+using testing::TempDir;
 
 TEST(NaturalLess, DigitRunsCompareByValue) {
   std::vector<std::string> v = {"left10.png", "left2.png", "left1.png", "left02.png", "a"};
   std::sort(v.begin(), v.end(), [](auto& a, auto& b) { return NaturalLess(a, b); });
-  EXPECT_EQ(v, (std::vector<std::string>{"a", "left1.png", "left2.png", "left02.png", "left10.png"}));
+  EXPECT_EQ(v,
+            (std::vector<std::string>{"a", "left1.png", "left2.png", "left02.png", "left10.png"}));
   EXPECT_FALSE(NaturalLess("x1", "x1"));
 }
 

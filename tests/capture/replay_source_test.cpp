@@ -4,25 +4,19 @@
 
 #include <chrono>
 #include <fstream>
+#include <opencv2/imgcodecs.hpp>
 #include <thread>
 
-#include <opencv2/imgcodecs.hpp>
-
 #include "stereodist/base/files.h"
+#include "test_util.h"
 
 namespace stereodist {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::TempDir;
 
 const fs::path kCalibData = fs::path(STEREODIST_TEST_DATA_DIR) / "opencv-stereo-calib";
-
-fs::path TempDir(const std::string& name) {
-  fs::path d = fs::temp_directory_path() / ("stereodist_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
 
 std::vector<StereoFrame> Drain(FrameSource& src) {
   std::vector<StereoFrame> out;
@@ -101,7 +95,8 @@ TEST(ReplaySource, RealtimePacingHonoursTimestampsAndStops) {
   ASSERT_TRUE((*src)->Start());
   const auto t0 = std::chrono::steady_clock::now();
   auto frames = Drain(**src);
-  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double elapsed =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   ASSERT_EQ(frames.size(), 6u);
   EXPECT_GE(elapsed, 5 * 0.020 * 0.95);  // 5 intervals of 20 ms
   // Stop() from another thread ends a paced wait promptly.
@@ -165,7 +160,8 @@ TEST(ReplaySource, UndecodableFrameIsSkippedAndCounted) {
   fs::copy_file(kCalibData / "right02.jpg", dir / "right2.jpg");
   fs::copy_file(kCalibData / "left03.jpg", dir / "left3.jpg");
   fs::copy_file(kCalibData / "right03.jpg", dir / "right3.jpg");
-  auto src = OpenImageSequenceReplay((dir / "left*.jpg").string(), (dir / "right*.jpg").string(), {});
+  auto src =
+      OpenImageSequenceReplay((dir / "left*.jpg").string(), (dir / "right*.jpg").string(), {});
   ASSERT_TRUE(src);
   ASSERT_TRUE((*src)->Start());
   auto frames = Drain(**src);
@@ -175,7 +171,8 @@ TEST(ReplaySource, UndecodableFrameIsSkippedAndCounted) {
 
 TEST(ReplaySource, BadInputNamesWhatIsWrong) {
   fs::path dir = TempDir("replay_input");
-  auto empty = OpenImageSequenceReplay((dir / "left*.png").string(), (dir / "right*.png").string(), {});
+  auto empty =
+      OpenImageSequenceReplay((dir / "left*.png").string(), (dir / "right*.png").string(), {});
   ASSERT_FALSE(empty);
   EXPECT_NE(empty.error().message.find("--left-images"), std::string::npos);
   EXPECT_NE(empty.error().message.find("matches no file"), std::string::npos);
@@ -183,14 +180,16 @@ TEST(ReplaySource, BadInputNamesWhatIsWrong) {
   // Left and right of different sizes.
   cv::imwrite((dir / "left1.png").string(), cv::Mat(480, 640, CV_8UC1, cv::Scalar(9)));
   cv::imwrite((dir / "right1.png").string(), cv::Mat(240, 320, CV_8UC1, cv::Scalar(9)));
-  auto sizes = OpenImageSequenceReplay((dir / "left*.png").string(), (dir / "right*.png").string(), {});
+  auto sizes =
+      OpenImageSequenceReplay((dir / "left*.png").string(), (dir / "right*.png").string(), {});
   ASSERT_FALSE(sizes);
   EXPECT_NE(sizes.error().message.find("320x240"), std::string::npos) << sizes.error().message;
 
   // Different lengths: stop at the shorter.
   cv::imwrite((dir / "right1.png").string(), cv::Mat(480, 640, CV_8UC1, cv::Scalar(9)));
   cv::imwrite((dir / "left2.png").string(), cv::Mat(480, 640, CV_8UC1, cv::Scalar(9)));
-  auto shorter = OpenImageSequenceReplay((dir / "left*.png").string(), (dir / "right*.png").string(), {});
+  auto shorter =
+      OpenImageSequenceReplay((dir / "left*.png").string(), (dir / "right*.png").string(), {});
   ASSERT_TRUE(shorter);
   ASSERT_TRUE((*shorter)->Start());
   EXPECT_EQ(Drain(**shorter).size(), 1u);
@@ -205,8 +204,9 @@ TEST(ReplaySource, BadInputNamesWhatIsWrong) {
   ASSERT_FALSE(badfps);
   EXPECT_NE(badfps.error().message.find("fps"), std::string::npos);
 
-  std::ofstream(dir / "list.xml") << "<?xml version=\"1.0\"?>\n<opencv_storage>\n<imagelist>\n"
-                                     "\"left1.png\"\n\"missing.png\"\n</imagelist>\n</opencv_storage>\n";
+  std::ofstream(dir / "list.xml")
+      << "<?xml version=\"1.0\"?>\n<opencv_storage>\n<imagelist>\n"
+         "\"left1.png\"\n\"missing.png\"\n</imagelist>\n</opencv_storage>\n";
   auto list = OpenImageListReplay(dir / "list.xml", {});
   ASSERT_FALSE(list);
   EXPECT_NE(list.error().message.find("missing.png"), std::string::npos) << list.error().message;

@@ -3,23 +3,17 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <opencv2/calib3d.hpp>
 #include <regex>
 
-#include <opencv2/calib3d.hpp>
-
 #include "stereodist/base/files.h"
+#include "test_util.h"
 
 namespace stereodist {
 namespace {
 
 namespace fs = std::filesystem;
-
-fs::path TempDir(const std::string& name) {
-  fs::path d = fs::temp_directory_path() / ("stereodist_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
+using testing::TempDir;
 
 // A typical webcam pair: f = 600 px, 60 mm baseline, slight rotation and distortion.
 StereoCalibration Rig() {
@@ -58,9 +52,10 @@ TEST(Calibration, RectificationComputedWhenAbsentAndMillimetres) {
   StereoCalibration c = Rig();
   {
     cv::FileStorage fs((d / "mm.yaml").string(), cv::FileStorage::WRITE);
-    fs << "image_width" << 640 << "image_height" << 480 << "units" << "mm";
-    fs << "M1" << c.M1 << "D1" << c.D1 << "M2" << c.M2 << "D2" << c.D2 << "R" << c.R
-       << "T" << cv::Mat(c.T * 1000.0);
+    fs << "image_width" << 640 << "image_height" << 480 << "units"
+       << "mm";
+    fs << "M1" << c.M1 << "D1" << c.D1 << "M2" << c.M2 << "D2" << c.D2 << "R" << c.R << "T"
+       << cv::Mat(c.T * 1000.0);
   }
   auto back = LoadCalibration(d / "mm.yaml");
   ASSERT_TRUE(back) << back.error().message;
@@ -80,14 +75,17 @@ TEST(Calibration, BadFilesNameFileAndKey) {
   };
   const std::vector<Case> cases = {
       {"missing_m1", "M1: !!opencv-matrix", "X1: !!opencv-matrix", "key 'M1' is missing"},
-      {"shape_r", "R: !!opencv-matrix\n   rows: 3\n   cols: 3", "R: !!opencv-matrix\n   rows: 1\n   cols: 9",
-       "key 'R' must be 3x3, found 1x9"},
+      {"shape_r", "R: !!opencv-matrix\n   rows: 3\n   cols: 3",
+       "R: !!opencv-matrix\n   rows: 1\n   cols: 9", "key 'R' must be 3x3, found 1x9"},
       {"int_t", "T: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d",
-       "T: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: i", "key 'T' must be a single-channel float"},
+       "T: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: i",
+       "key 'T' must be a single-channel float"},
       {"units", "units: m", "units: inches", "key 'units' must be 'm' or 'mm'"},
-      {"width", "image_width: 640", "image_width: -5", "key 'image_width' must be a positive integer"},
+      {"width", "image_width: 640", "image_width: -5",
+       "key 'image_width' must be a positive integer"},
       {"nowidth", "image_width: 640\n", "", "key 'image_width' is missing"},
-      {"not_matrix", "Q: !!opencv-matrix", "Q: 3\nQQ: !!opencv-matrix", "key 'Q' is not an opencv-matrix"},
+      {"not_matrix", "Q: !!opencv-matrix", "Q: 3\nQQ: !!opencv-matrix",
+       "key 'Q' is not an opencv-matrix"},
   };
   for (const Case& c : cases) {
     std::string t = text;
@@ -113,7 +111,8 @@ TEST(Calibration, ImageSizeMustMatchFrames) {
   EXPECT_TRUE(CheckImageSize(c, {640, 480}, "x"));
   Status s = CheckImageSize(c, {1280, 720}, "replay of s");
   ASSERT_FALSE(s);
-  EXPECT_EQ(s.error().message, "replay of s: frames are 1280x720 but the calibration is for 640x480");
+  EXPECT_EQ(s.error().message,
+            "replay of s: frames are 1280x720 but the calibration is for 640x480");
 }
 
 TEST(Calibration, ReadsOpenCvSampleStyleFile) {

@@ -8,17 +8,13 @@
 #include <fstream>
 
 #include "stereodist/base/files.h"
+#include "test_util.h"
 
 namespace stereodist {
 namespace {
 
 namespace fs = std::filesystem;
-
-fs::path TempDir(const std::string& name) {
-  fs::path d = fs::temp_directory_path() / ("stereodist_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  return d;
-}
+using testing::TempDir;
 
 Manifest TestManifest() {
   Manifest m;
@@ -74,8 +70,9 @@ TEST(Session, ManifestAndIndexRoundTrip) {
 }
 
 TEST(Session, IndexLineFormatIsStable) {
-  IndexEntry e{12, {IndexCamera{12, 400000000, "left_000012.jpg"},
-                    IndexCamera{13, 401500000, "right_000012.jpg"}}};
+  IndexEntry e{12,
+               {IndexCamera{12, 400000000, "left_000012.jpg"},
+                IndexCamera{13, 401500000, "right_000012.jpg"}}};
   EXPECT_EQ(FormatIndexLine(e), "12,12,400000000,left_000012.jpg,13,401500000,right_000012.jpg\n");
   auto back = ParseIndexLine("12,12,400000000,left_000012.jpg,13,401500000,right_000012.jpg", "x");
   ASSERT_TRUE(back);

@@ -20,7 +20,8 @@ enum class QueueFullPolicy {
 template <typename T>
 class BoundedQueue {
  public:
-  BoundedQueue(size_t capacity, QueueFullPolicy policy) : capacity_(capacity ? capacity : 1), policy_(policy) {}
+  BoundedQueue(size_t capacity, QueueFullPolicy policy)
+      : capacity_(capacity ? capacity : 1), policy_(policy) {}
 
   // Adds an item. Returns false if the queue is stopped. With kDropOldest, never blocks.
   bool Push(T item) {

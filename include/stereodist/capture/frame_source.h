@@ -14,9 +14,9 @@ namespace stereodist {
 // Counters a source keeps; read at any time from any thread.
 struct SourceStats {
   uint64_t pairs_delivered = 0;
-  uint64_t frames_dropped = 0;     // sequence gaps and frames with no partner in time
-  uint64_t decode_failures = 0;    // frames that could not be decoded (skipped)
-  uint64_t device_errors = 0;      // unplug, stall, reopen events
+  uint64_t frames_dropped = 0;   // sequence gaps and frames with no partner in time
+  uint64_t decode_failures = 0;  // frames that could not be decoded (skipped)
+  uint64_t device_errors = 0;    // unplug, stall, reopen events
 };
 
 // A stream of stereo frame pairs. Next() is called from one consumer thread; Stop() is safe

@@ -16,12 +16,12 @@ enum class Pace {
 };
 
 struct ReplayOptions {
-  Pace pace = Pace::kFast;  // tests and benchmarks use kFast
-  bool loop = false;        // start again at the end (timestamps keep increasing)
-  int64_t max_frames = 0;   // stop after this many pairs; 0 = no limit
-  double fps = 30.0;        // frames per second for image sequences (no timestamps there)
-  bool want_color = false;  // also decode colour frames
-  bool keep_stored = false; // keep the stored bytes (for re-recording)
+  Pace pace = Pace::kFast;   // tests and benchmarks use kFast
+  bool loop = false;         // start again at the end (timestamps keep increasing)
+  int64_t max_frames = 0;    // stop after this many pairs; 0 = no limit
+  double fps = 30.0;         // frames per second for image sequences (no timestamps there)
+  bool want_color = false;   // also decode colour frames
+  bool keep_stored = false;  // keep the stored bytes (for re-recording)
 
   bool IsValid(std::string* error) const;
 };

@@ -5,9 +5,8 @@
 
 #include <filesystem>
 #include <map>
-#include <string>
-
 #include <opencv2/core.hpp>
+#include <string>
 
 #include "stereodist/base/result.h"
 
@@ -16,8 +15,8 @@ namespace stereodist {
 // A calibrated pair. All matrices CV_64F; lengths (T, P2(0,3), Q) in metres.
 // right_from_left: X_right = R * X_left + T.
 struct StereoCalibration {
-  cv::Mat M1, D1, M2, D2;  // intrinsics 3x3, distortion 1xN (N in 4,5,8,12,14)
-  cv::Mat R, T;            // 3x3, 3x1
+  cv::Mat M1, D1, M2, D2;     // intrinsics 3x3, distortion 1xN (N in 4,5,8,12,14)
+  cv::Mat R, T;               // 3x3, 3x1
   cv::Mat R1, R2, P1, P2, Q;  // rectification (3x3, 3x3, 3x4, 3x4, 4x4)
   cv::Size image_size;
   // Free metadata written as extra keys (date, board, square_mm, rms, camera ids, ...).

@@ -7,11 +7,10 @@
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "stereodist/base/result.h"
 
@@ -70,10 +69,10 @@ Result<IndexEntry> ParseIndexLine(const std::string& line, const std::string& wh
 // frame of the session's exact calibration.
 struct GroundTruthFace {
   uint64_t pair_id = 0;
-  int face = 0;                     // 0-based, in the generator's order
-  double depth_m = 0.0;             // Z of the face centre point on the card
-  std::array<double, 3> xyz_m{};    // face centre point
-  std::array<double, 4> box_px{};   // x, y, w, h of the face in the rectified left image
+  int face = 0;                    // 0-based, in the generator's order
+  double depth_m = 0.0;            // Z of the face centre point on the card
+  std::array<double, 3> xyz_m{};   // face centre point
+  std::array<double, 4> box_px{};  // x, y, w, h of the face in the rectified left image
 };
 
 // Appends frame pairs to a new session. Crash-safe: each frame file is written completely
