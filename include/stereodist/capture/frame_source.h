@@ -17,6 +17,7 @@ struct SourceStats {
   uint64_t frames_dropped = 0;   // sequence gaps and frames with no partner in time
   uint64_t decode_failures = 0;  // frames that could not be decoded (skipped)
   uint64_t device_errors = 0;    // unplug, stall, reopen events
+  uint64_t pairs_skipped = 0;    // live: pairs replaced by a newer one before Next() took them
 };
 
 // A stream of stereo frame pairs. Next() is called from one consumer thread; Stop() is safe

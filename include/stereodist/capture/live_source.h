@@ -2,8 +2,11 @@
 // timestamp. Implemented in src/capture/ (v4l2_*.cpp, pairer.cpp, live_source.cpp).
 #pragma once
 
+#include <cstdint>
 #include <map>
 #include <memory>
+#include <optional>
+#include <array>
 #include <string>
 
 #include "stereodist/capture/frame_source.h"
@@ -34,6 +37,7 @@ struct LiveOptions {
   int reopen_backoff_max_ms = 5000;    // retry delay cap
   bool want_color = false;             // also decode colour
   bool keep_stored = false;            // keep the delivered bytes (for recording)
+  int64_t max_pairs = 0;               // Next() gives kEndOfStream after this many; 0 = no limit
   CameraControls controls;
 
   bool IsValid(std::string* error) const;
@@ -45,5 +49,29 @@ Result<std::unique_ptr<FrameSource>> OpenLiveSource(const LiveOptions& options);
 
 // True if both configured device paths exist (a camera is plugged in).
 bool LiveCamerasPresent(const LiveOptions& options);
+
+// Per-camera counters of a live source.
+struct LiveCameraStats {
+  uint64_t frames = 0;          // frames dequeued and decoded
+  uint64_t sequence_gaps = 0;   // frames the driver dropped (gaps in its sequence numbers)
+  uint64_t unpartnered = 0;     // frames dropped by the pairer (no partner within tolerance)
+  uint64_t discarded = 0;       // frames dropped because the camera was lost or restarted
+  uint64_t decode_failures = 0;
+  uint64_t faults = 0;          // unplug, error or stall episodes
+  uint64_t reopens = 0;         // successful restarts after a fault
+  bool streaming = false;       // currently delivering
+};
+
+struct LiveStats {
+  std::array<LiveCameraStats, 2> cameras;  // [0] left, [1] right
+  uint64_t pairs_made = 0;       // pairs the pairer formed
+  uint64_t pairs_delivered = 0;  // pairs Next() handed out
+  uint64_t pairs_skipped = 0;    // pairs replaced by a newer one (consumer slower than capture)
+  uint64_t pairing_restarts = 0;  // both cameras delivered but no pair came for frame_timeout_ms
+  double tolerance_ms = 0.0;     // the pair tolerance in use
+};
+
+// The detailed counters if `source` is a live source; nullopt otherwise. Any thread.
+std::optional<LiveStats> GetLiveStats(const FrameSource& source);
 
 }  // namespace stereodist
