@@ -1,0 +1,121 @@
+// The synthetic data generator behind `stereodist-synth`: face sequences with ground truth,
+// chessboard calibration sessions, and a planes scene with a per-pixel depth truth.
+//
+// Ground-truth conventions (ground_truth.csv, GroundTruthFace):
+//  - frame: the RECTIFIED LEFT camera frame of the session's exact calibration.yaml
+//    (X_rect = R1 * X_left; x right, y down, z forward; metres). This is the generator's world.
+//  - point: the face centre point = the point on the card surface at the centre of the
+//    photo's detected (Haar) face box, roughly between the eyes and the nose bridge.
+//    xyz_m is that point, depth_m its Z.
+//  - box_px: x, y, w, h of the projection (P1) into the rectified left image of the face
+//    box's outline as it lies on the curved card (the box the Haar detector finds on the photo).
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "stereodist/base/result.h"
+#include "stereodist/io/session.h"
+#include "stereodist/synth/render.h"
+#include "stereodist/synth/rig.h"
+
+namespace stereodist::synth {
+
+// Settings shared by every mode: the rig, the two sensors, output form.
+struct CommonOptions {
+  std::filesystem::path out_dir;                  // session (or image) directory to create
+  RigSpec rig = DefaultRigSpec();                 // the virtual cameras
+  SensorSpec left_sensor{1.0, 0.0, 1.5};          // left camera response
+  SensorSpec right_sensor{1.08, 4.0, 1.5};        // right camera: brighter, offset
+  uint64_t seed = 1;                              // all randomness derives from this
+  double fps = 30.0;                              // frame rate for timestamps
+  int jpeg_quality = 85;                          // 1..100, as MJPEG from a webcam
+  bool png = false;                               // store lossless PNG instead of JPEG
+  bool images = false;                            // left_%04d.png/right_%04d.png, no session
+  bool force = false;                             // replace an existing output
+  int64_t timestamp_base_ns = 1'000'000'000'000;  // CLOCK_MONOTONIC-like start (1000 s)
+  double right_skew_ms = 1.2;                     // right camera timestamps later by this
+  double timestamp_jitter_ms = 0.15;              // sigma of per-frame timestamp jitter
+
+  bool IsValid(std::string* error) const;
+};
+
+struct FacesOptions {
+  CommonOptions common;
+  int frames = 120;                               // frame pairs to render
+  int faces = 1;                                  // 1 or 2 (side by side, different depths)
+  double min_depth_m = 0.4;                       // nearest face centre depth
+  double max_depth_m = 2.5;                       // farthest face centre depth
+  std::vector<std::filesystem::path> face_files;  // photos; empty = bundled; face i uses i % n
+  double face_width_m = 0.16;                     // width of the detected face box on the card
+  double card_radius_m = 0.20;                    // curvature of the head-shaped card
+  double background_depth_m = 3.5;                // textured wall behind the faces
+  double max_yaw_deg = 10.0;                      // head turn added to facing the rig
+
+  bool IsValid(std::string* error) const;
+};
+
+// Pose of one face in one frame, world (= rectified left) frame.
+struct FacePose {
+  Eigen::Vector3d centre_world = Eigen::Vector3d::Zero();  // face centre point on the card
+  double yaw_rad = 0.0;  // rotation about world y; 0 = card facing along -z
+};
+
+// The configured trajectory: face `face` (0-based) at frame `frame`. Depth sweeps
+// min..max..min once over the sequence (triangle wave, uniform coverage, face 1 half a period
+// out of phase) plus smooth and per-frame jitter of about 2 %, clamped to [min, max]; x and y
+// wander smoothly inside the region where the face box is visible in both rectified views.
+FacePose FaceTrajectory(const FacesOptions& options, const StereoRig& rig, int frame, int face);
+
+struct ChessboardOptions {
+  CommonOptions common;
+  int cols = 9;                 // inner corners per row
+  int rows = 6;                 // inner corners per column
+  double square_m = 0.025;      // square side
+  int views = 30;               // stereo pairs
+  double min_distance_m = 0.4;  // board centre depth range
+  double max_distance_m = 1.2;
+  double max_tilt_deg = 35.0;   // board normal vs. the optical axis
+  double border_squares = 1.0;  // white margin around the squares
+  double background_depth_m = 3.5;
+
+  bool IsValid(std::string* error) const;
+};
+
+// True pose of a board view: X_left = R(rvec) * X_board + t (OpenCV's calibrateCamera
+// convention; board corner (i, j) at (i * square, j * square, 0)).
+struct BoardPose {
+  std::array<double, 3> rvec_left{};
+  std::array<double, 3> tvec_left_m{};
+};
+
+struct PlanesOptions {
+  CommonOptions common;
+  bool IsValid(std::string* error) const;
+};
+
+struct GenerateSummary {
+  std::filesystem::path out_dir;
+  int frames = 0;                          // pairs written
+  double render_ms_per_camera = 0;         // mean ray-casting time per camera frame
+  double sensor_encode_ms_per_camera = 0;  // noise + JPEG/PNG per camera frame
+  double total_s = 0;
+  std::vector<BoardPose> board_poses;  // chessboard mode
+};
+
+Result<GenerateSummary> GenerateFaces(const FacesOptions& options);
+Result<GenerateSummary> GenerateChessboard(const ChessboardOptions& options);
+Result<GenerateSummary> GeneratePlanes(const PlanesOptions& options);
+
+// Name of the calibration file written beside the session, and of the planes depth truth.
+inline constexpr const char* kSynthCalibrationFile = "calibration.yaml";
+inline constexpr const char* kDepthTruthFile = "depth_truth.pfm";
+
+// PFM (Portable Float Map, "Pf" greyscale, little-endian, rows stored bottom to top).
+Status WritePfm(const std::filesystem::path& path, const cv::Mat& f32, bool overwrite);
+Result<cv::Mat> ReadPfm(const std::filesystem::path& path);
+
+}  // namespace stereodist::synth

@@ -1,0 +1,399 @@
+#include "stereodist/synth/generate.h"
+
+#include <spdlog/spdlog.h>
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core/eigen.hpp>
+
+#include "output.h"
+#include "stereodist/base/files.h"
+#include "stereodist/synth/textures.h"
+
+namespace stereodist::synth {
+
+namespace fs = std::filesystem;
+using internal::FrameOutput;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double MsSince(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+bool Fail(std::string* error, const std::string& m) {
+  if (error) *error = m;
+  return false;
+}
+
+constexpr double kDeg = M_PI / 180.0;
+
+// Texture resolution of the background wall; texels stay finer than a pixel's footprint at
+// the wall's distance for the default rig.
+constexpr int kWallTexWidth = 2048;
+constexpr int kWallTexHeight = 1536;
+
+// A textured wall at depth `z_m` (world frame) covering both views with margin.
+std::shared_ptr<TexturedPlane> MakeWall(const StereoRig& rig, double z_m, uint64_t seed,
+                                        double contrast) {
+  const RigSpec& s = rig.spec();
+  const double f = rig.rect_focal_px();
+  const double half_w =
+      (std::max(rig.rect_cx_px(), s.width - rig.rect_cx_px()) / f * z_m + rig.baseline_m()) * 1.4;
+  const double half_h = std::max(rig.rect_cy_px(), s.height - rig.rect_cy_px()) / f * z_m * 1.4;
+  const double width_m = std::max(2 * half_w, 2 * half_h * kWallTexWidth / kWallTexHeight);
+  auto tex = std::make_shared<MipTexture>(
+      MakeProceduralTexture(kWallTexWidth, kWallTexHeight, seed, contrast),
+      width_m / kWallTexWidth);
+  Eigen::Vector3d origin(-width_m / 2 + rig.baseline_m() / 2, -tex->height_m() / 2, z_m);
+  return std::make_shared<TexturedPlane>(tex, origin, Eigen::Vector3d::UnitX(),
+                                         Eigen::Vector3d::UnitY(), true);
+}
+
+double Triangle(double p) {
+  p -= std::floor(p);
+  return 1.0 - std::abs(2.0 * p - 1.0);
+}
+
+// Card outline relative to the face box: a head-and-neck shaped superellipse.
+CardGeometry CardFor(const FacePhoto& photo, const FacesOptions& o) {
+  CardGeometry g;
+  const double fw = o.face_width_m;
+  g.radius_m = o.card_radius_m;
+  g.mask_s_m = 0.0;
+  g.mask_t_m = -0.08 * fw;
+  g.mask_a_m = 0.85 * fw;
+  g.mask_b_m = 1.15 * fw;
+  g.mask_exponent = 2.6;
+  const cv::Rect2d& b = photo.face_box_px;
+  g.photo_s0_m = -(b.x + b.width / 2.0) * photo.texel_m;
+  g.photo_t0_m = -(b.y + b.height / 2.0) * photo.texel_m;
+  return g;
+}
+
+}  // namespace
+
+bool CommonOptions::IsValid(std::string* error) const {
+  if (out_dir.empty()) return Fail(error, "--out: an output directory is required");
+  std::string e;
+  if (!rig.IsValid(&e)) return Fail(error, "rig: " + e);
+  if (!left_sensor.IsValid(&e)) return Fail(error, "left sensor: " + e);
+  if (!right_sensor.IsValid(&e)) return Fail(error, "right sensor: " + e);
+  if (!(fps > 0.5 && fps <= 1000)) return Fail(error, "fps must be in (0.5, 1000]");
+  if (jpeg_quality < 1 || jpeg_quality > 100)
+    return Fail(error, "--jpeg-quality must be in 1..100");
+  if (!(right_skew_ms >= 0 && right_skew_ms < 0.25e3 / fps)) {
+    return Fail(error, "right skew must be >= 0 and below a quarter frame period");
+  }
+  if (!(timestamp_jitter_ms >= 0 && 3 * timestamp_jitter_ms < 0.25e3 / fps)) {
+    return Fail(error, "timestamp jitter must be >= 0 and 3 sigma below a quarter frame period");
+  }
+  return true;
+}
+
+bool FacesOptions::IsValid(std::string* error) const {
+  if (!common.IsValid(error)) return false;
+  if (frames < 1 || frames > 100000) return Fail(error, "--frames must be in 1..100000");
+  if (faces < 1 || faces > 2) return Fail(error, "--faces must be 1 or 2");
+  if (!(min_depth_m >= 0.25)) return Fail(error, "--min-depth-m must be >= 0.25");
+  if (!(max_depth_m > min_depth_m))
+    return Fail(error, "--max-depth-m must be greater than --min-depth-m");
+  if (!(max_depth_m <= 20.0)) return Fail(error, "--max-depth-m must be <= 20");
+  if (!(face_width_m > 0.05 && face_width_m < 0.5))
+    return Fail(error, "face width must be in (0.05, 0.5) m");
+  if (!(card_radius_m > 0.6 * face_width_m))
+    return Fail(error, "card radius too small for the face");
+  if (!(background_depth_m > max_depth_m + 0.3)) {
+    return Fail(error, "background depth must be at least 0.3 m beyond --max-depth-m");
+  }
+  if (!(max_yaw_deg >= 0 && max_yaw_deg <= 45))
+    return Fail(error, "max yaw must be in [0, 45] deg");
+  return true;
+}
+
+bool ChessboardOptions::IsValid(std::string* error) const {
+  if (!common.IsValid(error)) return false;
+  if (cols < 2 || rows < 2 || cols > 40 || rows > 40)
+    return Fail(error, "--board: inner corners must be 2..40 each way");
+  if (cols == rows)
+    return Fail(error,
+                "--board: use different column and row counts (a square board is ambiguous)");
+  if (!(square_m >= 0.002 && square_m <= 0.5))
+    return Fail(error, "--square-mm must be in [2, 500]");
+  if (views < 1 || views > 1000) return Fail(error, "--views must be in 1..1000");
+  if (!(min_distance_m > 0.1 && max_distance_m > min_distance_m))
+    return Fail(error, "board distance range is empty");
+  if (!(max_tilt_deg >= 0 && max_tilt_deg <= 60))
+    return Fail(error, "max tilt must be in [0, 60] deg");
+  if (!(background_depth_m > max_distance_m + 0.3))
+    return Fail(error, "background must be behind the board");
+  return true;
+}
+
+bool PlanesOptions::IsValid(std::string* error) const { return common.IsValid(error); }
+
+namespace {
+
+// Six per-face phases (radians) derived from the seed.
+std::array<double, 6> FacePhases(uint64_t seed, int face) {
+  cv::RNG rng(MixSeed(seed, 1000 + face));
+  std::array<double, 6> ph;
+  for (double& v : ph) v = rng.uniform(0.0, 2 * M_PI);
+  return ph;
+}
+
+// Depth of face `face` at `frame`: one min -> max -> min sweep over the sequence (uniform in
+// depth), face 1 half a period out of phase, with smooth and per-frame jitter of ~2 %.
+double FaceDepth(const FacesOptions& o, int frame, int face) {
+  const double p = (frame + 0.5) / o.frames;
+  const std::array<double, 6> ph = FacePhases(o.common.seed, face);
+  cv::RNG frame_rng(MixSeed(o.common.seed, 2000 + face, frame));
+  double z = o.min_depth_m + (o.max_depth_m - o.min_depth_m) * Triangle(p + 0.5 * face);
+  z *= 1.0 + 0.012 * std::sin(2 * M_PI * 3.3 * p + ph[0]) +
+       0.006 * std::sin(2 * M_PI * 7.7 * p + ph[1]) +
+       0.004 * std::clamp(frame_rng.gaussian(1.0), -3.0, 3.0);
+  return std::clamp(z, o.min_depth_m, o.max_depth_m);
+}
+
+}  // namespace
+
+FacePose FaceTrajectory(const FacesOptions& o, const StereoRig& rig, int frame, int face) {
+  const double p = (frame + 0.5) / o.frames;
+  const double two_pi = 2 * M_PI;
+  const std::array<double, 6> ph = FacePhases(o.common.seed, face);
+  const double z = FaceDepth(o, frame, face);
+
+  // Lateral: where the face box (plus margin) is inside both rectified images.
+  const double f = rig.rect_focal_px(), cx = rig.rect_cx_px(), cy = rig.rect_cy_px();
+  const double b = rig.baseline_m();
+  const int w = rig.spec().width, h = rig.spec().height;
+  const double margin_px = 4.0;
+  const double half_box_m = 0.55 * o.face_width_m + 0.01;
+  const double card_half_m = 0.85 * o.face_width_m;
+  auto u_range = [&](double zz, double* lo, double* hi) {
+    const double hw = f * half_box_m / zz;
+    *lo = margin_px + f * b / zz + hw;
+    *hi = w - 1 - margin_px - hw;
+  };
+  const double sx =
+      std::sin(two_pi * 1.3 * p + ph[2]) * 0.7 + std::sin(two_pi * 3.1 * p + ph[3]) * 0.2;
+  const double sy =
+      std::sin(two_pi * 1.1 * p + ph[4]) * 0.7 + std::sin(two_pi * 2.7 * p + ph[5]) * 0.2;
+  double u = 0;
+  if (o.faces == 1) {
+    double lo, hi;
+    u_range(z, &lo, &hi);
+    u = lo < hi ? 0.5 * (lo + hi) + 0.5 * (hi - lo) * sx : 0.5 * (lo + hi);
+  } else {
+    // Face 0 on the left, face 1 on the right, never covering each other in either view:
+    // the gap must include the extra disparity of a nearer right-hand face.
+    const double z0 = FaceDepth(o, frame, 0), z1 = FaceDepth(o, frame, 1);
+    double lo0, hi0, lo1, hi1;
+    u_range(z0, &lo0, &hi0);
+    u_range(z1, &lo1, &hi1);
+    const double d0 = f * b / z0, d1 = f * b / z1;
+    const double sep = f * card_half_m / z0 + f * card_half_m / z1 + 10.0 + std::max(0.0, d1 - d0);
+    const double slack = std::max(0.0, hi1 - lo0 - sep);
+    const double a = 0.5 + 0.5 * sx;  // 0..1, this face's own wander
+    if (face == 0) {
+      u = std::min(lo0 + a * slack / 2, hi0);
+    } else {
+      u = std::max(hi1 - a * slack / 2, lo1);
+    }
+  }
+  const double hh = f * half_box_m / z;
+  const double vlo = margin_px + hh, vhi = h - 1 - margin_px - hh;
+  const double v = vlo < vhi ? 0.5 * (vlo + vhi) + 0.5 * (vhi - vlo) * sy : 0.5 * (vlo + vhi);
+
+  FacePose pose;
+  pose.centre_world = Eigen::Vector3d((u - cx) / f * z, (v - cy) / f * z, z);
+  // Facing the middle of the rig, plus a small head turn.
+  pose.yaw_rad = std::atan2(pose.centre_world.x() - b / 2, z) +
+                 o.max_yaw_deg * kDeg * std::sin(two_pi * 2.3 * p + ph[0] + ph[3]);
+  return pose;
+}
+
+Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
+  std::string err;
+  if (!o.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, err);
+  auto t_start = Clock::now();
+  auto rig = StereoRig::Create(o.common.rig);
+  if (!rig) return rig.error();
+
+  std::vector<fs::path> files = o.face_files.empty() ? BundledFacePhotos() : o.face_files;
+  if (files.empty()) {
+    return MakeError(ErrorCode::kNotFound,
+                     "no face photos: pass --face FILE (bundled set missing)");
+  }
+  std::vector<FacePhoto> photos;
+  for (int i = 0; i < o.faces; ++i) {
+    auto p = LoadFacePhoto(files[i % files.size()], o.face_width_m);
+    if (!p) return p.error();
+    if (!p->detected) {
+      spdlog::warn("{}: no face found by the Haar cascade; using a centred box", p->name);
+    }
+    photos.push_back(*p);
+  }
+
+  Manifest m = internal::BaseManifest(o.common, "sequence");
+  nlohmann::json faces_json = nlohmann::json::array();
+  for (const FacePhoto& p : photos) {
+    faces_json.push_back(
+        {{"photo", p.name},
+         {"face_box_photo_px",
+          {p.face_box_px.x, p.face_box_px.y, p.face_box_px.width, p.face_box_px.height}},
+         {"detected", p.detected},
+         {"texel_m", p.texel_m}});
+  }
+  m.extra = {{"generator", "stereodist-synth"},
+             {"mode", "faces"},
+             {"frames", o.frames},
+             {"faces", o.faces},
+             {"min_depth_m", o.min_depth_m},
+             {"max_depth_m", o.max_depth_m},
+             {"face_width_m", o.face_width_m},
+             {"card", "vertical cylinder section, convex to the viewer"},
+             {"card_radius_m", o.card_radius_m},
+             {"background_depth_m", o.background_depth_m},
+             {"max_yaw_deg", o.max_yaw_deg},
+             {"face_photos", faces_json},
+             {"ground_truth",
+              "rectified left frame of calibration.yaml; point = face centre on the card "
+              "(centre of the photo's Haar face box); box = that face box projected with P1"},
+             {"rig", internal::RigJson(o.common, *rig)}};
+  auto out = FrameOutput::Open(o.common, m, rig->calibration());
+  if (!out) return out.error();
+
+  auto wall = MakeWall(*rig, o.background_depth_m, MixSeed(o.common.seed, 11), 1.0);
+  Renderer renderers[2] = {Renderer(rig->camera(0)), Renderer(rig->camera(1))};
+  const SensorSpec* sensors[2] = {&o.common.left_sensor, &o.common.right_sensor};
+
+  GenerateSummary summary;
+  summary.out_dir = o.common.out_dir;
+  double render_ms = 0, sensor_ms = 0;
+  for (int i = 0; i < o.frames; ++i) {
+    Scene scene;
+    scene.Add(wall);
+    std::vector<GroundTruthFace> gts;
+    for (int k = 0; k < o.faces; ++k) {
+      FacePose pose = FaceTrajectory(o, *rig, i, k);
+      const CardGeometry g = CardFor(photos[k], o);
+      Eigen::Matrix3d rot =
+          Eigen::AngleAxisd(pose.yaw_rad, Eigen::Vector3d::UnitY()).toRotationMatrix();
+      auto card = std::make_shared<CylinderCard>(photos[k].texture, g, rot, pose.centre_world);
+      scene.Add(card);
+      // Ground truth: the face box outline on the card, projected into the rectified left view.
+      const double bw = photos[k].face_box_px.width * photos[k].texel_m;
+      const double bh = photos[k].face_box_px.height * photos[k].texel_m;
+      double x0 = 1e18, y0 = 1e18, x1 = -1e18, y1 = -1e18;
+      const int n = 24;
+      for (int e = 0; e <= n; ++e) {
+        const double a = -0.5 + static_cast<double>(e) / n;
+        const Eigen::Vector3d pts[4] = {
+            card->SurfacePoint(a * bw, -bh / 2), card->SurfacePoint(a * bw, bh / 2),
+            card->SurfacePoint(-bw / 2, a * bh), card->SurfacePoint(bw / 2, a * bh)};
+        for (const auto& q : pts) {
+          Eigen::Vector2d px = rig->ProjectRectifiedLeft(q);
+          x0 = std::min(x0, px.x());
+          y0 = std::min(y0, px.y());
+          x1 = std::max(x1, px.x());
+          y1 = std::max(y1, px.y());
+        }
+      }
+      GroundTruthFace gt;
+      gt.pair_id = static_cast<uint64_t>(i);
+      gt.face = k;
+      gt.depth_m = pose.centre_world.z();
+      gt.xyz_m = {pose.centre_world.x(), pose.centre_world.y(), pose.centre_world.z()};
+      gt.box_px = {x0, y0, x1 - x0, y1 - y0};
+      gts.push_back(gt);
+    }
+    cv::Mat img[2];
+    for (int c = 0; c < 2; ++c) {
+      auto t0 = Clock::now();
+      cv::Mat radiance = renderers[c].Render(scene);
+      render_ms += MsSince(t0);
+      t0 = Clock::now();
+      img[c] = ApplySensor(radiance, *sensors[c], MixSeed(o.common.seed, i, 100 + c));
+      sensor_ms += MsSince(t0);
+    }
+    if (Status s = (*out)->Write(static_cast<uint64_t>(i), img[0], img[1]); !s) return s.error();
+    for (const auto& gt : gts) {
+      if (Status s = (*out)->WriteGroundTruth(gt); !s) return s.error();
+    }
+  }
+  if (Status s = (*out)->Finish(); !s) return s.error();
+  summary.frames = o.frames;
+  summary.render_ms_per_camera = render_ms / (2.0 * o.frames);
+  summary.sensor_encode_ms_per_camera = (sensor_ms + (*out)->encode_ms()) / (2.0 * o.frames);
+  summary.total_s = MsSince(t_start) / 1000.0;
+  return summary;
+}
+
+Result<GenerateSummary> GenerateChessboard(const ChessboardOptions& o) {
+  std::string err;
+  if (!o.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, err);
+  return MakeError(ErrorCode::kUnsupported, "chessboard mode not implemented yet");
+}
+
+Result<GenerateSummary> GeneratePlanes(const PlanesOptions& o) {
+  std::string err;
+  if (!o.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, err);
+  return MakeError(ErrorCode::kUnsupported, "planes mode not implemented yet");
+}
+
+Status WritePfm(const fs::path& path, const cv::Mat& f32, bool overwrite) {
+  if (f32.type() != CV_32FC1) return MakeError(ErrorCode::kInternal, "WritePfm: needs CV_32FC1");
+  std::string data =
+      "Pf\n" + std::to_string(f32.cols) + " " + std::to_string(f32.rows) + "\n-1.0\n";
+  const size_t header = data.size();
+  data.resize(header + f32.total() * sizeof(float));
+  char* dst = data.data() + header;
+  for (int y = f32.rows - 1; y >= 0; --y) {  // PFM stores the bottom row first
+    std::memcpy(dst, f32.ptr<float>(y), f32.cols * sizeof(float));
+    dst += f32.cols * sizeof(float);
+  }
+  return WriteFileAtomic(path, data, overwrite);
+}
+
+Result<cv::Mat> ReadPfm(const fs::path& path) {
+  auto bytes = ReadFile(path);
+  if (!bytes) return bytes.error();
+  const std::string& s = *bytes;
+  size_t pos = 0;
+  auto token = [&]() {
+    while (pos < s.size() && std::isspace(static_cast<unsigned char>(s[pos]))) ++pos;
+    size_t start = pos;
+    while (pos < s.size() && !std::isspace(static_cast<unsigned char>(s[pos]))) ++pos;
+    return s.substr(start, pos - start);
+  };
+  std::string magic = token(), ws = token(), hs = token(), scale = token();
+  ++pos;  // the single whitespace character after the scale
+  int w = 0, h = 0;
+  try {
+    w = std::stoi(ws);
+    h = std::stoi(hs);
+  } catch (...) {
+    return MakeError(ErrorCode::kCorrupt, path.string() + ": bad PFM header");
+  }
+  if (magic != "Pf" || w <= 0 || h <= 0 || scale.empty() || scale[0] != '-') {
+    return MakeError(ErrorCode::kCorrupt, path.string() + ": not a little-endian greyscale PFM");
+  }
+  if (s.size() < pos + static_cast<size_t>(w) * h * sizeof(float)) {
+    return MakeError(ErrorCode::kCorrupt, path.string() + ": PFM data truncated");
+  }
+  cv::Mat m(h, w, CV_32F);
+  const char* src = s.data() + pos;
+  for (int y = h - 1; y >= 0; --y) {
+    std::memcpy(m.ptr<float>(y), src, w * sizeof(float));
+    src += w * sizeof(float);
+  }
+  return m;
+}
+
+}  // namespace stereodist::synth

@@ -1,0 +1,173 @@
+#include "output.h"
+
+#include <chrono>
+#include <cmath>
+#include <opencv2/imgcodecs.hpp>
+#include <regex>
+
+#include "stereodist/base/files.h"
+#include "stereodist/synth/render.h"
+
+namespace stereodist::synth::internal {
+
+namespace fs = std::filesystem;
+
+Manifest BaseManifest(const CommonOptions& o, const std::string& kind) {
+  Manifest m;
+  m.kind = kind;
+  for (int i = 0; i < 2; ++i) {
+    CameraInfo& c = m.cameras[i];
+    c.name = i == 0 ? "synthetic left" : "synthetic right";
+    c.device = i == 0 ? "synthetic:left" : "synthetic:right";
+    c.bus = "";
+    c.pixel_format = o.png ? "BGR3" : "MJPG";
+    c.width = o.rig.width;
+    c.height = o.rig.height;
+    c.fps = o.fps;
+  }
+  m.calibration = kSynthCalibrationFile;
+  // Fixed so that the same arguments give byte-identical sessions.
+  m.created_utc = "2000-01-01T00:00:00Z";
+  m.timestamp_source = "synthetic";
+  return m;
+}
+
+nlohmann::json RigJson(const CommonOptions& o, const StereoRig& rig) {
+  auto cam = [](const CameraIntrinsics& c) {
+    return nlohmann::json{{"fx_px", c.fx_px},
+                          {"fy_px", c.fy_px},
+                          {"cx_px", c.cx_px},
+                          {"cy_px", c.cy_px},
+                          {"distortion_k1_k2_p1_p2_k3", c.distortion}};
+  };
+  auto sensor = [](const SensorSpec& s) {
+    return nlohmann::json{{"gain", s.gain}, {"offset_dn", s.offset_dn}, {"noise_dn", s.noise_dn}};
+  };
+  Eigen::Vector3d r(o.rig.rotation_rad[0], o.rig.rotation_rad[1], o.rig.rotation_rad[2]);
+  return {{"width", o.rig.width},
+          {"height", o.rig.height},
+          {"left", cam(o.rig.left)},
+          {"right", cam(o.rig.right)},
+          {"right_from_left_rotation_rad", o.rig.rotation_rad},
+          {"right_from_left_rotation_deg", r.norm() * 180.0 / M_PI},
+          {"right_from_left_translation_m", o.rig.translation_m},
+          {"rectified_focal_px", rig.rect_focal_px()},
+          {"baseline_m", rig.baseline_m()},
+          {"left_sensor", sensor(o.left_sensor)},
+          {"right_sensor", sensor(o.right_sensor)},
+          {"jpeg_quality", o.png ? 0 : o.jpeg_quality},
+          {"storage", o.png ? "png" : "jpeg"},
+          {"seed", o.seed},
+          {"fps", o.fps},
+          {"timestamp_base_ns", o.timestamp_base_ns},
+          {"right_skew_ms", o.right_skew_ms},
+          {"timestamp_jitter_ms", o.timestamp_jitter_ms},
+          {"world_frame", "rectified left camera frame of calibration.yaml (X_rect = R1 X_left)"}};
+}
+
+Result<std::unique_ptr<FrameOutput>> FrameOutput::Open(const CommonOptions& o,
+                                                       const Manifest& manifest,
+                                                       const StereoCalibration& calib) {
+  std::unique_ptr<FrameOutput> out(new FrameOutput());
+  out->options_ = o;
+  out->clock_rng_ = cv::RNG(MixSeed(o.seed, 0x7157));
+  const fs::path& dir = o.out_dir;
+  if (!o.images) {
+    auto w = SessionWriter::Create(dir, manifest, o.force);
+    if (!w) return w.error();
+    out->writer_ = std::move(*w);
+    if (Status s = SaveCalibration(dir / kSynthCalibrationFile, calib, false); !s) return s.error();
+    return out;
+  }
+  std::error_code ec;
+  if (fs::exists(dir, ec)) {
+    if (!fs::is_directory(dir, ec)) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       dir.string() + ": exists and is not a directory");
+    }
+    if (!fs::is_empty(dir, ec)) {
+      if (!o.force) {
+        return MakeError(ErrorCode::kInvalidArgument,
+                         dir.string() + ": exists and is not empty; pass --force to replace it");
+      }
+      // Only our own files are replaced; stale frames of a longer earlier run are removed so
+      // the sequence globs stay consistent.
+      static const std::regex kOurs(R"((left|right)_\d{4,}\.png)");
+      for (const auto& e : fs::directory_iterator(dir, ec)) {
+        if (std::regex_match(e.path().filename().string(), kOurs)) fs::remove(e.path(), ec);
+      }
+    }
+  }
+  fs::create_directories(dir, ec);
+  if (ec) return MakeError(ErrorCode::kIo, dir.string() + ": cannot create: " + ec.message());
+  if (Status s = SaveCalibration(dir / kSynthCalibrationFile, calib, o.force); !s) return s.error();
+  if (Status s = WriteFileAtomic(dir / "synth.json", ToJson(manifest).dump(2) + "\n", o.force);
+      !s) {
+    return s.error();
+  }
+  return out;
+}
+
+Status FrameOutput::Write(uint64_t pair_id, const cv::Mat& left, const cv::Mat& right) {
+  auto t0 = std::chrono::steady_clock::now();
+  const CommonOptions& o = options_;
+  std::vector<uint8_t> bytes[2];
+  const cv::Mat* img[2] = {&left, &right};
+  for (int i = 0; i < 2; ++i) {
+    if (o.png) {
+      bytes[i] = EncodePng(*img[i]);
+    } else {
+      bytes[i] = EncodeJpeg(*img[i], o.jpeg_quality);
+      if (o.images) {
+        // Image sequences hold what the pipeline would see: the decoded MJPEG frame.
+        cv::Mat decoded = cv::imdecode(bytes[i], cv::IMREAD_COLOR);
+        bytes[i] = EncodePng(decoded);
+      }
+    }
+  }
+  encode_ms_ +=
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  if (o.images) {
+    for (int i = 0; i < 2; ++i) {
+      char name[64];
+      std::snprintf(name, sizeof(name), "%s_%04llu.png", i == 0 ? "left" : "right",
+                    static_cast<unsigned long long>(pair_id));
+      std::string_view sv(reinterpret_cast<const char*>(bytes[i].data()), bytes[i].size());
+      if (Status s = WriteFileAtomic(o.out_dir / name, sv, o.force); !s) return s;
+    }
+    return OkStatus();
+  }
+  // Clock model: nominal frame times, a constant right-camera skew, small Gaussian jitter
+  // (clamped to 3 sigma so timestamps stay strictly increasing).
+  const double period_ns = 1e9 / o.fps;
+  const double sigma = o.timestamp_jitter_ms * 1e6;
+  auto jitter = [&]() { return std::clamp(clock_rng_.gaussian(1.0), -3.0, 3.0) * sigma; };
+  const double nominal = static_cast<double>(pair_id) * period_ns;
+  IndexCamera l, r;
+  l.sequence = pair_id;
+  r.sequence = pair_id;
+  l.timestamp_ns = o.timestamp_base_ns + std::llround(nominal + jitter());
+  r.timestamp_ns = o.timestamp_base_ns + std::llround(nominal + o.right_skew_ms * 1e6 + jitter());
+  const std::string ext = o.png ? "png" : "jpg";
+  return writer_->Append(pair_id, l, bytes[0], ext, r, bytes[1], ext);
+}
+
+Status FrameOutput::WriteGroundTruth(const GroundTruthFace& gt) {
+  if (!options_.images) return writer_->AppendGroundTruth(gt);
+  if (gt_text_.empty()) gt_text_ = "pair_id,face,depth_m,x_m,y_m,z_m,box_x,box_y,box_w,box_h\n";
+  char line[512];
+  std::snprintf(line, sizeof(line), "%llu,%d,%.9g,%.9g,%.9g,%.9g,%.3f,%.3f,%.3f,%.3f\n",
+                static_cast<unsigned long long>(gt.pair_id), gt.face, gt.depth_m, gt.xyz_m[0],
+                gt.xyz_m[1], gt.xyz_m[2], gt.box_px[0], gt.box_px[1], gt.box_px[2], gt.box_px[3]);
+  gt_text_ += line;
+  return OkStatus();
+}
+
+Status FrameOutput::Finish() {
+  if (options_.images && !gt_text_.empty()) {
+    return WriteFileAtomic(options_.out_dir / kGroundTruthFile, gt_text_, options_.force);
+  }
+  return OkStatus();
+}
+
+}  // namespace stereodist::synth::internal
