@@ -1,0 +1,554 @@
+#include "stereodist/stereo/roi_disparity.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <opencv2/imgproc.hpp>
+#include <utility>
+#include <vector>
+
+namespace stereodist {
+
+namespace {
+
+// A float image covering a rectangle of level coordinates.
+struct LevelImage {
+  cv::Mat img;  // CV_32F
+  int x0 = 0;   // level coordinates of img(0, 0)
+  int y0 = 0;
+  const float* Row(int y) const { return img.ptr<float>(y - y0) - x0; }
+};
+
+// Fetches level-`level` pixels `lroi` (level coordinates) of one side: the full-resolution
+// region is rectified, reduced `level` times with pyrDown (Gaussian, so the smaller images
+// do not alias: aliased texture does not shift with the disparity and biases it) and
+// smoothed with a Gaussian. Level pixel X is centred on full-resolution pixel X * 2^level.
+LevelImage FetchLevel(const RectifiedPair& pair, Side side, int level, const cv::Rect& lroi,
+                      double sigma) {
+  const int s = 1 << level;
+  const int pad = (sigma > 0 ? static_cast<int>(std::ceil(3.0 * sigma)) : 0) + (level > 0 ? 3 : 0);
+  const cv::Rect padded(lroi.x - pad, lroi.y - pad, lroi.width + 2 * pad, lroi.height + 2 * pad);
+  const cv::Rect full(padded.x * s, padded.y * s, padded.width * s, padded.height * s);
+  cv::Mat img;
+  pair.Region(side, full, &img);
+  if (img.channels() == 3) cv::cvtColor(img, img, cv::COLOR_BGR2GRAY);
+  cv::Mat f;
+  img.convertTo(f, CV_32F);
+  for (int l = 0; l < level; ++l) cv::pyrDown(f, f);
+  if (sigma > 0) cv::GaussianBlur(f, f, cv::Size(0, 0), sigma, sigma, cv::BORDER_REPLICATE);
+  LevelImage li;
+  li.img = f(cv::Rect(pad, pad, lroi.width, lroi.height));
+  li.x0 = lroi.x;
+  li.y0 = lroi.y;
+  return li;
+}
+
+// Unnormalised box sums over (2r+1)^2 windows; valid where the window is inside `src`.
+cv::Mat BoxSums(const cv::Mat& src, int r) {
+  cv::Mat dst;
+  cv::boxFilter(src, dst, CV_32F, cv::Size(2 * r + 1, 2 * r + 1), cv::Point(-1, -1), false,
+                cv::BORDER_CONSTANT);
+  return dst;
+}
+
+// Vertex of the parabola through (-1, a), (0, b), (1, c); 0 if not a maximum.
+double ParabolaPeak(double a, double b, double c) {
+  const double denom = a - 2.0 * b + c;
+  if (denom >= 0.0) return 0.0;
+  return std::clamp(0.5 * (a - c) / denom, -0.5, 0.5);
+}
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  const size_t mid = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + static_cast<long>(mid), v.end());
+  return v[mid];
+}
+
+struct Sample {
+  int x, y;       // level coordinates
+  double xn, yn;  // normalised offsets from the face centre
+  double d;       // dense subpixel disparity (level px)
+};
+
+constexpr int kMaxBasis = 6;
+
+// Basis of the disparity surface: 1, x, y, x^2, xy, y^2.
+inline void Basis(double xn, double yn, double* phi) {
+  phi[0] = 1.0;
+  phi[1] = xn;
+  phi[2] = yn;
+  phi[3] = xn * xn;
+  phi[4] = xn * yn;
+  phi[5] = yn * yn;
+}
+
+// Tukey-IRLS fit of the surface to dense disparities. Returns the coefficients; `scale` gets
+// the robust residual scale, `inlier` the final inlier flags.
+Eigen::VectorXd RobustSurfaceFit(const std::vector<Sample>& samples, int nb, double* scale,
+                                 std::vector<char>* inlier) {
+  const int n = static_cast<int>(samples.size());
+  std::vector<double> w(n, 1.0);
+  Eigen::VectorXd c = Eigen::VectorXd::Zero(nb);
+  double sc = 1.0;
+  std::vector<double> abs_res(n);
+  for (int iter = 0; iter < 8; ++iter) {
+    Eigen::MatrixXd A = Eigen::MatrixXd::Zero(nb, nb);
+    Eigen::VectorXd rhs = Eigen::VectorXd::Zero(nb);
+    double phi[kMaxBasis];
+    for (int i = 0; i < n; ++i) {
+      if (w[i] <= 0.0) continue;
+      Basis(samples[i].xn, samples[i].yn, phi);
+      for (int a = 0; a < nb; ++a) {
+        rhs(a) += w[i] * phi[a] * samples[i].d;
+        for (int b = 0; b < nb; ++b) A(a, b) += w[i] * phi[a] * phi[b];
+      }
+    }
+    A.diagonal().array() += 1e-9;
+    c = A.ldlt().solve(rhs);
+    for (int i = 0; i < n; ++i) {
+      Basis(samples[i].xn, samples[i].yn, phi);
+      double pred = 0.0;
+      for (int a = 0; a < nb; ++a) pred += c(a) * phi[a];
+      abs_res[i] = std::abs(samples[i].d - pred);
+    }
+    // 1.4826 * MAD is the normal-consistent scale; the floor keeps a perfect fit from
+    // rejecting everything.
+    sc = std::max(1.4826 * Median(abs_res), 0.02);
+    const double k = 4.685 * sc;
+    for (int i = 0; i < n; ++i) {
+      const double u = abs_res[i] / k;
+      w[i] = u < 1.0 ? (1.0 - u * u) * (1.0 - u * u) : 0.0;
+    }
+  }
+  inlier->assign(n, 0);
+  for (int i = 0; i < n; ++i) (*inlier)[i] = abs_res[i] <= 3.0 * sc;
+  *scale = sc;
+  return c;
+}
+
+}  // namespace
+
+const char* DisparityStatusName(DisparityStatus status) {
+  switch (status) {
+    case DisparityStatus::kOk:
+      return "ok";
+    case DisparityStatus::kOutsideImage:
+      return "outside image";
+    case DisparityStatus::kOutOfRange:
+      return "out of depth range";
+    case DisparityStatus::kNoMatch:
+      return "no match";
+    case DisparityStatus::kNoTexture:
+      return "not enough texture";
+  }
+  return "?";
+}
+
+bool RoiDisparityOptions::IsValid(std::string* error) const {
+  auto fail = [&](const char* what) {
+    if (error) *error = what;
+    return false;
+  };
+  if (!(inner_width_frac > 0 && inner_width_frac <= 1))
+    return fail("inner_width_frac must be in (0, 1]");
+  if (!(inner_height_frac > 0 && inner_height_frac <= 1))
+    return fail("inner_height_frac must be in (0, 1]");
+  if (!(inner_center_y_frac >= 0 && inner_center_y_frac <= 1))
+    return fail("inner_center_y_frac must be in [0, 1]");
+  if (!(center_y_frac >= 0 && center_y_frac <= 1)) return fail("center_y_frac must be in [0, 1]");
+  if (max_inner_width_px < 16) return fail("max_inner_width_px must be >= 16");
+  if (window_radius_px < 1 || window_radius_px > 10)
+    return fail("window_radius_px must be in [1, 10]");
+  if (!(min_coarse_zncc >= -1 && min_coarse_zncc < 1))
+    return fail("min_coarse_zncc must be in [-1, 1)");
+  if (!(min_zncc >= -1 && min_zncc < 1)) return fail("min_zncc must be in [-1, 1)");
+  if (!(min_texture_grey >= 0)) return fail("min_texture_grey must be >= 0");
+  if (!(lr_tolerance_px >= 0)) return fail("lr_tolerance_px must be >= 0");
+  if (!(relief_frac >= 0 && relief_frac < 1)) return fail("relief_frac must be in [0, 1)");
+  if (min_relief_px < 1) return fail("min_relief_px must be >= 1");
+  if (!(presmooth_sigma_px >= 0 && presmooth_sigma_px <= 5))
+    return fail("presmooth_sigma_px must be in [0, 5]");
+  if (refine_iterations < 0 || refine_iterations > 100)
+    return fail("refine_iterations must be in [0, 100]");
+  if (!(min_valid_fraction >= 0 && min_valid_fraction <= 1))
+    return fail("min_valid_fraction must be in [0, 1]");
+  if (!(sigma_floor_px >= 0)) return fail("sigma_floor_px must be >= 0");
+  if (!(center_sigma_frac >= 0)) return fail("center_sigma_frac must be >= 0");
+  return true;
+}
+
+FaceDisparity MeasureFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box,
+                                   double min_disparity_px, double max_disparity_px,
+                                   const RoiDisparityOptions& o) {
+  FaceDisparity out;
+  const cv::Size size = pair.size();
+  const double iw = box.width * o.inner_width_frac;
+  const double ih = box.height * o.inner_height_frac;
+  int level = 0;
+  while (iw / (1 << level) > o.max_inner_width_px && level < 4) ++level;
+  const int s = 1 << level;
+  out.level = level;
+  // Level pixel X is centred on full-resolution pixel X s (pyrDown).
+  auto to_level = [s](double u) { return u / s; };
+  const int wl = size.width / s, hl = size.height / s;
+  const int r = o.window_radius_px;
+
+  // Pixel centres are at integer coordinates; a box [x, x + w) has its centre at x + w/2 - 0.5.
+  out.center_px =
+      cv::Point2d(box.x + 0.5 * box.width - 0.5, box.y + o.center_y_frac * box.height - 0.5);
+  const double ucl = to_level(out.center_px.x);
+  const double vcl = to_level(out.center_px.y);
+  const double vil = to_level(box.y + o.inner_center_y_frac * box.height - 0.5);
+  const double hw = std::max(0.5 * iw / s, 1.0), hh = std::max(0.5 * ih / s, 1.0);
+  int x0 = static_cast<int>(std::lround(ucl - hw)), x1 = static_cast<int>(std::lround(ucl + hw));
+  int y0 = static_cast<int>(std::lround(vil - hh)), y1 = static_cast<int>(std::lround(vil + hh));
+  const int area0 = (x1 - x0 + 1) * (y1 - y0 + 1);
+  x0 = std::max(x0, r + 1);
+  x1 = std::min(x1, wl - 2 - r);
+  y0 = std::max(y0, r + 1);
+  y1 = std::min(y1, hl - 2 - r);
+  if (x1 - x0 < 2 * r + 2 || y1 - y0 < 2 * r + 2 || 2 * (x1 - x0 + 1) * (y1 - y0 + 1) < area0) {
+    out.status = DisparityStatus::kOutsideImage;
+    return out;
+  }
+  // The whole-patch match must stay inside the right image.
+  const int dlo_c = std::max(static_cast<int>(std::floor(min_disparity_px / s)), x1 - (wl - 1));
+  const int dhi_c = std::min(static_cast<int>(std::ceil(max_disparity_px / s)), x0);
+  if (dhi_c - dlo_c < 2) {
+    out.status = DisparityStatus::kOutsideImage;
+    return out;
+  }
+  const int rmax = std::max(o.min_relief_px, static_cast<int>(std::ceil(o.relief_frac * dhi_c)));
+  const int ext = 2 * rmax + r + 1;  // columns beyond the inner face for the left-right check
+  const cv::Rect lroi(x0 - ext, y0 - r, (x1 - x0 + 1) + 2 * ext, (y1 - y0 + 1) + 2 * r);
+  const int rx0 = x0 - ext - dhi_c - rmax - 2, rx1 = x1 + ext - dlo_c + rmax + 2;
+  const cv::Rect rroi(rx0, y0 - r, rx1 - rx0 + 1, (y1 - y0 + 1) + 2 * r);
+  const LevelImage lim = FetchLevel(pair, Side::kLeft, level, lroi, o.presmooth_sigma_px);
+  const LevelImage rim = FetchLevel(pair, Side::kRight, level, rroi, o.presmooth_sigma_px);
+
+  // --- Coarse: whole inner patch along the epipolar line.
+  const int nrow = y1 - y0 + 1, ncol = x1 - x0 + 1;
+  double dc = 0.0;
+  {
+    const cv::Mat tmpl = lim.img(cv::Rect(x0 - lim.x0, y0 - lim.y0, ncol, nrow));
+    const cv::Mat strip =
+        rim.img(cv::Rect(x0 - dhi_c - rim.x0, y0 - rim.y0, ncol + dhi_c - dlo_c, nrow));
+    cv::Mat res;
+    cv::matchTemplate(strip, tmpl, res, cv::TM_CCOEFF_NORMED);
+    const float* rp = res.ptr<float>(0);
+    int best = -1;
+    for (int k = 0; k < res.cols; ++k) {
+      if (std::isfinite(rp[k]) && (best < 0 || rp[k] > rp[best])) best = k;
+    }
+    if (best < 0) {
+      out.status = DisparityStatus::kNoTexture;
+      return out;
+    }
+    out.coarse_zncc = rp[best];
+    if (out.coarse_zncc < o.min_coarse_zncc) {
+      out.status = DisparityStatus::kNoMatch;
+      return out;
+    }
+    if (best == 0 || best == res.cols - 1) {
+      out.status = DisparityStatus::kOutOfRange;
+      return out;
+    }
+    // res(k) matches the template to right columns starting at x0 - dhi_c + k.
+    dc = dhi_c - best - ParabolaPeak(rp[best - 1], rp[best], rp[best + 1]);
+  }
+
+  // --- Dense: per-pixel ZNCC cost volume around the coarse disparity.
+  const int rel =
+      std::min(rmax, std::max(o.min_relief_px, static_cast<int>(std::ceil(o.relief_frac * dc))));
+  const int dci = static_cast<int>(std::lround(dc));
+  const int dlo = dci - rel, nd = 2 * rel + 1;
+  const int vx0 = x0 - 2 * rel, vcols = ncol + 4 * rel;  // volume columns (left image)
+  const float n_win = static_cast<float>((2 * r + 1) * (2 * r + 1));
+  const double mean_l = cv::mean(lim.img)[0], mean_r = cv::mean(rim.img)[0];
+  cv::Mat lz, rz;
+  lim.img.convertTo(lz, CV_32F, 1.0, -mean_l);
+  rim.img.convertTo(rz, CV_32F, 1.0, -mean_r);
+  const cv::Mat sl = BoxSums(lz, r), sll = BoxSums(lz.mul(lz), r);
+  const cv::Mat sr = BoxSums(rz, r), srr = BoxSums(rz.mul(rz), r);
+  const float min_var = static_cast<float>(o.min_texture_grey * o.min_texture_grey) * n_win;
+  std::vector<cv::Mat> vol(nd);
+  for (int k = 0; k < nd; ++k) {
+    const int d = dlo + k;
+    const cv::Rect lr(vx0 - r - lim.x0, y0 - r - lim.y0, vcols + 2 * r, nrow + 2 * r);
+    const cv::Rect rr(vx0 - d - r - rim.x0, y0 - r - rim.y0, vcols + 2 * r, nrow + 2 * r);
+    cv::Mat prod = lz(lr).mul(rz(rr));
+    const cv::Mat slr = BoxSums(prod, r);
+    cv::Mat& c = vol[k];
+    c.create(nrow, vcols, CV_32F);
+    for (int y = 0; y < nrow; ++y) {
+      const int ly = y + y0 - lim.y0, ry = y + y0 - rim.y0;
+      const float* pslr = slr.ptr<float>(y + r) + r;
+      const float* psl = sl.ptr<float>(ly) + (vx0 - lim.x0);
+      const float* psll = sll.ptr<float>(ly) + (vx0 - lim.x0);
+      const float* psr = sr.ptr<float>(ry) + (vx0 - d - rim.x0);
+      const float* psrr = srr.ptr<float>(ry) + (vx0 - d - rim.x0);
+      float* pc = c.ptr<float>(y);
+      for (int x = 0; x < vcols; ++x) {
+        const float vl = psll[x] - psl[x] * psl[x] / n_win;
+        const float vr = psrr[x] - psr[x] * psr[x] / n_win;
+        const int xr = vx0 + x - d;  // right column, level coordinates
+        if (vl < min_var || vr < min_var || xr < r || xr > wl - 1 - r) {
+          pc[x] = -2.f;
+          continue;
+        }
+        pc[x] = (pslr[x] - psl[x] * psr[x] / n_win) / std::sqrt(vl * vr);
+      }
+    }
+  }
+  std::vector<Sample> samples;
+  samples.reserve(static_cast<size_t>(nrow * ncol));
+  const int lr_tol = static_cast<int>(std::floor(o.lr_tolerance_px));
+  for (int y = 0; y < nrow; ++y) {
+    for (int x = 2 * rel; x < 2 * rel + ncol; ++x) {
+      int best = 0;
+      float bv = vol[0].at<float>(y, x);
+      for (int k = 1; k < nd; ++k) {
+        const float v = vol[k].at<float>(y, x);
+        if (v > bv) {
+          bv = v;
+          best = k;
+        }
+      }
+      if (bv < o.min_zncc || best == 0 || best == nd - 1) continue;
+      // Right-to-left: the right pixel x - d* picks its own best disparity.
+      int rbest = 0;
+      float rbv = -3.f;
+      for (int k = 0; k < nd; ++k) {
+        const int xl = x - best + k;
+        if (xl < 0 || xl >= vcols) continue;
+        const float v = vol[k].at<float>(y, xl);
+        if (v > rbv) {
+          rbv = v;
+          rbest = k;
+        }
+      }
+      if (std::abs(rbest - best) > lr_tol) continue;
+      const double sub =
+          ParabolaPeak(vol[best - 1].at<float>(y, x), bv, vol[best + 1].at<float>(y, x));
+      Sample smp;
+      smp.x = vx0 + x;
+      smp.y = y0 + y;
+      smp.xn = (smp.x - ucl) / hw;
+      smp.yn = (smp.y - vcl) / hh;
+      smp.d = dlo + best + sub;
+      samples.push_back(smp);
+    }
+  }
+  out.valid_fraction = static_cast<double>(samples.size()) / static_cast<double>(nrow * ncol);
+  if (out.valid_fraction < o.min_valid_fraction || samples.size() < 12) {
+    out.status = DisparityStatus::kNoTexture;
+    return out;
+  }
+  const int nb = samples.size() >= 80 && hw >= 6 ? 6 : 3;
+  double dense_scale = 0.0;
+  std::vector<char> inlier;
+  Eigen::VectorXd coef = RobustSurfaceFit(samples, nb, &dense_scale, &inlier);
+  out.spread_px = dense_scale * s;
+
+  // --- Refinement: Gauss-Newton on L = a R(x - d(x, y)) + b over the inlier pixels, at full
+  // resolution (sampled every 2^level px): the downscaled images alias a little, and aliased
+  // texture does not move with the disparity, which biases a subpixel estimate by a few
+  // hundredths of a pixel. Smoothing grows with the stride so that every pixel still counts.
+  LevelImage lfull = lim, rfull = rim;
+  if (s > 1) {
+    const double sigma_full = o.presmooth_sigma_px * s;
+    const int m = 2;
+    lfull = FetchLevel(
+        pair, Side::kLeft, 0,
+        cv::Rect(x0 * s - m, y0 * s - m, (x1 - x0) * s + 1 + 2 * m, (y1 - y0) * s + 1 + 2 * m),
+        sigma_full);
+    const int rxa = x0 * s - (dci + rel + 2) * s - 4, rxb = x1 * s - (dci - rel - 2) * s + 4;
+    rfull =
+        FetchLevel(pair, Side::kRight, 0,
+                   cv::Rect(rxa, y0 * s - m, rxb - rxa + 1, (y1 - y0) * s + 1 + 2 * m), sigma_full);
+  }
+  struct Pixel {
+    int x, y;  // full-resolution coordinates
+    double phi[kMaxBasis];
+    float l;
+  };
+  std::vector<Pixel> pix;
+  pix.reserve(samples.size());
+  for (size_t i = 0; i < samples.size(); ++i) {
+    if (!inlier[i]) continue;
+    Pixel p;
+    p.x = samples[i].x * s;
+    p.y = samples[i].y * s;
+    Basis(samples[i].xn, samples[i].yn, p.phi);
+    p.l = lfull.Row(p.y)[p.x];
+    pix.push_back(p);
+  }
+  const int np = nb + 2;
+  Eigen::VectorXd param(np);
+  param.head(nb) = coef * s;
+  param(nb) = 1.0;
+  param(nb + 1) = 0.0;
+  const int rcols = rfull.img.cols;
+
+  // Samples the right image at x - d(x, y) with Catmull-Rom cubic interpolation, and the
+  // interpolant's exact derivative, so Gauss-Newton works on one consistent model. Linear
+  // interpolation would blur by an amount that depends on the fractional disparity (t(1-t)),
+  // which biases the estimate by a few hundredths of a pixel.
+  auto sample_right = [&](const Pixel& p, const Eigen::VectorXd& prm, double* rv, double* gv) {
+    double d = 0.0;
+    for (int a = 0; a < nb; ++a) d += prm(a) * p.phi[a];
+    const double xr = p.x - d - rfull.x0;
+    const int i1 = static_cast<int>(std::floor(xr));
+    if (i1 < 1 || i1 + 2 >= rcols) return false;
+    const double t = xr - i1;
+    const float* q = rfull.img.ptr<float>(p.y - rfull.y0) + i1;
+    const double p0 = q[-1], p1 = q[0], p2 = q[1], p3 = q[2];
+    const double c1 = p2 - p0;
+    const double c2 = 2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3;
+    const double c3 = -p0 + 3.0 * p1 - 3.0 * p2 + p3;
+    *rv = p1 + 0.5 * t * (c1 + t * (c2 + t * c3));
+    *gv = 0.5 * (c1 + t * (2.0 * c2 + 3.0 * t * c3));
+    return true;
+  };
+
+  // Photometric gain/offset from the dense surface as the starting point.
+  {
+    double sx = 0, sy = 0, sxx = 0, sxy = 0;
+    int cnt = 0;
+    for (const Pixel& p : pix) {
+      double rv = 0.0, gv = 0.0;
+      if (!sample_right(p, param, &rv, &gv)) continue;
+      sx += rv;
+      sy += p.l;
+      sxx += rv * rv;
+      sxy += rv * p.l;
+      ++cnt;
+    }
+    if (cnt > 2) {
+      const double var = sxx - sx * sx / cnt;
+      if (var > 1e-6) {
+        param(nb) = (sxy - sx * sy / cnt) / var;
+        param(nb + 1) = (sy - param(nb) * sx) / cnt;
+      }
+    }
+  }
+
+  const Eigen::VectorXd dense_param = param;
+  Eigen::MatrixXd hess(np, np);
+  double res_scale = 0.0;  // robust photometric residual scale (grey levels)
+  bool refined = false;
+  std::vector<double> res(pix.size()), wts(pix.size());
+  std::vector<char> used(pix.size());
+  auto accumulate = [&](const Eigen::VectorXd& prm, Eigen::MatrixXd* h, Eigen::VectorXd* g) {
+    h->setZero(np, np);
+    g->setZero(np);
+    std::vector<double> absr;
+    absr.reserve(pix.size());
+    Eigen::VectorXd jac(np);
+    for (size_t i = 0; i < pix.size(); ++i) {
+      double rv = 0.0, gv = 0.0;
+      used[i] = sample_right(pix[i], prm, &rv, &gv);
+      if (!used[i]) continue;
+      res[i] = prm(nb) * rv + prm(nb + 1) - pix[i].l;
+      absr.push_back(std::abs(res[i]));
+    }
+    res_scale = std::max(1.4826 * Median(absr), 0.05);
+    const double k = 2.0 * res_scale;  // Huber
+    for (size_t i = 0; i < pix.size(); ++i) {
+      if (!used[i]) continue;
+      double rv = 0.0, gv = 0.0;
+      sample_right(pix[i], prm, &rv, &gv);
+      const double ar = std::abs(res[i]);
+      wts[i] = ar <= k ? 1.0 : k / ar;
+      for (int a = 0; a < nb; ++a) jac(a) = -prm(nb) * gv * pix[i].phi[a];
+      jac(nb) = rv;
+      jac(nb + 1) = 1.0;
+      h->selfadjointView<Eigen::Lower>().rankUpdate(jac, wts[i]);
+      *g += wts[i] * res[i] * jac;
+    }
+    const Eigen::MatrixXd full = h->selfadjointView<Eigen::Lower>();
+    *h = full;
+  };
+
+  Eigen::VectorXd grad_vec(np);
+  for (int it = 0; it < o.refine_iterations && pix.size() >= 12; ++it) {
+    accumulate(param, &hess, &grad_vec);
+    Eigen::MatrixXd damped = hess;
+    damped.diagonal() *= 1.0 + 1e-6;
+    const Eigen::VectorXd step = damped.ldlt().solve(-grad_vec);
+    if (!step.allFinite()) break;
+    param += step;
+    out.iterations = it + 1;
+    refined = true;
+    // A refinement that walks away from the dense estimate has lost the match.
+    if (std::abs(param(0) - dense_param(0)) > s * std::max(1.0, 3.0 * dense_scale) ||
+        !(param(nb) > 0.2 && param(nb) < 5.0)) {
+      refined = false;
+      break;
+    }
+    if (std::abs(step(0)) < 1e-4) break;
+  }
+  if (!refined) param = dense_param;
+  accumulate(param, &hess, &grad_vec);
+
+  // Cluster-robust covariance: residuals are summed over blocks of pixels so that noise
+  // correlated inside a block (smoothing, JPEG 8x8 blocks, interpolation) is accounted for.
+  const int block = std::max(8, 4 * s);  // full-resolution px
+  std::map<std::pair<int, int>, Eigen::VectorXd> blocks;
+  Eigen::VectorXd jac(np);
+  int n_used = 0;
+  double sum_l = 0, sum_r = 0, sum_ll = 0, sum_rr = 0, sum_lr = 0;
+  for (size_t i = 0; i < pix.size(); ++i) {
+    if (!used[i]) continue;
+    double rv = 0.0, gv = 0.0;
+    sample_right(pix[i], param, &rv, &gv);
+    for (int a = 0; a < nb; ++a) jac(a) = -param(nb) * gv * pix[i].phi[a];
+    jac(nb) = rv;
+    jac(nb + 1) = 1.0;
+    auto key = std::make_pair((pix[i].y - y0 * s) / block, (pix[i].x - x0 * s) / block);
+    auto it = blocks.find(key);
+    if (it == blocks.end()) it = blocks.emplace(key, Eigen::VectorXd::Zero(np)).first;
+    it->second += wts[i] * res[i] * jac;
+    ++n_used;
+    const double w = param(nb) * rv + param(nb + 1);
+    sum_l += pix[i].l;
+    sum_r += w;
+    sum_ll += pix[i].l * pix[i].l;
+    sum_rr += w * w;
+    sum_lr += pix[i].l * w;
+  }
+  out.samples = n_used;
+  if (n_used < 12) {
+    out.status = DisparityStatus::kNoTexture;
+    return out;
+  }
+  Eigen::MatrixXd meat = Eigen::MatrixXd::Zero(np, np);
+  for (const auto& [key, g] : blocks) meat += g * g.transpose();
+  const double nblocks = static_cast<double>(blocks.size());
+  const double correction = nblocks > 1 ? nblocks / (nblocks - 1) : 1.0;
+  const Eigen::MatrixXd hinv = hess.ldlt().solve(Eigen::MatrixXd::Identity(np, np));
+  const Eigen::MatrixXd cov = correction * hinv * meat * hinv;
+  double var_d = cov(0, 0);
+  if (!refined) {
+    var_d = std::max(var_d, dense_scale * dense_scale * s * s / static_cast<double>(n_used));
+  }
+  out.noise_sigma_px = std::sqrt(std::max(var_d, 0.0));
+
+  out.disparity_px = param(0);
+  out.slope_x = param(1) / (hw * s);
+  out.slope_y = param(2) / (hh * s);
+  const double center_sigma = o.center_sigma_frac * box.width;
+  const double sigma_center = center_sigma * std::hypot(out.slope_x, out.slope_y);
+  out.sigma_px = std::sqrt(out.noise_sigma_px * out.noise_sigma_px + sigma_center * sigma_center +
+                           o.sigma_floor_px * o.sigma_floor_px);
+  const double nu = static_cast<double>(n_used);
+  const double vl = sum_ll - sum_l * sum_l / nu, vr = sum_rr - sum_r * sum_r / nu;
+  out.zncc = vl > 0 && vr > 0 ? (sum_lr - sum_l * sum_r / nu) / std::sqrt(vl * vr) : 0.0;
+  out.confidence = std::clamp(out.zncc, 0.0, 1.0) * std::sqrt(out.valid_fraction);
+  out.status = DisparityStatus::kOk;
+  return out;
+}
+
+}  // namespace stereodist

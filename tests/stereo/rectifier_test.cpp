@@ -1,0 +1,126 @@
+#include "stereodist/stereo/rectifier.h"
+
+#include <gtest/gtest.h>
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "stereo_test_util.h"
+
+namespace stereodist {
+namespace {
+
+// A raw image with one bright Gaussian blob at `p` (raw pixels).
+cv::Mat Blob(cv::Size size, cv::Point2d p) {
+  cv::Mat img(size, CV_8U);
+  for (int y = 0; y < size.height; ++y) {
+    for (int x = 0; x < size.width; ++x) {
+      const double r2 = (x - p.x) * (x - p.x) + (y - p.y) * (y - p.y);
+      img.at<uint8_t>(y, x) =
+          cv::saturate_cast<uint8_t>(20 + 220 * std::exp(-r2 / (2 * 2.0 * 2.0)));
+    }
+  }
+  return img;
+}
+
+cv::Point2d Centroid(const cv::Mat& img) {
+  cv::Mat f;
+  img.convertTo(f, CV_64F);
+  f -= 20.0;
+  cv::threshold(f, f, 0, 0, cv::THRESH_TOZERO);
+  const cv::Moments m = cv::moments(f);
+  return {m.m10 / m.m00, m.m01 / m.m00};
+}
+
+TEST(Rectifier, ProjectsAPointToTheSameRowWithTheRightDisparity) {
+  const StereoCalibration calib = testing::MakeCalibration(true);
+  auto rect = Rectifier::Create(calib);
+  ASSERT_TRUE(rect.has_value()) << rect.error().message;
+  const StereoGeometry& g = rect->geometry();
+  for (const cv::Point3d& x : {cv::Point3d(0.05, -0.03, 0.9), cv::Point3d(-0.2, 0.1, 1.6)}) {
+    std::vector<cv::Point2d> pl, pr;
+    cv::projectPoints(std::vector<cv::Point3d>{x}, cv::Mat::zeros(3, 1, CV_64F),
+                      cv::Mat::zeros(3, 1, CV_64F), calib.M1, calib.D1, pl);
+    cv::Mat rvec;
+    cv::Rodrigues(calib.R, rvec);
+    cv::projectPoints(std::vector<cv::Point3d>{x}, rvec, calib.T, calib.M2, calib.D2, pr);
+    cv::Mat rl, rr;
+    rect->Rectify(Side::kLeft, Blob(calib.image_size, pl[0]), &rl);
+    rect->Rectify(Side::kRight, Blob(calib.image_size, pr[0]), &rr);
+    const cv::Point2d cl = Centroid(rl), cr = Centroid(rr);
+    // The point in the rectified left frame: R1 * X.
+    cv::Mat xr = calib.R1 * (cv::Mat_<double>(3, 1) << x.x, x.y, x.z);
+    const double z = xr.at<double>(2);
+    EXPECT_NEAR(cl.x, g.focal_px * xr.at<double>(0) / z + g.cx_left_px, 0.05);
+    EXPECT_NEAR(cl.y, g.focal_y_px * xr.at<double>(1) / z + g.cy_px, 0.05);
+    EXPECT_NEAR(cl.y, cr.y, 0.05) << "rows must correspond after rectification";
+    EXPECT_NEAR(g.DepthFromDisparity(cl.x - cr.x), z, z * 0.002);
+  }
+}
+
+TEST(Rectifier, RoiMatchesTheWholeFrame) {
+  const StereoCalibration calib = testing::MakeCalibration(true);
+  auto rect = Rectifier::Create(calib);
+  ASSERT_TRUE(rect.has_value());
+  cv::Mat raw;
+  testing::MakeTexture(calib.image_size, 3).convertTo(raw, CV_8U);
+  cv::Mat full, roi, edge;
+  rect->Rectify(Side::kRight, raw, &full);
+  const cv::Rect r(100, 50, 120, 90);
+  rect->RectifyRoi(Side::kRight, raw, r, &roi);
+  EXPECT_EQ(cv::norm(full(r), roi, cv::NORM_INF), 0.0);
+  // A region past the image edge replicates the border.
+  rect->RectifyRoi(Side::kRight, raw, cv::Rect(-10, -5, 40, 30), &edge);
+  ASSERT_EQ(edge.size(), cv::Size(40, 30));
+  EXPECT_EQ(cv::norm(edge(cv::Rect(10, 5, 30, 25)), full(cv::Rect(0, 0, 30, 25)), cv::NORM_INF),
+            0.0);
+  EXPECT_EQ(edge.at<uint8_t>(0, 0), full.at<uint8_t>(0, 0));
+  // RectifiedPair hands out the same regions from raw frames or a rectified left frame.
+  RectifiedPair a(&*rect, raw, raw), b(&*rect, raw, raw, &full);
+  cv::Mat ra, rb;
+  a.Region(Side::kRight, r, &ra);
+  b.Region(Side::kRight, r, &rb);
+  EXPECT_EQ(cv::norm(ra, roi, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(rb, roi, cv::NORM_INF), 0.0);
+}
+
+TEST(Rectifier, RejectsAVerticalRig) {
+  StereoCalibration calib = testing::MakeCalibration(false);
+  calib.T = (cv::Mat_<double>(3, 1) << 0.0005, -0.06, 0.0);
+  cv::stereoRectify(calib.M1, calib.D1, calib.M2, calib.D2, calib.image_size, calib.R, calib.T,
+                    calib.R1, calib.R2, calib.P1, calib.P2, calib.Q, cv::CALIB_ZERO_DISPARITY, 0.0);
+  auto rect = Rectifier::Create(calib);
+  ASSERT_FALSE(rect.has_value());
+  EXPECT_EQ(rect.error().code, ErrorCode::kInvalidArgument);
+  EXPECT_NE(rect.error().message.find("vertical"), std::string::npos) << rect.error().message;
+}
+
+TEST(Rectifier, RejectsSwappedCameras) {
+  const StereoCalibration calib = testing::MakeCalibration(false, -0.06);
+  auto rect = Rectifier::Create(calib);
+  ASSERT_FALSE(rect.has_value());
+  EXPECT_NE(rect.error().message.find("right camera"), std::string::npos) << rect.error().message;
+}
+
+TEST(Rectifier, RejectsARectificationThatLooksOutsideTheImage) {
+  StereoCalibration calib = testing::MakeCalibration(false);
+  // A rectifying rotation of 60 degrees about y points the virtual camera away from the image.
+  cv::Mat rvec = (cv::Mat_<double>(3, 1) << 0, 1.05, 0);
+  cv::Rodrigues(rvec, calib.R1);
+  calib.R2 = calib.R1.clone();
+  auto rect = Rectifier::Create(calib);
+  ASSERT_FALSE(rect.has_value());
+  EXPECT_NE(rect.error().message.find("% of the camera image"), std::string::npos)
+      << rect.error().message;
+}
+
+TEST(Rectifier, RejectsDifferentRectifiedFocalLengths) {
+  StereoCalibration calib = testing::MakeCalibration(false);
+  calib.P2.at<double>(0, 0) *= 1.01;
+  auto rect = Rectifier::Create(calib);
+  ASSERT_FALSE(rect.has_value());
+  EXPECT_NE(rect.error().message.find("focal"), std::string::npos) << rect.error().message;
+}
+
+}  // namespace
+}  // namespace stereodist
