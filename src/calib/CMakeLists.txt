@@ -1,1 +1,6 @@
-# Module calib: owner fills in.
+# Module calib: chessboard detection, view selection and coverage for recording, stereo
+# calibration and its report.
+stereodist_add_library(calib
+  SRCS board.cpp chessboard_detector.cpp collect.cpp coverage.cpp epipolar.cpp report.cpp
+       stereo_calibrator.cpp view_selector.cpp
+  DEPS stereodist_capture stereodist_io stereodist_base ${OpenCV_LIBS} nlohmann_json::nlohmann_json)

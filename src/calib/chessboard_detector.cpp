@@ -1,0 +1,204 @@
+#include "stereodist/calib/chessboard_detector.h"
+
+#include <algorithm>
+#include <cmath>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+
+namespace stereodist {
+
+bool DetectorOptions::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& m) {
+    if (error) *error = m;
+    return false;
+  };
+  if (detect_max_width_px < 64) return fail("detect_max_width_px must be >= 64");
+  if (!(refine_window_fraction > 0.0 && refine_window_fraction <= 1.0)) {
+    return fail("refine_window_fraction must be in (0, 1]");
+  }
+  if (refine_window_min_px < 1 || refine_window_max_px < refine_window_min_px) {
+    return fail("refine_window_min_px must be >= 1 and <= refine_window_max_px");
+  }
+  if (border_margin_px < 0) return fail("border_margin_px must be >= 0");
+  return true;
+}
+
+double MinCornerSpacingPx(const std::vector<cv::Point2f>& c, const BoardSpec& b) {
+  double best = 1e30;
+  for (int r = 0; r < b.rows; ++r) {
+    for (int k = 0; k < b.cols; ++k) {
+      const cv::Point2f& p = c[r * b.cols + k];
+      if (k + 1 < b.cols) best = std::min(best, cv::norm(p - c[r * b.cols + k + 1]));
+      if (r + 1 < b.rows) best = std::min(best, cv::norm(p - c[(r + 1) * b.cols + k]));
+    }
+  }
+  return best;
+}
+
+int RefineCorners(const cv::Mat& gray, const BoardSpec& board, const DetectorOptions& o,
+                  std::vector<cv::Point2f>* corners) {
+  // The window must stay inside the squares around a corner: reaching a neighbouring corner
+  // pulls the estimate towards it (the failure of the usual fixed 11x11 on small squares).
+  const double spacing = MinCornerSpacingPx(*corners, board);
+  int half = static_cast<int>(std::floor(o.refine_window_fraction * spacing));
+  half = std::clamp(half, o.refine_window_min_px, o.refine_window_max_px);
+  // Never past 0.45 of the spacing, whatever the minimum says: beyond that the window takes
+  // in the neighbouring corners (on rendered boards the error jumps from 0.04 to 0.2+ px).
+  half = std::max(1, std::min(half, static_cast<int>(std::floor(0.45 * spacing))));
+  cv::cornerSubPix(gray, *corners, cv::Size(half, half), cv::Size(-1, -1),
+                   cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 1e-3));
+  return half;
+}
+
+namespace {
+
+double SampleMean(const cv::Mat& gray, cv::Point2f p) {
+  cv::Mat patch;
+  cv::getRectSubPix(gray, cv::Size(3, 3), p, patch, CV_32F);
+  return cv::mean(patch)[0];
+}
+
+// Puts the corners in canonical order (see DetectChessboard). For a board with one even and
+// one odd count, a 180 degree turn swaps the colour of the first square, which tells the two
+// orders apart; OpenCV's detector itself does not always return the same one.
+void Canonicalise(const cv::Mat& gray, const BoardSpec& b, std::vector<cv::Point2f>* c) {
+  const auto& v = *c;
+  auto centre = [&](int r, int k) {
+    return (v[r * b.cols + k] + v[r * b.cols + k + 1] + v[(r + 1) * b.cols + k] +
+            v[(r + 1) * b.cols + k + 1]) *
+           0.25f;
+  };
+  // Compare the first square with its neighbours along the row and the column (its opposite
+  // colour): robust to uneven lighting.
+  double first = SampleMean(gray, centre(0, 0));
+  double others = 0.5 * (SampleMean(gray, centre(0, 1)) + SampleMean(gray, centre(1, 0)));
+  if (first > others) std::reverse(c->begin(), c->end());
+}
+
+bool FindClassic(const cv::Mat& gray, const BoardSpec& board, int flags,
+                 std::vector<cv::Point2f>* corners) {
+  try {
+    return cv::findChessboardCorners(gray, board.PatternSize(), *corners, flags) &&
+           static_cast<int>(corners->size()) == board.CornerCount();
+  } catch (const cv::Exception&) {
+    return false;
+  }
+}
+
+bool FindSector(const cv::Mat& gray, const BoardSpec& board, std::vector<cv::Point2f>* corners) {
+  try {
+    return cv::findChessboardCornersSB(gray, board.PatternSize(), *corners,
+                                       cv::CALIB_CB_NORMALIZE_IMAGE) &&
+           static_cast<int>(corners->size()) == board.CornerCount();
+  } catch (const cv::Exception&) {
+    return false;
+  }
+}
+
+}  // namespace
+
+double EstimateBoardBlurPx(const cv::Mat& gray, const std::vector<cv::Point2f>& corners,
+                           const BoardSpec& board) {
+  if (corners.empty()) return 0.0;
+  // The region inside the outer corners (all of it is board).
+  std::vector<cv::Point> hull_in;
+  for (int idx : {0, board.cols - 1, board.CornerCount() - 1, board.CornerCount() - board.cols}) {
+    hull_in.emplace_back(cvRound(corners[idx].x), cvRound(corners[idx].y));
+  }
+  cv::Rect roi = cv::boundingRect(hull_in) & cv::Rect(0, 0, gray.cols, gray.rows);
+  if (roi.width < 8 || roi.height < 8) return 0.0;
+  cv::Mat mask = cv::Mat::zeros(roi.size(), CV_8U);
+  for (auto& p : hull_in) p -= roi.tl();
+  cv::fillConvexPoly(mask, hull_in, cv::Scalar(255));
+  cv::Mat sub = gray(roi), gx, gy, mag;
+  cv::Sobel(sub, gx, CV_32F, 1, 0, 3, 1.0 / 8.0);
+  cv::Sobel(sub, gy, CV_32F, 0, 1, 3, 1.0 / 8.0);
+  cv::magnitude(gx, gy, mag);
+  std::vector<float> g, px;
+  for (int y = 1; y + 1 < roi.height; ++y) {
+    for (int x = 1; x + 1 < roi.width; ++x) {
+      if (!mask.at<uint8_t>(y, x)) continue;
+      g.push_back(mag.at<float>(y, x));
+      px.push_back(static_cast<float>(sub.at<uint8_t>(y, x)));
+    }
+  }
+  if (g.size() < 64) return 0.0;
+  auto pct = [](std::vector<float>* v, double q) {
+    size_t k = static_cast<size_t>(q * (v->size() - 1));
+    std::nth_element(v->begin(), v->begin() + k, v->end());
+    return static_cast<double>((*v)[k]);
+  };
+  // The steepest 1% of gradients sit on the edges' centre lines; contrast from the
+  // 5th/95th intensity percentiles (dark and light squares).
+  const double g_max = pct(&g, 0.99);
+  const double contrast = pct(&px, 0.95) - pct(&px, 0.05);
+  if (g_max <= 1e-6) return 1e9;
+  // A step of height C blurred by a Gaussian of sigma s has a peak slope C / (s sqrt(2 pi)).
+  return contrast / (g_max * std::sqrt(2.0 * CV_PI));
+}
+
+ChessboardDetection DetectChessboard(const cv::Mat& gray_in, const BoardSpec& board,
+                                     const DetectorOptions& o) {
+  ChessboardDetection d;
+  if (gray_in.empty()) {
+    d.failure = "empty image";
+    return d;
+  }
+  cv::Mat gray = gray_in;
+  if (gray.type() != CV_8UC1) {
+    if (gray.channels() == 3) {
+      cv::cvtColor(gray_in, gray, cv::COLOR_BGR2GRAY);
+    } else {
+      gray_in.convertTo(gray, CV_8U);
+    }
+  }
+  int flags = cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE;
+  if (o.fast_check) flags |= cv::CALIB_CB_FAST_CHECK;
+
+  std::vector<cv::Point2f> corners;
+  bool found = false;
+  const double scale = gray.cols > o.detect_max_width_px
+                           ? static_cast<double>(o.detect_max_width_px) / gray.cols
+                           : 1.0;
+  cv::Mat small = gray;
+  if (scale < 1.0) cv::resize(gray, small, cv::Size(), scale, scale, cv::INTER_AREA);
+  found = FindClassic(small, board, flags, &corners) ||
+          (o.coarse_sector && FindSector(small, board, &corners));
+  if (found && scale < 1.0) {
+    // Pixel centres: x_full + 0.5 = (x_small + 0.5) / scale.
+    for (auto& p : corners) {
+      p.x = static_cast<float>((p.x + 0.5) / scale - 0.5);
+      p.y = static_cast<float>((p.y + 0.5) / scale - 0.5);
+    }
+  }
+  if (!found && scale < 1.0 && o.full_res_fallback) {
+    found = FindClassic(gray, board, flags, &corners) ||
+            (o.full_res_sector && FindSector(gray, board, &corners));
+  }
+  if (!found) {
+    d.failure = "no " + board.Name() + " board";
+    return d;
+  }
+  d.refine_half_window_px = RefineCorners(gray, board, o, &corners);
+  // The whole board must be in the image: a corner at the edge has a clipped window.
+  const float m = static_cast<float>(o.border_margin_px);
+  for (const auto& p : corners) {
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || p.x < m || p.y < m ||
+        p.x > gray.cols - 1 - m || p.y > gray.rows - 1 - m) {
+      d.failure = "board touches the image edge";
+      return d;
+    }
+  }
+  d.min_spacing_px = MinCornerSpacingPx(corners, board);
+  if (d.min_spacing_px < 3.0) {
+    d.failure = "board squares too small";
+    return d;
+  }
+  Canonicalise(gray, board, &corners);
+  d.blur_px = EstimateBoardBlurPx(gray, corners, board);
+  d.corners = std::move(corners);
+  d.found = true;
+  return d;
+}
+
+}  // namespace stereodist

@@ -1,0 +1,109 @@
+#include "stereodist/calib/view_selector.h"
+
+#include <cmath>
+
+namespace stereodist {
+
+DetectorOptions ViewSelectorOptions::LiveDetectorOptions() {
+  DetectorOptions d;
+  d.detect_max_width_px = 320;
+  d.fast_check = true;
+  d.coarse_sector = true;
+  d.full_res_fallback = false;
+  d.full_res_sector = false;
+  return d;
+}
+
+bool ViewSelectorOptions::IsValid(std::string* error) const {
+  if (!detector.IsValid(error)) return false;
+  if (!coverage.IsValid(error)) return false;
+  auto fail = [&](const std::string& m) {
+    if (error) *error = m;
+    return false;
+  };
+  if (!(max_motion_px > 0.0)) return fail("max_motion_px must be > 0");
+  if (!(max_blur_px > 0.0)) return fail("max_blur_px must be > 0");
+  return true;
+}
+
+const char* ViewDecisionName(ViewDecision d) {
+  switch (d) {
+    case ViewDecision::kKept:
+      return "kept";
+    case ViewDecision::kNoBoard:
+      return "no-board";
+    case ViewDecision::kLeftOnly:
+      return "left-only";
+    case ViewDecision::kRightOnly:
+      return "right-only";
+    case ViewDecision::kSkewed:
+      return "skewed";
+    case ViewDecision::kMoving:
+      return "moving";
+    case ViewDecision::kBlurred:
+      return "blurred";
+    case ViewDecision::kSimilar:
+      return "similar";
+  }
+  return "?";
+}
+
+ViewSelector::ViewSelector(const BoardSpec& board, const ViewSelectorOptions& options)
+    : board_(board), options_(options), coverage_(options.coverage) {}
+
+namespace {
+
+double MeanMotion(const std::vector<cv::Point2f>& a, const std::vector<cv::Point2f>& b) {
+  double s = 0;
+  for (size_t i = 0; i < a.size(); ++i) s += cv::norm(a[i] - b[i]);
+  return s / a.size();
+}
+
+}  // namespace
+
+ViewVerdict ViewSelector::Feed(const cv::Mat& left, const cv::Mat& right, double skew_ms) {
+  ++pairs_seen_;
+  ViewVerdict v;
+  const cv::Mat* img[2] = {&left, &right};
+  ChessboardDetection* det[2] = {&v.left, &v.right};
+  for (int c = 0; c < 2; ++c) {
+    DetectorOptions o = options_.detector;
+    // A board was in view a moment ago: worth the slower full-resolution search.
+    if (!previous_[c].empty()) o.full_res_fallback = true;
+    *det[c] = DetectChessboard(*img[c], board_, o);
+  }
+  auto finish = [&](ViewDecision d) {
+    v.decision = d;
+    ++counts_[static_cast<int>(d)];
+    for (int c = 0; c < 2; ++c) {
+      if (det[c]->found) {
+        previous_[c] = det[c]->corners;
+      } else {
+        previous_[c].clear();
+      }
+    }
+    return v;
+  };
+  if (!v.left.found && !v.right.found) return finish(ViewDecision::kNoBoard);
+  if (!v.right.found) return finish(ViewDecision::kLeftOnly);
+  if (!v.left.found) return finish(ViewDecision::kRightOnly);
+  const cv::Size size = left.size();
+  v.left_params = ComputeViewParams(v.left.corners, board_, size);
+  v.right_params = ComputeViewParams(v.right.corners, board_, right.size());
+  if (options_.max_skew_ms >= 0 && std::abs(skew_ms) > options_.max_skew_ms) {
+    return finish(ViewDecision::kSkewed);
+  }
+  if (previous_[0].empty() || previous_[1].empty()) return finish(ViewDecision::kMoving);
+  // Motion is compared in full-resolution pixels of each camera.
+  v.motion_px =
+      std::max(MeanMotion(v.left.corners, previous_[0]), MeanMotion(v.right.corners, previous_[1]));
+  if (v.motion_px > options_.max_motion_px) return finish(ViewDecision::kMoving);
+  if (std::max(v.left.blur_px, v.right.blur_px) > options_.max_blur_px) {
+    return finish(ViewDecision::kBlurred);
+  }
+  if (!coverage_.IsNew(v.left_params, v.right_params)) return finish(ViewDecision::kSimilar);
+  coverage_.Add(v.left_params, v.right_params);
+  return finish(ViewDecision::kKept);
+}
+
+}  // namespace stereodist
