@@ -35,8 +35,8 @@ constexpr double kDeg = M_PI / 180.0;
 
 // Texture resolution of the background wall; texels stay finer than a pixel's footprint at
 // the wall's distance for the default rig.
-constexpr int kWallTexWidth = 2048;
-constexpr int kWallTexHeight = 1536;
+constexpr int kWallTexWidth = 1536;
+constexpr int kWallTexHeight = 1152;
 
 // A textured wall at depth `z_m` (world frame) covering both views with margin.
 std::shared_ptr<TexturedPlane> MakeWall(const StereoRig& rig, double z_m, uint64_t seed,
@@ -69,7 +69,6 @@ CardGeometry CardFor(const FacePhoto& photo, const FacesOptions& o) {
   g.mask_t_m = -0.08 * fw;
   g.mask_a_m = 0.85 * fw;
   g.mask_b_m = 1.15 * fw;
-  g.mask_exponent = 2.6;
   const cv::Rect2d& b = photo.face_box_px;
   g.photo_s0_m = -(b.x + b.width / 2.0) * photo.texel_m;
   g.photo_t0_m = -(b.y + b.height / 2.0) * photo.texel_m;
@@ -221,6 +220,7 @@ FacePose FaceTrajectory(const FacesOptions& o, const StereoRig& rig, int frame, 
 Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
   std::string err;
   if (!o.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, err);
+  if (Status s = internal::CheckOutputFree(o.common); !s) return s.error();
   auto t_start = Clock::now();
   auto rig = StereoRig::Create(o.common.rig);
   if (!rig) return rig.error();
@@ -335,10 +335,161 @@ Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
   return summary;
 }
 
+namespace {
+
+// Renders both views of `scene`, applies the sensors and writes the pair.
+Status RenderPair(const Scene& scene, const Renderer (&renderers)[2], const CommonOptions& o,
+                  uint64_t pair_id, FrameOutput* out, double* render_ms, double* sensor_ms) {
+  const SensorSpec* sensors[2] = {&o.left_sensor, &o.right_sensor};
+  cv::Mat img[2];
+  for (int c = 0; c < 2; ++c) {
+    auto t0 = Clock::now();
+    cv::Mat radiance = renderers[c].Render(scene);
+    *render_ms += MsSince(t0);
+    t0 = Clock::now();
+    img[c] = ApplySensor(radiance, *sensors[c], MixSeed(o.seed, pair_id, 100 + c));
+    *sensor_ms += MsSince(t0);
+  }
+  return out->Write(pair_id, img[0], img[1]);
+}
+
+}  // namespace
+
 Result<GenerateSummary> GenerateChessboard(const ChessboardOptions& o) {
   std::string err;
   if (!o.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, err);
-  return MakeError(ErrorCode::kUnsupported, "chessboard mode not implemented yet");
+  if (Status s = internal::CheckOutputFree(o.common); !s) return s.error();
+  auto t_start = Clock::now();
+  auto rig = StereoRig::Create(o.common.rig);
+  if (!rig) return rig.error();
+  const RigSpec& spec = rig->spec();
+  const double f = rig->rect_focal_px(), cx = rig->rect_cx_px(), cy = rig->rect_cy_px();
+  const double sq = o.square_m;
+  const double b = o.border_squares;
+  // Board frame (OpenCV): inner corner (i, j) at (i * sq, j * sq, 0), z away from the viewer.
+  const Eigen::Vector3d grid_centre((o.cols - 1) * sq / 2, (o.rows - 1) * sq / 2, 0.0);
+  const Eigen::Vector2d outer_min(-(1 + b) * sq, -(1 + b) * sq);
+  const Eigen::Vector2d outer_max((o.cols + b) * sq, (o.rows + b) * sq);
+  std::vector<Eigen::Vector3d> outline;
+  const int n_edge = 24;
+  for (int k = 0; k <= n_edge; ++k) {
+    const double a = static_cast<double>(k) / n_edge;
+    const double x = outer_min.x() + a * (outer_max.x() - outer_min.x());
+    const double y = outer_min.y() + a * (outer_max.y() - outer_min.y());
+    outline.emplace_back(x, outer_min.y(), 0);
+    outline.emplace_back(x, outer_max.y(), 0);
+    outline.emplace_back(outer_min.x(), y, 0);
+    outline.emplace_back(outer_max.x(), y, 0);
+  }
+  const double margin_px = 3.0;
+  auto inside = [&](const Eigen::Vector2d& p) {
+    return p.x() >= margin_px && p.y() >= margin_px && p.x() <= spec.width - 1 - margin_px &&
+           p.y() <= spec.height - 1 - margin_px;
+  };
+
+  // Random poses that keep the whole board (with its white border) in both views.
+  cv::RNG rng(MixSeed(o.common.seed, 0xC4E55));
+  std::vector<Eigen::Matrix3d> rots;
+  std::vector<Eigen::Vector3d> trans;
+  for (int v = 0; v < o.views; ++v) {
+    bool ok = false;
+    for (int attempt = 0; attempt < 20000 && !ok; ++attempt) {
+      const double z = rng.uniform(o.min_distance_m, o.max_distance_m);
+      const double u = rng.uniform(0.0, static_cast<double>(spec.width));
+      const double w = rng.uniform(0.0, static_cast<double>(spec.height));
+      const Eigen::Vector3d centre((u - cx) / f * z, (w - cy) / f * z, z);
+      const double tilt = rng.uniform(0.0, o.max_tilt_deg) * kDeg;
+      const double psi = rng.uniform(0.0, 2 * M_PI);
+      const double roll = rng.uniform(-20.0, 20.0) * kDeg;
+      const Eigen::Matrix3d r =
+          (Eigen::AngleAxisd(tilt, Eigen::Vector3d(std::cos(psi), std::sin(psi), 0)) *
+           Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitZ()))
+              .toRotationMatrix();
+      const Eigen::Vector3d t = centre - r * grid_centre;
+      ok = true;
+      for (int c = 0; c < 2 && ok; ++c) {
+        // The printed side faces the camera, not too obliquely.
+        const Eigen::Vector3d view = (centre - rig->camera(c).CentreWorld()).normalized();
+        ok = view.dot(r.col(2)) > std::cos(70.0 * kDeg);
+        for (size_t k = 0; k < outline.size() && ok; ++k) {
+          auto p = rig->camera(c).Project(r * outline[k] + t);
+          ok = p.has_value() && inside(*p);
+        }
+      }
+      if (ok) {
+        rots.push_back(r);
+        trans.push_back(t);
+      }
+    }
+    if (!ok) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       "chessboard: no pose keeps the board in both views; use a smaller "
+                       "--square-mm or board, or a wider view");
+    }
+  }
+
+  GenerateSummary summary;
+  summary.out_dir = o.common.out_dir;
+  nlohmann::json poses = nlohmann::json::array();
+  for (size_t v = 0; v < rots.size(); ++v) {
+    const Eigen::Matrix3d rl = rig->left_from_world() * rots[v];
+    const Eigen::Vector3d tl = rig->left_from_world() * trans[v];
+    cv::Mat rl_cv, rvec;
+    cv::eigen2cv(rl, rl_cv);
+    cv::Rodrigues(rl_cv, rvec);
+    BoardPose bp;
+    for (int k = 0; k < 3; ++k) {
+      bp.rvec_left[k] = rvec.at<double>(k);
+      bp.tvec_left_m[k] = tl[k];
+    }
+    summary.board_poses.push_back(bp);
+    poses.push_back({{"pair_id", v}, {"rvec_left", bp.rvec_left}, {"tvec_left_m", bp.tvec_left_m}});
+  }
+
+  Manifest m = internal::BaseManifest(o.common, "calibration");
+  m.extra = {{"generator", "stereodist-synth"},
+             {"mode", "chessboard"},
+             {"board", std::to_string(o.cols) + "x" + std::to_string(o.rows)},
+             {"board_cols", o.cols},
+             {"board_rows", o.rows},
+             {"square_mm", o.square_m * 1000.0},
+             {"square_m", o.square_m},
+             {"border_squares", o.border_squares},
+             {"views", o.views},
+             {"distance_m", {o.min_distance_m, o.max_distance_m}},
+             {"max_tilt_deg", o.max_tilt_deg},
+             {"board_poses",
+              "X_left = R(rvec_left) * X_board + tvec_left_m; inner corner (i, j) at "
+              "(i * square_m, j * square_m, 0)"},
+             {"poses", poses},
+             {"rig", internal::RigJson(o.common, *rig)}};
+  auto out = FrameOutput::Open(o.common, m, rig->calibration());
+  if (!out) return out.error();
+
+  const int px = 64;
+  auto board_tex =
+      std::make_shared<MipTexture>(MakeChessboardTexture(o.cols, o.rows, px, b), sq / px);
+  auto wall = MakeWall(*rig, o.background_depth_m, MixSeed(o.common.seed, 12), 0.6);
+  const Renderer renderers[2] = {Renderer(rig->camera(0)), Renderer(rig->camera(1))};
+  double render_ms = 0, sensor_ms = 0;
+  for (size_t v = 0; v < rots.size(); ++v) {
+    Scene scene;
+    scene.Add(wall);
+    const Eigen::Vector3d origin =
+        rots[v] * Eigen::Vector3d(outer_min.x(), outer_min.y(), 0) + trans[v];
+    scene.Add(
+        std::make_shared<TexturedPlane>(board_tex, origin, rots[v].col(0), rots[v].col(1), false));
+    if (Status s = RenderPair(scene, renderers, o.common, v, out->get(), &render_ms, &sensor_ms);
+        !s) {
+      return s.error();
+    }
+  }
+  if (Status s = (*out)->Finish(); !s) return s.error();
+  summary.frames = static_cast<int>(rots.size());
+  summary.render_ms_per_camera = render_ms / (2.0 * summary.frames);
+  summary.sensor_encode_ms_per_camera = (sensor_ms + (*out)->encode_ms()) / (2.0 * summary.frames);
+  summary.total_s = MsSince(t_start) / 1000.0;
+  return summary;
 }
 
 Result<GenerateSummary> GeneratePlanes(const PlanesOptions& o) {

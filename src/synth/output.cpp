@@ -65,6 +65,26 @@ nlohmann::json RigJson(const CommonOptions& o, const StereoRig& rig) {
           {"world_frame", "rectified left camera frame of calibration.yaml (X_rect = R1 X_left)"}};
 }
 
+Status CheckOutputFree(const CommonOptions& o) {
+  std::error_code ec;
+  const fs::path& dir = o.out_dir;
+  if (!fs::exists(dir, ec)) return OkStatus();
+  if (!fs::is_directory(dir, ec)) {
+    return MakeError(ErrorCode::kInvalidArgument, dir.string() + ": exists and is not a directory");
+  }
+  if (!o.force && !fs::is_empty(dir, ec)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     dir.string() + ": exists and is not empty; pass --force to replace it");
+  }
+  if (o.force && !o.images && !fs::is_empty(dir, ec) && !fs::exists(dir / kManifestFile, ec)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     dir.string() +
+                         ": is not a stereodist session (no manifest.json); "
+                         "refusing to replace it even with --force");
+  }
+  return OkStatus();
+}
+
 Result<std::unique_ptr<FrameOutput>> FrameOutput::Open(const CommonOptions& o,
                                                        const Manifest& manifest,
                                                        const StereoCalibration& calib) {

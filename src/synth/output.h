@@ -36,6 +36,9 @@ class FrameOutput {
   double encode_ms_ = 0.0;
 };
 
+// Fails early (before any rendering) if the output exists and may not be replaced.
+Status CheckOutputFree(const CommonOptions& options);
+
 // The manifest every mode starts from (cameras, fixed creation time for determinism).
 Manifest BaseManifest(const CommonOptions& options, const std::string& kind);
 // JSON of the rig and sensors for manifest.extra.

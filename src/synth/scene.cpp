@@ -150,11 +150,10 @@ void CylinderCard::Intersect(const Eigen::Vector3d& o_w, const Eigen::Vector3d& 
     Eigen::Vector3d n(p.x() / r, 0.0, (p.z() - r) / r);
     const double cosang = std::abs(n.dot(d));
     const double fp = t * pixel_angle_rad / std::sqrt(std::max(cosang, 0.05));
-    // Superellipse outline: approximate signed distance via the radial level set.
+    // Superellipse (exponent 3) outline: approximate signed distance via the level set.
     const double u = std::abs(s - g_.mask_s_m) / g_.mask_a_m;
     const double v = std::abs(tt - g_.mask_t_m) / g_.mask_b_m;
-    const double lvl = std::pow(std::pow(u, g_.mask_exponent) + std::pow(v, g_.mask_exponent),
-                                1.0 / g_.mask_exponent);
+    const double lvl = std::cbrt(u * u * u + v * v * v);
     double inside = (1.0 - lvl) * std::min(g_.mask_a_m, g_.mask_b_m);
     const double ps = s - g_.photo_s0_m, pt = tt - g_.photo_t0_m;
     inside = std::min({inside, ps, photo_->width_m() - ps, pt, photo_->height_m() - pt});

@@ -1,7 +1,11 @@
 #include "stereodist/synth/textures.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/objdetect.hpp>
@@ -117,9 +121,20 @@ Result<FacePhoto> LoadFacePhoto(const fs::path& path, double face_width_m) {
   if (!fs::exists(path, ec))
     return MakeError(ErrorCode::kNotFound, path.string() + ": no such face photo");
   cv::Mat img;
-  try {
-    img = cv::imread(path.string(), cv::IMREAD_COLOR);
-  } catch (const cv::Exception&) {
+  {
+    // libpng prints "iCCP: known incorrect sRGB profile" for the bundled astronaut PNG
+    // straight to fd 2; keep stderr to one line per real problem. Single-threaded here.
+    std::fflush(stderr);
+    const int saved = ::dup(2);
+    const int devnull = ::open("/dev/null", O_WRONLY | O_CLOEXEC);
+    if (saved >= 0 && devnull >= 0) ::dup2(devnull, 2);
+    try {
+      img = cv::imread(path.string(), cv::IMREAD_COLOR);
+    } catch (const cv::Exception&) {
+    }
+    if (saved >= 0 && devnull >= 0) ::dup2(saved, 2);
+    if (devnull >= 0) ::close(devnull);
+    if (saved >= 0) ::close(saved);
   }
   if (img.empty()) {
     return MakeError(ErrorCode::kInvalidArgument, path.string() + ": cannot be read as an image");

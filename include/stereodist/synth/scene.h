@@ -74,15 +74,14 @@ class TexturedPlane : public Surface {
 // viewer) carrying a photo. Card-local frame: origin = the card's centre point on the surface,
 // x right, y down, z away from the viewer; the cylinder axis is the line x = 0, z = radius.
 // Surface coordinates: s = arc length from the centre (m), t = y (m).
-// The card outline is a superellipse centred at (mask_s_m, mask_t_m) with semi-axes
-// (mask_a_m, mask_b_m), cut to the photo's extent.
+// The card outline is a superellipse (|s|^3 + |t|^3 = 1 in units of the semi-axes) centred at
+// (mask_s_m, mask_t_m) with semi-axes (mask_a_m, mask_b_m), cut to the photo's extent.
 struct CardGeometry {
   double radius_m = 0.20;
   double mask_s_m = 0.0;
   double mask_t_m = -0.02;
   double mask_a_m = 0.14;
   double mask_b_m = 0.20;
-  double mask_exponent = 2.6;
   // Surface (s, t) of the photo's top-left corner: photo pixel (i, j) sits at
   // s = photo_s0_m + (i + 0.5) * texel, t = photo_t0_m + (j + 0.5) * texel.
   double photo_s0_m = 0.0;
