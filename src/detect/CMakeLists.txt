@@ -1,1 +1,4 @@
-# Module detect: owner fills in.
+# Module detect: Haar cascade face detection, tracked and staggered.
+stereodist_add_library(detect
+  SRCS face_detector.cpp
+  DEPS stereodist_base opencv_core opencv_imgproc opencv_objdetect)

@@ -1,0 +1,95 @@
+// Face detection with OpenCV's Haar cascade, cheap enough to run on every frame pair:
+// known faces are looked for only near where they were, at their own scale, on a small
+// image; the full-image search for new faces is split into slices (scale bands and image
+// stripes of about equal cost) and one slice runs per frame, so a full search completes every
+// `search_frames_tracking` frames while faces are tracked (every `search_frames_idle` frames
+// while none is).
+#pragma once
+
+#include <memory>
+#include <opencv2/core.hpp>
+#include <opencv2/objdetect.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "stereodist/base/result.h"
+
+namespace stereodist {
+
+// Where opencv-data installs the frontal face cascade on Debian.
+std::string DefaultCascadePath();
+
+struct DetectorOptions {
+  std::string cascade_path = DefaultCascadePath();  // Haar cascade XML file
+  int min_face_px = 32;              // px; smallest face box searched for (full resolution)
+  int max_face_px = 320;             // px; largest face box searched for
+  double search_scale_factor = 1.2;  // pyramid step of the full search (> 1)
+  int search_min_neighbors = 3;      // detections that must agree in the full search
+  int search_frames_tracking = 6;    // frames one full search is spread over, faces tracked
+  int search_frames_idle = 1;        // frames one full search is spread over, no face tracked
+  double track_margin = 0.35;  // search around a known face: box grown by this * size per side
+  int track_window_px = 40;    // px; a tracked face is resized to about this width
+  double track_scale_factor = 1.05;  // pyramid step near a known face
+  int track_min_neighbors = 2;       // detections that must agree near a known face
+  double track_min_scale = 0.75;     // face size searched near a known face, relative to it
+  double track_max_scale = 1.35;
+
+  bool IsValid(std::string* error) const;
+};
+
+// What one frame's detection found.
+struct DetectionResult {
+  // For each predicted box passed in: the face found near it, or nothing.
+  std::vector<std::optional<cv::Rect2d>> tracked;
+  // Faces found by this frame's slice of the full search that are none of the tracked ones.
+  std::vector<cv::Rect2d> found;
+  int search_slice = 0;   // which slice ran (0-based)
+  int search_slices = 0;  // slices in one full search
+};
+
+// Thread-bound (the cascade keeps per-call buffers); one detector per pipeline.
+class FaceDetector {
+ public:
+  // Loads the cascade. A missing or unreadable file is an error naming it (kNotFound or
+  // kCorrupt); bad options are kInvalidArgument.
+  static Result<std::unique_ptr<FaceDetector>> Create(const DetectorOptions& options,
+                                                      cv::Size image_size);
+
+  // Detects on a CV_8UC1 image (the rectified left frame). `predicted` are where known faces
+  // are expected (full resolution px). Deterministic: the slice schedule depends only on the
+  // number of calls and on whether `predicted` is empty.
+  DetectionResult Detect(const cv::Mat& gray, const std::vector<cv::Rect2d>& predicted);
+
+  // Runs a complete full search at once (the first frame, tests).
+  std::vector<cv::Rect2d> FullSearch(const cv::Mat& gray);
+
+  const DetectorOptions& options() const { return options_; }
+  // Slices in one full search while faces are tracked.
+  int slices() const { return static_cast<int>(tracking_slices_.size()); }
+
+ private:
+  struct Job {
+    cv::Rect roi;                // part of the image
+    int min_px = 0, max_px = 0;  // window sizes (full resolution)
+    double cost = 0.0;           // relative cost (windows evaluated)
+  };
+  // A slice of the full search: jobs run together in one frame.
+  using Slice = std::vector<Job>;
+
+  FaceDetector() = default;
+  std::vector<Slice> PlanSlices(int frames) const;
+  std::vector<cv::Rect2d> RunJobs(const cv::Mat& gray, const Slice& slice);
+  std::optional<cv::Rect2d> TrackNear(const cv::Mat& gray, const cv::Rect2d& predicted);
+
+  DetectorOptions options_;
+  cv::Size image_size_;
+  cv::CascadeClassifier cascade_;
+  cv::Size window_;  // the cascade's training window (24x24 for the default cascade)
+  std::vector<Slice> tracking_slices_;
+  std::vector<Slice> idle_slices_;
+  int next_tracking_ = 0;
+  int next_idle_ = 0;
+};
+
+}  // namespace stereodist

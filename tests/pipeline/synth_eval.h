@@ -1,0 +1,117 @@
+// Runs the face pipeline over a synthetic session and compares it with the ground truth.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "stereodist/capture/replay_source.h"
+#include "stereodist/io/calibration.h"
+#include "stereodist/io/session.h"
+#include "stereodist/pipeline/face_pipeline.h"
+
+namespace stereodist::testing {
+
+// The session the fixture generated (see tests/pipeline/CMakeLists.txt).
+inline std::filesystem::path SynthSession(const std::string& name) {
+  return std::filesystem::path(STEREODIST_BINARY_DIR) / "tests" / "pipeline" / "synth" / name;
+}
+
+struct FaceError {
+  uint64_t frame = 0;
+  double true_depth_m = 0.0;
+  double depth_m = 0.0;
+  double sigma_m = 0.0;
+  double rel_error() const { return std::abs(depth_m - true_depth_m) / true_depth_m; }
+};
+
+struct EvalResult {
+  int frames = 0;
+  int faces_expected = 0;
+  int faces_found = 0;  // ground-truth faces matched by a reported face
+  int false_faces = 0;  // reported faces matching no ground truth face
+  std::vector<FaceError> errors;
+  std::vector<FrameResult> results;
+
+  double FoundFraction() const { return faces_expected ? 1.0 * faces_found / faces_expected : 0.0; }
+  double RelErrorQuantile(double q) const {
+    std::vector<double> e;
+    for (const auto& x : errors) e.push_back(x.rel_error());
+    if (e.empty()) return 1e9;
+    std::sort(e.begin(), e.end());
+    return e[std::min(e.size() - 1, static_cast<size_t>(q * e.size()))];
+  }
+  double WithinTwoSigma() const {
+    int n = 0;
+    for (const auto& x : errors) n += std::abs(x.depth_m - x.true_depth_m) <= 2 * x.sigma_m;
+    return errors.empty() ? 0.0 : 1.0 * n / errors.size();
+  }
+  void Print(const char* what) const {
+    std::printf(
+        "%s: %d frames, found %d/%d faces (%.1f%%), %d false; |dZ|/Z median %.3f%% "
+        "p95 %.3f%% max %.3f%%; within 2 sigma %.1f%%\n",
+        what, frames, faces_found, faces_expected, 100 * FoundFraction(), false_faces,
+        100 * RelErrorQuantile(0.5), 100 * RelErrorQuantile(0.95), 100 * RelErrorQuantile(1.0),
+        100 * WithinTwoSigma());
+  }
+};
+
+// A reported face matches a ground-truth face when the ground-truth box centre lies inside
+// the reported box.
+inline EvalResult EvaluateSession(const std::filesystem::path& dir, const PipelineOptions& options,
+                                  bool verbose = false) {
+  EvalResult ev;
+  auto session = ReadSession(dir);
+  if (!session) return ev;
+  auto calib = LoadCalibration(dir / "calibration.yaml");
+  if (!calib) return ev;
+  auto pipeline = FacePipeline::Create(*calib, options);
+  if (!pipeline) return ev;
+  auto source = OpenSessionReplay(dir, ReplayOptions{});
+  if (!source || !(*source)->Start()) return ev;
+  while (true) {
+    auto pair = (*source)->Next(1000);
+    if (!pair) break;
+    auto res = (*pipeline)->Process(*pair);
+    if (!res) break;
+    ++ev.frames;
+    const auto gt_it = session->ground_truth.find(pair->pair_id);
+    std::vector<char> used(res->faces.size(), 0);
+    if (gt_it != session->ground_truth.end()) {
+      for (const GroundTruthFace& gt : gt_it->second) {
+        ++ev.faces_expected;
+        const double cx = gt.box_px[0] + gt.box_px[2] / 2, cy = gt.box_px[1] + gt.box_px[3] / 2;
+        for (size_t i = 0; i < res->faces.size(); ++i) {
+          if (used[i] || !res->faces[i].box.contains(cv::Point2d(cx, cy))) continue;
+          used[i] = 1;
+          ++ev.faces_found;
+          FaceError e{pair->pair_id, gt.depth_m, res->faces[i].depth_m, res->faces[i].sigma_m};
+          ev.errors.push_back(e);
+          if (verbose) {
+            const auto& f = res->faces[i];
+            std::printf(
+                "frame %3llu id %d Z %.4f true %.4f err %+.3f%% sig %.3f%% | d %.3f sd %.4f "
+                "noise %.4f slope %.3f %.3f lvl %d n %d vf %.2f zncc %.3f det %d | box %.1f %.1f "
+                "%.1f "
+                "gt %.1f %.1f %.1f\n",
+                static_cast<unsigned long long>(pair->pair_id), f.id, f.depth_m, gt.depth_m,
+                100 * (f.depth_m - gt.depth_m) / gt.depth_m, 100 * f.sigma_m / gt.depth_m,
+                f.disparity_px, f.disparity_sigma_px, f.detail.noise_sigma_px, f.detail.slope_x,
+                f.detail.slope_y, f.detail.level, f.detail.samples, f.detail.valid_fraction,
+                f.detail.zncc, f.detected ? 1 : 0, f.detail.center_px.x, f.detail.center_px.y,
+                f.box.width, cx, cy, gt.box_px[2]);
+          }
+          break;
+        }
+      }
+    }
+    for (char u : used) ev.false_faces += !u;
+    ev.results.push_back(std::move(*res));
+  }
+  return ev;
+}
+
+}  // namespace stereodist::testing
