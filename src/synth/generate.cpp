@@ -7,8 +7,10 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
+#include <opencv2/core/utility.hpp>
 
 #include "output.h"
 #include "stereodist/base/files.h"
@@ -495,7 +497,107 @@ Result<GenerateSummary> GenerateChessboard(const ChessboardOptions& o) {
 Result<GenerateSummary> GeneratePlanes(const PlanesOptions& o) {
   std::string err;
   if (!o.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, err);
-  return MakeError(ErrorCode::kUnsupported, "planes mode not implemented yet");
+  if (o.common.images)
+    return MakeError(ErrorCode::kInvalidArgument, "planes: --images is not supported");
+  if (Status s = internal::CheckOutputFree(o.common); !s) return s.error();
+  auto t_start = Clock::now();
+  auto rig = StereoRig::Create(o.common.rig);
+  if (!rig) return rig.error();
+  const RigSpec& spec = rig->spec();
+  const double f = rig->rect_focal_px(), cx = rig->rect_cx_px(), cy = rig->rect_cy_px();
+  const double w = spec.width, h = spec.height;
+  // World point of rectified-left pixel (u, v) at depth z.
+  auto at = [&](double u, double v, double z) {
+    return Eigen::Vector3d((u - cx) / f * z, (v - cy) / f * z, z);
+  };
+
+  Scene scene;
+  nlohmann::json planes = nlohmann::json::array();
+  // Far wall at 2.5 m behind everything.
+  const double far_z = 2.5;
+  scene.Add(MakeWall(*rig, far_z, MixSeed(o.common.seed, 21), 1.0));
+  planes.push_back({{"name", "wall"}, {"z_m", far_z}, {"covers", "everything behind"}});
+  // Fronto-parallel rectangles given by their rectified-left pixel extent and depth.
+  struct Rect {
+    const char* name;
+    double u0, v0, u1, v1, z;
+  };
+  const Rect rects[] = {{"middle", -0.1 * w, 0.12 * h, 0.5 * w, 0.62 * h, 1.5},
+                        {"near", 0.52 * w, 0.55 * h, 0.9 * w, 0.92 * h, 0.8}};
+  int seed_k = 22;
+  for (const Rect& r : rects) {
+    const Eigen::Vector3d p0 = at(r.u0, r.v0, r.z), p1 = at(r.u1, r.v1, r.z);
+    const double width_m = p1.x() - p0.x(), height_m = p1.y() - p0.y();
+    const int cols = std::max(64, static_cast<int>(2.0 * (r.u1 - r.u0)));
+    const int rows = std::max(32, static_cast<int>(std::lround(cols * height_m / width_m)));
+    auto tex = std::make_shared<MipTexture>(
+        MakeProceduralTexture(cols, rows, MixSeed(o.common.seed, seed_k++), 1.0), width_m / cols);
+    scene.Add(std::make_shared<TexturedPlane>(tex, p0, Eigen::Vector3d::UnitX(),
+                                              Eigen::Vector3d::UnitY(), false));
+    planes.push_back({{"name", r.name},
+                      {"z_m", r.z},
+                      {"top_left_m", {p0.x(), p0.y(), p0.z()}},
+                      {"size_m", {tex->width_m(), tex->height_m()}}});
+  }
+  // A slanted plane: turned 30 degrees about the vertical axis, centre at 1.2 m.
+  {
+    const Eigen::Vector3d centre = at(0.76 * w, 0.26 * h, 1.2);
+    const double yaw = 30.0 * kDeg;
+    const Eigen::Vector3d u_axis(std::cos(yaw), 0.0, std::sin(yaw));
+    const double width_m = 0.36, height_m = 0.22;
+    const int cols = 512, rows = static_cast<int>(std::lround(cols * height_m / width_m));
+    auto tex = std::make_shared<MipTexture>(
+        MakeProceduralTexture(cols, rows, MixSeed(o.common.seed, seed_k++), 1.0), width_m / cols);
+    const Eigen::Vector3d origin =
+        centre - u_axis * tex->width_m() / 2 - Eigen::Vector3d::UnitY() * tex->height_m() / 2;
+    scene.Add(
+        std::make_shared<TexturedPlane>(tex, origin, u_axis, Eigen::Vector3d::UnitY(), false));
+    planes.push_back({{"name", "slanted"},
+                      {"centre_m", {centre.x(), centre.y(), centre.z()}},
+                      {"yaw_deg", 30.0},
+                      {"size_m", {tex->width_m(), tex->height_m()}}});
+  }
+
+  Manifest m = internal::BaseManifest(o.common, "sequence");
+  m.extra = {{"generator", "stereodist-synth"},
+             {"mode", "planes"},
+             {"planes", planes},
+             {"depth_truth", std::string(kDepthTruthFile) +
+                                 ": float32 PFM, Z (m) per rectified-left pixel, inf where no "
+                                 "plane; rows stored bottom to top as PFM requires"},
+             {"rig", internal::RigJson(o.common, *rig)}};
+  auto out = FrameOutput::Open(o.common, m, rig->calibration());
+  if (!out) return out.error();
+  const Renderer renderers[2] = {Renderer(rig->camera(0)), Renderer(rig->camera(1))};
+  double render_ms = 0, sensor_ms = 0;
+  if (Status s = RenderPair(scene, renderers, o.common, 0, out->get(), &render_ms, &sensor_ms);
+      !s) {
+    return s.error();
+  }
+  if (Status s = (*out)->Finish(); !s) return s.error();
+
+  // Depth truth on the rectified left pixel grid (the rectified left camera is the world
+  // origin with intrinsics P1, no distortion).
+  cv::Mat depth(spec.height, spec.width, CV_32F);
+  cv::parallel_for_(cv::Range(0, spec.height), [&](const cv::Range& range) {
+    for (int v = range.start; v < range.end; ++v) {
+      float* row = depth.ptr<float>(v);
+      for (int u = 0; u < spec.width; ++u) {
+        const Eigen::Vector3d d = Eigen::Vector3d((u - cx) / f, (v - cy) / f, 1.0).normalized();
+        auto t = scene.FirstHit(Eigen::Vector3d::Zero(), d, 1.0 / f);
+        row[u] = t ? static_cast<float>(*t * d.z()) : std::numeric_limits<float>::infinity();
+      }
+    }
+  });
+  if (Status s = WritePfm(o.common.out_dir / kDepthTruthFile, depth, false); !s) return s.error();
+
+  GenerateSummary summary;
+  summary.out_dir = o.common.out_dir;
+  summary.frames = 1;
+  summary.render_ms_per_camera = render_ms / 2.0;
+  summary.sensor_encode_ms_per_camera = (sensor_ms + (*out)->encode_ms()) / 2.0;
+  summary.total_s = MsSince(t_start) / 1000.0;
+  return summary;
 }
 
 Status WritePfm(const fs::path& path, const cv::Mat& f32, bool overwrite) {

@@ -332,3 +332,94 @@ TEST(SynthChessboard, CornersMatchTrueCalibrationAndPose) {
 
 }  // namespace
 }  // namespace stereodist::synth
+
+namespace stereodist::synth {
+namespace {
+
+// Zero-mean SSD between an 11x11 patch of `l` at (x, y) and of `r` at (x - d, y).
+double PatchCost(const cv::Mat& l, const cv::Mat& r, int x, int y, double d) {
+  cv::Mat pl, pr;
+  cv::getRectSubPix(l, cv::Size(11, 11), cv::Point2f(x, y), pl, CV_32F);
+  cv::getRectSubPix(r, cv::Size(11, 11), cv::Point2f(static_cast<float>(x - d), y), pr, CV_32F);
+  pl -= cv::mean(pl);
+  pr -= cv::mean(pr);
+  return cv::norm(pl, pr, cv::NORM_L2SQR);
+}
+
+// The planes scene: depth_truth.pfm holds the planes' depths, and the rectified pair shows
+// each textured plane at the disparity f * B / Z its truth implies.
+TEST(SynthPlanes, DepthTruthAndStereoConsistency) {
+  const fs::path dir = TempDir("synth_planes") / "s";
+  PlanesOptions o;
+  o.common.out_dir = dir;
+  o.common.png = true;
+  auto summary = GeneratePlanes(o);
+  ASSERT_TRUE(summary.has_value()) << summary.error().message;
+  auto session = ReadSession(dir);
+  ASSERT_TRUE(session.has_value()) << session.error().message;
+  ASSERT_EQ(session->entries.size(), 1u);
+  auto calib = LoadCalibration(dir / "calibration.yaml");
+  ASSERT_TRUE(calib.has_value());
+  auto depth = ReadPfm(dir / kDepthTruthFile);
+  ASSERT_TRUE(depth.has_value()) << depth.error().message;
+  ASSERT_EQ(depth->size(), cv::Size(640, 480));
+  int n_far = 0, n_mid = 0, n_near = 0, n_slant = 0;
+  for (int y = 0; y < depth->rows; ++y) {
+    for (int x = 0; x < depth->cols; ++x) {
+      const float z = depth->at<float>(y, x);
+      ASSERT_FALSE(std::isnan(z));
+      n_far += std::abs(z - 2.5f) < 1e-4f;
+      n_mid += std::abs(z - 1.5f) < 1e-4f;
+      n_near += std::abs(z - 0.8f) < 1e-4f;
+      n_slant += z > 1.0f && z < 1.45f;
+    }
+  }
+  const int total = depth->rows * depth->cols;
+  EXPECT_GT(n_far, total / 20);
+  EXPECT_GT(n_mid, total / 10);
+  EXPECT_GT(n_near, total / 20);
+  EXPECT_GT(n_slant, total / 50);
+
+  cv::Mat rect[2];
+  for (int cam = 0; cam < 2; ++cam) {
+    cv::Mat img =
+        cv::imread((dir / session->entries[0].cams[cam].file).string(), cv::IMREAD_GRAYSCALE);
+    cv::Mat m1, m2;
+    cv::initUndistortRectifyMap(cam == 0 ? calib->M1 : calib->M2, cam == 0 ? calib->D1 : calib->D2,
+                                cam == 0 ? calib->R1 : calib->R2, cam == 0 ? calib->P1 : calib->P2,
+                                calib->image_size, CV_32FC1, m1, m2);
+    cv::remap(img, rect[cam], m1, m2, cv::INTER_LINEAR);
+  }
+  const double fb = calib->FocalPx() * calib->BaselineM();
+  std::vector<double> errs;
+  for (int y = 20; y < 460; y += 17) {
+    for (int x = 120; x < 620; x += 17) {
+      cv::Mat win = (*depth)(cv::Rect(x - 8, y - 8, 17, 17));
+      double zmin, zmax;
+      cv::minMaxLoc(win, &zmin, &zmax);
+      if (!std::isfinite(zmax) || zmax - zmin > 0.02) continue;  // depth edge
+      const double d = fb / depth->at<float>(y, x);
+      if (x - d < 10) continue;
+      double c[3];
+      for (int k = -1; k <= 1; ++k) c[k + 1] = PatchCost(rect[0], rect[1], x, y, d + k);
+      const double denom = c[0] - 2 * c[1] + c[2];
+      if (!(c[1] <= c[0] && c[1] <= c[2]) || denom <= 0) {
+        errs.push_back(1.0);  // the minimum is not at the true disparity
+        continue;
+      }
+      errs.push_back(std::abs(0.5 * (c[0] - c[2]) / denom));
+    }
+  }
+  ASSERT_GT(errs.size(), 200u);
+  std::sort(errs.begin(), errs.end());
+  const double median = errs[errs.size() / 2];
+  const double p90 = errs[errs.size() * 9 / 10];
+  std::printf("planes: %zu patches, |disparity - truth| median %.3f px, 90th pct %.3f px\n",
+              errs.size(), median, p90);
+  EXPECT_LT(median, 0.15);
+  EXPECT_LT(p90, 0.5);
+  fs::remove_all(dir.parent_path());
+}
+
+}  // namespace
+}  // namespace stereodist::synth
