@@ -2,6 +2,6 @@
 stereodist_add_library(app
   SRCS cmd_run.cpp cmd_record.cpp cmd_calibrate.cpp cmd_check_calib.cpp cmd_devices.cpp
        cmd_calc.cpp cmd_depthmap.cpp
-  DEPS stereodist_io CLI11::CLI11)
+  DEPS stereodist_io stereodist_design stereodist_depthmap CLI11::CLI11)
 add_executable(stereodist main.cpp)
 target_link_libraries(stereodist PRIVATE stereodist_app stereodist_base CLI11::CLI11)

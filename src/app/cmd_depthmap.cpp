@@ -1,16 +1,233 @@
-// Placeholder until its owner lands the real command.
+// `stereodist depthmap`: a full-frame disparity and depth map of one pair (two image files or
+// one frame of a recorded session), written as PFM, 16-bit PNG, colour PNG and PLY.
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <opencv2/imgcodecs.hpp>
+#include <string>
+#include <vector>
 
 #include "stereodist/app/commands.h"
+#include "stereodist/depthmap/depthmap.h"
+#include "stereodist/depthmap/outputs.h"
+#include "stereodist/io/calibration.h"
+#include "stereodist/io/session.h"
 
 namespace stereodist {
 
+namespace {
+
+namespace fs = std::filesystem;
+
+struct DepthmapFlags {
+  std::string calib, left, right, replay, out;
+  int64_t frame = 0;
+  bool ply = false;
+  bool force = false;
+  int min_disparity = 0, num_disparities = 0;
+  std::string wls = "auto";
+  DepthMapOptions options;
+};
+
+int ExitCodeFor(const Error& e) {
+  switch (e.code) {
+    case ErrorCode::kInvalidArgument:
+    case ErrorCode::kNotFound:
+    case ErrorCode::kCorrupt:
+    case ErrorCode::kUnsupported:
+      return 2;
+    default:
+      return 1;
+  }
+}
+
+int Fail(const Error& e) {
+  std::fprintf(stderr, "stereodist depthmap: %s\n", e.message.c_str());
+  return ExitCodeFor(e);
+}
+
+int Fail(ErrorCode code, const std::string& message) { return Fail(MakeError(code, message)); }
+
+Result<cv::Mat> ReadImage(const fs::path& path, const char* which) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) {
+    return MakeError(ErrorCode::kNotFound, path.string() + ": no such " + which + " image");
+  }
+  cv::Mat img;
+  try {
+    img = cv::imread(path.string(), cv::IMREAD_COLOR);
+  } catch (const cv::Exception&) {
+  }
+  if (img.empty()) {
+    return MakeError(ErrorCode::kCorrupt, path.string() + ": cannot be decoded as an image");
+  }
+  return img;
+}
+
+// The median and the 5th/95th percentile of the finite values.
+void Percentiles(const cv::Mat& depth_m, double* p5, double* p50, double* p95) {
+  std::vector<float> v;
+  for (int y = 0; y < depth_m.rows; ++y) {
+    const float* z = depth_m.ptr<float>(y);
+    for (int x = 0; x < depth_m.cols; ++x) {
+      if (std::isfinite(z[x])) v.push_back(z[x]);
+    }
+  }
+  *p5 = *p50 = *p95 = std::nan("");
+  if (v.empty()) return;
+  auto at = [&v](double q) {
+    size_t k = static_cast<size_t>(q * (v.size() - 1));
+    std::nth_element(v.begin(), v.begin() + k, v.end());
+    return static_cast<double>(v[k]);
+  };
+  *p5 = at(0.05);
+  *p50 = at(0.5);
+  *p95 = at(0.95);
+}
+
+int RunDepthmap(const CLI::App& cmd, DepthmapFlags f) {
+  auto given = [&cmd](const char* name) { return cmd.count(name) > 0; };
+  if (f.out.empty()) return Fail(ErrorCode::kInvalidArgument, "--out PREFIX is required");
+  const bool pair = given("--left") || given("--right");
+  if (pair && given("--replay")) {
+    return Fail(ErrorCode::kInvalidArgument, "give either --left/--right or --replay, not both");
+  }
+  if (!pair && !given("--replay")) {
+    return Fail(ErrorCode::kInvalidArgument, "missing input: give --left and --right, or --replay");
+  }
+  if (pair && (f.left.empty() || f.right.empty())) {
+    return Fail(ErrorCode::kInvalidArgument,
+                given("--left") ? "--right is missing" : "--left is missing");
+  }
+  if (given("--frame") && !given("--replay")) {
+    return Fail(ErrorCode::kInvalidArgument, "--frame needs --replay");
+  }
+  if (given("--num-disparities")) f.options.num_disparities = f.num_disparities;
+  if (given("--min-disparity")) f.options.min_disparity_px = f.min_disparity;
+  if (given("--num-disparities") && (given("--min-depth-m") || given("--max-depth-m"))) {
+    return Fail(ErrorCode::kInvalidArgument,
+                "give either --num-disparities or --min-depth-m/--max-depth-m, not both");
+  }
+  Result<WlsMode> wls = ParseWlsMode(f.wls);
+  if (!wls) return Fail(wls.error());
+  f.options.wls = *wls;
+  std::string error;
+  if (!f.options.IsValid(&error)) return Fail(ErrorCode::kInvalidArgument, error);
+
+  // Refuse before any work if an output exists.
+  DepthMapOutputPaths paths = OutputPathsFor(f.out);
+  if (Status s = CheckOutputsWritable(paths, f.ply, f.force); !s) return Fail(s.error());
+
+  cv::Mat left, right;
+  std::string calib_path = f.calib;
+  std::string source;
+  if (pair) {
+    Result<cv::Mat> l = ReadImage(f.left, "left");
+    if (!l) return Fail(l.error());
+    Result<cv::Mat> r = ReadImage(f.right, "right");
+    if (!r) return Fail(r.error());
+    left = *l;
+    right = *r;
+    source = f.left + " + " + f.right;
+  } else {
+    Result<Session> session = ReadSession(f.replay);
+    if (!session) return Fail(session.error());
+    if (session->entries.empty()) {
+      return Fail(ErrorCode::kInvalidArgument, f.replay + ": the session has no frames");
+    }
+    const IndexEntry* entry = &session->entries.front();
+    if (given("--frame")) {
+      entry = nullptr;
+      for (const IndexEntry& e : session->entries) {
+        if (static_cast<int64_t>(e.pair_id) == f.frame) entry = &e;
+      }
+      if (entry == nullptr) {
+        return Fail(ErrorCode::kInvalidArgument,
+                    f.replay + ": no pair id " + std::to_string(f.frame) + " in " + kIndexFile +
+                        " (ids " + std::to_string(session->entries.front().pair_id) + ".." +
+                        std::to_string(session->entries.back().pair_id) + ")");
+      }
+    }
+    Result<cv::Mat> l = ReadImage(session->dir / entry->cams[0].file, "left");
+    if (!l) return Fail(l.error());
+    Result<cv::Mat> r = ReadImage(session->dir / entry->cams[1].file, "right");
+    if (!r) return Fail(r.error());
+    left = *l;
+    right = *r;
+    source = f.replay + " pair " + std::to_string(entry->pair_id);
+    if (calib_path.empty() && !session->manifest.calibration.empty()) {
+      fs::path c = session->manifest.calibration;
+      calib_path = (c.is_relative() ? session->dir / c : c).string();
+    }
+  }
+  if (calib_path.empty()) {
+    return Fail(ErrorCode::kInvalidArgument,
+                "missing calibration: give --calib (the session's manifest names none)");
+  }
+  Result<StereoCalibration> calib = LoadCalibration(calib_path);
+  if (!calib) return Fail(calib.error());
+
+  Result<DepthMap> map = ComputeDepthMap(*calib, left, right, f.options);
+  if (!map) return Fail(map.error());
+  if (!map->range.note.empty()) {
+    std::fprintf(stderr, "stereodist depthmap: %s\n", map->range.note.c_str());
+  }
+  if (Status s = WriteDepthMapOutputs(*map, paths, f.ply, f.force); !s) return Fail(s.error());
+
+  double p5, p50, p95;
+  Percentiles(map->depth_m, &p5, &p50, &p95);
+  std::printf("input: %s (%dx%d)\n", source.c_str(), left.cols, left.rows);
+  std::printf("disparity range: %d..%d px (block %d, %s, WLS %s)\n", map->range.min_disparity_px,
+              map->range.min_disparity_px + map->range.num_disparities - 1, f.options.block_size_px,
+              f.options.mode.c_str(), map->wls_applied ? "on" : "off");
+  std::printf("valid pixels: %.1f%%\n", 100.0 * map->valid_fraction);
+  std::printf("depth: median %.3f m, 5%%..95%% %.3f..%.3f m\n", p50, p5, p95);
+  std::printf("time: rectify %.0f ms, match %.0f ms, filter %.0f ms, total %.0f ms\n",
+              map->rectify_ms, map->match_ms, map->filter_ms, map->total_ms);
+  std::printf("wrote: %s %s %s%s\n", paths.disparity_pfm.c_str(), paths.depth_png.c_str(),
+              paths.color_png.c_str(), f.ply ? (" " + paths.ply.string()).c_str() : "");
+  return 0;
+}
+
+}  // namespace
+
 void RegisterDepthmapCommand(CLI::App& app, int* exit_code) {
-  auto* sub = app.add_subcommand("depthmap", "(not built yet)");
-  sub->callback([exit_code] {
-    std::fprintf(stderr, "stereodist depthmap: not built yet\n");
-    *exit_code = 1;
-  });
+  auto flags = std::make_shared<DepthmapFlags>();
+  DepthMapOptions& o = flags->options;
+  CLI::App* cmd = app.add_subcommand(
+      "depthmap",
+      "full-frame disparity and depth map of one pair: PREFIX_disparity.pfm, PREFIX_depth.png "
+      "(16-bit mm), PREFIX_color.png, and with --ply PREFIX.ply");
+  cmd->add_option("--calib", flags->calib, "calibration file (default: the session's)");
+  cmd->add_option("--left", flags->left, "left image file");
+  cmd->add_option("--right", flags->right, "right image file");
+  cmd->add_option("--replay", flags->replay, "a recorded session directory instead of images");
+  cmd->add_option("--frame", flags->frame, "pair id in the session (default: the first pair)");
+  cmd->add_option("--out", flags->out, "output prefix, e.g. out/scene");
+  cmd->add_flag("--ply", flags->ply, "also write the point cloud PREFIX.ply");
+  cmd->add_flag("--force", flags->force, "overwrite existing outputs");
+  cmd->add_option("--min-disparity", flags->min_disparity,
+                  "smallest disparity searched, px (default: from --max-depth-m)");
+  cmd->add_option(
+      "--num-disparities", flags->num_disparities,
+      "number of disparities searched, a multiple of 16 (default: from the depth range)");
+  cmd->add_option("--min-depth-m", o.min_depth_m, "nearest depth searched, m")
+      ->capture_default_str();
+  cmd->add_option("--max-depth-m", o.max_depth_m, "farthest depth searched, m (0: infinity)")
+      ->capture_default_str();
+  cmd->add_option("--block-size", o.block_size_px, "SGBM block size, odd px")
+      ->capture_default_str();
+  cmd->add_option("--sgbm-mode", o.mode, "StereoSGBM mode: sgbm, 3way or hh")
+      ->capture_default_str();
+  cmd->add_option("--lr-max-diff", o.lr_max_diff_px, "left-right check tolerance, px")
+      ->capture_default_str();
+  cmd->add_option("--wls", flags->wls,
+                  std::string("WLS filter: off, on or auto") +
+                      (DepthMapHasWls() ? "" : " (not in this build)"))
+      ->capture_default_str();
+  cmd->callback([cmd, flags, exit_code] { *exit_code = RunDepthmap(*cmd, *flags); });
 }
 
 }  // namespace stereodist

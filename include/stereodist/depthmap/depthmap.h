@@ -1,0 +1,112 @@
+// Full-frame depth maps: rectify a calibrated pair, match with StereoSGBM (left-right check,
+// speckle filtering, optional WLS filtering from opencv-contrib ximgproc), turn disparity
+// into depth. The engine behind `stereodist depthmap`. Functions are safe to call from any
+// thread (each call makes its own matchers).
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <optional>
+#include <string>
+
+#include "stereodist/base/result.h"
+#include "stereodist/io/calibration.h"
+
+namespace stereodist {
+
+// Whether this build has opencv-contrib's ximgproc (the WLS filter).
+bool DepthMapHasWls();
+
+enum class WlsMode {
+  kOff,   // raw SGBM disparities after the left-right check and speckle filter
+  kOn,    // WLS-smooth the disparities and fill small holes; an error if unavailable
+  kAuto,  // kOn when this build has ximgproc, else kOff
+};
+
+// Parses "off", "on", "auto".
+Result<WlsMode> ParseWlsMode(const std::string& s);
+const char* WlsModeName(WlsMode m);
+
+struct DepthMapOptions {
+  // Disparity search range. When num_disparities is unset, the range follows from
+  // min_depth_m and max_depth_m and the calibration's focal length and baseline.
+  std::optional<int> min_disparity_px;  // smallest disparity searched, px
+  std::optional<int> num_disparities;   // number of disparities searched, a multiple of 16
+  double min_depth_m = 0.4;             // nearest depth searched (sets the largest disparity), m
+  double max_depth_m = 0.0;             // farthest depth searched, m; 0 = infinity
+  int block_size_px = 5;                // SGBM matching block, odd, 1..31
+  std::string mode = "sgbm";            // "sgbm", "3way" or "hh" (OpenCV StereoSGBM modes)
+  int uniqueness_ratio_pct = 10;        // best cost must beat the second best by this, %
+  bool lr_check = true;                 // left-right consistency check (right map from SGBM)
+  double lr_max_diff_px = 1.0;          // largest left-right disagreement kept, px
+  int speckle_window_px = 100;          // speckle filter: blobs smaller than this are removed
+  int speckle_range_px = 2;             // disparity variation within one blob, px
+  WlsMode wls = WlsMode::kAuto;         // WLS filtering (see WlsMode)
+  double wls_lambda = 8000.0;           // WLS regularisation
+  double wls_sigma_color = 1.5;         // WLS edge sensitivity
+  int wls_fill_max_px = 400;            // invalid blobs up to this many pixels are filled by WLS
+  double wls_max_change_px = 1.0;       // WLS values further than this from the raw one drop, px
+
+  bool IsValid(std::string* error) const;
+};
+
+// The disparity search interval actually used: [min_disparity_px, min + num).
+struct DisparityRange {
+  int min_disparity_px = 0;
+  int num_disparities = 16;
+  std::string note;  // non-empty when the range had to be clamped (says why)
+};
+
+// Chooses the search range for `calib` (explicit values in `options` win). Disparity of a
+// point at depth Z is f B / Z + (cx1 - cx2) in the rectified pair. kInvalidArgument if the
+// explicit range does not fit the image or the depth range is empty.
+Result<DisparityRange> ChooseDisparityRange(const StereoCalibration& calib,
+                                            const DepthMapOptions& options);
+
+// A computed depth map, all images in rectified left pixels.
+struct DepthMap {
+  cv::Mat disparity_px;  // CV_32F, +inf where invalid
+  cv::Mat depth_m;       // CV_32F, Z in metres, +inf where invalid
+  cv::Mat left_rect;     // CV_8UC3, the rectified left image (colours the point cloud)
+  DisparityRange range;
+  bool wls_applied = false;
+  double focal_px = 0.0;    // rectified focal length (P1), px
+  double baseline_m = 0.0;  // m
+  double cx_px = 0.0;       // rectified left principal point, px
+  double cy_px = 0.0;
+  double doffs_px = 0.0;        // cx1 - cx2: disparity of a point at infinity, px
+  double valid_fraction = 0.0;  // valid pixels / all pixels
+  double rectify_ms = 0.0, match_ms = 0.0, filter_ms = 0.0, total_ms = 0.0;
+
+  // The 3D point of pixel (x, y) with disparity d in the rectified left camera frame
+  // (X right, Y down, Z forward), metres.
+  cv::Point3f PointAt(int x, int y) const;
+};
+
+// Rectifies both images with the calibration (they must be its image size).
+Status RectifyPair(const StereoCalibration& calib, const cv::Mat& left, const cv::Mat& right,
+                   cv::Mat* left_rect, cv::Mat* right_rect);
+
+// What ComputeDisparity did and how long it took.
+struct DisparityStats {
+  bool wls_applied = false;
+  double match_ms = 0.0;   // both SGBM passes
+  double filter_ms = 0.0;  // left-right check and WLS
+};
+
+// SGBM on an already rectified pair (8-bit, 1 or 3 channels, same size) with the given
+// range; the result is CV_32F disparity in px with +inf where invalid. `stats` may be null.
+Result<cv::Mat> ComputeDisparity(const cv::Mat& left_rect, const cv::Mat& right_rect,
+                                 const DisparityRange& range, const DepthMapOptions& options,
+                                 DisparityStats* stats = nullptr);
+
+// Z = f B / (d - doffs); +inf where the disparity is invalid or not beyond doffs.
+cv::Mat DisparityToDepth(const cv::Mat& disparity_px, double focal_px, double baseline_m,
+                         double doffs_px);
+
+// Rectify, match, depth. Errors: kInvalidArgument for bad options, sizes that do not match
+// the calibration, or a calibration with the right camera on the left; kInternal for an
+// OpenCV failure.
+Result<DepthMap> ComputeDepthMap(const StereoCalibration& calib, const cv::Mat& left,
+                                 const cv::Mat& right, const DepthMapOptions& options);
+
+}  // namespace stereodist

@@ -1,0 +1,66 @@
+// The files `stereodist depthmap` writes, and readers for the tests: PFM disparity, 16-bit
+// depth PNG, colourised depth with a scale bar, PLY point cloud.
+#pragma once
+
+#include <filesystem>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "stereodist/base/result.h"
+#include "stereodist/depthmap/depthmap.h"
+
+namespace stereodist {
+
+// PFM (Portable Float Map): "Pf" (1 channel) or "PF" (3 channels), width and height, a scale
+// whose sign gives the byte order (negative: little-endian), then rows bottom to top.
+// Encode writes CV_32FC1 as "Pf" or CV_32FC3 as "PF", little-endian, scale -1.
+Result<std::string> EncodePfm(const cv::Mat& image);
+// Decodes either byte order; the image comes back top row first (CV_32FC1 or CV_32FC3).
+// Errors name `where`.
+Result<cv::Mat> DecodePfm(const std::string& bytes, const std::string& where);
+Result<cv::Mat> ReadPfm(const std::filesystem::path& path);
+
+// Depth in millimetres as 16-bit PNG: round(Z * 1000); 0 where invalid or beyond 65.535 m.
+Result<std::string> EncodeDepthPng16(const cv::Mat& depth_m);
+
+// A colourised depth image (turbo colour map, near red, far blue, invalid black) with a scale
+// bar in metres on the right. The colour range is the 2nd..98th percentile of the valid
+// depths unless near_m < far_m are given.
+cv::Mat ColorizeDepth(const cv::Mat& depth_m, double near_m = 0.0, double far_m = 0.0);
+
+// A point cloud: X Y Z metres in the rectified left camera frame and 8-bit colour.
+struct PointCloud {
+  std::vector<cv::Point3f> xyz_m;
+  std::vector<cv::Vec3b> rgb;  // red, green, blue
+};
+
+// Valid pixels of `map` as points, coloured from the rectified left image.
+PointCloud DepthMapToPointCloud(const DepthMap& map);
+
+// Binary little-endian PLY 1.0: vertex x y z (float) red green blue (uchar). MeshLab and
+// CloudCompare read it.
+std::string EncodePly(const PointCloud& cloud);
+// Reads a vertex-only PLY (ascii or binary_little_endian) with float or double x y z and
+// optional uchar red green blue. Errors name `where`.
+Result<PointCloud> DecodePly(const std::string& bytes, const std::string& where);
+Result<PointCloud> ReadPly(const std::filesystem::path& path);
+
+// The output file names for PREFIX.
+struct DepthMapOutputPaths {
+  std::filesystem::path disparity_pfm;  // PREFIX_disparity.pfm
+  std::filesystem::path depth_png;      // PREFIX_depth.png
+  std::filesystem::path color_png;      // PREFIX_color.png
+  std::filesystem::path ply;            // PREFIX.ply
+};
+DepthMapOutputPaths OutputPathsFor(const std::string& prefix);
+
+// Checks that none of the files to be written exists (unless `force`): kInvalidArgument
+// naming the first one found.
+Status CheckOutputsWritable(const DepthMapOutputPaths& paths, bool write_ply, bool force);
+
+// Writes every output atomically (creating the folder if needed).
+Status WriteDepthMapOutputs(const DepthMap& map, const DepthMapOutputPaths& paths, bool write_ply,
+                            bool force);
+
+}  // namespace stereodist

@@ -1,0 +1,404 @@
+#include "stereodist/depthmap/depthmap.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+
+#ifdef STEREODIST_HAVE_XIMGPROC
+#include <opencv2/ximgproc/disparity_filter.hpp>
+#endif
+
+namespace stereodist {
+
+namespace {
+
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+double MsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+int SgbmMode(const std::string& mode) {
+  if (mode == "3way") return cv::StereoSGBM::MODE_SGBM_3WAY;
+  if (mode == "hh") return cv::StereoSGBM::MODE_HH;
+  return cv::StereoSGBM::MODE_SGBM;
+}
+
+cv::Mat ToGray(const cv::Mat& img) {
+  if (img.channels() == 1) return img;
+  cv::Mat gray;
+  cv::cvtColor(img, gray, img.channels() == 4 ? cv::COLOR_BGRA2GRAY : cv::COLOR_BGR2GRAY);
+  return gray;
+}
+
+// SGBM disparity (CV_16S, 16 * px) of `left` against `right`. Both are padded on the left
+// by the search range first so that the columns near the left edge, which StereoSGBM leaves
+// unmatched, get a disparity too wherever their match is inside the right image; matches
+// into the padding fail the checks that follow.
+cv::Mat MatchPadded(const cv::Mat& left, const cv::Mat& right, const DisparityRange& range,
+                    const DepthMapOptions& o) {
+  const int pad = std::max(0, range.min_disparity_px + range.num_disparities);
+  cv::Mat lp, rp;
+  cv::copyMakeBorder(left, lp, 0, 0, pad, 0, cv::BORDER_CONSTANT, cv::Scalar::all(0));
+  cv::copyMakeBorder(right, rp, 0, 0, pad, 0, cv::BORDER_CONSTANT, cv::Scalar::all(0));
+  const int cn = left.channels();
+  const int bs = o.block_size_px;
+  cv::Ptr<cv::StereoSGBM> sgbm = cv::StereoSGBM::create(
+      range.min_disparity_px, range.num_disparities, bs, 8 * cn * bs * bs, 32 * cn * bs * bs,
+      /*disp12MaxDiff=*/-1, /*preFilterCap=*/63, o.uniqueness_ratio_pct, o.speckle_window_px,
+      o.speckle_range_px, SgbmMode(o.mode));
+  cv::Mat disp;
+  sgbm->compute(lp, rp, disp);
+  return disp.colRange(pad, disp.cols).clone();
+}
+
+// The right view's disparity (CV_16S, 16 * px, positive: x_left = x_right + d) by matching
+// the mirrored pair, so the same matcher and range serve both directions.
+cv::Mat MatchRight(const cv::Mat& left, const cv::Mat& right, const DisparityRange& range,
+                   const DepthMapOptions& o) {
+  cv::Mat lf, rf;
+  cv::flip(right, lf, 1);
+  cv::flip(left, rf, 1);
+  cv::Mat d = MatchPadded(lf, rf, range, o);
+  cv::flip(d, d, 1);
+  return d;
+}
+
+// Float disparity in px with +inf for SGBM's invalid marker (below min disparity).
+cv::Mat ToFloat(const cv::Mat& disp16, int min_disparity) {
+  cv::Mat out(disp16.size(), CV_32F);
+  const int invalid_below = min_disparity * 16;
+  for (int y = 0; y < disp16.rows; ++y) {
+    const int16_t* s = disp16.ptr<int16_t>(y);
+    float* d = out.ptr<float>(y);
+    for (int x = 0; x < disp16.cols; ++x) d[x] = s[x] < invalid_below ? kInf : s[x] / 16.0f;
+  }
+  return out;
+}
+
+// Keeps a left disparity only where the right view, at the matched column, agrees.
+void LeftRightCheck(const cv::Mat& right_px, double max_diff_px, cv::Mat* left_px) {
+  const int w = left_px->cols;
+  for (int y = 0; y < left_px->rows; ++y) {
+    float* l = left_px->ptr<float>(y);
+    const float* r = right_px.ptr<float>(y);
+    for (int x = 0; x < w; ++x) {
+      if (!std::isfinite(l[x])) continue;
+      int xr = static_cast<int>(std::lround(x - l[x]));
+      if (xr < 0 || xr >= w || !std::isfinite(r[xr]) || std::abs(l[x] - r[xr]) > max_diff_px) {
+        l[x] = kInf;
+      }
+    }
+  }
+}
+
+#ifdef STEREODIST_HAVE_XIMGPROC
+// WLS filtering with left-right confidence. The filter output is dense; it is kept on the
+// valid pixels where it stays within wls_max_change_px of the raw value (so it only smooths,
+// it does not move edges), and in invalid blobs of at most wls_fill_max_px pixels (holes in
+// textured surfaces), never in large invalid areas (occlusions, no texture, out of range).
+cv::Mat ApplyWls(const cv::Mat& guide, const cv::Mat& left_px, const cv::Mat& right_px,
+                 const DepthMapOptions& o) {
+  // Inputs as ximgproc expects them: 16 * px, the right map negated; invalid right pixels
+  // get a value no left disparity can agree with, so their confidence is 0.
+  cv::Mat l16(left_px.size(), CV_32F), r16(right_px.size(), CV_32F);
+  for (int y = 0; y < left_px.rows; ++y) {
+    const float* l = left_px.ptr<float>(y);
+    const float* r = right_px.ptr<float>(y);
+    float* lo = l16.ptr<float>(y);
+    float* ro = r16.ptr<float>(y);
+    for (int x = 0; x < left_px.cols; ++x) {
+      lo[x] = std::isfinite(l[x]) ? 16.0f * l[x] : 0.0f;
+      ro[x] = std::isfinite(r[x]) ? -16.0f * r[x] : 1.0e6f;
+    }
+  }
+  cv::Ptr<cv::ximgproc::DisparityWLSFilter> wls =
+      cv::ximgproc::createDisparityWLSFilterGeneric(true);
+  wls->setLambda(o.wls_lambda);
+  wls->setSigmaColor(o.wls_sigma_color);
+  wls->setDepthDiscontinuityRadius(std::max(1, (o.block_size_px + 1) / 2));
+  wls->setLRCthresh(static_cast<int>(std::lround(16.0 * std::max(1.0, o.lr_max_diff_px))));
+  cv::Mat filtered;
+  wls->filter(l16, guide, filtered, r16, cv::Rect(0, 0, l16.cols, l16.rows));
+  cv::Mat conf = wls->getConfidenceMap();
+
+  // Small invalid blobs: label the invalid mask.
+  cv::Mat invalid = cv::Mat::zeros(left_px.size(), CV_8U);
+  for (int y = 0; y < left_px.rows; ++y) {
+    const float* l = left_px.ptr<float>(y);
+    uint8_t* m = invalid.ptr<uint8_t>(y);
+    for (int x = 0; x < left_px.cols; ++x) m[x] = std::isfinite(l[x]) ? 0 : 255;
+  }
+  cv::Mat labels, stats, centroids;
+  int n = cv::connectedComponentsWithStats(invalid, labels, stats, centroids, 4, CV_32S);
+  std::vector<uint8_t> fill(n, 0);
+  for (int i = 1; i < n; ++i) {
+    fill[i] = stats.at<int>(i, cv::CC_STAT_AREA) <= o.wls_fill_max_px;
+  }
+
+  cv::Mat out = left_px.clone();
+  for (int y = 0; y < out.rows; ++y) {
+    const float* f = filtered.ptr<float>(y);
+    const int* lab = labels.ptr<int>(y);
+    float* d = out.ptr<float>(y);
+    for (int x = 0; x < out.cols; ++x) {
+      const float v = f[x] / 16.0f;
+      if (std::isfinite(d[x])) {
+        if (std::abs(v - d[x]) <= o.wls_max_change_px) d[x] = v;
+      } else if (fill[lab[x]] && std::isfinite(v) && v > 0.0f) {
+        d[x] = v;
+      }
+    }
+  }
+  (void)conf;
+  return out;
+}
+#endif
+
+}  // namespace
+
+bool DepthMapHasWls() {
+#ifdef STEREODIST_HAVE_XIMGPROC
+  return true;
+#else
+  return false;
+#endif
+}
+
+Result<WlsMode> ParseWlsMode(const std::string& s) {
+  if (s == "off") return WlsMode::kOff;
+  if (s == "on") return WlsMode::kOn;
+  if (s == "auto") return WlsMode::kAuto;
+  return MakeError(ErrorCode::kInvalidArgument, "--wls must be off, on or auto, not '" + s + "'");
+}
+
+const char* WlsModeName(WlsMode m) {
+  switch (m) {
+    case WlsMode::kOff:
+      return "off";
+    case WlsMode::kOn:
+      return "on";
+    case WlsMode::kAuto:
+      return "auto";
+  }
+  return "?";
+}
+
+bool DepthMapOptions::IsValid(std::string* error) const {
+  std::string local;
+  if (error == nullptr) error = &local;
+  if (num_disparities && (*num_disparities <= 0 || *num_disparities % 16 != 0)) {
+    *error = "--num-disparities must be a positive multiple of 16";
+    return false;
+  }
+  if (!(std::isfinite(min_depth_m) && min_depth_m > 0)) {
+    *error = "--min-depth-m must be a positive number";
+    return false;
+  }
+  if (!(std::isfinite(max_depth_m) && max_depth_m >= 0)) {
+    *error = "--max-depth-m must be a positive number (or 0 for infinity)";
+    return false;
+  }
+  if (max_depth_m > 0 && max_depth_m <= min_depth_m) {
+    *error = "--max-depth-m must be greater than --min-depth-m";
+    return false;
+  }
+  if (block_size_px < 1 || block_size_px > 31 || block_size_px % 2 == 0) {
+    *error = "--block-size must be odd and between 1 and 31";
+    return false;
+  }
+  if (mode != "sgbm" && mode != "3way" && mode != "hh") {
+    *error = "--sgbm-mode must be sgbm, 3way or hh";
+    return false;
+  }
+  if (uniqueness_ratio_pct < 0 || uniqueness_ratio_pct > 100) {
+    *error = "uniqueness ratio must be between 0 and 100 %";
+    return false;
+  }
+  if (!(lr_max_diff_px >= 0)) {
+    *error = "--lr-max-diff must be >= 0";
+    return false;
+  }
+  if (speckle_window_px < 0 || speckle_range_px < 0) {
+    *error = "speckle window and range must be >= 0";
+    return false;
+  }
+  if (wls == WlsMode::kOn && !DepthMapHasWls()) {
+    *error = "--wls on needs opencv-contrib ximgproc, which this build does not have";
+    return false;
+  }
+  if (!(wls_lambda > 0) || !(wls_sigma_color > 0) || wls_fill_max_px < 0 ||
+      !(wls_max_change_px >= 0)) {
+    *error = "WLS lambda and sigma must be > 0, fill size and max change >= 0";
+    return false;
+  }
+  return true;
+}
+
+Result<DisparityRange> ChooseDisparityRange(const StereoCalibration& calib,
+                                            const DepthMapOptions& o) {
+  std::string error;
+  if (!o.IsValid(&error)) return MakeError(ErrorCode::kInvalidArgument, error);
+  const int width = calib.image_size.width;
+  const double f = calib.FocalPx(), b = calib.BaselineM();
+  const double doffs = calib.P1.at<double>(0, 2) - calib.P2.at<double>(0, 2);
+  DisparityRange r;
+  if (o.num_disparities) {
+    r.num_disparities = *o.num_disparities;
+    r.min_disparity_px =
+        o.min_disparity_px.value_or(static_cast<int>(std::floor(std::max(0.0, doffs))));
+  } else {
+    const double d_far = o.max_depth_m > 0 ? f * b / o.max_depth_m + doffs : doffs;
+    const double d_near = f * b / o.min_depth_m + doffs;
+    r.min_disparity_px = o.min_disparity_px.value_or(static_cast<int>(std::floor(d_far)));
+    const int span = static_cast<int>(std::ceil(d_near)) - r.min_disparity_px + 1;
+    if (span <= 0) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       "the depth range gives no disparities above --min-disparity");
+    }
+    r.num_disparities = (span + 15) / 16 * 16;
+  }
+  // StereoSGBM needs the whole range to fit in the image with room to match.
+  const int max_num = std::max(16, (width - std::max(0, r.min_disparity_px)) / 2 / 16 * 16);
+  if (r.num_disparities > max_num) {
+    if (o.num_disparities) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       "--num-disparities " + std::to_string(r.num_disparities) +
+                           " is too large for a " + std::to_string(width) +
+                           " px wide image (at most " + std::to_string(max_num) + ")");
+    }
+    r.note = "disparity range clamped to " + std::to_string(max_num) +
+             " (half the image width); nearer than " +
+             std::to_string(f * b / (r.min_disparity_px + max_num - 1 - doffs)) +
+             " m is not measured";
+    r.num_disparities = max_num;
+  }
+  return r;
+}
+
+cv::Point3f DepthMap::PointAt(int x, int y) const {
+  const float z = depth_m.at<float>(y, x);
+  return {static_cast<float>((x - cx_px) * z / focal_px),
+          static_cast<float>((y - cy_px) * z / focal_px), z};
+}
+
+Status RectifyPair(const StereoCalibration& c, const cv::Mat& left, const cv::Mat& right,
+                   cv::Mat* left_rect, cv::Mat* right_rect) {
+  if (Status s = CheckImageSize(c, left.size(), "left image"); !s) return s;
+  if (Status s = CheckImageSize(c, right.size(), "right image"); !s) return s;
+  try {
+    cv::Mat m1x, m1y, m2x, m2y;
+    cv::initUndistortRectifyMap(c.M1, c.D1, c.R1, c.P1, c.image_size, CV_32FC1, m1x, m1y);
+    cv::initUndistortRectifyMap(c.M2, c.D2, c.R2, c.P2, c.image_size, CV_32FC1, m2x, m2y);
+    cv::remap(left, *left_rect, m1x, m1y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+    cv::remap(right, *right_rect, m2x, m2y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+  } catch (const cv::Exception& e) {
+    return MakeError(ErrorCode::kInternal, std::string("rectification failed: ") + e.what());
+  }
+  return OkStatus();
+}
+
+Result<cv::Mat> ComputeDisparity(const cv::Mat& left_rect, const cv::Mat& right_rect,
+                                 const DisparityRange& range, const DepthMapOptions& o,
+                                 DisparityStats* stats) {
+  std::string error;
+  if (!o.IsValid(&error)) return MakeError(ErrorCode::kInvalidArgument, error);
+  if (left_rect.size() != right_rect.size() || left_rect.depth() != CV_8U ||
+      right_rect.depth() != CV_8U) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "the left and right images must be 8-bit and the same size");
+  }
+  DisparityStats local;
+  if (stats == nullptr) stats = &local;
+  *stats = DisparityStats{};
+  try {
+    auto t0 = std::chrono::steady_clock::now();
+    cv::Mat gl = ToGray(left_rect), gr = ToGray(right_rect);
+    cv::Mat left_px = ToFloat(MatchPadded(gl, gr, range, o), range.min_disparity_px);
+    const bool want_wls = o.wls == WlsMode::kOn || (o.wls == WlsMode::kAuto && DepthMapHasWls());
+    cv::Mat right_px;
+    if (o.lr_check || want_wls) {
+      right_px = ToFloat(MatchRight(gl, gr, range, o), range.min_disparity_px);
+    }
+    stats->match_ms = MsSince(t0);
+    auto t1 = std::chrono::steady_clock::now();
+    if (o.lr_check) LeftRightCheck(right_px, o.lr_max_diff_px, &left_px);
+#ifdef STEREODIST_HAVE_XIMGPROC
+    if (want_wls) {
+      cv::Mat guide = left_rect.channels() == 4 ? ToGray(left_rect) : left_rect;
+      left_px = ApplyWls(guide, left_px, right_px, o);
+      stats->wls_applied = true;
+    }
+#endif
+    stats->filter_ms = MsSince(t1);
+    return left_px;
+  } catch (const cv::Exception& e) {
+    return MakeError(ErrorCode::kInternal, std::string("stereo matching failed: ") + e.what());
+  }
+}
+
+cv::Mat DisparityToDepth(const cv::Mat& disparity_px, double focal_px, double baseline_m,
+                         double doffs_px) {
+  cv::Mat depth(disparity_px.size(), CV_32F);
+  const double fb = focal_px * baseline_m;
+  for (int y = 0; y < depth.rows; ++y) {
+    const float* d = disparity_px.ptr<float>(y);
+    float* z = depth.ptr<float>(y);
+    for (int x = 0; x < depth.cols; ++x) {
+      const double dd = static_cast<double>(d[x]) - doffs_px;
+      z[x] = std::isfinite(d[x]) && dd > 0 ? static_cast<float>(fb / dd) : kInf;
+    }
+  }
+  return depth;
+}
+
+Result<DepthMap> ComputeDepthMap(const StereoCalibration& calib, const cv::Mat& left,
+                                 const cv::Mat& right, const DepthMapOptions& options) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (calib.BaselineM() <= 0) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "the calibration has the right camera to the left of the left one "
+                     "(P2[0][3] > 0); swap the left and right images");
+  }
+  Result<DisparityRange> range = ChooseDisparityRange(calib, options);
+  if (!range) return range.error();
+  DepthMap m;
+  m.range = *range;
+  m.focal_px = calib.FocalPx();
+  m.baseline_m = calib.BaselineM();
+  m.cx_px = calib.P1.at<double>(0, 2);
+  m.cy_px = calib.P1.at<double>(1, 2);
+  m.doffs_px = calib.P1.at<double>(0, 2) - calib.P2.at<double>(0, 2);
+
+  cv::Mat right_rect;
+  if (Status s = RectifyPair(calib, left, right, &m.left_rect, &right_rect); !s) return s.error();
+  if (m.left_rect.channels() == 1) cv::cvtColor(m.left_rect, m.left_rect, cv::COLOR_GRAY2BGR);
+  m.rectify_ms = MsSince(t0);
+
+  DisparityStats stats;
+  Result<cv::Mat> disp = ComputeDisparity(m.left_rect, right_rect, m.range, options, &stats);
+  if (!disp) return disp.error();
+  m.disparity_px = std::move(*disp);
+  m.wls_applied = stats.wls_applied;
+  m.match_ms = stats.match_ms;
+  m.filter_ms = stats.filter_ms;
+
+  m.depth_m = DisparityToDepth(m.disparity_px, m.focal_px, m.baseline_m, m.doffs_px);
+  // A disparity at or below doffs has no finite depth: invalid in both maps.
+  for (int y = 0; y < m.depth_m.rows; ++y) {
+    const float* z = m.depth_m.ptr<float>(y);
+    float* d = m.disparity_px.ptr<float>(y);
+    for (int x = 0; x < m.depth_m.cols; ++x) {
+      if (!std::isfinite(z[x])) d[x] = kInf;
+    }
+  }
+  m.valid_fraction = static_cast<double>(cv::countNonZero(m.depth_m < kInf)) /
+                     static_cast<double>(m.depth_m.total());
+  m.total_ms = MsSince(t0);
+  return m;
+}
+
+}  // namespace stereodist

@@ -1,0 +1,484 @@
+#include "stereodist/depthmap/outputs.h"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <limits>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+#include "stereodist/base/files.h"
+
+namespace stereodist {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+static_assert(std::endian::native == std::endian::little,
+              "the PFM and PLY writers assume a little-endian host");
+
+uint32_t ByteSwap32(uint32_t v) {
+  return (v >> 24) | ((v >> 8) & 0xff00u) | ((v << 8) & 0xff0000u) | (v << 24);
+}
+
+// Reads one whitespace-delimited token starting at *pos; a PFM header is three tokens and
+// exactly one whitespace byte before the data.
+bool NextToken(const std::string& s, size_t* pos, std::string* tok) {
+  while (*pos < s.size() && std::isspace(static_cast<unsigned char>(s[*pos]))) ++*pos;
+  size_t start = *pos;
+  while (*pos < s.size() && !std::isspace(static_cast<unsigned char>(s[*pos]))) ++*pos;
+  *tok = s.substr(start, *pos - start);
+  return !tok->empty();
+}
+
+Result<std::string> EncodePng(const cv::Mat& img, const char* what) {
+  std::vector<uchar> bytes;
+  try {
+    if (!cv::imencode(".png", img, bytes)) {
+      return MakeError(ErrorCode::kInternal, std::string("PNG encoding failed: ") + what);
+    }
+  } catch (const cv::Exception& e) {
+    return MakeError(ErrorCode::kInternal,
+                     std::string("PNG encoding failed: ") + what + ": " + e.what());
+  }
+  return std::string(bytes.begin(), bytes.end());
+}
+
+// 1, 2, 2.5 or 5 times a power of ten, about range/target.
+double NiceStep(double range, int target) {
+  double raw = range / target;
+  double p = std::pow(10.0, std::floor(std::log10(raw)));
+  for (double m : {1.0, 2.0, 2.5, 5.0}) {
+    if (m * p >= raw) return m * p;
+  }
+  return 10.0 * p;
+}
+
+}  // namespace
+
+Result<std::string> EncodePfm(const cv::Mat& image) {
+  if (image.empty() || (image.type() != CV_32FC1 && image.type() != CV_32FC3)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "PFM needs a non-empty CV_32FC1 or CV_32FC3 image");
+  }
+  const int cn = image.channels();
+  std::string out = (cn == 1 ? "Pf\n" : "PF\n") + std::to_string(image.cols) + " " +
+                    std::to_string(image.rows) + "\n-1.0\n";
+  const size_t row_bytes = static_cast<size_t>(image.cols) * cn * sizeof(float);
+  const size_t header = out.size();
+  out.resize(header + row_bytes * image.rows);
+  for (int y = 0; y < image.rows; ++y) {
+    // PFM stores the bottom row first. OpenCV's colour order is BGR, PFM's is RGB.
+    const float* src = image.ptr<float>(image.rows - 1 - y);
+    char* dst = out.data() + header + row_bytes * y;
+    if (cn == 1) {
+      std::memcpy(dst, src, row_bytes);
+    } else {
+      for (int x = 0; x < image.cols; ++x) {
+        const float rgb[3] = {src[3 * x + 2], src[3 * x + 1], src[3 * x]};
+        std::memcpy(dst + x * 3 * sizeof(float), rgb, sizeof rgb);
+      }
+    }
+  }
+  return out;
+}
+
+Result<cv::Mat> DecodePfm(const std::string& bytes, const std::string& where) {
+  size_t pos = 0;
+  std::string magic, ws, hs, ss;
+  if (!NextToken(bytes, &pos, &magic) || (magic != "Pf" && magic != "PF")) {
+    return MakeError(ErrorCode::kCorrupt, where + ": not a PFM file (no Pf/PF header)");
+  }
+  if (!NextToken(bytes, &pos, &ws) || !NextToken(bytes, &pos, &hs) ||
+      !NextToken(bytes, &pos, &ss)) {
+    return MakeError(ErrorCode::kCorrupt, where + ": PFM header is cut short");
+  }
+  int w = 0, h = 0;
+  double scale = 0;
+  try {
+    w = std::stoi(ws);
+    h = std::stoi(hs);
+    scale = std::stod(ss);
+  } catch (const std::exception&) {
+    return MakeError(ErrorCode::kCorrupt, where + ": PFM header has a bad size or scale");
+  }
+  if (w <= 0 || h <= 0 || w > 65536 || h > 65536 || scale == 0 || !std::isfinite(scale)) {
+    return MakeError(ErrorCode::kCorrupt, where + ": PFM header has a bad size or scale");
+  }
+  ++pos;  // the single whitespace byte after the scale
+  const int cn = magic == "Pf" ? 1 : 3;
+  const size_t row_bytes = static_cast<size_t>(w) * cn * sizeof(float);
+  if (bytes.size() < pos + row_bytes * h) {
+    return MakeError(ErrorCode::kCorrupt, where + ": PFM data is shorter than " +
+                                              std::to_string(w) + "x" + std::to_string(h));
+  }
+  const bool swap = scale > 0;  // positive scale: big-endian data
+  cv::Mat img(h, w, cn == 1 ? CV_32FC1 : CV_32FC3);
+  for (int y = 0; y < h; ++y) {
+    const char* src = bytes.data() + pos + row_bytes * (h - 1 - y);
+    float* dst = img.ptr<float>(y);
+    for (int i = 0; i < w * cn; ++i) {
+      uint32_t u;
+      std::memcpy(&u, src + 4 * i, 4);
+      if (swap) u = ByteSwap32(u);
+      std::memcpy(&dst[i], &u, 4);
+    }
+    if (cn == 3) {
+      for (int x = 0; x < w; ++x) std::swap(dst[3 * x], dst[3 * x + 2]);
+    }
+  }
+  return img;
+}
+
+Result<cv::Mat> ReadPfm(const fs::path& path) {
+  Result<std::string> bytes = ReadFile(path);
+  if (!bytes) return bytes.error();
+  return DecodePfm(*bytes, path.string());
+}
+
+Result<std::string> EncodeDepthPng16(const cv::Mat& depth_m) {
+  if (depth_m.type() != CV_32FC1) {
+    return MakeError(ErrorCode::kInvalidArgument, "depth PNG needs a CV_32FC1 depth image");
+  }
+  cv::Mat mm(depth_m.size(), CV_16UC1);
+  for (int y = 0; y < depth_m.rows; ++y) {
+    const float* z = depth_m.ptr<float>(y);
+    uint16_t* o = mm.ptr<uint16_t>(y);
+    for (int x = 0; x < depth_m.cols; ++x) {
+      const double v = std::round(static_cast<double>(z[x]) * 1000.0);
+      o[x] = std::isfinite(z[x]) && z[x] > 0 && v >= 1 && v <= 65535 ? static_cast<uint16_t>(v) : 0;
+    }
+  }
+  return EncodePng(mm, "depth");
+}
+
+cv::Mat ColorizeDepth(const cv::Mat& depth_m, double near_m, double far_m) {
+  CV_Assert(depth_m.type() == CV_32FC1);
+  if (!(near_m > 0 && far_m > near_m)) {
+    std::vector<float> valid;
+    valid.reserve(depth_m.total());
+    for (int y = 0; y < depth_m.rows; ++y) {
+      const float* z = depth_m.ptr<float>(y);
+      for (int x = 0; x < depth_m.cols; ++x) {
+        if (std::isfinite(z[x]) && z[x] > 0) valid.push_back(z[x]);
+      }
+    }
+    if (valid.empty()) {
+      near_m = 0.5;
+      far_m = 5.0;
+    } else {
+      auto at = [&valid](double q) {
+        size_t k = static_cast<size_t>(q * (valid.size() - 1));
+        std::nth_element(valid.begin(), valid.begin() + k, valid.end());
+        return static_cast<double>(valid[k]);
+      };
+      near_m = at(0.02);
+      far_m = at(0.98);
+      if (!(far_m > near_m * 1.01)) {
+        near_m *= 0.9;
+        far_m = near_m / 0.9 * 1.1;
+      }
+    }
+  }
+
+  // Near is 255 (red in turbo), far is 0 (blue).
+  cv::Mat index(depth_m.size(), CV_8UC1), invalid(depth_m.size(), CV_8UC1);
+  for (int y = 0; y < depth_m.rows; ++y) {
+    const float* z = depth_m.ptr<float>(y);
+    uint8_t* o = index.ptr<uint8_t>(y);
+    uint8_t* m = invalid.ptr<uint8_t>(y);
+    for (int x = 0; x < depth_m.cols; ++x) {
+      const bool ok = std::isfinite(z[x]) && z[x] > 0;
+      m[x] = ok ? 0 : 255;
+      double t = ok ? (far_m - z[x]) / (far_m - near_m) : 0.0;
+      o[x] = static_cast<uint8_t>(std::lround(255.0 * std::clamp(t, 0.0, 1.0)));
+    }
+  }
+  cv::Mat colored;
+  cv::applyColorMap(index, colored, cv::COLORMAP_TURBO);
+  colored.setTo(cv::Scalar(0, 0, 0), invalid);
+
+  // Scale bar on a white strip to the right: the colour ramp with ticks in metres.
+  const int h = depth_m.rows;
+  const double font = std::clamp(h / 900.0, 0.35, 1.2);
+  const int thick = font > 0.8 ? 2 : 1;
+  const int bar_w = std::max(14, h / 40);
+  int baseline = 0;
+  const int title_w =
+      cv::getTextSize("depth (m)", cv::FONT_HERSHEY_SIMPLEX, font, thick, &baseline).width;
+  const int label_w =
+      cv::getTextSize("000.00", cv::FONT_HERSHEY_SIMPLEX, font, thick, &baseline).width;
+  const int strip = std::max(title_w + 16, 10 + bar_w + 9 + label_w + 8);
+  cv::Mat out(h, depth_m.cols + strip, CV_8UC3, cv::Scalar(255, 255, 255));
+  colored.copyTo(out(cv::Rect(0, 0, depth_m.cols, h)));
+  const int top = std::max(30, static_cast<int>(h * 0.08)), bottom = h - std::max(12, h / 30);
+  const int bar_x = depth_m.cols + 10;
+  if (bottom - top > 20) {
+    cv::Mat ramp(bottom - top, 1, CV_8UC1);
+    for (int i = 0; i < ramp.rows; ++i) {
+      // Top of the bar is near: the same direction as the labels (increasing downwards).
+      ramp.at<uint8_t>(i) =
+          static_cast<uint8_t>(std::lround(255.0 * (1.0 - i / (ramp.rows - 1.0))));
+    }
+    cv::Mat ramp_color;
+    cv::applyColorMap(ramp, ramp_color, cv::COLORMAP_TURBO);
+    cv::resize(ramp_color, ramp_color, cv::Size(bar_w, ramp.rows), 0, 0, cv::INTER_NEAREST);
+    ramp_color.copyTo(out(cv::Rect(bar_x, top, bar_w, ramp.rows)));
+    cv::rectangle(out, cv::Rect(bar_x - 1, top - 1, bar_w + 2, ramp.rows + 2), cv::Scalar(0, 0, 0));
+    cv::putText(out, "depth (m)", cv::Point(depth_m.cols + 6, top - std::max(8, top / 4)),
+                cv::FONT_HERSHEY_SIMPLEX, font, cv::Scalar(0, 0, 0), thick, cv::LINE_AA);
+    const double step = NiceStep(far_m - near_m, 6);
+    for (double v = std::ceil(near_m / step) * step; v <= far_m + 1e-9; v += step) {
+      int y =
+          top + static_cast<int>(std::lround((v - near_m) / (far_m - near_m) * (ramp.rows - 1)));
+      cv::line(out, cv::Point(bar_x + bar_w, y), cv::Point(bar_x + bar_w + 6, y),
+               cv::Scalar(0, 0, 0), 1);
+      char label[32];
+      int decimals = std::max(0, static_cast<int>(std::ceil(-std::log10(step) - 1e-9)));
+      if (std::abs(step * std::pow(10.0, decimals) - std::round(step * std::pow(10.0, decimals))) >
+          1e-6) {
+        ++decimals;
+      }
+      std::snprintf(label, sizeof label, "%.*f", decimals, v);
+      cv::putText(out, label, cv::Point(bar_x + bar_w + 9, y + static_cast<int>(5 * font / 0.45)),
+                  cv::FONT_HERSHEY_SIMPLEX, font, cv::Scalar(0, 0, 0), thick, cv::LINE_AA);
+    }
+  }
+  return out;
+}
+
+PointCloud DepthMapToPointCloud(const DepthMap& map) {
+  PointCloud c;
+  for (int y = 0; y < map.depth_m.rows; ++y) {
+    const float* z = map.depth_m.ptr<float>(y);
+    for (int x = 0; x < map.depth_m.cols; ++x) {
+      if (!std::isfinite(z[x])) continue;
+      c.xyz_m.push_back(map.PointAt(x, y));
+      cv::Vec3b bgr = map.left_rect.at<cv::Vec3b>(y, x);
+      c.rgb.emplace_back(bgr[2], bgr[1], bgr[0]);
+    }
+  }
+  return c;
+}
+
+std::string EncodePly(const PointCloud& cloud) {
+  std::string out =
+      "ply\n"
+      "format binary_little_endian 1.0\n"
+      "comment stereodist depthmap: metres, rectified left camera frame "
+      "(X right, Y down, Z forward)\n"
+      "element vertex " +
+      std::to_string(cloud.xyz_m.size()) +
+      "\n"
+      "property float x\n"
+      "property float y\n"
+      "property float z\n"
+      "property uchar red\n"
+      "property uchar green\n"
+      "property uchar blue\n"
+      "end_header\n";
+  const size_t header = out.size();
+  constexpr size_t kVertexBytes = 3 * sizeof(float) + 3;
+  out.resize(header + kVertexBytes * cloud.xyz_m.size());
+  char* p = out.data() + header;
+  for (size_t i = 0; i < cloud.xyz_m.size(); ++i) {
+    const float xyz[3] = {cloud.xyz_m[i].x, cloud.xyz_m[i].y, cloud.xyz_m[i].z};
+    std::memcpy(p, xyz, sizeof xyz);
+    const cv::Vec3b rgb = i < cloud.rgb.size() ? cloud.rgb[i] : cv::Vec3b(255, 255, 255);
+    p[12] = static_cast<char>(rgb[0]);
+    p[13] = static_cast<char>(rgb[1]);
+    p[14] = static_cast<char>(rgb[2]);
+    p += kVertexBytes;
+  }
+  return out;
+}
+
+Result<PointCloud> DecodePly(const std::string& bytes, const std::string& where) {
+  auto corrupt = [&where](const std::string& what) {
+    return MakeError(ErrorCode::kCorrupt, where + ": " + what);
+  };
+  const size_t end = bytes.find("end_header\n");
+  if (bytes.rfind("ply\n", 0) != 0 || end == std::string::npos) {
+    return corrupt("not a PLY file (no 'ply' ... 'end_header')");
+  }
+  std::istringstream header(bytes.substr(0, end));
+  std::string line, format;
+  long long count = -1;
+  bool in_vertex = false;
+  struct Prop {
+    std::string name, type;
+    int size;
+  };
+  std::vector<Prop> props;
+  auto type_size = [](const std::string& t) {
+    if (t == "char" || t == "uchar" || t == "int8" || t == "uint8") return 1;
+    if (t == "short" || t == "ushort" || t == "int16" || t == "uint16") return 2;
+    if (t == "int" || t == "uint" || t == "float" || t == "int32" || t == "uint32" ||
+        t == "float32") {
+      return 4;
+    }
+    if (t == "double" || t == "float64") return 8;
+    return 0;
+  };
+  while (std::getline(header, line)) {
+    std::istringstream ls(line);
+    std::string kw;
+    ls >> kw;
+    if (kw == "format") {
+      ls >> format;
+    } else if (kw == "element") {
+      std::string name;
+      long long n = 0;
+      ls >> name >> n;
+      if (name != "vertex")
+        return corrupt("only vertex elements are supported, found '" + name + "'");
+      in_vertex = true;
+      count = n;
+    } else if (kw == "property") {
+      std::string type, name;
+      ls >> type >> name;
+      if (!in_vertex) return corrupt("property before 'element vertex'");
+      if (type == "list") return corrupt("list properties are not supported");
+      int size = type_size(type);
+      if (size == 0) return corrupt("unknown property type '" + type + "'");
+      props.push_back({name, type, size});
+    }
+  }
+  if (count < 0) return corrupt("no 'element vertex' line");
+  if (format != "binary_little_endian" && format != "ascii") {
+    return corrupt("format '" + format + "' is not supported (ascii or binary_little_endian)");
+  }
+  int ix = -1, iy = -1, iz = -1, ir = -1, ig = -1, ib = -1;
+  for (int i = 0; i < static_cast<int>(props.size()); ++i) {
+    const std::string& n = props[i].name;
+    if (n == "x") ix = i;
+    if (n == "y") iy = i;
+    if (n == "z") iz = i;
+    if (n == "red") ir = i;
+    if (n == "green") ig = i;
+    if (n == "blue") ib = i;
+  }
+  if (ix < 0 || iy < 0 || iz < 0) return corrupt("vertex has no x, y, z properties");
+  const bool has_color = ir >= 0 && ig >= 0 && ib >= 0;
+
+  PointCloud c;
+  c.xyz_m.reserve(static_cast<size_t>(count));
+  std::vector<double> v(props.size());
+  const size_t data = end + std::strlen("end_header\n");
+  if (format == "ascii") {
+    std::istringstream body(bytes.substr(data));
+    for (long long k = 0; k < count; ++k) {
+      for (double& x : v) {
+        if (!(body >> x)) return corrupt("vertex " + std::to_string(k) + " is cut short");
+      }
+      c.xyz_m.emplace_back(v[ix], v[iy], v[iz]);
+      if (has_color) c.rgb.emplace_back(v[ir], v[ig], v[ib]);
+    }
+    return c;
+  }
+  size_t stride = 0;
+  for (const Prop& p : props) stride += p.size;
+  if (bytes.size() < data + stride * static_cast<size_t>(count)) {
+    return corrupt("binary data is shorter than " + std::to_string(count) + " vertices");
+  }
+  const char* p = bytes.data() + data;
+  for (long long k = 0; k < count; ++k) {
+    for (size_t i = 0; i < props.size(); ++i) {
+      const std::string& t = props[i].type;
+      if (t == "float" || t == "float32") {
+        float f;
+        std::memcpy(&f, p, 4);
+        v[i] = f;
+      } else if (t == "double" || t == "float64") {
+        std::memcpy(&v[i], p, 8);
+      } else if (t == "uchar" || t == "uint8") {
+        v[i] = static_cast<uint8_t>(*p);
+      } else if (t == "char" || t == "int8") {
+        v[i] = static_cast<int8_t>(*p);
+      } else if (t == "short" || t == "int16") {
+        int16_t s;
+        std::memcpy(&s, p, 2);
+        v[i] = s;
+      } else if (t == "ushort" || t == "uint16") {
+        uint16_t s;
+        std::memcpy(&s, p, 2);
+        v[i] = s;
+      } else if (t == "int" || t == "int32") {
+        int32_t s;
+        std::memcpy(&s, p, 4);
+        v[i] = s;
+      } else {
+        uint32_t s;
+        std::memcpy(&s, p, 4);
+        v[i] = s;
+      }
+      p += props[i].size;
+    }
+    c.xyz_m.emplace_back(v[ix], v[iy], v[iz]);
+    if (has_color) c.rgb.emplace_back(v[ir], v[ig], v[ib]);
+  }
+  return c;
+}
+
+Result<PointCloud> ReadPly(const fs::path& path) {
+  Result<std::string> bytes = ReadFile(path);
+  if (!bytes) return bytes.error();
+  return DecodePly(*bytes, path.string());
+}
+
+DepthMapOutputPaths OutputPathsFor(const std::string& prefix) {
+  DepthMapOutputPaths p;
+  p.disparity_pfm = prefix + "_disparity.pfm";
+  p.depth_png = prefix + "_depth.png";
+  p.color_png = prefix + "_color.png";
+  p.ply = prefix + ".ply";
+  return p;
+}
+
+Status CheckOutputsWritable(const DepthMapOutputPaths& paths, bool write_ply, bool force) {
+  std::vector<fs::path> all = {paths.disparity_pfm, paths.depth_png, paths.color_png};
+  if (write_ply) all.push_back(paths.ply);
+  for (const fs::path& p : all) {
+    std::error_code ec;
+    if (fs::is_directory(p, ec)) {
+      return MakeError(ErrorCode::kInvalidArgument, p.string() + ": is a directory");
+    }
+    if (!force && fs::exists(p, ec)) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       p.string() + ": exists; pass --force to overwrite it");
+    }
+  }
+  return OkStatus();
+}
+
+Status WriteDepthMapOutputs(const DepthMap& map, const DepthMapOutputPaths& paths, bool write_ply,
+                            bool force) {
+  if (Status s = CheckOutputsWritable(paths, write_ply, force); !s) return s;
+  std::error_code ec;
+  fs::path dir = paths.disparity_pfm.parent_path();
+  if (!dir.empty() && !fs::exists(dir, ec)) {
+    fs::create_directories(dir, ec);
+    if (ec) return MakeError(ErrorCode::kIo, dir.string() + ": cannot create: " + ec.message());
+  }
+  Result<std::string> pfm = EncodePfm(map.disparity_px);
+  if (!pfm) return pfm.error();
+  if (Status s = WriteFileAtomic(paths.disparity_pfm, *pfm, force); !s) return s;
+  Result<std::string> depth = EncodeDepthPng16(map.depth_m);
+  if (!depth) return depth.error();
+  if (Status s = WriteFileAtomic(paths.depth_png, *depth, force); !s) return s;
+  Result<std::string> color = EncodePng(ColorizeDepth(map.depth_m), "colour depth");
+  if (!color) return color.error();
+  if (Status s = WriteFileAtomic(paths.color_png, *color, force); !s) return s;
+  if (write_ply) {
+    if (Status s = WriteFileAtomic(paths.ply, EncodePly(DepthMapToPointCloud(map)), force); !s) {
+      return s;
+    }
+  }
+  return OkStatus();
+}
+
+}  // namespace stereodist
