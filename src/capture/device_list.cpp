@@ -1,11 +1,11 @@
 #include "stereodist/capture/device_list.h"
 
+#include <spdlog/fmt/fmt.h>
+
 #include <algorithm>
 #include <filesystem>
 #include <map>
 #include <sstream>
-
-#include <spdlog/fmt/fmt.h>
 
 #include "stereodist/base/files.h"
 #include "stereodist/capture/v4l2_camera.h"
@@ -51,9 +51,8 @@ std::vector<CaptureDeviceDescription> ListCaptureDevices(const std::string& dev_
       nodes.push_back(e.path().string());
     }
   }
-  std::sort(nodes.begin(), nodes.end(), [](const auto& a, const auto& b) {
-    return NaturalLess(a, b);
-  });
+  std::sort(nodes.begin(), nodes.end(),
+            [](const auto& a, const auto& b) { return NaturalLess(a, b); });
   std::vector<CaptureDeviceDescription> out;
   for (const auto& node : nodes) {
     CaptureDeviceDescription d;

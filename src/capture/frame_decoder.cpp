@@ -54,9 +54,9 @@ Result<Frame> DecodeFrame(const V4l2DeviceFormat& format, const uint8_t* data, s
     if (Status s = DecodeJpegInPlace(&frame, options); !s) return s.error();
     if (frame.gray.cols != w || frame.gray.rows != h) {
       return MakeError(ErrorCode::kCorrupt, "MJPEG frame of " + std::to_string(frame.gray.cols) +
-                                                "x" + std::to_string(frame.gray.rows) +
-                                                " in a " + std::to_string(w) + "x" +
-                                                std::to_string(h) + " stream");
+                                                "x" + std::to_string(frame.gray.rows) + " in a " +
+                                                std::to_string(w) + "x" + std::to_string(h) +
+                                                " stream");
     }
     return frame;
   }

@@ -1,6 +1,7 @@
 #include "stereodist/capture/live_source.h"
 
 #include <poll.h>
+#include <spdlog/fmt/fmt.h>
 
 #include <algorithm>
 #include <atomic>
@@ -16,7 +17,6 @@
 #include "stereodist/base/event.h"
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
-#include <spdlog/fmt/fmt.h>
 #include "stereodist/capture/device_list.h"
 #include "stereodist/capture/frame_decoder.h"
 #include "stereodist/capture/pairer.h"
@@ -128,8 +128,8 @@ class LiveSource final : public FrameSource {
 
   Result<StereoFrame> Next(int timeout_ms) override {
     if (options_.max_pairs > 0 && delivered_.load() >= static_cast<uint64_t>(options_.max_pairs)) {
-      return MakeError(ErrorCode::kEndOfStream, "live: " + std::to_string(options_.max_pairs) +
-                                                    " pairs delivered (max)");
+      return MakeError(ErrorCode::kEndOfStream,
+                       "live: " + std::to_string(options_.max_pairs) + " pairs delivered (max)");
     }
     if (stop_.IsSignalled()) return MakeError(ErrorCode::kCancelled, "live source stopped");
     auto pair = output_.Pop(std::chrono::milliseconds(std::max(timeout_ms, 0)));
@@ -198,10 +198,11 @@ class LiveSource final : public FrameSource {
   // noted.
   struct CameraState {
     int64_t stream_start_ns = 0;
-    std::atomic<int64_t> last_frame_ns{0};  // monotonic time of the last frame (read by the other thread)
-    bool have_sequence = false;     // a frame of the current stream was seen
+    std::atomic<int64_t> last_frame_ns{
+        0};                      // monotonic time of the last frame (read by the other thread)
+    bool have_sequence = false;  // a frame of the current stream was seen
     uint32_t last_driver_sequence = 0;
-    uint64_t sequence_base = 0;     // added to rebased sequence numbers (continues after reopen)
+    uint64_t sequence_base = 0;  // added to rebased sequence numbers (continues after reopen)
     uint64_t next_sequence = 0;
     int64_t lost_since_ns = 0;
     bool fault_reported = false;
@@ -237,8 +238,7 @@ class LiveSource final : public FrameSource {
         continue;
       }
       // Wake at least every 100 ms to honour restart requests.
-      int timeout = static_cast<int>(
-          std::min<int64_t>(options_.frame_timeout_ms - silent_ms, 100));
+      int timeout = static_cast<int>(std::min<int64_t>(options_.frame_timeout_ms - silent_ms, 100));
       pollfd fds[2] = {{capture_[side]->device().fd(), POLLIN, 0}, {stop_.fd(), POLLIN, 0}};
       int r = ::poll(fds, 2, timeout);
       if (r < 0) {
@@ -353,9 +353,10 @@ class LiveSource final : public FrameSource {
     if (capture_[side]->monotonic() && buf.timestamp_ns > 0) return buf.timestamp_ns;
     if (!cam.warned_clock) {
       cam.warned_clock = true;
-      spdlog::warn("{}: the driver gives no CLOCK_MONOTONIC buffer timestamps; pairing by "
-                   "dequeue time instead (less exact)",
-                   Name(side));
+      spdlog::warn(
+          "{}: the driver gives no CLOCK_MONOTONIC buffer timestamps; pairing by "
+          "dequeue time instead (less exact)",
+          Name(side));
     }
     return MonotonicNowNs();
   }
@@ -374,17 +375,19 @@ class LiveSource final : public FrameSource {
         pairing_stall_reported_ = false;
       } else if (stats_.cameras[0].streaming && stats_.cameras[1].streaming &&
                  now - last_pair_ns_ > int64_t{options_.frame_timeout_ms} * 1000000 &&
-                 now - state_[1 - side].last_frame_ns.load() < int64_t{options_.frame_timeout_ms} * 1000000) {
+                 now - state_[1 - side].last_frame_ns.load() <
+                     int64_t{options_.frame_timeout_ms} * 1000000) {
         // Both cameras deliver but their timestamps never meet (a clock jump on one side).
         restart = true;
         last_pair_ns_ = now;
         ++stats_.pairing_restarts;
         if (!pairing_stall_reported_) {
           pairing_stall_reported_ = true;
-          spdlog::warn("live: both cameras deliver but no pair within {:.1f} ms for {} ms "
-                       "(timestamps {:.1f} ms apart); restarting both streams",
-                       tolerance_ms_, options_.frame_timeout_ms,
-                       (state_last_timestamp(0) - state_last_timestamp(1)) / 1e6);
+          spdlog::warn(
+              "live: both cameras deliver but no pair within {:.1f} ms for {} ms "
+              "(timestamps {:.1f} ms apart); restarting both streams",
+              tolerance_ms_, options_.frame_timeout_ms,
+              (state_last_timestamp(0) - state_last_timestamp(1)) / 1e6);
         }
       }
       if (!restart) {
@@ -428,9 +431,9 @@ class LiveSource final : public FrameSource {
       const V4l2DeviceFormat& f = opened->format;
       if (!(f.pixel_format == format_[side].pixel_format) || f.width != format_[side].width ||
           f.height != format_[side].height) {
-        started = MakeError(ErrorCode::kUnsupported,
-                            requests_[side].device + ": came back as " + ToString(f) +
-                                " instead of " + ToString(format_[side]));
+        started = MakeError(ErrorCode::kUnsupported, requests_[side].device + ": came back as " +
+                                                         ToString(f) + " instead of " +
+                                                         ToString(format_[side]));
       } else {
         started = opened->capture->Start();
       }
@@ -498,9 +501,8 @@ Result<std::unique_ptr<FrameSource>> OpenLiveSource(const LiveOptions& options) 
   auto l = fs::weakly_canonical(options.left_device, ec);
   auto r = fs::weakly_canonical(options.right_device, ec);
   if (!ec && l == r) {
-    return MakeError(ErrorCode::kInvalidArgument, options.left_device + " and " +
-                                                      options.right_device +
-                                                      " are the same camera");
+    return MakeError(ErrorCode::kInvalidArgument,
+                     options.left_device + " and " + options.right_device + " are the same camera");
   }
   const std::array<std::string, 2> paths = {options.left_device, options.right_device};
   std::array<std::unique_ptr<V4l2Device>, 2> devs;
@@ -537,10 +539,9 @@ Result<std::unique_ptr<FrameSource>> OpenLiveSource(const LiveOptions& options) 
       asked = fmt::format(" (asked {}x{} @ {:g} fps)", options.width, options.height, options.fps);
     }
     spdlog::info("{} camera {} ({}, {}): {} {}x{} @ {:.3g} fps, {} buffers, {} timestamps{}",
-                 kSideName[i], paths[i], c.info.name, c.info.bus,
-                 c.format.pixel_format.ToString(), c.format.width, c.format.height, c.fps,
-                 c.capture->buffer_count(), TimestampSourceName(c.capture->timestamp_source()),
-                 asked);
+                 kSideName[i], paths[i], c.info.name, c.info.bus, c.format.pixel_format.ToString(),
+                 c.format.width, c.format.height, c.fps, c.capture->buffer_count(),
+                 TimestampSourceName(c.capture->timestamp_source()), asked);
     if (!c.unset_controls.empty()) {
       std::string list;
       for (const auto& u : c.unset_controls) list += (list.empty() ? "" : ", ") + u;
@@ -559,9 +560,10 @@ Result<std::unique_ptr<FrameSource>> OpenLiveSource(const LiveOptions& options) 
   }
   const std::string ctl0 = UsbControllerOf(cams[0].info.bus);
   if (!chosen->IsJpeg() && !ctl0.empty() && ctl0 == UsbControllerOf(cams[1].info.bus)) {
-    spdlog::info("live: both cameras share USB controller {} with uncompressed {}; if streaming "
-                 "fails for bandwidth, use MJPG or a lower size or rate",
-                 ctl0, chosen->ToString());
+    spdlog::info(
+        "live: both cameras share USB controller {} with uncompressed {}; if streaming "
+        "fails for bandwidth, use MJPG or a lower size or rate",
+        ctl0, chosen->ToString());
   }
   const auto ts0 = cams[0].capture->timestamp_source();
   const auto ts1 = cams[1].capture->timestamp_source();

@@ -31,6 +31,19 @@ double Pairer::period_ms(Side side) const {
   return sorted[sorted.size() / 2] / 1e6;
 }
 
+int64_t Pairer::JitterMarginNs(Side side) const {
+  const auto& iv = intervals_ns_[side];
+  if (iv.size() < 5) return 0;
+  std::vector<int64_t> v(iv.begin(), iv.end());
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  const int64_t median = v[v.size() / 2];
+  for (auto& x : v) x = std::llabs(x - median);
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  // 3 sigma of the interval jitter (sigma = 1.4826 MAD), at most half the tolerance.
+  const double sigma_ns = 1.4826 * static_cast<double>(v[v.size() / 2]);
+  return std::min<int64_t>(std::llround(3 * sigma_ns), tolerance_ns_ / 2);
+}
+
 void Pairer::NoteInterval(Side side, int64_t timestamp_ns) {
   auto& iv = intervals_ns_[side];
   iv.push_back(timestamp_ns - last_timestamp_ns_[side]);
@@ -101,11 +114,11 @@ void Pairer::Match(std::vector<StereoFrame>* out) {
     } else {
       const int64_t period_ns = std::llround(period_ms(early) * 1e6);
       const int64_t expected_gap = std::llabs(t_early + period_ns - t_late);
-      // Wait for the early side's next frame only if it is expected to be the closer partner
-      // and is not overdue (the late side has moved on by two periods: the early camera
-      // stalled or dropped it).
+      // Wait for the early side's next frame only if it may be the closer partner (given its
+      // timing jitter) and is not overdue (the late side has moved on by two periods: the
+      // early camera stalled or dropped it). Otherwise the pair goes out with no added delay.
       const bool overdue = late_q.back().timestamp_ns > t_early + 2 * period_ns;
-      if (expected_gap < gap && !overdue) break;
+      if (expected_gap - JitterMarginNs(early) < gap && !overdue) break;
     }
     StereoFrame pair;
     pair.pair_id = next_pair_id_++;

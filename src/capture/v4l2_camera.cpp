@@ -51,8 +51,7 @@ std::vector<std::string> ApplyCameraControls(V4l2Device* dev, const CameraContro
       failed.push_back(what + " (value " + std::to_string(value) + " not offered)");
       return false;
     }
-    if (info->type != V4L2_CTRL_TYPE_MENU &&
-        (value < info->minimum || value > info->maximum)) {
+    if (info->type != V4L2_CTRL_TYPE_MENU && (value < info->minimum || value > info->maximum)) {
       failed.push_back(what + " (" + std::to_string(value) + " outside " +
                        std::to_string(info->minimum) + ".." + std::to_string(info->maximum) + ")");
       return false;
@@ -118,8 +117,9 @@ Result<V4l2PixelFormat> ChoosePixelFormat(const std::string& requested,
     }
     return MakeError(ErrorCode::kUnsupported,
                      "pixel_format auto: the cameras have no format in common among MJPG, YUYV, "
-                     "GREY (" + left_name + " offers " + Join(left) + "; " + right_name +
-                         " offers " + Join(right) + ")");
+                     "GREY (" +
+                         left_name + " offers " + Join(left) + "; " + right_name + " offers " +
+                         Join(right) + ")");
   }
   V4l2PixelFormat f = V4l2PixelFormat::FromString(req);
   if (!(f == mjpg || f == yuyv || f == grey)) {
@@ -148,9 +148,8 @@ std::vector<std::string> StablePathsFor(const std::string& path) {
       std::error_code ec2;
       if (fs::canonical(e.path(), ec2) == target && !ec2) found.push_back(e.path().string());
     }
-    std::sort(found.begin(), found.end(), [](const auto& a, const auto& b) {
-      return NaturalLess(a, b);
-    });
+    std::sort(found.begin(), found.end(),
+              [](const auto& a, const auto& b) { return NaturalLess(a, b); });
     out.insert(out.end(), found.begin(), found.end());
   }
   return out;
@@ -168,8 +167,9 @@ Status CheckCaptureDevice(const V4l2Device& dev) {
   if (!caps.IsCapture()) {
     std::string what;
     if (caps.IsMetadata()) {
-      what = "a metadata node, not a video capture node (a UVC camera has two nodes; use the "
-             "other /dev/videoN of it)";
+      what =
+          "a metadata node, not a video capture node (a UVC camera has two nodes; use the "
+          "other /dev/videoN of it)";
     } else if (caps.IsMultiplanarCapture()) {
       what = "a multi-planar capture device, which is not supported";
     } else if (caps.IsOutput()) {

@@ -33,12 +33,12 @@ Result<std::unique_ptr<V4l2Capture>> V4l2Capture::Create(std::unique_ptr<V4l2Dev
     }
     if (i == 0) {
       // vb2 reports the queue's timestamp type and source in every buffer's flags.
-      cap->monotonic_ = (buf.flags & V4L2_BUF_FLAG_TIMESTAMP_MASK) ==
-                        V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC;
-      cap->timestamp_source_ = (buf.flags & V4L2_BUF_FLAG_TSTAMP_SRC_MASK) ==
-                                       V4L2_BUF_FLAG_TSTAMP_SRC_SOE
-                                   ? TimestampSource::kStartOfExposure
-                                   : TimestampSource::kEndOfFrame;
+      cap->monotonic_ =
+          (buf.flags & V4L2_BUF_FLAG_TIMESTAMP_MASK) == V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC;
+      cap->timestamp_source_ =
+          (buf.flags & V4L2_BUF_FLAG_TSTAMP_SRC_MASK) == V4L2_BUF_FLAG_TSTAMP_SRC_SOE
+              ? TimestampSource::kStartOfExposure
+              : TimestampSource::kEndOfFrame;
     }
     V4l2MappedBuffer mapped(dev.fd(), buf.length, buf.m.offset);
     if (!mapped.valid()) {
@@ -108,9 +108,8 @@ Result<bool> V4l2Capture::DequeueAndRequeue(
   if (r == -EAGAIN) return false;
   if (r != 0) return dev.IoctlError("VIDIOC_DQBUF", r);
   if (buf.index >= buffers_.size()) {
-    return MakeError(ErrorCode::kInternal,
-                     dev.path() + ": VIDIOC_DQBUF returned unknown buffer " +
-                         std::to_string(buf.index));
+    return MakeError(ErrorCode::kInternal, dev.path() + ": VIDIOC_DQBUF returned unknown buffer " +
+                                               std::to_string(buf.index));
   }
   V4l2BufferView view;
   view.data = buffers_[buf.index].data();

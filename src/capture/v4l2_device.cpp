@@ -56,8 +56,8 @@ Result<std::unique_ptr<V4l2Device>> V4l2Device::Open(const std::string& path) {
   int fd = ::open(path.c_str(), O_RDWR | O_NONBLOCK | O_CLOEXEC);
   if (fd < 0) {
     int err = errno;
-    std::string what = err == EACCES ? "permission denied (is the user in group 'video'?)"
-                                     : ErrnoString(err);
+    std::string what =
+        err == EACCES ? "permission denied (is the user in group 'video'?)" : ErrnoString(err);
     return MakeError(ErrorCodeFromErrno(err), path + ": cannot open: " + what);
   }
   // QUERYCAP with the plain ioctl first: libv4l2 takes over only V4L2 devices.
@@ -70,10 +70,11 @@ Result<std::unique_ptr<V4l2Device>> V4l2Device::Open(const std::string& path) {
     int err = errno;
     ::close(fd);
     if (err == ENODEV || err == EIO) {
-      return MakeError(ErrorCode::kNoDevice, path + ": device went away (" + ErrnoString(err) + ")");
+      return MakeError(ErrorCode::kNoDevice,
+                       path + ": device went away (" + ErrnoString(err) + ")");
     }
-    return MakeError(ErrorCode::kInvalidArgument, path + ": not a V4L2 device (VIDIOC_QUERYCAP: " +
-                                                      ErrnoString(err) + ")");
+    return MakeError(ErrorCode::kInvalidArgument,
+                     path + ": not a V4L2 device (VIDIOC_QUERYCAP: " + ErrnoString(err) + ")");
   }
   int v4l2_fd = v4l2_fd_open(fd, 0);
   if (v4l2_fd < 0) {

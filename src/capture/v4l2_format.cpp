@@ -64,8 +64,10 @@ V4l2DeviceFormat V4l2DeviceFormat::FromV4l2(const v4l2_pix_format& pix) {
 
 std::ostream& operator<<(std::ostream& os, const V4l2DeviceFormat& f) {
   os << f.pixel_format << ' ' << f.width << 'x' << f.height;
-  if (f.bytes_per_line) os << " (stride " << f.bytes_per_line << ", " << f.size_image << " bytes)";
-  else os << " (up to " << f.size_image << " bytes)";
+  if (f.bytes_per_line)
+    os << " (stride " << f.bytes_per_line << ", " << f.size_image << " bytes)";
+  else
+    os << " (up to " << f.size_image << " bytes)";
   return os;
 }
 

@@ -1,3 +1,8 @@
 stereodist_add_test(replay_source_test
   SRCS replay_source_test.cpp
   DEPS stereodist_capture opencv_imgcodecs)
+stereodist_add_test(pairer_test SRCS pairer_test.cpp DEPS stereodist_capture)
+stereodist_add_test(v4l2_format_test SRCS v4l2_format_test.cpp DEPS stereodist_capture)
+stereodist_add_test(frame_decoder_test SRCS frame_decoder_test.cpp DEPS stereodist_capture)
+stereodist_add_test(live_source_test SRCS live_source_test.cpp DEPS stereodist_capture)
+stereodist_add_test(source_options_test SRCS source_options_test.cpp DEPS stereodist_app)

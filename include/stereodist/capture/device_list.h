@@ -1,11 +1,10 @@
 // The V4L2 capture devices present, described so a person can pick a stereo pair.
 #pragma once
 
+#include <nlohmann/json.hpp>
 #include <ostream>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "stereodist/base/result.h"
 #include "stereodist/capture/v4l2_format.h"
@@ -19,7 +18,7 @@ struct CaptureDeviceDescription {
   std::string bus;                        // bus_info, e.g. "usb-0000:00:14.0-1"
   std::vector<std::string> stable_paths;  // /dev/v4l/by-id/..., /dev/v4l/by-path/...
   std::vector<V4l2FormatDescription> formats;
-  std::string error;                      // why the node could not be described (busy...)
+  std::string error;  // why the node could not be described (busy...)
 };
 
 // Every /dev/videoN that is a video capture node (metadata and output nodes left out),

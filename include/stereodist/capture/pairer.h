@@ -12,9 +12,9 @@
 namespace stereodist {
 
 struct PairerOptions {
-  double tolerance_ms = 16.7;        // max |right - left| timestamp difference of a pair
-  double nominal_period_ms = 33.3;   // frame period asked for; seeds the period estimate
-  int max_pending = 4;               // frames held per side waiting for a partner
+  double tolerance_ms = 16.7;       // max |right - left| timestamp difference of a pair
+  double nominal_period_ms = 33.3;  // frame period asked for; seeds the period estimate
+  int max_pending = 4;              // frames held per side waiting for a partner
 
   bool IsValid(std::string* error) const;
 };
@@ -55,6 +55,7 @@ class Pairer {
   void Match(std::vector<StereoFrame>* out);
   void DropFront(Side side, uint64_t* counter);
   void NoteInterval(Side side, int64_t timestamp_ns);
+  int64_t JitterMarginNs(Side side) const;
 
   PairerOptions options_;
   int64_t tolerance_ns_;

@@ -16,21 +16,21 @@ namespace stereodist {
 
 // What to ask one camera for.
 struct CameraRequest {
-  std::string device;                 // path as configured
-  V4l2PixelFormat pixel_format;       // a concrete fourcc (auto is resolved before)
-  int width = 640;                    // px
-  int height = 480;                   // px
-  double fps = 30.0;                  // frames per second
-  int buffer_count = 3;               // mmap buffers
+  std::string device;            // path as configured
+  V4l2PixelFormat pixel_format;  // a concrete fourcc (auto is resolved before)
+  int width = 640;               // px
+  int height = 480;              // px
+  double fps = 30.0;             // frames per second
+  int buffer_count = 3;          // mmap buffers
   CameraControls controls;
 };
 
 // What the driver gave.
 struct OpenedCamera {
-  std::unique_ptr<V4l2Capture> capture;  // buffers mapped, not streaming
-  V4l2DeviceFormat format;               // as read back after S_FMT
-  double fps = 0.0;                      // as read back after S_PARM (0 if not reported)
-  CameraInfo info;                       // for the manifest
+  std::unique_ptr<V4l2Capture> capture;     // buffers mapped, not streaming
+  V4l2DeviceFormat format;                  // as read back after S_FMT
+  double fps = 0.0;                         // as read back after S_PARM (0 if not reported)
+  CameraInfo info;                          // for the manifest
   std::vector<std::string> unset_controls;  // "exposure_auto (not supported)", ...
 };
 
@@ -41,8 +41,7 @@ Result<OpenedCamera> OpenCamera(const CameraRequest& request);
 // The two halves of OpenCamera: is `dev` a streaming video capture node (one-line error if
 // not), and configure an opened device.
 Status CheckCaptureDevice(const V4l2Device& dev);
-Result<OpenedCamera> ConfigureCamera(std::unique_ptr<V4l2Device> dev,
-                                     const CameraRequest& request);
+Result<OpenedCamera> ConfigureCamera(std::unique_ptr<V4l2Device> dev, const CameraRequest& request);
 
 // Applies `controls`; returns the ones that could not be set, each with the reason.
 std::vector<std::string> ApplyCameraControls(V4l2Device* device, const CameraControls& controls);

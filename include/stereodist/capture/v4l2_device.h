@@ -18,7 +18,7 @@ namespace stereodist {
 // One control as VIDIOC_QUERY_EXT_CTRL describes it.
 struct V4l2ControlInfo {
   uint32_t id = 0;
-  std::string name;  // the driver's name, e.g. "Exposure, Auto"
+  std::string name;   // the driver's name, e.g. "Exposure, Auto"
   uint32_t type = 0;  // V4L2_CTRL_TYPE_*
   int64_t minimum = 0;
   int64_t maximum = 0;
@@ -26,8 +26,7 @@ struct V4l2ControlInfo {
   uint32_t flags = 0;  // V4L2_CTRL_FLAG_*
 
   bool IsWritable() const {
-    return !(flags & (V4L2_CTRL_FLAG_READ_ONLY | V4L2_CTRL_FLAG_DISABLED |
-                      V4L2_CTRL_FLAG_GRABBED));
+    return !(flags & (V4L2_CTRL_FLAG_READ_ONLY | V4L2_CTRL_FLAG_DISABLED | V4L2_CTRL_FLAG_GRABBED));
   }
 };
 
@@ -59,8 +58,7 @@ class V4l2Device {
 
   Result<V4l2DeviceFormat> GetFormat() const;
   // VIDIOC_S_FMT; returns what the driver made of the request (drivers adjust sizes).
-  Result<V4l2DeviceFormat> SetFormat(V4l2PixelFormat pixel_format, uint32_t width,
-                                     uint32_t height);
+  Result<V4l2DeviceFormat> SetFormat(V4l2PixelFormat pixel_format, uint32_t width, uint32_t height);
 
   // VIDIOC_S_PARM / G_PARM; the rate the driver gave (frames per second). 0 from GetFrameRate
   // means the driver does not report one.

@@ -1,0 +1,107 @@
+// Decoding driver buffers into owned frames: YUYV and GREY with padded strides, MJPEG as
+// delivered, corrupt and short buffers.
+#include "stereodist/capture/frame_decoder.h"
+
+#include <gtest/gtest.h>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+namespace stereodist {
+namespace {
+
+cv::Mat Pattern(int w, int h) {
+  cv::Mat m(h, w, CV_8UC1);
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) m.at<uint8_t>(y, x) = static_cast<uint8_t>((x * 7 + y * 3) & 0xff);
+  }
+  return m;
+}
+
+V4l2DeviceFormat Format(uint32_t fourcc, uint32_t w, uint32_t h, uint32_t stride) {
+  V4l2DeviceFormat f;
+  f.pixel_format.fourcc = fourcc;
+  f.width = w;
+  f.height = h;
+  f.bytes_per_line = stride;
+  f.size_image = stride * h;
+  return f;
+}
+
+TEST(FrameDecoder, YuyvGivesTheYPlaneWithPaddedStride) {
+  const int w = 64, h = 16, stride = 64 * 2 + 32;
+  cv::Mat y = Pattern(w, h);
+  std::vector<uint8_t> buf(stride * h, 0xEE);
+  for (int r = 0; r < h; ++r) {
+    for (int x = 0; x < w; ++x) {
+      buf[r * stride + 2 * x] = y.at<uint8_t>(r, x);
+      buf[r * stride + 2 * x + 1] = 128;  // U/V: neutral chroma
+    }
+  }
+  DecodeOptions o;
+  o.want_color = true;
+  auto f = DecodeFrame(Format(V4L2_PIX_FMT_YUYV, w, h, stride), buf.data(), buf.size(), o);
+  ASSERT_TRUE(f) << f.error().message;
+  EXPECT_EQ(f->pixel_format, "YUYV");
+  ASSERT_EQ(f->gray.type(), CV_8UC1);
+  EXPECT_EQ(cv::norm(f->gray, y, cv::NORM_INF), 0.0);
+  ASSERT_EQ(f->color.type(), CV_8UC3);
+  EXPECT_TRUE(f->stored.empty());
+}
+
+TEST(FrameDecoder, GreyKeepsPngWhenAsked) {
+  const int w = 32, h = 8;
+  cv::Mat y = Pattern(w, h);
+  std::vector<uint8_t> buf(y.data, y.data + w * h);
+  DecodeOptions o;
+  o.keep_stored = true;
+  auto f = DecodeFrame(Format(V4L2_PIX_FMT_GREY, w, h, w), buf.data(), buf.size(), o);
+  ASSERT_TRUE(f) << f.error().message;
+  EXPECT_EQ(f->stored_ext, "png");
+  cv::Mat back = cv::imdecode(f->stored, cv::IMREAD_UNCHANGED);
+  EXPECT_EQ(cv::norm(back, y, cv::NORM_INF), 0.0);
+  // The frame owns its pixels: changing the driver buffer afterwards changes nothing.
+  buf.assign(buf.size(), 0);
+  EXPECT_EQ(cv::norm(f->gray, y, cv::NORM_INF), 0.0);
+}
+
+TEST(FrameDecoder, MjpegDecodesToGrayAndKeepsTheBytesUnchanged) {
+  const int w = 64, h = 48;
+  cv::Mat bgr;
+  cv::cvtColor(Pattern(w, h), bgr, cv::COLOR_GRAY2BGR);
+  std::vector<uint8_t> jpeg;
+  ASSERT_TRUE(cv::imencode(".jpg", bgr, jpeg, {cv::IMWRITE_JPEG_QUALITY, 95}));
+  DecodeOptions o;
+  o.keep_stored = true;
+  auto f = DecodeFrame(Format(V4L2_PIX_FMT_MJPEG, w, h, 0), jpeg.data(), jpeg.size(), o);
+  ASSERT_TRUE(f) << f.error().message;
+  EXPECT_EQ(f->stored, jpeg);
+  EXPECT_EQ(f->stored_ext, "jpg");
+  ASSERT_EQ(f->gray.size(), cv::Size(w, h));
+  EXPECT_LT(cv::norm(f->gray, Pattern(w, h), cv::NORM_L1) / (w * h), 4.0);  // JPEG q95 error
+  o.keep_stored = false;
+  f = DecodeFrame(Format(V4L2_PIX_FMT_MJPEG, w, h, 0), jpeg.data(), jpeg.size(), o);
+  ASSERT_TRUE(f);
+  EXPECT_TRUE(f->stored.empty());
+}
+
+TEST(FrameDecoder, CorruptAndShortFramesAreErrorsNotCrashes) {
+  std::vector<uint8_t> junk(1000, 0x55);
+  auto f = DecodeFrame(Format(V4L2_PIX_FMT_MJPEG, 64, 48, 0), junk.data(), junk.size(), {});
+  ASSERT_FALSE(f);
+  EXPECT_EQ(f.error().code, ErrorCode::kCorrupt);
+  std::vector<uint8_t> truncated = {0xFF, 0xD8, 0xFF, 0xE0, 0, 16};
+  f = DecodeFrame(Format(V4L2_PIX_FMT_MJPEG, 64, 48, 0), truncated.data(), truncated.size(), {});
+  ASSERT_FALSE(f);
+  EXPECT_EQ(f.error().code, ErrorCode::kCorrupt);
+  f = DecodeFrame(Format(V4L2_PIX_FMT_YUYV, 64, 48, 128), junk.data(), junk.size(), {});
+  ASSERT_FALSE(f);
+  EXPECT_EQ(f.error().code, ErrorCode::kCorrupt);
+  EXPECT_NE(f.error().message.find("short frame"), std::string::npos);
+  f = DecodeFrame(Format(V4L2_PIX_FMT_NV12, 8, 8, 8), junk.data(), junk.size(), {});
+  ASSERT_FALSE(f);
+  EXPECT_EQ(f.error().code, ErrorCode::kUnsupported);
+}
+
+}  // namespace
+}  // namespace stereodist
