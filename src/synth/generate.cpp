@@ -278,6 +278,7 @@ Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
   GenerateSummary summary;
   summary.out_dir = o.common.out_dir;
   double render_ms = 0, sensor_ms = 0;
+  bool warned = false;
   for (int i = 0; i < o.frames; ++i) {
     Scene scene;
     scene.Add(wall);
@@ -323,6 +324,13 @@ Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
       t0 = Clock::now();
       img[c] = ApplySensor(radiance, *sensors[c], MixSeed(o.common.seed, i, 100 + c));
       sensor_ms += MsSince(t0);
+    }
+    if (gts.size() == 2 && gts[0].box_px[0] + gts[0].box_px[2] > gts[1].box_px[0] && !warned) {
+      spdlog::warn(
+          "faces: the two faces overlap from frame {} on; the view is too narrow for "
+          "both at --min-depth-m {}",
+          i, o.min_depth_m);
+      warned = true;
     }
     if (Status s = (*out)->Write(static_cast<uint64_t>(i), img[0], img[1]); !s) return s.error();
     for (const auto& gt : gts) {

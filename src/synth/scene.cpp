@@ -9,6 +9,23 @@ namespace stereodist::synth {
 
 namespace {
 constexpr int kMaxHits = 8;
+constexpr float kInvPow2[17] = {1.f,
+                                0.5f,
+                                0.25f,
+                                0.125f,
+                                0.0625f,
+                                0.03125f,
+                                0.015625f,
+                                0.0078125f,
+                                0.00390625f,
+                                0.001953125f,
+                                0.0009765625f,
+                                0.00048828125f,
+                                0.000244140625f,
+                                1.220703125e-4f,
+                                6.103515625e-5f,
+                                3.0517578125e-5f,
+                                1.52587890625e-5f};
 
 float EdgeAlpha(double inside_m, double footprint_m) {
   // Coverage of a footprint-wide box filter by a straight edge `inside_m` inside.
@@ -37,10 +54,10 @@ MipTexture::MipTexture(const cv::Mat& image, double texel_m) : texel_m_(texel_m)
   }
 }
 
-cv::Vec3f MipTexture::Bilinear(int level, double x, double y) const {
+cv::Vec3f MipTexture::Bilinear(int level, float x, float y) const {
   const cv::Mat& m = levels_[level];
-  const double fx = std::floor(x), fy = std::floor(y);
-  const float ax = static_cast<float>(x - fx), ay = static_cast<float>(y - fy);
+  const float fx = std::floor(x), fy = std::floor(y);
+  const float ax = x - fx, ay = y - fy;
   int x0 = static_cast<int>(fx), y0 = static_cast<int>(fy);
   int x1 = x0 + 1, y1 = y0 + 1;
   x0 = std::clamp(x0, 0, m.cols - 1);
@@ -55,17 +72,20 @@ cv::Vec3f MipTexture::Bilinear(int level, double x, double y) const {
 }
 
 cv::Vec3f MipTexture::Sample(double s_m, double t_m, double footprint_m) const {
-  const double x0 = s_m / texel_m_ - 0.5;  // level-0 texel coordinates (centres at integers)
-  const double y0 = t_m / texel_m_ - 0.5;
-  double lod = std::log2(std::max(footprint_m / texel_m_, 1e-6));
+  // Level-0 texel coordinates (centres at integers). Float is ample: textures are < 2^14
+  // texels, so the coordinate error stays below 1e-3 texel.
+  const float x0 = static_cast<float>(s_m / texel_m_ - 0.5);
+  const float y0 = static_cast<float>(t_m / texel_m_ - 0.5);
   const int max_level = static_cast<int>(levels_.size()) - 1;
-  lod = std::clamp(lod, 0.0, static_cast<double>(max_level));
+  const float lod =
+      std::clamp(std::log2(std::max(static_cast<float>(footprint_m / texel_m_), 1e-6f)), 0.f,
+                 static_cast<float>(max_level));
   const int l = std::min(static_cast<int>(lod), max_level);
-  const float frac = static_cast<float>(lod - l);
-  const double sc0 = std::ldexp(1.0, -l);
+  const float frac = lod - static_cast<float>(l);
+  const float sc0 = kInvPow2[l];
   cv::Vec3f c0 = Bilinear(l, x0 * sc0, y0 * sc0);
-  if (frac <= 1e-4f || l == max_level) return c0;
-  const double sc1 = std::ldexp(1.0, -(l + 1));
+  if (frac <= 1e-3f || l == max_level) return c0;
+  const float sc1 = kInvPow2[l + 1];
   cv::Vec3f c1 = Bilinear(l + 1, x0 * sc1, y0 * sc1);
   return c0 * (1.f - frac) + c1 * frac;
 }

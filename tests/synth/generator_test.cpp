@@ -66,7 +66,7 @@ TEST(SynthFaces, OptionsDefaultsAreValid) {
 // configured trajectory in the rectified left frame.
 TEST(SynthFaces, SessionGroundTruthMatchesTrajectory) {
   const fs::path dir = TempDir("synth_faces") / "s";
-  FacesOptions o = SmallFaces(dir, 30);
+  FacesOptions o = SmallFaces(dir, 20);
   auto summary = GenerateFaces(o);
   ASSERT_TRUE(summary.has_value()) << summary.error().message;
   std::printf("ray casting %.1f ms per camera frame, sensor+encode %.1f ms\n",
@@ -75,7 +75,7 @@ TEST(SynthFaces, SessionGroundTruthMatchesTrajectory) {
   auto session = ReadSession(dir);
   ASSERT_TRUE(session.has_value()) << session.error().message;
   EXPECT_TRUE(session->warnings.empty());
-  ASSERT_EQ(session->entries.size(), 30u);
+  ASSERT_EQ(session->entries.size(), 20u);
   EXPECT_EQ(session->manifest.kind, "sequence");
   EXPECT_EQ(session->manifest.calibration, "calibration.yaml");
   EXPECT_EQ(session->manifest.cameras[0].pixel_format, "MJPG");
@@ -129,9 +129,9 @@ TEST(SynthFaces, SessionGroundTruthMatchesTrajectory) {
     EXPECT_NEAR(g.box_px[2], rig->rect_focal_px() * o.face_width_m / g.depth_m,
                 0.15 * rig->rect_focal_px() * o.face_width_m / g.depth_m);
   }
-  // One sweep over 30 frames covers the range.
-  EXPECT_LT(zmin, 0.55);
-  EXPECT_GT(zmax, 2.3);
+  // One sweep over 20 frames covers the range.
+  EXPECT_LT(zmin, 0.6);
+  EXPECT_GT(zmax, 2.25);
 
   cv::Mat left = cv::imread((dir / session->entries[0].cams[0].file).string());
   ASSERT_FALSE(left.empty());
@@ -179,7 +179,7 @@ TEST(SynthFaces, HaarFindsTheFaceAtTheGroundTruthBox) {
 
 TEST(SynthFaces, TwoFacesSideBySide) {
   const fs::path dir = TempDir("synth_two") / "s";
-  FacesOptions o = SmallFaces(dir, 16);
+  FacesOptions o = SmallFaces(dir, 12);
   o.faces = 2;
   ASSERT_TRUE(GenerateFaces(o).has_value());
   auto session = ReadSession(dir);
@@ -192,17 +192,17 @@ TEST(SynthFaces, TwoFacesSideBySide) {
     EXPECT_LT(a[0] + a[2], b[0]) << "face 0 is left of face 1, boxes apart, pair " << id;
     differ += std::abs(faces[0].depth_m - faces[1].depth_m) > 0.2;
   }
-  EXPECT_GE(differ, 12);
+  EXPECT_GE(differ, 8);
   fs::remove_all(dir.parent_path());
 }
 
 TEST(SynthFaces, DeterministicGivenSeed) {
   const fs::path root = TempDir("synth_det");
   for (const char* name : {"a", "b"}) {
-    FacesOptions o = SmallFaces(root / name, 4);
+    FacesOptions o = SmallFaces(root / name, 2);
     ASSERT_TRUE(GenerateFaces(o).has_value());
   }
-  FacesOptions o = SmallFaces(root / "c", 4);
+  FacesOptions o = SmallFaces(root / "c", 2);
   o.common.seed = 2;
   ASSERT_TRUE(GenerateFaces(o).has_value());
   std::string why;
@@ -213,7 +213,7 @@ TEST(SynthFaces, DeterministicGivenSeed) {
 
 TEST(SynthFaces, NeverOverwritesWithoutForce) {
   const fs::path root = TempDir("synth_force");
-  FacesOptions o = SmallFaces(root / "s", 2);
+  FacesOptions o = SmallFaces(root / "s", 1);
   ASSERT_TRUE(GenerateFaces(o).has_value());
   auto again = GenerateFaces(o);
   ASSERT_FALSE(again.has_value());

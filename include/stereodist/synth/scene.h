@@ -29,7 +29,7 @@ class MipTexture {
   int rows() const { return rows_; }
 
  private:
-  cv::Vec3f Bilinear(int level, double x, double y) const;
+  cv::Vec3f Bilinear(int level, float x, float y) const;
   std::vector<cv::Mat> levels_;  // CV_32FC3
   double texel_m_ = 1.0;
   int cols_ = 0;
