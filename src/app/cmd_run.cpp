@@ -1,16 +1,184 @@
-// Placeholder until its owner lands the real command.
+// `stereodist run`: the headless daemon. Measures each face's distance on every frame pair
+// from a frame source and prints one line per pair on stdout.
 #include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <opencv2/core.hpp>
+#include <string>
 
 #include "stereodist/app/commands.h"
+#include "stereodist/app/config.h"
+#include "stereodist/app/source_options.h"
+#include "stereodist/base/event.h"
+#include "stereodist/base/logging.h"
+#include "stereodist/io/calibration.h"
+#include "stereodist/pipeline/annotate.h"
+#include "stereodist/pipeline/face_pipeline.h"
+#include "stereodist/pipeline/output.h"
+#include "stereodist/pipeline/runner.h"
 
 namespace stereodist {
 
+namespace {
+
+namespace fs = std::filesystem;
+
+struct RunFlags {
+  SourceOptions source;
+  std::string calib;
+  std::string config;
+  std::string format;
+  std::string annotate;
+  std::string filter;
+  bool force = false;
+  CLI::Option* pace_opt = nullptr;
+  CLI::Option* fps_opt = nullptr;
+};
+
+// Bad input is exit code 2, anything else that fails at run time 1.
+int ExitCodeFor(const Error& e) {
+  switch (e.code) {
+    case ErrorCode::kInvalidArgument:
+    case ErrorCode::kNotFound:
+    case ErrorCode::kCorrupt:
+    case ErrorCode::kUnsupported:
+      return 2;
+    default:
+      return 1;
+  }
+}
+
+int Fail(const Error& e) {
+  std::fprintf(stderr, "stereodist run: error: %s\n", e.message.c_str());
+  return ExitCodeFor(e);
+}
+
+// The calibration to use: --calib, the config's run.calibration, or the replayed session's.
+Result<fs::path> FindCalibration(const RunFlags& f, const AppConfig& config,
+                                 const FrameSource& source) {
+  if (!f.calib.empty()) return fs::path(f.calib);
+  if (!config.run.calibration.empty()) return fs::path(config.run.calibration);
+  if (const Session* s = ReplayedSession(source)) {
+    std::error_code ec;
+    if (fs::exists(s->dir / "calibration.yaml", ec)) return s->dir / "calibration.yaml";
+    if (!s->manifest.calibration.empty()) {
+      fs::path p(s->manifest.calibration);
+      return p.is_relative() ? s->dir / p : p;
+    }
+    return MakeError(ErrorCode::kInvalidArgument, (s->dir / "calibration.yaml").string() +
+                                                      ": the session has no calibration; pass "
+                                                      "--calib FILE");
+  }
+  return MakeError(ErrorCode::kInvalidArgument, "no calibration: pass --calib FILE");
+}
+
+// The annotation folder must be new or empty unless --force.
+Status PrepareAnnotateDir(const fs::path& dir, bool force) {
+  std::error_code ec;
+  if (fs::exists(dir, ec)) {
+    if (!fs::is_directory(dir, ec)) {
+      return MakeError(ErrorCode::kInvalidArgument, dir.string() + ": --annotate needs a folder");
+    }
+    if (!force && !fs::is_empty(dir, ec)) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       dir.string() + ": folder is not empty (pass --force to overwrite)");
+    }
+    return OkStatus();
+  }
+  fs::create_directories(dir, ec);
+  if (ec) return MakeError(ErrorCode::kIo, dir.string() + ": cannot create: " + ec.message());
+  return OkStatus();
+}
+
+int Run(const RunFlags& f) {
+  // Configuration: defaults, the file, then flags.
+  AppConfig config;
+  if (!f.config.empty()) {
+    auto loaded = LoadConfig(f.config);
+    if (!loaded) return Fail(loaded.error());
+    config = std::move(*loaded);
+  }
+  if (!f.format.empty()) config.run.format = f.format;
+  if (!f.filter.empty()) config.pipeline.filter.enabled = f.filter == "on";
+  SourceOptions src = f.source;
+  if (f.pace_opt->count() == 0) src.pace = config.source.pace;
+  if (f.fps_opt->count() == 0) src.fps = config.source.fps;
+  config.source.pace = src.pace;
+  config.source.fps = src.fps;
+  if (Status s = ValidateConfig(config); !s) return Fail(s.error());
+  auto format = ParseOutputFormat(config.run.format);
+  if (!format) return Fail(format.error());
+  src.live = config.capture;
+  src.fallback_replay = config.source.replay;
+
+  auto source = OpenSource(src);
+  if (!source) return Fail(source.error());
+  auto calib_path = FindCalibration(f, config, **source);
+  if (!calib_path) return Fail(calib_path.error());
+  auto calib = LoadCalibration(*calib_path);
+  if (!calib) return Fail(calib.error());
+  if (config.run.opencv_threads > 0) cv::setNumThreads(config.run.opencv_threads);
+  auto pipeline = FacePipeline::Create(*calib, config.pipeline);
+  if (!pipeline) return Fail(pipeline.error());
+  if (!f.annotate.empty()) {
+    if (Status s = PrepareAnnotateDir(f.annotate, f.force); !s) return Fail(s.error());
+    (*pipeline)->set_keep_rectified(true);
+  }
+  const auto& po = (*pipeline)->options();
+  spdlog::info(
+      "run: {}; calibration {}; depth {:.2f}..{:.2f} m (disparity {:.1f}..{:.1f} px), "
+      "faces {}..{} px, filter {}",
+      (*source)->Describe(), calib_path->string(), po.depth.min_m, po.depth.max_m,
+      (*pipeline)->min_disparity_px(), (*pipeline)->max_disparity_px(), po.detect.min_face_px,
+      po.detect.max_face_px, po.filter.enabled ? "on" : "off");
+
+  StopEvent stop;
+  StopOnSignals(&stop);
+  RunOptions ro;
+  ro.newest_only = (*source)->IsLive() || src.pace == "realtime";
+  ro.max_frames = src.max_frames;
+  bool annotate_failed = false;
+  auto sink = [&](const FrameResult& r) {
+    const std::string line = FormatResult(r, *format);
+    std::fwrite(line.data(), 1, line.size(), stdout);
+    std::fputc('\n', stdout);
+    std::fflush(stdout);
+    if (!f.annotate.empty() && !annotate_failed) {
+      if (Status s = WriteAnnotation(f.annotate, r, f.force); !s) {
+        spdlog::error("--annotate: {} (no more annotations written)", s.error().message);
+        annotate_failed = true;
+      }
+    }
+  };
+  auto summary = RunPipeline(source->get(), pipeline->get(), ro, sink, &stop);
+  if (!summary) return Fail(summary.error());
+  std::fprintf(stderr, "%s\n", FormatSummary(*summary).c_str());
+  if (summary->error) return Fail(*summary->error);
+  return 0;
+}
+
+}  // namespace
+
 void RegisterRunCommand(CLI::App& app, int* exit_code) {
-  auto* sub = app.add_subcommand("run", "(not built yet)");
-  sub->callback([exit_code] {
-    std::fprintf(stderr, "stereodist run: not built yet\n");
-    *exit_code = 1;
-  });
+  auto flags = std::make_shared<RunFlags>();
+  auto* sub = app.add_subcommand(
+      "run", "Measure the distance of every face, per frame pair, from cameras or a replay");
+  AddSourceFlags(sub, &flags->source);
+  flags->pace_opt = sub->get_option("--pace");
+  flags->fps_opt = sub->get_option("--fps");
+  sub->add_option("--calib", flags->calib,
+                  "Calibration file (default: run.calibration, or the replayed session's "
+                  "calibration.yaml)");
+  sub->add_option("--config", flags->config, "Config file (see config/stereodist.yaml)");
+  sub->add_option("--format", flags->format, "Output: text (default) or jsonl")
+      ->check(CLI::IsMember({"text", "jsonl"}));
+  sub->add_option("--annotate", flags->annotate,
+                  "Write the rectified left frames with faces and distances drawn to DIR");
+  sub->add_option("--filter", flags->filter,
+                  "Temporal depth filter: on or off (config filter.enabled)")
+      ->check(CLI::IsMember({"on", "off"}));
+  sub->add_flag("--force", flags->force, "Overwrite files in the --annotate folder");
+  sub->callback([flags, exit_code] { *exit_code = Run(*flags); });
 }
 
 }  // namespace stereodist

@@ -49,10 +49,10 @@ std::vector<cv::Rect2d> MergeOverlapping(const std::vector<cv::Rect2d>& boxes) {
 }  // namespace
 
 std::string DefaultCascadePath() {
-  return std::string(STEREODIST_CASCADE_DIR) + "/haarcascade_frontalface_default.xml";
+  return std::string(STEREODIST_CASCADE_DIR) + "/haarcascade_frontalface_alt2.xml";
 }
 
-bool DetectorOptions::IsValid(std::string* error) const {
+bool FaceDetectorOptions::IsValid(std::string* error) const {
   auto fail = [&](const char* what) {
     if (error) *error = what;
     return false;
@@ -85,7 +85,7 @@ bool DetectorOptions::IsValid(std::string* error) const {
   return true;
 }
 
-Result<std::unique_ptr<FaceDetector>> FaceDetector::Create(const DetectorOptions& options,
+Result<std::unique_ptr<FaceDetector>> FaceDetector::Create(const FaceDetectorOptions& options,
                                                            cv::Size image_size) {
   std::string err;
   if (!options.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, "detect: " + err);

@@ -51,7 +51,7 @@ Result<std::unique_ptr<FacePipeline>> FacePipeline::Create(const StereoCalibrati
   const StereoGeometry& g = p->rectifier_->geometry();
   // Face sizes follow from the depth range: the smallest face is a narrow face at the far
   // end, the largest a wide one at the near end (never more than the image).
-  DetectorOptions& d = p->options_.detect;
+  FaceDetectorOptions& d = p->options_.detect;
   const cv::Size size = calib.image_size;
   if (d.min_face_px == 0) {
     d.min_face_px =

@@ -20,20 +20,20 @@ namespace stereodist {
 // Where opencv-data installs the frontal face cascade on Debian.
 std::string DefaultCascadePath();
 
-struct DetectorOptions {
+struct FaceDetectorOptions {
   std::string cascade_path = DefaultCascadePath();  // Haar cascade XML file
   int min_face_px = 32;              // px; smallest face box searched for (full resolution)
   int max_face_px = 320;             // px; largest face box searched for
-  double search_scale_factor = 1.2;  // pyramid step of the full search (> 1)
+  double search_scale_factor = 1.3;  // pyramid step of the full search (> 1)
   int search_min_neighbors = 3;      // detections that must agree in the full search
-  int search_frames_tracking = 6;    // frames one full search is spread over, faces tracked
+  int search_frames_tracking = 30;   // frames one full search is spread over, faces tracked
   int search_frames_idle = 1;        // frames one full search is spread over, no face tracked
   double track_margin = 0.35;  // search around a known face: box grown by this * size per side
-  int track_window_px = 40;    // px; a tracked face is resized to about this width
-  double track_scale_factor = 1.05;  // pyramid step near a known face
+  int track_window_px = 30;    // px; a tracked face is resized to about this width
+  double track_scale_factor = 1.12;  // pyramid step near a known face
   int track_min_neighbors = 2;       // detections that must agree near a known face
-  double track_min_scale = 0.75;     // face size searched near a known face, relative to it
-  double track_max_scale = 1.35;
+  double track_min_scale = 0.8;      // face size searched near a known face, relative to it
+  double track_max_scale = 1.3;
 
   bool IsValid(std::string* error) const;
 };
@@ -53,7 +53,7 @@ class FaceDetector {
  public:
   // Loads the cascade. A missing or unreadable file is an error naming it (kNotFound or
   // kCorrupt); bad options are kInvalidArgument.
-  static Result<std::unique_ptr<FaceDetector>> Create(const DetectorOptions& options,
+  static Result<std::unique_ptr<FaceDetector>> Create(const FaceDetectorOptions& options,
                                                       cv::Size image_size);
 
   // Detects on a CV_8UC1 image (the rectified left frame). `predicted` are where known faces
@@ -64,7 +64,7 @@ class FaceDetector {
   // Runs a complete full search at once (the first frame, tests).
   std::vector<cv::Rect2d> FullSearch(const cv::Mat& gray);
 
-  const DetectorOptions& options() const { return options_; }
+  const FaceDetectorOptions& options() const { return options_; }
   // Slices in one full search while faces are tracked.
   int slices() const { return static_cast<int>(tracking_slices_.size()); }
 
@@ -82,7 +82,7 @@ class FaceDetector {
   std::vector<cv::Rect2d> RunJobs(const cv::Mat& gray, const Slice& slice);
   std::optional<cv::Rect2d> TrackNear(const cv::Mat& gray, const cv::Rect2d& predicted);
 
-  DetectorOptions options_;
+  FaceDetectorOptions options_;
   cv::Size image_size_;
   cv::CascadeClassifier cascade_;
   cv::Size window_;  // the cascade's training window (24x24 for the default cascade)

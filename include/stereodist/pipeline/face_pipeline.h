@@ -31,7 +31,7 @@ struct DepthRangeOptions {
 
 struct PipelineOptions {
   DepthRangeOptions depth;
-  DetectorOptions detect;  // min_face_px/max_face_px are derived from `depth` when 0
+  FaceDetectorOptions detect;  // min_face_px/max_face_px are derived from `depth` when 0
   RoiDisparityOptions disparity;
   TrackerOptions tracker;
   FilterOptions filter;

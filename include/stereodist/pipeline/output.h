@@ -1,0 +1,29 @@
+// The result lines `stereodist run` prints: human-readable text or JSON lines.
+#pragma once
+
+#include <string>
+
+#include "stereodist/base/result.h"
+#include "stereodist/pipeline/face_pipeline.h"
+
+namespace stereodist {
+
+enum class OutputFormat { kText, kJsonl };
+
+// "text" or "jsonl"; anything else is kInvalidArgument naming the value.
+Result<OutputFormat> ParseOutputFormat(const std::string& name);
+
+// One line, without the newline:
+//   frame 12  t=0.400 s  face 1: 0.874 m ± 0.006  at (-0.052, 0.021) m  conf 0.93
+//   frame 13  t=0.433 s  no face
+std::string FormatText(const FrameResult& result);
+
+// One JSON object, keys in this order (box in rectified left px, lengths in m):
+//   {"frame": 12, "t_ns": 400000000, "skew_ms": 0.0, "faces": [{"id": 1, "box": [x, y, w, h],
+//    "disparity_px": 41.23, "depth_m": 0.874, "sigma_m": 0.006, "xyz_m": [-0.052, 0.021, 0.874],
+//    "confidence": 0.93}]}
+std::string FormatJsonl(const FrameResult& result);
+
+std::string FormatResult(const FrameResult& result, OutputFormat format);
+
+}  // namespace stereodist

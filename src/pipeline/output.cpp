@@ -1,0 +1,68 @@
+#include "stereodist/pipeline/output.h"
+
+#include <cmath>
+#include <cstdio>
+
+namespace stereodist {
+
+namespace {
+
+// printf into a std::string.
+template <typename... Args>
+std::string Fmt(const char* format, Args... args) {
+  char buf[256];
+  const int n = std::snprintf(buf, sizeof(buf), format, args...);
+  return std::string(buf, n > 0 ? static_cast<size_t>(std::min<int>(n, sizeof(buf) - 1)) : 0);
+}
+
+// Fixed-point number without a negative zero ("-0.000" would differ between runs only by
+// the sign of a rounding residue).
+std::string Num(double v, int decimals) {
+  std::string s = Fmt("%.*f", decimals, v);
+  if (s[0] == '-' && s.find_first_not_of("-0.") == std::string::npos) s.erase(0, 1);
+  return s;
+}
+
+}  // namespace
+
+Result<OutputFormat> ParseOutputFormat(const std::string& name) {
+  if (name == "text") return OutputFormat::kText;
+  if (name == "jsonl") return OutputFormat::kJsonl;
+  return MakeError(ErrorCode::kInvalidArgument,
+                   "--format: '" + name + "' is not one of text, jsonl");
+}
+
+std::string FormatText(const FrameResult& r) {
+  std::string s = Fmt("frame %llu  t=%s s", static_cast<unsigned long long>(r.frame),
+                      Num(r.t_ns * 1e-9, 3).c_str());
+  if (r.faces.empty()) return s + "  no face";
+  for (const FaceMeasurement& f : r.faces) {
+    s += "  face " + std::to_string(f.id) + ": " + Num(f.depth_m, 3) + " m \u00b1 " +
+         Num(f.sigma_m, 3) + "  at (" + Num(f.xyz_m[0], 3) + ", " + Num(f.xyz_m[1], 3) +
+         ") m  conf " + Num(f.confidence, 2);
+  }
+  return s;
+}
+
+std::string FormatJsonl(const FrameResult& r) {
+  std::string s = Fmt("{\"frame\": %llu, \"t_ns\": %lld, \"skew_ms\": ",
+                      static_cast<unsigned long long>(r.frame), static_cast<long long>(r.t_ns));
+  s += Num(r.skew_ms, 3) + ", \"faces\": [";
+  for (size_t i = 0; i < r.faces.size(); ++i) {
+    const FaceMeasurement& f = r.faces[i];
+    if (i) s += ", ";
+    s += Fmt("{\"id\": %d, \"box\": [%ld, %ld, %ld, %ld], ", f.id, std::lround(f.box.x),
+             std::lround(f.box.y), std::lround(f.box.width), std::lround(f.box.height));
+    s += "\"disparity_px\": " + Num(f.disparity_px, 3) + ", \"depth_m\": " + Num(f.depth_m, 4) +
+         ", \"sigma_m\": " + Num(f.sigma_m, 4) + ", \"xyz_m\": [" + Num(f.xyz_m[0], 4) + ", " +
+         Num(f.xyz_m[1], 4) + ", " + Num(f.xyz_m[2], 4) +
+         "], \"confidence\": " + Num(f.confidence, 2) + "}";
+  }
+  return s + "]}";
+}
+
+std::string FormatResult(const FrameResult& result, OutputFormat format) {
+  return format == OutputFormat::kJsonl ? FormatJsonl(result) : FormatText(result);
+}
+
+}  // namespace stereodist

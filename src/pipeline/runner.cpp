@@ -1,0 +1,155 @@
+#include "stereodist/pipeline/runner.h"
+
+#include <poll.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <thread>
+#include <vector>
+
+#include "stereodist/base/bounded_queue.h"
+#include "stereodist/base/logging.h"
+
+namespace stereodist {
+
+bool RunOptions::IsValid(std::string* error) const {
+  if (max_frames < 0) {
+    if (error) *error = "max_frames must be >= 0";
+    return false;
+  }
+  if (poll_timeout_ms < 1 || poll_timeout_ms > 1000) {
+    if (error) *error = "poll_timeout_ms must be in [1, 1000]";
+    return false;
+  }
+  return true;
+}
+
+Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
+                               const RunOptions& options, const ResultSink& sink,
+                               const StopEvent* stop) {
+  std::string err;
+  if (!options.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, err);
+  if (Status s = source->Start(); !s) return s.error();
+
+  RunSummary summary;
+  BoundedQueue<StereoFrame> queue(options.newest_only ? 1 : 4, options.newest_only
+                                                                   ? QueueFullPolicy::kDropOldest
+                                                                   : QueueFullPolicy::kBlock);
+  std::atomic<bool> quit{false};
+  StopEvent finished;
+  std::optional<Error> reader_error, pipeline_error;
+  const auto timeout = std::chrono::milliseconds(options.poll_timeout_ms);
+
+  std::thread reader([&] {
+    while (!quit.load()) {
+      Result<StereoFrame> pair = source->Next(options.poll_timeout_ms);
+      if (pair) {
+        if (!queue.Push(std::move(*pair))) break;
+        continue;
+      }
+      const ErrorCode code = pair.error().code;
+      if (code == ErrorCode::kTimeout) continue;
+      if (code != ErrorCode::kEndOfStream && code != ErrorCode::kCancelled) {
+        reader_error = pair.error();
+      }
+      break;
+    }
+    queue.Stop();
+  });
+
+  std::vector<double> total_ms;
+  StageTimes sums;
+  std::thread worker([&] {
+    while (!quit.load()) {
+      std::optional<StereoFrame> pair = queue.Pop(timeout);
+      if (!pair) {
+        if (queue.stopped() && queue.size() == 0) break;
+        continue;
+      }
+      if (quit.load()) break;
+      if (pair->left.gray.empty() || pair->right.gray.empty()) {
+        ++summary.skipped;
+        spdlog::warn("pair {}: no image, skipped", pair->pair_id);
+        continue;
+      }
+      Result<FrameResult> res = pipeline->Process(*pair);
+      if (!res) {
+        pipeline_error = res.error();
+        break;
+      }
+      ++summary.frames;
+      summary.faces += res->faces.size();
+      summary.frames_with_face += !res->faces.empty();
+      total_ms.push_back(res->times.total_ns * 1e-6);
+      sums.rectify_ns += res->times.rectify_ns;
+      sums.detect_ns += res->times.detect_ns;
+      sums.disparity_ns += res->times.disparity_ns;
+      sums.other_ns += res->times.other_ns;
+      sink(*res);
+      if (options.max_frames > 0 && static_cast<int64_t>(summary.frames) >= options.max_frames) {
+        break;
+      }
+    }
+    finished.Signal();
+  });
+
+  // Wait for the pipeline to finish or for a stop request, whichever comes first.
+  while (!finished.IsSignalled()) {
+    pollfd fds[2] = {{finished.fd(), POLLIN, 0}, {stop ? stop->fd() : -1, POLLIN, 0}};
+    poll(fds, stop ? 2 : 1, options.poll_timeout_ms);
+    if (stop && stop->IsSignalled()) {
+      summary.interrupted = true;
+      break;
+    }
+  }
+  quit.store(true);
+  source->Stop();
+  queue.Stop();
+  worker.join();
+  reader.join();
+
+  if (pipeline_error) {
+    summary.error = pipeline_error;
+  } else if (reader_error) {
+    summary.error = reader_error;
+  }
+  const SourceStats st = source->Stats();
+  summary.dropped = queue.dropped() + st.frames_dropped;
+  summary.decode_failures = st.decode_failures;
+  if (!total_ms.empty()) {
+    const double n = static_cast<double>(total_ms.size());
+    double sum = 0;
+    for (double t : total_ms) sum += t;
+    summary.mean_ms = sum / n;
+    std::vector<double> sorted = total_ms;
+    std::sort(sorted.begin(), sorted.end());
+    summary.median_ms = sorted[sorted.size() / 2];
+    summary.p95_ms = sorted[std::min(sorted.size() - 1, static_cast<size_t>(0.95 * n))];
+    summary.stages.rectify_ms = sums.rectify_ns * 1e-6 / n;
+    summary.stages.detect_ms = sums.detect_ns * 1e-6 / n;
+    summary.stages.disparity_ms = sums.disparity_ns * 1e-6 / n;
+    summary.stages.other_ms = sums.other_ns * 1e-6 / n;
+  }
+  return summary;
+}
+
+std::string FormatSummary(const RunSummary& s) {
+  char buf[512];
+  const double pct = s.frames ? 100.0 * s.frames_with_face / s.frames : 0.0;
+  std::snprintf(buf, sizeof(buf),
+                "summary: %llu frames, %llu with a face (%.1f%%), %llu dropped, %llu decode "
+                "failures, %llu skipped; processing %.2f ms per pair (median %.2f, p95 %.2f); "
+                "stages: rectify %.2f, detect %.2f, disparity %.2f, other %.2f ms%s",
+                static_cast<unsigned long long>(s.frames),
+                static_cast<unsigned long long>(s.frames_with_face), pct,
+                static_cast<unsigned long long>(s.dropped),
+                static_cast<unsigned long long>(s.decode_failures),
+                static_cast<unsigned long long>(s.skipped), s.mean_ms, s.median_ms, s.p95_ms,
+                s.stages.rectify_ms, s.stages.detect_ms, s.stages.disparity_ms, s.stages.other_ms,
+                s.interrupted ? " (interrupted)" : "");
+  return buf;
+}
+
+}  // namespace stereodist
