@@ -1,0 +1,190 @@
+#include "stereodist/detect/face_detector.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/objdetect.hpp>
+
+namespace stereodist {
+namespace {
+
+namespace fs = std::filesystem;
+
+const cv::Size kSize(640, 480);
+
+// The face box in a photo, found once with a slow, careful search (the way the synthetic
+// data generator finds it), so scenes can be built with a face of a known size and place.
+cv::Rect2d ReferenceFace(const std::string& name, const cv::Mat& photo) {
+  static std::map<std::string, cv::Rect2d> cache;
+  if (auto it = cache.find(name); it != cache.end()) return it->second;
+  cv::CascadeClassifier c(std::string(STEREODIST_CASCADE_DIR) +
+                          "/haarcascade_frontalface_default.xml");
+  std::vector<cv::Rect> faces;
+  std::vector<int> neighbours;
+  if (!c.empty()) c.detectMultiScale(photo, faces, neighbours, 1.05, 5, 0, cv::Size(40, 40));
+  cv::Rect2d best;
+  int most = -1;
+  // The detection most neighbours agree on is the face; weaker ones are clutter.
+  for (size_t i = 0; i < faces.size(); ++i) {
+    if (neighbours[i] > most) {
+      most = neighbours[i];
+      best = faces[i];
+    }
+  }
+  cache[name] = best;
+  return best;
+}
+
+// A 640x480 scene of smooth grey clutter with `photo` pasted so that its face is `face_px`
+// wide with its top-left corner at (x, y). `truth` gets that face box.
+cv::Mat Scene(const std::string& photo, int face_px, int x, int y, cv::Rect2d* truth = nullptr,
+              uint64_t seed = 1) {
+  cv::Mat scene(kSize, CV_8U);
+  cv::RNG rng(seed);
+  rng.fill(scene, cv::RNG::UNIFORM, 60, 200);
+  cv::GaussianBlur(scene, scene, cv::Size(0, 0), 3.0);
+  cv::Mat img =
+      cv::imread(std::string(STEREODIST_TEST_DATA_DIR) + "/faces/" + photo, cv::IMREAD_GRAYSCALE);
+  if (img.empty()) return cv::Mat();
+  const cv::Rect2d ref = ReferenceFace(photo, img);
+  if (ref.width <= 0) return cv::Mat();
+  const double scale = face_px / ref.width;
+  cv::Mat small;
+  cv::resize(img, small, cv::Size(), scale, scale, cv::INTER_AREA);
+  const int ox = x - static_cast<int>(std::lround(ref.x * scale));
+  const int oy = y - static_cast<int>(std::lround(ref.y * scale));
+  const cv::Rect image(0, 0, kSize.width, kSize.height);
+  const cv::Rect dst = cv::Rect(ox, oy, small.cols, small.rows) & image;
+  small(cv::Rect(dst.x - ox, dst.y - oy, dst.width, dst.height)).copyTo(scene(dst));
+  if (truth) *truth = cv::Rect2d(x, y, ref.width * scale, ref.height * scale);
+  return scene;
+}
+
+double Iou(const cv::Rect2d& a, const cv::Rect2d& b) {
+  const double i = (a & b).area();
+  return i / (a.area() + b.area() - i);
+}
+
+FaceDetectorOptions Options() {
+  FaceDetectorOptions o;
+  o.min_face_px = 30;
+  o.max_face_px = 300;
+  o.search_frames_tracking = 8;
+  return o;
+}
+
+TEST(FaceDetectorOptions, DefaultsAreValid) {
+  std::string err;
+  EXPECT_TRUE(FaceDetectorOptions{}.IsValid(&err)) << err;
+  FaceDetectorOptions o;
+  o.max_face_px = 10;
+  EXPECT_FALSE(o.IsValid(&err));
+  EXPECT_NE(err.find("max_face_px"), std::string::npos) << err;
+}
+
+TEST(FaceDetector, MissingCascadeIsAnErrorNamingTheFile) {
+  FaceDetectorOptions o = Options();
+  o.cascade_path = "/nonexistent/cascade.xml";
+  auto d = FaceDetector::Create(o, kSize);
+  ASSERT_FALSE(d.has_value());
+  EXPECT_EQ(d.error().code, ErrorCode::kNotFound);
+  EXPECT_NE(d.error().message.find("/nonexistent/cascade.xml"), std::string::npos);
+}
+
+TEST(FaceDetector, UnreadableCascadeIsAnErrorNamingTheFile) {
+  const fs::path p = fs::temp_directory_path() / "stereodist_bad_cascade.xml";
+  std::ofstream(p) << "<opencv_storage><nonsense/></opencv_storage>\n";
+  FaceDetectorOptions o = Options();
+  o.cascade_path = p.string();
+  auto d = FaceDetector::Create(o, kSize);
+  ASSERT_FALSE(d.has_value());
+  EXPECT_EQ(d.error().code, ErrorCode::kCorrupt);
+  EXPECT_NE(d.error().message.find(p.string()), std::string::npos);
+  fs::remove(p);
+}
+
+TEST(FaceDetector, FindsRealFacesAtSeveralSizes) {
+  auto d = FaceDetector::Create(Options(), kSize);
+  if (!d && d.error().code == ErrorCode::kNotFound) GTEST_SKIP() << d.error().message;
+  ASSERT_TRUE(d.has_value()) << d.error().message;
+  int found = 0, cases = 0;
+  for (const char* photo :
+       {"grace_hopper.jpg", "obama_2012_official_400x500.jpg", "astronaut_eileen_collins.png"}) {
+    for (int face_px : {50, 80, 130}) {
+      cv::Rect2d truth;
+      const cv::Mat scene = Scene(photo, face_px, 250, 150, &truth);
+      ASSERT_FALSE(scene.empty()) << photo;
+      ++cases;
+      const std::vector<cv::Rect2d> faces = (*d)->FullSearch(scene);
+      EXPECT_LE(faces.size(), 1u) << photo << " at " << face_px << " px: a false face";
+      for (const cv::Rect2d& f : faces) found += Iou(f, truth) > 0.4;
+    }
+  }
+  // Haar cascades miss some faces at the coarse pyramid step of the full search (tracking
+  // then uses a finer one); most must be found.
+  EXPECT_GE(found, cases - 2) << found << " of " << cases;
+}
+
+TEST(FaceDetector, TracksAMovingFaceNearItsPrediction) {
+  auto d = FaceDetector::Create(Options(), kSize);
+  if (!d && d.error().code == ErrorCode::kNotFound) GTEST_SKIP() << d.error().message;
+  ASSERT_TRUE(d.has_value());
+  cv::Rect2d box;
+  ASSERT_FALSE(Scene("grace_hopper.jpg", 90, 150, 60, &box).empty());
+  for (int step = 1; step <= 5; ++step) {
+    cv::Rect2d truth;
+    const cv::Mat scene = Scene("grace_hopper.jpg", 90, 150 + 6 * step, 60 + 2 * step, &truth);
+    const DetectionResult r = (*d)->Detect(scene, {box});
+    ASSERT_EQ(r.tracked.size(), 1u);
+    ASSERT_TRUE(r.tracked[0].has_value()) << "lost at step " << step;
+    EXPECT_GT(Iou(*r.tracked[0], truth), 0.6);
+    EXPECT_TRUE(r.found.empty()) << "the tracked face must not be reported as new";
+    box = *r.tracked[0];
+  }
+}
+
+// With a face tracked, one full search is spread over search_frames_tracking frames: a second
+// face appears in `found` within that many frames.
+TEST(FaceDetector, NewFaceIsFoundWithinOneStaggeredSearch) {
+  FaceDetectorOptions o = Options();
+  auto d = FaceDetector::Create(o, kSize);
+  if (!d && d.error().code == ErrorCode::kNotFound) GTEST_SKIP() << d.error().message;
+  ASSERT_TRUE(d.has_value());
+  EXPECT_EQ((*d)->slices(), o.search_frames_tracking);
+  cv::Rect2d tracked, second;
+  cv::Mat scene = Scene("grace_hopper.jpg", 80, 80, 120, &tracked);
+  const cv::Mat other = Scene("obama_2012_official_400x500.jpg", 80, 420, 140, &second, 2);
+  ASSERT_FALSE(scene.empty() || other.empty());
+  other(cv::Rect(340, 0, 300, 480)).copyTo(scene(cv::Rect(340, 0, 300, 480)));
+  int found_at = -1;
+  for (int frame = 0; frame < o.search_frames_tracking && found_at < 0; ++frame) {
+    const DetectionResult r = (*d)->Detect(scene, {tracked});
+    EXPECT_EQ(r.search_slices, o.search_frames_tracking);
+    ASSERT_TRUE(r.tracked[0].has_value());
+    if (!r.found.empty()) {
+      EXPECT_GT(Iou(r.found[0], second), 0.4);
+      found_at = frame;
+    }
+  }
+  EXPECT_GE(found_at, 0) << "the second face was not found in one full search";
+}
+
+TEST(FaceDetector, NoFaceInClutter) {
+  auto d = FaceDetector::Create(Options(), kSize);
+  if (!d && d.error().code == ErrorCode::kNotFound) GTEST_SKIP() << d.error().message;
+  ASSERT_TRUE(d.has_value());
+  cv::Mat scene(kSize, CV_8U);
+  cv::RNG rng(5);
+  rng.fill(scene, cv::RNG::UNIFORM, 60, 200);
+  cv::GaussianBlur(scene, scene, cv::Size(0, 0), 3.0);
+  EXPECT_TRUE((*d)->FullSearch(scene).empty());
+}
+
+}  // namespace
+}  // namespace stereodist
