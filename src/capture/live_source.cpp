@@ -205,7 +205,7 @@ class LiveSource final : public FrameSource {
     uint64_t sequence_base = 0;  // added to rebased sequence numbers (continues after reopen)
     uint64_t next_sequence = 0;
     int64_t lost_since_ns = 0;
-    bool fault_reported = false;
+    bool in_fault = false;  // between a fault and the next frame
     bool warned_clock = false;
     int backoff_ms = 0;
     std::atomic<bool> restart_requested{false};  // set by the other thread (pairing stall)
@@ -249,9 +249,11 @@ class LiveSource final : public FrameSource {
       if (fds[1].revents & POLLIN) break;
       if (r == 0) continue;
       if (fds[0].revents & (POLLIN | POLLERR | POLLHUP | POLLNVAL)) {
-        // On POLLERR still try DQBUF: it gives the errno (EIO after a fatal streaming error,
-        // ENODEV after an unplug) for the message.
-        if (!Drain(side) && (fds[0].revents & (POLLERR | POLLHUP | POLLNVAL))) {
+        // One buffer per wake-up: poll returns at once if more are ready, and DQBUF is never
+        // called on an empty queue (libv4l2 would complain about EAGAIN). On POLLERR still try
+        // DQBUF: it gives the errno (EIO after a fatal streaming error, ENODEV after an
+        // unplug) for the message.
+        if (!ReadOne(side) && (fds[0].revents & (POLLERR | POLLHUP | POLLNVAL))) {
           if (capture_[side]) Fault(side, "device reported an error (POLLERR)");
         }
       }
@@ -261,10 +263,10 @@ class LiveSource final : public FrameSource {
     stats_.cameras[side].streaming = false;
   }
 
-  // Dequeues every ready buffer. Returns true if at least one frame came.
-  bool Drain(int side) {
-    bool any = false;
-    for (;;) {
+  // Dequeues one buffer if one is ready, decodes it and hands it to the pairer. Returns true if
+  // a buffer came.
+  bool ReadOne(int side) {
+    {
       std::optional<Frame> frame;
       bool jpeg = format_[side].pixel_format.IsJpeg();
       bool failed_decode = false;
@@ -297,15 +299,23 @@ class LiveSource final : public FrameSource {
       });
       if (!got) {
         Fault(side, got.error().message);
-        return any;
+        return false;
       }
-      if (!*got) return any;
-      any = true;
-      state_[side].last_frame_ns = MonotonicNowNs();
+      if (!*got) return false;
+      CameraState& cam = state_[side];
+      cam.last_frame_ns = MonotonicNowNs();
+      if (cam.in_fault) {
+        // The episode ends with the first frame, not with a successful reopen: a camera that
+        // reopens but stays silent is still the same fault.
+        cam.in_fault = false;
+        cam.backoff_ms = options_.reopen_backoff_min_ms;
+        spdlog::info("{}: streaming again after {:.1f} s", Name(side),
+                     (cam.last_frame_ns.load() - cam.lost_since_ns) / 1e9);
+      }
       if (failed_decode) {
         std::lock_guard lock(mutex_);
         ++stats_.cameras[side].decode_failures;
-        continue;
+        return true;
       }
       DecodeOptions d;
       d.want_color = options_.want_color;
@@ -319,9 +329,10 @@ class LiveSource final : public FrameSource {
       if (!post) {
         std::lock_guard lock(mutex_);
         ++stats_.cameras[side].decode_failures;
-        continue;
+        return true;
       }
       Deliver(side, std::move(*frame));
+      return true;
     }
   }
 
@@ -402,21 +413,25 @@ class LiveSource final : public FrameSource {
 
   int64_t state_last_timestamp(int side) const { return last_timestamp_[side]; }
 
-  // The camera failed: say so (once per episode), close it and forget its pending frames.
+  // The camera failed: say so once per episode (an episode lasts until a frame comes again),
+  // close it and forget its pending frames. `report` false: a deliberate restart.
   void Fault(int side, const std::string& what, bool report = true) {
     CameraState& cam = state_[side];
     capture_[side].reset();  // closing the last handle lets vivid (and USB) reconnect
-    cam.lost_since_ns = MonotonicNowNs();
     cam.have_sequence = false;
-    cam.backoff_ms = options_.reopen_backoff_min_ms;
+    const bool new_episode = report && !cam.in_fault;
+    if (new_episode) {
+      cam.in_fault = true;
+      cam.lost_since_ns = MonotonicNowNs();
+      cam.backoff_ms = options_.reopen_backoff_min_ms;
+    }
     {
       std::lock_guard lock(mutex_);
       pairer_.ResetSide(static_cast<Pairer::Side>(side));
       stats_.cameras[side].streaming = false;
-      if (report) ++stats_.cameras[side].faults;
+      if (new_episode) ++stats_.cameras[side].faults;
     }
-    if (report && !cam.fault_reported) {
-      cam.fault_reported = true;
+    if (new_episode) {
       spdlog::warn("{}: {}; measurement paused, reopening it when it is back", Name(side), what);
     } else {
       spdlog::debug("{}: {}", Name(side), what);
@@ -448,18 +463,13 @@ class LiveSource final : public FrameSource {
     cam.last_frame_ns = now;
     cam.stream_start_ns = now;
     cam.have_sequence = false;
-    cam.backoff_ms = options_.reopen_backoff_min_ms;
-    {
-      std::lock_guard lock(mutex_);
-      stats_.cameras[side].streaming = true;
-      ++stats_.cameras[side].reopens;
-      last_pair_ns_ = now;
-    }
-    if (cam.fault_reported) {
-      spdlog::info("{}: streaming again after {:.1f} s", Name(side),
-                   (now - cam.lost_since_ns) / 1e9);
-    }
-    cam.fault_reported = false;
+    // A reopened camera that stays silent stalls again: back off further next time.
+    cam.backoff_ms = std::min(cam.backoff_ms * 2, options_.reopen_backoff_max_ms);
+    spdlog::debug("{}: reopened", Name(side));
+    std::lock_guard lock(mutex_);
+    stats_.cameras[side].streaming = true;
+    ++stats_.cameras[side].reopens;
+    last_pair_ns_ = now;
   }
 
   const LiveOptions options_;

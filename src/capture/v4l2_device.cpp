@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <libv4l2.h>
+#include <spdlog/spdlog.h>
 #include <sys/ioctl.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -9,7 +10,9 @@
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
+#include <mutex>
 
 #include "stereodist/capture/v4l2_ioctl.h"
 
@@ -43,7 +46,22 @@ ErrorCode ErrorCodeFromErrno(int err) {
   }
 }
 
+namespace {
+// libv4l2 prints its own error lines on stderr (also for EBUSY a caller handles); this program
+// reports every failure itself, naming the device and the request, so libv4l2's lines go to
+// /dev/null unless debug logging is on.
+void QuietLibv4l2() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    if (v4l2_log_file == nullptr && spdlog::get_level() > spdlog::level::debug) {
+      v4l2_log_file = std::fopen("/dev/null", "w");
+    }
+  });
+}
+}  // namespace
+
 Result<std::unique_ptr<V4l2Device>> V4l2Device::Open(const std::string& path) {
+  QuietLibv4l2();
   struct stat st {};
   if (::stat(path.c_str(), &st) != 0) {
     int err = errno;

@@ -1,0 +1,675 @@
+// Real-driver tests: the project's capture code against the kernel's vivid driver, inside a
+// qemu VM booted from Debian's own kernel (tools/vivid/run_vivid_tests.sh).
+//
+// The same binary runs in two places. Inside the VM (STEREODIST_IN_VM set) the tests talk to
+// /dev/video0 and /dev/video1 (two vivid webcams) and /dev/video2..5 (two vivid HDMI
+// loopbacks, capture + output). On the host each test reports the result its twin had in the
+// VM batch (the ctest fixture `vivid_vm_batch` boots the VM once for all of them): passed,
+// failed with the VM's failure text, or skipped with the reason (no qemu, no kernel package).
+#include <gtest/gtest.h>
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <numeric>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+#include <thread>
+
+#include "stereodist/base/files.h"
+#include "stereodist/base/logging.h"
+#include "stereodist/capture/live_source.h"
+#include "stereodist/capture/v4l2_camera.h"
+#include "stereodist/capture/v4l2_capture.h"
+#include "stereodist/capture/v4l2_device.h"
+#include "stereodist/io/session.h"
+#include "test_util.h"
+
+namespace stereodist {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+bool InVm() { return std::getenv("STEREODIST_IN_VM") != nullptr; }
+
+fs::path ResultsDir() {
+  if (const char* d = std::getenv("STEREODIST_VM_RESULTS")) return d;
+  return fs::path(STEREODIST_BINARY_DIR) / "vivid" / "results";
+}
+
+std::string CurrentTestName() {
+  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+  return std::string(info->test_suite_name()) + "." + info->name();
+}
+
+// What the VM batch said about one test.
+struct HostReport {
+  enum Kind { kPassed, kFailed, kSkipped } kind = kFailed;
+  std::string message;
+};
+
+HostReport ReportFromVm(const std::string& test) {
+  HostReport r;
+  const fs::path dir = ResultsDir();
+  std::error_code ec;
+  if (fs::exists(dir / "skip_reason", ec)) {
+    std::ifstream in(dir / "skip_reason");
+    std::getline(in, r.message);
+    r.kind = HostReport::kSkipped;
+    r.message = "vivid VM not available here: " + r.message;
+    return r;
+  }
+  const fs::path file = dir / "vivid_test.json";
+  std::ifstream in(file);
+  if (!in) {
+    r.message = "no VM results at " + file.string() +
+                " (run through ctest, whose fixture vivid_vm_batch boots the VM, or "
+                "tools/vivid/run_vivid_tests.sh BUILD_DIR); see " +
+                (dir / "console.log").string();
+    return r;
+  }
+  json j;
+  try {
+    in >> j;
+  } catch (const std::exception& e) {
+    r.message = file.string() + ": unreadable: " + e.what();
+    return r;
+  }
+  const auto dot = test.find('.');
+  const std::string suite = test.substr(0, dot), name = test.substr(dot + 1);
+  for (const auto& s : j["testsuites"]) {
+    if (s["name"] != suite) continue;
+    for (const auto& t : s["testsuite"]) {
+      if (t["name"] != name) continue;
+      if (t.contains("failures")) {
+        for (const auto& f : t["failures"]) r.message += f["failure"].get<std::string>() + "\n";
+        r.message += "(see " + (dir / "guest_output.log").string() + ")";
+        return r;
+      }
+      if (t["result"] == "SKIPPED") {
+        r.kind = HostReport::kSkipped;
+        std::ifstream skips(dir / "skip_reasons.tsv");
+        std::string line;
+        while (std::getline(skips, line)) {
+          if (line.rfind(test + "\t", 0) == 0) r.message = line.substr(test.size() + 1);
+        }
+        if (r.message.empty()) r.message = "skipped in the VM";
+        return r;
+      }
+      r.kind = HostReport::kPassed;
+      r.message = "passed in the vivid VM in " + t["time"].get<std::string>();
+      return r;
+    }
+  }
+  r.message = test + " did not run in the VM (crash or timeout?); see " +
+              (dir / "guest_output.log").string();
+  return r;
+}
+
+// First statement of every test: on the host, report the VM's verdict and return.
+#define VIVID_TEST_BODY_IN_VM()                                      \
+  do {                                                               \
+    if (!InVm()) {                                                   \
+      HostReport r = ReportFromVm(CurrentTestName());                \
+      if (r.kind == HostReport::kSkipped) GTEST_SKIP() << r.message; \
+      if (r.kind == HostReport::kFailed) FAIL() << r.message;        \
+      SUCCEED() << r.message;                                        \
+      return;                                                        \
+    }                                                                \
+  } while (0)
+
+// A skip inside the VM, with its reason kept for the host report.
+#define VIVID_SKIP(reason)                                          \
+  do {                                                              \
+    std::ofstream(ResultsDir() / "skip_reasons.tsv", std::ios::app) \
+        << CurrentTestName() << "\t" << (reason) << "\n";           \
+    GTEST_SKIP() << (reason);                                       \
+  } while (0)
+
+constexpr const char* kLeft = "/dev/video0";
+constexpr const char* kRight = "/dev/video1";
+constexpr double kVividFps = 25.0;  // fastest vivid rate at 640x480
+
+// Appends one measurement to RESULTS/vivid_bench.json (read by tools/bench for the README).
+void RecordBench(const std::string& key, const json& value) {
+  const fs::path file = ResultsDir() / "vivid_bench.json";
+  json all = json::object();
+  if (std::ifstream in(file); in) {
+    try {
+      in >> all;
+    } catch (...) {
+      all = json::object();
+    }
+  }
+  all[key] = value;
+  std::ofstream(file) << all.dump(2) << "\n";
+}
+
+std::unique_ptr<V4l2Device> OpenControlHandle(const std::string& path) {
+  auto d = V4l2Device::Open(path);
+  EXPECT_TRUE(d) << d.error().message;
+  return d ? std::move(*d) : nullptr;
+}
+
+// Sets a vivid control by its name through a handle of its own (controls belong to the
+// device, not the file handle).
+void SetVividControl(const std::string& path, const std::string& name, int64_t value) {
+  auto dev = OpenControlHandle(path);
+  ASSERT_TRUE(dev);
+  auto ctl = dev->FindControl(name);
+  ASSERT_TRUE(ctl) << path << " has no control " << name;
+  Status s = dev->SetControl(ctl->id, value);
+  ASSERT_TRUE(s) << s.error().message;
+}
+
+LiveOptions VividOptions() {
+  LiveOptions o;
+  o.left_device = kLeft;
+  o.right_device = kRight;
+  o.pixel_format = "auto";
+  o.width = 640;
+  o.height = 480;
+  o.fps = kVividFps;
+  o.frame_timeout_ms = 1000;
+  o.reopen_backoff_min_ms = 100;
+  o.reopen_backoff_max_ms = 800;
+  o.controls.exposure = "leave";
+  o.controls.white_balance = "leave";
+  return o;
+}
+
+struct PairMeta {
+  uint64_t pair_id;
+  double skew_ms;
+  int64_t left_ns, right_ns;
+  uint64_t left_seq, right_seq;
+  double latency_ms;  // CLOCK_MONOTONIC now minus the pair's later timestamp, at Next()
+  double mean_gray;
+};
+
+// Takes pairs for `duration_ms` (or until `max_pairs`).
+std::vector<PairMeta> Collect(FrameSource* src, int duration_ms, size_t max_pairs = 1u << 30,
+                              const std::function<void(int64_t elapsed_ms)>& tick = {}) {
+  std::vector<PairMeta> out;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (;;) {
+    const auto elapsed =
+        std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::steady_clock::now() - t0)
+            .count();
+    if (elapsed >= duration_ms || out.size() >= max_pairs) break;
+    if (tick) tick(elapsed);
+    auto p = src->Next(100);
+    if (!p) {
+      EXPECT_EQ(p.error().code, ErrorCode::kTimeout) << p.error().message;
+      if (p.error().code != ErrorCode::kTimeout) break;
+      continue;
+    }
+    const int64_t now = MonotonicNowNs();
+    PairMeta m{p->pair_id,
+               p->skew_ms,
+               p->left.timestamp_ns,
+               p->right.timestamp_ns,
+               p->left.sequence,
+               p->right.sequence,
+               (now - std::max(p->left.timestamp_ns, p->right.timestamp_ns)) / 1e6,
+               cv::mean(p->left.gray)[0]};
+    out.push_back(m);
+  }
+  return out;
+}
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return NAN;
+  std::sort(v.begin(), v.end());
+  return v[static_cast<size_t>(
+      std::min<double>(v.size() - 1, std::floor(q * (v.size() - 1) + 0.5)))];
+}
+
+json Distribution(const std::vector<double>& v) {
+  return {{"n", v.size()},
+          {"min", Percentile(v, 0)},
+          {"p50", Percentile(v, 0.5)},
+          {"p90", Percentile(v, 0.9)},
+          {"p99", Percentile(v, 0.99)},
+          {"max", Percentile(v, 1)}};
+}
+
+double CpuSeconds() {
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  return ru.ru_utime.tv_sec + ru.ru_stime.tv_sec +
+         (ru.ru_utime.tv_usec + ru.ru_stime.tv_usec) / 1e6;
+}
+
+void ExpectAllWithinTolerance(const std::vector<PairMeta>& pairs, double tolerance_ms) {
+  for (const auto& p : pairs) {
+    ASSERT_LE(std::abs(p.skew_ms), tolerance_ms + 1e-9)
+        << "pair " << p.pair_id << " mixes frames " << p.skew_ms << " ms apart";
+    ASSERT_NEAR(p.skew_ms, (p.right_ns - p.left_ns) / 1e6, 1e-6);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+
+TEST(Vivid, DevicesCommandListsTheCaptureNodes) {
+  VIVID_TEST_BODY_IN_VM();
+  auto r = testing::RunCommand(testing::StereodistBinary() + " devices --format json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  json j = json::parse(r.out);
+  std::map<std::string, json> by_node;
+  for (const auto& d : j) by_node[d["node"]] = d;
+  ASSERT_TRUE(by_node.count(kLeft) && by_node.count(kRight)) << r.out.substr(0, 2000);
+  EXPECT_EQ(by_node.count("/dev/video3"), 0u) << "an output node is not a capture device";
+  const json& d = by_node[kLeft];
+  EXPECT_EQ(d["driver"], "vivid");
+  EXPECT_EQ(d["bus"], "platform:vivid-000");
+  bool yuyv_640x480_25 = false;
+  for (const auto& f : d["formats"]) {
+    EXPECT_NE(f["fourcc"], "MJPG") << "vivid has no MJPEG";
+    if (f["fourcc"] != "YUYV") continue;
+    for (const auto& s : f["sizes"]) {
+      if (s["width"] == 640 && s["height"] == 480) {
+        for (double fps : s["fps"]) yuyv_640x480_25 |= std::abs(fps - 25.0) < 1e-6;
+      }
+    }
+  }
+  EXPECT_TRUE(yuyv_640x480_25);
+  auto text = testing::RunCommand(testing::StereodistBinary() + " devices");
+  ASSERT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("/dev/video0: vivid (driver vivid, bus platform:vivid-000)"),
+            std::string::npos)
+      << text.out;
+  EXPECT_NE(text.out.find("640x480 @ "), std::string::npos);
+}
+
+TEST(Vivid, OpenNegotiatesFormatAndRateAndReadsThemBack) {
+  VIVID_TEST_BODY_IN_VM();
+  CameraRequest req;
+  req.device = kLeft;
+  req.pixel_format = V4l2PixelFormat{V4L2_PIX_FMT_YUYV};
+  req.width = 640;
+  req.height = 480;
+  req.fps = 30;  // more than vivid gives at this size
+  auto cam = OpenCamera(req);
+  ASSERT_TRUE(cam) << cam.error().message;
+  EXPECT_EQ(cam->format.width, 640u);
+  EXPECT_EQ(cam->format.height, 480u);
+  EXPECT_EQ(cam->format.bytes_per_line, 1280u);
+  EXPECT_GT(cam->fps, 0);
+  EXPECT_LE(cam->fps, 30.0);
+  EXPECT_EQ(cam->info.name, "vivid");
+  EXPECT_EQ(cam->info.pixel_format, "YUYV");
+  EXPECT_EQ(cam->info.fps, cam->fps);
+  EXPECT_TRUE(cam->capture->monotonic());
+  EXPECT_GE(cam->capture->buffer_count(), 3);
+  cam->capture.reset();
+
+  // S_PARM after S_FMT: vivid falls back to 5 fps on every S_FMT; the rate asked must stick.
+  req.fps = 25;
+  cam = OpenCamera(req);
+  ASSERT_TRUE(cam) << cam.error().message;
+  EXPECT_DOUBLE_EQ(cam->fps, 25.0);
+  cam->capture.reset();
+
+  // A size vivid does not have: the driver picks one, and we report what it gave.
+  req.width = 800;
+  req.height = 600;
+  req.pixel_format = V4l2PixelFormat{V4L2_PIX_FMT_GREY};
+  cam = OpenCamera(req);
+  ASSERT_TRUE(cam) << cam.error().message;
+  EXPECT_EQ(cam->info.pixel_format, "GREY");
+  EXPECT_NE(cam->format.width * 1000 + cam->format.height, 800u * 1000 + 600u);
+  EXPECT_EQ(cam->info.width, static_cast<int>(cam->format.width));
+  cam->capture.reset();
+
+  // The format missing: one line naming the device.
+  req.pixel_format = V4l2PixelFormat{V4L2_PIX_FMT_MJPEG};
+  cam = OpenCamera(req);
+  ASSERT_FALSE(cam);
+  EXPECT_EQ(cam.error().code, ErrorCode::kUnsupported);
+  EXPECT_EQ(cam.error().message.rfind("/dev/video0: does not offer pixel format MJPG", 0), 0u)
+      << cam.error().message;
+
+  // pixel_format auto on two vivid cameras: no MJPEG, so YUYV.
+  LiveOptions o = VividOptions();
+  auto src = OpenLiveSource(o);
+  ASSERT_TRUE(src) << src.error().message;
+  EXPECT_EQ((*src)->Cameras()[0].pixel_format, "YUYV");
+  EXPECT_EQ((*src)->Cameras()[1].pixel_format, "YUYV");
+  EXPECT_EQ((*src)->Cameras()[1].bus, "platform:vivid-001");
+  EXPECT_EQ((*src)->TimestampSource(), "end-of-frame");
+  src->reset();
+
+  o.pixel_format = "MJPG";
+  src = OpenLiveSource(o);
+  ASSERT_FALSE(src);
+  EXPECT_EQ(src.error().code, ErrorCode::kUnsupported);
+}
+
+TEST(Vivid, NotACaptureDeviceAndBusyAreOneLineErrors) {
+  VIVID_TEST_BODY_IN_VM();
+  // /dev/video3 is the output node of the first loopback instance.
+  LiveOptions o = VividOptions();
+  o.right_device = "/dev/video3";
+  auto src = OpenLiveSource(o);
+  ASSERT_FALSE(src);
+  EXPECT_EQ(src.error().code, ErrorCode::kInvalidArgument);
+  EXPECT_NE(src.error().message.find("/dev/video3"), std::string::npos);
+  EXPECT_NE(src.error().message.find("not a capture device"), std::string::npos)
+      << src.error().message;
+  EXPECT_EQ(src.error().message.find('\n'), std::string::npos);
+
+  // Another program streams from the left camera: S_FMT answers EBUSY.
+  CameraRequest req;
+  req.device = kLeft;
+  req.pixel_format = V4l2PixelFormat{V4L2_PIX_FMT_YUYV};
+  req.fps = 25;
+  auto holder = OpenCamera(req);
+  ASSERT_TRUE(holder) << holder.error().message;
+  ASSERT_TRUE(holder->capture->Start());
+  src = OpenLiveSource(VividOptions());
+  ASSERT_FALSE(src);
+  EXPECT_EQ(src.error().code, ErrorCode::kBusy) << src.error().message;
+  EXPECT_EQ(src.error().message.rfind("/dev/video0: ", 0), 0u) << src.error().message;
+  EXPECT_NE(src.error().message.find("another program"), std::string::npos);
+
+  // The same through the command: exit code 2, one line on stderr.
+  auto r = testing::RunCommand(testing::StereodistBinary() +
+                               " record --left /dev/video0 --right /dev/video1 --max-frames 3 "
+                               "--out /tmp/busy_rec");
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("/dev/video0"), std::string::npos) << r.err;
+}
+
+TEST(Vivid, StreamsBothCamerasWithKernelTimestampsAndPairsThem) {
+  VIVID_TEST_BODY_IN_VM();
+  LiveOptions o = VividOptions();
+  auto src = OpenLiveSource(o);
+  ASSERT_TRUE(src) << src.error().message;
+  const double cpu0 = CpuSeconds();
+  ASSERT_TRUE((*src)->Start());
+  auto pairs = Collect(src->get(), 4000);
+  const double cpu = CpuSeconds() - cpu0;
+  auto live = GetLiveStats(**src);
+  (*src)->Stop();
+  ASSERT_TRUE(live);
+  const double tol = live->tolerance_ms;
+  EXPECT_DOUBLE_EQ(tol, 20.0);  // half of 40 ms
+  ASSERT_GE(pairs.size(), 60u) << "4 s at 25 fps";
+  ExpectAllWithinTolerance(pairs, tol);
+  // Real kernel timestamps: CLOCK_MONOTONIC, close to now (vivid stamps the theoretical end
+  // of frame, up to a frame ahead of the dequeue), increasing, 40 ms apart.
+  std::vector<double> intervals, skews, latencies;
+  for (size_t i = 0; i < pairs.size(); ++i) {
+    EXPECT_LT(std::abs(pairs[i].latency_ms), 1000.0);
+    skews.push_back(pairs[i].skew_ms);
+    latencies.push_back(pairs[i].latency_ms);
+    if (i == 0) continue;
+    ASSERT_GT(pairs[i].left_ns, pairs[i - 1].left_ns);
+    ASSERT_GT(pairs[i].left_seq, pairs[i - 1].left_seq);
+    const uint64_t steps = pairs[i].left_seq - pairs[i - 1].left_seq;
+    intervals.push_back((pairs[i].left_ns - pairs[i - 1].left_ns) / 1e6 / steps);
+  }
+  EXPECT_NEAR(Percentile(intervals, 0.5), 40.0, 2.0);
+  EXPECT_GT(pairs.back().mean_gray, 10.0) << "vivid's colour bars, not a black frame";
+  // Sequence numbers are rebased at stream start.
+  EXPECT_LT(pairs.front().left_seq, 10u);
+  RecordBench("skew_ms_vivid_2x640x480_25fps", Distribution(skews));
+  RecordBench("latency_ms_at_next_vivid_eof_timestamps", Distribution(latencies));
+  RecordBench("cpu_ms_per_pair_vivid_tcg",
+              {{"pairs", pairs.size()}, {"cpu_ms_per_pair", 1000.0 * cpu / pairs.size()}});
+  RecordBench("pairs_stats", {{"made", live->pairs_made},
+                              {"delivered", live->pairs_delivered},
+                              {"skipped", live->pairs_skipped},
+                              {"unpartnered_left", live->cameras[0].unpartnered},
+                              {"unpartnered_right", live->cameras[1].unpartnered},
+                              {"sequence_gaps_left", live->cameras[0].sequence_gaps},
+                              {"sequence_gaps_right", live->cameras[1].sequence_gaps}});
+}
+
+TEST(Vivid, StartOfExposureTimestampsAreRecognised) {
+  VIVID_TEST_BODY_IN_VM();
+  SetVividControl(kLeft, "timestamp_source", 1);
+  SetVividControl(kRight, "timestamp_source", 1);
+  auto src = OpenLiveSource(VividOptions());
+  ASSERT_TRUE(src) << src.error().message;
+  EXPECT_EQ((*src)->TimestampSource(), "start-of-exposure");
+  ASSERT_TRUE((*src)->Start());
+  auto pairs = Collect(src->get(), 2000);
+  (*src)->Stop();
+  src->reset();
+  SetVividControl(kLeft, "timestamp_source", 0);
+  SetVividControl(kRight, "timestamp_source", 0);
+  ASSERT_GE(pairs.size(), 30u);
+  std::vector<double> latencies;
+  for (const auto& p : pairs) latencies.push_back(p.latency_ms);
+  // Start of exposure lies in the past, unlike vivid's end-of-frame stamps.
+  EXPECT_GT(Percentile(latencies, 0.5), 0.0);
+  RecordBench("latency_ms_at_next_vivid_soe_timestamps", Distribution(latencies));
+}
+
+TEST(Vivid, DroppedBuffersNeverMakeMixedPairs) {
+  VIVID_TEST_BODY_IN_VM();
+  SetVividControl(kRight, "percentage_of_dropped_buffers", 30);
+  auto src = OpenLiveSource(VividOptions());
+  ASSERT_TRUE(src) << src.error().message;
+  ASSERT_TRUE((*src)->Start());
+  auto pairs = Collect(src->get(), 4000);
+  auto live = GetLiveStats(**src);
+  (*src)->Stop();
+  src->reset();
+  SetVividControl(kRight, "percentage_of_dropped_buffers", 0);
+  ASSERT_TRUE(live);
+  ASSERT_GE(pairs.size(), 30u);
+  ExpectAllWithinTolerance(pairs, live->tolerance_ms);
+  // vivid counts the dropped buffers in its sequence numbers: real gaps, counted, and the
+  // left frames of those instants had no partner.
+  EXPECT_GT(live->cameras[1].sequence_gaps, 10u);
+  EXPECT_GT(live->cameras[0].unpartnered, 10u);
+  // Under TCG vivid's thread sometimes runs late and skips a frame on its own: few gaps left.
+  EXPECT_LT(live->cameras[0].sequence_gaps * 4, live->cameras[1].sequence_gaps);
+  std::vector<double> skews;
+  for (const auto& p : pairs) skews.push_back(p.skew_ms);
+  RecordBench("skew_ms_vivid_30pct_dropped_right", Distribution(skews));
+  RecordBench("dropped_30pct_counts", {{"pairs", pairs.size()},
+                                       {"gaps_right", live->cameras[1].sequence_gaps},
+                                       {"unpartnered_left", live->cameras[0].unpartnered}});
+}
+
+TEST(Vivid, StreamonErrorIsAOneLineErrorAndTheNextStartWorks) {
+  VIVID_TEST_BODY_IN_VM();
+  SetVividControl(kLeft, "inject_vidioc_streamon_error", 1);
+  auto src = OpenLiveSource(VividOptions());
+  ASSERT_TRUE(src) << src.error().message;
+  Status s = (*src)->Start();
+  ASSERT_FALSE(s);
+  EXPECT_EQ(s.error().message.rfind("/dev/video0: VIDIOC_STREAMON failed", 0), 0u)
+      << s.error().message;
+  EXPECT_EQ(s.error().message.find('\n'), std::string::npos);
+  src->reset();
+  // The injection is one-shot: a new source streams.
+  src = OpenLiveSource(VividOptions());
+  ASSERT_TRUE(src) << src.error().message;
+  ASSERT_TRUE((*src)->Start());
+  auto pairs = Collect(src->get(), 1500);
+  EXPECT_GE(pairs.size(), 15u);
+}
+
+// Runs a live source for `total_ms`, calling `inject` once at `at_ms`; returns the pairs.
+struct FaultRun {
+  std::vector<PairMeta> pairs;
+  LiveStats stats;
+  std::string log;
+  int64_t inject_ns = 0;
+};
+
+FaultRun RunWithFault(int total_ms, int at_ms, const std::function<void()>& inject,
+                      const LiveOptions& o = VividOptions()) {
+  FaultRun run;
+  auto src = OpenLiveSource(o);
+  EXPECT_TRUE(src) << src.error().message;
+  if (!src) return run;
+  ::testing::internal::CaptureStderr();
+  EXPECT_TRUE((*src)->Start());
+  bool injected = false;
+  run.pairs = Collect(src->get(), total_ms, 1u << 30, [&](int64_t elapsed) {
+    if (!injected && elapsed >= at_ms) {
+      injected = true;
+      run.inject_ns = MonotonicNowNs();
+      inject();
+    }
+  });
+  run.stats = *GetLiveStats(**src);
+  (*src)->Stop();
+  run.log = ::testing::internal::GetCapturedStderr();
+  return run;
+}
+
+size_t Count(const std::string& haystack, const std::string& needle) {
+  size_t n = 0;
+  for (size_t p = haystack.find(needle); p != std::string::npos; p = haystack.find(needle, p + 1)) {
+    ++n;
+  }
+  return n;
+}
+
+// Pairs delivered at least `after_ms` after the injection.
+size_t PairsAfter(const FaultRun& run, double after_ms) {
+  size_t n = 0;
+  for (const auto& p : run.pairs) n += (p.left_ns - run.inject_ns) / 1e6 > after_ms;
+  return n;
+}
+
+TEST(Vivid, FatalStreamingErrorIsReportedOnceAndCaptureResumes) {
+  VIVID_TEST_BODY_IN_VM();
+  auto run =
+      RunWithFault(6000, 1500, [] { SetVividControl(kLeft, "inject_fatal_streaming_error", 1); });
+  ExpectAllWithinTolerance(run.pairs, run.stats.tolerance_ms);
+  EXPECT_EQ(run.stats.cameras[0].faults, 1u) << run.log;
+  EXPECT_EQ(run.stats.cameras[0].reopens, 1u) << run.log;
+  EXPECT_EQ(run.stats.cameras[1].faults, 0u) << run.log;
+  EXPECT_EQ(Count(run.log, "measurement paused"), 1u) << run.log;
+  EXPECT_NE(run.log.find("/dev/video0"), std::string::npos);
+  EXPECT_NE(run.log.find("streaming again"), std::string::npos) << run.log;
+  // Pairs resume by themselves: at 25 fps, >= 40 pairs in the last 3 s.
+  EXPECT_GE(PairsAfter(run, 1500), 40u) << run.log;
+}
+
+TEST(Vivid, DisconnectedCameraIsReopenedWhenItIsBack) {
+  VIVID_TEST_BODY_IN_VM();
+  // vivid's "disconnect" unregisters the node like an unplug (ioctls fail with ENODEV); it
+  // comes back once every handle is closed, as a replugged USB camera does.
+  auto run = RunWithFault(6000, 1500, [] { SetVividControl(kRight, "disconnect", 1); });
+  ExpectAllWithinTolerance(run.pairs, run.stats.tolerance_ms);
+  EXPECT_EQ(run.stats.cameras[1].faults, 1u) << run.log;
+  EXPECT_GE(run.stats.cameras[1].reopens, 1u) << run.log;
+  EXPECT_EQ(run.stats.cameras[0].faults, 0u) << run.log;
+  EXPECT_EQ(Count(run.log, "measurement paused"), 1u) << run.log;
+  EXPECT_GE(PairsAfter(run, 1500), 40u) << run.log;
+}
+
+TEST(Vivid, StalledCameraIsDetectedAndResumes) {
+  VIVID_TEST_BODY_IN_VM();
+  // 100 % dropped buffers: the right camera streams but delivers nothing for 2.5 s.
+  std::thread restore;
+  auto run = RunWithFault(7000, 1000, [&] {
+    SetVividControl(kRight, "percentage_of_dropped_buffers", 100);
+    restore = std::thread([] {
+      std::this_thread::sleep_for(std::chrono::milliseconds(2500));
+      SetVividControl(kRight, "percentage_of_dropped_buffers", 0);
+    });
+  });
+  if (restore.joinable()) restore.join();
+  ExpectAllWithinTolerance(run.pairs, run.stats.tolerance_ms);
+  EXPECT_GE(run.stats.cameras[1].faults, 1u) << run.log;
+  EXPECT_EQ(Count(run.log, "stalled"), 1u) << "reported once per episode\n" << run.log;
+  // No pair uses a left frame from the silent stretch (nothing to pair it with).
+  for (const auto& p : run.pairs) {
+    const double t = (p.left_ns - run.inject_ns) / 1e6;
+    EXPECT_FALSE(t > 100 && t < 2400) << "pair at +" << t << " ms during the stall";
+  }
+  EXPECT_GE(PairsAfter(run, 3500), 40u) << run.log;
+}
+
+TEST(Vivid, BothCamerasRemovedAndRestoredRecover) {
+  VIVID_TEST_BODY_IN_VM();
+  // Unbinding the vivid platform device removes every vivid node (both cameras unplugged);
+  // binding it again brings them back as new devices.
+  const std::string drv = "/sys/bus/platform/drivers/vivid";
+  if (!fs::exists(drv + "/vivid.0")) VIVID_SKIP("no " + drv + "/vivid.0 to unbind");
+  std::thread rebind;
+  auto run = RunWithFault(9000, 1500, [&] {
+    std::ofstream(drv + "/unbind") << "vivid.0";
+    rebind = std::thread([drv] {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+      std::ofstream(drv + "/bind") << "vivid.0";
+    });
+  });
+  if (rebind.joinable()) rebind.join();
+  ExpectAllWithinTolerance(run.pairs, run.stats.tolerance_ms);
+  EXPECT_EQ(run.stats.cameras[0].faults, 1u) << run.log;
+  EXPECT_EQ(run.stats.cameras[1].faults, 1u) << run.log;
+  EXPECT_GE(run.stats.cameras[0].reopens, 1u) << run.log;
+  EXPECT_GE(run.stats.cameras[1].reopens, 1u) << run.log;
+  EXPECT_EQ(Count(run.log, "measurement paused"), 2u) << run.log;
+  EXPECT_GE(PairsAfter(run, 5000), 40u) << run.log;
+  // The fresh devices have default controls: vivid's rate after S_FMT is 5 fps unless S_PARM
+  // sets it, so 25 fps pairs after recovery show S_PARM was applied again.
+  std::vector<double> intervals;
+  for (size_t i = 1; i < run.pairs.size(); ++i) {
+    if ((run.pairs[i - 1].left_ns - run.inject_ns) / 1e6 > 5000) {
+      intervals.push_back((run.pairs[i].left_ns - run.pairs[i - 1].left_ns) / 1e6);
+    }
+  }
+  EXPECT_NEAR(Percentile(intervals, 0.5), 40.0, 2.0);
+}
+
+TEST(Vivid, RecordCommandWritesASessionFromTheCameras) {
+  VIVID_TEST_BODY_IN_VM();
+  const fs::path out = "/tmp/vivid_record";
+  fs::remove_all(out);
+  auto r = testing::RunCommand(testing::StereodistBinary() +
+                               " record --left /dev/video0 --right /dev/video1 --max-frames 20 "
+                               "--out " +
+                               out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto session = ReadSession(out);
+  ASSERT_TRUE(session) << session.error().message;
+  const Manifest& m = session->manifest;
+  EXPECT_EQ(m.timestamp_source, "end-of-frame");
+  for (const auto& cam : m.cameras) {
+    EXPECT_EQ(cam.name, "vivid");
+    EXPECT_EQ(cam.pixel_format, "YUYV");
+    EXPECT_EQ(cam.width, 640);
+    EXPECT_EQ(cam.height, 480);
+    EXPECT_GT(cam.fps, 0.0);
+  }
+  EXPECT_EQ(m.cameras[0].device, "/dev/video0");
+  EXPECT_EQ(m.cameras[1].bus, "platform:vivid-001");
+  ASSERT_EQ(session->entries.size(), 20u);
+  for (const auto& e : session->entries) {
+    const double skew_ms = (e.cams[1].timestamp_ns - e.cams[0].timestamp_ns) / 1e6;
+    EXPECT_LE(std::abs(skew_ms), 1000.0 / m.cameras[0].fps / 2 + 1e-6);
+    cv::Mat img = cv::imread((out / e.cams[0].file).string(), cv::IMREAD_UNCHANGED);
+    ASSERT_FALSE(img.empty()) << e.cams[0].file;
+    EXPECT_EQ(img.cols, 640);
+  }
+}
+
+}  // namespace
+}  // namespace stereodist
+
+int main(int argc, char** argv) {
+  ::testing::InitGoogleTest(&argc, argv);
+  stereodist::InitLogging(std::getenv("STEREODIST_IN_VM") ? "info" : "warn");
+  return RUN_ALL_TESTS();
+}
