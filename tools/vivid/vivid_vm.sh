@@ -11,6 +11,8 @@
 # kernel unpacked from the resolved linux-image package, the uncompressed vmlinux, the
 # initramfs) is cached under --cache and rebuilt only when the package or the init changes.
 #
+# STEREODIST_QEMU names the qemu binary (default qemu-system-x86_64).
+#
 # Exit status: COMMAND's exit status; 77 if the VM cannot run here (no qemu, no static
 # busybox, kernel package not available), with the reason in RESULTS/skip_reason and on
 # stderr; 3 if the VM did not report a result (boot failure, timeout; see RESULTS/console.log).
@@ -51,7 +53,8 @@ fail() {
   exit 3
 }
 
-command -v qemu-system-x86_64 > /dev/null || skip "qemu-system-x86_64 is not installed"
+qemu=${STEREODIST_QEMU:-qemu-system-x86_64}  # overridable, e.g. to check the skip path
+command -v "$qemu" > /dev/null || skip "$qemu is not installed (apt-get install qemu-system-x86)"
 [ -x /bin/busybox ] && ! ldd /bin/busybox > /dev/null 2>&1 ||
   skip "no static /bin/busybox (install busybox-static)"
 for tool in cpio gzip xz depmod modprobe dpkg apt-cache; do
@@ -134,7 +137,7 @@ fi
 params_word=$(echo "$vivid_params" | tr ' ' '+')
 log "booting $kver (vivid $vivid_params)"
 start=$(date +%s.%N)
-timeout --kill-after=5 "$timeout_s" qemu-system-x86_64 \
+timeout --kill-after=5 "$timeout_s" "$qemu" \
   -m 1024 -smp 2 -accel tcg,thread=multi -nographic -no-reboot -nodefaults \
   -serial "file:$results/console.log" -monitor none \
   -kernel "$kdir/vmlinux" -initrd "$initrd" \
