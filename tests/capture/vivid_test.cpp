@@ -6,16 +6,22 @@
 // loopbacks, capture + output). On the host each test reports the result its twin had in the
 // VM batch (the ctest fixture `vivid_vm_batch` boots the VM once for all of them): passed,
 // failed with the VM's failure text, or skipped with the reason (no qemu, no kernel package).
+#include <fcntl.h>
 #include <gtest/gtest.h>
+#include <poll.h>
+#include <sys/ioctl.h>
+#include <sys/mman.h>
 #include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <numeric>
@@ -663,6 +669,217 @@ TEST(Vivid, RecordCommandWritesASessionFromTheCameras) {
     ASSERT_FALSE(img.empty()) << e.cams[0].file;
     EXPECT_EQ(img.cols, 640);
   }
+}
+
+// Plays one fixed grey image into a vivid HDMI output node (mmap buffers re-queued as they come
+// back), so the looped capture node of the same instance delivers it. Test-only helper.
+class OutputPlayer {
+ public:
+  static std::unique_ptr<OutputPlayer> Start(const std::string& node, const cv::Mat& gray,
+                                             std::string* error) {
+    std::unique_ptr<OutputPlayer> p(new OutputPlayer);
+    p->node_ = node;
+    p->fd_ = ::open(node.c_str(), O_RDWR | O_NONBLOCK | O_CLOEXEC);
+    if (p->fd_ < 0) return Fail(error, node + ": open failed");
+    if (!SetFirstDvTimings(p->fd_)) return Fail(error, node + ": cannot set DV timings");
+    v4l2_format fmt{};
+    fmt.type = V4L2_BUF_TYPE_VIDEO_OUTPUT;
+    fmt.fmt.pix.width = gray.cols;
+    fmt.fmt.pix.height = gray.rows;
+    fmt.fmt.pix.pixelformat = V4L2_PIX_FMT_YUYV;
+    fmt.fmt.pix.field = V4L2_FIELD_NONE;
+    if (Xioctl(p->fd_, VIDIOC_S_FMT, &fmt) != 0) return Fail(error, node + ": S_FMT failed");
+    if (static_cast<int>(fmt.fmt.pix.width) != gray.cols ||
+        static_cast<int>(fmt.fmt.pix.height) != gray.rows) {
+      return Fail(error, node + ": output is " + std::to_string(fmt.fmt.pix.width) + "x" +
+                             std::to_string(fmt.fmt.pix.height));
+    }
+    v4l2_requestbuffers req{};
+    req.count = 3;
+    req.type = V4L2_BUF_TYPE_VIDEO_OUTPUT;
+    req.memory = V4L2_MEMORY_MMAP;
+    if (Xioctl(p->fd_, VIDIOC_REQBUFS, &req) != 0) return Fail(error, node + ": REQBUFS failed");
+    for (uint32_t i = 0; i < req.count; ++i) {
+      v4l2_buffer buf{};
+      buf.index = i;
+      buf.type = V4L2_BUF_TYPE_VIDEO_OUTPUT;
+      buf.memory = V4L2_MEMORY_MMAP;
+      if (Xioctl(p->fd_, VIDIOC_QUERYBUF, &buf) != 0) return Fail(error, node + ": QUERYBUF");
+      void* m =
+          ::mmap(nullptr, buf.length, PROT_READ | PROT_WRITE, MAP_SHARED, p->fd_, buf.m.offset);
+      if (m == MAP_FAILED) return Fail(error, node + ": mmap failed");
+      p->maps_.push_back({m, buf.length});
+      auto* dst = static_cast<uint8_t*>(m);
+      for (int y = 0; y < gray.rows; ++y) {
+        uint8_t* row = dst + static_cast<size_t>(y) * fmt.fmt.pix.bytesperline;
+        for (int x = 0; x < gray.cols; ++x) {
+          row[2 * x] = gray.at<uint8_t>(y, x);
+          row[2 * x + 1] = 128;  // neutral chroma
+        }
+      }
+      buf.bytesused = fmt.fmt.pix.sizeimage;
+      buf.field = V4L2_FIELD_NONE;
+      if (Xioctl(p->fd_, VIDIOC_QBUF, &buf) != 0) return Fail(error, node + ": QBUF failed");
+    }
+    int type = V4L2_BUF_TYPE_VIDEO_OUTPUT;
+    if (Xioctl(p->fd_, VIDIOC_STREAMON, &type) != 0) return Fail(error, node + ": STREAMON");
+    p->thread_ = std::thread([raw = p.get()] { raw->Loop(); });
+    return p;
+  }
+
+  ~OutputPlayer() {
+    stop_ = true;
+    if (thread_.joinable()) thread_.join();
+    if (fd_ >= 0) {
+      int type = V4L2_BUF_TYPE_VIDEO_OUTPUT;
+      Xioctl(fd_, VIDIOC_STREAMOFF, &type);
+    }
+    for (auto& [m, len] : maps_) ::munmap(m, len);
+    if (fd_ >= 0) ::close(fd_);
+  }
+
+  uint64_t frames_played() const { return played_; }
+
+  // Sets the first DV timings the node offers (vivid: 640x480p59.94).
+  static bool SetFirstDvTimings(int fd) {
+    v4l2_enum_dv_timings e{};
+    e.index = 0;
+    if (Xioctl(fd, VIDIOC_ENUM_DV_TIMINGS, &e) != 0) return false;
+    return Xioctl(fd, VIDIOC_S_DV_TIMINGS, &e.timings) == 0;
+  }
+
+ private:
+  static int Xioctl(int fd, unsigned long req, void* arg) {
+    int r;
+    do {
+      r = ::ioctl(fd, req, arg);
+    } while (r < 0 && errno == EINTR);
+    return r;
+  }
+  static std::unique_ptr<OutputPlayer> Fail(std::string* error, const std::string& what) {
+    *error = what + " (" + std::strerror(errno) + ")";
+    return nullptr;
+  }
+  void Loop() {
+    while (!stop_) {
+      pollfd pfd{fd_, POLLOUT, 0};
+      if (::poll(&pfd, 1, 100) <= 0) continue;
+      v4l2_buffer buf{};
+      buf.type = V4L2_BUF_TYPE_VIDEO_OUTPUT;
+      buf.memory = V4L2_MEMORY_MMAP;
+      if (Xioctl(fd_, VIDIOC_DQBUF, &buf) != 0) continue;
+      buf.bytesused = buf.length;
+      buf.field = V4L2_FIELD_NONE;
+      Xioctl(fd_, VIDIOC_QBUF, &buf);
+      ++played_;
+    }
+  }
+  OutputPlayer() = default;
+  std::string node_;
+  int fd_ = -1;
+  std::vector<std::pair<void*, size_t>> maps_;
+  std::thread thread_;
+  std::atomic<bool> stop_{false};
+  std::atomic<uint64_t> played_{0};
+};
+
+// The faces of `stereodist run --format jsonl` lines: (skew_ms, depth_m of each face).
+struct RunLine {
+  double skew_ms = 0;
+  std::vector<double> depths_m;
+};
+std::vector<RunLine> ParseRunLines(const std::string& out) {
+  std::vector<RunLine> lines;
+  std::istringstream in(out);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] != '{') continue;
+    json j = json::parse(line, nullptr, false);
+    if (j.is_discarded()) continue;
+    RunLine r;
+    r.skew_ms = j.value("skew_ms", 0.0);
+    for (const auto& f : j["faces"]) r.depths_m.push_back(f["depth_m"].get<double>());
+    lines.push_back(r);
+  }
+  return lines;
+}
+
+TEST(Vivid, HdmiLoopbackFaceDistanceThroughTheFullPipeline) {
+  VIVID_TEST_BODY_IN_VM();
+  // A synthetic stereo pair (face at a known distance, exact calibration) rendered on the host
+  // by run_vivid_tests.sh, played into the output nodes of two vivid HDMI loopback instances,
+  // captured back through real V4L2 capture and measured by `stereodist run`.
+  const fs::path session = ResultsDir() / "loopback_session";
+  if (!fs::exists(session / "manifest.json")) {
+    VIVID_SKIP("no synthetic session at " + session.string() +
+               " (stereodist-synth was not built when the batch ran)");
+  }
+  auto gt = ReadSession(session);
+  ASSERT_TRUE(gt) << gt.error().message;
+  ASSERT_FALSE(gt->entries.empty());
+  ASSERT_TRUE(gt->ground_truth.count(0));
+  const double truth_m = gt->ground_truth.at(0).front().depth_m;
+  cv::Mat left = cv::imread((session / gt->entries[0].cams[0].file).string(), cv::IMREAD_GRAYSCALE);
+  cv::Mat right =
+      cv::imread((session / gt->entries[0].cams[1].file).string(), cv::IMREAD_GRAYSCALE);
+  ASSERT_FALSE(left.empty());
+  ASSERT_FALSE(right.empty());
+
+  // Capture nodes /dev/video2 and /dev/video4, output nodes /dev/video3 and /dev/video5.
+  for (const char* cap : {"/dev/video2", "/dev/video4"}) {
+    int fd = ::open(cap, O_RDWR | O_NONBLOCK);
+    ASSERT_GE(fd, 0) << cap;
+    EXPECT_TRUE(OutputPlayer::SetFirstDvTimings(fd)) << cap;
+    ::close(fd);
+    SetVividControl(cap, "loop_video", 1);
+    SetVividControl(cap, "osd_text_mode", 2);  // no text overlay on the looped frames
+  }
+  std::string err;
+  auto play_left = OutputPlayer::Start("/dev/video3", left, &err);
+  ASSERT_TRUE(play_left) << err;
+  auto play_right = OutputPlayer::Start("/dev/video5", right, &err);
+  ASSERT_TRUE(play_right) << err;
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+
+  const std::string calib = (session / "calibration.yaml").string();
+  auto live = testing::RunCommand(testing::StereodistBinary() +
+                                  " run --left /dev/video2 --right /dev/video4 --calib " + calib +
+                                  " --format jsonl --max-frames 4");
+  EXPECT_GT(play_left->frames_played(), 10u);
+  play_left.reset();
+  play_right.reset();
+  ASSERT_EQ(live.exit_code, 0) << live.err;
+  auto replay = testing::RunCommand(testing::StereodistBinary() + " run --replay " +
+                                    session.string() + " --format jsonl");
+  ASSERT_EQ(replay.exit_code, 0) << replay.err;
+  auto live_lines = ParseRunLines(live.out);
+  auto replay_lines = ParseRunLines(replay.out);
+  ASSERT_EQ(replay_lines.size(), 1u) << replay.out;
+  ASSERT_EQ(replay_lines[0].depths_m.size(), 1u) << replay.out;
+  // The pipeline takes the newest pair and skips what came while it was busy (about 1 s per
+  // pair under TCG), so fewer than 4 lines may come out; each shows the face.
+  ASSERT_GE(live_lines.size(), 2u) << live.out << live.err;
+  ASSERT_LE(live_lines.size(), 4u) << live.out;
+  size_t with_face = 0;
+  for (const auto& l : live_lines) {
+    // 59.94 fps HDMI timings: pairs within half a frame, 8.34 ms.
+    EXPECT_LE(std::abs(l.skew_ms), 1000.0 / 59.94 / 2 + 1e-3);
+    if (l.depths_m.empty()) continue;
+    ++with_face;
+    ASSERT_EQ(l.depths_m.size(), 1u) << live.out;
+    // The ground truth within 2 %.
+    EXPECT_NEAR(l.depths_m[0], truth_m, 0.02 * truth_m) << live.out;
+  }
+  EXPECT_EQ(with_face, live_lines.size()) << live.out << live.err;
+  // Through the loopback the pixels are the replayed ones: the first line (no tracking history
+  // yet, like the one-pair replay) gives the replay's distance to 0.5 mm.
+  if (!live_lines.empty() && !live_lines[0].depths_m.empty()) {
+    EXPECT_NEAR(live_lines[0].depths_m[0], replay_lines[0].depths_m[0], 0.0005) << live.out;
+  }
+  RecordBench("loopback_face_depth_m", {{"truth", truth_m},
+                                        {"replay", replay_lines[0].depths_m[0]},
+                                        {"live_lines", live_lines.size()},
+                                        {"with_face", with_face}});
 }
 
 }  // namespace

@@ -20,6 +20,15 @@ for bin in "$test_bin" "$build/src/app/stereodist"; do
   [ -x "$bin" ] || { echo "run_vivid_tests: $bin is not built" >&2; exit 1; }
 done
 
+# The HDMI loopback test plays a synthetic stereo pair with a face at a known distance into
+# vivid's output nodes; render it here, natively (the guest would take much longer).
+synth="$build/tools/synth/stereodist-synth"
+if [ -x "$synth" ]; then
+  "$synth" faces --out "$results/loopback_session" --frames 1 --min-depth-m 1.0 \
+    --max-depth-m 1.01 --png > "$results/synth.log" 2>&1 ||
+    echo "run_vivid_tests: stereodist-synth failed; see $results/synth.log" >&2
+fi
+
 # vivid instances: 0 and 1 are webcams (/dev/video0, /dev/video1); 2 and 3 are HDMI loopbacks
 # (capture /dev/video2 + output /dev/video3, capture /dev/video4 + output /dev/video5).
 params="n_devs=4 node_types=0x1,0x1,0x101,0x101 num_inputs=1,1,1,1 input_types=0x0,0x0,0x3,0x3"
