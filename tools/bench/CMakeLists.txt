@@ -2,3 +2,9 @@
 add_executable(stereodist-bench-pipeline pipeline_bench.cpp)
 target_link_libraries(stereodist-bench-pipeline PRIVATE stereodist_pipeline stereodist_capture
   stereodist_io stereodist_base opencv_calib3d opencv_objdetect CLI11::CLI11)
+
+# --- capture benchmark (module capture) ---
+add_executable(stereodist-bench-capture capture_bench.cpp)
+target_link_libraries(stereodist-bench-capture PRIVATE stereodist_capture stereodist_base
+  opencv_imgcodecs opencv_imgproc CLI11::CLI11)
+# --- end capture benchmark ---
