@@ -18,11 +18,15 @@ detect:
   search_frames_tracking: 30  # frames; one full search for new faces is spread over this many while faces are tracked
   search_frames_idle: 1    # frames; the same while no face is tracked (1 = a full search every frame)
   track_margin: 0.35       # fraction of the face size; search area around a known face, per side
+  track_min_margin_px: 32  # px; and at least this many pixels (small far faces move as many pixels as near ones)
   track_window_px: 30      # px; a known face is downscaled to about this width before searching
   track_scale_factor: 1.12 # ratio; pyramid step near a known face
   track_min_neighbors: 2   # count; overlapping detections a known face needs
   track_min_scale: 0.8     # ratio; smallest size searched near a known face, relative to it
   track_max_scale: 1.3     # ratio; largest size searched near a known face, relative to it
+  motion_search: true      # also search, at every size, where the image changed since the last frame
+  motion_threshold_grey: 12  # grey levels (1/4 scale image); a change that counts as motion
+  motion_max_area_frac: 0.3  # fraction of the image; more change than this (lighting, shake) is not searched
 
 disparity:
   inner_width_frac: 0.56     # fraction of box width; measured inner face (excludes background and ears)
@@ -46,13 +50,13 @@ disparity:
 tracker:
   max_coast_frames: 2      # frames; a face the detector misses is still reported this long at its predicted box
   max_lost_frames: 10      # frames; a face without detection or depth this long loses its id
-  velocity_gain: 0.5       # 0..1; how fast the predicted box motion follows new detections
+  velocity_gain: 0.7       # 0..1; how fast the predicted box motion follows new detections
   box_smoothing: 0.0       # 0..1; weight of the prediction in the reported box (0 = detector's box)
   coast_confidence: 0.7    # factor; confidence multiplier per frame a face is reported undetected
 
 filter:
   enabled: false           # true: constant-velocity Kalman filter per face; false: raw per-frame values
-  accel_sigma_mps2: 2.0    # m/s^2; white-noise acceleration of a head
+  accel_sigma_mps2: 4.0    # m/s^2; white-noise acceleration of a head (brisk head movements)
   reset_innovation_sigma: 4  # sigma; a jump beyond this restarts the filter at the new value
 
 capture:

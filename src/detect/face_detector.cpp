@@ -183,14 +183,59 @@ std::vector<cv::Rect2d> FaceDetector::RunJobs(const cv::Mat& gray, const Slice& 
   return MergeOverlapping(out);
 }
 
+cv::Rect FaceDetector::Grown(const cv::Rect2d& box) const {
+  // Faces move about as many pixels per frame whatever their size, so the margin has a floor.
+  const double mx = std::max(options_.track_margin * box.width, 1.0 * options_.track_min_margin_px);
+  const double my =
+      std::max(options_.track_margin * box.height, 1.0 * options_.track_min_margin_px);
+  const cv::Rect2d grown(box.x - mx, box.y - my, box.width + 2 * mx, box.height + 2 * my);
+  return cv::Rect(cvFloor(grown.x), cvFloor(grown.y), cvCeil(grown.width), cvCeil(grown.height)) &
+         cv::Rect(0, 0, image_size_.width, image_size_.height);
+}
+
+std::vector<cv::Rect> FaceDetector::MotionRegions(const cv::Mat& gray,
+                                                  const std::vector<cv::Rect2d>& known) {
+  constexpr int kScale = 4;
+  cv::Mat small;
+  cv::resize(gray, small, cv::Size(gray.cols / kScale, gray.rows / kScale), 0, 0, cv::INTER_AREA);
+  std::vector<cv::Rect> regions;
+  if (previous_small_.size() == small.size()) {
+    cv::Mat mask;
+    cv::absdiff(small, previous_small_, mask);
+    cv::threshold(mask, mask, options_.motion_threshold_grey, 255, cv::THRESH_BINARY);
+    for (const cv::Rect2d& k : known) {
+      const cv::Rect g = Grown(k);
+      cv::rectangle(
+          mask, cv::Rect(g.x / kScale, g.y / kScale, g.width / kScale + 1, g.height / kScale + 1),
+          cv::Scalar(0), cv::FILLED);
+    }
+    if (cv::countNonZero(mask) <= options_.motion_max_area_frac * mask.total()) {
+      // Isolated changed pixels are noise; a face in motion changes a patch.
+      cv::morphologyEx(mask, mask, cv::MORPH_OPEN, cv::Mat());
+      cv::dilate(mask, mask, cv::Mat(), cv::Point(-1, -1), 3);
+      std::vector<std::vector<cv::Point>> contours;
+      cv::findContours(mask, contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE);
+      for (const auto& c : contours) {
+        const cv::Rect b = cv::boundingRect(c);
+        // Around the change by the largest face that fits it: a face that moved covers it.
+        const int side = std::max(b.width, b.height) * kScale;
+        const int pad = std::max(options_.min_face_px, side / 2);
+        cv::Rect r(b.x * kScale - pad, b.y * kScale - pad, b.width * kScale + 2 * pad,
+                   b.height * kScale + 2 * pad);
+        r &= cv::Rect(0, 0, gray.cols, gray.rows);
+        if (r.width >= options_.min_face_px && r.height >= options_.min_face_px) {
+          regions.push_back(r);
+        }
+      }
+    }
+  }
+  previous_small_ = small;
+  return regions;
+}
+
 std::optional<cv::Rect2d> FaceDetector::TrackNear(const cv::Mat& gray,
                                                   const cv::Rect2d& predicted) {
-  const double m = options_.track_margin;
-  const cv::Rect2d grown(predicted.x - m * predicted.width, predicted.y - m * predicted.height,
-                         predicted.width * (1 + 2 * m), predicted.height * (1 + 2 * m));
-  const cv::Rect roi =
-      cv::Rect(cvFloor(grown.x), cvFloor(grown.y), cvCeil(grown.width), cvCeil(grown.height)) &
-      cv::Rect(0, 0, gray.cols, gray.rows);
+  const cv::Rect roi = Grown(predicted) & cv::Rect(0, 0, gray.cols, gray.rows);
   if (roi.width < window_.width || roi.height < window_.height) return std::nullopt;
   // Never upscale: a face smaller than the target is searched at full resolution.
   const double scale = std::min(1.0, options_.track_window_px / predicted.width);
@@ -208,14 +253,17 @@ std::optional<cv::Rect2d> FaceDetector::TrackNear(const cv::Mat& gray,
   std::vector<cv::Rect> rects;
   cascade_.detectMultiScale(small, rects, options_.track_scale_factor, options_.track_min_neighbors,
                             0, cv::Size(min_px, min_px), cv::Size(max_px, max_px));
+  // The detection nearest the predicted centre (relative to the face size) is the face.
   std::optional<cv::Rect2d> best;
-  double best_iou = 0.2;  // a detection must overlap the prediction at least this much
+  double best_dist = 1e18;
+  const cv::Point2d pc(predicted.x + 0.5 * predicted.width, predicted.y + 0.5 * predicted.height);
   for (const cv::Rect& r : rects) {
     const cv::Rect2d box(roi.x + r.x / scale, roi.y + r.y / scale, r.width / scale,
                          r.height / scale);
-    const double iou = Iou(box, predicted);
-    if (iou > best_iou) {
-      best_iou = iou;
+    const cv::Point2d c(box.x + 0.5 * box.width, box.y + 0.5 * box.height);
+    const double dist = std::hypot(c.x - pc.x, c.y - pc.y) / predicted.width;
+    if (dist < best_dist) {
+      best_dist = dist;
       best = box;
     }
   }
@@ -233,6 +281,26 @@ DetectionResult FaceDetector::Detect(const cv::Mat& gray,
   result.search_slice = next;
   std::vector<cv::Rect2d> found = RunJobs(gray, slices[static_cast<size_t>(next)]);
   next = (next + 1) % static_cast<int>(slices.size());
+  if (options_.motion_search) {
+    std::vector<cv::Rect2d> known = predicted;
+    for (const auto& t : result.tracked) {
+      if (t) known.push_back(*t);
+    }
+    const std::vector<cv::Rect> regions = MotionRegions(gray, known);
+    // While nothing is tracked the full search runs anyway; changes only count with faces.
+    if (!idle) {
+      result.motion_regions = static_cast<int>(regions.size());
+      for (const cv::Rect& r : regions) {
+        std::vector<cv::Rect> rects;
+        const int max_px = std::min({options_.max_face_px, r.width, r.height});
+        cascade_.detectMultiScale(
+            gray(r), rects, options_.search_scale_factor, options_.search_min_neighbors, 0,
+            cv::Size(options_.min_face_px, options_.min_face_px), cv::Size(max_px, max_px));
+        for (const cv::Rect& b : rects) found.emplace_back(b.x + r.x, b.y + r.y, b.width, b.height);
+      }
+      found = MergeOverlapping(found);
+    }
+  }
   for (const cv::Rect2d& f : found) {
     bool known = false;
     for (size_t i = 0; i < predicted.size(); ++i) {

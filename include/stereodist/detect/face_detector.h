@@ -1,9 +1,10 @@
 // Face detection with OpenCV's Haar cascade, cheap enough to run on every frame pair:
 // known faces are looked for only near where they were, at their own scale, on a small
-// image; the full-image search for new faces is split into slices (scale bands and image
-// stripes of about equal cost) and one slice runs per frame, so a full search completes every
-// `search_frames_tracking` frames while faces are tracked (every `search_frames_idle` frames
-// while none is).
+// image; new faces are looked for where the image changed since the last frame (a person
+// who comes into view moves), at every scale; and the full-image search is split into
+// slices (scale bands and image stripes of about equal cost), one slice per frame, so a full
+// search completes every `search_frames_tracking` frames while faces are tracked (every
+// `search_frames_idle` frames while none is) and also finds faces that keep still.
 #pragma once
 
 #include <memory>
@@ -28,12 +29,16 @@ struct FaceDetectorOptions {
   int search_min_neighbors = 3;      // detections that must agree in the full search
   int search_frames_tracking = 30;   // frames one full search is spread over, faces tracked
   int search_frames_idle = 1;        // frames one full search is spread over, no face tracked
-  double track_margin = 0.35;  // search around a known face: box grown by this * size per side
-  int track_window_px = 30;    // px; a tracked face is resized to about this width
+  double track_margin = 0.35;    // search around a known face: box grown by this * size per side
+  int track_min_margin_px = 32;  // px; ... and at least this many px (small faces move as fast)
+  int track_window_px = 30;      // px; a tracked face is resized to about this width
   double track_scale_factor = 1.12;  // pyramid step near a known face
   int track_min_neighbors = 2;       // detections that must agree near a known face
   double track_min_scale = 0.8;      // face size searched near a known face, relative to it
   double track_max_scale = 1.3;
+  bool motion_search = true;          // also search where the image changed since the last frame
+  double motion_threshold_grey = 12;  // grey levels; change that counts as motion (1/4 scale)
+  double motion_max_area_frac = 0.3;  // more changed area than this (lighting, shake): skip
 
   bool IsValid(std::string* error) const;
 };
@@ -44,8 +49,9 @@ struct DetectionResult {
   std::vector<std::optional<cv::Rect2d>> tracked;
   // Faces found by this frame's slice of the full search that are none of the tracked ones.
   std::vector<cv::Rect2d> found;
-  int search_slice = 0;   // which slice ran (0-based)
-  int search_slices = 0;  // slices in one full search
+  int motion_regions = 0;  // changed regions searched
+  int search_slice = 0;    // which slice ran (0-based)
+  int search_slices = 0;   // slices in one full search
 };
 
 // Thread-bound (the cascade keeps per-call buffers); one detector per pipeline.
@@ -81,6 +87,9 @@ class FaceDetector {
   std::vector<Slice> PlanSlices(int frames) const;
   std::vector<cv::Rect2d> RunJobs(const cv::Mat& gray, const Slice& slice);
   std::optional<cv::Rect2d> TrackNear(const cv::Mat& gray, const cv::Rect2d& predicted);
+  // Regions (full resolution) where the image changed, outside `known` faces.
+  std::vector<cv::Rect> MotionRegions(const cv::Mat& gray, const std::vector<cv::Rect2d>& known);
+  cv::Rect Grown(const cv::Rect2d& box) const;
 
   FaceDetectorOptions options_;
   cv::Size image_size_;
@@ -90,6 +99,7 @@ class FaceDetector {
   std::vector<Slice> idle_slices_;
   int next_tracking_ = 0;
   int next_idle_ = 0;
+  cv::Mat previous_small_;  // last frame at 1/4 scale, for the motion search
 };
 
 }  // namespace stereodist

@@ -15,7 +15,7 @@ struct TrackerOptions {
                              // the detector misses it (0 = only detected faces)
   int max_lost_frames =
       10;  // frames a track is kept without a measurement before its id is dropped
-  double velocity_gain = 0.5;  // 0..1, how fast the box velocity follows new detections
+  double velocity_gain = 0.7;  // 0..1, how fast the box velocity follows new detections
   double box_smoothing = 0.0;  // 0..1, weight of the prediction in the reported box (0 = raw)
 
   bool IsValid(std::string* error) const;
@@ -24,7 +24,7 @@ struct TrackerOptions {
 // Constant-velocity Kalman filter on depth, per tracked face.
 struct FilterOptions {
   bool enabled = false;               // false: raw per-frame values are reported
-  double accel_sigma_mps2 = 2.0;      // m/s^2, white-noise acceleration of a head
+  double accel_sigma_mps2 = 4.0;      // m/s^2, white-noise acceleration of a head
   double reset_innovation_sigma = 4;  // innovations beyond this many sigma restart the filter
 
   bool IsValid(std::string* error) const;

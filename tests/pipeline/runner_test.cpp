@@ -1,0 +1,163 @@
+#include "stereodist/pipeline/runner.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+#include <thread>
+
+#include "stereodist/base/files.h"
+
+namespace stereodist {
+namespace {
+
+StereoCalibration Calibration() {
+  StereoCalibration c;
+  c.image_size = cv::Size(640, 480);
+  c.M1 = (cv::Mat_<double>(3, 3) << 600, 0, 320, 0, 600, 240, 0, 0, 1);
+  c.M2 = c.M1.clone();
+  c.D1 = cv::Mat::zeros(1, 5, CV_64F);
+  c.D2 = cv::Mat::zeros(1, 5, CV_64F);
+  c.R = cv::Mat::eye(3, 3, CV_64F);
+  c.T = (cv::Mat_<double>(3, 1) << -0.06, 0, 0);
+  cv::stereoRectify(c.M1, c.D1, c.M2, c.D2, c.image_size, c.R, c.T, c.R1, c.R2, c.P1, c.P2, c.Q,
+                    cv::CALIB_ZERO_DISPARITY, 0.0);
+  return c;
+}
+
+// Textured frames without faces; `count` < 0 never ends. Paced at `period_ms`.
+class FakeSource : public FrameSource {
+ public:
+  FakeSource(int count, cv::Size size, int period_ms) : count_(count), period_ms_(period_ms) {
+    img_.create(size, CV_8U);
+    cv::randu(img_, 0, 255);
+    cv::GaussianBlur(img_, img_, cv::Size(0, 0), 2.0);
+  }
+  Status Start() override { return OkStatus(); }
+  Result<StereoFrame> Next(int timeout_ms) override {
+    if (stopped_) return MakeError(ErrorCode::kCancelled, "stopped");
+    if (count_ >= 0 && next_ >= static_cast<uint64_t>(count_)) {
+      return MakeError(ErrorCode::kEndOfStream, "end");
+    }
+    if (period_ms_ > 0) {
+      const int wait = std::min(period_ms_, timeout_ms);
+      std::this_thread::sleep_for(std::chrono::milliseconds(wait));
+      if (stopped_) return MakeError(ErrorCode::kCancelled, "stopped");
+    }
+    StereoFrame f;
+    f.pair_id = next_++;
+    f.timestamp_ns = static_cast<int64_t>(f.pair_id) * 33'333'333;
+    f.left.gray = img_;
+    f.right.gray = img_;
+    return f;
+  }
+  void Stop() override { stopped_ = true; }
+  std::array<CameraInfo, 2> Cameras() const override { return {}; }
+  SourceStats Stats() const override { return {}; }
+  std::string Describe() const override { return "fake"; }
+
+ private:
+  int count_;
+  int period_ms_;
+  cv::Mat img_;
+  std::atomic<bool> stopped_{false};
+  uint64_t next_ = 0;
+};
+
+std::unique_ptr<FacePipeline> MakePipeline() {
+  auto p = FacePipeline::Create(Calibration(), PipelineOptions{});
+  EXPECT_TRUE(p.has_value()) << (p ? "" : p.error().message);
+  return p ? std::move(*p) : nullptr;
+}
+
+TEST(RunPipeline, ProcessesEveryPairInOrderWhenNotDropping) {
+  auto pipeline = MakePipeline();
+  if (!pipeline) GTEST_SKIP() << "no cascade";
+  FakeSource src(12, cv::Size(640, 480), 0);
+  RunOptions o;
+  o.newest_only = false;
+  std::vector<uint64_t> frames;
+  auto s = RunPipeline(
+      &src, pipeline.get(), o, [&](const FrameResult& r) { frames.push_back(r.frame); }, nullptr);
+  ASSERT_TRUE(s.has_value());
+  EXPECT_FALSE(s->error.has_value());
+  EXPECT_EQ(s->frames, 12u);
+  EXPECT_EQ(s->frames_with_face, 0u);
+  ASSERT_EQ(frames.size(), 12u);
+  for (size_t i = 0; i < frames.size(); ++i) EXPECT_EQ(frames[i], i);
+  EXPECT_NE(FormatSummary(*s).find("12 frames"), std::string::npos) << FormatSummary(*s);
+}
+
+TEST(RunPipeline, MaxFramesStops) {
+  auto pipeline = MakePipeline();
+  if (!pipeline) GTEST_SKIP() << "no cascade";
+  FakeSource src(-1, cv::Size(640, 480), 0);
+  RunOptions o;
+  o.newest_only = false;
+  o.max_frames = 5;
+  int n = 0;
+  auto s = RunPipeline(
+      &src, pipeline.get(), o, [&](const FrameResult&) { ++n; }, nullptr);
+  ASSERT_TRUE(s.has_value());
+  EXPECT_EQ(s->frames, 5u);
+  EXPECT_EQ(n, 5);
+}
+
+TEST(RunPipeline, StopEventEndsTheRunWithinHalfASecond) {
+  auto pipeline = MakePipeline();
+  if (!pipeline) GTEST_SKIP() << "no cascade";
+  FakeSource src(-1, cv::Size(640, 480), 33);
+  StopEvent stop;
+  int64_t signalled_ns = 0;
+  std::thread stopper([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    signalled_ns = MonotonicNowNs();
+    stop.Signal();
+  });
+  auto s = RunPipeline(
+      &src, pipeline.get(), RunOptions{}, [](const FrameResult&) {}, &stop);
+  const int64_t returned_ns = MonotonicNowNs();
+  stopper.join();
+  ASSERT_TRUE(s.has_value());
+  EXPECT_TRUE(s->interrupted);
+  EXPECT_FALSE(s->error.has_value());
+  EXPECT_LT(returned_ns - signalled_ns, 500'000'000) << "threads were not joined in time";
+}
+
+TEST(RunPipeline, FramesThatDoNotMatchTheCalibrationAreFatal) {
+  auto pipeline = MakePipeline();
+  if (!pipeline) GTEST_SKIP() << "no cascade";
+  FakeSource src(5, cv::Size(320, 240), 0);
+  auto s = RunPipeline(
+      &src, pipeline.get(), RunOptions{}, [](const FrameResult&) {}, nullptr);
+  ASSERT_TRUE(s.has_value());
+  ASSERT_TRUE(s->error.has_value());
+  EXPECT_EQ(s->error->code, ErrorCode::kInvalidArgument);
+  EXPECT_NE(s->error->message.find("320x240 but the calibration is for 640x480"), std::string::npos)
+      << s->error->message;
+}
+
+TEST(RunPipeline, NewestOnlyDropsWhenTheConsumerIsSlow) {
+  auto pipeline = MakePipeline();
+  if (!pipeline) GTEST_SKIP() << "no cascade";
+  FakeSource src(40, cv::Size(640, 480), 1);
+  RunOptions o;
+  o.newest_only = true;
+  std::vector<uint64_t> frames;
+  auto s = RunPipeline(
+      &src, pipeline.get(), o,
+      [&](const FrameResult& r) {
+        frames.push_back(r.frame);
+        std::this_thread::sleep_for(std::chrono::milliseconds(15));
+      },
+      nullptr);
+  ASSERT_TRUE(s.has_value());
+  EXPECT_GT(s->dropped, 0u);
+  EXPECT_EQ(s->frames + s->dropped, 40u);
+  for (size_t i = 1; i < frames.size(); ++i) EXPECT_GT(frames[i], frames[i - 1]);
+}
+
+}  // namespace
+}  // namespace stereodist
