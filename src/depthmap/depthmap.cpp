@@ -1,6 +1,7 @@
 #include "stereodist/depthmap/depthmap.h"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -95,6 +96,80 @@ void LeftRightCheck(const cv::Mat& right_px, double max_diff_px, cv::Mat* left_p
   }
 }
 
+// One pixel's Gauss-Newton refinement (see RefineSubpixel) on float images L, R and G (the
+// x gradient of R); returns false to keep the input disparity. Within a window every sample
+// x - d has the same fractional part, so one interpolation weight serves the whole window,
+// and since the residual L - a R - b is linear in a and b, one pass of raw sums per
+// iteration gives the normal equations.
+bool RefinePixel(const cv::Mat& lf, const cv::Mat& rf, const cv::Mat& gf, int x, int y, int r,
+                 float d0, float* out) {
+  const int w = lf.cols;
+  // The refined disparity stays within 1 px of d0, so these bounds hold for every iterate.
+  if (x - r - d0 - 2 < 0 || x + r - d0 + 2 > w - 1) return false;
+  const double n = (2 * r + 1) * (2 * r + 1);
+  double d = d0, a = 1.0, b = 0.0;
+  for (int it = 0; it < 5; ++it) {
+    const double xs0 = (x - r) - d;  // first sample of each window row
+    const int i0 = static_cast<int>(std::floor(xs0));
+    const float t = static_cast<float>(xs0 - i0), s = 1.0f - t;
+    double sgg = 0, sgr = 0, sg = 0, srr = 0, sr = 0, sgl = 0, srl = 0, sl = 0, sll = 0;
+    for (int v = y - r; v <= y + r; ++v) {
+      const float* L = lf.ptr<float>(v) + (x - r);
+      const float* R = rf.ptr<float>(v) + i0;
+      const float* G = gf.ptr<float>(v) + i0;
+      float rgg = 0, rgr = 0, rg = 0, rrr = 0, rr = 0, rgl = 0, rrl = 0, rl = 0, rll = 0;
+      for (int k = 0; k <= 2 * r; ++k) {
+        const float rw = s * R[k] + t * R[k + 1];
+        const float gw = s * G[k] + t * G[k + 1];
+        const float lv = L[k];
+        rgg += gw * gw;
+        rgr += gw * rw;
+        rg += gw;
+        rrr += rw * rw;
+        rr += rw;
+        rgl += gw * lv;
+        rrl += rw * lv;
+        rl += lv;
+        rll += lv * lv;
+      }
+      sgg += rgg;
+      sgr += rgr;
+      sg += rg;
+      srr += rrr;
+      sr += rr;
+      sgl += rgl;
+      srl += rrl;
+      sl += rl;
+      sll += rll;
+    }
+    if (it == 0) {
+      // No texture, nothing to refine on; else start gain and offset from the statistics.
+      const double vl = sll / n - (sl / n) * (sl / n), vr = srr / n - (sr / n) * (sr / n);
+      if (vl < 4.0 || vr < 4.0) return false;
+      a = std::sqrt(vl / vr);
+      b = sl / n - a * sr / n;
+    }
+    // Sums of the residual e = L - a R - b against G, R and 1.
+    const double sge = sgl - a * sgr - b * sg;
+    const double sre = srl - a * srr - b * sr;
+    const double se = sl - a * sr - b * n;
+    // Normal equations in (d, a, b) with J = (a G, -R, -1).
+    const cv::Matx33d h(a * a * sgg, -a * sgr, -a * sg,  //
+                        -a * sgr, srr, sr,               //
+                        -a * sg, sr, n);
+    const cv::Vec3d rhs(-a * sge, sre, se);
+    cv::Vec3d step;
+    if (!cv::solve(h, rhs, step, cv::DECOMP_CHOLESKY)) return false;
+    d += step[0];
+    a += step[1];
+    b += step[2];
+    if (!std::isfinite(d) || std::abs(d - d0) > 1.0 || a <= 0.2 || a > 5.0) return false;
+    if (std::abs(step[0]) < 2e-3) break;
+  }
+  *out = static_cast<float>(d);
+  return true;
+}
+
 #ifdef STEREODIST_HAVE_XIMGPROC
 // WLS filtering with left-right confidence. The filter output is dense; it is kept on the
 // valid pixels where it stays within wls_max_change_px of the raw value (so it only smooths,
@@ -123,7 +198,6 @@ cv::Mat ApplyWls(const cv::Mat& guide, const cv::Mat& left_px, const cv::Mat& ri
   wls->setLRCthresh(static_cast<int>(std::lround(16.0 * std::max(1.0, o.lr_max_diff_px))));
   cv::Mat filtered;
   wls->filter(l16, guide, filtered, r16, cv::Rect(0, 0, l16.cols, l16.rows));
-  cv::Mat conf = wls->getConfidenceMap();
 
   // Small invalid blobs: label the invalid mask.
   cv::Mat invalid = cv::Mat::zeros(left_px.size(), CV_8U);
@@ -153,12 +227,44 @@ cv::Mat ApplyWls(const cv::Mat& guide, const cv::Mat& left_px, const cv::Mat& ri
       }
     }
   }
-  (void)conf;
   return out;
 }
 #endif
 
 }  // namespace
+
+double RefineSubpixel(const cv::Mat& left, const cv::Mat& right, int window_px,
+                      cv::Mat* disparity_px) {
+  CV_Assert(left.type() == CV_8UC1 && right.type() == CV_8UC1 && left.size() == right.size() &&
+            disparity_px->type() == CV_32FC1 && disparity_px->size() == left.size());
+  const int r = window_px / 2;
+  cv::Mat lf, rf, gf;
+  left.convertTo(lf, CV_32F);
+  right.convertTo(rf, CV_32F);
+  // Central-difference x gradient of the right image.
+  cv::Sobel(rf, gf, CV_32F, 1, 0, 1, 0.5);
+  const cv::Mat input = disparity_px->clone();
+  std::atomic<int64_t> moved{0}, valid{0};
+  cv::parallel_for_(cv::Range(r, left.rows - r), [&](const cv::Range& rows) {
+    int64_t m = 0, n = 0;
+    for (int y = rows.start; y < rows.end; ++y) {
+      const float* in = input.ptr<float>(y);
+      float* out = disparity_px->ptr<float>(y);
+      for (int x = r; x < left.cols - r; ++x) {
+        if (!std::isfinite(in[x])) continue;
+        ++n;
+        float refined;
+        if (RefinePixel(lf, rf, gf, x, y, r, in[x], &refined)) {
+          out[x] = refined;
+          ++m;
+        }
+      }
+    }
+    moved += m;
+    valid += n;
+  });
+  return valid > 0 ? static_cast<double>(moved) / static_cast<double>(valid) : 0.0;
+}
 
 bool DepthMapHasWls() {
 #ifdef STEREODIST_HAVE_XIMGPROC
@@ -228,6 +334,10 @@ bool DepthMapOptions::IsValid(std::string* error) const {
   }
   if (wls == WlsMode::kOn && !DepthMapHasWls()) {
     *error = "--wls on needs opencv-contrib ximgproc, which this build does not have";
+    return false;
+  }
+  if (subpixel_window_px < 3 || subpixel_window_px > 21 || subpixel_window_px % 2 == 0) {
+    *error = "sub-pixel window must be odd and between 3 and 21";
     return false;
   }
   if (!(wls_lambda > 0) || !(wls_sigma_color > 0) || wls_fill_max_px < 0 ||
@@ -326,6 +436,9 @@ Result<cv::Mat> ComputeDisparity(const cv::Mat& left_rect, const cv::Mat& right_
     stats->match_ms = MsSince(t0);
     auto t1 = std::chrono::steady_clock::now();
     if (o.lr_check) LeftRightCheck(right_px, o.lr_max_diff_px, &left_px);
+    if (o.subpixel_refine) {
+      stats->refined_fraction = RefineSubpixel(gl, gr, o.subpixel_window_px, &left_px);
+    }
 #ifdef STEREODIST_HAVE_XIMGPROC
     if (want_wls) {
       cv::Mat guide = left_rect.channels() == 4 ? ToGray(left_rect) : left_rect;

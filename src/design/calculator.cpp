@@ -223,26 +223,26 @@ Result<DesignResult> ComputeDesign(const DesignInputs& in) {
   return r;
 }
 
-nlohmann::json ToJson(const DesignResult& r) {
-  auto opt = [](const std::optional<double>& v) -> nlohmann::json {
-    return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
+nlohmann::ordered_json ToJson(const DesignResult& r) {
+  auto opt = [](const std::optional<double>& v) -> nlohmann::ordered_json {
+    return v ? nlohmann::ordered_json(*v) : nlohmann::ordered_json(nullptr);
   };
-  nlohmann::json table = nlohmann::json::array();
+  nlohmann::ordered_json table = nlohmann::ordered_json::array();
   for (const RangeRow& row : r.table) {
     table.push_back({{"disparity_px", row.disparity_px},
                      {"depth_m", row.depth_m},
                      {"depth_step_m", row.depth_step_m},
                      {"sigma_depth_m", row.sigma_depth_m}});
   }
-  return nlohmann::json{{"focal_px", r.focal_px},
-                        {"depth_m", opt(r.depth_m)},
-                        {"disparity_px", opt(r.disparity_px)},
-                        {"depth_step_m", opt(r.depth_step_m)},
-                        {"sigma_depth_m", opt(r.sigma_depth_m)},
-                        {"hfov_deg", opt(r.hfov_deg)},
-                        {"vfov_deg", opt(r.vfov_deg)},
-                        {"min_depth_m", opt(r.min_depth_m)},
-                        {"table", table}};
+  return nlohmann::ordered_json{{"focal_px", r.focal_px},
+                                {"depth_m", opt(r.depth_m)},
+                                {"disparity_px", opt(r.disparity_px)},
+                                {"depth_step_m", opt(r.depth_step_m)},
+                                {"sigma_depth_m", opt(r.sigma_depth_m)},
+                                {"hfov_deg", opt(r.hfov_deg)},
+                                {"vfov_deg", opt(r.vfov_deg)},
+                                {"min_depth_m", opt(r.min_depth_m)},
+                                {"table", table}};
 }
 
 std::string FormatText(const DesignResult& r) {

@@ -300,10 +300,10 @@ void DrawFigure(const DesignResult& r, const PlotLayout& l, int w, int h, Canvas
   std::vector<cv::Point2d> sigma_curve(sigma_area.begin() + 1, sigma_area.end() - 1);
   c->Polyline(sigma_curve, kCurve, 2, false);
   c->Polyline(step_curve, kStep, 2, true);
-  c->Text({bot.right - 8, bot.top + 16}, "band: sigma_Z = Z^2 sigma_d / (f B)", 13, Anchor::kEnd,
+  c->Text({bot.left + 10, bot.top + 16}, "band: sigma_Z = Z^2 sigma_d / (f B)", 13, Anchor::kStart,
           false, kCurve);
-  c->Text({bot.right - 8, bot.top + 34}, "dashed: one-pixel depth step Z^2 / (f B)", 13,
-          Anchor::kEnd, false, kStep);
+  c->Text({bot.left + 10, bot.top + 34}, "dashed: one-pixel depth step Z^2 / (f B)", 13,
+          Anchor::kStart, false, kStep);
 
   if (r.depth_m && r.disparity_px) {
     const double z = *r.depth_m, d = *r.disparity_px;
@@ -318,7 +318,8 @@ void DrawFigure(const DesignResult& r, const PlotLayout& l, int w, int h, Canvas
             Fmt("d = %.2f px", d) + Fmt(" at Z = %.3f m", z) + Fmt(" +- %.3f m", *r.sigma_depth_m),
             14, Anchor::kStart, false, kPoint);
     cv::Point2d q = bot.Map(z, std::min(*r.sigma_depth_m, l.err_max_m));
-    c->Polyline({bot.Map(z, 0), bot.Map(z, l.err_max_m)}, kPoint, 1, true);
+    c->Polyline({bot.Map(z, 0), bot.Map(z, std::min(l.err_max_m, *r.depth_step_m))}, kPoint, 1,
+                true);
     c->Dot(q, 5, kPoint);
   }
 }

@@ -138,14 +138,16 @@ inline cv::Mat TrueDepth(const PlanesScene& s) {
   return z;
 }
 
-// Three rectangles at 0.8, 1.2 and 1.8 m in front of a background at 3 m.
+// Three rectangles in front of a background, at depths whose disparities (f B = 30 px m)
+// are not whole pixels: 3.1 m (9.68 px), 1.7 m (17.65 px), 1.15 m (26.09 px), 0.85 m
+// (35.29 px), so that sub-pixel accuracy is tested.
 inline PlanesScene DefaultPlanesScene() {
   PlanesScene s;
   s.planes = {
-      {3.0, -10, 10, -10, 10, 11},  // background, fills the view
-      {1.8, -0.55, 0.05, -0.35, 0.30, 12},
-      {1.2, 0.02, 0.45, -0.30, 0.05, 13},
-      {0.8, -0.30, -0.05, 0.02, 0.25, 14},
+      {3.1, -10, 10, -10, 10, 11},  // background, fills the view
+      {1.7, -0.55, 0.05, -0.35, 0.30, 12},
+      {1.15, 0.02, 0.45, -0.30, 0.05, 13},
+      {0.85, -0.30, -0.05, 0.02, 0.25, 14},
   };
   return s;
 }

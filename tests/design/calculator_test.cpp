@@ -3,7 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <set>
+#include <vector>
 
 namespace stereodist {
 namespace {
@@ -132,7 +132,7 @@ TEST(Calculator, OnlyFocalLengthLeavesTheRestEmpty) {
   EXPECT_FALSE(r->disparity_px);
   EXPECT_FALSE(r->min_depth_m);
   EXPECT_TRUE(r->table.empty());
-  nlohmann::json j = ToJson(*r);
+  auto j = ToJson(*r);
   EXPECT_TRUE(j["depth_m"].is_null());
   EXPECT_TRUE(j["hfov_deg"].is_null());
   EXPECT_TRUE(j["table"].is_array());
@@ -173,12 +173,13 @@ TEST(Calculator, RangeTableSpansTheUsefulRange) {
 TEST(Calculator, JsonHasExactlyTheDocumentedKeys) {
   Result<DesignResult> r = ComputeDesign(WorkedExample2());
   ASSERT_TRUE(r);
-  nlohmann::json j = ToJson(*r);
-  std::set<std::string> keys;
-  for (auto it = j.begin(); it != j.end(); ++it) keys.insert(it.key());
-  EXPECT_EQ(keys, (std::set<std::string>{"focal_px", "depth_m", "disparity_px", "depth_step_m",
-                                         "sigma_depth_m", "hfov_deg", "vfov_deg", "min_depth_m",
-                                         "table"}));
+  auto j = ToJson(*r);
+  std::vector<std::string> keys;
+  for (auto it = j.begin(); it != j.end(); ++it) keys.push_back(it.key());
+  // Exactly these keys, in the documented order.
+  EXPECT_EQ(keys, (std::vector<std::string>{"focal_px", "depth_m", "disparity_px", "depth_step_m",
+                                            "sigma_depth_m", "hfov_deg", "vfov_deg", "min_depth_m",
+                                            "table"}));
   EXPECT_TRUE(j["vfov_deg"].is_null());
   EXPECT_TRUE(j["min_depth_m"].is_null());
   ASSERT_FALSE(j["table"].empty());

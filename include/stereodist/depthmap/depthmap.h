@@ -40,11 +40,16 @@ struct DepthMapOptions {
   double lr_max_diff_px = 1.0;          // largest left-right disagreement kept, px
   int speckle_window_px = 100;          // speckle filter: blobs smaller than this are removed
   int speckle_range_px = 2;             // disparity variation within one blob, px
-  WlsMode wls = WlsMode::kAuto;         // WLS filtering (see WlsMode)
-  double wls_lambda = 8000.0;           // WLS regularisation
-  double wls_sigma_color = 1.5;         // WLS edge sensitivity
-  int wls_fill_max_px = 400;            // invalid blobs up to this many pixels are filled by WLS
-  double wls_max_change_px = 1.0;       // WLS values further than this from the raw one drop, px
+  // Sub-pixel refinement: SGBM's parabola interpolation pulls disparities towards whole
+  // pixels ("pixel locking", up to ~0.25 px). Each valid disparity is refined by Gauss-Newton
+  // on a window, with a gain and offset between the cameras.
+  bool subpixel_refine = true;     // refine after the left-right check
+  int subpixel_window_px = 7;      // refinement window side, odd, 3..21
+  WlsMode wls = WlsMode::kAuto;    // WLS filtering (see WlsMode)
+  double wls_lambda = 8000.0;      // WLS regularisation
+  double wls_sigma_color = 1.5;    // WLS edge sensitivity
+  int wls_fill_max_px = 400;       // invalid blobs up to this many pixels are filled by WLS
+  double wls_max_change_px = 1.0;  // WLS values further than this from the raw one drop, px
 
   bool IsValid(std::string* error) const;
 };
@@ -89,8 +94,9 @@ Status RectifyPair(const StereoCalibration& calib, const cv::Mat& left, const cv
 // What ComputeDisparity did and how long it took.
 struct DisparityStats {
   bool wls_applied = false;
-  double match_ms = 0.0;   // both SGBM passes
-  double filter_ms = 0.0;  // left-right check and WLS
+  double match_ms = 0.0;          // both SGBM passes
+  double filter_ms = 0.0;         // left-right check, sub-pixel refinement and WLS
+  double refined_fraction = 0.0;  // share of valid disparities the refinement moved
 };
 
 // SGBM on an already rectified pair (8-bit, 1 or 3 channels, same size) with the given
@@ -98,6 +104,13 @@ struct DisparityStats {
 Result<cv::Mat> ComputeDisparity(const cv::Mat& left_rect, const cv::Mat& right_rect,
                                  const DisparityRange& range, const DepthMapOptions& options,
                                  DisparityStats* stats = nullptr);
+
+// Refines each finite disparity of `disparity_px` (left view, px) in place by minimising
+// sum (L(x) - a R(x - d) - b)^2 over a window_px square (Gauss-Newton on d, a, b). A pixel
+// whose window lacks texture, leaves the image or whose refinement moves by more than 1 px
+// keeps its value. `left` and `right` are 8-bit grey. Returns the share of pixels moved.
+double RefineSubpixel(const cv::Mat& left, const cv::Mat& right, int window_px,
+                      cv::Mat* disparity_px);
 
 // Z = f B / (d - doffs); +inf where the disparity is invalid or not beyond doffs.
 cv::Mat DisparityToDepth(const cv::Mat& disparity_px, double focal_px, double baseline_m,

@@ -89,7 +89,7 @@ Result<DesignResult> ComputeDesign(const DesignInputs& inputs);
 // The JSON object with exactly the keys focal_px, depth_m, disparity_px, depth_step_m,
 // sigma_depth_m, hfov_deg, vfov_deg, min_depth_m, table (null where unavailable). Each table
 // row has disparity_px, depth_m, depth_step_m, sigma_depth_m.
-nlohmann::json ToJson(const DesignResult& r);
+nlohmann::ordered_json ToJson(const DesignResult& r);
 
 // The human-readable report, several lines ending in '\n'.
 std::string FormatText(const DesignResult& r);
