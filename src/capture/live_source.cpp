@@ -361,7 +361,9 @@ class LiveSource final : public FrameSource {
 
   int64_t Timestamp(int side, const V4l2BufferView& buf) {
     CameraState& cam = state_[side];
-    if (capture_[side]->monotonic() && buf.timestamp_ns > 0) return buf.timestamp_ns;
+    // A zero timestamp means the driver sets none; any other value is taken as it is (a
+    // driver's jump must show up as a jump, not be papered over with arrival times).
+    if (capture_[side]->monotonic() && buf.timestamp_ns != 0) return buf.timestamp_ns;
     if (!cam.warned_clock) {
       cam.warned_clock = true;
       spdlog::warn(

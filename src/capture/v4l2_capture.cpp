@@ -10,6 +10,19 @@ const char* TimestampSourceName(TimestampSource source) {
   return source == TimestampSource::kStartOfExposure ? "start-of-exposure" : "end-of-frame";
 }
 
+Error StreamOnError(const std::string& path, int neg_errno) {
+  if (neg_errno == -ENOSPC) {
+    // uvcvideo answers ENOSPC when the isochronous bandwidth the format needs is not free on
+    // the bus (another camera on the same controller already reserved it).
+    return MakeError(ErrorCode::kBandwidth,
+                     path +
+                         ": VIDIOC_STREAMON failed: not enough USB bandwidth (ENOSPC) for this "
+                         "format, size and rate; use pixel_format MJPG, a lower size or frame "
+                         "rate, or plug the cameras into different USB controllers");
+  }
+  return V4l2IoctlError(path, "VIDIOC_STREAMON", neg_errno);
+}
+
 Result<std::unique_ptr<V4l2Capture>> V4l2Capture::Create(std::unique_ptr<V4l2Device> device,
                                                          int buffer_count) {
   std::unique_ptr<V4l2Capture> cap(new V4l2Capture(std::move(device)));
@@ -77,16 +90,7 @@ Status V4l2Capture::Start() {
     if (int r = dev.Ioctl(VIDIOC_QBUF, &buf); r != 0) return dev.IoctlError("VIDIOC_QBUF", r);
   }
   int type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-  if (int r = dev.Ioctl(VIDIOC_STREAMON, &type); r != 0) {
-    if (r == -ENOSPC) {
-      return MakeError(ErrorCode::kBandwidth,
-                       dev.path() +
-                           ": VIDIOC_STREAMON failed: not enough USB bandwidth (ENOSPC) for "
-                           "this format, size and rate; use pixel_format MJPG, a lower size or "
-                           "frame rate, or plug the cameras into different USB controllers");
-    }
-    return dev.IoctlError("VIDIOC_STREAMON", r);
-  }
+  if (int r = dev.Ioctl(VIDIOC_STREAMON, &type); r != 0) return StreamOnError(dev.path(), r);
   streaming_ = true;
   return OkStatus();
 }

@@ -113,9 +113,13 @@ int V4l2Device::Ioctl(unsigned long request, void* arg) const {
 }
 
 Error V4l2Device::IoctlError(const char* request, int neg_errno) const {
+  return V4l2IoctlError(path_, request, neg_errno);
+}
+
+Error V4l2IoctlError(const std::string& path, const char* request, int neg_errno) {
   int err = -neg_errno;
   ErrorCode code = ErrorCodeFromErrno(err);
-  std::string msg = path_ + ": " + request + " failed: " + ErrnoString(err);
+  std::string msg = path + ": " + request + " failed: " + ErrnoString(err);
   if (code == ErrorCode::kBusy) msg += "; is another program using the camera?";
   if (code == ErrorCode::kNoDevice) msg += "; camera unplugged?";
   return MakeError(code, msg);

@@ -10,6 +10,7 @@
 #include "stereodist/capture/device_list.h"
 #include "stereodist/capture/v4l2_camera.h"
 #include "stereodist/capture/v4l2_capability.h"
+#include "stereodist/capture/v4l2_capture.h"
 
 namespace stereodist {
 namespace {
@@ -100,6 +101,25 @@ TEST(ChoosePixelFormat, NamesTheCameraThatLacksTheFormat) {
   f = ChoosePixelFormat("mjpeg", {kMjpg}, {kMjpg}, "L", "R");
   ASSERT_TRUE(f);
   EXPECT_EQ(*f, kMjpg);
+}
+
+TEST(V4l2Errors, StreamonEnospcNamesUsbBandwidthAndWhatToDo) {
+  Error e = StreamOnError("/dev/v4l/by-id/usb-cam-video-index0", -ENOSPC);
+  EXPECT_EQ(e.code, ErrorCode::kBandwidth);
+  EXPECT_EQ(e.message,
+            "/dev/v4l/by-id/usb-cam-video-index0: VIDIOC_STREAMON failed: not enough USB "
+            "bandwidth (ENOSPC) for this format, size and rate; use pixel_format MJPG, a lower "
+            "size or frame rate, or plug the cameras into different USB controllers");
+  e = StreamOnError("/dev/video0", -EINVAL);
+  EXPECT_EQ(e.code, ErrorCode::kUnsupported);
+  EXPECT_EQ(e.message, "/dev/video0: VIDIOC_STREAMON failed: EINVAL (Invalid argument)");
+  e = V4l2IoctlError("/dev/video0", "VIDIOC_S_FMT", -EBUSY);
+  EXPECT_EQ(e.code, ErrorCode::kBusy);
+  EXPECT_EQ(e.message,
+            "/dev/video0: VIDIOC_S_FMT failed: EBUSY (Device or resource busy); is "
+            "another program using the camera?");
+  e = V4l2IoctlError("/dev/video2", "VIDIOC_DQBUF", -ENODEV);
+  EXPECT_EQ(e.code, ErrorCode::kNoDevice);
 }
 
 TEST(DeviceList, UsbControllerOfBusInfo) {

@@ -606,6 +606,29 @@ TEST(Vivid, StalledCameraIsDetectedAndResumes) {
   EXPECT_GE(PairsAfter(run, 3500), 40u) << run.log;
 }
 
+TEST(Vivid, TimestampJumpOnOneCameraNeverMixesAndPairingRecovers) {
+  VIVID_TEST_BODY_IN_VM();
+  // vivid's wrap_timestamp "32 Bit" moves a stream's timestamps to just before the 32-bit
+  // seconds wrap (decades ahead of CLOCK_MONOTONIC) from its next stream start. With it on the
+  // right camera nothing may pair; the source says so once and restarts both streams until the
+  // clocks agree again (here: once the control is cleared).
+  SetVividControl(kRight, "wrap_timestamp", 2);
+  FaultRun run = RunWithFault(7000, 2500, [] { SetVividControl(kRight, "wrap_timestamp", 0); });
+  SetVividControl(kRight, "wrap_timestamp", 0);
+  ExpectAllWithinTolerance(run.pairs, run.stats.tolerance_ms);
+  for (const auto& p : run.pairs) {
+    EXPECT_LT(std::abs(p.right_ns - MonotonicNowNs()) / 1e9, 60.0) << "a pair with a wrapped frame";
+  }
+  EXPECT_GE(run.stats.pairing_restarts, 1u) << run.log;
+  EXPECT_EQ(Count(run.log, "no pair within"), 1u) << "reported once\n" << run.log;
+  EXPECT_GT(run.stats.cameras[0].unpartnered + run.stats.cameras[1].unpartnered, 20u);
+  EXPECT_GE(PairsAfter(run, 1500), 30u) << run.log;
+  RecordBench("wrap_timestamp_run", {{"pairs", run.pairs.size()},
+                                     {"pairing_restarts", run.stats.pairing_restarts},
+                                     {"unpartnered_left", run.stats.cameras[0].unpartnered},
+                                     {"unpartnered_right", run.stats.cameras[1].unpartnered}});
+}
+
 TEST(Vivid, BothCamerasRemovedAndRestoredRecover) {
   VIVID_TEST_BODY_IN_VM();
   // Unbinding the vivid platform device removes every vivid node (both cameras unplugged);

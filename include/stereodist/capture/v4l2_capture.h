@@ -16,6 +16,9 @@ namespace stereodist {
 enum class TimestampSource { kEndOfFrame, kStartOfExposure };
 const char* TimestampSourceName(TimestampSource source);  // "end-of-frame", ...
 
+// The error for a failed VIDIOC_STREAMON: ENOSPC names USB bandwidth and what to do about it.
+Error StreamOnError(const std::string& path, int neg_errno);
+
 // A dequeued buffer, valid only during the callback that receives it (the buffer goes back to
 // the driver right after). The data pointer must not be kept or passed to another thread.
 struct V4l2BufferView {

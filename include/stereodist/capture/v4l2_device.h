@@ -83,4 +83,7 @@ class V4l2Device {
 // ENOSPC -> kBandwidth, EINVAL -> kUnsupported, ...).
 ErrorCode ErrorCodeFromErrno(int err);
 
+// "<path>: <request> failed: <errno>", with a hint for EBUSY and unplugs.
+Error V4l2IoctlError(const std::string& path, const char* request, int neg_errno);
+
 }  // namespace stereodist
