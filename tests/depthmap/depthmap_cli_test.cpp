@@ -314,14 +314,16 @@ TEST_F(DepthmapCli, ReplaySessionFrame) {
   EXPECT_NE(missing.err.find("no pair id 3"), std::string::npos) << missing.err;
 }
 
-// Acceptance: stereodist-synth's rendered planes scene (distortion, noise, JPEG), read
-// through the session, against its depth_truth.pfm.
-TEST_F(DepthmapCli, SynthPlanesSceneAcceptance) {
+// Acceptance: stereodist-synth's rendered planes scene (lens distortion, a small rotation
+// between the cameras, noise, gain and offset differences, JPEG), read through the session,
+// against its depth_truth.pfm. `rig_flags` go to stereodist-synth; with `use_manifest` the
+// calibration comes from the session's manifest instead of --calib.
+void RunSynthPlanes(const fs::path& dir, const std::string& rig_flags, bool use_manifest) {
   const std::string synth = std::string(STEREODIST_BINARY_DIR) + "/tools/synth/stereodist-synth";
   if (!fs::exists(synth)) GTEST_SKIP() << "stereodist-synth is not built at " << synth;
-  const fs::path session = dir_ / "planes";
+  const fs::path session = dir / "planes";
   std::string cmd = design_test::ShellQuote(synth) + " planes --out " +
-                    design_test::ShellQuote(session.string()) + " --seed 7 2>&1";
+                    design_test::ShellQuote(session.string()) + " " + rig_flags + " 2>&1";
   std::string log;
   FILE* p = ::popen(cmd.c_str(), "r");
   ASSERT_NE(p, nullptr);
@@ -343,13 +345,16 @@ TEST_F(DepthmapCli, SynthPlanesSceneAcceptance) {
     if (std::isfinite(*it) && *it > 0) zmin = std::min<double>(zmin, *it);
   }
   ASSERT_LT(zmin, 1e9) << "the truth has no finite depth";
+  // The default search range (down to 0.4 m) unless the scene comes nearer.
   char min_depth[32];
   std::snprintf(min_depth, sizeof min_depth, "%.3f", std::min(0.4, 0.85 * zmin));
 
-  const std::string out = (dir_ / "planes_out").string();
+  const std::string out = (dir / "planes_out").string();
+  std::vector<std::string> args = {"depthmap", "--replay",      session.string(), "--out",
+                                   out,        "--min-depth-m", min_depth,        "--ply"};
+  if (!use_manifest) args.insert(args.end(), {"--calib", calib_path.string()});
   const auto t0 = std::chrono::steady_clock::now();
-  auto r = RunStereodist({"depthmap", "--replay", session.string(), "--calib", calib_path.string(),
-                          "--out", out, "--min-depth-m", min_depth, "--ply"});
+  auto r = RunStereodist(args);
   const double ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -360,11 +365,20 @@ TEST_F(DepthmapCli, SynthPlanesSceneAcceptance) {
   Score s = ScoreAgainstTruth(DisparityToDepth(disp, f, b, doffs), *truth,
                               MeasurableMask(*truth, f * b, doffs));
   std::printf(
-      "%ssynth planes: median depth error %.3f%% over %d valid pixels, %.1f%% of "
+      "%ssynth planes [%s]: median depth error %.3f%% over %d valid pixels, %.1f%% of "
       "textured measurable pixels valid, %.0f ms for the command\n",
-      r.out.c_str(), 100 * s.median_rel_error, s.measured, 100 * s.valid_fraction, ms);
-  EXPECT_LT(s.median_rel_error, 0.01);
-  EXPECT_GE(s.valid_fraction, 0.90);
+      r.out.c_str(), rig_flags.c_str(), 100 * s.median_rel_error, s.measured,
+      100 * s.valid_fraction, ms);
+  EXPECT_LT(s.median_rel_error, 0.01);  // the issue: under 1% on valid pixels
+  EXPECT_GE(s.valid_fraction, 0.90);    // the issue: at least 90% of textured pixels valid
+}
+
+TEST_F(DepthmapCli, SynthPlanesSceneAcceptance) { RunSynthPlanes(dir_, "--seed 7", false); }
+
+// A baseline that puts the wall at 14.7 px, where SGBM's pixel locking is worst (1.2% depth
+// error before sub-pixel refinement); the calibration comes from the session's manifest.
+TEST_F(DepthmapCli, SynthPlanesSceneOtherRig) {
+  RunSynthPlanes(dir_, "--seed 3 --baseline-mm 61.3", true);
 }
 
 // The real Middlebury Aloe pair (already rectified: identity calibration with the real image
