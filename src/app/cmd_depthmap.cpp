@@ -26,6 +26,7 @@ struct DepthmapFlags {
   int64_t frame = 0;
   bool ply = false;
   bool force = false;
+  bool no_refine = false;
   int min_disparity = 0, num_disparities = 0;
   std::string wls = "auto";
   DepthMapOptions options;
@@ -113,6 +114,7 @@ int RunDepthmap(const CLI::App& cmd, DepthmapFlags f) {
   Result<WlsMode> wls = ParseWlsMode(f.wls);
   if (!wls) return Fail(wls.error());
   f.options.wls = *wls;
+  f.options.subpixel_refine = !f.no_refine;
   std::string error;
   if (!f.options.IsValid(&error)) return Fail(ErrorCode::kInvalidArgument, error);
 
@@ -223,6 +225,8 @@ void RegisterDepthmapCommand(CLI::App& app, int* exit_code) {
       ->capture_default_str();
   cmd->add_option("--lr-max-diff", o.lr_max_diff_px, "left-right check tolerance, px")
       ->capture_default_str();
+  cmd->add_flag("--no-refine", flags->no_refine,
+                "skip the sub-pixel refinement (SGBM's own sub-pixel values, pixel-locked)");
   cmd->add_option("--wls", flags->wls,
                   std::string("WLS filter: off, on or auto") +
                       (DepthMapHasWls() ? "" : " (not in this build)"))
