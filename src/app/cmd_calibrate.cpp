@@ -1,16 +1,318 @@
-// Placeholder until its owner lands the real command.
+// stereodist calibrate: chessboard views from a session or image files -> calibration file
+// and a report a person can judge (text or JSON on stdout, optional report picture).
+#include <cmath>
 #include <cstdio>
+#include <filesystem>
+#include <limits>
+#include <opencv2/imgcodecs.hpp>
+#include <string>
+#include <vector>
 
 #include "stereodist/app/commands.h"
+#include "stereodist/app/source_options.h"
+#include "stereodist/base/event.h"
+#include "stereodist/base/files.h"
+#include "stereodist/base/logging.h"
+#include "stereodist/calib/board.h"
+#include "stereodist/calib/collect.h"
+#include "stereodist/calib/report.h"
+#include "stereodist/calib/stereo_calibrator.h"
+#include "stereodist/io/calibration.h"
+#include "stereodist/io/session.h"
 
 namespace stereodist {
 
+namespace {
+
+namespace fs = std::filesystem;
+
+struct CalibrateArgs {
+  SourceOptions source;
+  std::string session;     // positional or --session: same as --replay
+  std::string board = "";  // --board COLSxROWS (default: the session's manifest)
+  double square_mm = std::numeric_limits<double>::quiet_NaN();  // --square-mm (or manifest)
+  std::string out;                                              // --out FILE
+  bool force = false;
+  std::string format = "text";
+  bool reject_outliers = false;
+  std::string report_png;  // --report FILE.png
+};
+
+void Fail(int* exit_code, int code, const std::string& message) {
+  std::fprintf(stderr, "stereodist calibrate: error: %s\n", message.c_str());
+  *exit_code = code;
+}
+
+// Board and square size recorded in a calibration session's manifest (by `record
+// --calibration` or the generator), used when the flags are not given.
+void BoardFromManifest(const Manifest& m, std::string* board, double* square_mm) {
+  const nlohmann::json& e = m.extra;
+  if (!e.is_object()) return;
+  if (board->empty() && e.contains("board")) {
+    const auto& b = e["board"];
+    if (b.is_string()) {
+      *board = b.get<std::string>();
+    } else if (b.is_object() && b.contains("cols") && b.contains("rows") &&
+               b["cols"].is_number_integer() && b["rows"].is_number_integer()) {
+      *board = std::to_string(b["cols"].get<int>()) + "x" + std::to_string(b["rows"].get<int>());
+    }
+    if (std::isnan(*square_mm) && b.is_object()) {
+      if (b.contains("square_mm") && b["square_mm"].is_number()) {
+        *square_mm = b["square_mm"].get<double>();
+      } else if (b.contains("square_m") && b["square_m"].is_number()) {
+        *square_mm = b["square_m"].get<double>() * 1e3;
+      }
+    }
+  }
+  if (board->empty() && e.contains("cols") && e.contains("rows") && e["cols"].is_number_integer() &&
+      e["rows"].is_number_integer()) {
+    *board = std::to_string(e["cols"].get<int>()) + "x" + std::to_string(e["rows"].get<int>());
+  }
+  if (std::isnan(*square_mm)) {
+    if (e.contains("square_mm") && e["square_mm"].is_number()) {
+      *square_mm = e["square_mm"].get<double>();
+    } else if (e.contains("square_m") && e["square_m"].is_number()) {
+      *square_mm = e["square_m"].get<double>() * 1e3;
+    }
+  }
+}
+
+// A calibration needs every pair complete: a missing or unreadable frame on one side is bad
+// input, not something to skip silently. Also yields labels (file names) per pair id.
+Status CheckComplete(const SourceOptions& s, std::vector<std::string>* labels) {
+  const std::string sel = s.Selected();
+  if (sel == "replay") {
+    auto session = ReadSession(s.replay_dir);
+    if (!session) return session.error();
+    uint64_t missing[2] = {0, 0};
+    std::string first;
+    for (const IndexEntry& e : session->entries) {
+      for (int i = 0; i < 2; ++i) {
+        std::error_code ec;
+        if (!fs::exists(session->dir / e.cams[i].file, ec)) {
+          ++missing[i];
+          if (first.empty()) first = (session->dir / e.cams[i].file).string();
+        }
+      }
+      if (labels->size() <= e.pair_id) labels->resize(e.pair_id + 1);
+      (*labels)[e.pair_id] = "pair " + std::to_string(e.pair_id);
+    }
+    if (missing[0] + missing[1] > 0) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       s.replay_dir + ": " + std::to_string(missing[0]) + " left and " +
+                           std::to_string(missing[1]) + " right frame(s) missing (first: " + first +
+                           "); a calibration needs both views of every pair");
+    }
+  } else if (sel == "images" && !s.left_images.empty() && !s.right_images.empty()) {
+    auto l = ExpandGlob(s.left_images);
+    if (!l) return MakeError(ErrorCode::kInvalidArgument, "--left-images " + l.error().message);
+    auto r = ExpandGlob(s.right_images);
+    if (!r) return MakeError(ErrorCode::kInvalidArgument, "--right-images " + r.error().message);
+    if (l->size() != r->size()) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       "--left-images matches " + std::to_string(l->size()) +
+                           " files but --right-images " + std::to_string(r->size()) +
+                           "; one camera is missing frames");
+    }
+    for (size_t i = 0; i < l->size(); ++i) {
+      labels->push_back(fs::path((*l)[i]).filename().string() + "+" +
+                        fs::path((*r)[i]).filename().string());
+    }
+  } else if (sel == "list") {
+    try {
+      cv::FileStorage f(s.image_list, cv::FileStorage::READ);
+      cv::FileNode n = f.getFirstTopLevelNode();
+      if (n.isSeq()) {
+        if (n.size() % 2 != 0) {
+          return MakeError(ErrorCode::kInvalidArgument,
+                           s.image_list + ": lists " + std::to_string(n.size()) +
+                               " images, an odd number; it must alternate left and right");
+        }
+        for (size_t i = 0; i + 1 < n.size(); i += 2) {
+          labels->push_back(static_cast<std::string>(n[static_cast<int>(i)]) + "+" +
+                            static_cast<std::string>(n[static_cast<int>(i + 1)]));
+        }
+      }
+    } catch (const cv::Exception&) {
+      // The replay factory reports an unreadable list with a proper message.
+    }
+  }
+  return OkStatus();
+}
+
+void RunCalibrate(CalibrateArgs a, int* exit_code) {
+  // Input checks first: nothing is read or written on bad input.
+  if (!a.session.empty()) {
+    if (!a.source.replay_dir.empty() && a.source.replay_dir != a.session) {
+      return Fail(exit_code, 2, "give the session once (positional, --session or --replay)");
+    }
+    a.source.replay_dir = a.session;
+  }
+  const std::string sel = a.source.Selected();
+  if (sel.empty() || sel == "live") {
+    return Fail(exit_code, 2,
+                "no input: give a session (DIR, --session or --replay), --left-images and "
+                "--right-images, or --image-list (record one with `stereodist record "
+                "--calibration`)");
+  }
+  if (sel == "replay" && (a.board.empty() || std::isnan(a.square_mm))) {
+    if (auto session = ReadSession(a.source.replay_dir)) {
+      BoardFromManifest(session->manifest, &a.board, &a.square_mm);
+    }
+  }
+  if (a.board.empty()) return Fail(exit_code, 2, "--board COLSxROWS is required (e.g. 9x6)");
+  auto board = ParseBoardSize(a.board);
+  if (!board) return Fail(exit_code, 2, board.error().message);
+  if (std::isnan(a.square_mm)) {
+    return Fail(exit_code, 2, "--square-mm is required (side of one square in millimetres)");
+  }
+  board->square_mm = a.square_mm;
+  std::string why;
+  if (!board->IsValid(&why, true)) return Fail(exit_code, 2, why);
+  std::error_code ec;
+  for (const std::string* path : {&a.out, &a.report_png}) {
+    if (path->empty()) continue;
+    fs::path p(*path);
+    if (fs::exists(p, ec) && !a.force) {
+      return Fail(exit_code, 2, *path + ": exists; pass --force to replace it");
+    }
+    if (fs::is_directory(p, ec)) return Fail(exit_code, 2, *path + ": is a directory");
+    fs::path parent = p.has_parent_path() ? p.parent_path() : fs::path(".");
+    if (!fs::is_directory(parent, ec)) {
+      return Fail(exit_code, 2, *path + ": folder " + parent.string() + " does not exist");
+    }
+  }
+  if (!a.out.empty() && a.out == a.report_png) {
+    return Fail(exit_code, 2, "--out and --report must be different files");
+  }
+  std::vector<std::string> labels;
+  if (Status s = CheckComplete(a.source, &labels); !s) {
+    return Fail(exit_code, s.error().code == ErrorCode::kIo ? 1 : 2, s.error().message);
+  }
+
+  a.source.pace = "fast";
+  a.source.loop = false;
+  a.source.keep_stored = false;
+  auto source = OpenSource(a.source);
+  if (!source) return Fail(exit_code, 2, source.error().message);
+  if ((*source)->IsLive()) {
+    return Fail(exit_code, 2,
+                "calibrate reads recordings; record one with `stereodist record "
+                "--calibration --board ...` first");
+  }
+  if (Status s = (*source)->Start(); !s) return Fail(exit_code, 2, s.error().message);
+  static StopEvent stop;  // outlives the signal handler that points at it
+  StopOnSignals(&stop);
+  auto collected =
+      CollectViews(source->get(), *board, OfflineDetectorOptions(), labels, &stop, true);
+  const SourceStats stats = (*source)->Stats();
+  const std::array<CameraInfo, 2> cameras = (*source)->Cameras();
+  const std::string described = (*source)->Describe();
+  (*source)->Stop();
+  if (!collected) return Fail(exit_code, 2, collected.error().message);
+  if (stop.IsSignalled()) return Fail(exit_code, 1, "interrupted; nothing written");
+  if (stats.decode_failures > 0) {
+    return Fail(exit_code, 2,
+                described + ": " + std::to_string(stats.decode_failures) +
+                    " pair(s) with an unreadable frame; a calibration needs both views of "
+                    "every pair");
+  }
+  CollectedViews& got = *collected;
+  if (got.pairs_seen == 0) return Fail(exit_code, 2, described + ": no frames");
+  if (got.views.empty()) {
+    std::string detail;
+    if (got.left_found + got.right_found == 0) {
+      detail = "no " + board->Name() + " board (inner corners) found in any of " +
+               std::to_string(got.pairs_seen) + " pairs; check --board";
+    } else {
+      detail = "the " + board->Name() + " board is never seen by both cameras at once (left " +
+               std::to_string(got.left_found) + ", right " + std::to_string(got.right_found) +
+               " of " + std::to_string(got.pairs_seen) + " pairs)";
+    }
+    return Fail(exit_code, 2, described + ": " + detail);
+  }
+  for (const std::string& s : got.skipped) spdlog::info("skipped {}", s);
+
+  CalibratorOptions copt;
+  copt.reject_outliers = a.reject_outliers;
+  auto result = CalibrateStereo(got.views, *board, got.image_size, copt);
+  if (!result) return Fail(exit_code, 2, result.error().message);
+  CalibrationReport& rep = result->report;
+  if (!got.skipped.empty()) {
+    rep.warnings.insert(
+        rep.warnings.begin(),
+        std::to_string(got.skipped.size()) + " of " + std::to_string(got.pairs_seen) +
+            " pairs skipped (board not whole in both views), e.g. " + got.skipped.front());
+  }
+  StereoCalibration& calib = result->calibration;
+  FillCalibrationMetadata(rep, &calib);
+  calib.metadata["source"] = described;
+  for (int i = 0; i < 2; ++i) {
+    const std::string side = i == 0 ? "left" : "right";
+    calib.metadata["camera_" + side + "_name"] = cameras[i].name;
+    calib.metadata["camera_" + side + "_device"] = cameras[i].device;
+    if (!cameras[i].bus.empty()) calib.metadata["camera_" + side + "_bus"] = cameras[i].bus;
+  }
+
+  if (!a.report_png.empty()) {
+    std::vector<CalibrationView> used;
+    for (const CalibrationView& v : got.views) {
+      bool dropped = false;
+      for (const ViewError& e : rep.views) dropped |= e.dropped && e.pair_id == v.pair_id;
+      if (!dropped) used.push_back(v);
+    }
+    cv::Mat pic = RenderCalibrationPicture(calib, used, *board, got.first_left, got.first_right);
+    std::vector<uint8_t> png;
+    if (!cv::imencode(".png", pic, png)) return Fail(exit_code, 1, "cannot encode the report");
+    if (Status s = WriteFileAtomic(
+            a.report_png, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()),
+            a.force);
+        !s) {
+      return Fail(exit_code, 1, s.error().message);
+    }
+  }
+  if (Status s = SaveCalibration(a.out, calib, a.force); !s) {
+    return Fail(exit_code, s.error().code == ErrorCode::kInvalidArgument ? 2 : 1,
+                s.error().message);
+  }
+  if (a.format == "json") {
+    nlohmann::json j = CalibrationReportToJson(rep);
+    j["calibration_file"] = a.out;
+    if (!a.report_png.empty()) j["report_png"] = a.report_png;
+    j["skipped"] = got.skipped;
+    std::printf("%s\n", j.dump().c_str());
+  } else {
+    std::string text = FormatCalibrationReport(rep);
+    std::printf("%swrote %s%s%s\n", text.c_str(), a.out.c_str(),
+                a.report_png.empty() ? "" : " and ", a.report_png.c_str());
+  }
+  std::fflush(stdout);
+  *exit_code = 0;
+}
+
+}  // namespace
+
 void RegisterCalibrateCommand(CLI::App& app, int* exit_code) {
-  auto* sub = app.add_subcommand("calibrate", "(not built yet)");
-  sub->callback([exit_code] {
-    std::fprintf(stderr, "stereodist calibrate: not built yet\n");
-    *exit_code = 1;
-  });
+  auto args = std::make_shared<CalibrateArgs>();
+  auto* sub = app.add_subcommand(
+      "calibrate", "Calibrate the camera pair from chessboard views (a session or images)");
+  AddSourceFlags(sub, &args->source);
+  sub->add_option("session", args->session, "Calibration session directory (same as --replay)");
+  sub->add_option("--session", args->session, "Calibration session directory");
+  sub->add_option("--board", args->board,
+                  "Inner corners COLSxROWS, one count even and one odd (e.g. 9x6); default: "
+                  "from the session");
+  sub->add_option("--square-mm", args->square_mm,
+                  "Side of one square in millimetres; default: from the session");
+  sub->add_option("--out", args->out, "Calibration file to write (YAML)")->required();
+  sub->add_flag("--force", args->force, "Replace existing --out / --report files");
+  sub->add_option("--format", args->format, "Report format on stdout")
+      ->check(CLI::IsMember({"text", "json"}));
+  sub->add_flag("--reject-outliers", args->reject_outliers,
+                "Drop views with large reprojection errors and calibrate again");
+  sub->add_option("--report", args->report_png,
+                  "Report picture (PNG): corner coverage and the first pair rectified");
+  sub->callback([args, exit_code] { RunCalibrate(*args, exit_code); });
 }
 
 }  // namespace stereodist

@@ -50,6 +50,67 @@ int RefineCorners(const cv::Mat& gray, const BoardSpec& board, const DetectorOpt
   return half;
 }
 
+bool RefineCornersFrontoParallel(const cv::Mat& gray, const BoardSpec& board, const cv::Mat& K,
+                                 const cv::Mat& D, const DetectorOptions& o,
+                                 std::vector<cv::Point2f>* corners) {
+  if (static_cast<int>(corners->size()) != board.CornerCount() || gray.empty()) return false;
+  try {
+    // Board units here are squares (the square size cancels out).
+    std::vector<cv::Point3f> obj;
+    for (int r = 0; r < board.rows; ++r) {
+      for (int c = 0; c < board.cols; ++c) obj.emplace_back(c, r, 0.0f);
+    }
+    cv::Mat rvec, tvec;
+    if (!cv::solvePnP(obj, *corners, K, D, rvec, tvec, false, cv::SOLVEPNP_ITERATIVE)) return false;
+    // Resample at twice the image's density: bilinear interpolation at the image's own density
+    // adds visible noise to the corners (rendered boards: 0.053 px against 0.029 px at 2x).
+    const int pps = std::clamp(
+        static_cast<int>(std::lround(2.0 * MinCornerSpacingPx(*corners, board))), 16, 96);
+    const int w = (board.cols + 1) * pps, h = (board.rows + 1) * pps;
+    std::vector<cv::Point3f> grid;
+    grid.reserve(static_cast<size_t>(w) * h);
+    for (int v = 0; v < h; ++v) {
+      for (int u = 0; u < w; ++u) {
+        grid.emplace_back(static_cast<float>(u - pps) / pps, static_cast<float>(v - pps) / pps,
+                          0.0f);
+      }
+    }
+    std::vector<cv::Point2f> img_pts;
+    cv::projectPoints(grid, rvec, tvec, K, D, img_pts);
+    cv::Mat map(h, w, CV_32FC2, img_pts.data());
+    cv::Mat canon;
+    cv::remap(gray, canon, map, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+    std::vector<cv::Point2f> c(obj.size());
+    for (size_t i = 0; i < obj.size(); ++i) {
+      c[i] = cv::Point2f(static_cast<float>((obj[i].x + 1) * pps),
+                         static_cast<float>((obj[i].y + 1) * pps));
+    }
+    const std::vector<cv::Point2f> nominal = c;
+    int half = std::clamp(static_cast<int>(std::floor(o.refine_window_fraction * pps)),
+                          o.refine_window_min_px, o.refine_window_max_px);
+    half = std::min(half, static_cast<int>(std::floor(0.45 * pps)));
+    cv::cornerSubPix(canon, c, cv::Size(half, half), cv::Size(-1, -1),
+                     cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 1e-4));
+    std::vector<cv::Point3f> back;
+    for (size_t i = 0; i < c.size(); ++i) {
+      if (cv::norm(c[i] - nominal[i]) > 0.25 * pps) return false;
+      back.emplace_back(c[i].x / pps - 1.0f, c[i].y / pps - 1.0f, 0.0f);
+    }
+    std::vector<cv::Point2f> refined;
+    cv::projectPoints(back, rvec, tvec, K, D, refined);
+    for (size_t i = 0; i < refined.size(); ++i) {
+      if (!std::isfinite(refined[i].x) || !std::isfinite(refined[i].y) ||
+          cv::norm(refined[i] - (*corners)[i]) > 2.0) {
+        return false;
+      }
+    }
+    *corners = std::move(refined);
+    return true;
+  } catch (const cv::Exception&) {
+    return false;
+  }
+}
+
 namespace {
 
 double SampleMean(const cv::Mat& gray, cv::Point2f p) {

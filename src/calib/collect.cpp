@@ -63,8 +63,8 @@ Result<CollectedViews> CollectViews(FrameSource* source, const BoardSpec& board,
       out.first_label = label;
     }
     if (keep_images) {
-      out.kept_left.push_back(pair.left.gray);
-      out.kept_right.push_back(pair.right.gray);
+      v.left_image = pair.left.gray;
+      v.right_image = pair.right.gray;
     }
     out.views.push_back(std::move(v));
   }

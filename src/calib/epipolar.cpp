@@ -3,8 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <opencv2/calib3d.hpp>
-#include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
+#include <random>
 
 namespace stereodist {
 
@@ -57,52 +58,70 @@ void Rectifier::Rectify(const cv::Mat& left, const cv::Mat& right, cv::Mat* lr, 
   cv::remap(right, *rr, map1[1], map2[1], cv::INTER_LINEAR);
 }
 
-std::vector<double> FeatureDy(const StereoCalibration& calib, const cv::Mat& left_gray,
-                              const cv::Mat& right_gray, double max_dy_px) {
-  std::vector<double> out;
-  // Features on the raw images, matched, then their positions rectified point by point: no
-  // interpolation of the images, and the same mapping the pipeline uses.
-  cv::Ptr<cv::ORB> orb = cv::ORB::create(2000);
-  std::vector<cv::KeyPoint> kl, kr;
-  cv::Mat dl, dr;
-  orb->detectAndCompute(left_gray, cv::noArray(), kl, dl);
-  orb->detectAndCompute(right_gray, cv::noArray(), kr, dr);
-  if (kl.size() < 20 || kr.size() < 20) return out;
-  cv::BFMatcher matcher(cv::NORM_HAMMING, /*crossCheck=*/true);
-  std::vector<cv::DMatch> matches;
-  matcher.match(dl, dr, matches);
-  if (matches.size() < 20) return out;
-  std::vector<cv::Point2f> pl, pr;
-  for (const auto& m : matches) {
-    pl.push_back(kl[m.queryIdx].pt);
-    pr.push_back(kr[m.trainIdx].pt);
+std::vector<DyMatch> MatchRectifiedFeatures(const StereoCalibration& calib,
+                                            const cv::Mat& left_gray, const cv::Mat& right_gray,
+                                            double max_dy_px) {
+  std::vector<DyMatch> out;
+  // Corners in the rectified left image tracked into the rectified right one (pyramidal
+  // Lucas-Kanade, checked by tracking back): sub-pixel matches without a target.
+  Rectifier rect;
+  rect.Init(calib);
+  cv::Mat l, r;
+  rect.Rectify(left_gray, right_gray, &l, &r);
+  std::vector<cv::Point2f> pl;
+  cv::goodFeaturesToTrack(l, pl, 600, 0.01, 8);
+  if (pl.empty()) return out;
+  cv::cornerSubPix(l, pl, cv::Size(4, 4), cv::Size(-1, -1),
+                   cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 1e-3));
+  std::vector<cv::Point2f> pr, back;
+  std::vector<uint8_t> ok, ok_back;
+  std::vector<float> err;
+  const cv::TermCriteria crit(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 40, 1e-3);
+  cv::calcOpticalFlowPyrLK(l, r, pl, pr, ok, err, cv::Size(21, 21), 4, crit);
+  cv::calcOpticalFlowPyrLK(r, l, pr, back, ok_back, err, cv::Size(21, 21), 4, crit);
+  for (size_t i = 0; i < pl.size(); ++i) {
+    if (!ok[i] || !ok_back[i] || cv::norm(back[i] - pl[i]) > 0.3) continue;
+    const double dy = pl[i].y - pr[i].y, d = pl[i].x - pr[i].x;
+    if (std::abs(dy) > max_dy_px || d <= 0.0) continue;
+    out.push_back({pl[i].x, pl[i].y, dy});
   }
-  std::vector<cv::Point2f> ul, ur;
-  cv::undistortPoints(pl, ul, calib.M1, calib.D1, calib.R1, calib.P1);
-  cv::undistortPoints(pr, ur, calib.M2, calib.D2, calib.R2, calib.P2);
-  // Keep matches in the search band with positive disparity, then RANSAC on F in rectified
-  // coordinates to drop wrong matches without assuming the rectification is right.
-  std::vector<cv::Point2f> bl, br;
-  for (size_t i = 0; i < ul.size(); ++i) {
-    double d = ul[i].x - ur[i].x;
-    if (std::abs(ul[i].y - ur[i].y) <= max_dy_px && d > 0.0) {
-      bl.push_back(ul[i]);
-      br.push_back(ur[i]);
+  return out;
+}
+
+std::vector<double> ConsistentDy(const std::vector<DyMatch>& m, double inlier_px) {
+  std::vector<double> out;
+  if (m.size() < 15) return out;
+  std::mt19937 rng(12345);
+  std::uniform_int_distribution<size_t> pick(0, m.size() - 1);
+  std::vector<uint8_t> best;
+  size_t best_n = 0;
+  for (int it = 0; it < 500; ++it) {
+    cv::Matx33d A;
+    cv::Vec3d b;
+    for (int k = 0; k < 3; ++k) {
+      const DyMatch& s = m[pick(rng)];
+      A(k, 0) = 1;
+      A(k, 1) = s.x;
+      A(k, 2) = s.y;
+      b[k] = s.dy;
+    }
+    cv::Vec3d f;
+    if (!cv::solve(A, b, f, cv::DECOMP_LU)) continue;
+    std::vector<uint8_t> in(m.size());
+    size_t n = 0;
+    for (size_t i = 0; i < m.size(); ++i) {
+      in[i] = std::abs(f[0] + f[1] * m[i].x + f[2] * m[i].y - m[i].dy) < inlier_px;
+      n += in[i];
+    }
+    if (n > best_n) {
+      best_n = n;
+      best = std::move(in);
     }
   }
-  if (bl.size() < 15) return out;
-  std::vector<uint8_t> inlier;
-  cv::Mat F;
-  try {
-    F = cv::findFundamentalMat(bl, br, cv::FM_RANSAC, 1.0, 0.999, inlier);
-  } catch (const cv::Exception&) {
-    return out;
+  if (best_n < 15) return out;
+  for (size_t i = 0; i < m.size(); ++i) {
+    if (best[i]) out.push_back(m[i].dy);
   }
-  if (F.empty()) return out;
-  for (size_t i = 0; i < bl.size(); ++i) {
-    if (inlier[i]) out.push_back(bl[i].y - br[i].y);
-  }
-  if (out.size() < 15) out.clear();
   return out;
 }
 

@@ -1,5 +1,6 @@
 #include "stereodist/calib/report.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <opencv2/imgproc.hpp>
 
@@ -47,10 +48,10 @@ std::string FormatCalibrationReport(const CalibrationReport& r) {
   add("calibration: %d of %d pairs used, board %s, %.4g mm squares, %dx%d images\n", r.views_used,
       r.views_given, r.board.Name().c_str(), r.board.square_mm, r.image_size.width,
       r.image_size.height);
-  add("                        left          right\n");
-  add("  RMS, camera alone     %-8.3f px   %-8.3f px\n", r.cameras[0].rms_px, r.cameras[1].rms_px);
-  add("  focal fx             %9.2f px  %9.2f px\n", r.cameras[0].fx_px, r.cameras[1].fx_px);
-  add("  focal fy             %9.2f px  %9.2f px\n", r.cameras[0].fy_px, r.cameras[1].fy_px);
+  add("                        left           right\n");
+  add("  RMS, camera alone     %8.3f px    %8.3f px\n", r.cameras[0].rms_px, r.cameras[1].rms_px);
+  add("  focal fx              %8.2f px    %8.2f px\n", r.cameras[0].fx_px, r.cameras[1].fx_px);
+  add("  focal fy              %8.2f px    %8.2f px\n", r.cameras[0].fy_px, r.cameras[1].fy_px);
   add("  principal point     (%6.1f, %5.1f)  (%6.1f, %5.1f) px\n", r.cameras[0].cx_px,
       r.cameras[0].cy_px, r.cameras[1].cx_px, r.cameras[1].cy_px);
   for (int c = 0; c < 2; ++c) {
@@ -58,8 +59,12 @@ std::string FormatCalibrationReport(const CalibrationReport& r) {
     for (double k : r.cameras[c].distortion) d += F(" %.4f", k);
     add("  distortion %-5s     k1 k2 p1 p2 k3 =%s\n", c == 0 ? "left" : "right", d.c_str());
   }
-  add("  image area covered    %.0f%%          %.0f%%   (of an 8x6 grid)\n",
+  add("  image area covered    %8.0f %%     %8.0f %%   (cells of an 8x6 grid)\n",
       r.cameras[0].grid_coverage * 100, r.cameras[1].grid_coverage * 100);
+  if (r.fronto_parallel_views > 0) {
+    add("  corners re-located     in %d of %d camera views, fronto-parallel\n",
+        r.fronto_parallel_views, 2 * r.views_given);
+  }
   add("stereo RMS              %.3f px   (good: below 0.5 px)\n", r.stereo_rms_px);
   add("rectified focal length  %.2f px\n", r.rect_focal_px);
   add("baseline                %.2f mm\n", r.baseline_mm);
@@ -72,10 +77,12 @@ std::string FormatCalibrationReport(const CalibrationReport& r) {
     add("%s%.2g m: +-%.1f mm (%.2f%%)", i ? ",  " : "", u.depth_m, u.sigma_mm, u.percent);
   }
   s += "   (1 sigma for 0.25 px disparity noise)\n";
-  s += "per-view RMS (px)       left    right   both\n";
+  size_t label_w = 20;
+  for (const ViewError& v : r.views) label_w = std::max(label_w, v.label.size());
+  add("per-view RMS (px)%*s  left   right    both\n", static_cast<int>(label_w - 13), "");
   for (const ViewError& v : r.views) {
-    add("  %-21s %6.3f  %6.3f  %6.3f%s\n", v.label.c_str(), v.left_px, v.right_px, v.rms_px,
-        v.dropped ? "   OUTLIER, dropped" : (v.outlier ? "   OUTLIER" : ""));
+    add("  %-*s %6.3f  %6.3f  %6.3f%s\n", static_cast<int>(label_w), v.label.c_str(), v.left_px,
+        v.right_px, v.rms_px, v.dropped ? "   OUTLIER, dropped" : (v.outlier ? "   OUTLIER" : ""));
   }
   if (!r.dropped.empty()) {
     std::string list;
@@ -144,6 +151,7 @@ nlohmann::json CalibrationReportToJson(const CalibrationReport& r) {
           {"warnings", r.warnings},
           {"verdict", verdict},
           {"verdict_reason", why},
+          {"fronto_parallel_views", r.fronto_parallel_views},
           {"seconds", Round(r.seconds, 0.001)}};
 }
 

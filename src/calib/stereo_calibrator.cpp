@@ -6,6 +6,7 @@
 #include <opencv2/calib3d.hpp>
 
 #include "stereodist/base/files.h"
+#include "stereodist/calib/chessboard_detector.h"
 #include "stereodist/calib/epipolar.h"
 
 namespace stereodist {
@@ -21,6 +22,7 @@ bool CalibratorOptions::IsValid(std::string* error) const {
   if (min_views < 2) return fail("min_views must be >= 2");
   if (recommended_views < min_views) return fail("recommended_views must be >= min_views");
   if (!(sigma_disparity_px > 0.0)) return fail("sigma_disparity_px must be > 0");
+  if (fronto_parallel_rounds < 0) return fail("fronto_parallel_rounds must be >= 0");
   for (double z : uncertainty_depths_m) {
     if (!(z > 0.0)) return fail("uncertainty_depths_m must be positive");
   }
@@ -104,9 +106,12 @@ void CornerCoverage(const std::vector<CalibrationView>& views,
       int gx = std::clamp(static_cast<int>(p.x * kGx / size.width), 0, kGx - 1);
       int gy = std::clamp(static_cast<int>(p.y * kGy / size.height), 0, kGy - 1);
       grid[gy][gx] = true;
-      int cx = std::clamp(static_cast<int>(p.x * 3 / size.width), 0, 2);
-      int cy = std::clamp(static_cast<int>(p.y * 3 / size.height), 0, 2);
-      if (cx != 1 && cy != 1) out->corner_cells_hit[(cy / 2) * 2 + cx / 2] = true;
+      // Image corners: the corner cells of a 4x4 grid, where distortion is strongest.
+      int cx = std::clamp(static_cast<int>(p.x * 4 / size.width), 0, 3);
+      int cy = std::clamp(static_cast<int>(p.y * 4 / size.height), 0, 3);
+      if ((cx == 0 || cx == 3) && (cy == 0 || cy == 3)) {
+        out->corner_cells_hit[(cy / 3) * 2 + cx / 3] = true;
+      }
     }
   }
   int hit = 0;
@@ -148,9 +153,37 @@ Result<CalibrationOutput> CalibrateStereo(const std::vector<CalibrationView>& vi
                          std::to_string(o.min_views));
   }
 
-  std::vector<const CalibrationView*> used;
-  for (const auto& v : views) used.push_back(&v);
   CalibrationOutput out;
+  // Fronto-parallel corner refinement: a first calibration gives each view's pose, the corners
+  // are found again where perspective and distortion no longer bias them.
+  std::vector<CalibrationView> refined_views;
+  const std::vector<CalibrationView>* work = &views;
+  bool have_images = o.fronto_parallel_rounds > 0;
+  for (const auto& v : views) have_images &= !v.left_image.empty() && !v.right_image.empty();
+  if (have_images) {
+    refined_views = views;
+    DetectorOptions det;
+    // In the resampled view all squares are equal and square, so a larger window is safe; on
+    // rendered boards 0.4 gives lower corner noise than the 0.3 needed in perspective views.
+    det.refine_window_fraction = 0.4;
+    for (int round = 0; round < o.fronto_parallel_rounds; ++round) {
+      std::vector<const CalibrationView*> all;
+      for (const auto& v : refined_views) all.push_back(&v);
+      auto first = Solve(all, board, image_size, o);
+      if (!first) return first.error();
+      int n = 0;
+      for (auto& v : refined_views) {
+        n += RefineCornersFrontoParallel(v.left_image, board, first->calib.M1, first->calib.D1, det,
+                                         &v.left);
+        n += RefineCornersFrontoParallel(v.right_image, board, first->calib.M2, first->calib.D2,
+                                         det, &v.right);
+      }
+      out.report.fronto_parallel_views = n;
+    }
+    work = &refined_views;
+  }
+  std::vector<const CalibrationView*> used;
+  for (const auto& v : *work) used.push_back(&v);
   CalibrationReport& rep = out.report;
   rep.board = board;
   rep.image_size = image_size;
@@ -216,7 +249,7 @@ Result<CalibrationOutput> CalibrateStereo(const std::vector<CalibrationView>& vi
     cs.cx_px = K[c]->at<double>(0, 2);
     cs.cy_px = K[c]->at<double>(1, 2);
     cs.distortion.assign(D[c]->begin<double>(), D[c]->end<double>());
-    CornerCoverage(views, used, c, image_size, &cs);
+    CornerCoverage(*work, used, c, image_size, &cs);
   }
   rep.rect_focal_px = s.calib.FocalPx();
   rep.baseline_mm = s.calib.BaselineM() * 1e3;
@@ -259,7 +292,9 @@ Result<CalibrationOutput> CalibrateStereo(const std::vector<CalibrationView>& vi
       rep.warnings.push_back(std::string(c == 0 ? "left" : "right") +
                              " camera: poor coverage of the image corners (no board corner in "
                              "the " +
-                             missing + " ninth of the image); lens distortion there is guessed");
+                             missing +
+                             " sixteenth of the image); lens distortion there is "
+                             "extrapolated");
     }
   }
   int outliers = 0;

@@ -55,6 +55,18 @@ ChessboardDetection DetectChessboard(const cv::Mat& gray, const BoardSpec& board
 int RefineCorners(const cv::Mat& gray, const BoardSpec& board, const DetectorOptions& options,
                   std::vector<cv::Point2f>* corners);
 
+// Re-locates the corners of one view in a fronto-parallel resampling of the image: the board
+// plane is resampled through the camera model (K, D) and the view's pose (solvePnP from the
+// current corners), the corners are refined there, where every corner is a right-angled,
+// point-symmetric junction of equal squares, and mapped back through the same model. This
+// removes the bias perspective and lens distortion put into corner localisation (Datta, Kim
+// and Kanade, "Accurate camera calibration using iterative refinement of control points",
+// 2009). Returns false (corners unchanged) if the view cannot be resampled or a corner moves
+// implausibly far.
+bool RefineCornersFrontoParallel(const cv::Mat& gray, const BoardSpec& board, const cv::Mat& K,
+                                 const cv::Mat& D, const DetectorOptions& options,
+                                 std::vector<cv::Point2f>* corners);
+
 // Smallest distance between corners that are neighbours along a row or a column.
 double MinCornerSpacingPx(const std::vector<cv::Point2f>& corners, const BoardSpec& board);
 

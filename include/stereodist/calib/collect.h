@@ -26,14 +26,14 @@ struct CollectedViews {
   uint64_t pairs_seen = 0;
   uint64_t left_found = 0, right_found = 0;  // pairs with the board in that view
   cv::Size image_size;
-  cv::Mat first_left, first_right;             // gray images of views[0] (for the report picture)
-  std::vector<cv::Mat> kept_left, kept_right;  // all used pairs' images if keep_images
+  cv::Mat first_left, first_right;  // gray images of views[0] (for the report picture)
   std::string first_label;
 };
 
 // Reads `source` (already started) to its end and detects `board` in both views of each pair,
 // the two views in parallel. `labels` (optional) names pairs by pair_id for messages; the
 // default label is "pair N". Stops early, keeping what it has, when `stop` is signalled.
+// With `keep_images` each view keeps its gray images (for fronto-parallel refinement).
 // Errors: the source's own (a fatal read error), or frames of different sizes.
 Result<CollectedViews> CollectViews(FrameSource* source, const BoardSpec& board,
                                     const DetectorOptions& options,

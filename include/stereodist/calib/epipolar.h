@@ -29,13 +29,24 @@ std::vector<double> RectifiedDy(const StereoCalibration& calib,
                                 const std::vector<cv::Point2f>& left,
                                 const std::vector<cv::Point2f>& right);
 
-// Matches features between the rectified views of a pair (no target needed) and returns the
-// signed dy of the matches that are consistent with some epipolar geometry (RANSAC on the
-// fundamental matrix, so a shifted rig still yields its matches) and with a positive
-// disparity. `max_dy_px` bounds the search band. Returns an empty vector if the pair has too
-// little texture.
-std::vector<double> FeatureDy(const StereoCalibration& calib, const cv::Mat& left_gray,
-                              const cv::Mat& right_gray, double max_dy_px = 40.0);
+// One match between the rectified views: left position and y_left - y_right.
+struct DyMatch {
+  float x = 0, y = 0;  // rectified left image, px
+  double dy = 0;       // px
+};
+
+// Matches image corners between the rectified views of a pair (no target needed): tracked
+// left to right and back with pyramidal Lucas-Kanade, kept if consistent, |dy| <= max_dy_px
+// and the disparity positive. Repeated texture (a chessboard) still yields some wrong ones.
+std::vector<DyMatch> MatchRectifiedFeatures(const StereoCalibration& calib,
+                                            const cv::Mat& left_gray, const cv::Mat& right_gray,
+                                            double max_dy_px = 40.0);
+
+// The dy of the matches (of one or, better, many pairs: the rig is the same for all) that
+// agree with one affine field dy = a + b x + c y within `inlier_px` (RANSAC). A small rotation
+// of one camera gives such a field, so a shifted rig keeps its matches and their offsets while
+// wrong matches, which differ from pair to pair, drop out. Empty if fewer than 15 agree.
+std::vector<double> ConsistentDy(const std::vector<DyMatch>& matches, double inlier_px = 1.0);
 
 // Rectification maps for both cameras (CV_16SC2 + CV_16UC1 pairs) and a rectified pair.
 struct Rectifier {

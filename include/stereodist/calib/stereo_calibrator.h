@@ -19,6 +19,9 @@ struct CalibrationView {
   uint64_t pair_id = 0;
   std::string label;                     // for reports: "pair 3" or the file names
   std::vector<cv::Point2f> left, right;  // canonical corner order (DetectChessboard)
+  // The gray images, optional: with them the corners are refined once more in a
+  // fronto-parallel view of the board (CalibratorOptions::fronto_parallel_rounds).
+  cv::Mat left_image, right_image;
 };
 
 struct CalibratorOptions {
@@ -29,10 +32,13 @@ struct CalibratorOptions {
   int min_views = 3;                 // fewer usable pairs: an error
   int recommended_views = 10;        // fewer: a warning
   bool tangential = true;            // estimate p1 p2 (else CALIB_ZERO_TANGENT_DIST)
-  bool k3 = true;                    // estimate k3 (else CALIB_FIX_K3)
+  bool k3 = false;                   // estimate k3 (else CALIB_FIX_K3)
   double sigma_disparity_px = 0.25;  // disparity noise for the predicted depth uncertainty
   std::vector<double> uncertainty_depths_m = {0.5, 1.0, 2.0};  // where it is predicted
   double rectify_alpha = 0.0;  // stereoRectify alpha (0: only valid pixels)
+  // Calibrate, re-locate the corners in fronto-parallel resamplings of the views (needs the
+  // views' images), calibrate again; this many times. 0 disables.
+  int fronto_parallel_rounds = 1;
 
   bool IsValid(std::string* error) const;
 };
@@ -51,7 +57,7 @@ struct CameraSummary {
   double rms_px = 0.0;  // calibrateCamera RMS, this camera alone
   double fx_px = 0.0, fy_px = 0.0, cx_px = 0.0, cy_px = 0.0;
   std::vector<double> distortion;
-  // Which image corners (3x3 grid cells: top-left, top-right, bottom-left, bottom-right) hold
+  // Which image corners (4x4 grid cells: top-left, top-right, bottom-left, bottom-right) hold
   // at least one board corner, and the fraction of a 8x6 grid's cells that do.
   std::array<bool, 4> corner_cells_hit{};
   double grid_coverage = 0.0;
@@ -79,7 +85,8 @@ struct CalibrationReport {
   double epipolar_max_px = 0.0;
   std::vector<DepthUncertainty> uncertainty;
   std::vector<std::string> warnings;
-  double seconds = 0.0;  // wall time of the calibration itself
+  int fronto_parallel_views = 0;  // camera views whose corners were re-located
+  double seconds = 0.0;           // wall time of the calibration itself
 };
 
 struct CalibrationOutput {
