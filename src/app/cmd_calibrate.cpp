@@ -227,11 +227,11 @@ void RunCalibrate(CalibrateArgs a, int* exit_code) {
     } else {
       detail = "the " + board->Name() + " board is never seen by both cameras at once (left " +
                std::to_string(got.left_found) + ", right " + std::to_string(got.right_found) +
-               " of " + std::to_string(got.pairs_seen) + " pairs)";
+               " of " + std::to_string(got.pairs_seen) + " pairs; check --board)";
     }
     return Fail(exit_code, 2, described + ": " + detail);
   }
-  for (const std::string& s : got.skipped) spdlog::info("skipped {}", s);
+  for (const std::string& s : got.skipped) spdlog::debug("skipped {}", s);
 
   CalibratorOptions copt;
   copt.reject_outliers = a.reject_outliers;

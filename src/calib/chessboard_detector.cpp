@@ -156,6 +156,99 @@ bool FindSector(const cv::Mat& gray, const BoardSpec& board, std::vector<cv::Poi
   }
 }
 
+// The squares between the corners must alternate dark and light like a chessboard: rejects
+// corner grids a detector assembled from the wrong points (e.g. rows two squares apart).
+bool IsCheckerPattern(const cv::Mat& gray, const BoardSpec& b, const std::vector<cv::Point2f>& c) {
+  std::vector<double> v;
+  std::vector<int> dark;
+  const int patch = std::max(1, static_cast<int>(MinCornerSpacingPx(c, b) * 0.3));
+  for (int r = 0; r + 1 < b.rows; ++r) {
+    for (int k = 0; k + 1 < b.cols; ++k) {
+      const cv::Point2f centre = (c[r * b.cols + k] + c[r * b.cols + k + 1] +
+                                  c[(r + 1) * b.cols + k] + c[(r + 1) * b.cols + k + 1]) *
+                                 0.25f;
+      cv::Mat p;
+      cv::getRectSubPix(gray, cv::Size(patch, patch), centre, p, CV_32F);
+      v.push_back(cv::mean(p)[0]);
+      dark.push_back((k + r) % 2 == 0);
+    }
+  }
+  double sd = 0, sl = 0;
+  int nd = 0, nl = 0;
+  for (size_t i = 0; i < v.size(); ++i) {
+    (dark[i] ? sd : sl) += v[i];
+    ++(dark[i] ? nd : nl);
+  }
+  if (!nd || !nl) return false;
+  const double md = sd / nd, ml = sl / nl, mid = (md + ml) / 2;
+  if (ml - md < 20) return false;
+  int good = 0;
+  for (size_t i = 0; i < v.size(); ++i) good += dark[i] ? v[i] < mid : v[i] > mid;
+  return good >= 0.95 * v.size();
+}
+
+// True if the checker pattern continues past the detected corners on some side: the
+// detector found part of a larger board (a wrong --board). Two squares out from the outer
+// corners a whole board has its plain margin (or the background), a larger one still
+// alternates dark and light in phase with the board.
+bool BoardExtendsBeyond(const cv::Mat& gray, const BoardSpec& b,
+                        const std::vector<cv::Point2f>& c) {
+  std::vector<cv::Point2f> grid;
+  for (int r = 0; r < b.rows; ++r) {
+    for (int k = 0; k < b.cols; ++k)
+      grid.emplace_back(static_cast<float>(k), static_cast<float>(r));
+  }
+  cv::Mat H = cv::findHomography(grid, c);
+  if (H.empty()) return false;
+  const double spacing = MinCornerSpacingPx(c, b);
+  const int patch = std::max(1, static_cast<int>(spacing * 0.3));
+  auto sample = [&](double u, double v, double* out) {
+    std::vector<cv::Point2f> in{cv::Point2f(static_cast<float>(u), static_cast<float>(v))}, o;
+    cv::perspectiveTransform(in, o, H);
+    if (o[0].x < patch || o[0].y < patch || o[0].x > gray.cols - 1 - patch ||
+        o[0].y > gray.rows - 1 - patch) {
+      return false;
+    }
+    cv::Mat p;
+    cv::getRectSubPix(gray, cv::Size(patch, patch), o[0], p, CV_32F);
+    *out = cv::mean(p)[0];
+    return true;
+  };
+  // Board contrast from the squares inside: square (a, b) spans corners a..a+1, b..b+1 and is
+  // dark when a + b is even (canonical order).
+  double dark = 0, light = 0;
+  int nd = 0, nl = 0;
+  for (int r = 0; r + 1 < b.rows; ++r) {
+    for (int k = 0; k + 1 < b.cols; ++k) {
+      double v;
+      if (!sample(k + 0.5, r + 0.5, &v)) continue;
+      ((k + r) % 2 == 0 ? dark : light) += v;
+      ++((k + r) % 2 == 0 ? nd : nl);
+    }
+  }
+  if (!nd || !nl) return false;
+  const double half_contrast = (light / nl - dark / nd) / 2;
+  if (half_contrast < 5) return false;
+  // The ring of squares two out (centres 1.5 squares beyond the outer corners), side by side.
+  auto side_alternates = [&](bool horizontal, double fixed, int from, int to) {
+    double acc = 0;
+    int n = 0;
+    for (int a = from; a <= to; ++a) {
+      const double u = horizontal ? a + 0.5 : fixed, v = horizontal ? fixed : a + 0.5;
+      double val;
+      if (!sample(u, v, &val)) continue;
+      const int parity = static_cast<int>(std::floor(u) + std::floor(v));
+      acc += ((parity % 2 + 2) % 2 == 0 ? -1.0 : 1.0) * (val - (light / nl + dark / nd) / 2);
+      ++n;
+    }
+    return n >= 3 && acc / n > 0.5 * half_contrast;
+  };
+  return side_alternates(true, -1.5, -1, b.cols - 1) ||
+         side_alternates(true, b.rows + 0.5, -1, b.cols - 1) ||
+         side_alternates(false, -1.5, -1, b.rows - 1) ||
+         side_alternates(false, b.cols + 0.5, -1, b.rows - 1);
+}
+
 }  // namespace
 
 double EstimateBoardBlurPx(const cv::Mat& gray, const std::vector<cv::Point2f>& corners,
@@ -256,6 +349,14 @@ ChessboardDetection DetectChessboard(const cv::Mat& gray_in, const BoardSpec& bo
     return d;
   }
   Canonicalise(gray, board, &corners);
+  if (!IsCheckerPattern(gray, board, corners)) {
+    d.failure = "no " + board.Name() + " board (corners found do not form a chessboard)";
+    return d;
+  }
+  if (BoardExtendsBeyond(gray, board, corners)) {
+    d.failure = "part of a board larger than " + board.Name() + " (check --board)";
+    return d;
+  }
   d.blur_px = EstimateBoardBlurPx(gray, corners, board);
   d.corners = std::move(corners);
   d.found = true;

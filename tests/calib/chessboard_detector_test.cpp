@@ -108,6 +108,24 @@ TEST(ChessboardDetector, NoBoardAndWrongSizeAreNotFound) {
   EXPECT_EQ(d.failure, "no 7x4 board");
 }
 
+TEST(ChessboardDetector, PartOfALargerBoardIsNotTheBoard) {
+  BoardSpec big;
+  big.cols = 11;
+  big.rows = 8;
+  big.square_mm = 20;
+  RenderCamera cam;
+  RenderStyle style;
+  style.blur_sigma_px = 0.8;
+  cv::Mat img = RenderBoard(big, cam, PoseLookingAt(big, cam, {320, 240}, 0.7, 10, 15, 5), style);
+  ASSERT_TRUE(DetectChessboard(img, big, DetectorOptions()).found);
+  DetectorOptions all;
+  all.full_res_sector = true;
+  for (const char* wrong : {"9x6", "7x4", "11x6"}) {
+    ChessboardDetection d = DetectChessboard(img, *ParseBoardSize(wrong), all);
+    EXPECT_FALSE(d.found) << wrong;
+  }
+}
+
 TEST(ChessboardDetector, BoardCutByTheImageEdgeIsNotWhole) {
   const BoardSpec b = Board96();
   RenderCamera cam;

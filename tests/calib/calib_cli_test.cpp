@@ -1,0 +1,384 @@
+// The calibration commands end to end through the stereodist binary: record (plain and
+// --calibration), calibrate, check-calib; their bad-input contract (one line, exit 2, nothing
+// written).
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+
+#include "board_render.h"
+#include "stereodist/base/files.h"
+#include "stereodist/io/calibration.h"
+#include "stereodist/io/session.h"
+#include "test_util.h"
+
+namespace stereodist {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::RunCommand;
+using testing::StereodistBinary;
+
+const std::string kData = std::string(STEREODIST_TEST_DATA_DIR) + "/opencv-stereo-calib";
+const char* kIds[] = {"01", "02", "03", "04", "05", "06", "07", "08", "09", "11", "12", "13", "14"};
+
+int CountLines(const std::string& s) {
+  int n = 0;
+  for (char c : s) n += c == '\n';
+  return n;
+}
+
+std::vector<uint8_t> Bytes(const fs::path& p) { return *ReadFileBytes(p); }
+
+// A session holding OpenCV's sample pairs as recorded JPEGs.
+fs::path SampleSession(const fs::path& dir) {
+  Manifest m;
+  m.kind = "calibration";
+  m.timestamp_source = "synthetic";
+  for (auto& c : m.cameras) {
+    c.name = "opencv sample";
+    c.pixel_format = "MJPG";
+    c.width = 640;
+    c.height = 480;
+  }
+  auto w = SessionWriter::Create(dir, m, false);
+  EXPECT_TRUE(w) << w.error().message;
+  uint64_t id = 0;
+  for (const char* i : kIds) {
+    IndexCamera l{id, static_cast<int64_t>(id) * 33'000'000, ""}, r = l;
+    EXPECT_TRUE((*w)->Append(id, l, Bytes(kData + "/left" + i + ".jpg"), "jpg", r,
+                             Bytes(kData + "/right" + i + ".jpg"), "jpg"));
+    ++id;
+  }
+  return dir;
+}
+
+std::vector<uint8_t> Png(const cv::Mat& m) {
+  std::vector<uint8_t> b;
+  cv::imencode(".png", m, b);
+  return b;
+}
+
+// A rendered calibration recording as a person makes it: the board held still for three
+// frames at each of `poses` places, moved in between (a frame without it).
+fs::path HeldBoardSession(const fs::path& dir, int poses) {
+  BoardSpec b;
+  b.square_mm = 25;
+  testing::RenderRig rig;
+  Manifest m;
+  m.timestamp_source = "synthetic";
+  for (auto& c : m.cameras) {
+    c.name = "rendered";
+    c.pixel_format = "GREY";
+    c.width = 640;
+    c.height = 480;
+  }
+  auto w = SessionWriter::Create(dir, m, false);
+  EXPECT_TRUE(w);
+  uint64_t id = 0;
+  cv::Mat blank(480, 640, CV_8U, cv::Scalar(120));
+  auto add = [&](const cv::Mat& l, const cv::Mat& r) {
+    IndexCamera lm{id, static_cast<int64_t>(id) * 33'333'333, ""}, rm = lm;
+    EXPECT_TRUE((*w)->Append(id, lm, Png(l), "png", rm, Png(r), "png"));
+    ++id;
+  };
+  for (const auto& pose : testing::RandomStereoPoses(b, rig, poses, 3)) {
+    for (int k = 0; k < 3; ++k) {
+      testing::RenderStyle s;
+      s.blur_sigma_px = 0.8;
+      s.noise_sigma = 1.5;
+      s.seed = static_cast<uint32_t>(id + 1);
+      cv::Mat l = testing::RenderBoard(b, rig.left, pose, s);
+      s.seed += 5000;
+      add(l, testing::RenderBoard(b, rig.right, rig.RightPose(pose), s));
+    }
+    add(blank, blank);
+  }
+  return dir;
+}
+
+std::vector<nlohmann::json> JsonLines(const std::string& out) {
+  std::vector<nlohmann::json> v;
+  std::istringstream in(out);
+  std::string line;
+  while (std::getline(in, line)) {
+    auto j = nlohmann::json::parse(line, nullptr, false);
+    EXPECT_FALSE(j.is_discarded()) << line;
+    v.push_back(j);
+  }
+  return v;
+}
+
+class CalibCli : public ::testing::Test {
+ protected:
+  void SetUp() override { dir_ = testing::TempDir("calib_cli"); }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string B() const { return StereodistBinary(); }
+  // Runs a command that must fail on bad input: exit 2, one line on stderr naming `what`.
+  void ExpectBadInput(const std::string& cmd, const std::string& what) {
+    auto r = RunCommand(cmd);
+    EXPECT_EQ(r.exit_code, 2) << cmd << "\n" << r.err;
+    EXPECT_EQ(CountLines(r.err), 1) << cmd << "\n" << r.err;
+    EXPECT_NE(r.err.find(what), std::string::npos) << cmd << "\n" << r.err;
+  }
+  fs::path dir_;
+};
+
+// Acceptance through the binary: OpenCV's image list, all 13 pairs, stereo RMS <= 0.45 px,
+// rectified mean |dy| <= 0.15 px; the file is a valid calibration with its metadata.
+TEST_F(CalibCli, CalibratesOpenCvImageList) {
+  const fs::path out = dir_ / "calib.yaml", png = dir_ / "report.png";
+  auto r = RunCommand(B() + " calibrate --image-list " + kData +
+                      "/stereo_calib.xml --board 9x6 --square-mm 25 --format json --out " +
+                      out.string() + " --report " + png.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["views_used"], 13);
+  EXPECT_EQ(j["views_given"], 13);
+  EXPECT_LE(j["stereo_rms_px"].get<double>(), 0.45);
+  EXPECT_LE(j["epipolar_dy_px"]["mean"].get<double>(), 0.15);
+  EXPECT_EQ(j["verdict"], "good");
+  EXPECT_EQ(j["depth_uncertainty"].size(), 3u);
+  EXPECT_EQ(j["views"].size(), 13u);
+  auto c = LoadCalibration(out);
+  ASSERT_TRUE(c) << c.error().message;
+  EXPECT_EQ(c->image_size, cv::Size(640, 480));
+  EXPECT_NEAR(c->BaselineM() * 1e3, j["baseline_mm"].get<double>(), 1e-6);
+  EXPECT_EQ(c->metadata["board"], "9x6");
+  EXPECT_EQ(c->metadata["square_mm"], "25");
+  EXPECT_EQ(c->metadata["views_used"], "13");
+  EXPECT_FALSE(c->metadata["calibrated_utc"].empty());
+  EXPECT_EQ(c->metadata["camera_left_name"], "image files");
+  cv::Mat pic = cv::imread(png.string());
+  EXPECT_EQ(pic.size(), cv::Size(1280, 960));
+}
+
+TEST_F(CalibCli, NeverOverwritesWithoutForceAndReportsInText) {
+  const fs::path out = dir_ / "calib.yaml";
+  ASSERT_TRUE(WriteFileAtomic(out, "precious\n", false));
+  ExpectBadInput(B() + " calibrate --image-list " + kData +
+                     "/stereo_calib.xml --board 9x6 --square-mm 25 --out " + out.string(),
+                 "--force");
+  EXPECT_EQ(*ReadFile(out), "precious\n");
+  auto r = RunCommand(B() + " calibrate --image-list " + kData +
+                      "/stereo_calib.xml --board 9x6 --square-mm 25 --force --out " + out.string());
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(LoadCalibration(out));
+  // The text report names every quantity a person needs to judge the calibration.
+  for (const char* key :
+       {"RMS, camera alone", "stereo RMS", "focal fx", "baseline", "rectified |dy|", "95%",
+        "depth uncertainty", "0.5 m", "1 m", "2 m", "per-view RMS", "left01.jpg+right01.jpg",
+        "verdict: good", "poor coverage of the image corners"}) {
+    EXPECT_NE(r.out.find(key), std::string::npos) << key << "\n" << r.out;
+  }
+}
+
+TEST_F(CalibCli, BadInputIsOneLineExitTwoAndWritesNothing) {
+  const fs::path out = dir_ / "calib.yaml";
+  const std::string list = " --image-list " + kData + "/stereo_calib.xml --out " + out.string();
+  ExpectBadInput(B() + " calibrate" + list + " --board 9x6 --square-mm 0", "--square-mm");
+  ExpectBadInput(B() + " calibrate" + list + " --board 9x6 --square-mm -25", "--square-mm");
+  ExpectBadInput(B() + " calibrate" + list + " --board 9x6", "--square-mm");
+  ExpectBadInput(B() + " calibrate" + list + " --board 8x6 --square-mm 25", "180");
+  ExpectBadInput(B() + " calibrate" + list + " --board nine --square-mm 25", "--board");
+  // A wrong board size: no board of that size in any view.
+  ExpectBadInput(B() + " calibrate" + list + " --board 7x4 --square-mm 25", "no 7x4 board");
+  // No board at all.
+  const std::string face = std::string(STEREODIST_TEST_DATA_DIR) + "/faces/grace_hopper.jpg";
+  ExpectBadInput(B() + " calibrate --left-images " + face + " --right-images " + face +
+                     " --board 9x6 --square-mm 25 --out " + out.string(),
+                 "no 9x6 board");
+  // One camera missing frames: a glob with fewer right images, a session missing a frame.
+  ExpectBadInput(B() + " calibrate --left-images '" + kData + "/left*.jpg' --right-images '" +
+                     kData + "/right0*.jpg' --board 9x6 --square-mm 25 --out " + out.string(),
+                 "missing frames");
+  const fs::path session = SampleSession(dir_ / "session");
+  fs::remove(session / "right_000005.jpg");
+  ExpectBadInput(
+      B() + " calibrate " + session.string() + " --board 9x6 --square-mm 25 --out " + out.string(),
+      "right_000005.jpg");
+  ExpectBadInput(B() + " calibrate --board 9x6 --square-mm 25 --out " + out.string(), "no input");
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST_F(CalibCli, CalibratesASessionAndChecksIt) {
+  const fs::path session = SampleSession(dir_ / "session");
+  const fs::path out = dir_ / "calib.yaml";
+  auto r = RunCommand(B() + " calibrate " + session.string() +
+                      " --board 9x6 --square-mm 25 --format json --out " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(r.out)["views_used"], 13);
+  // The same rig: OK, by board corners and by matched features.
+  auto ok = RunCommand(B() + " check-calib --calib " + out.string() + " " + session.string() +
+                       " --board 9x6 --format json");
+  ASSERT_EQ(ok.exit_code, 0) << ok.err;
+  auto j = nlohmann::json::parse(ok.out);
+  EXPECT_EQ(j["verdict"], "OK");
+  EXPECT_EQ(j["method"], "board");
+  EXPECT_LE(j["dy_px"]["mean"].get<double>(), 0.15);
+  auto feat = RunCommand(B() + " check-calib --calib " + out.string() + " " + session.string() +
+                         " --format json");
+  ASSERT_EQ(feat.exit_code, 0) << feat.err;
+  auto jf = nlohmann::json::parse(feat.out);
+  EXPECT_EQ(jf["verdict"], "OK") << feat.out;
+  EXPECT_EQ(jf["method"], "features");
+  // A rig that has shifted: the right camera tilted by 0.5 degrees about the baseline
+  // (about 4.6 px of vertical offset at f = 530 px).
+  auto calib = LoadCalibration(out);
+  ASSERT_TRUE(calib);
+  cv::Mat tilt;
+  cv::Rodrigues(cv::Vec3d(0.5 * CV_PI / 180, 0, 0), tilt);
+  calib->R = tilt * calib->R;
+  ASSERT_TRUE(ComputeRectification(&*calib));
+  const fs::path shifted = dir_ / "shifted.yaml";
+  ASSERT_TRUE(SaveCalibration(shifted, *calib, false));
+  for (const char* method : {" --board 9x6", ""}) {
+    auto bad = RunCommand(B() + " check-calib --calib " + shifted.string() + " " +
+                          session.string() + method);
+    EXPECT_EQ(bad.exit_code, 1) << method << bad.out << bad.err;
+    EXPECT_NE(bad.out.find("verdict: RECALIBRATE"), std::string::npos) << method << bad.out;
+  }
+}
+
+TEST_F(CalibCli, CheckCalibBadInput) {
+  const fs::path session = SampleSession(dir_ / "session");
+  ExpectBadInput(
+      B() + " check-calib --calib " + (dir_ / "none.yaml").string() + " " + session.string(),
+      "none.yaml");
+  // A calibration for another image size.
+  StereoCalibration c;
+  c.M1 = (cv::Mat_<double>(3, 3) << 300, 0, 160, 0, 300, 120, 0, 0, 1);
+  c.M2 = c.M1.clone();
+  c.D1 = cv::Mat::zeros(1, 5, CV_64F);
+  c.D2 = c.D1.clone();
+  c.R = cv::Mat::eye(3, 3, CV_64F);
+  c.T = (cv::Mat_<double>(3, 1) << -0.06, 0, 0);
+  c.image_size = {320, 240};
+  ASSERT_TRUE(ComputeRectification(&c));
+  const fs::path small = dir_ / "small.yaml";
+  ASSERT_TRUE(SaveCalibration(small, c, false));
+  ExpectBadInput(B() + " check-calib --calib " + small.string() + " " + session.string(),
+                 "320x240");
+}
+
+TEST_F(CalibCli, RecordStoresFramesUnchangedAndNeverOverwrites) {
+  const fs::path src = SampleSession(dir_ / "src"), out = dir_ / "rec";
+  auto r = RunCommand(B() + " record --replay " + src.string() + " --out " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("recorded 13 pairs"), std::string::npos) << r.out;
+  auto s = ReadSession(out);
+  ASSERT_TRUE(s) << s.error().message;
+  EXPECT_EQ(s->manifest.kind, "sequence");
+  EXPECT_EQ(s->manifest.cameras[0].name, "opencv sample");
+  EXPECT_EQ(s->manifest.cameras[0].pixel_format, "MJPG");
+  EXPECT_FALSE(s->manifest.created_utc.empty());
+  EXPECT_EQ(s->manifest.extra["stopped"], "end of input");
+  ASSERT_EQ(s->entries.size(), 13u);
+  for (size_t i = 0; i < 13; ++i) {
+    EXPECT_EQ(Bytes(out / s->entries[i].cams[0].file), Bytes(kData + "/left" + kIds[i] + ".jpg"))
+        << i;
+    EXPECT_EQ(Bytes(out / s->entries[i].cams[1].file), Bytes(kData + "/right" + kIds[i] + ".jpg"))
+        << i;
+  }
+  ExpectBadInput(B() + " record --replay " + src.string() + " --out " + out.string(), "--force");
+  EXPECT_EQ(ReadSession(out)->entries.size(), 13u);
+  auto again = RunCommand(B() + " record --replay " + src.string() +
+                          " --max-frames 4 --force --out " + out.string());
+  EXPECT_EQ(again.exit_code, 0) << again.err;
+  EXPECT_EQ(ReadSession(out)->entries.size(), 4u);
+  // A folder that is not a session is never replaced.
+  const fs::path other = dir_ / "other";
+  fs::create_directories(other);
+  ASSERT_TRUE(WriteFileAtomic(other / "notes.txt", "mine", false));
+  ExpectBadInput(B() + " record --replay " + src.string() + " --force --out " + other.string(),
+                 "not a stereodist session");
+  EXPECT_TRUE(fs::exists(other / "notes.txt"));
+}
+
+TEST_F(CalibCli, RecordStopsCleanlyOnSigint) {
+  const fs::path src = SampleSession(dir_ / "src"), out = dir_ / "rec";
+  auto r =
+      RunCommand("(" + B() + " record --replay " + src.string() + " --pace realtime --loop --out " +
+                 out.string() + " & p=$!; sleep 1.5; kill -INT $p; wait $p)");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  auto s = ReadSession(out);
+  ASSERT_TRUE(s) << s.error().message;
+  EXPECT_TRUE(s->warnings.empty());
+  EXPECT_GE(s->entries.size(), 20u);  // ~30 pairs/s for 1.5 s
+  EXPECT_EQ(s->manifest.extra["stopped"], "interrupted");
+  EXPECT_EQ(s->manifest.extra["pairs_recorded"].get<size_t>(), s->entries.size());
+}
+
+TEST_F(CalibCli, RecordCalibrationKeepsStillNewViewsThenCalibrates) {
+  const fs::path src = HeldBoardSession(dir_ / "held", 10), out = dir_ / "calib_session";
+  auto r = RunCommand(B() + " record --calibration --board 9x6 --square-mm 25 --replay " +
+                      src.string() + " --format jsonl --out " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto lines = JsonLines(r.out);
+  ASSERT_FALSE(lines.empty());
+  int views = 0;
+  for (const auto& j : lines) {
+    if (j["event"] != "view") continue;
+    ++views;
+    EXPECT_EQ(j["views"], views);
+    for (const char* k : {"x", "y", "size", "skew"}) {
+      EXPECT_GE(j["coverage"][k].get<double>(), 0.0);
+      EXPECT_LE(j["coverage"][k].get<double>(), 1.0);
+    }
+  }
+  const auto& done = lines.back();
+  EXPECT_EQ(done["event"], "done");
+  EXPECT_EQ(done["views"], views);
+  // Each held pose gives one view (its second frame: the first has nothing still to compare
+  // with, the third is the same view again), unless it resembles one already kept.
+  EXPECT_GE(views, 8);
+  EXPECT_LE(views, 10);
+  auto s = ReadSession(out);
+  ASSERT_TRUE(s);
+  EXPECT_EQ(s->manifest.kind, "calibration");
+  EXPECT_EQ(static_cast<int>(s->entries.size()), views);
+  EXPECT_EQ(s->manifest.extra["board"]["cols"], 9);
+  EXPECT_EQ(s->manifest.extra["board"]["square_mm"], 25.0);
+  for (const auto& e : s->entries) EXPECT_EQ(e.pair_id % 4, 1u) << e.pair_id;
+
+  // The recording calibrates (board and square size from its manifest) to the rendered rig.
+  const fs::path calib = dir_ / "calib.yaml";
+  auto c =
+      RunCommand(B() + " calibrate " + out.string() + " --format json --out " + calib.string());
+  ASSERT_EQ(c.exit_code, 0) << c.err;
+  auto j = nlohmann::json::parse(c.out);
+  EXPECT_LT(j["stereo_rms_px"].get<double>(), 0.1);
+  EXPECT_NEAR(j["baseline_mm"].get<double>(), 60.0, 0.06);
+  EXPECT_NEAR(j["cameras"][0]["fx_px"].get<double>(), 600.0, 0.6);
+}
+
+TEST_F(CalibCli, RecordCalibrationStopsAtMaxViews) {
+  const fs::path src = HeldBoardSession(dir_ / "held", 5), out = dir_ / "calib_session";
+  auto r = RunCommand(B() + " record --calibration --board 9x6 --max-views 3 --replay " +
+                      src.string() + " --out " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("recorded 3 calibration views"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("max views reached"), std::string::npos) << r.out;
+  EXPECT_EQ(ReadSession(out)->entries.size(), 3u);
+  // Coverage bars on stderr.
+  EXPECT_NE(r.err.find("Skew  ["), std::string::npos) << r.err;
+}
+
+TEST_F(CalibCli, RecordBadInput) {
+  const fs::path src = SampleSession(dir_ / "src"), out = dir_ / "rec";
+  const std::string base = B() + " record --replay " + src.string() + " --out " + out.string();
+  ExpectBadInput(base + " --calibration --board 8x6", "180");
+  ExpectBadInput(base + " --calibration", "--board");
+  ExpectBadInput(base + " --board 9x6", "--calibration");
+  ExpectBadInput(base + " --max-views 3", "--calibration");
+  ExpectBadInput(base + " --calibration --board 9x6 --square-mm -1", "--square-mm");
+  ExpectBadInput(B() + " record --replay " + (dir_ / "nope").string() + " --out " + out.string(),
+                 "nope");
+  EXPECT_FALSE(fs::exists(out / "index.csv"));
+}
+
+}  // namespace
+}  // namespace stereodist
