@@ -15,7 +15,7 @@ detect:
   max_face_px: 0           # px; largest face box searched; 0 = focal_px * max_face_width_m / min_m
   search_scale_factor: 1.3 # ratio; pyramid step of the full-image search
   search_min_neighbors: 3  # count; overlapping detections a new face needs
-  search_frames_tracking: 30  # frames; one full search for new faces is spread over this many while faces are tracked
+  search_frames_tracking: 45  # frames; one full search for new faces is spread over this many while faces are tracked
   search_frames_idle: 1    # frames; the same while no face is tracked (1 = a full search every frame)
   track_margin: 0.35       # fraction of the face size; search area around a known face, per side
   track_min_margin_px: 32  # px; and at least this many pixels (small far faces move as many pixels as near ones)
@@ -44,7 +44,7 @@ disparity:
   presmooth_sigma_px: 0.7    # px at the measuring scale; Gaussian applied before matching
   refine_iterations: 8       # count; Gauss-Newton iterations of the whole-face refinement (0 = off)
   min_valid_fraction: 0.2    # fraction of inner-face pixels that must pass every check
-  sigma_floor_px: 0.02       # px; smallest disparity uncertainty reported (interpolation, rectification)
+  sigma_floor_px: 0.012      # px; added in quadrature: residual interpolation/JPEG bias not in the noise term
   center_sigma_frac: 0.02    # fraction of box width; uncertainty of the face centre's position
 
 tracker:

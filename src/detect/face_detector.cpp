@@ -203,11 +203,17 @@ std::vector<cv::Rect> FaceDetector::MotionRegions(const cv::Mat& gray,
     cv::Mat mask;
     cv::absdiff(small, previous_small_, mask);
     cv::threshold(mask, mask, options_.motion_threshold_grey, 255, cv::THRESH_BINARY);
+    // A known face moves its whole person: head, hair and shoulders around and below the
+    // face box change too. That change is not a new face.
     for (const cv::Rect2d& k : known) {
       const cv::Rect g = Grown(k);
-      cv::rectangle(
-          mask, cv::Rect(g.x / kScale, g.y / kScale, g.width / kScale + 1, g.height / kScale + 1),
-          cv::Scalar(0), cv::FILLED);
+      const double w = g.width, h = g.height;
+      const cv::Rect person(cvFloor(g.x - 0.3 * w), cvFloor(g.y - 0.3 * h), cvCeil(1.6 * w),
+                            cvCeil(2.5 * h));
+      cv::rectangle(mask,
+                    cv::Rect(person.x / kScale, person.y / kScale, person.width / kScale + 1,
+                             person.height / kScale + 1),
+                    cv::Scalar(0), cv::FILLED);
     }
     if (cv::countNonZero(mask) <= options_.motion_max_area_frac * mask.total()) {
       // Isolated changed pixels are noise; a face in motion changes a patch.

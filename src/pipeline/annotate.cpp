@@ -36,7 +36,7 @@ cv::Mat DrawAnnotation(const FrameResult& r) {
     cv::rectangle(img, box, colour, 2, cv::LINE_AA);
     cv::drawMarker(img, cv::Point(cvRound(f.detail.center_px.x), cvRound(f.detail.center_px.y)),
                    colour, cv::MARKER_CROSS, 10, 1);
-    std::snprintf(buf, sizeof(buf), "#%d %.3f m +- %.3f", f.id, f.depth_m, f.sigma_m);
+    std::snprintf(buf, sizeof(buf), "#%d %.3f m +- %.1f mm", f.id, f.depth_m, 1e3 * f.sigma_m);
     const cv::Point org(box.x, std::max(14, box.y - 6));
     cv::putText(img, buf, org, cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(0, 0, 0), 3, cv::LINE_AA);
     cv::putText(img, buf, org, cv::FONT_HERSHEY_SIMPLEX, 0.5, colour, 1, cv::LINE_AA);

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <ctime>
 #include <opencv2/imgproc.hpp>
 
 #include "stereodist/base/files.h"
@@ -74,8 +75,19 @@ Result<std::unique_ptr<FacePipeline>> FacePipeline::Create(const StereoCalibrati
   return p;
 }
 
+namespace {
+
+int64_t ThreadCpuNs() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<int64_t>(t.tv_sec) * 1'000'000'000 + t.tv_nsec;
+}
+
+}  // namespace
+
 Result<FrameResult> FacePipeline::Process(const StereoFrame& pair) {
   const int64_t t0 = MonotonicNowNs();
+  const int64_t c0 = ThreadCpuNs();
   const cv::Size size = rectifier_->image_size();
   for (const Frame* f : {&pair.left, &pair.right}) {
     if (f->gray.empty() || f->gray.type() != CV_8UC1) {
@@ -102,26 +114,31 @@ Result<FrameResult> FacePipeline::Process(const StereoFrame& pair) {
 
   rectifier_->Rectify(Side::kLeft, pair.left.gray, &rect_left_);
   const int64_t t1 = MonotonicNowNs();
+  const int64_t c1 = ThreadCpuNs();
 
   const std::vector<cv::Rect2d> predicted = tracker_->Predict();
   const DetectionResult det = detector_->Detect(rect_left_, predicted);
   const int64_t t2 = MonotonicNowNs();
+  const int64_t c2 = ThreadCpuNs();
 
   const std::vector<size_t> to_measure = tracker_->Update(det.tracked, det.found);
   std::vector<char> measured(tracker_->tracks().size(), 0);
+  std::vector<double> raw_depth(tracker_->tracks().size(), 0.0);
   const RectifiedPair view(rectifier_.get(), pair.left.gray, pair.right.gray, &rect_left_);
   const StereoGeometry& g = rectifier_->geometry();
-  int64_t disparity_ns = 0;
+  int64_t disparity_ns = 0, disparity_cpu_ns = 0;
   for (size_t idx : to_measure) {
     Track& track = tracker_->tracks()[idx];
-    const int64_t ta = MonotonicNowNs();
+    const int64_t ta = MonotonicNowNs(), ca = ThreadCpuNs();
     const FaceDisparity fd = MeasureFaceDisparity(view, track.box, min_disparity_px_,
                                                   max_disparity_px_, options_.disparity);
     disparity_ns += MonotonicNowNs() - ta;
+    disparity_cpu_ns += ThreadCpuNs() - ca;
     if (fd.status != DisparityStatus::kOk) continue;
     const double z = g.DepthFromDisparity(fd.disparity_px);
     if (!(z > 0) || z < options_.depth.min_m || z > options_.depth.max_m) continue;
     measured[idx] = 1;
+    raw_depth[idx] = z;
     FaceMeasurement m;
     m.id = track.id;
     m.box = track.box;
@@ -138,7 +155,9 @@ Result<FrameResult> FacePipeline::Process(const StereoFrame& pair) {
     m.detail = fd;
     out.faces.push_back(m);
   }
-  for (size_t i = 0; i < measured.size(); ++i) tracker_->MarkMeasured(i, measured[i]);
+  for (size_t i = 0; i < measured.size(); ++i) {
+    tracker_->MarkMeasured(i, measured[i], measured[i] ? raw_depth[i] : 0.0);
+  }
   tracker_->Prune();
   // Largest first; ties by id so the order is deterministic.
   std::sort(out.faces.begin(), out.faces.end(),
@@ -152,6 +171,10 @@ Result<FrameResult> FacePipeline::Process(const StereoFrame& pair) {
   out.times.detect_ns = t2 - t1;
   out.times.disparity_ns = disparity_ns;
   out.times.total_ns = t3 - t0;
+  out.times.rectify_cpu_ns = c1 - c0;
+  out.times.detect_cpu_ns = c2 - c1;
+  out.times.disparity_cpu_ns = disparity_cpu_ns;
+  out.times.total_cpu_ns = ThreadCpuNs() - c0;
   out.times.other_ns =
       out.times.total_ns - out.times.rectify_ns - out.times.detect_ns - disparity_ns;
   return out;

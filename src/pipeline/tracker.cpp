@@ -71,7 +71,9 @@ std::vector<cv::Rect2d> FaceTracker::Predict() const {
   std::vector<cv::Rect2d> out;
   out.reserve(tracks_.size());
   for (const Track& t : tracks_) {
-    const double w = std::max(8.0, t.box.width + t.size_velocity);
+    // The size is not extrapolated: box sizes jitter more than faces grow between frames,
+    // and the search near a face covers sizes from track_min_scale to track_max_scale.
+    const double w = t.box.width * t.scale_per_frame;
     const double h = w * t.box.height / std::max(t.box.width, 1.0);
     const double cx = t.box.x + 0.5 * t.box.width + t.velocity_px.x;
     const double cy = t.box.y + 0.5 * t.box.height + t.velocity_px.y;
@@ -100,7 +102,6 @@ std::vector<size_t> FaceTracker::Update(const std::vector<std::optional<cv::Rect
       const cv::Point2d c_new(b.x + 0.5 * b.width, b.y + 0.5 * b.height);
       const double steps = 1.0 + t.missed;
       t.velocity_px = (1 - g) * t.velocity_px + g * (c_new - c_old) / steps;
-      t.size_velocity = (1 - g) * t.size_velocity + g * (b.width - t.box.width) / steps;
       t.box = b;
       t.missed = 0;
       measure.push_back(i);
@@ -110,7 +111,7 @@ std::vector<size_t> FaceTracker::Update(const std::vector<std::optional<cv::Rect
       // Past coasting the face is only looked for where it was last seen.
       if (t.missed > options_.max_coast_frames) {
         t.velocity_px = cv::Point2d(0, 0);
-        t.size_velocity = 0.0;
+        t.scale_per_frame = 1.0;
       }
       if (t.missed <= options_.max_coast_frames) measure.push_back(i);
     }
@@ -126,9 +127,19 @@ std::vector<size_t> FaceTracker::Update(const std::vector<std::optional<cv::Rect
   return measure;
 }
 
-void FaceTracker::MarkMeasured(size_t index, bool measured) {
+void FaceTracker::MarkMeasured(size_t index, bool measured, double depth_m) {
   Track& t = tracks_[index];
   t.unmeasured = measured ? 0 : t.unmeasured + 1;
+  ++t.frames_since_depth;
+  if (measured && depth_m > 0) {
+    if (t.last_depth_m > 0) {
+      const double per_frame = std::pow(t.last_depth_m / depth_m, 1.0 / t.frames_since_depth);
+      const double g = options_.velocity_gain;
+      t.scale_per_frame = std::clamp((1 - g) * t.scale_per_frame + g * per_frame, 0.8, 1.25);
+    }
+    t.last_depth_m = depth_m;
+    t.frames_since_depth = 0;
+  }
 }
 
 void FaceTracker::Prune() {

@@ -28,3 +28,17 @@ if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   gtest_discover_tests(pipeline_accuracy_test DISCOVERY_TIMEOUT 60
     PROPERTIES LABELS accuracy TIMEOUT 600 FIXTURES_REQUIRED synth_faces)
 endif()
+
+# `stereodist run` end to end (the binary on the rendered session).
+if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
+  add_executable(run_cli_test run_cli_test.cpp)
+  target_link_libraries(run_cli_test PRIVATE stereodist_io stereodist_base nlohmann_json::nlohmann_json
+    GTest::gtest GTest::gtest_main)
+  target_compile_definitions(run_cli_test PRIVATE
+    STEREODIST_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
+    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}"
+    STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_dependencies(run_cli_test stereodist)
+  gtest_discover_tests(run_cli_test DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS cli TIMEOUT 300 FIXTURES_REQUIRED synth_faces)
+endif()

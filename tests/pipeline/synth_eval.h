@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -16,7 +17,10 @@
 namespace stereodist::testing {
 
 // The session the fixture generated (see tests/pipeline/CMakeLists.txt).
+// STEREODIST_SYNTH_DIR overrides the folder (to evaluate other renderings by hand).
 inline std::filesystem::path SynthSession(const std::string& name) {
+  if (const char* dir = std::getenv("STEREODIST_SYNTH_DIR"))
+    return std::filesystem::path(dir) / name;
   return std::filesystem::path(STEREODIST_BINARY_DIR) / "tests" / "pipeline" / "synth" / name;
 }
 

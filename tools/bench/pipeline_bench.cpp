@@ -55,18 +55,24 @@ double Quantile(std::vector<double> v, double q) {
 // Relative depth error of the face matching ground truth face `gt` (its box centre inside).
 struct Errors {
   std::vector<double> rel;
+  int within_2sigma = 0;  // errors within twice the reported sigma (when sigmas are given)
+  bool has_sigma = false;
   int expected = 0, found = 0;
   void Add(const sd::Session& s, uint64_t pair,
-           const std::vector<std::pair<cv::Rect2d, double>>& faces) {
+           const std::vector<std::pair<cv::Rect2d, double>>& faces,
+           const std::vector<double>& sigmas = {}) {
+    has_sigma |= !sigmas.empty();
     auto it = s.ground_truth.find(pair);
     if (it == s.ground_truth.end()) return;
     for (const auto& gt : it->second) {
       ++expected;
       const cv::Point2d c(gt.box_px[0] + gt.box_px[2] / 2, gt.box_px[1] + gt.box_px[3] / 2);
-      for (const auto& [box, z] : faces) {
+      for (size_t i = 0; i < faces.size(); ++i) {
+        const auto& [box, z] = faces[i];
         if (box.contains(c) && z > 0) {
           ++found;
           rel.push_back(std::abs(z - gt.depth_m) / gt.depth_m);
+          if (i < sigmas.size()) within_2sigma += std::abs(z - gt.depth_m) <= 2 * sigmas[i];
           break;
         }
       }
@@ -74,8 +80,12 @@ struct Errors {
   }
   void Print(const char* what) const {
     if (expected == 0) return;
-    std::printf("  %-9s found %d/%d; |dZ|/Z median %.3f%%, p95 %.3f%%\n", what, found, expected,
+    std::printf("  %-9s found %d/%d; |dZ|/Z median %.3f%%, p95 %.3f%%", what, found, expected,
                 100 * Quantile(rel, 0.5), 100 * Quantile(rel, 0.95));
+    if (has_sigma && found > 0) {
+      std::printf("; within 2 sigma %.1f%%", 100.0 * within_2sigma / found);
+    }
+    std::printf("\n");
   }
 };
 
@@ -134,7 +144,7 @@ int main(int argc, char** argv) {
               calib->image_size.width, calib->image_size.height, replay.c_str(), threads);
 
   // --- The pipeline.
-  std::vector<double> total, cpu, rect, det, disp, other;
+  std::vector<double> total, cpu, rect, det, disp, other, rect_cpu, det_cpu, disp_cpu;
   Errors ours;
   for (int pass = 0; pass < repeat; ++pass) {
     auto pipeline = sd::FacePipeline::Create(*calib, po);
@@ -155,10 +165,17 @@ int main(int argc, char** argv) {
       det.push_back(r->times.detect_ns * 1e-6);
       disp.push_back(r->times.disparity_ns * 1e-6);
       other.push_back(r->times.other_ns * 1e-6);
+      rect_cpu.push_back(r->times.rectify_cpu_ns * 1e-6);
+      det_cpu.push_back(r->times.detect_cpu_ns * 1e-6);
+      disp_cpu.push_back(r->times.disparity_cpu_ns * 1e-6);
       if (pass == 0) {
         std::vector<std::pair<cv::Rect2d, double>> faces;
-        for (const auto& f : r->faces) faces.emplace_back(f.box, f.depth_m);
-        ours.Add(*session, p.pair_id, faces);
+        std::vector<double> sigmas;
+        for (const auto& f : r->faces) {
+          faces.emplace_back(f.box, f.depth_m);
+          sigmas.push_back(f.sigma_m);
+        }
+        ours.Add(*session, p.pair_id, faces, sigmas);
       }
     }
   }
@@ -172,6 +189,11 @@ int main(int argc, char** argv) {
       "%.2f / %.2f, other %.3f / %.3f\n",
       Median(rect), Mean(rect), Median(det), Mean(det), Median(disp), Mean(disp), Median(other),
       Mean(other));
+  std::printf(
+      "  stages CPU (median / mean ms): rectify %.2f / %.2f, detect %.2f / %.2f, "
+      "disparity %.2f / %.2f\n",
+      Median(rect_cpu), Mean(rect_cpu), Median(det_cpu), Mean(det_cpu), Median(disp_cpu),
+      Mean(disp_cpu));
   ours.Print("pipeline");
   if (skip_naive) return 0;
 

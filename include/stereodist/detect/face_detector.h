@@ -27,7 +27,7 @@ struct FaceDetectorOptions {
   int max_face_px = 320;             // px; largest face box searched for
   double search_scale_factor = 1.3;  // pyramid step of the full search (> 1)
   int search_min_neighbors = 3;      // detections that must agree in the full search
-  int search_frames_tracking = 30;   // frames one full search is spread over, faces tracked
+  int search_frames_tracking = 45;   // frames one full search is spread over, faces tracked
   int search_frames_idle = 1;        // frames one full search is spread over, no face tracked
   double track_margin = 0.35;    // search around a known face: box grown by this * size per side
   int track_min_margin_px = 32;  // px; ... and at least this many px (small faces move as fast)

@@ -56,13 +56,18 @@ struct FaceMeasurement {
   FaceDisparity detail;           // the disparity measurement behind it
 };
 
-// Time spent per stage (ns) for one pair.
+// Time spent per stage (ns) for one pair: wall clock, and the processing thread's CPU time
+// (on a shared machine wall time also counts waiting for a core).
 struct StageTimes {
   int64_t rectify_ns = 0;
   int64_t detect_ns = 0;
   int64_t disparity_ns = 0;
   int64_t other_ns = 0;  // tracking, depth, filter
   int64_t total_ns = 0;
+  int64_t rectify_cpu_ns = 0;
+  int64_t detect_cpu_ns = 0;
+  int64_t disparity_cpu_ns = 0;
+  int64_t total_cpu_ns = 0;
 };
 
 struct FrameResult {

@@ -47,13 +47,15 @@ class DepthFilter {
 };
 
 struct Track {
-  int id = 0;                  // 1, 2, ... in order of appearance; never reused
-  cv::Rect2d box;              // last box (rectified left px)
-  cv::Point2d velocity_px;     // box centre motion per frame
-  double size_velocity = 0.0;  // box width change per frame
-  int missed = 0;              // consecutive frames without a detection
-  int unmeasured = 0;          // consecutive frames without a depth measurement
-  int64_t frames = 0;          // frames since the track started
+  int id = 0;                    // 1, 2, ... in order of appearance; never reused
+  cv::Rect2d box;                // last box (rectified left px)
+  cv::Point2d velocity_px;       // box centre motion per frame
+  int missed = 0;                // consecutive frames without a detection
+  int unmeasured = 0;            // consecutive frames without a depth measurement
+  int64_t frames = 0;            // frames since the track started
+  double last_depth_m = 0.0;     // last raw depth measured
+  int frames_since_depth = 0;    // frames since last_depth_m
+  double scale_per_frame = 1.0;  // predicted box size change per frame (from the depth change)
   DepthFilter filter{FilterOptions{}};
 };
 
@@ -73,7 +75,10 @@ class FaceTracker {
                              const std::vector<cv::Rect2d>& found);
 
   // Records whether a track got a depth this frame (tracks unmeasured for too long end).
-  void MarkMeasured(size_t index, bool measured);
+  // `depth_m` (raw, > 0 when measured) also predicts the box size: a face's image size is
+  // inversely proportional to its depth, which the disparity measures far more precisely than
+  // the detector measures box sizes.
+  void MarkMeasured(size_t index, bool measured, double depth_m = 0.0);
   // Drops tracks that are lost; call once per frame after MarkMeasured.
   void Prune();
 

@@ -42,7 +42,7 @@ struct RoiDisparityOptions {
   double presmooth_sigma_px = 0.7;    // px at the measuring scale, Gaussian before matching
   int refine_iterations = 8;          // Gauss-Newton iterations (0 = dense estimate only)
   double min_valid_fraction = 0.2;    // fraction of inner pixels that must pass all checks
-  double sigma_floor_px = 0.02;       // px (full resolution), smallest disparity sigma reported
+  double sigma_floor_px = 0.012;      // px (full resolution), smallest disparity sigma reported
   double center_sigma_frac = 0.02;    // face centre position uncertainty, fraction of box width
 
   bool IsValid(std::string* error) const;

@@ -1,0 +1,226 @@
+// `stereodist run` as a user runs it: output on stdout, exit codes for bad input, clean
+// shutdown on SIGINT/SIGTERM, identical output from two runs.
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "stereodist/base/files.h"
+#include "stereodist/io/calibration.h"
+
+namespace stereodist {
+namespace {
+
+namespace fs = std::filesystem;
+
+const fs::path kBinary = fs::path(STEREODIST_BINARY_DIR) / "src" / "app" / "stereodist";
+const fs::path kSession =
+    fs::path(STEREODIST_BINARY_DIR) / "tests" / "pipeline" / "synth" / "one_face";
+
+struct Outcome {
+  int exit_code = -1;
+  std::string out, err;
+};
+
+std::string Slurp(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+fs::path TempDir(const std::string& name) {
+  const fs::path d =
+      fs::temp_directory_path() / ("stereodist_run_cli_" + std::to_string(getpid())) / name;
+  fs::create_directories(d);
+  return d;
+}
+
+// Runs the binary with `args`; optionally sends `signal` after `signal_after_ms` and reports
+// how long the process took to exit after it.
+Outcome RunBinary(const std::vector<std::string>& args, int signal = 0, int signal_after_ms = 0,
+                  double* exit_after_signal_ms = nullptr) {
+  const fs::path dir = TempDir("io");
+  const fs::path out = dir / "out.txt", err = dir / "err.txt";
+  const pid_t pid = fork();
+  if (pid == 0) {
+    const int o = open(out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    const int e = open(err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    dup2(o, 1);
+    dup2(e, 2);
+    std::vector<char*> argv;
+    std::string bin = kBinary.string();
+    argv.push_back(bin.data());
+    std::vector<std::string> copy = args;
+    for (std::string& a : copy) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    execv(bin.c_str(), argv.data());
+    _exit(127);
+  }
+  int status = 0;
+  if (signal != 0) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(signal_after_ms));
+    const int64_t t0 = MonotonicNowNs();
+    kill(pid, signal);
+    waitpid(pid, &status, 0);
+    if (exit_after_signal_ms) *exit_after_signal_ms = (MonotonicNowNs() - t0) * 1e-6;
+  } else {
+    waitpid(pid, &status, 0);
+  }
+  Outcome r;
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  r.out = Slurp(out);
+  r.err = Slurp(err);
+  return r;
+}
+
+int Lines(const std::string& s) { return static_cast<int>(std::count(s.begin(), s.end(), '\n')); }
+
+class RunCli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!fs::exists(kBinary)) GTEST_SKIP() << kBinary << " is not built";
+    if (!fs::exists(kSession / "index.csv")) GTEST_SKIP() << kSession << " was not rendered";
+  }
+};
+
+TEST_F(RunCli, PrintsOneTextLinePerPairAndASummary) {
+  const Outcome r =
+      RunBinary({"run", "--replay", kSession.string(), "--pace", "fast", "--max-frames", "10"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(Lines(r.out), 10);
+  EXPECT_EQ(r.out.rfind("frame 0  t=0.000 s  face 1: ", 0), 0u) << r.out;
+  EXPECT_NE(r.err.find("summary: 10 frames, 10 with a face"), std::string::npos) << r.err;
+}
+
+TEST_F(RunCli, JsonlHasTheIssuesKeys) {
+  const Outcome r = RunBinary({"run", "--replay", kSession.string(), "--pace", "fast",
+                               "--max-frames", "3", "--format", "jsonl"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::istringstream in(r.out);
+  std::string line;
+  int n = 0;
+  while (std::getline(in, line)) {
+    const nlohmann::json j = nlohmann::json::parse(line);
+    for (const char* k : {"frame", "t_ns", "skew_ms", "faces"}) EXPECT_TRUE(j.contains(k)) << k;
+    ASSERT_EQ(j["faces"].size(), 1u);
+    for (const char* k :
+         {"id", "box", "disparity_px", "depth_m", "sigma_m", "xyz_m", "confidence"}) {
+      EXPECT_TRUE(j["faces"][0].contains(k)) << k;
+    }
+    EXPECT_EQ(j["faces"][0]["box"].size(), 4u);
+    EXPECT_EQ(j["faces"][0]["xyz_m"][2], j["faces"][0]["depth_m"]);
+    ++n;
+  }
+  EXPECT_EQ(n, 3);
+}
+
+TEST_F(RunCli, TwoRunsPrintIdenticalOutput) {
+  const std::vector<std::string> args = {"run",    "--replay",     kSession.string(),
+                                         "--pace", "fast",         "--format",
+                                         "jsonl",  "--max-frames", "40"};
+  const Outcome a = RunBinary(args), b = RunBinary(args);
+  ASSERT_EQ(a.exit_code, 0) << a.err;
+  EXPECT_EQ(Lines(a.out), 40);
+  EXPECT_EQ(a.out, b.out);
+}
+
+TEST_F(RunCli, SigintEndsTheRunCleanlyWithinHalfASecond) {
+  for (int sig : {SIGINT, SIGTERM}) {
+    double after_ms = 0;
+    const Outcome r =
+        RunBinary({"run", "--replay", kSession.string(), "--pace", "realtime", "--loop"}, sig, 1500,
+                  &after_ms);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_LT(after_ms, 500.0) << "signal " << sig;
+    EXPECT_NE(r.err.find("summary: "), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("(interrupted)"), std::string::npos) << r.err;
+    EXPECT_GT(Lines(r.out), 0);
+  }
+}
+
+TEST_F(RunCli, MissingCascadeIsExitCode2) {
+  const fs::path cfg = TempDir("cascade") / "c.yaml";
+  std::ofstream(cfg) << "detect:\n  cascade_path: /nonexistent/face.xml\n";
+  const Outcome r = RunBinary({"run", "--replay", kSession.string(), "--config", cfg.string()});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("/nonexistent/face.xml"), std::string::npos) << r.err;
+  EXPECT_EQ(Lines(r.err), 1) << r.err;
+}
+
+TEST_F(RunCli, UnknownConfigKeyIsExitCode2) {
+  const fs::path cfg = TempDir("key") / "c.yaml";
+  std::ofstream(cfg) << "depth:\n  max_meters: 2\n";
+  const Outcome r = RunBinary({"run", "--replay", kSession.string(), "--config", cfg.string()});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("'depth.max_meters'"), std::string::npos) << r.err;
+}
+
+TEST_F(RunCli, FramesOfAnotherSizeThanTheCalibrationAreExitCode2) {
+  auto calib = LoadCalibration(kSession / "calibration.yaml");
+  ASSERT_TRUE(calib.has_value());
+  // The same rig at half resolution: rectifiable, but not for these frames.
+  for (cv::Mat* m : {&calib->M1, &calib->M2}) m->rowRange(0, 2) *= 0.5;
+  calib->image_size = cv::Size(320, 240);
+  ASSERT_TRUE(ComputeRectification(&*calib).has_value());
+  const fs::path p = TempDir("size") / "half.yaml";
+  ASSERT_TRUE(SaveCalibration(p, *calib, true).has_value());
+  const Outcome r =
+      RunBinary({"run", "--replay", kSession.string(), "--pace", "fast", "--calib", p.string()});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("frames are 640x480 but the calibration is for 320x240"), std::string::npos)
+      << r.err;
+}
+
+TEST_F(RunCli, NonRectifiableCalibrationIsExitCode2) {
+  auto calib = LoadCalibration(kSession / "calibration.yaml");
+  ASSERT_TRUE(calib.has_value());
+  // Cameras swapped: the "right" camera sits to the left.
+  calib->T = -calib->T;
+  ASSERT_TRUE(ComputeRectification(&*calib).has_value());
+  const fs::path p = TempDir("swap") / "swapped.yaml";
+  ASSERT_TRUE(SaveCalibration(p, *calib, true).has_value());
+  const Outcome r = RunBinary({"run", "--replay", kSession.string(), "--calib", p.string()});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("not rectifiable"), std::string::npos) << r.err;
+}
+
+TEST_F(RunCli, UndecodableFrameIsSkippedAndCounted) {
+  const fs::path copy = TempDir("broken") / "session";
+  fs::remove_all(copy);
+  fs::copy(kSession, copy, fs::copy_options::recursive);
+  std::ofstream(copy / "left_000003.jpg", std::ios::trunc) << "not a jpeg";
+  const Outcome r =
+      RunBinary({"run", "--replay", copy.string(), "--pace", "fast", "--max-frames", "8"});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.out.find("frame 3 "), std::string::npos) << "the broken pair must be skipped";
+  EXPECT_NE(r.err.find("1 decode failures"), std::string::npos) << r.err;
+}
+
+TEST_F(RunCli, AnnotateWritesPicturesAndRefusesToOverwrite) {
+  const fs::path dir = TempDir("annotate") / "pictures";
+  fs::remove_all(dir);
+  const Outcome r = RunBinary({"run", "--replay", kSession.string(), "--pace", "fast",
+                               "--max-frames", "2", "--annotate", dir.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(fs::exists(dir / "frame_000000.png"));
+  EXPECT_TRUE(fs::exists(dir / "frame_000001.png"));
+  const Outcome again = RunBinary({"run", "--replay", kSession.string(), "--pace", "fast",
+                                   "--max-frames", "2", "--annotate", dir.string()});
+  EXPECT_EQ(again.exit_code, 2);
+  EXPECT_NE(again.err.find("--force"), std::string::npos) << again.err;
+}
+
+}  // namespace
+}  // namespace stereodist
