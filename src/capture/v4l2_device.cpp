@@ -50,6 +50,14 @@ namespace {
 // libv4l2 prints its own error lines on stderr (also for EBUSY a caller handles); this program
 // reports every failure itself, naming the device and the request, so libv4l2's lines go to
 // /dev/null unless debug logging is on.
+// libv4l2 loads and unloads its plugins (dlopen/dlclose) in v4l2_fd_open/v4l2_close and
+// keeps a global device table; capture threads reopening cameras at the same moment are
+// serialised here (opens are rare, so this costs nothing).
+std::mutex& Libv4l2OpenCloseMutex() {
+  static std::mutex m;
+  return m;
+}
+
 void QuietLibv4l2() {
   static std::once_flag once;
   std::call_once(once, [] {
@@ -94,7 +102,11 @@ Result<std::unique_ptr<V4l2Device>> V4l2Device::Open(const std::string& path) {
     return MakeError(ErrorCode::kInvalidArgument,
                      path + ": not a V4L2 device (VIDIOC_QUERYCAP: " + ErrnoString(err) + ")");
   }
-  int v4l2_fd = v4l2_fd_open(fd, 0);
+  int v4l2_fd;
+  {
+    std::lock_guard lock(Libv4l2OpenCloseMutex());
+    v4l2_fd = v4l2_fd_open(fd, 0);
+  }
   if (v4l2_fd < 0) {
     ::close(fd);
     return MakeError(ErrorCode::kIo, path + ": libv4l2 cannot take the device over");
@@ -105,7 +117,9 @@ Result<std::unique_ptr<V4l2Device>> V4l2Device::Open(const std::string& path) {
 }
 
 V4l2Device::~V4l2Device() {
-  if (fd_ >= 0) v4l2_close(fd_);
+  if (fd_ < 0) return;
+  std::lock_guard lock(Libv4l2OpenCloseMutex());
+  v4l2_close(fd_);
 }
 
 int V4l2Device::Ioctl(unsigned long request, void* arg) const {
