@@ -37,9 +37,10 @@ std::string FormatText(const FrameResult& r) {
                       Num(r.t_ns * 1e-9, 3).c_str());
   if (r.faces.empty()) return s + "  no face";
   for (const FaceMeasurement& f : r.faces) {
+    // A sub-millimetre sigma keeps one significant digit instead of printing "0.000".
     s += "  face " + std::to_string(f.id) + ": " + Num(f.depth_m, 3) + " m \u00b1 " +
-         Num(f.sigma_m, 3) + "  at (" + Num(f.xyz_m[0], 3) + ", " + Num(f.xyz_m[1], 3) +
-         ") m  conf " + Num(f.confidence, 2);
+         Num(f.sigma_m, f.sigma_m < 0.0005 ? 4 : 3) + "  at (" + Num(f.xyz_m[0], 3) + ", " +
+         Num(f.xyz_m[1], 3) + ") m  conf " + Num(f.confidence, 2);
   }
   return s;
 }

@@ -60,6 +60,7 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
   });
 
   std::vector<double> total_ms;
+  double cpu_ms_sum = 0.0;
   StageTimes sums;
   std::thread worker([&] {
     while (!quit.load()) {
@@ -83,6 +84,7 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
       summary.faces += res->faces.size();
       summary.frames_with_face += !res->faces.empty();
       total_ms.push_back(res->times.total_ns * 1e-6);
+      cpu_ms_sum += res->times.total_cpu_ns * 1e-6;
       sums.rectify_ns += res->times.rectify_ns;
       sums.detect_ns += res->times.detect_ns;
       sums.disparity_ns += res->times.disparity_ns;
@@ -123,6 +125,7 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
     double sum = 0;
     for (double t : total_ms) sum += t;
     summary.mean_ms = sum / n;
+    summary.mean_cpu_ms = cpu_ms_sum / n;
     std::vector<double> sorted = total_ms;
     std::sort(sorted.begin(), sorted.end());
     summary.median_ms = sorted[sorted.size() / 2];
@@ -138,17 +141,18 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
 std::string FormatSummary(const RunSummary& s) {
   char buf[512];
   const double pct = s.frames ? 100.0 * s.frames_with_face / s.frames : 0.0;
-  std::snprintf(buf, sizeof(buf),
-                "summary: %llu frames, %llu with a face (%.1f%%), %llu dropped, %llu decode "
-                "failures, %llu skipped; processing %.2f ms per pair (median %.2f, p95 %.2f); "
-                "stages: rectify %.2f, detect %.2f, disparity %.2f, other %.2f ms%s",
-                static_cast<unsigned long long>(s.frames),
-                static_cast<unsigned long long>(s.frames_with_face), pct,
-                static_cast<unsigned long long>(s.dropped),
-                static_cast<unsigned long long>(s.decode_failures),
-                static_cast<unsigned long long>(s.skipped), s.mean_ms, s.median_ms, s.p95_ms,
-                s.stages.rectify_ms, s.stages.detect_ms, s.stages.disparity_ms, s.stages.other_ms,
-                s.interrupted ? " (interrupted)" : "");
+  std::snprintf(
+      buf, sizeof(buf),
+      "summary: %llu frames, %llu with a face (%.1f%%), %llu dropped, %llu decode "
+      "failures, %llu skipped; processing %.2f ms per pair (median %.2f, p95 %.2f, CPU %.2f); "
+      "stages: rectify %.2f, detect %.2f, disparity %.2f, other %.2f ms%s",
+      static_cast<unsigned long long>(s.frames),
+      static_cast<unsigned long long>(s.frames_with_face), pct,
+      static_cast<unsigned long long>(s.dropped),
+      static_cast<unsigned long long>(s.decode_failures),
+      static_cast<unsigned long long>(s.skipped), s.mean_ms, s.median_ms, s.p95_ms, s.mean_cpu_ms,
+      s.stages.rectify_ms, s.stages.detect_ms, s.stages.disparity_ms, s.stages.other_ms,
+      s.interrupted ? " (interrupted)" : "");
   return buf;
 }
 

@@ -64,6 +64,14 @@ TEST(Output, JsonlNoFace) {
             "{\"frame\": 12, \"t_ns\": 400000000, \"skew_ms\": 1.250, \"faces\": []}");
 }
 
+TEST(Output, SubMillimetreSigmaKeepsADigit) {
+  FrameResult r = Example();
+  r.faces[0].depth_m = 0.4216;
+  r.faces[0].sigma_m = 0.00021;
+  EXPECT_EQ(FormatText(r),
+            "frame 12  t=0.400 s  face 1: 0.422 m \u00b1 0.0002  at (-0.052, 0.021) m  conf 0.93");
+}
+
 TEST(Output, NoNegativeZero) {
   FrameResult r = Example();
   r.faces[0].xyz_m = {-0.00001, -0.0004, 0.874};

@@ -16,6 +16,7 @@ Result<OutputFormat> ParseOutputFormat(const std::string& name);
 // One line, without the newline:
 //   frame 12  t=0.400 s  face 1: 0.874 m ± 0.006  at (-0.052, 0.021) m  conf 0.93
 //   frame 13  t=0.433 s  no face
+// (depth and position in m with 3 decimals; a sigma below 0.5 mm with 4.)
 std::string FormatText(const FrameResult& result);
 
 // One JSON object, keys in this order (box in rectified left px, lengths in m):

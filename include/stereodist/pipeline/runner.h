@@ -42,6 +42,7 @@ struct RunSummary {
   double mean_ms = 0.0;          // processing time per pair
   double median_ms = 0.0;
   double p95_ms = 0.0;
+  double mean_cpu_ms = 0.0;  // the pipeline thread's CPU time per pair
   StageMeans stages;
   bool interrupted = false;    // ended by the stop event (SIGINT/SIGTERM)
   std::optional<Error> error;  // the fatal error that ended the run, if any
