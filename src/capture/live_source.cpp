@@ -138,7 +138,16 @@ class LiveSource final : public FrameSource {
       return MakeError(ErrorCode::kTimeout,
                        "live: no frame pair within " + std::to_string(timeout_ms) + " ms");
     }
-    ++delivered_;
+    const double latency_ms =
+        (MonotonicNowNs() - std::max(pair->left.timestamp_ns, pair->right.timestamp_ns)) / 1e6;
+    {
+      std::lock_guard lock(mutex_);
+      ++delivered_;
+      latency_sum_ms_ += latency_ms;
+      if (delivered_.load() == 1 || latency_ms > stats_.delivery_latency_max_ms) {
+        stats_.delivery_latency_max_ms = latency_ms;
+      }
+    }
     return std::move(*pair);
   }
 
@@ -188,6 +197,7 @@ class LiveSource final : public FrameSource {
     s.pairs_delivered = delivered_.load();
     s.pairs_skipped = output_.dropped();
     s.tolerance_ms = tolerance_ms_;
+    if (s.pairs_delivered > 0) s.delivery_latency_mean_ms = latency_sum_ms_ / s.pairs_delivered;
     return s;
   }
 
@@ -488,6 +498,7 @@ class LiveSource final : public FrameSource {
   Pairer pairer_;
   LiveStats stats_;
   int64_t last_pair_ns_ = 0;
+  double latency_sum_ms_ = 0.0;
   bool pairing_stall_reported_ = false;
   const double tolerance_ms_;
 

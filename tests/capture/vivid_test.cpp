@@ -451,6 +451,7 @@ TEST(Vivid, StartOfExposureTimestampsAreRecognised) {
   EXPECT_EQ((*src)->TimestampSource(), "start-of-exposure");
   ASSERT_TRUE((*src)->Start());
   auto pairs = Collect(src->get(), 2000);
+  auto live = GetLiveStats(**src);
   (*src)->Stop();
   src->reset();
   SetVividControl(kLeft, "timestamp_source", 0);
@@ -460,6 +461,10 @@ TEST(Vivid, StartOfExposureTimestampsAreRecognised) {
   for (const auto& p : pairs) latencies.push_back(p.latency_ms);
   // Start of exposure lies in the past, unlike vivid's end-of-frame stamps.
   EXPECT_GT(Percentile(latencies, 0.5), 0.0);
+  ASSERT_TRUE(live);
+  EXPECT_GT(live->delivery_latency_mean_ms, 0.0);
+  EXPECT_GE(live->delivery_latency_max_ms, live->delivery_latency_mean_ms);
+  EXPECT_LT(live->delivery_latency_mean_ms, 1000.0);
   RecordBench("latency_ms_at_next_vivid_soe_timestamps", Distribution(latencies));
 }
 

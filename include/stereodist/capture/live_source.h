@@ -15,7 +15,7 @@ namespace stereodist {
 
 // Camera controls applied the same to both cameras where they exist. Empty/negative = leave.
 struct CameraControls {
-  std::string exposure = "auto";         // "auto" or "manual"
+  std::string exposure = "auto";         // "auto", "manual" or "leave"
   int exposure_time_100us = -1;          // manual exposure time, units of 100 us; -1 = leave
   int gain = -1;                         // driver units; -1 = leave
   std::string white_balance = "auto";    // "auto", "manual" or "leave"
@@ -69,6 +69,12 @@ struct LiveStats {
   uint64_t pairs_skipped = 0;     // pairs replaced by a newer one (consumer slower than capture)
   uint64_t pairing_restarts = 0;  // both cameras delivered but no pair came for frame_timeout_ms
   double tolerance_ms = 0.0;      // the pair tolerance in use
+  // From the later frame's kernel timestamp to Next() handing the pair out, ms (CLOCK_MONOTONIC
+  // on both ends). Drivers stamping the end of frame in advance (vivid) make it negative. The
+  // latency to a printed line is this plus the consumer's processing; a consumer measures it as
+  // MonotonicNowNs() - max(left.timestamp_ns, right.timestamp_ns) when it prints.
+  double delivery_latency_mean_ms = 0.0;
+  double delivery_latency_max_ms = 0.0;
 };
 
 // The detailed counters if `source` is a live source; nullopt otherwise. Any thread.
