@@ -177,7 +177,7 @@ void RunRecord(RecordArgs a, int* exit_code) {
   if (board) selector.emplace(*board, vopt);
   StatusBlock status;
   const auto t0 = std::chrono::steady_clock::now();
-  auto last_status = t0;
+  auto last_status = t0, last_json = t0;
   uint64_t last_bytes = 0;
   double skew_sum = 0, skew_max = 0;
   uint64_t pairs = 0;
@@ -286,17 +286,29 @@ void RunRecord(RecordArgs a, int* exit_code) {
         last_status = now;
       }
       if (!jsonl || status.tty()) status.Show(status_lines(rate));
-      if (jsonl && !selector && since >= 1.0) {
-        const SourceStats st = source->Stats();
-        nlohmann::json j = {{"event", "status"},
-                            {"pairs", pairs},
-                            {"dropped", st.frames_dropped},
-                            {"skew_ms_mean", pairs ? skew_sum / pairs : 0.0},
-                            {"skew_ms_max", skew_max},
-                            {"mb_per_s", rate}};
-        std::printf("%s\n", j.dump().c_str());
-        std::fflush(stdout);
+    }
+    if (jsonl && std::chrono::duration<double>(now - last_json).count() >= 1.0) {
+      last_json = now;
+      const SourceStats st = source->Stats();
+      const double secs = std::chrono::duration<double>(now - t0).count();
+      nlohmann::json j = {{"event", "status"},
+                          {"pairs", pairs},
+                          {"recorded", writer->frames_written()},
+                          {"dropped", st.frames_dropped},
+                          {"skew_ms_mean", pairs ? skew_sum / pairs : 0.0},
+                          {"skew_ms_max", skew_max},
+                          {"mb_per_s", writer->bytes_written() / 1e6 / std::max(secs, 1e-3)}};
+      if (selector) {
+        nlohmann::json rejected = nlohmann::json::object();
+        for (int k = 1; k < kViewDecisionCount; ++k) {
+          rejected[ViewDecisionName(static_cast<ViewDecision>(k))] = selector->counts()[k];
+        }
+        j["views"] = selector->coverage().views();
+        j["coverage"] = ProgressJson(selector->coverage().MinProgress());
+        j["rejected"] = rejected;
       }
+      std::printf("%s\n", j.dump().c_str());
+      std::fflush(stdout);
     }
     if (selector) {
       if (a.max_views > 0 && selector->coverage().views() >= a.max_views) {

@@ -1,5 +1,6 @@
 #include "stereodist/calib/view_selector.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace stereodist {
@@ -68,8 +69,13 @@ ViewVerdict ViewSelector::Feed(const cv::Mat& left, const cv::Mat& right, double
   ChessboardDetection* det[2] = {&v.left, &v.right};
   for (int c = 0; c < 2; ++c) {
     DetectorOptions o = options_.detector;
-    // A board was in view a moment ago: worth the slower full-resolution search.
-    if (!previous_[c].empty()) o.full_res_fallback = true;
+    if (!previous_[c].empty()) {
+      // A board was in view a moment ago, so one very likely still is: the classic detector
+      // without the fast check at 480 px finds it in ~5 ms (the fast check rejects many small
+      // boards, and only saves time when there is no board).
+      o.detect_max_width_px = std::max(o.detect_max_width_px, 480);
+      o.fast_check = false;
+    }
     *det[c] = DetectChessboard(*img[c], board_, o);
   }
   auto finish = [&](ViewDecision d) {

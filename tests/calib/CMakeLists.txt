@@ -6,3 +6,37 @@ stereodist_add_test(calib_calibrator_test SRCS stereo_calibrator_test.cpp DEPS s
 stereodist_add_test(calib_cli_test SRCS calib_cli_test.cpp DEPS stereodist_calib
   LABELS cli TIMEOUT 300)
 add_dependencies(calib_cli_test stereodist)
+
+# Acceptance on rendered sessions: stereodist-synth renders the chessboard session once per
+# build tree (ctest fixture); the end-to-end test also uses tests/pipeline's face sequence.
+if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
+  set(CALIB_SYNTH_DIR ${CMAKE_CURRENT_BINARY_DIR}/synth)
+  add_test(NAME calib_synth_chessboard
+    COMMAND stereodist-synth chessboard --out ${CALIB_SYNTH_DIR}/chessboard --board 9x6
+            --square-mm 25 --views 30 --width 640 --height 480 --focal-px 600 --baseline-mm 60
+            --noise 1.5 --jpeg-quality 85 --force)
+  # The end-to-end test also needs tests/pipeline's face sequence (fixture synth_faces); one
+  # fixture name per discovered test is all gtest_discover_tests passes on, so the chessboard
+  # fixture requires it in turn.
+  set_tests_properties(calib_synth_chessboard PROPERTIES
+    FIXTURES_SETUP calib_synth FIXTURES_REQUIRED synth_faces LABELS fixture TIMEOUT 600)
+  add_executable(calib_synth_test calib_synth_test.cpp)
+  target_link_libraries(calib_synth_test PRIVATE stereodist_io stereodist_base
+    nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
+  target_include_directories(calib_synth_test PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+  target_compile_definitions(calib_synth_test PRIVATE
+    STEREODIST_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
+    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}"
+    STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_dependencies(calib_synth_test stereodist)
+  gtest_discover_tests(calib_synth_test DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS accuracy TIMEOUT 600 FIXTURES_REQUIRED calib_synth)
+endif()
+
+# Benchmark (prints; not a test): build-calib/tests/calib/calib_benchmark [SESSION]
+add_executable(calib_benchmark EXCLUDE_FROM_ALL calib_benchmark.cpp)
+target_link_libraries(calib_benchmark PRIVATE stereodist_calib)
+target_include_directories(calib_benchmark PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_compile_definitions(calib_benchmark PRIVATE
+  STEREODIST_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
+  STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}")

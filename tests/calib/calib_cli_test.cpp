@@ -184,8 +184,11 @@ TEST_F(CalibCli, BadInputIsOneLineExitTwoAndWritesNothing) {
   ExpectBadInput(B() + " calibrate" + list + " --board 9x6", "--square-mm");
   ExpectBadInput(B() + " calibrate" + list + " --board 8x6 --square-mm 25", "180");
   ExpectBadInput(B() + " calibrate" + list + " --board nine --square-mm 25", "--board");
-  // A wrong board size: no board of that size in any view.
-  ExpectBadInput(B() + " calibrate" + list + " --board 7x4 --square-mm 25", "no 7x4 board");
+  // A wrong board size: no board of that size in any view (three pairs are enough to show).
+  ExpectBadInput(B() + " calibrate --left-images '" + kData + "/left0[1-3].jpg' --right-images '" +
+                     kData + "/right0[1-3].jpg' --out " + out.string() +
+                     " --board 7x4 --square-mm 25",
+                 "no 7x4 board");
   // No board at all.
   const std::string face = std::string(STEREODIST_TEST_DATA_DIR) + "/faces/grace_hopper.jpg";
   ExpectBadInput(B() + " calibrate --left-images " + face + " --right-images " + face +

@@ -21,8 +21,8 @@ struct ViewSelectorOptions {
   CoverageOptions coverage;
 
   // Live defaults: coarse search at 320 px (classic with the fast check, then sector-based);
-  // the classic detector at full resolution only right after a pair in which the board was
-  // found (the user is holding it up).
+  // right after a pair in which the board was found (the user is holding it up), the classic
+  // detector without the fast check at 480 px first.
   static DetectorOptions LiveDetectorOptions();
   bool IsValid(std::string* error) const;
 };
