@@ -94,13 +94,11 @@ Result<Solved> Solve(const std::vector<const CalibrationView*>& views, const Boa
   return s;
 }
 
-void CornerCoverage(const std::vector<CalibrationView>& views,
-                    const std::vector<const CalibrationView*>& used, int cam, cv::Size size,
+void CornerCoverage(const std::vector<const CalibrationView*>& used, int cam, cv::Size size,
                     CameraSummary* out) {
   constexpr int kGx = 8, kGy = 6;
   bool grid[kGy][kGx] = {};
   out->corner_cells_hit = {false, false, false, false};
-  (void)views;
   for (const CalibrationView* v : used) {
     for (const cv::Point2f& p : cam == 0 ? v->left : v->right) {
       int gx = std::clamp(static_cast<int>(p.x * kGx / size.width), 0, kGx - 1);
@@ -249,7 +247,7 @@ Result<CalibrationOutput> CalibrateStereo(const std::vector<CalibrationView>& vi
     cs.cx_px = K[c]->at<double>(0, 2);
     cs.cy_px = K[c]->at<double>(1, 2);
     cs.distortion.assign(D[c]->begin<double>(), D[c]->end<double>());
-    CornerCoverage(*work, used, c, image_size, &cs);
+    CornerCoverage(used, c, image_size, &cs);
   }
   rep.rect_focal_px = s.calib.FocalPx();
   rep.baseline_mm = s.calib.BaselineM() * 1e3;
