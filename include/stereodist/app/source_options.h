@@ -2,10 +2,9 @@
 // flags, and opening the FrameSource they name.
 #pragma once
 
+#include <CLI/CLI.hpp>
 #include <memory>
 #include <string>
-
-#include <CLI/CLI.hpp>
 
 #include "stereodist/capture/frame_source.h"
 #include "stereodist/capture/live_source.h"
@@ -14,18 +13,18 @@
 namespace stereodist {
 
 struct SourceOptions {
-  std::string replay_dir;         // --replay DIR
-  std::string left_images;        // --left-images GLOB
-  std::string right_images;       // --right-images GLOB
-  std::string image_list;         // --image-list FILE
-  std::string pace = "fast";      // --pace realtime|fast (replay only)
-  bool loop = false;              // --loop
-  int64_t max_frames = 0;         // --max-frames N (0 = all)
-  double fps = 30.0;              // --fps for image sequences
-  std::string left_device;        // --left DEV
-  std::string right_device;       // --right DEV
-  std::string fallback_replay;    // the configured default sequence when no camera is present
-  LiveOptions live;               // capture settings (from the config file)
+  std::string replay_dir;       // --replay DIR
+  std::string left_images;      // --left-images GLOB
+  std::string right_images;     // --right-images GLOB
+  std::string image_list;       // --image-list FILE
+  std::string pace = "fast";    // --pace realtime|fast (replay only)
+  bool loop = false;            // --loop
+  int64_t max_frames = 0;       // --max-frames N (0 = all)
+  double fps = 30.0;            // --fps for image sequences
+  std::string left_device;      // --left DEV
+  std::string right_device;     // --right DEV
+  std::string fallback_replay;  // the configured default sequence when no camera is present
+  LiveOptions live;             // capture settings (from the config file)
   bool want_color = false;
   bool keep_stored = false;
 
