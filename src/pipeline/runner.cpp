@@ -6,10 +6,12 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <opencv2/core.hpp>
 #include <thread>
 #include <vector>
 
 #include "stereodist/base/bounded_queue.h"
+#include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
 
 namespace stereodist {
@@ -60,6 +62,7 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
   });
 
   std::vector<double> total_ms;
+  std::vector<double> latency_ms;
   double cpu_ms_sum = 0.0;
   StageTimes sums;
   std::thread worker([&] {
@@ -90,6 +93,12 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
       sums.disparity_ns += res->times.disparity_ns;
       sums.other_ns += res->times.other_ns;
       sink(*res);
+      if (source->IsLive()) {
+        // Capture timestamp (the later of the two frames) to the line handed to the sink. Only
+        // live timestamps share CLOCK_MONOTONIC with now; recorded ones do not.
+        const int64_t captured = std::max(pair->left.timestamp_ns, pair->right.timestamp_ns);
+        latency_ms.push_back(static_cast<double>(MonotonicNowNs() - captured) * 1e-6);
+      }
       if (options.max_frames > 0 && static_cast<int64_t>(summary.frames) >= options.max_frames) {
         break;
       }
@@ -135,6 +144,12 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
     summary.stages.disparity_ms = sums.disparity_ns * 1e-6 / n;
     summary.stages.other_ms = sums.other_ns * 1e-6 / n;
   }
+  if (!latency_ms.empty()) {
+    std::sort(latency_ms.begin(), latency_ms.end());
+    summary.latency_median_ms = latency_ms[latency_ms.size() / 2];
+    summary.latency_p95_ms = latency_ms[std::min(
+        latency_ms.size() - 1, static_cast<size_t>(0.95 * static_cast<double>(latency_ms.size())))];
+  }
   return summary;
 }
 
@@ -153,7 +168,12 @@ std::string FormatSummary(const RunSummary& s) {
       static_cast<unsigned long long>(s.skipped), s.mean_ms, s.median_ms, s.p95_ms, s.mean_cpu_ms,
       s.stages.rectify_ms, s.stages.detect_ms, s.stages.disparity_ms, s.stages.other_ms,
       s.interrupted ? " (interrupted)" : "");
-  return buf;
+  std::string out = buf;
+  if (s.latency_median_ms) {
+    out += cv::format("; latency capture to output median %.1f ms, p95 %.1f ms",
+                      *s.latency_median_ms, *s.latency_p95_ms);
+  }
+  return out;
 }
 
 }  // namespace stereodist

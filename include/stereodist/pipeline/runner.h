@@ -44,6 +44,9 @@ struct RunSummary {
   double p95_ms = 0.0;
   double mean_cpu_ms = 0.0;  // the pipeline thread's CPU time per pair
   StageMeans stages;
+  // Live sources only: capture timestamp (kernel, CLOCK_MONOTONIC) to the printed line, ms.
+  std::optional<double> latency_median_ms;
+  std::optional<double> latency_p95_ms;
   bool interrupted = false;    // ended by the stop event (SIGINT/SIGTERM)
   std::optional<Error> error;  // the fatal error that ended the run, if any
 };
