@@ -18,10 +18,12 @@ mkdir -p /tmp && mount -t tmpfs tmpfs /tmp
 #   sdresults=/abs/path     where the results share is bound inside the host root
 vivid_params=""
 results_path=""
+keep_paths=""
 for word in $(cat /proc/cmdline); do
   case "$word" in
     sdvivid=*) vivid_params=$(echo "${word#sdvivid=}" | tr '+' ' ') ;;
     sdresults=*) results_path="${word#sdresults=}" ;;
+    sdkeep=*) keep_paths="${word#sdkeep=}" ;;
   esac
 done
 
@@ -49,8 +51,24 @@ while [ ! -e /dev/video0 ] && [ $i -lt 50 ]; do sleep 0.1; i=$((i + 1)); done
 mount --bind /dev /host/dev
 mount --bind /proc /host/proc
 mount --bind /sys /host/sys
+# Folders of the host under /tmp or /run (the checkout, the build) would vanish under the
+# tmpfs mounts below: hold them on a side mount point and bind them back afterwards.
+n=0
+kept=""
+for p in $(echo "$keep_paths" | tr ':' ' '); do
+  case "$p" in
+    /tmp/* | /run/*)
+      n=$((n + 1))
+      mkdir -p "/keep$n" && mount --bind "/host$p" "/keep$n" && kept="$kept $n:$p"
+      ;;
+  esac
+done
 mount -t tmpfs tmpfs /host/tmp
 mount -t tmpfs tmpfs /host/run
+for entry in $kept; do
+  mkdir -p "/host${entry#*:}" && mount --bind "/keep${entry%%:*}" "/host${entry#*:}" ||
+    fail "bind ${entry#*:}"
+done
 # A results folder under /tmp or /run lies inside the tmpfs just mounted: create it there.
 mkdir -p "/host$results_path" 2>/dev/null
 mount --bind /results "/host$results_path" || fail "bind results to $results_path"

@@ -135,13 +135,17 @@ fi
   echo
 } > "$results/guest_cmd.sh"
 params_word=$(echo "$vivid_params" | tr ' ' '+')
+# The guest mounts fresh tmpfs over /tmp and /run; a checkout or build folder under them (CI
+# may clone there) must stay visible, so the guest re-binds these paths after mounting.
+repo_root=$(cd "$(dirname "$0")/../.." && pwd)
+keep_word="$repo_root:$(cd "$results/../.." && pwd)"
 log "booting $kver (vivid $vivid_params)"
 start=$(date +%s.%N)
 timeout --kill-after=5 "$timeout_s" "$qemu" \
   -m 1024 -smp 2 -accel tcg,thread=multi -nographic -no-reboot -nodefaults \
   -serial "file:$results/console.log" -monitor none \
   -kernel "$kdir/vmlinux" -initrd "$initrd" \
-  -append "console=ttyS0 panic=-1 quiet loglevel=4 sdvivid=$params_word sdresults=$results" \
+  -append "console=ttyS0 panic=-1 quiet loglevel=4 sdvivid=$params_word sdresults=$results sdkeep=$keep_word" \
   -virtfs local,path=/,mount_tag=hostroot,readonly=on,multidevs=remap,security_model=none \
   -virtfs "local,path=$results,mount_tag=results,security_model=none" \
   < /dev/null > "$results/qemu.log" 2>&1
