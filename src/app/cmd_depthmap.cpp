@@ -32,18 +32,6 @@ struct DepthmapFlags {
   DepthMapOptions options;
 };
 
-int ExitCodeFor(const Error& e) {
-  switch (e.code) {
-    case ErrorCode::kInvalidArgument:
-    case ErrorCode::kNotFound:
-    case ErrorCode::kCorrupt:
-    case ErrorCode::kUnsupported:
-      return 2;
-    default:
-      return 1;
-  }
-}
-
 int Fail(const Error& e) {
   std::fprintf(stderr, "stereodist depthmap: %s\n", e.message.c_str());
   return ExitCodeFor(e);

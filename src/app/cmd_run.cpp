@@ -35,19 +35,6 @@ struct RunFlags {
   CLI::Option* fps_opt = nullptr;
 };
 
-// Bad input is exit code 2, anything else that fails at run time 1.
-int ExitCodeFor(const Error& e) {
-  switch (e.code) {
-    case ErrorCode::kInvalidArgument:
-    case ErrorCode::kNotFound:
-    case ErrorCode::kCorrupt:
-    case ErrorCode::kUnsupported:
-      return 2;
-    default:
-      return 1;
-  }
-}
-
 int Fail(const Error& e) {
   std::fprintf(stderr, "stereodist run: error: %s\n", e.message.c_str());
   return ExitCodeFor(e);

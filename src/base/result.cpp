@@ -32,4 +32,17 @@ const char* ErrorCodeName(ErrorCode code) {
   return "unknown";
 }
 
+int ExitCodeFor(const Error& error) {
+  switch (error.code) {
+    case ErrorCode::kInvalidArgument:
+    case ErrorCode::kNotFound:
+    case ErrorCode::kCorrupt:
+    case ErrorCode::kUnsupported:
+    case ErrorCode::kBusy:
+      return 2;
+    default:
+      return 1;
+  }
+}
+
 }  // namespace stereodist

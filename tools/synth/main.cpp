@@ -76,18 +76,6 @@ bool ToCommon(const CommonFlags& f, CommonOptions* o, std::string* error) {
   return o->IsValid(error);
 }
 
-int ExitCodeFor(const Error& e) {
-  switch (e.code) {
-    case ErrorCode::kInvalidArgument:
-    case ErrorCode::kNotFound:
-    case ErrorCode::kCorrupt:
-    case ErrorCode::kUnsupported:
-      return 2;
-    default:
-      return 1;
-  }
-}
-
 int Report(const char* mode, const Result<GenerateSummary>& r) {
   if (!r) {
     std::fprintf(stderr, "stereodist-synth %s: error: %s\n", mode, r.error().message.c_str());

@@ -33,6 +33,10 @@ struct Error {
   std::string message;
 };
 
+// The process exit code for a failure: 2 for bad input (an argument, a file, a device that is
+// not what was asked for: invalid, missing, corrupt, unsupported, busy), 1 for the rest.
+int ExitCodeFor(const Error& error);
+
 inline Error MakeError(ErrorCode code, std::string message) {
   return Error{code, std::move(message)};
 }
