@@ -10,6 +10,11 @@ PACKAGES=(
   libv4l-dev v4l-utils
   libeigen3-dev libgtest-dev libgmock-dev
   libcli11-dev libspdlog-dev nlohmann-json3-dev libyaml-cpp-dev
+  libjpeg62-turbo-dev libsystemd-dev libmosquitto-dev libcpp-httplib-dev
+  ccache
+  # Test peers: the MQTT broker, a real browser, the fuzzing toolchain, a clean Debian root.
+  mosquitto mosquitto-clients curl chromium clang-14 libfuzzer-14-dev libclang-rt-14-dev
+  debootstrap
   # The real-driver tests: Debian's own kernel with vivid, booted under qemu.
   qemu-system-x86 busybox-static cpio kmod xz-utils
 )
@@ -27,5 +32,12 @@ if [ ${#missing[@]} -gt 0 ]; then
 fi
 
 JOBS=$(nproc 2>/dev/null || echo 2)
-cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo "$@" >/dev/null
-cmake --build build -j"$JOBS"
+# ccache makes a rebuild on the same machine (CI, a second configuration) take seconds.
+LAUNCHER=()
+if command -v ccache >/dev/null; then
+  export CCACHE_BASEDIR="$PWD" CCACHE_NOHASHDIR=1
+  LAUNCHER=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
+fi
+BUILD_DIR=${STEREODIST_BUILD_DIR:-build}
+cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo "${LAUNCHER[@]}" "$@" >/dev/null
+cmake --build "$BUILD_DIR" -j"$JOBS"
