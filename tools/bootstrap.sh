@@ -12,12 +12,16 @@ PACKAGES=(
   libcli11-dev libspdlog-dev nlohmann-json3-dev libyaml-cpp-dev
   libjpeg62-turbo-dev libsystemd-dev libmosquitto-dev libcpp-httplib-dev
   ccache
-  # Test peers: the MQTT broker, a real browser, the fuzzing toolchain, a clean Debian root.
-  mosquitto mosquitto-clients curl chromium clang-14 libfuzzer-14-dev libclang-rt-14-dev
-  debootstrap
   # The real-driver tests: Debian's own kernel with vivid, booted under qemu.
   qemu-system-x86 busybox-static cpio kmod xz-utils
 )
+
+# Test peers (tools/test.sh sets STEREODIST_TEST_PACKAGES=1): the MQTT broker, a real
+# browser, the fuzzing toolchain, a clean Debian root for the package check.
+if [ "${STEREODIST_TEST_PACKAGES:-0}" = 1 ]; then
+  PACKAGES+=(mosquitto mosquitto-clients curl chromium clang-14 libfuzzer-14-dev
+             libclang-rt-14-dev debootstrap)
+fi
 
 missing=()
 for p in "${PACKAGES[@]}"; do

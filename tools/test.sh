@@ -4,7 +4,7 @@
 # Usage: tools/test.sh [ctest args...], e.g. tools/test.sh -L unit
 set -euo pipefail
 cd "$(dirname "$0")/.."
-tools/bootstrap.sh
+STEREODIST_TEST_PACKAGES=1 tools/bootstrap.sh
 JOBS=$(nproc 2>/dev/null || echo 2)
 start=$(date +%s)
 ctest --test-dir build --output-on-failure -j"$JOBS" "$@"
