@@ -1,3 +1,3 @@
 stereodist_add_library(base
-  SRCS result.cpp unique_fd.cpp event.cpp files.cpp logging.cpp
+  SRCS result.cpp unique_fd.cpp event.cpp files.cpp logging.cpp output.cpp
   DEPS spdlog::spdlog Threads::Threads)
