@@ -5,9 +5,12 @@
 
 #include "stereodist/app/commands.h"
 #include "stereodist/base/logging.h"
+#include "stereodist/base/output.h"
 
 int main(int argc, char** argv) {
   stereodist::InitLogging("info");
+  // A closed stdout (| head) must be a write error each command reports, not a silent kill.
+  stereodist::IgnoreSigpipe();
   CLI::App app{"stereodist: how far a face is from a pair of USB webcams", "stereodist"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "stereodist 0.1.0");

@@ -3,14 +3,55 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "stereodist/capture/jpeg_decoder.h"
+
 namespace stereodist {
+
+namespace {
+
+// One decoder per thread (capture threads, the replay reader, tests): its decompress struct
+// and buffers are reused frame after frame.
+JpegDecoder& ThreadDecoder() {
+  thread_local JpegDecoder decoder;
+  return decoder;
+}
+
+std::string SizeText(int w, int h) { return std::to_string(w) + "x" + std::to_string(h); }
+
+Status CheckSize(int w, int h, const DecodeOptions& o) {
+  if (o.expected_width <= 0 || o.expected_height <= 0) return OkStatus();
+  if (w == o.expected_width && h == o.expected_height) return OkStatus();
+  return MakeError(ErrorCode::kUnsupported, "frame of " + SizeText(w, h) + " in a " +
+                                                SizeText(o.expected_width, o.expected_height) +
+                                                " stream");
+}
+
+void DropStored(Frame* frame, const DecodeOptions& options) {
+  if (!options.keep_stored) {
+    frame->stored.clear();
+    frame->stored.shrink_to_fit();
+    frame->stored_ext.clear();
+  }
+}
+
+bool LooksLikeJpeg(const std::vector<uint8_t>& b) {
+  return b.size() >= 2 && b[0] == 0xFF && b[1] == 0xD8;
+}
+
+}  // namespace
+
+bool IsWrongSize(const Error& error) { return error.code == ErrorCode::kUnsupported; }
 
 Status EncodeStoredPng(Frame* frame) {
   // Fast compression: recording must keep up with two cameras on one core each.
   std::vector<int> params = {cv::IMWRITE_PNG_COMPRESSION, 1};
   std::vector<uint8_t> png;
-  if (!cv::imencode(".png", frame->gray, png, params)) {
-    return MakeError(ErrorCode::kInternal, "PNG encoding failed");
+  try {
+    if (!cv::imencode(".png", frame->gray, png, params)) {
+      return MakeError(ErrorCode::kInternal, "PNG encoding failed");
+    }
+  } catch (const cv::Exception& e) {
+    return MakeError(ErrorCode::kInternal, std::string("PNG encoding failed: ") + e.what());
   }
   frame->stored = std::move(png);
   frame->stored_ext = "png";
@@ -18,24 +59,42 @@ Status EncodeStoredPng(Frame* frame) {
 }
 
 Status DecodeJpegInPlace(Frame* frame, const DecodeOptions& options) {
+  JpegDecoder& dec = ThreadDecoder();
+  const std::span<const uint8_t> bytes(frame->stored);
+  if (options.expected_width > 0 && options.expected_height > 0) {
+    auto header = dec.ReadHeader(bytes);
+    if (!header) return MakeError(ErrorCode::kCorrupt, "MJPEG frame: " + header.error().message);
+    if (Status s = CheckSize(header->width, header->height, options); !s) return s;
+  }
+  // Gray is the Y plane (JCS_GRAYSCALE) with or without colour, so what is measured does not
+  // depend on whether colour was asked for (cv::imdecode(IMREAD_GRAYSCALE) gave the same).
+  if (Status s = dec.DecodeGray(bytes, &frame->gray); !s) {
+    return MakeError(ErrorCode::kCorrupt, "MJPEG frame: " + s.error().message);
+  }
+  if (options.want_color) {
+    if (Status s = dec.DecodeColor(bytes, &frame->color); !s) {
+      return MakeError(ErrorCode::kCorrupt, "MJPEG frame: " + s.error().message);
+    }
+  }
+  DropStored(frame, options);
+  return OkStatus();
+}
+
+Status DecodeStoredInPlace(Frame* frame, const DecodeOptions& options) {
+  if (LooksLikeJpeg(frame->stored)) return DecodeJpegInPlace(frame, options);
   try {
-    cv::Mat bytes(1, static_cast<int>(frame->stored.size()), CV_8UC1, frame->stored.data());
-    if (options.want_color) {
-      frame->color = cv::imdecode(bytes, cv::IMREAD_COLOR);
-      if (frame->color.empty()) return MakeError(ErrorCode::kCorrupt, "undecodable MJPEG frame");
-      cv::cvtColor(frame->color, frame->gray, cv::COLOR_BGR2GRAY);
-    } else {
-      frame->gray = cv::imdecode(bytes, cv::IMREAD_GRAYSCALE);
-      if (frame->gray.empty()) return MakeError(ErrorCode::kCorrupt, "undecodable MJPEG frame");
+    frame->gray = cv::imdecode(frame->stored, cv::IMREAD_GRAYSCALE);
+    if (!frame->gray.empty() && options.want_color) {
+      frame->color = cv::imdecode(frame->stored, cv::IMREAD_COLOR);
     }
   } catch (const cv::Exception& e) {
-    return MakeError(ErrorCode::kCorrupt, std::string("undecodable MJPEG frame: ") + e.what());
+    frame->gray.release();
   }
-  if (!options.keep_stored) {
-    frame->stored.clear();
-    frame->stored.shrink_to_fit();
-    frame->stored_ext.clear();
+  if (frame->gray.empty() || (options.want_color && frame->color.empty())) {
+    return MakeError(ErrorCode::kCorrupt, "cannot be decoded as an image");
   }
+  if (Status s = CheckSize(frame->gray.cols, frame->gray.rows, options); !s) return s;
+  DropStored(frame, options);
   return OkStatus();
 }
 
@@ -51,13 +110,10 @@ Result<Frame> DecodeFrame(const V4l2DeviceFormat& format, const uint8_t* data, s
     }
     frame.stored.assign(data, data + bytes_used);
     frame.stored_ext = "jpg";
-    if (Status s = DecodeJpegInPlace(&frame, options); !s) return s.error();
-    if (frame.gray.cols != w || frame.gray.rows != h) {
-      return MakeError(ErrorCode::kCorrupt, "MJPEG frame of " + std::to_string(frame.gray.cols) +
-                                                "x" + std::to_string(frame.gray.rows) + " in a " +
-                                                std::to_string(w) + "x" + std::to_string(h) +
-                                                " stream");
-    }
+    DecodeOptions o = options;
+    o.expected_width = w;
+    o.expected_height = h;
+    if (Status s = DecodeJpegInPlace(&frame, o); !s) return s.error();
     return frame;
   }
   const uint32_t fourcc = format.pixel_format.fourcc;

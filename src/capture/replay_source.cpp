@@ -8,6 +8,7 @@
 #include "stereodist/base/event.h"
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
+#include "stereodist/capture/frame_decoder.h"
 
 namespace stereodist {
 
@@ -84,6 +85,7 @@ class ReplaySource final : public FrameSource {
       StereoFrame pair;
       pair.pair_id = loops_ * (items_.back().pair_id + 1) + item.pair_id;
       bool ok = true;
+      bool wrong_size = false;
       for (int i = 0; i < 2 && ok; ++i) {
         Frame& f = i == 0 ? pair.left : pair.right;
         f.sequence = item.sequence[i] + static_cast<uint64_t>(loops_) * items_.size();
@@ -95,40 +97,43 @@ class ReplaySource final : public FrameSource {
           ok = false;
           break;
         }
-        try {
-          f.gray = cv::imdecode(*bytes, cv::IMREAD_GRAYSCALE);
-          if (options_.want_color && !f.gray.empty())
-            f.color = cv::imdecode(*bytes, cv::IMREAD_COLOR);
-        } catch (const cv::Exception&) {
-          f.gray.release();
-        }
-        if (f.gray.empty()) {
-          spdlog::warn("{}: cannot decode frame; skipped", item.files[i].string());
+        f.stored = std::move(*bytes);
+        f.stored_ext = ExtOf(item.files[i]);
+        DecodeOptions d;
+        d.want_color = options_.want_color;
+        d.keep_stored = options_.keep_stored;
+        // The stream's size: the manifest's, else the first frame's. A frame of another size
+        // is skipped like an undecodable one (a pipeline would refuse it and end the run).
+        d.expected_width = cameras_[i].width > 0 ? cameras_[i].width : first_size_[i].width;
+        d.expected_height = cameras_[i].height > 0 ? cameras_[i].height : first_size_[i].height;
+        if (Status s = DecodeStoredInPlace(&f, d); !s) {
+          wrong_size = IsWrongSize(s.error());
+          spdlog::warn("{}: {}; skipped", item.files[i].string(), s.error().message);
           ok = false;
           break;
         }
-        if (options_.keep_stored) {
-          f.stored = std::move(*bytes);
-          f.stored_ext = ExtOf(item.files[i]);
-        }
+        if (first_size_[i].empty()) first_size_[i] = f.gray.size();
+      }
+      if (ok && pair.left.gray.size() != pair.right.gray.size()) {
+        spdlog::warn("{}: is {}x{} but {} is {}x{}; pair skipped", item.files[1].string(),
+                     pair.right.gray.cols, pair.right.gray.rows, item.files[0].string(),
+                     pair.left.gray.cols, pair.left.gray.rows);
+        ok = false;
+        wrong_size = true;
       }
       if (!ok) {
-        std::lock_guard lock(stats_mutex_);
-        ++stats_.decode_failures;
+        {
+          std::lock_guard lock(stats_mutex_);
+          ++(wrong_size ? stats_.wrong_size : stats_.decode_failures);
+        }
+        // A looped replay in which no pair can be used would spin for ever.
+        if (++failed_in_a_row_ >= items_.size()) {
+          return MakeError(ErrorCode::kCorrupt,
+                           description_ + ": no frame pair of it can be used (all skipped)");
+        }
         continue;
       }
-      if (pair.left.gray.size() != pair.right.gray.size()) {
-        return MakeError(ErrorCode::kInvalidArgument,
-                         item.files[1].string() + ": is " + std::to_string(pair.right.gray.cols) +
-                             "x" + std::to_string(pair.right.gray.rows) + " but " +
-                             item.files[0].string() + " is " + std::to_string(pair.left.gray.cols) +
-                             "x" + std::to_string(pair.left.gray.rows));
-      }
-      if (first_size_.empty()) first_size_ = pair.left.gray.size();
-      if (pair.left.gray.size() != first_size_) {
-        return MakeError(ErrorCode::kInvalidArgument,
-                         item.files[0].string() + ": frame size changed within the sequence");
-      }
+      failed_in_a_row_ = 0;
       pair.timestamp_ns = pair.left.timestamp_ns;
       pair.skew_ms = static_cast<double>(pair.right.timestamp_ns - pair.left.timestamp_ns) * 1e-6;
       if (options_.pace == Pace::kRealtime) {
@@ -177,7 +182,8 @@ class ReplaySource final : public FrameSource {
   uint64_t delivered_ = 0;
   int64_t wall_start_ns_ = 0;
   int64_t stream_start_ns_ = 0;
-  cv::Size first_size_;
+  size_t failed_in_a_row_ = 0;          // pairs skipped since the last delivered one
+  std::array<cv::Size, 2> first_size_;  // of each side's first decoded frame
   mutable std::mutex stats_mutex_;
   SourceStats stats_;
 };

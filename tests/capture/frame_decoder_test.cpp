@@ -103,5 +103,67 @@ TEST(FrameDecoder, CorruptAndShortFramesAreErrorsNotCrashes) {
   EXPECT_EQ(f.error().code, ErrorCode::kUnsupported);
 }
 
+// Issue 10 item 3: a truncated MJPEG frame decoded "successfully" through cv::imdecode (libjpeg
+// padded it with grey and only warned). Through DecodeFrame it is now a decode failure.
+TEST(FrameDecoder, TruncatedMjpegIsADecodeFailure) {
+  cv::Mat img(480, 640, CV_8UC3);
+  cv::randu(img, 0, 255);
+  cv::GaussianBlur(img, img, cv::Size(5, 5), 1.5);
+  std::vector<uint8_t> jpeg;
+  ASSERT_TRUE(cv::imencode(".jpg", img, jpeg, {cv::IMWRITE_JPEG_QUALITY, 90}));
+  ASSERT_GT(jpeg.size(), 20000u);
+  jpeg.resize(10000);
+  ASSERT_FALSE(cv::imdecode(jpeg, cv::IMREAD_GRAYSCALE).empty()) << "the old path accepted it";
+  for (bool color : {false, true}) {
+    DecodeOptions o;
+    o.want_color = color;
+    auto f = DecodeFrame(Format(V4L2_PIX_FMT_MJPEG, 640, 480, 0), jpeg.data(), jpeg.size(), o);
+    ASSERT_FALSE(f);
+    EXPECT_EQ(f.error().code, ErrorCode::kCorrupt);
+    EXPECT_FALSE(IsWrongSize(f.error()));
+    EXPECT_NE(f.error().message.find("Premature end of JPEG file"), std::string::npos)
+        << f.error().message;
+    Frame stored;
+    stored.stored = jpeg;
+    EXPECT_FALSE(DecodeJpegInPlace(&stored, o));
+    EXPECT_FALSE(DecodeStoredInPlace(&stored, o));
+  }
+}
+
+// Issue 10 item 4: a live MJPEG frame of another size than negotiated went to the pipeline (the
+// in-place path had no size check) and ended the run. It is now refused where it is decoded.
+TEST(FrameDecoder, FrameOfAnotherSizeIsRefusedWhereDecoded) {
+  cv::Mat small = Pattern(320, 240);
+  std::vector<uint8_t> jpeg;
+  ASSERT_TRUE(cv::imencode(".jpg", small, jpeg));
+  auto f = DecodeFrame(Format(V4L2_PIX_FMT_MJPEG, 640, 480, 0), jpeg.data(), jpeg.size(), {});
+  ASSERT_FALSE(f);
+  EXPECT_TRUE(IsWrongSize(f.error()));
+  EXPECT_EQ(f.error().message, "frame of 320x240 in a 640x480 stream");
+  DecodeOptions o;
+  o.expected_width = 640;
+  o.expected_height = 480;
+  Frame live;
+  live.stored = jpeg;
+  Status s = DecodeJpegInPlace(&live, o);
+  ASSERT_FALSE(s);
+  EXPECT_TRUE(IsWrongSize(s.error()));
+  EXPECT_TRUE(live.gray.empty()) << "checked from the header, before decoding";
+  // A PNG in a replay: the same check.
+  Frame png;
+  ASSERT_TRUE(cv::imencode(".png", small, png.stored));
+  s = DecodeStoredInPlace(&png, o);
+  ASSERT_FALSE(s);
+  EXPECT_TRUE(IsWrongSize(s.error()));
+  o.expected_width = 320;
+  o.expected_height = 240;
+  ASSERT_TRUE(DecodeStoredInPlace(&png, o));
+  EXPECT_EQ(cv::norm(png.gray, small, cv::NORM_INF), 0.0);
+  EXPECT_TRUE(png.stored.empty());
+  live.stored = jpeg;
+  ASSERT_TRUE(DecodeJpegInPlace(&live, o));
+  EXPECT_EQ(live.gray.size(), cv::Size(320, 240));
+}
+
 }  // namespace
 }  // namespace stereodist

@@ -212,5 +212,71 @@ TEST(ReplaySource, BadInputNamesWhatIsWrong) {
   EXPECT_NE(list.error().message.find("missing.png"), std::string::npos) << list.error().message;
 }
 
+// Issue 10 item 3: a JPEG cut to 10 kB decoded to a grey-padded image and gave a wrong depth
+// ("0 decode failures"); it is now skipped and counted.
+TEST(ReplaySource, TruncatedJpegIsSkippedAndCounted) {
+  fs::path dir = TempDir("replay_truncated");
+  for (int i = 1; i <= 3; ++i) {
+    fs::copy_file(kCalibData / cv::format("left0%d.jpg", i), dir / cv::format("left%d.jpg", i));
+    fs::copy_file(kCalibData / cv::format("right0%d.jpg", i), dir / cv::format("right%d.jpg", i));
+  }
+  auto bytes = ReadFileBytes(dir / "right2.jpg");
+  ASSERT_TRUE(bytes);
+  ASSERT_GT(bytes->size(), 15000u);
+  fs::resize_file(dir / "right2.jpg", 10000);
+  auto src =
+      OpenImageSequenceReplay((dir / "left*.jpg").string(), (dir / "right*.jpg").string(), {});
+  ASSERT_TRUE(src);
+  ASSERT_TRUE((*src)->Start());
+  auto frames = Drain(**src);
+  ASSERT_EQ(frames.size(), 2u);
+  EXPECT_EQ(frames[1].pair_id, 2u);
+  EXPECT_EQ((*src)->Stats().decode_failures, 1u);
+}
+
+// Issue 10 item 4: a frame of another size in a replay ended the run; it is skipped with a
+// warning and counted, and the frames after it are replayed.
+TEST(ReplaySource, FrameOfAnotherSizeIsSkippedNotTheEndOfTheRun) {
+  fs::path dir = TempDir("replay_odd_size");
+  const cv::Mat big(480, 640, CV_8UC1, cv::Scalar(100)), small(240, 320, CV_8UC1, cv::Scalar(9));
+  for (int i = 1; i <= 4; ++i) {
+    cv::imwrite((dir / cv::format("left%d.png", i)).string(), i == 2 ? small : big);
+    cv::imwrite((dir / cv::format("right%d.png", i)).string(), i == 3 ? small : big);
+  }
+  auto src =
+      OpenImageSequenceReplay((dir / "left*.png").string(), (dir / "right*.png").string(), {});
+  ASSERT_TRUE(src) << src.error().message;
+  ASSERT_TRUE((*src)->Start());
+  auto frames = Drain(**src);
+  ASSERT_EQ(frames.size(), 2u);
+  EXPECT_EQ(frames[0].pair_id, 0u);
+  EXPECT_EQ(frames[1].pair_id, 3u);
+  EXPECT_EQ((*src)->Stats().wrong_size, 2u);
+  EXPECT_EQ((*src)->Stats().decode_failures, 0u);
+}
+
+// A looped replay whose every frame is unusable ends with an error instead of spinning.
+TEST(ReplaySource, LoopWithNoUsableFrameEnds) {
+  fs::path dir = TempDir("replay_all_bad");
+  const cv::Mat img(48, 64, CV_8UC1, cv::Scalar(100));
+  cv::imwrite((dir / "left1.png").string(), img);
+  cv::imwrite((dir / "right1.png").string(), img);
+  std::ofstream(dir / "left2.png") << "not a png";
+  std::ofstream(dir / "right2.png") << "not a png";
+  ReplayOptions opt;
+  opt.loop = true;
+  auto src =
+      OpenImageSequenceReplay((dir / "left*.png").string(), (dir / "right*.png").string(), opt);
+  ASSERT_TRUE(src) << src.error().message;
+  ASSERT_TRUE((*src)->Start());
+  ASSERT_TRUE((*src)->Next(100));  // pair 0 is fine
+  // Make pair 0 unusable too: every pair fails now.
+  std::ofstream(dir / "left1.png") << "broken";
+  auto next = (*src)->Next(100);
+  ASSERT_FALSE(next);
+  EXPECT_EQ(next.error().code, ErrorCode::kCorrupt);
+  EXPECT_NE(next.error().message.find("no frame pair"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace stereodist

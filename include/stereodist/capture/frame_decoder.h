@@ -14,19 +14,35 @@ namespace stereodist {
 struct DecodeOptions {
   bool want_color = false;   // also fill Frame::color (BGR)
   bool keep_stored = false;  // fill Frame::stored: MJPEG bytes unchanged, else PNG of gray
+  // px; a frame of another size fails with kUnsupported ("frame of WxH in a WxH stream"),
+  // checked from the JPEG header before any pixel is decoded. 0 = any size. DecodeFrame sets
+  // them from the format.
+  int expected_width = 0;
+  int expected_height = 0;
 };
 
+// True if `error` (from DecodeFrame, DecodeJpegInPlace or DecodeStoredInPlace) is a frame of
+// another size than expected (kUnsupported), rather than undecodable data (kCorrupt): the two
+// are counted apart.
+bool IsWrongSize(const Error& error);
+
 // Copies what is needed out of `data` (which may be an mmap'd driver buffer: nothing keeps a
-// pointer into it). YUYV and GREY give the Y plane; MJPEG is decoded with
-// cv::imdecode(IMREAD_GRAYSCALE). Fails with kCorrupt for a frame that cannot be decoded (a
-// truncated JPEG, too few bytes) and kUnsupported for other formats. Sequence and timestamp
-// are left for the caller. Thread-safe.
+// pointer into it). YUYV and GREY give the Y plane; MJPEG is decoded with libjpeg-turbo
+// (JpegDecoder, one per thread): any libjpeg warning (a truncated or corrupt frame) fails it.
+// Fails with kCorrupt for a frame that cannot be decoded (a truncated JPEG, too few bytes) or
+// has another size than the format, and kUnsupported for other formats. Sequence and
+// timestamp are left for the caller. Thread-safe.
 Result<Frame> DecodeFrame(const V4l2DeviceFormat& format, const uint8_t* data, size_t bytes_used,
                           const DecodeOptions& options);
 
 // The MJPEG path in two steps, so a capture thread can copy the bytes, re-queue the buffer and
-// decode afterwards: `frame.stored` holds the JPEG bytes; fills gray (and colour).
+// decode afterwards: `frame.stored` holds the JPEG bytes; fills gray (and colour) with the
+// calling thread's JpegDecoder. Checks expected_width/height from the header first.
 Status DecodeJpegInPlace(Frame* frame, const DecodeOptions& options);
+
+// A stored image file's bytes in `frame.stored` (replay): JPEG (by its SOI marker) as
+// DecodeJpegInPlace, anything else (PNG) with cv::imdecode; then the same size check.
+Status DecodeStoredInPlace(Frame* frame, const DecodeOptions& options);
 
 // Fills `frame.stored` with a PNG of `frame.gray` (fast compression), stored_ext "png".
 Status EncodeStoredPng(Frame* frame);

@@ -16,6 +16,7 @@ struct SourceStats {
   uint64_t pairs_delivered = 0;
   uint64_t frames_dropped = 0;   // sequence gaps and frames with no partner in time
   uint64_t decode_failures = 0;  // frames that could not be decoded (skipped)
+  uint64_t wrong_size = 0;       // frames (replay: pairs) of another size than the stream's
   uint64_t device_errors = 0;    // unplug, stall, reopen events
   uint64_t pairs_skipped = 0;    // live: pairs replaced by a newer one before Next() took them
 };
