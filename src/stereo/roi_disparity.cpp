@@ -12,38 +12,6 @@ namespace stereodist {
 
 namespace {
 
-// A float image covering a rectangle of level coordinates.
-struct LevelImage {
-  cv::Mat img;  // CV_32F
-  int x0 = 0;   // level coordinates of img(0, 0)
-  int y0 = 0;
-  const float* Row(int y) const { return img.ptr<float>(y - y0) - x0; }
-};
-
-// Fetches level-`level` pixels `lroi` (level coordinates) of one side: the full-resolution
-// region is rectified, reduced `level` times with pyrDown (Gaussian, so the smaller images
-// do not alias: aliased texture does not shift with the disparity and biases it) and
-// smoothed with a Gaussian. Level pixel X is centred on full-resolution pixel X * 2^level.
-LevelImage FetchLevel(const RectifiedPair& pair, Side side, int level, const cv::Rect& lroi,
-                      double sigma) {
-  const int s = 1 << level;
-  const int pad = (sigma > 0 ? static_cast<int>(std::ceil(3.0 * sigma)) : 0) + (level > 0 ? 3 : 0);
-  const cv::Rect padded(lroi.x - pad, lroi.y - pad, lroi.width + 2 * pad, lroi.height + 2 * pad);
-  const cv::Rect full(padded.x * s, padded.y * s, padded.width * s, padded.height * s);
-  cv::Mat img;
-  pair.Region(side, full, &img);
-  if (img.channels() == 3) cv::cvtColor(img, img, cv::COLOR_BGR2GRAY);
-  cv::Mat f;
-  img.convertTo(f, CV_32F);
-  for (int l = 0; l < level; ++l) cv::pyrDown(f, f);
-  if (sigma > 0) cv::GaussianBlur(f, f, cv::Size(0, 0), sigma, sigma, cv::BORDER_REPLICATE);
-  LevelImage li;
-  li.img = f(cv::Rect(pad, pad, lroi.width, lroi.height));
-  li.x0 = lroi.x;
-  li.y0 = lroi.y;
-  return li;
-}
-
 // Unnormalised box sums over (2r+1)^2 windows; valid where the window is inside `src`.
 cv::Mat BoxSums(const cv::Mat& src, int r) {
   cv::Mat dst;
@@ -66,12 +34,6 @@ double Median(std::vector<double> v) {
   return v[mid];
 }
 
-struct Sample {
-  int x, y;       // level coordinates
-  double xn, yn;  // normalised offsets from the face centre
-  double d;       // dense subpixel disparity (level px)
-};
-
 constexpr int kMaxBasis = 6;
 
 // Basis of the disparity surface: 1, x, y, x^2, xy, y^2.
@@ -86,8 +48,8 @@ inline void Basis(double xn, double yn, double* phi) {
 
 // Tukey-IRLS fit of the surface to dense disparities. Returns the coefficients; `scale` gets
 // the robust residual scale, `inlier` the final inlier flags.
-Eigen::VectorXd RobustSurfaceFit(const std::vector<Sample>& samples, int nb, double* scale,
-                                 std::vector<char>* inlier) {
+Eigen::VectorXd RobustSurfaceFitEigen(const std::vector<DenseSample>& samples, int nb,
+                                      double* scale, std::vector<char>* inlier) {
   const int n = static_cast<int>(samples.size());
   std::vector<double> w(n, 1.0);
   Eigen::VectorXd c = Eigen::VectorXd::Zero(nb);
@@ -179,89 +141,135 @@ bool RoiDisparityOptions::IsValid(std::string* error) const {
   return true;
 }
 
-FaceDisparity MeasureFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box,
-                                   double min_disparity_px, double max_disparity_px,
-                                   const RoiDisparityOptions& o) {
-  FaceDisparity out;
-  const cv::Size size = pair.size();
+LevelImage FetchLevel(const RectifiedPair& pair, Side side, int level, const cv::Rect& lroi,
+                      double sigma) {
+  const int s = 1 << level;
+  const int pad = (sigma > 0 ? static_cast<int>(std::ceil(3.0 * sigma)) : 0) + (level > 0 ? 3 : 0);
+  const cv::Rect padded(lroi.x - pad, lroi.y - pad, lroi.width + 2 * pad, lroi.height + 2 * pad);
+  const cv::Rect full(padded.x * s, padded.y * s, padded.width * s, padded.height * s);
+  cv::Mat img;
+  pair.Region(side, full, &img);
+  if (img.channels() == 3) cv::cvtColor(img, img, cv::COLOR_BGR2GRAY);
+  cv::Mat f;
+  img.convertTo(f, CV_32F);
+  for (int l = 0; l < level; ++l) cv::pyrDown(f, f);
+  if (sigma > 0) cv::GaussianBlur(f, f, cv::Size(0, 0), sigma, sigma, cv::BORDER_REPLICATE);
+  LevelImage li;
+  li.img = f(cv::Rect(pad, pad, lroi.width, lroi.height));
+  li.x0 = lroi.x;
+  li.y0 = lroi.y;
+  return li;
+}
+
+std::vector<double> RobustSurfaceFit(const std::vector<DenseSample>& samples, int nb, double* scale,
+                                     std::vector<char>* inlier) {
+  const Eigen::VectorXd c = RobustSurfaceFitEigen(samples, nb, scale, inlier);
+  return std::vector<double>(c.data(), c.data() + c.size());
+}
+
+bool PlanFaceRegion(cv::Size size, const cv::Rect2d& box, double min_disparity_px,
+                    double max_disparity_px, const RoiDisparityOptions& o, FaceRegionPlan* plan,
+                    FaceDisparity* out) {
+  FaceRegionPlan& p = *plan;
   const double iw = box.width * o.inner_width_frac;
   const double ih = box.height * o.inner_height_frac;
   int level = 0;
   while (iw / (1 << level) > o.max_inner_width_px && level < 4) ++level;
   const int s = 1 << level;
-  out.level = level;
+  p.level = level;
+  p.scale = s;
+  out->level = level;
   // Level pixel X is centred on full-resolution pixel X s (pyrDown).
   auto to_level = [s](double u) { return u / s; };
   const int wl = size.width / s, hl = size.height / s;
+  p.level_width = wl;
+  p.level_height = hl;
   const int r = o.window_radius_px;
 
   // Pixel centres are at integer coordinates; a box [x, x + w) has its centre at x + w/2 - 0.5.
-  out.center_px =
+  p.center_px =
       cv::Point2d(box.x + 0.5 * box.width - 0.5, box.y + o.center_y_frac * box.height - 0.5);
-  const double ucl = to_level(out.center_px.x);
-  const double vcl = to_level(out.center_px.y);
+  out->center_px = p.center_px;
+  p.ucl = to_level(p.center_px.x);
+  p.vcl = to_level(p.center_px.y);
   const double vil = to_level(box.y + o.inner_center_y_frac * box.height - 0.5);
-  const double hw = std::max(0.5 * iw / s, 1.0), hh = std::max(0.5 * ih / s, 1.0);
-  int x0 = static_cast<int>(std::lround(ucl - hw)), x1 = static_cast<int>(std::lround(ucl + hw));
-  int y0 = static_cast<int>(std::lround(vil - hh)), y1 = static_cast<int>(std::lround(vil + hh));
+  p.hw = std::max(0.5 * iw / s, 1.0);
+  p.hh = std::max(0.5 * ih / s, 1.0);
+  int x0 = static_cast<int>(std::lround(p.ucl - p.hw));
+  int x1 = static_cast<int>(std::lround(p.ucl + p.hw));
+  int y0 = static_cast<int>(std::lround(vil - p.hh));
+  int y1 = static_cast<int>(std::lround(vil + p.hh));
   const int area0 = (x1 - x0 + 1) * (y1 - y0 + 1);
   x0 = std::max(x0, r + 1);
   x1 = std::min(x1, wl - 2 - r);
   y0 = std::max(y0, r + 1);
   y1 = std::min(y1, hl - 2 - r);
   if (x1 - x0 < 2 * r + 2 || y1 - y0 < 2 * r + 2 || 2 * (x1 - x0 + 1) * (y1 - y0 + 1) < area0) {
-    out.status = DisparityStatus::kOutsideImage;
-    return out;
+    out->status = DisparityStatus::kOutsideImage;
+    return false;
   }
   // The whole-patch match must stay inside the right image.
   const int dlo_c = std::max(static_cast<int>(std::floor(min_disparity_px / s)), x1 - (wl - 1));
   const int dhi_c = std::min(static_cast<int>(std::ceil(max_disparity_px / s)), x0);
   if (dhi_c - dlo_c < 2) {
-    out.status = DisparityStatus::kOutsideImage;
-    return out;
+    out->status = DisparityStatus::kOutsideImage;
+    return false;
   }
   const int rmax = std::max(o.min_relief_px, static_cast<int>(std::ceil(o.relief_frac * dhi_c)));
   const int ext = 2 * rmax + r + 1;  // columns beyond the inner face for the left-right check
-  const cv::Rect lroi(x0 - ext, y0 - r, (x1 - x0 + 1) + 2 * ext, (y1 - y0 + 1) + 2 * r);
+  p.x0 = x0;
+  p.x1 = x1;
+  p.y0 = y0;
+  p.y1 = y1;
+  p.dlo_c = dlo_c;
+  p.dhi_c = dhi_c;
+  p.rmax = rmax;
+  p.left_roi = cv::Rect(x0 - ext, y0 - r, (x1 - x0 + 1) + 2 * ext, (y1 - y0 + 1) + 2 * r);
   const int rx0 = x0 - ext - dhi_c - rmax - 2, rx1 = x1 + ext - dlo_c + rmax + 2;
-  const cv::Rect rroi(rx0, y0 - r, rx1 - rx0 + 1, (y1 - y0 + 1) + 2 * r);
-  const LevelImage lim = FetchLevel(pair, Side::kLeft, level, lroi, o.presmooth_sigma_px);
-  const LevelImage rim = FetchLevel(pair, Side::kRight, level, rroi, o.presmooth_sigma_px);
+  p.right_roi = cv::Rect(rx0, y0 - r, rx1 - rx0 + 1, (y1 - y0 + 1) + 2 * r);
+  return true;
+}
 
-  // --- Coarse: whole inner patch along the epipolar line.
-  const int nrow = y1 - y0 + 1, ncol = x1 - x0 + 1;
-  double dc = 0.0;
-  {
-    const cv::Mat tmpl = lim.img(cv::Rect(x0 - lim.x0, y0 - lim.y0, ncol, nrow));
-    const cv::Mat strip =
-        rim.img(cv::Rect(x0 - dhi_c - rim.x0, y0 - rim.y0, ncol + dhi_c - dlo_c, nrow));
-    cv::Mat res;
-    cv::matchTemplate(strip, tmpl, res, cv::TM_CCOEFF_NORMED);
-    const float* rp = res.ptr<float>(0);
-    int best = -1;
-    for (int k = 0; k < res.cols; ++k) {
-      if (std::isfinite(rp[k]) && (best < 0 || rp[k] > rp[best])) best = k;
-    }
-    if (best < 0) {
-      out.status = DisparityStatus::kNoTexture;
-      return out;
-    }
-    out.coarse_zncc = rp[best];
-    if (out.coarse_zncc < o.min_coarse_zncc) {
-      out.status = DisparityStatus::kNoMatch;
-      return out;
-    }
-    if (best == 0 || best == res.cols - 1) {
-      out.status = DisparityStatus::kOutOfRange;
-      return out;
-    }
-    // res(k) matches the template to right columns starting at x0 - dhi_c + k.
-    dc = dhi_c - best - ParabolaPeak(rp[best - 1], rp[best], rp[best + 1]);
+bool CoarseFaceMatch(const FaceRegionPlan& p, const LevelImage& lim, const LevelImage& rim,
+                     const RoiDisparityOptions& o, double* dc, FaceDisparity* out) {
+  const int x0 = p.x0, y0 = p.y0, dhi_c = p.dhi_c, dlo_c = p.dlo_c;
+  const int nrow = p.rows(), ncol = p.cols();
+  const cv::Mat tmpl = lim.img(cv::Rect(x0 - lim.x0, y0 - lim.y0, ncol, nrow));
+  const cv::Mat strip =
+      rim.img(cv::Rect(x0 - dhi_c - rim.x0, y0 - rim.y0, ncol + dhi_c - dlo_c, nrow));
+  cv::Mat res;
+  cv::matchTemplate(strip, tmpl, res, cv::TM_CCOEFF_NORMED);
+  const float* rp = res.ptr<float>(0);
+  int best = -1;
+  for (int k = 0; k < res.cols; ++k) {
+    if (std::isfinite(rp[k]) && (best < 0 || rp[k] > rp[best])) best = k;
   }
+  if (best < 0) {
+    out->status = DisparityStatus::kNoTexture;
+    return false;
+  }
+  out->coarse_zncc = rp[best];
+  if (out->coarse_zncc < o.min_coarse_zncc) {
+    out->status = DisparityStatus::kNoMatch;
+    return false;
+  }
+  if (best == 0 || best == res.cols - 1) {
+    out->status = DisparityStatus::kOutOfRange;
+    return false;
+  }
+  // res(k) matches the template to right columns starting at x0 - dhi_c + k.
+  *dc = dhi_c - best - ParabolaPeak(rp[best - 1], rp[best], rp[best + 1]);
+  return true;
+}
 
-  // --- Dense: per-pixel ZNCC cost volume around the coarse disparity.
+bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const LevelImage& rim,
+                          double dc, const RoiDisparityOptions& o,
+                          std::vector<DenseSample>* samples_out, int* rel_out, FaceDisparity* out) {
+  const int x0 = p.x0, y0 = p.y0, nrow = p.rows(), ncol = p.cols();
+  const int r = o.window_radius_px;
+  const int wl = p.level_width;
   const int rel =
-      std::min(rmax, std::max(o.min_relief_px, static_cast<int>(std::ceil(o.relief_frac * dc))));
+      std::min(p.rmax, std::max(o.min_relief_px, static_cast<int>(std::ceil(o.relief_frac * dc))));
   const int dci = static_cast<int>(std::lround(dc));
   const int dlo = dci - rel, nd = 2 * rel + 1;
   const int vx0 = x0 - 2 * rel, vcols = ncol + 4 * rel;  // volume columns (left image)
@@ -302,7 +310,8 @@ FaceDisparity MeasureFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& 
       }
     }
   }
-  std::vector<Sample> samples;
+  std::vector<DenseSample>& samples = *samples_out;
+  samples.clear();
   samples.reserve(static_cast<size_t>(nrow * ncol));
   const int lr_tol = static_cast<int>(std::floor(o.lr_tolerance_px));
   for (int y = 0; y < nrow; ++y) {
@@ -332,30 +341,37 @@ FaceDisparity MeasureFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& 
       if (std::abs(rbest - best) > lr_tol) continue;
       const double sub =
           ParabolaPeak(vol[best - 1].at<float>(y, x), bv, vol[best + 1].at<float>(y, x));
-      Sample smp;
+      DenseSample smp;
       smp.x = vx0 + x;
       smp.y = y0 + y;
-      smp.xn = (smp.x - ucl) / hw;
-      smp.yn = (smp.y - vcl) / hh;
+      smp.xn = (smp.x - p.ucl) / p.hw;
+      smp.yn = (smp.y - p.vcl) / p.hh;
       smp.d = dlo + best + sub;
       samples.push_back(smp);
     }
   }
-  out.valid_fraction = static_cast<double>(samples.size()) / static_cast<double>(nrow * ncol);
-  if (out.valid_fraction < o.min_valid_fraction || samples.size() < 12) {
-    out.status = DisparityStatus::kNoTexture;
-    return out;
+  out->valid_fraction = static_cast<double>(samples.size()) / static_cast<double>(nrow * ncol);
+  *rel_out = rel;
+  if (out->valid_fraction < o.min_valid_fraction || samples.size() < 12) {
+    out->status = DisparityStatus::kNoTexture;
+    return false;
   }
-  const int nb = samples.size() >= 80 && hw >= 6 ? 6 : 3;
-  double dense_scale = 0.0;
-  std::vector<char> inlier;
-  Eigen::VectorXd coef = RobustSurfaceFit(samples, nb, &dense_scale, &inlier);
-  out.spread_px = dense_scale * s;
+  return true;
+}
 
+bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPlan& p,
+                         const LevelImage& lim, const LevelImage& rim,
+                         const std::vector<DenseSample>& samples, const std::vector<char>& inlier,
+                         const std::vector<double>& coef, int nb, int rel, double dc,
+                         double dense_scale, const RoiDisparityOptions& o, FaceDisparity* out) {
   // --- Refinement: Gauss-Newton on L = a R(x - d(x, y)) + b over the inlier pixels, at full
   // resolution (sampled every 2^level px): the downscaled images alias a little, and aliased
   // texture does not move with the disparity, which biases a subpixel estimate by a few
   // hundredths of a pixel. Smoothing grows with the stride so that every pixel still counts.
+  const int s = p.scale;
+  const int x0 = p.x0, x1 = p.x1, y0 = p.y0, y1 = p.y1;
+  const double hw = p.hw, hh = p.hh;
+  const int dci = static_cast<int>(std::lround(dc));
   LevelImage lfull = lim, rfull = rim;
   if (s > 1) {
     const double sigma_full = o.presmooth_sigma_px * s;
@@ -387,7 +403,7 @@ FaceDisparity MeasureFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& 
   }
   const int np = nb + 2;
   Eigen::VectorXd param(np);
-  param.head(nb) = coef * s;
+  for (int a = 0; a < nb; ++a) param(a) = coef[static_cast<size_t>(a)] * s;
   param(nb) = 1.0;
   param(nb + 1) = 0.0;
   const int rcols = rfull.img.cols;
@@ -480,7 +496,7 @@ FaceDisparity MeasureFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& 
     const Eigen::VectorXd step = damped.ldlt().solve(-grad_vec);
     if (!step.allFinite()) break;
     param += step;
-    out.iterations = it + 1;
+    out->iterations = it + 1;
     refined = true;
     // A refinement that walks away from the dense estimate has lost the match.
     if (std::abs(param(0) - dense_param(0)) > s * std::max(1.0, 3.0 * dense_scale) ||
@@ -519,10 +535,10 @@ FaceDisparity MeasureFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& 
     sum_rr += w * w;
     sum_lr += pix[i].l * w;
   }
-  out.samples = n_used;
+  out->samples = n_used;
   if (n_used < 12) {
-    out.status = DisparityStatus::kNoTexture;
-    return out;
+    out->status = DisparityStatus::kNoTexture;
+    return false;
   }
   Eigen::MatrixXd meat = Eigen::MatrixXd::Zero(np, np);
   for (const auto& [key, g] : blocks) meat += g * g.transpose();
@@ -534,20 +550,47 @@ FaceDisparity MeasureFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& 
   if (!refined) {
     var_d = std::max(var_d, dense_scale * dense_scale * s * s / static_cast<double>(n_used));
   }
-  out.noise_sigma_px = std::sqrt(std::max(var_d, 0.0));
+  out->noise_sigma_px = std::sqrt(std::max(var_d, 0.0));
 
-  out.disparity_px = param(0);
-  out.slope_x = param(1) / (hw * s);
-  out.slope_y = param(2) / (hh * s);
+  out->disparity_px = param(0);
+  out->slope_x = param(1) / (hw * s);
+  out->slope_y = param(2) / (hh * s);
   const double center_sigma = o.center_sigma_frac * box.width;
-  const double sigma_center = center_sigma * std::hypot(out.slope_x, out.slope_y);
-  out.sigma_px = std::sqrt(out.noise_sigma_px * out.noise_sigma_px + sigma_center * sigma_center +
-                           o.sigma_floor_px * o.sigma_floor_px);
+  const double sigma_center = center_sigma * std::hypot(out->slope_x, out->slope_y);
+  out->sigma_px = std::sqrt(out->noise_sigma_px * out->noise_sigma_px +
+                            sigma_center * sigma_center + o.sigma_floor_px * o.sigma_floor_px);
   const double nu = static_cast<double>(n_used);
   const double vl = sum_ll - sum_l * sum_l / nu, vr = sum_rr - sum_r * sum_r / nu;
-  out.zncc = vl > 0 && vr > 0 ? (sum_lr - sum_l * sum_r / nu) / std::sqrt(vl * vr) : 0.0;
-  out.confidence = std::clamp(out.zncc, 0.0, 1.0) * std::sqrt(out.valid_fraction);
-  out.status = DisparityStatus::kOk;
+  out->zncc = vl > 0 && vr > 0 ? (sum_lr - sum_l * sum_r / nu) / std::sqrt(vl * vr) : 0.0;
+  out->confidence = std::clamp(out->zncc, 0.0, 1.0) * std::sqrt(out->valid_fraction);
+  out->status = DisparityStatus::kOk;
+  return true;
+}
+
+FaceDisparity MeasureFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box,
+                                   double min_disparity_px, double max_disparity_px,
+                                   const RoiDisparityOptions& o) {
+  FaceDisparity out;
+  FaceRegionPlan plan;
+  if (!PlanFaceRegion(pair.size(), box, min_disparity_px, max_disparity_px, o, &plan, &out)) {
+    return out;
+  }
+  const LevelImage lim =
+      FetchLevel(pair, Side::kLeft, plan.level, plan.left_roi, o.presmooth_sigma_px);
+  const LevelImage rim =
+      FetchLevel(pair, Side::kRight, plan.level, plan.right_roi, o.presmooth_sigma_px);
+  double dc = 0.0;
+  if (!CoarseFaceMatch(plan, lim, rim, o, &dc, &out)) return out;
+  std::vector<DenseSample> samples;
+  int rel = 0;
+  if (!DenseFaceDisparities(plan, lim, rim, dc, o, &samples, &rel, &out)) return out;
+  const int nb = samples.size() >= 80 && plan.hw >= 6 ? 6 : 3;
+  double dense_scale = 0.0;
+  std::vector<char> inlier;
+  const std::vector<double> coef = RobustSurfaceFit(samples, nb, &dense_scale, &inlier);
+  out.spread_px = dense_scale * plan.scale;
+  RefineFaceDisparity(pair, box, plan, lim, rim, samples, inlier, coef, nb, rel, dc, dense_scale, o,
+                      &out);
   return out;
 }
 

@@ -153,6 +153,59 @@ TEST(RoiDisparity, FaceAtTheImageEdge) {
 }
 
 // The reported sigma is honest: about 95% of errors are within 2 sigma.
+// The named stages, run one after the other as a benchmark does, give exactly what
+// MeasureFaceDisparity gives; and each stage reports its own failure.
+TEST(RoiDisparityStages, RunInSequenceGiveTheSameMeasurement) {
+  const testing::BlobTexture tex(kSize, 21);
+  const cv::Rect2d box(250, 170, 130, 130);  // measured at level 1: the refinement refetches
+  cv::Mat l, r;
+  MakePair(
+      tex, kSize, Around(box), [](double, double) { return 41.3; }, 1.1, -4.0, 1.5, 9, &l, &r);
+  const RectifiedPair pair(l, r);
+  const RoiDisparityOptions o;
+  const FaceDisparity whole = MeasureFaceDisparity(pair, box, 14.0, 95.0, o);
+  ASSERT_EQ(whole.status, DisparityStatus::kOk);
+
+  FaceDisparity staged;
+  FaceRegionPlan plan;
+  ASSERT_TRUE(PlanFaceRegion(pair.size(), box, 14.0, 95.0, o, &plan, &staged));
+  EXPECT_EQ(plan.level, whole.level);
+  EXPECT_EQ(plan.scale, 1 << plan.level);
+  // The regions cover the inner face, the right one the whole disparity range to its left.
+  EXPECT_LE(plan.left_roi.x, plan.x0);
+  EXPECT_GE(plan.left_roi.br().x, plan.x1 + 1);
+  EXPECT_LE(plan.right_roi.x, plan.x0 - plan.dhi_c);
+  const LevelImage lim = FetchLevel(pair, Side::kLeft, plan.level, plan.left_roi, 0.7);
+  const LevelImage rim = FetchLevel(pair, Side::kRight, plan.level, plan.right_roi, 0.7);
+  EXPECT_EQ(lim.img.size(), plan.left_roi.size());
+  double dc = 0.0;
+  ASSERT_TRUE(CoarseFaceMatch(plan, lim, rim, o, &dc, &staged));
+  EXPECT_NEAR(dc * plan.scale, 41.3, 1.0 * plan.scale);
+  std::vector<DenseSample> samples;
+  int rel = 0;
+  ASSERT_TRUE(DenseFaceDisparities(plan, lim, rim, dc, o, &samples, &rel, &staged));
+  EXPECT_GT(samples.size(), 100u);
+  const int nb = samples.size() >= 80 && plan.hw >= 6 ? 6 : 3;
+  double scale = 0.0;
+  std::vector<char> inlier;
+  const std::vector<double> coef = RobustSurfaceFit(samples, nb, &scale, &inlier);
+  ASSERT_EQ(coef.size(), static_cast<size_t>(nb));
+  EXPECT_NEAR(coef[0] * plan.scale, 41.3, 0.1);
+  staged.spread_px = scale * plan.scale;
+  ASSERT_TRUE(RefineFaceDisparity(pair, box, plan, lim, rim, samples, inlier, coef, nb, rel, dc,
+                                  scale, o, &staged));
+  EXPECT_EQ(staged.disparity_px, whole.disparity_px);
+  EXPECT_EQ(staged.sigma_px, whole.sigma_px);
+  EXPECT_EQ(staged.samples, whole.samples);
+  EXPECT_NEAR(staged.disparity_px, 41.3, 0.03);
+
+  // A box mostly off the image fails at the first stage.
+  FaceDisparity off;
+  EXPECT_FALSE(
+      PlanFaceRegion(pair.size(), cv::Rect2d(600, 200, 100, 100), 14.0, 95.0, o, &plan, &off));
+  EXPECT_EQ(off.status, DisparityStatus::kOutsideImage);
+}
+
 TEST(RoiDisparity, SigmaCoversTheErrors) {
   int within = 0, n = 0;
   std::vector<double> ratios;

@@ -21,6 +21,7 @@
 
 #include <opencv2/core.hpp>
 #include <string>
+#include <vector>
 
 #include "stereodist/stereo/rectifier.h"
 
@@ -79,8 +80,87 @@ struct FaceDisparity {
 
 // Measures the disparity of the face in `box` (rectified left px) with the disparity searched
 // in [min_disparity_px, max_disparity_px]. Deterministic; thread-safe for distinct pairs.
+// Runs the five stages below in order; each returns false (with out->status set) when the face
+// cannot be measured.
 FaceDisparity MeasureFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box,
                                    double min_disparity_px, double max_disparity_px,
                                    const RoiDisparityOptions& options);
+
+// --- The stages, visible to the benchmark and the tests.
+
+// Where a face is measured: the measuring scale and the level-pixel rectangles of both views.
+struct FaceRegionPlan {
+  int level = 0;        // images downscaled by 2^level
+  int scale = 1;        // 2^level
+  int level_width = 0;  // image size at the level, px
+  int level_height = 0;
+  cv::Point2d center_px;     // face centre point, full resolution
+  double ucl = 0, vcl = 0;   // face centre point, level px
+  double hw = 0, hh = 0;     // half width / height of the inner face, level px
+  int x0 = 0, x1 = 0;        // inner face columns [x0, x1], level px
+  int y0 = 0, y1 = 0;        // inner face rows [y0, y1], level px
+  int dlo_c = 0, dhi_c = 0;  // whole-patch disparity search range, level px
+  int rmax = 0;              // largest dense relief, level px
+  cv::Rect left_roi;         // level px of the left view fetched
+  cv::Rect right_roi;        // level px of the right view fetched
+  int rows() const { return y1 - y0 + 1; }
+  int cols() const { return x1 - x0 + 1; }
+};
+
+// A float image covering a rectangle of level coordinates.
+struct LevelImage {
+  cv::Mat img;  // CV_32F
+  int x0 = 0;   // level coordinates of img(0, 0)
+  int y0 = 0;
+  const float* Row(int y) const { return img.ptr<float>(y - y0) - x0; }
+};
+
+// A dense per-pixel disparity (level px) at level pixel (x, y).
+struct DenseSample {
+  int x = 0, y = 0;       // level coordinates
+  double xn = 0, yn = 0;  // normalised offsets from the face centre
+  double d = 0;           // subpixel disparity, level px
+};
+
+// Stage 1, scale: the measuring level and the regions for a face in `box` of an image of
+// `size`. kOutsideImage when too little of the face (or its match) is inside.
+bool PlanFaceRegion(cv::Size size, const cv::Rect2d& box, double min_disparity_px,
+                    double max_disparity_px, const RoiDisparityOptions& options,
+                    FaceRegionPlan* plan, FaceDisparity* out);
+
+// Level-`level` pixels `lroi` (level coordinates) of one side: rectified, pyrDown-ed `level`
+// times and smoothed with a Gaussian of `sigma` level px. Level pixel X is centred on
+// full-resolution pixel X * 2^level.
+LevelImage FetchLevel(const RectifiedPair& pair, Side side, int level, const cv::Rect& lroi,
+                      double sigma);
+
+// Stage 2, coarse: ZNCC of the whole inner patch along the epipolar line. Sets *dc (level px)
+// and out->coarse_zncc; kNoMatch, kOutOfRange or kNoTexture when there is no clear peak.
+bool CoarseFaceMatch(const FaceRegionPlan& plan, const LevelImage& left, const LevelImage& right,
+                     const RoiDisparityOptions& options, double* dc, FaceDisparity* out);
+
+// Stage 3, dense: per-pixel ZNCC in a window around the coarse disparity `dc`, left-right
+// checked, subpixel. Sets out->valid_fraction; kNoTexture when too few pixels pass. *rel gets
+// the relief searched (level px).
+bool DenseFaceDisparities(const FaceRegionPlan& plan, const LevelImage& left,
+                          const LevelImage& right, double dc, const RoiDisparityOptions& options,
+                          std::vector<DenseSample>* samples, int* rel, FaceDisparity* out);
+
+// Tukey-IRLS fit of a disparity surface with `nb` (3 or 6) basis functions (1, x, y, x^2,
+// xy, y^2 of the normalised offsets) to dense samples: the coefficients (level px); *scale is
+// the robust residual scale, *inlier the final inlier flags.
+std::vector<double> RobustSurfaceFit(const std::vector<DenseSample>& samples, int nb, double* scale,
+                                     std::vector<char>* inlier);
+
+// Stages 4 and 5, refinement and uncertainty: Gauss-Newton of the photometric model over the
+// inlier pixels at full resolution from the dense surface `coef` (level px), then the
+// cluster-robust covariance. Fills disparity, sigmas, slopes, zncc, samples, iterations and
+// confidence; kNoTexture when too few pixels remain.
+bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box,
+                         const FaceRegionPlan& plan, const LevelImage& left,
+                         const LevelImage& right, const std::vector<DenseSample>& samples,
+                         const std::vector<char>& inlier, const std::vector<double>& coef, int nb,
+                         int rel, double dc, double dense_scale, const RoiDisparityOptions& options,
+                         FaceDisparity* out);
 
 }  // namespace stereodist
