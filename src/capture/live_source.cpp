@@ -9,8 +9,12 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <exception>
 #include <filesystem>
+#include <functional>
 #include <mutex>
+#include <new>
+#include <opencv2/core.hpp>
 #include <thread>
 
 #include "stereodist/base/bounded_queue.h"
@@ -105,18 +109,24 @@ class LiveSource final : public FrameSource {
     if (stop_.IsSignalled()) return MakeError(ErrorCode::kCancelled, "live source stopped");
     for (int i = 0; i < 2; ++i) {
       if (Status s = capture_[i]->Start(); !s) {
-        for (int j = 0; j < i; ++j) capture_[j]->Stop();
+        for (int j = 0; j < i; ++j) {
+          if (Status off = capture_[j]->Stop(); !off) spdlog::debug("{}", off.error().message);
+        }
         return s;
       }
     }
     const int64_t now = MonotonicNowNs();
-    for (int i = 0; i < 2; ++i) {
-      CameraState& cam = state_[i];
-      cam.stream_start_ns = now;
-      cam.last_frame_ns = now;
-      stats_.cameras[i].streaming = true;
+    {
+      // GetLiveStats() may already be polled from another thread (metrics, watchdog).
+      std::lock_guard lock(mutex_);
+      for (int i = 0; i < 2; ++i) {
+        CameraState& cam = state_[i];
+        cam.stream_start_ns = now;
+        cam.last_frame_ns = now;
+        stats_.cameras[i].streaming = true;
+      }
+      last_pair_ns_ = now;
     }
-    last_pair_ns_ = now;
     for (int i = 0; i < 2; ++i) {
       threads_[i] = std::thread([this, i] { CaptureLoop(i); });
     }
@@ -131,10 +141,10 @@ class LiveSource final : public FrameSource {
       return MakeError(ErrorCode::kEndOfStream,
                        "live: " + std::to_string(options_.max_pairs) + " pairs delivered (max)");
     }
-    if (stop_.IsSignalled()) return MakeError(ErrorCode::kCancelled, "live source stopped");
+    if (stop_.IsSignalled()) return StoppedError();
     auto pair = output_.Pop(std::chrono::milliseconds(std::max(timeout_ms, 0)));
     if (!pair) {
-      if (stop_.IsSignalled()) return MakeError(ErrorCode::kCancelled, "live source stopped");
+      if (stop_.IsSignalled()) return StoppedError();
       return MakeError(ErrorCode::kTimeout,
                        "live: no frame pair within " + std::to_string(timeout_ms) + " ms");
     }
@@ -174,6 +184,7 @@ class LiveSource final : public FrameSource {
     for (const auto& c : ls.cameras) {
       s.frames_dropped += c.sequence_gaps + c.unpartnered + c.discarded;
       s.decode_failures += c.decode_failures;
+      s.wrong_size += c.wrong_size;
       s.device_errors += c.faults;
     }
     return s;
@@ -217,9 +228,17 @@ class LiveSource final : public FrameSource {
     int64_t lost_since_ns = 0;
     bool in_fault = false;  // between a fault and the next frame
     bool warned_clock = false;
+    bool warned_decode = false;
     int backoff_ms = 0;
     std::atomic<bool> restart_requested{false};  // set by the other thread (pairing stall)
   };
+
+  // kCancelled after Stop(), or the error that stopped a capture thread.
+  Error StoppedError() const {
+    std::lock_guard lock(mutex_);
+    if (fatal_error_) return *fatal_error_;
+    return MakeError(ErrorCode::kCancelled, "live source stopped");
+  }
 
   std::string Name(int side) const {
     return std::string(kSideName[side]) + " camera " + requests_[side].device;
@@ -228,7 +247,40 @@ class LiveSource final : public FrameSource {
   // Waits on the stop event; true if stopped.
   bool WaitStop(int ms) { return stop_.WaitFor(ms); }
 
+  // The capture thread's top: no exception leaves it (std::terminate). One that arrives here
+  // (cv::Exception, std::bad_alloc) stops the source; Next() then returns it as the run's
+  // error, naming the camera and the frame.
   void CaptureLoop(int side) {
+    try {
+      CaptureLoopBody(side);
+      return;
+    } catch (const cv::Exception& e) {
+      FatalError(side, "OpenCV error: " + e.err + " in " + e.func);
+    } catch (const std::bad_alloc&) {
+      FatalError(side, "out of memory");
+    } catch (const std::exception& e) {
+      FatalError(side, e.what());
+    } catch (...) {
+      FatalError(side, "unknown exception");
+    }
+    capture_[side].reset();
+    std::lock_guard lock(mutex_);
+    stats_.cameras[side].streaming = false;
+  }
+
+  void FatalError(int side, const std::string& what) {
+    Error e = MakeError(
+        ErrorCode::kInternal,
+        Name(side) + ": at frame " + std::to_string(state_[side].next_sequence) + ": " + what);
+    {
+      std::lock_guard lock(mutex_);
+      if (!fatal_error_) fatal_error_ = e;
+    }
+    stop_.Signal();
+    output_.Stop();
+  }
+
+  void CaptureLoopBody(int side) {
     CameraState& cam = state_[side];
     cam.backoff_ms = options_.reopen_backoff_min_ms;
     while (!stop_.IsSignalled()) {
@@ -297,6 +349,7 @@ class LiveSource final : public FrameSource {
           d.want_color = options_.want_color;
           auto decoded = DecodeFrame(format_[side], buf.data, buf.bytes_used, d);
           if (!decoded) {
+            LogDecodeFailure(side, decoded.error());
             failed_decode = true;
             NoteSequence(side, buf.sequence);
             return;
@@ -330,6 +383,10 @@ class LiveSource final : public FrameSource {
       DecodeOptions d;
       d.want_color = options_.want_color;
       d.keep_stored = options_.keep_stored;
+      // A frame of another size than negotiated never reaches the pipeline (which would end
+      // the run on it): checked from the JPEG header, skipped and counted.
+      d.expected_width = static_cast<int>(format_[side].width);
+      d.expected_height = static_cast<int>(format_[side].height);
       Status post = OkStatus();
       if (jpeg) {
         post = DecodeJpegInPlace(&*frame, d);
@@ -337,12 +394,28 @@ class LiveSource final : public FrameSource {
         post = EncodeStoredPng(&*frame);
       }
       if (!post) {
+        LogDecodeFailure(side, post.error());
         std::lock_guard lock(mutex_);
-        ++stats_.cameras[side].decode_failures;
+        ++(IsWrongSize(post.error()) ? stats_.cameras[side].wrong_size
+                                     : stats_.cameras[side].decode_failures);
         return true;
       }
+      if (const auto& hook = testing::CaptureHook()) hook(side, *frame);
       Deliver(side, std::move(*frame));
       return true;
+    }
+  }
+
+  // The first bad frame of a camera is a warning, the rest debug (a camera sending only bad
+  // frames must not flood the log; the summary counts them).
+  void LogDecodeFailure(int side, const Error& e) {
+    CameraState& cam = state_[side];
+    if (!cam.warned_decode) {
+      cam.warned_decode = true;
+      spdlog::warn("{}: frame {}: {}; skipped (further ones are counted, not logged)", Name(side),
+                   cam.next_sequence, e.message);
+    } else {
+      spdlog::debug("{}: frame {}: {}; skipped", Name(side), cam.next_sequence, e.message);
     }
   }
 
@@ -494,7 +567,8 @@ class LiveSource final : public FrameSource {
   std::array<int64_t, 2> last_timestamp_{};  // guarded by mutex_
   std::string timestamp_source_ = "end-of-frame";
 
-  mutable std::mutex mutex_;  // guards pairer_, stats_, last_pair_ns_
+  mutable std::mutex mutex_;          // guards pairer_, stats_, last_pair_ns_, fatal_error_
+  std::optional<Error> fatal_error_;  // an exception that stopped a capture thread
   Pairer pairer_;
   LiveStats stats_;
   int64_t last_pair_ns_ = 0;
@@ -609,6 +683,13 @@ Result<std::unique_ptr<FrameSource>> OpenLiveSource(const LiveOptions& options) 
   source->SetTimestampSource(TimestampSourceName(ts0));
   return std::unique_ptr<FrameSource>(std::move(source));
 }
+
+namespace testing {
+std::function<void(int, const Frame&)>& CaptureHook() {
+  static std::function<void(int, const Frame&)> hook;
+  return hook;
+}
+}  // namespace testing
 
 std::optional<LiveStats> GetLiveStats(const FrameSource& source) {
   if (auto* live = dynamic_cast<const LiveSource*>(&source)) return live->Detailed();

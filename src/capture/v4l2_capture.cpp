@@ -4,6 +4,8 @@
 #include <cerrno>
 #include <cstring>
 
+#include "stereodist/base/logging.h"
+
 namespace stereodist {
 
 const char* TimestampSourceName(TimestampSource source) {
@@ -65,7 +67,9 @@ Result<std::unique_ptr<V4l2Capture>> V4l2Capture::Create(std::unique_ptr<V4l2Dev
 }
 
 V4l2Capture::~V4l2Capture() {
-  Stop();
+  if (Status s = Stop(); !s && s.error().code != ErrorCode::kNoDevice) {
+    spdlog::warn("{}", s.error().message);
+  }
   FreeBuffers();
 }
 
@@ -95,11 +99,13 @@ Status V4l2Capture::Start() {
   return OkStatus();
 }
 
-void V4l2Capture::Stop() {
-  if (!streaming_ || !device_) return;
+Status V4l2Capture::Stop() {
+  if (!streaming_ || !device_) return OkStatus();
   int type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-  device_->Ioctl(VIDIOC_STREAMOFF, &type);
+  const int r = device_->Ioctl(VIDIOC_STREAMOFF, &type);
   streaming_ = false;
+  if (r != 0) return device_->IoctlError("VIDIOC_STREAMOFF", r);
+  return OkStatus();
 }
 
 Result<bool> V4l2Capture::DequeueAndRequeue(

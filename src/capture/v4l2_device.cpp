@@ -58,6 +58,12 @@ std::mutex& Libv4l2OpenCloseMutex() {
   return m;
 }
 
+// UniqueFd's closer for a descriptor libv4l2 has taken over.
+int CloseV4l2Fd(int fd) {
+  std::lock_guard lock(Libv4l2OpenCloseMutex());
+  return v4l2_close(fd);
+}
+
 void QuietLibv4l2() {
   static std::once_flag once;
   std::call_once(once, [] {
@@ -79,8 +85,8 @@ Result<std::unique_ptr<V4l2Device>> V4l2Device::Open(const std::string& path) {
   if (!S_ISCHR(st.st_mode)) {
     return MakeError(ErrorCode::kInvalidArgument, path + ": not a V4L2 device (not a device node)");
   }
-  int fd = ::open(path.c_str(), O_RDWR | O_NONBLOCK | O_CLOEXEC);
-  if (fd < 0) {
+  UniqueFd fd(::open(path.c_str(), O_RDWR | O_NONBLOCK | O_CLOEXEC));
+  if (!fd.valid()) {
     int err = errno;
     std::string what =
         err == EACCES ? "permission denied (is the user in group 'video'?)" : ErrnoString(err);
@@ -90,11 +96,10 @@ Result<std::unique_ptr<V4l2Device>> V4l2Device::Open(const std::string& path) {
   v4l2_capability cap{};
   int r;
   do {
-    r = ::ioctl(fd, VIDIOC_QUERYCAP, &cap);
+    r = ::ioctl(fd.get(), VIDIOC_QUERYCAP, &cap);
   } while (r < 0 && errno == EINTR);
   if (r < 0) {
     int err = errno;
-    ::close(fd);
     if (err == ENODEV || err == EIO) {
       return MakeError(ErrorCode::kNoDevice,
                        path + ": device went away (" + ErrnoString(err) + ")");
@@ -105,25 +110,20 @@ Result<std::unique_ptr<V4l2Device>> V4l2Device::Open(const std::string& path) {
   int v4l2_fd;
   {
     std::lock_guard lock(Libv4l2OpenCloseMutex());
-    v4l2_fd = v4l2_fd_open(fd, 0);
+    v4l2_fd = v4l2_fd_open(fd.get(), 0);
   }
   if (v4l2_fd < 0) {
-    ::close(fd);
     return MakeError(ErrorCode::kIo, path + ": libv4l2 cannot take the device over");
   }
-  std::unique_ptr<V4l2Device> dev(new V4l2Device(path, v4l2_fd));
+  // libv4l2 now owns the descriptor (v4l2_fd is the same number): close it with v4l2_close.
+  fd.Release();
+  std::unique_ptr<V4l2Device> dev(new V4l2Device(path, UniqueFd(v4l2_fd, CloseV4l2Fd)));
   dev->caps_.raw = cap;
   return dev;
 }
 
-V4l2Device::~V4l2Device() {
-  if (fd_ < 0) return;
-  std::lock_guard lock(Libv4l2OpenCloseMutex());
-  v4l2_close(fd_);
-}
-
 int V4l2Device::Ioctl(unsigned long request, void* arg) const {
-  return V4l2Ioctl(fd_, request, arg);
+  return V4l2Ioctl(fd_.get(), request, arg);
 }
 
 Error V4l2Device::IoctlError(const char* request, int neg_errno) const {

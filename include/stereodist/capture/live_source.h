@@ -4,6 +4,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <optional>
@@ -52,14 +53,15 @@ bool LiveCamerasPresent(const LiveOptions& options);
 
 // Per-camera counters of a live source.
 struct LiveCameraStats {
-  uint64_t frames = 0;         // frames dequeued and decoded
-  uint64_t sequence_gaps = 0;  // frames the driver dropped (gaps in its sequence numbers)
-  uint64_t unpartnered = 0;    // frames dropped by the pairer (no partner within tolerance)
-  uint64_t discarded = 0;      // frames dropped because the camera was lost or restarted
-  uint64_t decode_failures = 0;
-  uint64_t faults = 0;     // unplug, error or stall episodes
-  uint64_t reopens = 0;    // successful restarts after a fault
-  bool streaming = false;  // currently delivering
+  uint64_t frames = 0;           // frames dequeued and decoded
+  uint64_t sequence_gaps = 0;    // frames the driver dropped (gaps in its sequence numbers)
+  uint64_t unpartnered = 0;      // frames dropped by the pairer (no partner within tolerance)
+  uint64_t discarded = 0;        // frames dropped because the camera was lost or restarted
+  uint64_t decode_failures = 0;  // truncated or corrupt frames (libjpeg warnings included)
+  uint64_t wrong_size = 0;       // frames of another size than negotiated (skipped)
+  uint64_t faults = 0;           // unplug, error or stall episodes
+  uint64_t reopens = 0;          // successful restarts after a fault
+  bool streaming = false;        // currently delivering
 };
 
 struct LiveStats {
@@ -79,5 +81,12 @@ struct LiveStats {
 
 // The detailed counters if `source` is a live source; nullopt otherwise. Any thread.
 std::optional<LiveStats> GetLiveStats(const FrameSource& source);
+
+namespace testing {
+// For tests only: called on a capture thread with each decoded frame before it is paired
+// (side 0 left, 1 right). Set it before Start() and clear it after Stop(); it may throw, to
+// exercise the capture threads' exception guard.
+std::function<void(int side, const Frame& frame)>& CaptureHook();
+}  // namespace testing
 
 }  // namespace stereodist

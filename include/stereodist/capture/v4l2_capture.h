@@ -42,8 +42,10 @@ class V4l2Capture {
 
   // Queues every buffer and starts streaming (VIDIOC_STREAMON). ENOSPC -> kBandwidth.
   Status Start();
-  // VIDIOC_STREAMOFF; idempotent.
-  void Stop();
+  // VIDIOC_STREAMOFF; idempotent. Its error names the device (an unplugged camera gives
+  // kNoDevice, which callers may ignore: the kernel stops the stream at close then). The
+  // capture counts as stopped afterwards either way.
+  Status Stop();
 
   // Dequeues one filled buffer if there is one, hands it to `consume`, and queues it back at
   // once. Returns true if a buffer was consumed, false if none was ready (EAGAIN). Errors:

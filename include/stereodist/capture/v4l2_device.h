@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "stereodist/base/result.h"
+#include "stereodist/base/unique_fd.h"
 #include "stereodist/capture/v4l2_capability.h"
 #include "stereodist/capture/v4l2_format.h"
 
@@ -38,12 +39,12 @@ class V4l2Device {
   // its capabilities. Fails with kNotFound (no such path), kInvalidArgument (not a V4L2
   // device), kBusy, kNoDevice or kIo.
   static Result<std::unique_ptr<V4l2Device>> Open(const std::string& path);
-  ~V4l2Device();
+  ~V4l2Device() = default;
   V4l2Device(const V4l2Device&) = delete;
   V4l2Device& operator=(const V4l2Device&) = delete;
 
   const std::string& path() const { return path_; }
-  int fd() const { return fd_; }
+  int fd() const { return fd_.get(); }
   const V4l2Capability& caps() const { return caps_; }
 
   // 0 or -errno; for requests not wrapped below (buffers, streaming).
@@ -73,9 +74,9 @@ class V4l2Device {
   Result<int64_t> GetControl(uint32_t id) const;
 
  private:
-  V4l2Device(std::string path, int fd) : path_(std::move(path)), fd_(fd) {}
+  V4l2Device(std::string path, UniqueFd fd) : path_(std::move(path)), fd_(std::move(fd)) {}
   std::string path_;
-  int fd_ = -1;
+  UniqueFd fd_;  // taken over by libv4l2: closed with v4l2_close
   V4l2Capability caps_;
 };
 
