@@ -12,6 +12,7 @@
 #include <cstring>
 #include <ctime>
 #include <fstream>
+#include <iterator>
 #include <random>
 #include <sstream>
 
@@ -68,6 +69,51 @@ Status WriteFileAtomic(const fs::path& path, std::string_view data, bool overwri
     int err = errno;
     ::unlink(name.data());
     return MakeError(ErrorCode::kIo, path.string() + ": rename failed: " + std::strerror(err));
+  }
+  return OkStatus();
+}
+
+bool IsSameOrInside(const fs::path& path, const fs::path& dir) {
+  auto p = path.begin();
+  for (auto d = dir.begin(); d != dir.end(); ++d, ++p) {
+    if (d->empty() && std::next(d) == dir.end()) break;  // "a/b/" ends in an empty element
+    if (p == path.end() || *p != *d) return false;
+  }
+  return true;
+}
+
+Status CheckOutputApartFromInput(const fs::path& output, std::string_view output_flag,
+                                 const fs::path& input, std::string_view input_flag) {
+  // The real path without a trailing separator; empty if it cannot be resolved (the write
+  // itself will then report the problem).
+  auto real = [](const fs::path& p) {
+    std::error_code ec;
+    fs::path r = fs::weakly_canonical(fs::absolute(p, ec), ec);
+    if (ec) return fs::path();
+    r = r.lexically_normal();
+    if (!r.has_filename() && r.has_parent_path() && r != r.root_path()) r = r.parent_path();
+    return r;
+  };
+  const fs::path out = real(output), in = real(input);
+  if (out.empty() || in.empty()) return OkStatus();
+  const std::string names = std::string(output_flag) + " " + output.string() + " and " +
+                            std::string(input_flag) + " " + input.string();
+  if (out == in) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     names + " are the same (" + out.string() +
+                         "): writing would destroy what is being read; choose another output");
+  }
+  if (IsSameOrInside(out, in)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     std::string(output_flag) + " " + output.string() + " lies inside " +
+                         std::string(input_flag) + " " + input.string() +
+                         ": writing would change what is being read; choose an output outside it");
+  }
+  if (IsSameOrInside(in, out)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     std::string(input_flag) + " " + input.string() + " lies inside " +
+                         std::string(output_flag) + " " + output.string() +
+                         ": replacing the output would destroy the input; choose another output");
   }
   return OkStatus();
 }

@@ -55,5 +55,49 @@ TEST(ReadFile, NamesTheMissingFile) {
   EXPECT_NE(r.error().message.find("/nonexistent/stereodist.yaml"), std::string::npos);
 }
 
+// Issue 10 item 1: an output is never the input, inside it, or around it, however spelt.
+TEST(CheckOutputApartFromInput, ComparesRealPaths) {
+  fs::path d = TempDir("apart");
+  fs::create_directories(d / "session" / "sub");
+  fs::create_directories(d / "other");
+  fs::create_symlink(d / "session", d / "link");
+  const fs::path s = d / "session";
+  struct Case {
+    fs::path out;
+    const char* expect;  // nullptr: allowed
+  };
+  const std::vector<Case> cases = {
+      {s, "are the same"},
+      {d / "session/", "are the same"},
+      {d / "other/../session", "are the same"},
+      {d / "link", "are the same"},
+      {s / "sub", "lies inside --replay"},
+      {s / "new" / "deeper", "lies inside --replay"},
+      {d / "link" / "x.yaml", "lies inside --replay"},
+      {d, "lies inside --out"},
+      {d / "other", nullptr},
+      {d / "session2", nullptr},
+      {d / "sess", nullptr},
+  };
+  for (const Case& c : cases) {
+    Status st = CheckOutputApartFromInput(c.out, "--out", s, "--replay");
+    if (c.expect == nullptr) {
+      EXPECT_TRUE(st) << c.out << ": " << st.error().message;
+      continue;
+    }
+    ASSERT_FALSE(st) << c.out;
+    EXPECT_EQ(st.error().code, ErrorCode::kInvalidArgument);
+    EXPECT_NE(st.error().message.find(c.expect), std::string::npos) << st.error().message;
+    EXPECT_NE(st.error().message.find("--out " + c.out.string()), std::string::npos)
+        << st.error().message;
+  }
+  // A relative spelling of the same folder.
+  const fs::path cwd = fs::current_path();
+  fs::current_path(d);
+  EXPECT_FALSE(CheckOutputApartFromInput("session", "--out", s, "--replay"));
+  EXPECT_FALSE(CheckOutputApartFromInput("./link/", "--out", "session", "--replay"));
+  fs::current_path(cwd);
+}
+
 }  // namespace
 }  // namespace stereodist

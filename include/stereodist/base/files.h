@@ -16,6 +16,16 @@ namespace stereodist {
 // !overwrite.
 Status WriteFileAtomic(const std::filesystem::path& path, std::string_view data, bool overwrite);
 
+// Refuses (kInvalidArgument) to write `output` when it is `input`, lies inside it, or holds it
+// (replacing the output would then delete the input). Both are compared as real paths
+// (std::filesystem::weakly_canonical: symlinks and ".." resolved, the output need not exist).
+// `output_flag` and `input_flag` name them in the message, e.g. "--out", "--replay".
+Status CheckOutputApartFromInput(const std::filesystem::path& output, std::string_view output_flag,
+                                 const std::filesystem::path& input, std::string_view input_flag);
+
+// Whether `path` is `dir` or lies inside it, both taken as given (make them canonical first).
+bool IsSameOrInside(const std::filesystem::path& path, const std::filesystem::path& dir);
+
 // Reads a whole file.
 Result<std::string> ReadFile(const std::filesystem::path& path);
 Result<std::vector<uint8_t>> ReadFileBytes(const std::filesystem::path& path);
