@@ -101,6 +101,9 @@ Status CheckRotation(const std::string& file, const char* key, const cv::Mat& m)
   return OkStatus();
 }
 
+// Reads and validates every key of an opened calibration file.
+Result<StereoCalibration> LoadCalibrationKeys(const cv::FileStorage& fs, const std::string& file);
+
 }  // namespace
 
 Status ComputeRectification(StereoCalibration* c, double alpha) {
@@ -130,6 +133,46 @@ Result<StereoCalibration> LoadCalibration(const fs::path& path) {
   } catch (const cv::Exception& e) {
     return MakeError(ErrorCode::kCorrupt, file + ": cannot be parsed as OpenCV YAML/XML");
   }
+  // cv::FileStorage asserts (an exception with library text) when asked for a key of a
+  // top-level sequence or scalar: say what the file is instead.
+  if (!fs.root().isMap()) {
+    return MakeError(ErrorCode::kCorrupt,
+                     file +
+                         ": top level must be a mapping of keys (M1, D1, ..., image_width), "
+                         "found " +
+                         (fs.root().isSeq() ? "a sequence" : "no keys"));
+  }
+  try {
+    return LoadCalibrationKeys(fs, file);
+  } catch (const cv::Exception&) {
+    return MakeError(ErrorCode::kCorrupt,
+                     file +
+                         ": cannot be read as a stereo calibration (OpenCV YAML/XML with keys "
+                         "M1 D1 M2 D2 R T image_width image_height)");
+  }
+}
+
+Status CheckRigGeometry(const StereoCalibration& c, const std::string& what,
+                        const std::string& baseline_hint) {
+  const double baseline_m = c.T.total() == 3 ? cv::norm(c.T) : 0.0;
+  if (!(baseline_m >= kMinBaselineM && baseline_m <= kMaxBaselineM)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     what + ": key 'T' gives a baseline of " + cv::format("%.6g", baseline_m) +
+                         " m, outside the plausible 0.005..2 m" + baseline_hint);
+  }
+  if (c.T.at<double>(0) > 0) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     what + ": key 'T' has a positive x (" +
+                         cv::format("%+.4f", c.T.at<double>(0)) +
+                         " m): the right camera is left of the left one, so the cameras are "
+                         "swapped; swap the two devices (or images) and calibrate again");
+  }
+  return OkStatus();
+}
+
+namespace {
+
+Result<StereoCalibration> LoadCalibrationKeys(const cv::FileStorage& fs, const std::string& file) {
   StereoCalibration c;
   cv::Mat* mats[] = {&c.M1, &c.D1, &c.M2, &c.D2, &c.R, &c.T, &c.R1, &c.R2, &c.P1, &c.P2, &c.Q};
   for (int i = 0; i < 11; ++i) {
@@ -152,9 +195,11 @@ Result<StereoCalibration> LoadCalibration(const fs::path& path) {
     if (n.empty() || n.isNone()) {
       return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' is missing");
     }
-    if (!n.isInt() || static_cast<int>(n) <= 0) {
-      return MakeError(ErrorCode::kCorrupt,
-                       file + ": key '" + key + "' must be a positive integer");
+    if (!n.isInt() || static_cast<int>(n) <= 0 ||
+        static_cast<int>(n) > kMaxCalibrationImageSidePx) {
+      return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' must be an integer in 1.." +
+                                                std::to_string(kMaxCalibrationImageSidePx) +
+                                                " (pixels)");
     }
     *out = static_cast<int>(n);
     return OkStatus();
@@ -191,6 +236,13 @@ Result<StereoCalibration> LoadCalibration(const fs::path& path) {
   }
   // Scale lengths to metres.
   c.T *= to_m;
+  if (Status s = CheckRigGeometry(
+          c, file,
+          to_m == 1.0 ? "; if the file's lengths are in millimetres, add the key `units: mm`"
+                      : "; the file says `units: mm`: if its lengths are in metres, remove it");
+      !s) {
+    return s.error();
+  }
   if (has_rect) {
     c.P1.at<double>(0, 3) *= to_m;
     c.P1.at<double>(1, 3) *= to_m;
@@ -199,7 +251,9 @@ Result<StereoCalibration> LoadCalibration(const fs::path& path) {
     c.Q.at<double>(3, 2) /= to_m;
     c.Q.at<double>(3, 3) /= to_m;
   } else if (Status s = ComputeRectification(&c); !s) {
-    return MakeError(ErrorCode::kCorrupt, file + ": " + s.error().message);
+    return MakeError(ErrorCode::kCorrupt, file +
+                                              ": keys M1 D1 M2 D2 R T cannot be rectified "
+                                              "(cv::stereoRectify failed); check them");
   }
   if (c.P1.at<double>(0, 0) <= 0 || c.P2.at<double>(0, 0) <= 0) {
     return MakeError(ErrorCode::kCorrupt, file + ": keys 'P1'/'P2' have no positive focal length");
@@ -211,6 +265,12 @@ Result<StereoCalibration> LoadCalibration(const fs::path& path) {
   }
   if (c.BaselineM() == 0.0) {
     return MakeError(ErrorCode::kCorrupt, file + ": key 'P2' has no baseline (P2[0][3] is 0)");
+  }
+  if (c.BaselineM() < 0.0) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     file +
+                         ": key 'P2' has a positive P2[0][3]: the rectified right camera is "
+                         "left of the left one (cameras swapped?); calibrate again");
   }
 
   for (cv::FileNodeIterator it = fs.root().begin(); it != fs.root().end(); ++it) {
@@ -230,6 +290,8 @@ Result<StereoCalibration> LoadCalibration(const fs::path& path) {
   }
   return c;
 }
+
+}  // namespace
 
 Status CheckImageSize(const StereoCalibration& calib, cv::Size size, const std::string& what) {
   if (size != calib.image_size) {

@@ -82,7 +82,10 @@ TEST(Calibration, BadFilesNameFileAndKey) {
        "key 'T' must be a single-channel float"},
       {"units", "units: m", "units: inches", "key 'units' must be 'm' or 'mm'"},
       {"width", "image_width: 640", "image_width: -5",
-       "key 'image_width' must be a positive integer"},
+       "key 'image_width' must be an integer in 1..8192"},
+      // Issue 10 item 9: a width whose rectification maps cannot be allocated.
+      {"huge_width", "image_width: 640", "image_width: 1527968",
+       "key 'image_width' must be an integer in 1..8192"},
       {"nowidth", "image_width: 640\n", "", "key 'image_width' is missing"},
       {"not_matrix", "Q: !!opencv-matrix", "Q: 3\nQQ: !!opencv-matrix",
        "key 'Q' is not an opencv-matrix"},
@@ -104,6 +107,76 @@ TEST(Calibration, BadFilesNameFileAndKey) {
   std::ofstream(garbage) << "%YAML:1.0\n[[[ not yaml";
   EXPECT_FALSE(LoadCalibration(garbage));
   EXPECT_FALSE(LoadCalibration(d / "absent.yaml"));
+}
+
+// Issue 10 item 9: a file whose top level is a sequence made OpenCV assert (exit 1, library
+// text); now it is one line naming the file.
+TEST(Calibration, TopLevelSequenceIsOneLineNamingTheFile) {
+  fs::path d = TempDir("calib_seq");
+  for (const char* text : {"%YAML:1.0\n- 1\n- 2\n", "%YAML:1.0\n---\n- M1\n- T\n"}) {
+    const fs::path f = d / "seq.yaml";
+    std::ofstream(f, std::ios::trunc) << text;
+    Result<StereoCalibration> r(MakeError(ErrorCode::kInternal, "not run"));
+    ASSERT_NO_THROW(r = LoadCalibration(f));
+    ASSERT_FALSE(r);
+    EXPECT_EQ(r.error().code, ErrorCode::kCorrupt);
+    EXPECT_EQ(r.error().message.rfind(f.string() + ": ", 0), 0u) << r.error().message;
+    EXPECT_NE(r.error().message.find("top level"), std::string::npos) << r.error().message;
+    EXPECT_EQ(r.error().message.find("OpenCV("), std::string::npos) << r.error().message;
+    EXPECT_EQ(r.error().message.find('\n'), std::string::npos) << r.error().message;
+  }
+}
+
+// Issue 10 item 8: lengths in mm without `units: mm` gave a 60 m baseline and a disparity
+// range of thousands of pixels; a baseline outside 5 mm..2 m is refused, suggesting the key.
+TEST(Calibration, ImplausibleBaselineSuggestsUnits) {
+  fs::path d = TempDir("calib_units");
+  StereoCalibration c = Rig();
+  auto write = [&](const fs::path& f, const cv::Mat& t, const char* units) {
+    cv::FileStorage fs(f.string(), cv::FileStorage::WRITE);
+    fs << "image_width" << 640 << "image_height" << 480;
+    if (units) fs << "units" << units;
+    fs << "M1" << c.M1 << "D1" << c.D1 << "M2" << c.M2 << "D2" << c.D2 << "R" << c.R << "T" << t;
+  };
+  write(d / "mm_without_units.yaml", cv::Mat(c.T * 1000.0), nullptr);
+  auto r = LoadCalibration(d / "mm_without_units.yaml");
+  ASSERT_FALSE(r);
+  EXPECT_EQ(ExitCodeFor(r.error()), 2);
+  EXPECT_NE(r.error().message.find("mm_without_units.yaml: key 'T'"), std::string::npos)
+      << r.error().message;
+  EXPECT_NE(r.error().message.find("units: mm"), std::string::npos) << r.error().message;
+  // Metres declared as mm: a 0.06 mm baseline.
+  write(d / "m_as_mm.yaml", c.T, "mm");
+  r = LoadCalibration(d / "m_as_mm.yaml");
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("remove it"), std::string::npos) << r.error().message;
+  // The limits themselves load.
+  for (double b : {0.005, 2.0}) {
+    write(d / "edge.yaml", cv::Mat((cv::Mat_<double>(3, 1) << -b, 0, 0)), nullptr);
+    EXPECT_TRUE(LoadCalibration(d / "edge.yaml")) << b;
+  }
+}
+
+// Issue 10 item 8: swapped cameras (the right camera left of the left one, T x > 0) are
+// refused with the likely cause, whether the file carries P2 or not.
+TEST(Calibration, SwappedCamerasAreRefused) {
+  fs::path d = TempDir("calib_swap");
+  StereoCalibration c = Rig();
+  c.T.at<double>(0) = 0.060;
+  ASSERT_TRUE(ComputeRectification(&c));
+  ASSERT_TRUE(SaveCalibration(d / "with_p2.yaml", c, false));
+  {
+    cv::FileStorage fs((d / "no_p2.yaml").string(), cv::FileStorage::WRITE);
+    fs << "image_width" << 640 << "image_height" << 480;
+    fs << "M1" << c.M1 << "D1" << c.D1 << "M2" << c.M2 << "D2" << c.D2 << "R" << c.R << "T" << c.T;
+  }
+  for (const char* name : {"with_p2.yaml", "no_p2.yaml"}) {
+    auto r = LoadCalibration(d / name);
+    ASSERT_FALSE(r) << name;
+    EXPECT_EQ(ExitCodeFor(r.error()), 2);
+    EXPECT_NE(r.error().message.find(name), std::string::npos) << r.error().message;
+    EXPECT_NE(r.error().message.find("swapped"), std::string::npos) << r.error().message;
+  }
 }
 
 TEST(Calibration, ImageSizeMustMatchFrames) {

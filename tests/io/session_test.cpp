@@ -5,7 +5,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <fstream>
+#include <opencv2/imgcodecs.hpp>
 
 #include "stereodist/base/files.h"
 #include "test_util.h"
@@ -140,6 +142,199 @@ TEST(Session, MissingOrBadManifest) {
   auto s = ReadSession(dir);
   ASSERT_FALSE(s);
   EXPECT_NE(s.error().message.find("format_version 2"), std::string::npos);
+}
+
+// Issue 10 item 2: --force replaced any folder holding a manifest.json, even "{}".
+TEST(Session, ForceReplacesOnlyAFormatV1Session) {
+  fs::path dir = TempDir("force_v1");
+  for (const char* manifest : {"{}", "not json", "{\"format_version\": 1}", "[1, 2]"}) {
+    std::ofstream(dir / kManifestFile, std::ios::trunc) << manifest;
+    std::ofstream(dir / "left_000000.jpg") << "frame";
+    auto w = SessionWriter::Create(dir, TestManifest(), true);
+    ASSERT_FALSE(w) << manifest;
+    EXPECT_EQ(ExitCodeFor(w.error()), 2);
+    EXPECT_NE(w.error().message.find(kManifestFile), std::string::npos) << w.error().message;
+    EXPECT_NE(w.error().message.find("refusing"), std::string::npos) << w.error().message;
+    EXPECT_TRUE(fs::exists(dir / "left_000000.jpg")) << manifest;
+    EXPECT_EQ(*ReadFile(dir / kManifestFile), manifest);
+  }
+}
+
+// Issue 10 item 2: replacing a session deleted a user's notes and sub-folders with it; now
+// anything that is not a session file stops the replacement, named, and nothing is removed.
+TEST(Session, ForceRefusesWhenSomethingElseIsInside) {
+  for (const char* extra : {"notes.txt", "sub", "left_000001.jpg.bak", "left_12.jpg"}) {
+    fs::path dir = TempDir("force_extra");
+    {
+      auto w = SessionWriter::Create(dir, TestManifest(), false);
+      ASSERT_TRUE(w);
+      for (uint64_t i = 0; i < 3; ++i) ASSERT_TRUE(AppendPair(w->get(), i));
+    }
+    if (std::string(extra) == "sub") {
+      fs::create_directories(dir / extra / "deeper");
+    } else {
+      std::ofstream(dir / extra) << "mine";
+    }
+    auto w = SessionWriter::Create(dir, TestManifest(), true);
+    ASSERT_FALSE(w) << extra;
+    EXPECT_EQ(w.error().code, ErrorCode::kInvalidArgument);
+    EXPECT_NE(w.error().message.find((dir / extra).string()), std::string::npos)
+        << w.error().message;
+    EXPECT_TRUE(fs::exists(dir / extra));
+    auto s = ReadSession(dir);
+    ASSERT_TRUE(s) << s.error().message;
+    EXPECT_EQ(s->entries.size(), 3u) << extra;
+    fs::remove_all(dir);
+  }
+}
+
+// What --force removes is exactly a session's files, stale frames and torn temporaries too.
+TEST(Session, ForceRemovesEverySessionFileAndKeepsTheFolder) {
+  fs::path dir = TempDir("force_clean");
+  {
+    auto w = SessionWriter::Create(dir, TestManifest(), false);
+    ASSERT_TRUE(w);
+    for (uint64_t i = 0; i < 5; ++i) ASSERT_TRUE(AppendPair(w->get(), i));
+    ASSERT_TRUE((*w)->AppendGroundTruth({1, 0, 1.0, {0, 0, 1}, {1, 2, 3, 4}}));
+  }
+  for (const char* f :
+       {"calibration.yaml", "depth_truth.pfm", ".left_000005.jpg.tmpAb12Cd", "right_1234567.png"}) {
+    std::ofstream(dir / f) << "x";
+  }
+  auto w = SessionWriter::Create(dir, TestManifest(), true);
+  ASSERT_TRUE(w) << w.error().message;
+  ASSERT_TRUE(AppendPair(w->get(), 0));
+  w->reset();
+  std::vector<std::string> left;
+  for (const auto& e : fs::directory_iterator(dir)) left.push_back(e.path().filename().string());
+  std::sort(left.begin(), left.end());
+  EXPECT_EQ(left, (std::vector<std::string>{"index.csv", "left_000000.jpg", "manifest.json",
+                                            "right_000000.jpg"}));
+}
+
+TEST(Session, SessionFileNames) {
+  for (const char* n : {"manifest.json", "index.csv", "ground_truth.csv", "calibration.yaml",
+                        "depth_truth.pfm", "left_000000.jpg", "right_000123.png",
+                        "left_1000000.jpg", ".index.csv.tmpXy12Zq", ".left_000001.png.tmp000000"}) {
+    EXPECT_TRUE(IsSessionFileName(n)) << n;
+  }
+  for (const char* n :
+       {"notes.txt", "left_00001.jpg", "left_000001.jpeg", "left_00000a.jpg", "middle_000001.jpg",
+        ".notes.txt.tmpXy12Zq", "manifest.json~", ".index.csv.tmp", "left_.jpg", ""}) {
+    EXPECT_FALSE(IsSessionFileName(n)) << n;
+  }
+}
+
+// Issue 10 item 9: manifest type errors showed "[json.exception.type_error.302]" without the
+// key; every bad field is now one line naming the file and the key.
+TEST(Session, ManifestErrorsNameTheKey) {
+  struct Case {
+    std::string pointer, value, expect;
+  };
+  const std::vector<Case> cases = {
+      {"/cameras/left/width", "\"640\"", "key 'cameras.left.width' must be an integer"},
+      {"/cameras/right/height", "1e12", "key 'cameras.right.height' must be an integer"},
+      {"/cameras/right/height", "2334244", "key 'cameras.right.height' is 2334244, must be in"},
+      {"/cameras/left/width", "0", "key 'cameras.left.width' is 0"},
+      {"/cameras/left/name", "5", "key 'cameras.left.name' must be a string"},
+      {"/cameras/left/fps", "\"30\"", "key 'cameras.left.fps' must be a number"},
+      {"/cameras/left/fps", "0", "key 'cameras.left.fps' must be a frame rate"},
+      {"/cameras/right/fps", "-30", "key 'cameras.right.fps' must be a frame rate"},
+      {"/cameras/left/pixel_format", "\"H264\"", "key 'cameras.left.pixel_format' is 'H264'"},
+      {"/kind", "\"movie\"", "key 'kind' is 'movie', expected sequence or calibration"},
+      {"/kind", "[]", "key 'kind' must be a string, found an array"},
+      {"/timestamp_source", "\"wallclock\"", "key 'timestamp_source' is 'wallclock'"},
+      {"/created_utc", "{}", "key 'created_utc' must be a string"},
+      {"/cameras/left", "7", "key 'cameras.left' must be an object"},
+  };
+  const nlohmann::json good = ToJson(TestManifest());
+  for (const Case& c : cases) {
+    nlohmann::json j = good;
+    j[nlohmann::json::json_pointer(c.pointer)] = nlohmann::json::parse(c.value);
+    auto m = ManifestFromJson(j, "s/manifest.json");
+    ASSERT_FALSE(m) << c.pointer << " = " << c.value;
+    EXPECT_EQ(ExitCodeFor(m.error()), 2);
+    EXPECT_EQ(m.error().message.rfind("s/manifest.json: " + c.expect, 0), 0u) << m.error().message;
+    EXPECT_EQ(m.error().message.find("json.exception"), std::string::npos) << m.error().message;
+  }
+  // Unknown fps (0) is left out when writing, and absent is fine when reading.
+  Manifest m = TestManifest();
+  m.cameras[0].fps = 0;
+  EXPECT_FALSE(ToJson(m)["cameras"]["left"].contains("fps"));
+  EXPECT_TRUE(ManifestFromJson(ToJson(m), "x"));
+}
+
+// PNG bytes of a w x h gray image.
+std::vector<uint8_t> PngOf(int w, int h) {
+  std::vector<uint8_t> b;
+  cv::imencode(".png", cv::Mat(h, w, CV_8U, cv::Scalar(90)), b);
+  return b;
+}
+
+// Issue 10 item 9: width/height/pixel_format are checked against the frames.
+TEST(Session, ManifestSizeAndFormatMustMatchTheFrames) {
+  for (const char* what : {"size", "format"}) {
+    fs::path dir = TempDir("frame_size");
+    Manifest m = TestManifest();
+    for (auto& c : m.cameras) c.pixel_format = "GREY";
+    {
+      auto w = SessionWriter::Create(dir, m, false);
+      ASSERT_TRUE(w);
+      const std::vector<uint8_t> ok = PngOf(640, 480);
+      std::vector<uint8_t> right = ok;
+      if (std::string(what) == "size") right = PngOf(320, 240);
+      if (std::string(what) == "format") {
+        cv::imencode(".jpg", cv::Mat(480, 640, CV_8U, cv::Scalar(90)), right);
+      }
+      ASSERT_TRUE((*w)->Append(0, {0, 1000, ""}, ok, "png", {0, 1000, ""}, right,
+                               std::string(what) == "format" ? "jpg" : "png"));
+    }
+    auto s = ReadSession(dir);
+    ASSERT_FALSE(s) << what;
+    EXPECT_EQ(ExitCodeFor(s.error()), 2);
+    const std::string& msg = s.error().message;
+    EXPECT_NE(msg.find((dir / kManifestFile).string() + ": key 'cameras.right."), std::string::npos)
+        << msg;
+    EXPECT_NE(msg.find("right_000000."), std::string::npos) << msg;
+    fs::remove_all(dir);
+  }
+  // Matching frames read.
+  fs::path dir = TempDir("frame_size_ok");
+  Manifest m = TestManifest();
+  for (auto& c : m.cameras) c.pixel_format = "GREY";
+  {
+    auto w = SessionWriter::Create(dir, m, false);
+    ASSERT_TRUE(w);
+    ASSERT_TRUE((*w)->Append(0, {0, 1000, ""}, PngOf(640, 480), "png", {0, 1000, ""},
+                             PngOf(640, 480), "png"));
+  }
+  EXPECT_TRUE(ReadSession(dir));
+}
+
+// Issue 10 item 9: a timestamp going back, or jumping far ahead, is a warning with the line.
+TEST(Session, TimestampStepsBackOrJumpsAreWarningsWithTheLine) {
+  fs::path dir = TempDir("timestamps");
+  {
+    auto w = SessionWriter::Create(dir, TestManifest(), false);
+    ASSERT_TRUE(w);
+    const std::vector<uint8_t> f(10, 1);
+    const int64_t t[] = {1'000'000'000, 1'033'000'000,   1'020'000'000,
+                         1'053'000'000, 100'000'000'000, 100'033'000'000};
+    for (uint64_t i = 0; i < 6; ++i) {
+      IndexCamera l{i, t[i], ""}, r{i, t[i] + 1000, ""};
+      ASSERT_TRUE((*w)->Append(i, l, f, "jpg", r, f, "jpg"));
+    }
+  }
+  auto s = ReadSession(dir);
+  ASSERT_TRUE(s) << s.error().message;
+  EXPECT_EQ(s->entries.size(), 6u);
+  const std::string index = (dir / kIndexFile).string();
+  std::vector<std::string> expected = {
+      index + ":4: left_timestamp_ns goes back 13.000 ms from the line before",
+      index + ":4: right_timestamp_ns goes back 13.000 ms from the line before",
+      index + ":6: left_timestamp_ns jumps 98947.000 ms ahead of the line before",
+      index + ":6: right_timestamp_ns jumps 98947.000 ms ahead of the line before"};
+  EXPECT_EQ(s->warnings, expected);
 }
 
 // A recorder killed with SIGKILL mid-write leaves a session that replays every complete frame.

@@ -12,6 +12,12 @@
 
 namespace stereodist {
 
+// Largest image_width / image_height a calibration may declare, px.
+inline constexpr int kMaxCalibrationImageSidePx = 8192;
+// Plausible baselines; outside them the file's units are almost surely wrong.
+inline constexpr double kMinBaselineM = 0.005;
+inline constexpr double kMaxBaselineM = 2.0;
+
 // A calibrated pair. All matrices CV_64F; lengths (T, P2(0,3), Q) in metres.
 // right_from_left: X_right = R * X_left + T.
 struct StereoCalibration {
@@ -27,9 +33,17 @@ struct StereoCalibration {
   double BaselineM() const;
 };
 
-// Loads and validates: every matrix's shape and type, units, image size. If R1..Q are
-// absent they are computed with stereoRectify (alpha 0). Errors name the file and the key.
+// Loads and validates: every matrix's shape and type, units, image size (1..8192 px), the
+// baseline (5 mm..2 m, else the units are wrong) and the camera order (T x < 0: the right
+// camera on the right). If R1..Q are absent they are computed with stereoRectify (alpha 0).
+// Errors are one line naming the file and the key.
 Result<StereoCalibration> LoadCalibration(const std::filesystem::path& path);
+
+// The rig is plausible: baseline |T| within kMinBaselineM..kMaxBaselineM (the error, naming
+// `what` and key 'T', then ends with `baseline_hint`), and T x < 0 (the right camera on the
+// right; positive means the cameras are swapped).
+Status CheckRigGeometry(const StereoCalibration& calib, const std::string& what,
+                        const std::string& baseline_hint = "");
 
 // Checks that `size` matches the calibration's image size; the error names the file.
 Status CheckImageSize(const StereoCalibration& calib, cv::Size size, const std::string& what);
