@@ -11,6 +11,7 @@
 #include "stereodist/app/source_options.h"
 #include "stereodist/base/event.h"
 #include "stereodist/base/logging.h"
+#include "stereodist/base/output.h"
 #include "stereodist/io/calibration.h"
 #include "stereodist/pipeline/annotate.h"
 #include "stereodist/pipeline/face_pipeline.h"
@@ -125,17 +126,17 @@ int Run(const RunFlags& f) {
   ro.newest_only = (*source)->IsLive() || src.pace == "realtime";
   ro.max_frames = src.max_frames;
   bool annotate_failed = false;
-  auto sink = [&](const FrameResult& r) {
+  auto sink = [&](const FrameResult& r) -> Status {
+    // A closed or full stdout (| head, > /dev/full) ends the run with "stdout: ..." and exit 1.
     const std::string line = FormatResult(r, *format);
-    std::fwrite(line.data(), 1, line.size(), stdout);
-    std::fputc('\n', stdout);
-    std::fflush(stdout);
+    if (Status s = WriteStdoutLine(line); !s) return s;
     if (!f.annotate.empty() && !annotate_failed) {
       if (Status s = WriteAnnotation(f.annotate, r, f.force); !s) {
         spdlog::error("--annotate: {} (no more annotations written)", s.error().message);
         annotate_failed = true;
       }
     }
+    return OkStatus();
   };
   auto summary = RunPipeline(source->get(), pipeline->get(), ro, sink, &stop);
   if (!summary) return Fail(summary.error());

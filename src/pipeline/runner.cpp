@@ -6,6 +6,8 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <exception>
+#include <new>
 #include <opencv2/core.hpp>
 #include <thread>
 #include <vector>
@@ -28,12 +30,38 @@ bool RunOptions::IsValid(std::string* error) const {
   return true;
 }
 
+namespace {
+
+// The error for an exception that reached the top of a run thread: one line naming where.
+Error ThreadException(const std::string& where) {
+  try {
+    throw;
+  } catch (const cv::Exception& e) {
+    // e.what() is multi-line ("OpenCV(4.6.0) file:line: error: (-215:...) ... in function");
+    // the short form names the failed check and the function.
+    return MakeError(ErrorCode::kInternal,
+                     where + ": OpenCV error: " + e.err + " in " + e.func);
+  } catch (const std::bad_alloc&) {
+    return MakeError(ErrorCode::kInternal, where + ": out of memory");
+  } catch (const std::exception& e) {
+    return MakeError(ErrorCode::kInternal, where + ": " + e.what());
+  } catch (...) {
+    return MakeError(ErrorCode::kInternal, where + ": unknown exception");
+  }
+}
+
+}  // namespace
+
 Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
                                const RunOptions& options, const ResultSink& sink,
                                const StopEvent* stop) {
   std::string err;
   if (!options.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, err);
-  if (Status s = source->Start(); !s) return s.error();
+  try {
+    if (Status s = source->Start(); !s) return s.error();
+  } catch (...) {
+    return ThreadException("starting " + source->Describe());
+  }
 
   RunSummary summary;
   BoundedQueue<StereoFrame> queue(options.newest_only ? 1 : 4, options.newest_only
@@ -45,18 +73,30 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
   const auto timeout = std::chrono::milliseconds(options.poll_timeout_ms);
 
   std::thread reader([&] {
-    while (!quit.load()) {
-      Result<StereoFrame> pair = source->Next(options.poll_timeout_ms);
-      if (pair) {
-        if (!queue.Push(std::move(*pair))) break;
-        continue;
+    // No exception leaves this thread (it would call std::terminate): it becomes the run's
+    // error, and the pipeline thread ends with the pairs already queued.
+    uint64_t last_pair = 0;
+    bool any_pair = false;
+    try {
+      while (!quit.load()) {
+        Result<StereoFrame> pair = source->Next(options.poll_timeout_ms);
+        if (pair) {
+          last_pair = pair->pair_id;
+          any_pair = true;
+          if (!queue.Push(std::move(*pair))) break;
+          continue;
+        }
+        const ErrorCode code = pair.error().code;
+        if (code == ErrorCode::kTimeout) continue;
+        if (code != ErrorCode::kEndOfStream && code != ErrorCode::kCancelled) {
+          reader_error = pair.error();
+        }
+        break;
       }
-      const ErrorCode code = pair.error().code;
-      if (code == ErrorCode::kTimeout) continue;
-      if (code != ErrorCode::kEndOfStream && code != ErrorCode::kCancelled) {
-        reader_error = pair.error();
-      }
-      break;
+    } catch (...) {
+      reader_error = ThreadException(any_pair ? "reading the pair after pair " +
+                                                    std::to_string(last_pair)
+                                              : std::string("reading the first pair"));
     }
     queue.Stop();
   });
@@ -66,42 +106,53 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
   double cpu_ms_sum = 0.0;
   StageTimes sums;
   std::thread worker([&] {
-    while (!quit.load()) {
-      std::optional<StereoFrame> pair = queue.Pop(timeout);
-      if (!pair) {
-        if (queue.stopped() && queue.size() == 0) break;
-        continue;
+    // As the reader: an exception here (OpenCV, bad_alloc, the sink) is the run's error, named
+    // with the pair it happened on; the summary is still printed.
+    uint64_t current_pair = 0;
+    try {
+      while (!quit.load()) {
+        std::optional<StereoFrame> pair = queue.Pop(timeout);
+        if (!pair) {
+          if (queue.stopped() && queue.size() == 0) break;
+          continue;
+        }
+        if (quit.load()) break;
+        current_pair = pair->pair_id;
+        if (pair->left.gray.empty() || pair->right.gray.empty()) {
+          ++summary.skipped;
+          spdlog::warn("pair {}: no image, skipped", pair->pair_id);
+          continue;
+        }
+        Result<FrameResult> res = pipeline->Process(*pair);
+        if (!res) {
+          pipeline_error = res.error();
+          break;
+        }
+        ++summary.frames;
+        summary.faces += res->faces.size();
+        summary.frames_with_face += !res->faces.empty();
+        total_ms.push_back(res->times.total_ns * 1e-6);
+        cpu_ms_sum += res->times.total_cpu_ns * 1e-6;
+        sums.rectify_ns += res->times.rectify_ns;
+        sums.detect_ns += res->times.detect_ns;
+        sums.disparity_ns += res->times.disparity_ns;
+        sums.other_ns += res->times.other_ns;
+        if (Status sunk = sink(*res); !sunk) {
+          pipeline_error = sunk.error();
+          break;
+        }
+        if (source->IsLive()) {
+          // Capture timestamp (the later of the two frames) to the line handed to the sink. Only
+          // live timestamps share CLOCK_MONOTONIC with now; recorded ones do not.
+          const int64_t captured = std::max(pair->left.timestamp_ns, pair->right.timestamp_ns);
+          latency_ms.push_back(static_cast<double>(MonotonicNowNs() - captured) * 1e-6);
+        }
+        if (options.max_frames > 0 && static_cast<int64_t>(summary.frames) >= options.max_frames) {
+          break;
+        }
       }
-      if (quit.load()) break;
-      if (pair->left.gray.empty() || pair->right.gray.empty()) {
-        ++summary.skipped;
-        spdlog::warn("pair {}: no image, skipped", pair->pair_id);
-        continue;
-      }
-      Result<FrameResult> res = pipeline->Process(*pair);
-      if (!res) {
-        pipeline_error = res.error();
-        break;
-      }
-      ++summary.frames;
-      summary.faces += res->faces.size();
-      summary.frames_with_face += !res->faces.empty();
-      total_ms.push_back(res->times.total_ns * 1e-6);
-      cpu_ms_sum += res->times.total_cpu_ns * 1e-6;
-      sums.rectify_ns += res->times.rectify_ns;
-      sums.detect_ns += res->times.detect_ns;
-      sums.disparity_ns += res->times.disparity_ns;
-      sums.other_ns += res->times.other_ns;
-      sink(*res);
-      if (source->IsLive()) {
-        // Capture timestamp (the later of the two frames) to the line handed to the sink. Only
-        // live timestamps share CLOCK_MONOTONIC with now; recorded ones do not.
-        const int64_t captured = std::max(pair->left.timestamp_ns, pair->right.timestamp_ns);
-        latency_ms.push_back(static_cast<double>(MonotonicNowNs() - captured) * 1e-6);
-      }
-      if (options.max_frames > 0 && static_cast<int64_t>(summary.frames) >= options.max_frames) {
-        break;
-      }
+    } catch (...) {
+      pipeline_error = ThreadException("pair " + std::to_string(current_pair));
     }
     finished.Signal();
   });
@@ -127,7 +178,12 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
     summary.error = reader_error;
   }
   const SourceStats st = source->Stats();
-  summary.dropped = queue.dropped() + st.frames_dropped;
+  summary.drops.superseded = queue.dropped() + st.pairs_skipped;
+  summary.drops.camera = st.frames_dropped;
+  summary.drops.decode = st.decode_failures;
+  summary.drops.wrong_size = st.wrong_size;
+  summary.drops.no_image = summary.skipped;
+  summary.dropped = summary.drops.Total();
   summary.decode_failures = st.decode_failures;
   if (!total_ms.empty()) {
     const double n = static_cast<double>(total_ms.size());
@@ -154,16 +210,20 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
 }
 
 std::string FormatSummary(const RunSummary& s) {
-  char buf[512];
+  char buf[768];
   const double pct = s.frames ? 100.0 * s.frames_with_face / s.frames : 0.0;
+  const DropCounts& d = s.drops;
   std::snprintf(
       buf, sizeof(buf),
-      "summary: %llu frames, %llu with a face (%.1f%%), %llu dropped, %llu decode "
+      "summary: %llu frames, %llu with a face (%.1f%%), %llu dropped (superseded %llu, camera "
+      "%llu, decode %llu, size %llu, no image %llu), %llu decode "
       "failures, %llu skipped; processing %.2f ms per pair (median %.2f, p95 %.2f, CPU %.2f); "
       "stages: rectify %.2f, detect %.2f, disparity %.2f, other %.2f ms%s",
       static_cast<unsigned long long>(s.frames),
       static_cast<unsigned long long>(s.frames_with_face), pct,
-      static_cast<unsigned long long>(s.dropped),
+      static_cast<unsigned long long>(s.dropped), static_cast<unsigned long long>(d.superseded),
+      static_cast<unsigned long long>(d.camera), static_cast<unsigned long long>(d.decode),
+      static_cast<unsigned long long>(d.wrong_size), static_cast<unsigned long long>(d.no_image),
       static_cast<unsigned long long>(s.decode_failures),
       static_cast<unsigned long long>(s.skipped), s.mean_ms, s.median_ms, s.p95_ms, s.mean_cpu_ms,
       s.stages.rectify_ms, s.stages.detect_ms, s.stages.disparity_ms, s.stages.other_ms,

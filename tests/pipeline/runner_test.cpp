@@ -7,6 +7,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <thread>
+#include <type_traits>
 
 #include "stereodist/base/files.h"
 
@@ -55,15 +56,40 @@ class FakeSource : public FrameSource {
   }
   void Stop() override { stopped_ = true; }
   std::array<CameraInfo, 2> Cameras() const override { return {}; }
-  SourceStats Stats() const override { return {}; }
+  SourceStats Stats() const override { return stats_; }
   std::string Describe() const override { return "fake"; }
 
- private:
+  SourceStats stats_;  // what Stats() reports
+
+ protected:
   int count_;
   int period_ms_;
   cv::Mat img_;
   std::atomic<bool> stopped_{false};
   uint64_t next_ = 0;
+};
+
+// A FakeSource whose Next() throws `E` at pair `at`, or gives a pair without an image there.
+template <typename E>
+class ThrowingSource : public FakeSource {
+ public:
+  ThrowingSource(int count, uint64_t at) : FakeSource(count, cv::Size(640, 480), 0), at_(at) {}
+  Result<StereoFrame> Next(int timeout_ms) override {
+    if (next_ == at_) {
+      ++next_;
+      if constexpr (std::is_same_v<E, void>) {
+        StereoFrame empty;
+        empty.pair_id = at_;
+        return empty;
+      } else {
+        throw E();
+      }
+    }
+    return FakeSource::Next(timeout_ms);
+  }
+
+ private:
+  uint64_t at_;
 };
 
 std::unique_ptr<FacePipeline> MakePipeline() {
@@ -157,6 +183,98 @@ TEST(RunPipeline, NewestOnlyDropsWhenTheConsumerIsSlow) {
   EXPECT_GT(s->dropped, 0u);
   EXPECT_EQ(s->frames + s->dropped, 40u);
   for (size_t i = 1; i < frames.size(); ++i) EXPECT_GT(frames[i], frames[i - 1]);
+}
+
+// Issue 10 item 5: an exception on the reader thread called std::terminate (this test binary
+// died). It is now the run's error, naming the pair, and the run ends with its summary.
+TEST(RunPipeline, ExceptionOnTheReaderThreadIsTheRunsError) {
+  auto pipeline = MakePipeline();
+  if (!pipeline) GTEST_SKIP() << "no cascade";
+  ThrowingSource<std::bad_alloc> src(10, 3);
+  RunOptions o;
+  o.newest_only = false;
+  auto s = RunPipeline(
+      &src, pipeline.get(), o, [](const FrameResult&) {}, nullptr);
+  ASSERT_TRUE(s.has_value());
+  ASSERT_TRUE(s->error.has_value());
+  EXPECT_EQ(s->error->code, ErrorCode::kInternal);
+  EXPECT_EQ(s->error->message, "reading the pair after pair 2: out of memory");
+  EXPECT_EQ(s->frames, 3u);  // the pairs read before it were processed
+}
+
+// ... and on the pipeline thread (here from the sink: cv::Exception from a bad OpenCV call).
+TEST(RunPipeline, OpenCvExceptionOnThePipelineThreadIsTheRunsError) {
+  auto pipeline = MakePipeline();
+  if (!pipeline) GTEST_SKIP() << "no cascade";
+  FakeSource src(10, cv::Size(640, 480), 0);
+  RunOptions o;
+  o.newest_only = false;
+  auto s = RunPipeline(
+      &src, pipeline.get(), o,
+      [](const FrameResult& r) {
+        if (r.frame == 2) {
+          cv::Mat a(2, 2, CV_8U), b(3, 3, CV_8U), c;
+          cv::add(a, b, c);  // sizes differ: throws cv::Exception
+        }
+      },
+      nullptr);
+  ASSERT_TRUE(s.has_value());
+  ASSERT_TRUE(s->error.has_value());
+  EXPECT_EQ(s->error->code, ErrorCode::kInternal);
+  EXPECT_EQ(s->error->message.rfind("pair 2: OpenCV error: ", 0), 0u) << s->error->message;
+  EXPECT_EQ(s->error->message.find('\n'), std::string::npos) << "one line";
+  EXPECT_EQ(s->frames, 3u);
+  EXPECT_NE(FormatSummary(*s).find("3 frames"), std::string::npos);
+}
+
+// Issue 10 item 6 (runner part): a sink that fails (stdout closed) ends the run with its error.
+TEST(RunPipeline, FailingSinkEndsTheRun) {
+  auto pipeline = MakePipeline();
+  if (!pipeline) GTEST_SKIP() << "no cascade";
+  FakeSource src(-1, cv::Size(640, 480), 0);
+  RunOptions o;
+  o.newest_only = false;
+  int calls = 0;
+  auto s = RunPipeline(
+      &src, pipeline.get(), o,
+      [&](const FrameResult&) -> Status {
+        if (++calls == 2) return MakeError(ErrorCode::kIo, "stdout: Broken pipe");
+        return OkStatus();
+      },
+      nullptr);
+  ASSERT_TRUE(s.has_value());
+  ASSERT_TRUE(s->error.has_value());
+  EXPECT_EQ(s->error->message, "stdout: Broken pipe");
+  EXPECT_EQ(calls, 2);
+}
+
+// Issue 10 item 7: pairs a live source skipped (pairs_skipped) never reached `dropped`. Every
+// reason is counted now and shown in the summary.
+TEST(RunPipeline, DroppedCountsEveryReason) {
+  auto pipeline = MakePipeline();
+  if (!pipeline) GTEST_SKIP() << "no cascade";
+  ThrowingSource<void> src(6, 4);  // pair 4 has no image
+  src.stats_.pairs_skipped = 5;
+  src.stats_.frames_dropped = 3;
+  src.stats_.decode_failures = 2;
+  src.stats_.wrong_size = 1;
+  RunOptions o;
+  o.newest_only = false;  // the run's queue drops nothing
+  auto s = RunPipeline(
+      &src, pipeline.get(), o, [](const FrameResult&) {}, nullptr);
+  ASSERT_TRUE(s.has_value());
+  EXPECT_FALSE(s->error.has_value());
+  EXPECT_EQ(s->frames, 5u);
+  EXPECT_EQ(s->drops.superseded, 5u);
+  EXPECT_EQ(s->drops.camera, 3u);
+  EXPECT_EQ(s->drops.decode, 2u);
+  EXPECT_EQ(s->drops.wrong_size, 1u);
+  EXPECT_EQ(s->drops.no_image, 1u);
+  EXPECT_EQ(s->dropped, 12u);
+  EXPECT_NE(
+      FormatSummary(*s).find("12 dropped (superseded 5, camera 3, decode 2, size 1, no image 1)"),
+      std::string::npos)
+      << FormatSummary(*s);
 }
 
 }  // namespace

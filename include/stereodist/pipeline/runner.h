@@ -6,6 +6,7 @@
 #include <functional>
 #include <optional>
 #include <string>
+#include <type_traits>
 
 #include "stereodist/base/event.h"
 #include "stereodist/base/result.h"
@@ -32,11 +33,25 @@ struct StageMeans {
   double other_ms = 0.0;
 };
 
+// Pairs that were not processed, by reason. The camera reasons count frames (a frame lost on
+// one side is a pair not made); the others count pairs.
+struct DropCounts {
+  uint64_t superseded = 0;  // replaced by a newer pair before processing (newest-only: the run's
+                            // queue, and a live source's own hand-over)
+  uint64_t camera = 0;      // frames the cameras lost: driver sequence gaps, no partner within the
+                            // pair tolerance, discarded at an unplug or restart
+  uint64_t decode = 0;      // frames that could not be decoded (truncated, corrupt)
+  uint64_t wrong_size = 0;  // frames of another size than the stream's
+  uint64_t no_image = 0;    // pairs that reached the pipeline without an image
+  uint64_t Total() const { return superseded + camera + decode + wrong_size + no_image; }
+};
+
 struct RunSummary {
   uint64_t frames = 0;  // pairs processed
   uint64_t frames_with_face = 0;
   uint64_t faces = 0;            // faces reported in all
-  uint64_t dropped = 0;          // pairs dropped by the queue or the source
+  uint64_t dropped = 0;          // everything not processed: drops.Total()
+  DropCounts drops;              // dropped, by reason
   uint64_t decode_failures = 0;  // frames the source could not decode (skipped)
   uint64_t skipped = 0;          // pairs without an image (skipped)
   double mean_ms = 0.0;          // processing time per pair
@@ -51,12 +66,33 @@ struct RunSummary {
   std::optional<Error> error;  // the fatal error that ended the run, if any
 };
 
-// Called on the pipeline thread for every processed pair, in order.
-using ResultSink = std::function<void(const FrameResult&)>;
+// Called on the pipeline thread for every processed pair, in order. A sink returning a failed
+// Status (stdout closed: EPIPE) ends the run with that error; a sink returning void cannot.
+class ResultSink {
+ public:
+  template <typename F>
+    requires std::is_invocable_v<F&, const FrameResult&>
+  ResultSink(F f) {  // NOLINT(google-explicit-constructor): lambdas convert
+    if constexpr (std::is_void_v<std::invoke_result_t<F&, const FrameResult&>>) {
+      fn_ = [f = std::move(f)](const FrameResult& r) mutable {
+        f(r);
+        return OkStatus();
+      };
+    } else {
+      fn_ = std::move(f);
+    }
+  }
+  Status operator()(const FrameResult& r) const { return fn_(r); }
+
+ private:
+  std::function<Status(const FrameResult&)> fn_;
+};
 
 // Starts `source`, runs until it ends, `stop` is signalled, max_frames is reached or a fatal
 // error happens; joins both threads before returning. Returns an error only if the source
-// cannot start; a fatal error later is in RunSummary::error (the summary is still valid).
+// cannot start; a fatal error later is in RunSummary::error (the summary is still valid): the
+// source's, the pipeline's, the sink's, or an exception caught at the top of the reader or the
+// pipeline thread (cv::Exception, std::bad_alloc, ...: kInternal, naming the pair).
 Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
                                const RunOptions& options, const ResultSink& sink,
                                const StopEvent* stop);
