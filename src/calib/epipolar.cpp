@@ -7,6 +7,8 @@
 #include <opencv2/video/tracking.hpp>
 #include <random>
 
+#include "stereodist/stereo/rectifier.h"
+
 namespace stereodist {
 
 EpipolarStats ComputeEpipolarStats(const std::vector<double>& dy) {
@@ -48,26 +50,20 @@ std::vector<double> RectifiedDy(const StereoCalibration& c, const std::vector<cv
   return dy;
 }
 
-void Rectifier::Init(const StereoCalibration& c) {
-  cv::initUndistortRectifyMap(c.M1, c.D1, c.R1, c.P1, c.image_size, CV_16SC2, map1[0], map2[0]);
-  cv::initUndistortRectifyMap(c.M2, c.D2, c.R2, c.P2, c.image_size, CV_16SC2, map1[1], map2[1]);
-}
-
-void Rectifier::Rectify(const cv::Mat& left, const cv::Mat& right, cv::Mat* lr, cv::Mat* rr) const {
-  cv::remap(left, *lr, map1[0], map2[0], cv::INTER_LINEAR);
-  cv::remap(right, *rr, map1[1], map2[1], cv::INTER_LINEAR);
-}
-
 std::vector<DyMatch> MatchRectifiedFeatures(const StereoCalibration& calib,
                                             const cv::Mat& left_gray, const cv::Mat& right_gray,
                                             double max_dy_px) {
   std::vector<DyMatch> out;
   // Corners in the rectified left image tracked into the rectified right one (pyramidal
   // Lucas-Kanade, checked by tracking back): sub-pixel matches without a target.
-  Rectifier rect;
-  rect.Init(calib);
+  // Any calibration is shown as it is (this is a diagnostic), black outside the raw images.
+  RectifierOptions ro;
+  ro.check_geometry = false;
+  ro.border_mode = cv::BORDER_CONSTANT;
+  Result<Rectifier> rect = Rectifier::Create(calib, ro);
+  if (!rect) return out;
   cv::Mat l, r;
-  rect.Rectify(left_gray, right_gray, &l, &r);
+  rect->RectifyPair(left_gray, right_gray, &l, &r);
   std::vector<cv::Point2f> pl;
   cv::goodFeaturesToTrack(l, pl, 600, 0.01, 8);
   if (pl.empty()) return out;

@@ -5,6 +5,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "stereodist/calib/epipolar.h"
+#include "stereodist/stereo/rectifier.h"
 
 namespace stereodist {
 
@@ -191,10 +192,12 @@ cv::Mat RenderCalibrationPicture(const StereoCalibration& calib,
   }
   // Bottom: the first pair rectified, rows that must line up.
   if (!left.empty() && !right.empty() && left.size() == sz && right.size() == sz) {
-    Rectifier rect;
-    rect.Init(calib);
-    cv::Mat lr, rr;
-    rect.Rectify(left, right, &lr, &rr);
+    RectifierOptions ro;
+    ro.check_geometry = false;  // the report shows whatever the calibration does
+    ro.border_mode = cv::BORDER_CONSTANT;
+    Result<Rectifier> rect = Rectifier::Create(calib, ro);
+    cv::Mat lr = cv::Mat::zeros(sz, left.type()), rr = cv::Mat::zeros(sz, right.type());
+    if (rect) rect->RectifyPair(left, right, &lr, &rr);
     cv::Mat both;
     cv::hconcat(lr, rr, both);
     cv::Mat area = canvas(cv::Rect(0, sz.height, sz.width * 2, sz.height));

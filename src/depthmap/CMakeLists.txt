@@ -1,8 +1,9 @@
 # Module depthmap: rectify, SGBM with left-right check, optional WLS, depth, and the files
 # behind `stereodist depthmap`.
 stereodist_add_library(depthmap
-  SRCS depthmap.cpp outputs.cpp
-  DEPS stereodist_io stereodist_base opencv_core opencv_imgproc opencv_imgcodecs opencv_calib3d)
+  SRCS depthmap.cpp middlebury.cpp outputs.cpp score.cpp
+  DEPS stereodist_stereo stereodist_io stereodist_base opencv_core opencv_imgproc opencv_imgcodecs
+       opencv_calib3d)
 # WLS filtering needs opencv-contrib's ximgproc (libopencv-contrib-dev); optional.
 if(TARGET opencv_ximgproc)
   target_link_libraries(stereodist_depthmap PRIVATE opencv_ximgproc)

@@ -395,22 +395,6 @@ cv::Point3f DepthMap::PointAt(int x, int y) const {
           static_cast<float>((y - cy_px) * z / focal_px), z};
 }
 
-Status RectifyPair(const StereoCalibration& c, const cv::Mat& left, const cv::Mat& right,
-                   cv::Mat* left_rect, cv::Mat* right_rect) {
-  if (Status s = CheckImageSize(c, left.size(), "left image"); !s) return s;
-  if (Status s = CheckImageSize(c, right.size(), "right image"); !s) return s;
-  try {
-    cv::Mat m1x, m1y, m2x, m2y;
-    cv::initUndistortRectifyMap(c.M1, c.D1, c.R1, c.P1, c.image_size, CV_32FC1, m1x, m1y);
-    cv::initUndistortRectifyMap(c.M2, c.D2, c.R2, c.P2, c.image_size, CV_32FC1, m2x, m2y);
-    cv::remap(left, *left_rect, m1x, m1y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
-    cv::remap(right, *right_rect, m2x, m2y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
-  } catch (const cv::Exception& e) {
-    return MakeError(ErrorCode::kInternal, std::string("rectification failed: ") + e.what());
-  }
-  return OkStatus();
-}
-
 Result<cv::Mat> ComputeDisparity(const cv::Mat& left_rect, const cv::Mat& right_rect,
                                  const DisparityRange& range, const DepthMapOptions& o,
                                  DisparityStats* stats) {
@@ -476,18 +460,32 @@ Result<DepthMap> ComputeDepthMap(const StereoCalibration& calib, const cv::Mat& 
                      "the calibration has the right camera to the left of the left one "
                      "(P2[0][3] > 0); swap the left and right images");
   }
-  Result<DisparityRange> range = ChooseDisparityRange(calib, options);
+  if (Status s = CheckImageSize(calib, left.size(), "left image"); !s) return s.error();
+  if (Status s = CheckImageSize(calib, right.size(), "right image"); !s) return s.error();
+  RectifierOptions ro;
+  ro.view = options.view;
+  ro.border_mode = cv::BORDER_CONSTANT;
+  Result<Rectifier> rectifier = Rectifier::Create(calib, ro);
+  if (!rectifier) return rectifier.error();
+  const StereoCalibration& rc = rectifier->calibration();
+  Result<DisparityRange> range = ChooseDisparityRange(rc, options);
   if (!range) return range.error();
   DepthMap m;
   m.range = *range;
-  m.focal_px = calib.FocalPx();
-  m.baseline_m = calib.BaselineM();
-  m.cx_px = calib.P1.at<double>(0, 2);
-  m.cy_px = calib.P1.at<double>(1, 2);
-  m.doffs_px = calib.P1.at<double>(0, 2) - calib.P2.at<double>(0, 2);
+  m.rectification = rc;
+  m.focal_px = rc.FocalPx();
+  m.baseline_m = rc.BaselineM();
+  m.cx_px = rc.P1.at<double>(0, 2);
+  m.cy_px = rc.P1.at<double>(1, 2);
+  m.doffs_px = rc.P1.at<double>(0, 2) - rc.P2.at<double>(0, 2);
 
   cv::Mat right_rect;
-  if (Status s = RectifyPair(calib, left, right, &m.left_rect, &right_rect); !s) return s.error();
+  try {
+    rectifier->RectifyPair(left, right, &m.left_rect, &right_rect);
+  } catch (const cv::Exception& e) {
+    return MakeError(ErrorCode::kInternal, std::string("rectification failed: ") + e.what());
+  }
+  m.left_valid = rectifier->ValidMask(Side::kLeft);
   if (m.left_rect.channels() == 1) cv::cvtColor(m.left_rect, m.left_rect, cv::COLOR_GRAY2BGR);
   m.rectify_ms = MsSince(t0);
 
@@ -500,12 +498,14 @@ Result<DepthMap> ComputeDepthMap(const StereoCalibration& calib, const cv::Mat& 
   m.filter_ms = stats.filter_ms;
 
   m.depth_m = DisparityToDepth(m.disparity_px, m.focal_px, m.baseline_m, m.doffs_px);
-  // A disparity at or below doffs has no finite depth: invalid in both maps.
+  // A disparity at or below doffs has no finite depth, a pixel outside the left camera's
+  // view has no measurement: invalid in both maps.
   for (int y = 0; y < m.depth_m.rows; ++y) {
-    const float* z = m.depth_m.ptr<float>(y);
+    float* z = m.depth_m.ptr<float>(y);
     float* d = m.disparity_px.ptr<float>(y);
+    const uint8_t* v = m.left_valid.ptr<uint8_t>(y);
     for (int x = 0; x < m.depth_m.cols; ++x) {
-      if (!std::isfinite(z[x])) d[x] = kInf;
+      if (!std::isfinite(z[x]) || v[x] == 0) d[x] = z[x] = kInf;
     }
   }
   m.valid_fraction = static_cast<double>(cv::countNonZero(m.depth_m < kInf)) /

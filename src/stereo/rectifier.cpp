@@ -1,9 +1,11 @@
 #include "stereodist/stereo/rectifier.h"
 
+#include <algorithm>
 #include <cmath>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <string>
+#include <vector>
 
 namespace stereodist {
 
@@ -13,34 +15,81 @@ Error Bad(const std::string& what) {
   return MakeError(ErrorCode::kInvalidArgument, "calibration is not rectifiable: " + what);
 }
 
-// Fraction of map points (float maps) that fall inside `size`.
-double InsideFraction(const cv::Mat& mapx, const cv::Mat& mapy, cv::Size size) {
-  size_t inside = 0;
+// 255 where the map point (float maps) falls inside `size`.
+cv::Mat InsideMask(const cv::Mat& mapx, const cv::Mat& mapy, cv::Size size) {
+  constexpr float kEps = 1e-3f;
+  cv::Mat mask(mapx.size(), CV_8U);
   for (int y = 0; y < mapx.rows; ++y) {
     const float* mx = mapx.ptr<float>(y);
     const float* my = mapy.ptr<float>(y);
+    uint8_t* m = mask.ptr<uint8_t>(y);
     for (int x = 0; x < mapx.cols; ++x) {
-      if (mx[x] >= 0.f && my[x] >= 0.f && mx[x] <= size.width - 1.f && my[x] <= size.height - 1.f) {
-        ++inside;
-      }
+      // The tolerance keeps the edge pixels of an identity map (float rounding) inside.
+      const bool inside = mx[x] >= -kEps && my[x] >= -kEps && mx[x] <= size.width - 1.f + kEps &&
+                          my[x] <= size.height - 1.f + kEps;
+      m[x] = inside ? 255 : 0;
     }
   }
-  return static_cast<double>(inside) / static_cast<double>(mapx.total());
+  return mask;
 }
 
-}  // namespace
+// Bounding box, in rectified normalised coordinates (camera M, distortion D, rotation R),
+// of the raw image's border pixels. A rectification maps the border of the raw image onto
+// the border of its rectified view, so the box holds every raw pixel.
+cv::Rect2d NormalisedBounds(const cv::Mat& M, const cv::Mat& D, const cv::Mat& R, cv::Size size) {
+  std::vector<cv::Point2d> border;
+  constexpr int kStep = 2;
+  for (int x = 0; x < size.width; x += kStep) {
+    border.emplace_back(x, 0);
+    border.emplace_back(x, size.height - 1);
+  }
+  for (int y = 0; y < size.height; y += kStep) {
+    border.emplace_back(0, y);
+    border.emplace_back(size.width - 1, y);
+  }
+  border.emplace_back(size.width - 1, size.height - 1);
+  std::vector<cv::Point2d> n;
+  cv::undistortPoints(border, n, M, D, R);
+  double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
+  for (const cv::Point2d& p : n) {
+    x0 = std::min(x0, p.x);
+    x1 = std::max(x1, p.x);
+    y0 = std::min(y0, p.y);
+    y1 = std::max(y1, p.y);
+  }
+  return {x0, y0, x1 - x0, y1 - y0};
+}
 
-Result<Rectifier> Rectifier::Create(const StereoCalibration& calib) {
-  if (calib.image_size.width <= 0 || calib.image_size.height <= 0) return Bad("no image size");
-  const cv::Mat* mats[] = {&calib.M1, &calib.D1, &calib.M2, &calib.D2,
-                           &calib.R1, &calib.R2, &calib.P1, &calib.P2};
-  for (const cv::Mat* m : mats) {
-    if (m->empty() || m->depth() != CV_64F) return Bad("a matrix is missing");
+// New P1 P2 Q (kFullLeft): the focal length at which the whole left view just fits the
+// image, each side centred on its own view, rows shared.
+Status FullLeftView(StereoCalibration* c) {
+  const cv::Size size = c->image_size;
+  cv::Rect2d left, right;
+  try {
+    left = NormalisedBounds(c->M1, c->D1, c->R1, size);
+    right = NormalisedBounds(c->M2, c->D2, c->R2, size);
+  } catch (const cv::Exception& e) {
+    return Bad(std::string("cannot project the image border: ") + e.err);
   }
-  if (calib.P1.rows != 3 || calib.P1.cols != 4 || calib.P2.rows != 3 || calib.P2.cols != 4) {
-    return Bad("P1/P2 must be 3x4");
+  if (!(left.width > 0 && left.height > 0 && right.width > 0)) {
+    return Bad("the left view has no extent");
   }
-  const StereoGeometry g = StereoGeometry::FromCalibration(calib);
+  const double f = std::min((size.width - 1) / left.width, (size.height - 1) / left.height);
+  if (!std::isfinite(f) || f <= 0) return Bad("no focal length fits the left view");
+  const double cx1 = (size.width - 1) / 2.0 - f * (left.x + left.width / 2);
+  const double cy = (size.height - 1) / 2.0 - f * (left.y + left.height / 2);
+  const double cx2 = (size.width - 1) / 2.0 - f * (right.x + right.width / 2);
+  // The rectified baseline (x of the right camera in the rectified left frame, < 0 for a
+  // right camera on the right) is a property of R1 R2 T, not of the new camera matrix.
+  const double tx = c->P2.at<double>(0, 3) / c->P2.at<double>(0, 0);
+  c->P1 = (cv::Mat_<double>(3, 4) << f, 0, cx1, 0, 0, f, cy, 0, 0, 0, 1, 0);
+  c->P2 = (cv::Mat_<double>(3, 4) << f, 0, cx2, f * tx, 0, f, cy, 0, 0, 0, 1, 0);
+  c->Q = (cv::Mat_<double>(4, 4) << 1, 0, 0, -cx1, 0, 1, 0, -cy, 0, 0, 0, f, 0, 0, -1.0 / tx,
+          (cx1 - cx2) / tx);
+  return OkStatus();
+}
+
+Status CheckGeometry(const StereoCalibration& calib, const StereoGeometry& g) {
   const double f2 = calib.P2.at<double>(0, 0);
   const double fy2 = calib.P2.at<double>(1, 1);
   const double cy2 = calib.P2.at<double>(1, 2);
@@ -58,28 +107,75 @@ Result<Rectifier> Rectifier::Create(const StereoCalibration& calib) {
   if (!(g.baseline_m > 0)) {
     return Bad("the right camera is not to the right of the left one (P2[0][3] must be < 0)");
   }
+  return OkStatus();
+}
 
+}  // namespace
+
+bool RectifierOptions::IsValid(std::string* error) const {
+  if (border_mode != cv::BORDER_REPLICATE && border_mode != cv::BORDER_CONSTANT) {
+    if (error != nullptr) {
+      *error = "rectifier border_mode must be BORDER_REPLICATE or BORDER_CONSTANT";
+    }
+    return false;
+  }
+  return true;
+}
+
+Result<Rectifier> Rectifier::Create(const StereoCalibration& calib) {
+  return Create(calib, RectifierOptions{});
+}
+
+Result<Rectifier> Rectifier::Create(const StereoCalibration& calib,
+                                    const RectifierOptions& options) {
+  std::string error;
+  if (!options.IsValid(&error)) return MakeError(ErrorCode::kInvalidArgument, error);
+  if (calib.image_size.width <= 0 || calib.image_size.height <= 0) return Bad("no image size");
+  const cv::Mat* mats[] = {&calib.M1, &calib.D1, &calib.M2, &calib.D2,
+                           &calib.R1, &calib.R2, &calib.P1, &calib.P2};
+  for (const cv::Mat* m : mats) {
+    if (m->empty() || m->depth() != CV_64F) return Bad("a matrix is missing");
+  }
+  if (calib.P1.rows != 3 || calib.P1.cols != 4 || calib.P2.rows != 3 || calib.P2.cols != 4) {
+    return Bad("P1/P2 must be 3x4");
+  }
   Rectifier r;
+  r.options_ = options;
+  r.calib_ = calib;
+  r.calib_.P1 = calib.P1.clone();
+  r.calib_.P2 = calib.P2.clone();
+  r.calib_.Q = calib.Q.clone();
+  if (options.view == RectifiedView::kFullLeft) {
+    if (!(calib.P2.at<double>(0, 0) > 0)) return Bad("P2 has no positive focal length");
+    if (Status s = FullLeftView(&r.calib_); !s) return s.error();
+  }
+  const StereoGeometry g = StereoGeometry::FromCalibration(r.calib_);
+  if (options.check_geometry) {
+    if (Status s = CheckGeometry(r.calib_, g); !s) return s.error();
+  }
+
   r.image_size_ = calib.image_size;
   r.geometry_ = g;
-  const cv::Mat* M[2] = {&calib.M1, &calib.M2};
-  const cv::Mat* D[2] = {&calib.D1, &calib.D2};
-  const cv::Mat* Rr[2] = {&calib.R1, &calib.R2};
-  const cv::Mat* P[2] = {&calib.P1, &calib.P2};
+  const cv::Mat* M[2] = {&r.calib_.M1, &r.calib_.M2};
+  const cv::Mat* D[2] = {&r.calib_.D1, &r.calib_.D2};
+  const cv::Mat* Rr[2] = {&r.calib_.R1, &r.calib_.R2};
+  const cv::Mat* P[2] = {&r.calib_.P1, &r.calib_.P2};
   const char* names[2] = {"left", "right"};
   for (int s = 0; s < 2; ++s) {
     cv::Mat mapx, mapy;
     try {
       cv::initUndistortRectifyMap(*M[s], *D[s], *Rr[s], *P[s], calib.image_size, CV_32FC1, mapx,
                                   mapy);
-      r.valid_fraction_[s] = InsideFraction(mapx, mapy, calib.image_size);
+      r.valid_mask_[s] = InsideMask(mapx, mapy, calib.image_size);
+      r.valid_fraction_[s] = static_cast<double>(cv::countNonZero(r.valid_mask_[s])) /
+                             static_cast<double>(r.valid_mask_[s].total());
       cv::convertMaps(mapx, mapy, r.map1_[s], r.map2_[s], CV_16SC2, false);
     } catch (const cv::Exception& e) {
       return Bad(std::string("cannot compute the ") + names[s] + " maps: " + e.err);
     }
     // A rectification that looks mostly outside the source (a wrong R, a swapped or
     // degenerate calibration) is useless for measuring.
-    if (r.valid_fraction_[s] < 0.5) {
+    if (options.check_geometry && r.valid_fraction_[s] < 0.5) {
       return Bad(std::string("the ") + names[s] + " rectified image sees only " +
                  std::to_string(static_cast<int>(100 * r.valid_fraction_[s])) +
                  "% of the camera image");
@@ -88,9 +184,15 @@ Result<Rectifier> Rectifier::Create(const StereoCalibration& calib) {
   return r;
 }
 
+void Rectifier::RectifyPair(const cv::Mat& raw_left, const cv::Mat& raw_right, cv::Mat* left_rect,
+                            cv::Mat* right_rect) const {
+  Rectify(Side::kLeft, raw_left, left_rect);
+  Rectify(Side::kRight, raw_right, right_rect);
+}
+
 void Rectifier::Rectify(Side side, const cv::Mat& raw, cv::Mat* rectified) const {
   const int s = static_cast<int>(side);
-  cv::remap(raw, *rectified, map1_[s], map2_[s], cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+  cv::remap(raw, *rectified, map1_[s], map2_[s], cv::INTER_LINEAR, options_.border_mode);
 }
 
 void Rectifier::RectifyRoi(Side side, const cv::Mat& raw, const cv::Rect& roi, cv::Mat* out) const {
@@ -105,7 +207,7 @@ void Rectifier::RectifyRoi(Side side, const cv::Mat& raw, const cv::Rect& roi, c
   // The maps hold absolute source coordinates, so remapping a sub-rectangle of the maps
   // rectifies exactly that part of the image.
   cv::Mat part;
-  cv::remap(raw, part, map1_[s](inside), map2_[s](inside), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+  cv::remap(raw, part, map1_[s](inside), map2_[s](inside), cv::INTER_LINEAR, options_.border_mode);
   if (inside == roi) {
     part.copyTo(*out);
     return;
@@ -113,6 +215,88 @@ void Rectifier::RectifyRoi(Side side, const cv::Mat& raw, const cv::Rect& roi, c
   const int top = inside.y - roi.y, left = inside.x - roi.x;
   cv::copyMakeBorder(part, *out, top, roi.height - inside.height - top, left,
                      roi.width - inside.width - left, cv::BORDER_REPLICATE);
+}
+
+namespace {
+
+// Source point of one map sample (integer part in map1, 1/32 fractions in map2).
+cv::Point2d MapSample(const cv::Mat& map1, const cv::Mat& map2, int x, int y) {
+  const cv::Vec2s m = map1.at<cv::Vec2s>(y, x);
+  const int f = map2.at<uint16_t>(y, x);
+  constexpr double kTab = cv::INTER_TAB_SIZE;
+  return cv::Point2d(m[0] + (f % cv::INTER_TAB_SIZE) / kTab,
+                     m[1] + (f / cv::INTER_TAB_SIZE) / kTab);
+}
+
+}  // namespace
+
+cv::Point2d Rectifier::RawFromRectified(Side side, const cv::Point2d& p) const {
+  const int s = static_cast<int>(side);
+  const double x = std::clamp(p.x, 0.0, image_size_.width - 1.0);
+  const double y = std::clamp(p.y, 0.0, image_size_.height - 1.0);
+  const int x0 = std::min(static_cast<int>(x), image_size_.width - 2);
+  const int y0 = std::min(static_cast<int>(y), image_size_.height - 2);
+  const double tx = x - x0, ty = y - y0;
+  const cv::Point2d a = MapSample(map1_[s], map2_[s], x0, y0);
+  const cv::Point2d b = MapSample(map1_[s], map2_[s], x0 + 1, y0);
+  const cv::Point2d c = MapSample(map1_[s], map2_[s], x0, y0 + 1);
+  const cv::Point2d d = MapSample(map1_[s], map2_[s], x0 + 1, y0 + 1);
+  const cv::Point2d top = a * (1 - tx) + b * tx, bottom = c * (1 - tx) + d * tx;
+  // Points outside the image extrapolate the map's local slope.
+  return top * (1 - ty) + bottom * ty + cv::Point2d(p.x - x, p.y - y);
+}
+
+cv::Point2d Rectifier::RectifiedFromRaw(Side side, const cv::Point2d& p) const {
+  const bool left = side == Side::kLeft;
+  std::vector<cv::Point2d> in{p}, out;
+  cv::undistortPoints(in, out, left ? calib_.M1 : calib_.M2, left ? calib_.D1 : calib_.D2,
+                      left ? calib_.R1 : calib_.R2, left ? calib_.P1 : calib_.P2);
+  return out[0];
+}
+
+namespace {
+
+template <typename Map>
+cv::Rect2d MapBox(const cv::Rect2d& b, Map map) {
+  const double cx = b.x + 0.5 * b.width, cy = b.y + 0.5 * b.height;
+  const double left = map(cv::Point2d(b.x, cy)).x, right = map(cv::Point2d(b.x + b.width, cy)).x;
+  const double top = map(cv::Point2d(cx, b.y)).y, bottom = map(cv::Point2d(cx, b.y + b.height)).y;
+  return cv::Rect2d(left, top, right - left, bottom - top);
+}
+
+}  // namespace
+
+cv::Rect2d Rectifier::RawFromRectifiedBox(Side side, const cv::Rect2d& box) const {
+  return MapBox(box, [&](const cv::Point2d& p) { return RawFromRectified(side, p); });
+}
+
+cv::Rect2d Rectifier::RectifiedFromRawBox(Side side, const cv::Rect2d& box) const {
+  return MapBox(box, [&](const cv::Point2d& p) { return RectifiedFromRaw(side, p); });
+}
+
+cv::Rect Rectifier::SourceRect(Side side, const cv::Rect& roi, int margin_px) const {
+  const int s = static_cast<int>(side);
+  const cv::Rect r = roi & cv::Rect(0, 0, image_size_.width, image_size_.height);
+  if (r.area() <= 0) return cv::Rect();
+  int x0 = INT32_MAX, y0 = INT32_MAX, x1 = INT32_MIN, y1 = INT32_MIN;
+  auto visit = [&](int x, int y) {
+    const cv::Vec2s m = map1_[s].at<cv::Vec2s>(y, x);
+    x0 = std::min<int>(x0, m[0]);
+    y0 = std::min<int>(y0, m[1]);
+    x1 = std::max<int>(x1, m[0] + 1);  // the bilinear neighbour
+    y1 = std::max<int>(y1, m[1] + 1);
+  };
+  for (int x = r.x; x < r.br().x; ++x) {
+    visit(x, r.y);
+    visit(x, r.br().y - 1);
+  }
+  for (int y = r.y; y < r.br().y; ++y) {
+    visit(r.x, y);
+    visit(r.br().x - 1, y);
+  }
+  const cv::Rect src(x0 - margin_px, y0 - margin_px, x1 - x0 + 1 + 2 * margin_px,
+                     y1 - y0 + 1 + 2 * margin_px);
+  return src & cv::Rect(0, 0, image_size_.width, image_size_.height);
 }
 
 }  // namespace stereodist

@@ -122,5 +122,120 @@ TEST(Rectifier, RejectsDifferentRectifiedFocalLengths) {
   EXPECT_NE(rect.error().message.find("focal"), std::string::npos) << rect.error().message;
 }
 
+// The rectified left position of raw left pixel `p`.
+cv::Point2d RectifiedLeft(const StereoCalibration& c, cv::Point2d p) {
+  std::vector<cv::Point2d> in{p}, out;
+  cv::undistortPoints(in, out, c.M1, c.D1, c.R1, c.P1);
+  return out[0];
+}
+
+TEST(Rectifier, FullLeftViewKeepsEveryLeftPixel) {
+  const StereoCalibration calib = testing::MakeCalibration(true);
+  RectifierOptions o;
+  o.view = RectifiedView::kFullLeft;
+  auto full = Rectifier::Create(calib, o);
+  ASSERT_TRUE(full.has_value()) << full.error().message;
+  auto cropped = Rectifier::Create(calib);
+  ASSERT_TRUE(cropped.has_value());
+  const cv::Size sz = calib.image_size;
+  std::vector<cv::Point2d> border;
+  for (int x = 0; x < sz.width; x += 4) {
+    border.emplace_back(x, 0);
+    border.emplace_back(x, sz.height - 1);
+  }
+  for (int y = 0; y < sz.height; y += 4) {
+    border.emplace_back(0, y);
+    border.emplace_back(sz.width - 1, y);
+  }
+  auto outside = [&sz](cv::Point2d p) {
+    return p.x < -0.5 || p.y < -0.5 || p.x > sz.width - 0.5 || p.y > sz.height - 0.5;
+  };
+  int lost_full = 0, lost_cropped = 0;
+  const size_t n = border.size();
+  for (const cv::Point2d& p : border) {
+    lost_full += outside(RectifiedLeft(full->calibration(), p));
+    lost_cropped += outside(RectifiedLeft(cropped->calibration(), p));
+  }
+  EXPECT_EQ(lost_full, 0) << "of " << n << " border pixels";
+  EXPECT_GT(lost_cropped, 0) << "the alpha-0 rectification crops (what kFullLeft avoids)";
+  // The left view fills the image in one direction at least: no needless shrinking.
+  const double fraction = full->ValidFraction(Side::kLeft);
+  EXPECT_GT(fraction, 0.80);
+  EXPECT_LT(fraction, 1.0);
+  EXPECT_EQ(cv::countNonZero(full->ValidMask(Side::kLeft)),
+            static_cast<int>(std::lround(fraction * sz.area())));
+}
+
+TEST(Rectifier, FullLeftViewMeasuresTheRightDisparity) {
+  const StereoCalibration calib = testing::MakeCalibration(true);
+  RectifierOptions o;
+  o.view = RectifiedView::kFullLeft;
+  auto rect = Rectifier::Create(calib, o);
+  ASSERT_TRUE(rect.has_value()) << rect.error().message;
+  const StereoGeometry& g = rect->geometry();
+  const StereoCalibration& rc = rect->calibration();
+  EXPECT_EQ(g.focal_px, rc.P1.at<double>(0, 0));
+  for (const cv::Point3d& x : {cv::Point3d(0.05, -0.03, 0.9), cv::Point3d(-0.2, 0.1, 1.6)}) {
+    std::vector<cv::Point2d> pl, pr;
+    cv::projectPoints(std::vector<cv::Point3d>{x}, cv::Mat::zeros(3, 1, CV_64F),
+                      cv::Mat::zeros(3, 1, CV_64F), calib.M1, calib.D1, pl);
+    cv::Mat rvec;
+    cv::Rodrigues(calib.R, rvec);
+    cv::projectPoints(std::vector<cv::Point3d>{x}, rvec, calib.T, calib.M2, calib.D2, pr);
+    cv::Mat rl, rr;
+    rect->RectifyPair(Blob(calib.image_size, pl[0]), Blob(calib.image_size, pr[0]), &rl, &rr);
+    const cv::Point2d cl = Centroid(rl), cr = Centroid(rr);
+    cv::Mat xr = calib.R1 * (cv::Mat_<double>(3, 1) << x.x, x.y, x.z);
+    const double z = xr.at<double>(2);
+    EXPECT_NEAR(cl.y, cr.y, 0.05) << "rows must correspond after rectification";
+    EXPECT_NEAR(g.DepthFromDisparity(cl.x - cr.x), z, z * 0.002);
+    // Q maps the rectified pixel and disparity to the point, as cv::reprojectImageTo3D does.
+    cv::Mat h = rc.Q * (cv::Mat_<double>(4, 1) << cl.x, cl.y, cl.x - cr.x, 1.0);
+    EXPECT_NEAR(h.at<double>(2) / h.at<double>(3), z, z * 0.002);
+  }
+}
+
+TEST(Rectifier, FullLeftViewOfARectifiedPairIsTheIdentity) {
+  // What a Middlebury scene gives: rectified images, principal points that differ in x
+  // (doffs), no distortion, R identity. stereoRectify would move cx of one camera (zero
+  // disparity) and zoom; the full left view keeps both images as they are.
+  StereoCalibration c;
+  c.image_size = cv::Size(240, 160);
+  c.M1 = (cv::Mat_<double>(3, 3) << 300, 0, 110.5, 0, 300, 80.25, 0, 0, 1);
+  c.M2 = (cv::Mat_<double>(3, 3) << 300, 0, 131.0, 0, 300, 80.25, 0, 0, 1);
+  c.D1 = cv::Mat::zeros(1, 5, CV_64F);
+  c.D2 = cv::Mat::zeros(1, 5, CV_64F);
+  c.R = cv::Mat::eye(3, 3, CV_64F);
+  c.T = (cv::Mat_<double>(3, 1) << -0.2, 0, 0);
+  ASSERT_TRUE(ComputeRectification(&c));
+  RectifierOptions o;
+  o.view = RectifiedView::kFullLeft;
+  auto rect = Rectifier::Create(c, o);
+  ASSERT_TRUE(rect.has_value()) << rect.error().message;
+  cv::Mat raw_l, raw_r, l, r;
+  testing::MakeTexture(c.image_size, 5).convertTo(raw_l, CV_8U);
+  testing::MakeTexture(c.image_size, 6).convertTo(raw_r, CV_8U);
+  rect->RectifyPair(raw_l, raw_r, &l, &r);
+  EXPECT_EQ(cv::norm(l, raw_l, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(r, raw_r, cv::NORM_INF), 0.0);
+  EXPECT_NEAR(rect->geometry().cx_left_px - rect->geometry().cx_right_px, 110.5 - 131.0, 1e-9);
+  EXPECT_NEAR(rect->geometry().focal_px, 300.0, 1e-9);
+  EXPECT_NEAR(rect->geometry().baseline_m, 0.2, 1e-12);
+  EXPECT_EQ(rect->ValidFraction(Side::kLeft), 1.0);
+}
+
+TEST(Rectifier, DiagnosticsRectifyAnyCalibration) {
+  const StereoCalibration calib = testing::MakeCalibration(false, -0.06);
+  RectifierOptions o;
+  o.check_geometry = false;
+  o.border_mode = cv::BORDER_CONSTANT;
+  auto rect = Rectifier::Create(calib, o);
+  ASSERT_TRUE(rect.has_value()) << rect.error().message;
+  o.border_mode = cv::BORDER_WRAP;
+  std::string error;
+  EXPECT_FALSE(o.IsValid(&error));
+  EXPECT_FALSE(Rectifier::Create(calib, o).has_value());
+}
+
 }  // namespace
 }  // namespace stereodist

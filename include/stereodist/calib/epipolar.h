@@ -48,12 +48,4 @@ std::vector<DyMatch> MatchRectifiedFeatures(const StereoCalibration& calib,
 // wrong matches, which differ from pair to pair, drop out. Empty if fewer than 15 agree.
 std::vector<double> ConsistentDy(const std::vector<DyMatch>& matches, double inlier_px = 1.0);
 
-// Rectification maps for both cameras (CV_16SC2 + CV_16UC1 pairs) and a rectified pair.
-struct Rectifier {
-  cv::Mat map1[2], map2[2];
-  void Init(const StereoCalibration& calib);
-  void Rectify(const cv::Mat& left, const cv::Mat& right, cv::Mat* left_rect,
-               cv::Mat* right_rect) const;
-};
-
 }  // namespace stereodist

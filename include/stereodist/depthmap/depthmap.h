@@ -10,6 +10,7 @@
 
 #include "stereodist/base/result.h"
 #include "stereodist/io/calibration.h"
+#include "stereodist/stereo/rectifier.h"
 
 namespace stereodist {
 
@@ -29,6 +30,9 @@ const char* WlsModeName(WlsMode m);
 struct DepthMapOptions {
   // Disparity search range. When num_disparities is unset, the range follows from
   // min_depth_m and max_depth_m and the calibration's focal length and baseline.
+  // Which rectified views: the calibration's R1..Q as given, or new P1 P2 that keep the
+  // whole left view (see RectifiedView).
+  RectifiedView view = RectifiedView::kAsCalibrated;
   std::optional<int> min_disparity_px;  // smallest disparity searched, px
   std::optional<int> num_disparities;   // number of disparities searched, a multiple of 16
   double min_depth_m = 0.4;             // nearest depth searched (sets the largest disparity), m
@@ -72,6 +76,10 @@ struct DepthMap {
   cv::Mat disparity_px;  // CV_32F, +inf where invalid
   cv::Mat depth_m;       // CV_32F, Z in metres, +inf where invalid
   cv::Mat left_rect;     // CV_8UC3, the rectified left image (colours the point cloud)
+  cv::Mat left_valid;    // CV_8UC1, 255 where the rectified left pixel has a camera pixel
+  // The calibration with the R1 R2 P1 P2 Q the images were rectified with: maps every
+  // output pixel back to the cameras.
+  StereoCalibration rectification;
   DisparityRange range;
   bool wls_applied = false;
   double focal_px = 0.0;    // rectified focal length (P1), px
@@ -86,10 +94,6 @@ struct DepthMap {
   // (X right, Y down, Z forward), metres.
   cv::Point3f PointAt(int x, int y) const;
 };
-
-// Rectifies both images with the calibration (they must be its image size).
-Status RectifyPair(const StereoCalibration& calib, const cv::Mat& left, const cv::Mat& right,
-                   cv::Mat* left_rect, cv::Mat* right_rect);
 
 // What ComputeDisparity did and how long it took.
 struct DisparityStats {
