@@ -20,6 +20,16 @@ endif()
 if(STEREODIST_SANITIZE)
   add_compile_options(-fsanitize=${STEREODIST_SANITIZE} -fno-omit-frame-pointer)
   add_link_options(-fsanitize=${STEREODIST_SANITIZE})
+  # Undefined behaviour ends the process (and so fails the test) instead of being printed.
+  if(STEREODIST_SANITIZE MATCHES "undefined")
+    add_compile_options(-fno-sanitize-recover=undefined)
+  endif()
+endif()
+# libFuzzer targets in tests/fuzz (clang only, tools/fuzz.sh); without it tests/fuzz builds a
+# corpus replay driver instead.
+option(STEREODIST_FUZZ "Build the libFuzzer targets (clang)" OFF)
+if(STEREODIST_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link)
 endif()
 
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs calib3d objdetect features2d)

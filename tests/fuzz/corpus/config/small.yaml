@@ -1,0 +1,4 @@
+detect:
+  min_neighbors: 4
+run:
+  pace: fast

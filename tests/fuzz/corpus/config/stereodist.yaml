@@ -1,0 +1,90 @@
+# stereodist configuration: every option with its default and its unit.
+# Pass with `stereodist run --config FILE`; command-line flags override these values.
+# An unknown key or a bad value is an error naming the key (exit code 2).
+# Relative paths are relative to this file's folder.
+
+depth:
+  min_m: 0.3               # m; nearest face measured (sets the largest disparity searched)
+  max_m: 3.0               # m; farthest face measured (sets the smallest disparity searched)
+  min_face_width_m: 0.13   # m; narrowest face box expected (smallest face searched, at max_m)
+  max_face_width_m: 0.30   # m; widest face box expected (largest face searched, at min_m)
+
+detect:
+  cascade_path: /usr/share/opencv4/haarcascades/haarcascade_frontalface_alt2.xml  # Haar cascade (opencv-data; alt2: 2.5x cheaper per face than _default)
+  min_face_px: 0           # px; smallest face box searched; 0 = focal_px * min_face_width_m / max_m
+  max_face_px: 0           # px; largest face box searched; 0 = focal_px * max_face_width_m / min_m
+  search_scale_factor: 1.3 # ratio; pyramid step of the full-image search
+  search_min_neighbors: 3  # count; overlapping detections a new face needs
+  search_frames_tracking: 45  # frames; one full search for new faces is spread over this many while faces are tracked
+  search_frames_idle: 1    # frames; the same while no face is tracked (1 = a full search every frame)
+  track_margin: 0.35       # fraction of the face size; search area around a known face, per side
+  track_min_margin_px: 32  # px; and at least this many pixels (small far faces move as many pixels as near ones)
+  track_window_px: 30      # px; a known face is downscaled to about this width before searching
+  track_scale_factor: 1.12 # ratio; pyramid step near a known face
+  track_min_neighbors: 2   # count; overlapping detections a known face needs
+  track_min_scale: 0.8     # ratio; smallest size searched near a known face, relative to it
+  track_max_scale: 1.3     # ratio; largest size searched near a known face, relative to it
+  motion_search: true      # also search, at every size, where the image changed since the last frame
+  motion_threshold_grey: 12  # grey levels (1/4 scale image); a change that counts as motion
+  motion_max_area_frac: 0.3  # fraction of the image; more change than this (lighting, shake) is not searched
+
+disparity:
+  inner_width_frac: 0.56     # fraction of box width; measured inner face (excludes background and ears)
+  inner_height_frac: 0.64    # fraction of box height; measured inner face (excludes hair and chin)
+  inner_center_y_frac: 0.56  # fraction of box height from the top; vertical centre of the inner face
+  center_y_frac: 0.5         # fraction of box height from the top; the reported face centre point
+  max_inner_width_px: 56     # px; larger faces are measured on images downscaled by 2, 4, ...
+  window_radius_px: 3        # px at the measuring scale; ZNCC window is (2r+1)^2
+  min_coarse_zncc: 0.3       # correlation; whole-face match needed along the epipolar line
+  min_zncc: 0.5              # correlation; per-pixel matches below are rejected
+  min_texture_grey: 1.5      # grey levels; windows with less standard deviation are rejected
+  lr_tolerance_px: 1.0       # px at the measuring scale; left-right consistency tolerance
+  relief_frac: 0.12          # fraction of the disparity; per-pixel search around the face's disparity
+  min_relief_px: 2           # px at the measuring scale; per-pixel search at least this wide each way
+  presmooth_sigma_px: 0.7    # px at the measuring scale; Gaussian applied before matching
+  refine_iterations: 8       # count; Gauss-Newton iterations of the whole-face refinement (0 = off)
+  min_valid_fraction: 0.2    # fraction of inner-face pixels that must pass every check
+  sigma_floor_px: 0.012      # px; added in quadrature: residual interpolation/JPEG bias not in the noise term
+  center_sigma_frac: 0.02    # fraction of box width; uncertainty of the face centre's position
+
+tracker:
+  max_coast_frames: 2      # frames; a face the detector misses is still reported this long at its predicted box
+  max_lost_frames: 10      # frames; a face without detection or depth this long loses its id
+  velocity_gain: 0.7       # 0..1; how fast the predicted box motion follows new detections
+  box_smoothing: 0.0       # 0..1; weight of the prediction in the reported box (0 = detector's box)
+  coast_confidence: 0.7    # factor; confidence multiplier per frame a face is reported undetected
+
+filter:
+  enabled: false           # true: constant-velocity Kalman filter per face; false: raw per-frame values
+  accel_sigma_mps2: 4.0    # m/s^2; white-noise acceleration of a head (brisk head movements)
+  reset_innovation_sigma: 4  # sigma; a jump beyond this restarts the filter at the new value
+
+capture:
+  left_device: ""          # path; /dev/v4l/by-id/... (stable), /dev/v4l/by-path/... or /dev/videoN
+  right_device: ""         # path; the right camera, as left_device
+  pixel_format: auto       # auto, MJPG, YUYV or GREY
+  width: 640               # px asked for (the driver may change it; logged)
+  height: 480              # px asked for
+  fps: 30.0                # frames per second asked for
+  buffer_count: 3          # count; mmap buffers per camera (2..4 keeps frames fresh)
+  pair_tolerance_ms: -1.0  # ms; largest left/right timestamp difference of a pair; < 0 = half a frame period
+  frame_timeout_ms: 2000   # ms; a camera silent this long is treated as stalled and reopened
+  reopen_backoff_min_ms: 200   # ms; first retry delay after a camera is lost
+  reopen_backoff_max_ms: 5000  # ms; longest retry delay
+  controls:
+    exposure: auto         # auto, manual or leave
+    exposure_time_100us: -1  # 100 us units; manual exposure time; -1 = leave as is
+    gain: -1               # driver units; -1 = leave as is
+    white_balance: auto    # auto, manual or leave
+    white_balance_temperature_k: -1  # kelvin, with manual white balance; -1 = leave as is
+    power_line_frequency_hz: -1      # Hz; 0 (off), 50 or 60; -1 = leave as is
+
+source:
+  replay: demo             # path; session replayed when no source flag is given and no camera is present
+  pace: realtime           # realtime (recorded timestamps) or fast (as fast as processed)
+  fps: 30.0                # frames per second given to image sequences (they have no timestamps)
+
+run:
+  calibration: ""          # path; calibration when --calib is not given; "" = the replayed session's calibration.yaml
+  format: text             # text or jsonl
+  opencv_threads: 1        # threads OpenCV may use; 0 = OpenCV's default (all cores)

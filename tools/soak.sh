@@ -1,0 +1,135 @@
+#!/usr/bin/env bash
+# Soak test: runs `stereodist run --replay config/demo --loop --pace fast --format jsonl` for
+# MINUTES and samples its resident memory, open file descriptors, threads, CPU time and output
+# every 10 s. Then stops it with SIGINT (it must end cleanly, exit 0 or 130) and prints the
+# growth: RSS after the first minute (warm-up: caches, detector, thread stacks) against the
+# end and the peak, and the fd count.
+#
+#   tools/soak.sh MINUTES [-- extra run args...]
+#   STEREODIST_BUILD_DIR=build-x tools/soak.sh 30     # binary of another build (default build)
+#   SOAK_INTERVAL_S=10 SOAK_OUT=DIR                    # sampling period, where results go
+#
+# Results in SOAK_OUT (default BUILD/soak): samples.csv, stderr.log, summary.txt. Exit 0 when
+# RSS grew less than 1 MiB after the first minute, no fd was leaked and the run ended
+# cleanly; 1 otherwise; 2 for bad arguments.
+# The vivid part of the issue (a live pair unplugged and replugged every minute under qemu)
+# is not implemented here.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+minutes=${1:-}
+if ! [[ "$minutes" =~ ^[0-9]+$ ]] || [ "$minutes" -lt 2 ]; then
+  echo "usage: tools/soak.sh MINUTES (at least 2) [-- extra run args...]" >&2
+  exit 2
+fi
+shift
+[ "${1:-}" = "--" ] && shift
+build=${STEREODIST_BUILD_DIR:-build}
+bin="$build/src/app/stereodist"
+[ -x "$bin" ] || { echo "tools/soak.sh: $bin is not built (tools/bootstrap.sh)" >&2; exit 2; }
+interval=${SOAK_INTERVAL_S:-10}
+out=${SOAK_OUT:-$build/soak}
+mkdir -p "$out"
+samples="$out/samples.csv"
+hz=$(getconf CLK_TCK)
+page_kb=$(( $(getconf PAGESIZE) / 1024 ))
+
+# Output lines are counted, not kept (the pace is as fast as the machine goes).
+lines_file="$out/output_lines"
+rm -f "$lines_file"
+("$bin" run --replay config/demo --loop --pace fast --format jsonl "$@" 2> "$out/stderr.log" |
+   wc -l > "$lines_file") &
+pipeline=$!
+pid=""
+for _ in $(seq 50); do
+  pid=$(pgrep -P "$pipeline" -x stereodist || true)
+  [ -n "$pid" ] && break
+  # The subshell may exec the pipeline's first command itself.
+  if [ "$(cat /proc/$pipeline/comm 2> /dev/null)" = stereodist ]; then pid=$pipeline; break; fi
+  sleep 0.1
+done
+[ -n "$pid" ] || { echo "tools/soak.sh: stereodist did not start; see $out/stderr.log" >&2; exit 1; }
+
+echo "elapsed_s,rss_kb,fds,threads,cpu_s,written_bytes" > "$samples"
+start=$(date +%s)
+end=$(( start + minutes * 60 ))
+sample() {
+  local now rss fds thr cpu wchar
+  now=$(( $(date +%s) - start ))
+  [ -r "/proc/$pid/statm" ] || return 1
+  rss=$(( $(awk '{print $2}' "/proc/$pid/statm") * page_kb ))
+  fds=$(find "/proc/$pid/fd" -mindepth 1 -maxdepth 1 2> /dev/null | wc -l)
+  thr=$(awk '/^Threads:/{print $2}' "/proc/$pid/status")
+  # utime and stime are fields 14 and 15; the command name (field 2) has no spaces here.
+  cpu=$(awk -v hz="$hz" '{printf "%.1f", ($14 + $15) / hz}' "/proc/$pid/stat")
+  wchar=$(awk '/^wchar:/{print $2}' "/proc/$pid/io" 2> /dev/null || echo 0)
+  echo "$now,$rss,$fds,$thr,$cpu,$wchar" >> "$samples"
+}
+alive=1
+while [ "$(date +%s)" -lt "$end" ]; do
+  sample || { alive=0; break; }
+  sleep "$interval"
+done
+[ $alive = 1 ] && sample || alive=0
+
+rc=0
+if [ $alive = 1 ]; then
+  kill -INT "$pid"
+  for _ in $(seq 100); do kill -0 "$pid" 2> /dev/null || break; sleep 0.1; done
+  if kill -0 "$pid" 2> /dev/null; then
+    echo "tools/soak.sh: stereodist did not stop 10 s after SIGINT" >&2
+    kill -KILL "$pid"
+    rc=1
+  fi
+fi
+wait "$pipeline" 2> /dev/null || true
+run_status=$(sed -n '$p' "$out/stderr.log" 2> /dev/null || true)
+
+summary=$(awk -F, -v minutes="$minutes" -v alive="$alive" '
+  NR == 1 { next }
+  { t[NR] = $1; rss[NR] = $2; fd[NR] = $3; thr[NR] = $4; cpu[NR] = $5; n = NR }
+  END {
+    # The reference: the first sample at or after 60 s.
+    for (i = 2; i <= n; ++i) if (t[i] >= 60) { ref = i; break }
+    peak = 0; fdmin = 1e9; fdmax = 0
+    for (i = ref; i <= n; ++i) {
+      if (rss[i] > peak) peak = rss[i]
+      if (fd[i] < fdmin) fdmin = fd[i]
+      if (fd[i] > fdmax) fdmax = fd[i]
+    }
+    printf "duration_s %d\nsamples %d\nrss_start_kb %d\nrss_1min_kb %d\nrss_end_kb %d\n", \
+      t[n], n - 1, rss[2], rss[ref], rss[n]
+    printf "rss_peak_after_1min_kb %d\nrss_growth_after_1min_kb %d\nrss_peak_growth_after_1min_kb %d\n", \
+      peak, rss[n] - rss[ref], peak - rss[ref]
+    # A frame file being read can be open at a sample: compare the lowest count of three
+    # samples at one minute with the lowest of the last three.
+    a = 1e9; b = 1e9
+    for (i = ref; i <= n && i < ref + 3; ++i) if (fd[i] < a) a = fd[i]
+    for (i = (n - 2 > ref ? n - 2 : ref); i <= n; ++i) if (fd[i] < b) b = fd[i]
+    printf "fds_start %d\nfds_min_after_1min %d\nfds_max_after_1min %d\nfds_end %d\n", \
+      fd[2], fdmin, fdmax, fd[n]
+    printf "fds_base_1min %d\nfds_base_end %d\n", a, b
+    printf "threads_end %d\ncpu_s %.1f\nalive_at_end %d\n", thr[n], cpu[n], alive
+  }' "$samples")
+{
+  echo "$summary"
+  echo "output_lines $(cat "$lines_file" 2> /dev/null || echo 0)"
+  echo "last_stderr_line $run_status"
+} | tee "$out/summary.txt"
+
+growth=$(awk '/^rss_growth_after_1min_kb/{print $2}' <<< "$summary")
+fd1=$(awk '/^fds_base_1min/{print $2}' <<< "$summary")
+fd2=$(awk '/^fds_base_end/{print $2}' <<< "$summary")
+if [ "$alive" != 1 ]; then
+  echo "tools/soak.sh: FAIL: stereodist ended before the soak did; see $out/stderr.log" >&2
+  rc=1
+fi
+if [ "$growth" -ge 1024 ]; then
+  echo "tools/soak.sh: FAIL: RSS grew $growth kB after the first minute" >&2
+  rc=1
+fi
+if [ "$fd2" -gt "$fd1" ]; then
+  echo "tools/soak.sh: FAIL: open fds grew from $fd1 (1 min) to $fd2 (end)" >&2
+  rc=1
+fi
+[ $rc = 0 ] && echo "tools/soak.sh: PASS ($minutes min)" >&2
+exit $rc
