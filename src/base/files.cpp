@@ -16,6 +16,8 @@
 #include <random>
 #include <sstream>
 
+#include "stereodist/base/unique_fd.h"
+
 namespace stereodist {
 
 namespace fs = std::filesystem;
@@ -31,29 +33,32 @@ Status WriteFileAtomic(const fs::path& path, std::string_view data, bool overwri
   std::string tmpl = (dir / ("." + path.filename().string() + ".tmpXXXXXX")).string();
   std::vector<char> name(tmpl.begin(), tmpl.end());
   name.push_back('\0');
-  int fd = ::mkstemp(name.data());
-  if (fd < 0) {
+  UniqueFd fd(::mkstemp(name.data()));
+  if (!fd.valid()) {
     return MakeError(ErrorCode::kIo,
                      path.string() + ": cannot create a temporary file: " + std::strerror(errno));
   }
   const char* p = data.data();
   size_t left = data.size();
   while (left > 0) {
-    ssize_t n = ::write(fd, p, left);
+    ssize_t n = ::write(fd.get(), p, left);
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) {
       int err = errno;
-      ::close(fd);
+      fd.Reset();
       ::unlink(name.data());
       return MakeError(ErrorCode::kIo, path.string() + ": write failed: " + std::strerror(err));
     }
     p += n;
     left -= static_cast<size_t>(n);
   }
-  ::fchmod(fd, 0644);
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
+  ::fchmod(fd.get(), 0644);
+  // close(2) is checked too (NFS reports write errors there); the descriptor is released to it.
+  if (::fsync(fd.get()) != 0 || ::close(fd.Release()) != 0) {
+    const int err = errno;
+    fd.Reset();  // still open if fsync failed
     ::unlink(name.data());
-    return MakeError(ErrorCode::kIo, path.string() + ": cannot flush: " + std::strerror(errno));
+    return MakeError(ErrorCode::kIo, path.string() + ": cannot flush: " + std::strerror(err));
   }
   if (!overwrite) {
     // link(2) fails if the target appeared meanwhile, so a concurrent writer is never clobbered.

@@ -91,5 +91,21 @@ TEST(OpenLiveSource, NeedsBothCameras) {
   EXPECT_NE(s.error().message.find("--right"), std::string::npos);
 }
 
+size_t OpenFdCount() {
+  size_t n = 0;
+  for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator("/proc/self/fd")) ++n;
+  return n;
+}
+
+// Every descriptor V4l2Device::Open makes is owned (UniqueFd): failed opens leak none.
+TEST(V4l2Device, FailedOpensLeakNoDescriptor) {
+  const size_t before = OpenFdCount();
+  for (int i = 0; i < 50; ++i) {
+    auto d = V4l2Device::Open("/dev/null");  // a character device, but QUERYCAP fails
+    ASSERT_FALSE(d);
+  }
+  EXPECT_EQ(OpenFdCount(), before);
+}
+
 }  // namespace
 }  // namespace stereodist

@@ -6,6 +6,7 @@
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 #include <thread>
+#include <type_traits>
 
 #include "stereodist/base/files.h"
 #include "test_util.h"
@@ -17,6 +18,10 @@ namespace fs = std::filesystem;
 using testing::TempDir;
 
 const fs::path kCalibData = fs::path(STEREODIST_TEST_DATA_DIR) / "opencv-stereo-calib";
+
+// Issue 10 item 11: a copy would share (and close twice) the index descriptor.
+static_assert(!std::is_copy_constructible_v<SessionWriter> &&
+              !std::is_copy_assignable_v<SessionWriter>);
 
 std::vector<StereoFrame> Drain(FrameSource& src) {
   std::vector<StereoFrame> out;
