@@ -21,6 +21,13 @@ inline constexpr int kSessionFormatVersion = 1;
 inline constexpr const char* kManifestFile = "manifest.json";
 inline constexpr const char* kIndexFile = "index.csv";
 inline constexpr const char* kGroundTruthFile = "ground_truth.csv";
+// Files a session may also hold: the rig's calibration, and a synthetic scene's depth truth.
+inline constexpr const char* kSessionCalibrationFile = "calibration.yaml";
+inline constexpr const char* kSessionDepthTruthFile = "depth_truth.pfm";
+// Largest frame width or height a manifest may declare, px.
+inline constexpr int kMaxSessionImageSidePx = 8192;
+// Index timestamps further apart than this (same camera, consecutive lines) get a warning.
+inline constexpr int64_t kTimestampJumpWarnNs = 10'000'000'000;
 
 // One camera as the driver reported it.
 struct CameraInfo {
@@ -76,14 +83,24 @@ struct GroundTruthFace {
   std::array<double, 4> box_px{};  // x, y, w, h of the face in the rectified left image
 };
 
+// True for a name a session folder consists of: manifest.json, index.csv, ground_truth.csv,
+// calibration.yaml, depth_truth.pfm, left_/right_NNNNNN.{jpg,png}, and the temporary
+// ".NAME.tmpXXXXXX" a writer killed mid-write leaves of any of them.
+bool IsSessionFileName(const std::string& name);
+
+// Whether a new session may be written to `dir`: it does not exist, is empty, or (with
+// `force`) is a format-v1 session (its manifest parses) holding nothing but session files.
+// The error (kInvalidArgument) names the file in the way.
+Status CheckSessionDestination(const std::filesystem::path& dir, bool force);
+
 // Appends frame pairs to a new session. Crash-safe: each frame file is written completely
 // (temporary name, rename) before its index line, and each index line goes out in one
 // write(2), so a SIGKILL leaves only complete entries and at most a torn last line.
 // Thread-bound.
 class SessionWriter {
  public:
-  // Creates `dir` (must not exist, or be empty; with `force` an existing session is replaced)
-  // and writes the manifest.
+  // Creates `dir` and writes the manifest. `dir` must pass CheckSessionDestination; with
+  // `force` an existing session's files (and only those) are removed first.
   static Result<std::unique_ptr<SessionWriter>> Create(const std::filesystem::path& dir,
                                                        const Manifest& manifest, bool force);
   ~SessionWriter();
@@ -124,7 +141,10 @@ struct Session {
 };
 
 // Reads a session directory. A corrupt line in the middle of the index is an error naming
-// file and line; a torn last line (no newline, or too few fields) is only a warning.
+// file and line; a torn last line (no newline, or too few fields) is only a warning, and so
+// is a timestamp going back or jumping ahead (with the line). The manifest's keys are
+// validated (types, kind, timestamp_source, pixel_format, fps > 0) and each camera's
+// width/height and pixel format checked against its first frame's header.
 Result<Session> ReadSession(const std::filesystem::path& dir);
 
 }  // namespace stereodist

@@ -1,0 +1,23 @@
+# Writes the page's files into one C++ header as raw string literals, so the binary carries
+# its page (no install path to find at run time, nothing fetched at build time).
+# cmake -DOUT=header.h -DNAMES="kIndexHtml|kAppJs" -DFILES="a.html|b.js" -P embed_assets.cmake
+string(REPLACE "|" ";" NAMES "${NAMES}")
+string(REPLACE "|" ";" FILES "${FILES}")
+set(text "// Generated from src/web/assets by embed_assets.cmake; do not edit.\n#pragma once\n")
+string(APPEND text "#include <string_view>\nnamespace stereodist::web::assets {\n")
+list(LENGTH NAMES count)
+math(EXPR last "${count} - 1")
+foreach(i RANGE ${last})
+  list(GET NAMES ${i} name)
+  list(GET FILES ${i} file)
+  file(READ ${file} content)
+  string(FIND "${content}" ")SDWEB\"" clash)
+  if(NOT clash EQUAL -1)
+    message(FATAL_ERROR "${file} contains the raw string delimiter )SDWEB\"")
+  endif()
+  string(APPEND text "inline constexpr std::string_view ${name} = R\"SDWEB(${content})SDWEB\";\n")
+endforeach()
+string(APPEND text "}  // namespace stereodist::web::assets\n")
+file(WRITE ${OUT}.tmp "${text}")
+file(COPY_FILE ${OUT}.tmp ${OUT} ONLY_IF_DIFFERENT)
+file(REMOVE ${OUT}.tmp)
