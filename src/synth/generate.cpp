@@ -57,6 +57,31 @@ std::shared_ptr<TexturedPlane> MakeWall(const StereoRig& rig, double z_m, uint64
                                          Eigen::Vector3d::UnitY(), true);
 }
 
+// One camera's image of a moving scene captured at `frame` (left frame periods; the centre
+// row's exposure midpoint): with a rolling shutter each band of rows is rendered at its own
+// instant, with an exposure time each band averages sub-frames spread over it.
+template <typename SceneAt>
+cv::Mat RenderAtCapture(const Renderer& renderer, const CommonOptions& o, double frame,
+                        const SceneAt& scene_at) {
+  if (o.rolling_shutter_ms <= 0 && o.exposure_ms <= 0) return renderer.Render(scene_at(frame));
+  const int h = renderer.camera().height(), w = renderer.camera().width();
+  const int band = o.rolling_shutter_ms > 0 ? 8 : h;
+  const int samples =
+      o.exposure_ms > 0 ? std::clamp(static_cast<int>(std::ceil(o.exposure_ms)) + 1, 3, 9) : 1;
+  const double frames_per_ms = o.fps * 1e-3;
+  cv::Mat out = cv::Mat::zeros(h, w, CV_32FC3);
+  for (int y0 = 0; y0 < h; y0 += band) {
+    const int y1 = std::min(h, y0 + band);
+    const double row_frac = h > 1 ? (0.5 * (y0 + y1 - 1)) / (h - 1) - 0.5 : 0.0;
+    const double t_row = frame + row_frac * o.rolling_shutter_ms * frames_per_ms;
+    for (int k = 0; k < samples; ++k) {
+      const double t = t_row + ((k + 0.5) / samples - 0.5) * o.exposure_ms * frames_per_ms;
+      renderer.RenderRowsInto(scene_at(t), y0, y1, 1.0f / samples, &out);
+    }
+  }
+  return out;
+}
+
 double Triangle(double p) {
   p -= std::floor(p);
   return 1.0 - std::abs(2.0 * p - 1.0);
@@ -88,11 +113,24 @@ bool CommonOptions::IsValid(std::string* error) const {
   if (!(fps > 0.5 && fps <= 1000)) return Fail(error, "fps must be in (0.5, 1000]");
   if (jpeg_quality < 1 || jpeg_quality > 100)
     return Fail(error, "--jpeg-quality must be in 1..100");
-  if (!(right_skew_ms >= 0 && right_skew_ms < 0.25e3 / fps)) {
-    return Fail(error, "right skew must be >= 0 and below a quarter frame period");
+  const double period_ms = 1e3 / fps;
+  if (!(std::abs(right_skew_ms) <= 0.5 * period_ms)) {
+    return Fail(error, "--skew-ms must be within +-half a frame period");
   }
-  if (!(timestamp_jitter_ms >= 0 && 3 * timestamp_jitter_ms < 0.25e3 / fps)) {
-    return Fail(error, "timestamp jitter must be >= 0 and 3 sigma below a quarter frame period");
+  if (!(std::abs(right_clock_ppm) <= 20000))
+    return Fail(error, "--clock-ppm must be within +-20000");
+  if (!(std::abs(timestamp_offset_ms) <= period_ms)) {
+    return Fail(error, "--timestamp-offset-ms must be within +-one frame period");
+  }
+  if (!(timestamp_jitter_ms >= 0 && 3 * timestamp_jitter_ms < 0.25 * period_ms)) {
+    return Fail(error,
+                "--timestamp-jitter-ms must be >= 0 and 3 sigma below a quarter frame period");
+  }
+  if (!(rolling_shutter_ms >= 0 && rolling_shutter_ms <= period_ms)) {
+    return Fail(error, "--rolling-shutter-ms must be in [0, one frame period]");
+  }
+  if (!(exposure_ms >= 0 && exposure_ms <= period_ms)) {
+    return Fail(error, "--exposure-ms must be in [0, one frame period]");
   }
   return true;
 }
@@ -114,7 +152,44 @@ bool FacesOptions::IsValid(std::string* error) const {
   }
   if (!(max_yaw_deg >= 0 && max_yaw_deg <= 45))
     return Fail(error, "max yaw must be in [0, 45] deg");
+  if (motion != "sweep" && motion != "walk")
+    return Fail(error, "--motion '" + motion + "' is not one of sweep, walk");
+  if (motion == "walk" && faces != 1) return Fail(error, "--motion walk renders one face");
+  if (!(lateral_speed_mps >= 0 && lateral_speed_mps <= 1.0))
+    return Fail(error, "--lateral-speed-mps must be in [0, 1]");
+  if (!(depth_speed_mps >= 0 && depth_speed_mps <= 1.0))
+    return Fail(error, "--depth-speed-mps must be in [0, 1]");
   return true;
+}
+
+std::vector<PairCapture> PairCaptures(const CommonOptions& o, int left_frames) {
+  const double period_s = 1.0 / o.fps;
+  const double right_period_s = period_s * (1.0 + o.right_clock_ppm * 1e-6);
+  const double skew0_s = o.right_skew_ms * 1e-3;
+  std::vector<PairCapture> out;
+  out.reserve(static_cast<size_t>(left_frames));
+  // Right frame k is captured at skew0 + k * right_period; its sequence number is k rebased so
+  // that the first pair's right frame is 0.
+  int64_t k0 = 0;
+  bool have_k0 = false;
+  int64_t last_k = std::numeric_limits<int64_t>::min();
+  for (int i = 0; i < left_frames; ++i) {
+    const double tl = i * period_s;
+    const int64_t k = std::llround((tl - skew0_s) / right_period_s);
+    if (k <= last_k) continue;  // that right frame is taken: this left frame goes unpaired
+    if (!have_k0) {
+      k0 = k;
+      have_k0 = true;
+    }
+    last_k = k;
+    PairCapture c;
+    c.left_sequence = static_cast<uint64_t>(i);
+    c.right_sequence = static_cast<uint64_t>(k - k0);
+    c.left_s = tl;
+    c.right_s = skew0_s + static_cast<double>(k) * right_period_s;
+    out.push_back(c);
+  }
+  return out;
 }
 
 bool ChessboardOptions::IsValid(std::string* error) const {
@@ -163,7 +238,73 @@ double FaceDepth(const FacesOptions& o, int frame, int face) {
 
 }  // namespace
 
-FacePose FaceTrajectory(const FacesOptions& o, const StereoRig& rig, int frame, int face) {
+namespace {
+
+// The visible range of the face centre at depth z: u (px, rectified left) such that the
+// face box plus a margin is inside both rectified views; likewise v.
+struct VisibleRange {
+  double u_lo, u_hi, v_lo, v_hi;
+};
+VisibleRange Visible(const FacesOptions& o, const StereoRig& rig, double z) {
+  const double f = rig.rect_focal_px();
+  const int w = rig.spec().width, h = rig.spec().height;
+  const double margin_px = 4.0;
+  const double half_box_m = 0.55 * o.face_width_m + 0.01;
+  const double hw = f * half_box_m / z;
+  return {margin_px + f * rig.baseline_m() / z + hw, w - 1 - margin_px - hw, margin_px + hw,
+          h - 1 - margin_px - hw};
+}
+
+// Walk: smooth motion with seeded phases; `t_s` seconds since the first left frame.
+FacePose WalkPose(const FacesOptions& o, const StereoRig& rig, double t_s) {
+  const std::array<double, 6> ph = FacePhases(o.common.seed, 0);
+  const double f = rig.rect_focal_px(), cx = rig.rect_cx_px(), cy = rig.rect_cy_px();
+  // Depth: 0.75 cos(w t) + 0.25 cos(2.3 w t) spans [-1, 1] at most; peak speed <= 1.325 A w.
+  const double az = 0.5 * (o.max_depth_m - o.min_depth_m),
+               zc = 0.5 * (o.max_depth_m + o.min_depth_m);
+  const double wz = o.depth_speed_mps / (1.325 * std::max(az, 1e-6));
+  const double z =
+      zc - az * (0.75 * std::cos(wz * t_s + ph[0]) + 0.25 * std::cos(2.3 * wz * t_s + ph[1]));
+  // Sideways: the x range visible at the nearest depth (the narrowest in metres).
+  const VisibleRange r = Visible(o, rig, o.min_depth_m);
+  const double x_lo = (r.u_lo - cx) / f * o.min_depth_m, x_hi = (r.u_hi - cx) / f * o.min_depth_m;
+  const double y_lo = (r.v_lo - cy) / f * o.min_depth_m, y_hi = (r.v_hi - cy) / f * o.min_depth_m;
+  const double ax = 0.45 * std::max(x_hi - x_lo, 0.0), xc = 0.5 * (x_lo + x_hi);
+  // 0.7 sin(w t) + 0.3 sin(2.9 w t): peak speed <= 1.57 A w.
+  const double wx = o.lateral_speed_mps / (1.57 * std::max(ax, 1e-6));
+  const double x =
+      xc + ax * (0.7 * std::sin(wx * t_s + ph[2]) + 0.3 * std::sin(2.9 * wx * t_s + ph[3]));
+  // A slow nod up and down, at most a third of the sideways speed.
+  const double ay = 0.3 * std::max(y_hi - y_lo, 0.0), yc = 0.5 * (y_lo + y_hi);
+  const double wy = o.lateral_speed_mps / (3.0 * std::max(ay, 1e-6));
+  const double y = yc + ay * std::sin(wy * t_s + ph[4]);
+  FacePose pose;
+  pose.centre_world = Eigen::Vector3d(x, y, z);
+  pose.yaw_rad =
+      std::atan2(x - rig.baseline_m() / 2, z) + o.max_yaw_deg * kDeg * std::sin(0.6 * t_s + ph[5]);
+  return pose;
+}
+
+FacePose SweepPose(const FacesOptions& o, const StereoRig& rig, int frame, int face);
+
+}  // namespace
+
+FacePose FaceTrajectory(const FacesOptions& o, const StereoRig& rig, double frame, int face) {
+  if (o.motion == "walk") return WalkPose(o, rig, frame / o.common.fps);
+  const double f0 = std::floor(frame);
+  const double a = frame - f0;
+  const FacePose p0 = SweepPose(o, rig, static_cast<int>(f0), face);
+  if (a == 0.0) return p0;
+  const FacePose p1 = SweepPose(o, rig, static_cast<int>(f0) + 1, face);
+  FacePose p;
+  p.centre_world = (1 - a) * p0.centre_world + a * p1.centre_world;
+  p.yaw_rad = (1 - a) * p0.yaw_rad + a * p1.yaw_rad;
+  return p;
+}
+
+namespace {
+
+FacePose SweepPose(const FacesOptions& o, const StereoRig& rig, int frame, int face) {
   const double p = (frame + 0.5) / o.frames;
   const double two_pi = 2 * M_PI;
   const std::array<double, 6> ph = FacePhases(o.common.seed, face);
@@ -219,6 +360,8 @@ FacePose FaceTrajectory(const FacesOptions& o, const StereoRig& rig, int frame, 
   return pose;
 }
 
+}  // namespace
+
 Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
   std::string err;
   if (!o.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, err);
@@ -266,7 +409,12 @@ Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
              {"face_photos", faces_json},
              {"ground_truth",
               "rectified left frame of calibration.yaml; point = face centre on the card "
-              "(centre of the photo's Haar face box); box = that face box projected with P1"},
+              "(centre of the photo's Haar face box); box = that face box projected with P1; "
+              "time = the LEFT frame's capture instant (its timestamp without the stamping "
+              "jitter); each camera is rendered at its own capture instant"},
+             {"motion", o.motion},
+             {"lateral_speed_mps", o.motion == "walk" ? o.lateral_speed_mps : 0.0},
+             {"depth_speed_mps", o.motion == "walk" ? o.depth_speed_mps : 0.0},
              {"rig", internal::RigJson(o.common, *rig)}};
   auto out = FrameOutput::Open(o.common, m, rig->calibration());
   if (!out) return out.error();
@@ -274,22 +422,38 @@ Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
   auto wall = MakeWall(*rig, o.background_depth_m, MixSeed(o.common.seed, 11), 1.0);
   Renderer renderers[2] = {Renderer(rig->camera(0)), Renderer(rig->camera(1))};
   const SensorSpec* sensors[2] = {&o.common.left_sensor, &o.common.right_sensor};
+  std::vector<CardGeometry> geometry;
+  for (int k = 0; k < o.faces; ++k) geometry.push_back(CardFor(photos[k], o));
+  // The scene as it is at time `frame` (left frame periods); `cards` gets the face cards.
+  auto scene_at = [&](double frame, std::vector<std::shared_ptr<CylinderCard>>* cards) {
+    Scene scene;
+    scene.Add(wall);
+    for (int k = 0; k < o.faces; ++k) {
+      const FacePose pose = FaceTrajectory(o, *rig, frame, k);
+      const Eigen::Matrix3d rot =
+          Eigen::AngleAxisd(pose.yaw_rad, Eigen::Vector3d::UnitY()).toRotationMatrix();
+      auto card =
+          std::make_shared<CylinderCard>(photos[k].texture, geometry[k], rot, pose.centre_world);
+      scene.Add(card);
+      if (cards) cards->push_back(card);
+    }
+    return scene;
+  };
 
   GenerateSummary summary;
   summary.out_dir = o.common.out_dir;
   double render_ms = 0, sensor_ms = 0;
   bool warned = false;
-  for (int i = 0; i < o.frames; ++i) {
-    Scene scene;
-    scene.Add(wall);
+  const std::vector<PairCapture> captures = PairCaptures(o.common, o.frames);
+  for (size_t j = 0; j < captures.size(); ++j) {
+    const PairCapture& cap = captures[j];
+    const double frame_left = cap.left_s * o.common.fps;
+    std::vector<std::shared_ptr<CylinderCard>> cards;
+    scene_at(frame_left, &cards);
     std::vector<GroundTruthFace> gts;
     for (int k = 0; k < o.faces; ++k) {
-      FacePose pose = FaceTrajectory(o, *rig, i, k);
-      const CardGeometry g = CardFor(photos[k], o);
-      Eigen::Matrix3d rot =
-          Eigen::AngleAxisd(pose.yaw_rad, Eigen::Vector3d::UnitY()).toRotationMatrix();
-      auto card = std::make_shared<CylinderCard>(photos[k].texture, g, rot, pose.centre_world);
-      scene.Add(card);
+      const FacePose pose = FaceTrajectory(o, *rig, frame_left, k);
+      const CylinderCard* card = cards[k].get();
       // Ground truth: the face box outline on the card, projected into the rectified left view.
       const double bw = photos[k].face_box_px.width * photos[k].texel_m;
       const double bh = photos[k].face_box_px.height * photos[k].texel_m;
@@ -309,7 +473,7 @@ Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
         }
       }
       GroundTruthFace gt;
-      gt.pair_id = static_cast<uint64_t>(i);
+      gt.pair_id = static_cast<uint64_t>(j);
       gt.face = k;
       gt.depth_m = pose.centre_world.z();
       gt.xyz_m = {pose.centre_world.x(), pose.centre_world.y(), pose.centre_world.z()};
@@ -317,30 +481,36 @@ Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
       gts.push_back(gt);
     }
     cv::Mat img[2];
+    const double capture_s[2] = {cap.left_s, cap.right_s};
     for (int c = 0; c < 2; ++c) {
       auto t0 = Clock::now();
-      cv::Mat radiance = renderers[c].Render(scene);
+      const cv::Mat radiance =
+          RenderAtCapture(renderers[c], o.common, capture_s[c] * o.common.fps,
+                          [&](double frame) { return scene_at(frame, nullptr); });
       render_ms += MsSince(t0);
       t0 = Clock::now();
-      img[c] = ApplySensor(radiance, *sensors[c], MixSeed(o.common.seed, i, 100 + c));
+      img[c] = ApplySensor(radiance, *sensors[c], MixSeed(o.common.seed, j, 100 + c));
       sensor_ms += MsSince(t0);
     }
     if (gts.size() == 2 && gts[0].box_px[0] + gts[0].box_px[2] > gts[1].box_px[0] && !warned) {
       spdlog::warn(
           "faces: the two faces overlap from frame {} on; the view is too narrow for "
           "both at --min-depth-m {}",
-          i, o.min_depth_m);
+          j, o.min_depth_m);
       warned = true;
     }
-    if (Status s = (*out)->Write(static_cast<uint64_t>(i), img[0], img[1]); !s) return s.error();
+    if (Status s = (*out)->Write(static_cast<uint64_t>(j), img[0], img[1], cap); !s) {
+      return s.error();
+    }
     for (const auto& gt : gts) {
       if (Status s = (*out)->WriteGroundTruth(gt); !s) return s.error();
     }
   }
   if (Status s = (*out)->Finish(); !s) return s.error();
-  summary.frames = o.frames;
-  summary.render_ms_per_camera = render_ms / (2.0 * o.frames);
-  summary.sensor_encode_ms_per_camera = (sensor_ms + (*out)->encode_ms()) / (2.0 * o.frames);
+  summary.frames = static_cast<int>(captures.size());
+  const double n_cam = 2.0 * std::max<size_t>(captures.size(), 1);
+  summary.render_ms_per_camera = render_ms / n_cam;
+  summary.sensor_encode_ms_per_camera = (sensor_ms + (*out)->encode_ms()) / n_cam;
   summary.total_s = MsSince(t_start) / 1000.0;
   return summary;
 }

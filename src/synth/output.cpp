@@ -61,7 +61,17 @@ nlohmann::json RigJson(const CommonOptions& o, const StereoRig& rig) {
           {"fps", o.fps},
           {"timestamp_base_ns", o.timestamp_base_ns},
           {"right_skew_ms", o.right_skew_ms},
+          {"right_clock_ppm", o.right_clock_ppm},
+          {"timestamp_offset_ms", o.timestamp_offset_ms},
           {"timestamp_jitter_ms", o.timestamp_jitter_ms},
+          {"rolling_shutter_ms", o.rolling_shutter_ms},
+          {"exposure_ms", o.exposure_ms},
+          {"clock_model",
+           "each camera rendered at its own capture instant: left frame i at i / fps, right "
+           "frame k at right_skew_ms + k / fps * (1 + right_clock_ppm 1e-6), each left frame "
+           "paired with the nearest right frame; right timestamps = capture + "
+           "timestamp_offset_ms; both + N(0, timestamp_jitter_ms) (not rendered); rolling "
+           "shutter: rows read out over rolling_shutter_ms centred on the capture instant"},
           {"world_frame", "rectified left camera frame of calibration.yaml (X_rect = R1 X_left)"}};
 }
 
@@ -129,6 +139,15 @@ Result<std::unique_ptr<FrameOutput>> FrameOutput::Open(const CommonOptions& o,
 }
 
 Status FrameOutput::Write(uint64_t pair_id, const cv::Mat& left, const cv::Mat& right) {
+  PairCapture c;
+  c.left_sequence = c.right_sequence = pair_id;
+  c.left_s = static_cast<double>(pair_id) / options_.fps;
+  c.right_s = c.left_s + options_.right_skew_ms * 1e-3;
+  return Write(pair_id, left, right, c);
+}
+
+Status FrameOutput::Write(uint64_t pair_id, const cv::Mat& left, const cv::Mat& right,
+                          const PairCapture& capture) {
   auto t0 = std::chrono::steady_clock::now();
   const CommonOptions& o = options_;
   std::vector<uint8_t> bytes[2];
@@ -157,17 +176,16 @@ Status FrameOutput::Write(uint64_t pair_id, const cv::Mat& left, const cv::Mat& 
     }
     return OkStatus();
   }
-  // Clock model: nominal frame times, a constant right-camera skew, small Gaussian jitter
-  // (clamped to 3 sigma so timestamps stay strictly increasing).
-  const double period_ns = 1e9 / o.fps;
+  // Timestamps: the capture instants, the right one misstated by a constant, and small
+  // Gaussian stamping jitter (clamped to 3 sigma so timestamps stay strictly increasing).
   const double sigma = o.timestamp_jitter_ms * 1e6;
   auto jitter = [&]() { return std::clamp(clock_rng_.gaussian(1.0), -3.0, 3.0) * sigma; };
-  const double nominal = static_cast<double>(pair_id) * period_ns;
   IndexCamera l, r;
-  l.sequence = pair_id;
-  r.sequence = pair_id;
-  l.timestamp_ns = o.timestamp_base_ns + std::llround(nominal + jitter());
-  r.timestamp_ns = o.timestamp_base_ns + std::llround(nominal + o.right_skew_ms * 1e6 + jitter());
+  l.sequence = capture.left_sequence;
+  r.sequence = capture.right_sequence;
+  l.timestamp_ns = o.timestamp_base_ns + std::llround(capture.left_s * 1e9 + jitter());
+  r.timestamp_ns = o.timestamp_base_ns +
+                   std::llround(capture.right_s * 1e9 + o.timestamp_offset_ms * 1e6 + jitter());
   const std::string ext = o.png ? "png" : "jpg";
   return writer_->Append(pair_id, l, bytes[0], ext, r, bytes[1], ext);
 }

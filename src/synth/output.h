@@ -19,7 +19,11 @@ class FrameOutput {
   static Result<std::unique_ptr<FrameOutput>> Open(const CommonOptions& options,
                                                    const Manifest& manifest,
                                                    const StereoCalibration& calib);
-  // Encodes (JPEG as MJPEG, or PNG) and stores one pair; timestamps from the clock model.
+  // Encodes (JPEG as MJPEG, or PNG) and stores one pair captured at `capture`: timestamps
+  // are the capture instants, the right one misstated by timestamp_offset_ms, plus jitter.
+  Status Write(uint64_t pair_id, const cv::Mat& left_bgr8, const cv::Mat& right_bgr8,
+               const PairCapture& capture);
+  // A still scene: pair `pair_id` at nominal frame times with the configured skew.
   Status Write(uint64_t pair_id, const cv::Mat& left_bgr8, const cv::Mat& right_bgr8);
   Status WriteGroundTruth(const GroundTruthFace& gt);
   // Flushes what images mode keeps until the end (ground_truth.csv).

@@ -51,6 +51,21 @@ cv::Mat Renderer::Render(const Scene& scene) const {
   return out;
 }
 
+void Renderer::RenderRowsInto(const Scene& scene, int row_begin, int row_end, float weight,
+                              cv::Mat* out) const {
+  const int w = camera_.width();
+  const Eigen::Vector3d o = camera_.CentreWorld();
+  cv::parallel_for_(cv::Range(row_begin, row_end), [&](const cv::Range& range) {
+    for (int y = range.start; y < range.end; ++y) {
+      cv::Vec3f* row = out->ptr<cv::Vec3f>(y);
+      for (int x = 0; x < w; ++x) {
+        const size_t i = static_cast<size_t>(y) * w + x;
+        row[x] += weight * scene.Trace(o, rays_[i].cast<double>(), pixel_angle_rad_[i]);
+      }
+    }
+  });
+}
+
 bool SensorSpec::IsValid(std::string* error) const {
   if (!(gain > 0.1 && gain < 10.0)) {
     if (error) *error = "sensor gain must be in (0.1, 10)";

@@ -101,7 +101,7 @@ TEST(SynthFaces, SessionGroundTruthMatchesTrajectory) {
     const auto& r = e.cams[1];
     EXPECT_GT(l.timestamp_ns, prev_l);
     prev_l = l.timestamp_ns;
-    EXPECT_NEAR((r.timestamp_ns - l.timestamp_ns) / 1e6, 1.2, 1.0);  // skew +- jitter, ms
+    EXPECT_NEAR((r.timestamp_ns - l.timestamp_ns) / 1e6, 0.0, 1.0);  // skew 0 +- jitter, ms
     auto gts = session->ground_truth.find(e.pair_id);
     ASSERT_NE(gts, session->ground_truth.end());
     ASSERT_EQ(gts->second.size(), 1u);
@@ -419,6 +419,78 @@ TEST(SynthPlanes, DepthTruthAndStereoConsistency) {
   EXPECT_LT(median, 0.15);
   EXPECT_LT(p90, 0.5);
   fs::remove_all(dir.parent_path());
+}
+
+// Free-running clocks: a constant skew either way, a drift that sweeps the whole +-half period
+// and wraps (dropping the left frame whose right partner is taken), each pair's instants exact.
+TEST(PairCaptures, ConstantSkewDriftAndWrap) {
+  CommonOptions o;
+  o.out_dir = "unused";
+  o.fps = 30;
+  for (double skew : {8.0, -8.0, 16.0}) {
+    o.right_skew_ms = skew;
+    o.right_clock_ppm = 0;
+    const auto caps = PairCaptures(o, 30);
+    ASSERT_EQ(caps.size(), 30u);
+    for (const auto& c : caps) {
+      EXPECT_NEAR(c.skew_ms(), skew, 1e-9);
+      EXPECT_EQ(c.left_sequence, c.right_sequence);
+    }
+  }
+  o.right_skew_ms = -16;
+  o.right_clock_ppm = 6700;  // +0.223 ms per frame
+  const auto caps = PairCaptures(o, 150);
+  ASSERT_GE(caps.size(), 148u);
+  ASSERT_LT(caps.size(), 150u);  // the wrap drops a left frame
+  double lo = 1e9, hi = -1e9;
+  for (size_t i = 0; i < caps.size(); ++i) {
+    lo = std::min(lo, caps[i].skew_ms());
+    hi = std::max(hi, caps[i].skew_ms());
+    EXPECT_LE(std::abs(caps[i].skew_ms()), 0.5e3 / 30 * (1 + 6700e-6) + 1e-9);
+    if (i) {
+      EXPECT_GT(caps[i].left_sequence, caps[i - 1].left_sequence);
+      EXPECT_GT(caps[i].right_sequence, caps[i - 1].right_sequence);
+    }
+  }
+  EXPECT_LT(lo, -15.5);
+  EXPECT_GT(hi, 16.0);
+  o.right_skew_ms = 20;
+  std::string e;
+  EXPECT_FALSE(o.IsValid(&e));
+}
+
+// The walk stays in the depth range and moves at (up to) its configured speeds.
+TEST(FaceTrajectory, WalkIsSmoothWithinItsSpeeds) {
+  FacesOptions o;
+  o.common.out_dir = "unused";
+  o.motion = "walk";
+  o.min_depth_m = 0.5;
+  o.max_depth_m = 1.5;
+  std::string e;
+  ASSERT_TRUE(o.IsValid(&e)) << e;
+  auto rig = StereoRig::Create(o.common.rig);
+  ASSERT_TRUE(rig.has_value());
+  double vx_max = 0, vz_max = 0;
+  const double dt_frames = 0.1;
+  for (double f = 0; f < 300; f += dt_frames) {
+    const FacePose a = FaceTrajectory(o, *rig, f, 0);
+    const FacePose b = FaceTrajectory(o, *rig, f + dt_frames, 0);
+    const Eigen::Vector3d v = (b.centre_world - a.centre_world) / (dt_frames / o.common.fps);
+    vx_max = std::max(vx_max, std::abs(v.x()));
+    vz_max = std::max(vz_max, std::abs(v.z()));
+    EXPECT_GE(a.centre_world.z(), o.min_depth_m - 1e-9);
+    EXPECT_LE(a.centre_world.z(), o.max_depth_m + 1e-9);
+  }
+  EXPECT_LE(vx_max, o.lateral_speed_mps * 1.01);
+  EXPECT_GT(vx_max, o.lateral_speed_mps * 0.6);
+  EXPECT_LE(vz_max, o.depth_speed_mps * 1.01);
+  EXPECT_GT(vz_max, o.depth_speed_mps * 0.6);
+  o.faces = 2;
+  EXPECT_FALSE(o.IsValid(&e));
+  o.faces = 1;
+  o.motion = "run";
+  EXPECT_FALSE(o.IsValid(&e));
+  EXPECT_NE(e.find("--motion"), std::string::npos);
 }
 
 }  // namespace

@@ -9,6 +9,10 @@
 //    xyz_m is that point, depth_m its Z.
 //  - box_px: x, y, w, h of the projection (P1) into the rectified left image of the face
 //    box's outline as it lies on the curved card (the box the Haar detector finds on the photo).
+//  - time: the face as it is at the LEFT frame's capture instant (its timestamp without the
+//    stamping jitter; with a rolling shutter, the instant of the image's centre row). Each
+//    camera is rendered at its own capture instant, so the right view of a moving face shows
+//    it where it is `skew` later or earlier.
 #pragma once
 
 #include <Eigen/Core>
@@ -37,8 +41,18 @@ struct CommonOptions {
   bool images = false;                            // left_%04d.png/right_%04d.png, no session
   bool force = false;                             // replace an existing output
   int64_t timestamp_base_ns = 1'000'000'000'000;  // CLOCK_MONOTONIC-like start (1000 s)
-  double right_skew_ms = 1.2;                     // right camera timestamps later by this
-  double timestamp_jitter_ms = 0.15;              // sigma of per-frame timestamp jitter
+  // Free-running clocks. The right camera really captures `right_skew_ms` after the left one
+  // (negative: before), at most half a frame period either way; its clock runs
+  // `right_clock_ppm` parts per million slower (negative: faster), so the skew drifts by
+  // period * ppm * 1e-6 per frame and wraps at +-half a period (each left frame is paired with
+  // the right frame nearest in time; a right frame that would pair twice drops the left one).
+  double right_skew_ms = 0.0;         // ms, true capture skew of the first pair (right - left)
+  double right_clock_ppm = 0.0;       // ppm, right clock rate error (skew drift)
+  double timestamp_offset_ms = 0.0;   // ms, right timestamps misstate the true skew by this
+  double timestamp_jitter_ms = 0.15;  // ms, sigma of per-frame stamping jitter (not rendered)
+  double rolling_shutter_ms = 0.0;    // ms, readout time first to last row (both cameras); 0 =
+                                      // global shutter
+  double exposure_ms = 0.0;           // ms, exposure time (motion blur); 0 = instantaneous
 
   bool IsValid(std::string* error) const;
 };
@@ -54,9 +68,29 @@ struct FacesOptions {
   double card_radius_m = 0.20;                    // curvature of the head-shaped card
   double background_depth_m = 3.5;                // textured wall behind the faces
   double max_yaw_deg = 10.0;                      // head turn added to facing the rig
+  // "sweep": depth min..max..min once over the sequence with per-frame jitter (fast, for
+  // accuracy over the depth range); "walk": smooth motion of a person, sideways and in depth,
+  // with changes of direction and the speeds below (one face).
+  std::string motion = "sweep";
+  double lateral_speed_mps = 0.3;  // m/s, walk: highest sideways speed
+  double depth_speed_mps = 0.3;    // m/s, walk: highest speed towards/away from the rig
 
   bool IsValid(std::string* error) const;
 };
+
+// True capture instants of one written pair (seconds from the first left frame; with a
+// rolling shutter, of the centre row) and the frame sequence numbers of each camera.
+struct PairCapture {
+  uint64_t left_sequence = 0;
+  uint64_t right_sequence = 0;
+  double left_s = 0.0;
+  double right_s = 0.0;
+  double skew_ms() const { return (right_s - left_s) * 1e3; }
+};
+
+// The free-running clock model of CommonOptions for `left_frames` left frames: the pairs that
+// are written (a left frame whose nearest right frame was already paired is dropped).
+std::vector<PairCapture> PairCaptures(const CommonOptions& options, int left_frames);
 
 // Pose of one face in one frame, world (= rectified left) frame.
 struct FacePose {
@@ -64,11 +98,15 @@ struct FacePose {
   double yaw_rad = 0.0;  // rotation about world y; 0 = card facing along -z
 };
 
-// The configured trajectory: face `face` (0-based) at frame `frame`. Depth sweeps
-// min..max..min once over the sequence (triangle wave, uniform coverage, face 1 half a period
-// out of phase) plus smooth and per-frame jitter of about 2 %, clamped to [min, max]; x and y
-// wander smoothly inside the region where the face box is visible in both rectified views.
-FacePose FaceTrajectory(const FacesOptions& options, const StereoRig& rig, int frame, int face);
+// The configured trajectory: face `face` (0-based) at time `frame` (in left frame periods
+// since the first left frame; fractional between frames).
+//  - sweep: depth sweeps min..max..min once over the sequence (triangle wave, uniform
+//    coverage, face 1 half a period out of phase) plus smooth and per-frame jitter of about
+//    2 %, clamped to [min, max]; x and y wander smoothly inside the region where the face box
+//    is visible in both rectified views. Between frames the pose is interpolated linearly.
+//  - walk: sums of two sinusoids per axis (seeded phases) whose peak speeds are the configured
+//    ones, inside the depth range and the region visible in both views at min depth.
+FacePose FaceTrajectory(const FacesOptions& options, const StereoRig& rig, double frame, int face);
 
 struct ChessboardOptions {
   CommonOptions common;

@@ -21,6 +21,10 @@ class Renderer {
 
   // Linear BGR radiance, CV_32FC3, 0..255 scale, distorted image of the camera.
   cv::Mat Render(const Scene& scene) const;
+  // Renders only rows [row_begin, row_end) of `scene` into `out` (CV_32FC3, image size,
+  // allocated by the caller), adding `weight` times the radiance (motion blur, rolling shutter).
+  void RenderRowsInto(const Scene& scene, int row_begin, int row_end, float weight,
+                      cv::Mat* out) const;
 
   const Camera& camera() const { return camera_; }
 
