@@ -1,6 +1,5 @@
-// stereodist-synth: renders synthetic stereo sessions (faces with ground truth,
-// chessboards, planes with a depth truth) from a virtual, exactly calibrated
-// webcam pair.
+// stereodist-synth: renders synthetic stereo sessions (faces with ground truth, chessboards,
+// planes with a depth truth) from a virtual, exactly calibrated webcam pair.
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <string>
@@ -38,55 +37,41 @@ struct CommonFlags {
   bool force = false;
 };
 
-void AddCommonFlags(CLI::App *cmd, CommonFlags *f, bool with_images) {
-  cmd->add_option("--out", f->out, "output directory (a new session)")
-      ->required();
-  cmd->add_option("--seed", f->seed,
-                  "random seed; same arguments and seed give identical output");
+void AddCommonFlags(CLI::App* cmd, CommonFlags* f, bool with_images) {
+  cmd->add_option("--out", f->out, "output directory (a new session)")->required();
+  cmd->add_option("--seed", f->seed, "random seed; same arguments and seed give identical output");
   cmd->add_option("--width", f->width, "image width, px");
   cmd->add_option("--height", f->height, "image height, px");
   cmd->add_option("--focal-px", f->focal_px, "focal length, px");
-  cmd->add_option("--baseline-mm", f->baseline_mm,
-                  "distance between the cameras, mm");
-  cmd->add_option("--noise", f->noise_dn,
-                  "sensor noise sigma, DN (both cameras)");
-  cmd->add_option("--right-gain", f->right_gain,
-                  "right camera gain relative to the left");
-  cmd->add_option("--right-offset-dn", f->right_offset_dn,
-                  "right camera black-level offset, DN");
-  cmd->add_option("--jpeg-quality", f->jpeg_quality,
-                  "JPEG quality 1..100 (as MJPEG)");
+  cmd->add_option("--baseline-mm", f->baseline_mm, "distance between the cameras, mm");
+  cmd->add_option("--noise", f->noise_dn, "sensor noise sigma, DN (both cameras)");
+  cmd->add_option("--right-gain", f->right_gain, "right camera gain relative to the left");
+  cmd->add_option("--right-offset-dn", f->right_offset_dn, "right camera black-level offset, DN");
+  cmd->add_option("--jpeg-quality", f->jpeg_quality, "JPEG quality 1..100 (as MJPEG)");
   cmd->add_option("--fps", f->fps, "frame rate of both cameras, frames/s");
-  cmd->add_option(
-      "--skew-ms", f->skew_ms,
-      "right camera captures this much after the left (negative: before), ms, "
-      "within +-half a frame period; each camera is rendered at its own "
-      "instant");
+  cmd->add_option("--skew-ms", f->skew_ms,
+                  "right camera captures this much after the left (negative: before), ms, "
+                  "within +-half a frame period; each camera is rendered at its own instant");
   cmd->add_option("--clock-ppm", f->clock_ppm,
-                  "right clock slower by this, parts per million: the skew "
-                  "drifts and wraps");
+                  "right clock slower by this, parts per million: the skew drifts and wraps");
   cmd->add_option("--timestamp-offset-ms", f->timestamp_offset_ms,
                   "right timestamps misstate the true skew by this, ms");
   cmd->add_option("--timestamp-jitter-ms", f->timestamp_jitter_ms,
                   "sigma of the stamping jitter of each frame, ms");
   cmd->add_option("--rolling-shutter-ms", f->rolling_shutter_ms,
-                  "row readout time first to last row, ms (both cameras; 0 = "
-                  "global shutter)");
-  cmd->add_option("--exposure-ms", f->exposure_ms,
-                  "exposure time for motion blur, ms (0 = none)");
+                  "row readout time first to last row, ms (both cameras; 0 = global shutter)");
+  cmd->add_option("--exposure-ms", f->exposure_ms, "exposure time for motion blur, ms (0 = none)");
   cmd->add_flag("--png", f->png, "store lossless PNG frames instead of JPEG");
   if (with_images) {
     cmd->add_flag("--images", f->images,
-                  "write left_%04d.png/right_%04d.png (+ calibration.yaml, "
-                  "ground_truth.csv) "
+                  "write left_%04d.png/right_%04d.png (+ calibration.yaml, ground_truth.csv) "
                   "instead of a session");
   }
   cmd->add_flag("--force", f->force, "replace an existing output");
 }
 
-// Range checks that need the raw flag values; the rest is validated by the
-// options structs.
-bool ToCommon(const CommonFlags &f, CommonOptions *o, std::string *error) {
+// Range checks that need the raw flag values; the rest is validated by the options structs.
+bool ToCommon(const CommonFlags& f, CommonOptions* o, std::string* error) {
   if (f.width < 16 || f.height < 16 || f.width > 8192 || f.height > 8192) {
     *error = "--width/--height must be in 16..8192";
     return false;
@@ -101,8 +86,7 @@ bool ToCommon(const CommonFlags &f, CommonOptions *o, std::string *error) {
   }
   o->out_dir = f.out;
   o->seed = f.seed;
-  o->rig =
-      DefaultRigSpec(f.width, f.height, f.focal_px, f.baseline_mm / 1000.0);
+  o->rig = DefaultRigSpec(f.width, f.height, f.focal_px, f.baseline_mm / 1000.0);
   o->left_sensor = SensorSpec{1.0, 0.0, f.noise_dn};
   o->right_sensor = SensorSpec{f.right_gain, f.right_offset_dn, f.noise_dn};
   o->jpeg_quality = f.jpeg_quality;
@@ -119,53 +103,45 @@ bool ToCommon(const CommonFlags &f, CommonOptions *o, std::string *error) {
   return o->IsValid(error);
 }
 
-int Report(const char *mode, const Result<GenerateSummary> &r) {
+int Report(const char* mode, const Result<GenerateSummary>& r) {
   if (!r) {
-    std::fprintf(stderr, "stereodist-synth %s: error: %s\n", mode,
-                 r.error().message.c_str());
+    std::fprintf(stderr, "stereodist-synth %s: error: %s\n", mode, r.error().message.c_str());
     return ExitCodeFor(r.error());
   }
-  std::printf("%s: wrote %d frame pair(s) to %s; ray casting %.1f ms per "
-              "camera frame, sensor+encode "
-              "%.1f ms per camera frame, total %.2f s\n",
-              mode, r->frames, r->out_dir.string().c_str(),
-              r->render_ms_per_camera, r->sensor_encode_ms_per_camera,
-              r->total_s);
+  std::printf(
+      "%s: wrote %d frame pair(s) to %s; ray casting %.1f ms per camera frame, sensor+encode "
+      "%.1f ms per camera frame, total %.2f s\n",
+      mode, r->frames, r->out_dir.string().c_str(), r->render_ms_per_camera,
+      r->sensor_encode_ms_per_camera, r->total_s);
   return 0;
 }
 
-int BadArgs(const char *mode, const std::string &msg) {
+int BadArgs(const char* mode, const std::string& msg) {
   std::fprintf(stderr, "stereodist-synth %s: error: %s\n", mode, msg.c_str());
   return 2;
 }
 
-} // namespace
+}  // namespace
 
-int main(int argc, char **argv) {
+int main(int argc, char** argv) {
   InitLogging("warn");
-  CLI::App app{"stereodist-synth: renders synthetic stereo data from a virtual "
-               "calibrated webcam pair"};
+  CLI::App app{
+      "stereodist-synth: renders synthetic stereo data from a virtual calibrated webcam pair"};
   app.require_subcommand(1);
 
   CommonFlags faces_flags;
   FacesOptions faces_opts;
   std::vector<std::string> face_files;
-  CLI::App *faces =
-      app.add_subcommand("faces", "face sequence with ground truth");
+  CLI::App* faces = app.add_subcommand("faces", "face sequence with ground truth");
   AddCommonFlags(faces, &faces_flags, true);
   faces->add_option("--frames", faces_opts.frames, "frame pairs");
-  faces->add_option("--faces", faces_opts.faces,
-                    "1 or 2 faces (side by side, different depths)");
-  faces->add_option("--min-depth-m", faces_opts.min_depth_m,
-                    "nearest face depth, m");
-  faces->add_option("--max-depth-m", faces_opts.max_depth_m,
-                    "farthest face depth, m");
-  faces->add_option("--face", face_files,
-                    "face photo(s); default: the bundled portraits");
-  faces->add_option(
-      "--motion", faces_opts.motion,
-      "sweep (depth min..max..min over the sequence) or walk (a person moving "
-      "sideways and in depth, one face)");
+  faces->add_option("--faces", faces_opts.faces, "1 or 2 faces (side by side, different depths)");
+  faces->add_option("--min-depth-m", faces_opts.min_depth_m, "nearest face depth, m");
+  faces->add_option("--max-depth-m", faces_opts.max_depth_m, "farthest face depth, m");
+  faces->add_option("--face", face_files, "face photo(s); default: the bundled portraits");
+  faces->add_option("--motion", faces_opts.motion,
+                    "sweep (depth min..max..min over the sequence) or walk (a person moving "
+                    "sideways and in depth, one face)");
   faces->add_option("--lateral-speed-mps", faces_opts.lateral_speed_mps,
                     "walk: highest sideways speed, m/s");
   faces->add_option("--depth-speed-mps", faces_opts.depth_speed_mps,
@@ -175,8 +151,7 @@ int main(int argc, char **argv) {
   ChessboardOptions board_opts;
   std::string board = "9x6";
   double square_mm = 25.0;
-  CLI::App *chess =
-      app.add_subcommand("chessboard", "chessboard calibration session");
+  CLI::App* chess = app.add_subcommand("chessboard", "chessboard calibration session");
   AddCommonFlags(chess, &board_flags, false);
   chess->add_option("--board", board, "inner corners COLSxROWS");
   chess->add_option("--square-mm", square_mm, "square side, mm");
@@ -184,59 +159,47 @@ int main(int argc, char **argv) {
 
   CommonFlags planes_flags;
   PlanesOptions planes_opts;
-  CLI::App *planes = app.add_subcommand(
-      "planes", "one pair of textured planes + depth_truth.pfm");
+  CLI::App* planes = app.add_subcommand("planes", "one pair of textured planes + depth_truth.pfm");
   AddCommonFlags(planes, &planes_flags, false);
 
   try {
     app.parse(argc, argv);
-  } catch (const CLI::CallForHelp &e) {
+  } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
-  } catch (const CLI::CallForAllHelp &e) {
+  } catch (const CLI::CallForAllHelp& e) {
     return app.exit(e);
-  } catch (const CLI::ParseError &e) {
+  } catch (const CLI::ParseError& e) {
     std::string msg = e.what();
-    for (char &c : msg) {
-      if (c == '\n')
-        c = ' ';
+    for (char& c : msg) {
+      if (c == '\n') c = ' ';
     }
-    std::fprintf(stderr, "stereodist-synth: error: %s (see --help)\n",
-                 msg.c_str());
+    std::fprintf(stderr, "stereodist-synth: error: %s (see --help)\n", msg.c_str());
     return 2;
   }
 
   std::string err;
   if (*faces) {
-    if (!ToCommon(faces_flags, &faces_opts.common, &err))
-      return BadArgs("faces", err);
-    for (const auto &f : face_files)
-      faces_opts.face_files.emplace_back(f);
-    if (!faces_opts.IsValid(&err))
-      return BadArgs("faces", err);
+    if (!ToCommon(faces_flags, &faces_opts.common, &err)) return BadArgs("faces", err);
+    for (const auto& f : face_files) faces_opts.face_files.emplace_back(f);
+    if (!faces_opts.IsValid(&err)) return BadArgs("faces", err);
     return Report("faces", GenerateFaces(faces_opts));
   }
   if (*chess) {
-    if (!ToCommon(board_flags, &board_opts.common, &err))
-      return BadArgs("chessboard", err);
+    if (!ToCommon(board_flags, &board_opts.common, &err)) return BadArgs("chessboard", err);
     int c = 0, r = 0;
     char x = 0, extra = 0;
-    if (std::sscanf(board.c_str(), "%d%c%d%c", &c, &x, &r, &extra) != 3 ||
-        (x != 'x' && x != 'X')) {
-      return BadArgs("chessboard",
-                     "--board '" + board + "' is not COLSxROWS (e.g. 9x6)");
+    if (std::sscanf(board.c_str(), "%d%c%d%c", &c, &x, &r, &extra) != 3 || (x != 'x' && x != 'X')) {
+      return BadArgs("chessboard", "--board '" + board + "' is not COLSxROWS (e.g. 9x6)");
     }
     board_opts.cols = c;
     board_opts.rows = r;
     board_opts.square_m = square_mm / 1000.0;
-    if (!board_opts.IsValid(&err))
-      return BadArgs("chessboard", err);
+    if (!board_opts.IsValid(&err)) return BadArgs("chessboard", err);
     return Report("chessboard", GenerateChessboard(board_opts));
   }
   if (*planes) {
-    if (!ToCommon(planes_flags, &planes_opts.common, &err))
-      return BadArgs("planes", err);
-    if (!planes_opts.IsValid(&err))
-      return BadArgs("planes", err);
+    if (!ToCommon(planes_flags, &planes_opts.common, &err)) return BadArgs("planes", err);
+    if (!planes_opts.IsValid(&err)) return BadArgs("planes", err);
     return Report("planes", GeneratePlanes(planes_opts));
   }
   return 2;
