@@ -7,6 +7,7 @@
 #include <string>
 
 #include "stereodist/app/commands.h"
+#include "stereodist/base/output.h"
 #include "stereodist/design/calculator.h"
 #include "stereodist/design/plot.h"
 #include "stereodist/io/calibration.h"
@@ -82,12 +83,11 @@ int RunCalc(const CLI::App& cmd, const CalcFlags& f) {
       return 2;
     }
   }
-  if (f.format == "json") {
-    std::printf("%s\n", ToJson(*r).dump(2).c_str());
-  } else {
-    std::fputs(FormatText(*r).c_str(), stdout);
+  const std::string text = f.format == "json" ? ToJson(*r).dump(2) + "\n" : FormatText(*r);
+  if (Status s = WriteStdout(text); !s) {
+    std::fprintf(stderr, "stereodist calc: error: %s\n", s.error().message.c_str());
+    return ExitCodeFor(s.error());
   }
-  std::fflush(stdout);
   if (!f.plot.empty()) {
     if (Status s = WritePlot(f.plot, *r, f.force); !s) {
       std::fprintf(stderr, "stereodist calc: %s\n", s.error().message.c_str());

@@ -6,13 +6,16 @@
 #include <limits>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "stereodist/app/commands.h"
+#include "stereodist/app/output_checks.h"
 #include "stereodist/app/source_options.h"
 #include "stereodist/base/event.h"
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
+#include "stereodist/base/output.h"
 #include "stereodist/calib/board.h"
 #include "stereodist/calib/collect.h"
 #include "stereodist/calib/report.h"
@@ -38,9 +41,15 @@ struct CalibrateArgs {
   std::string report_png;  // --report FILE.png
 };
 
-void Fail(int* exit_code, int code, const std::string& message) {
-  std::fprintf(stderr, "stereodist calibrate: error: %s\n", message.c_str());
-  *exit_code = code;
+// Reports `e` as one line; the exit code is ExitCodeFor's, as in every command.
+void Fail(int* exit_code, const Error& e) {
+  std::fprintf(stderr, "stereodist calibrate: error: %s\n", e.message.c_str());
+  *exit_code = ExitCodeFor(e);
+}
+
+// Bad input: a flag, a file, a recording that cannot give a calibration.
+void Usage(int* exit_code, const std::string& message) {
+  Fail(exit_code, MakeError(ErrorCode::kInvalidArgument, message));
 }
 
 // Board and square size recorded in a calibration session's manifest (by `record
@@ -144,63 +153,75 @@ void RunCalibrate(CalibrateArgs a, int* exit_code) {
   // Input checks first: nothing is read or written on bad input.
   if (!a.session.empty()) {
     if (!a.source.replay_dir.empty() && a.source.replay_dir != a.session) {
-      return Fail(exit_code, 2, "give the session once (positional, --session or --replay)");
+      return Usage(exit_code, "give the session once (positional, --session or --replay)");
     }
     a.source.replay_dir = a.session;
   }
   const std::string sel = a.source.Selected();
   if (sel.empty() || sel == "live") {
-    return Fail(exit_code, 2,
-                "no input: give a session (DIR, --session or --replay), --left-images and "
-                "--right-images, or --image-list (record one with `stereodist record "
-                "--calibration`)");
+    return Usage(exit_code,
+                 "no input: give a session (DIR, --session or --replay), --left-images and "
+                 "--right-images, or --image-list (record one with `stereodist record "
+                 "--calibration`)");
   }
-  if (sel == "replay" && (a.board.empty() || std::isnan(a.square_mm))) {
-    if (auto session = ReadSession(a.source.replay_dir)) {
-      BoardFromManifest(session->manifest, &a.board, &a.square_mm);
-    }
+  if (sel == "replay") {
+    // A missing or broken session is the first thing to say, before any missing flag.
+    auto session = ReadSession(a.source.replay_dir);
+    if (!session) return Fail(exit_code, session.error());
+    BoardFromManifest(session->manifest, &a.board, &a.square_mm);
   }
-  if (a.board.empty()) return Fail(exit_code, 2, "--board COLSxROWS is required (e.g. 9x6)");
+  if (a.board.empty()) return Usage(exit_code, "--board COLSxROWS is required (e.g. 9x6)");
   auto board = ParseBoardSize(a.board);
-  if (!board) return Fail(exit_code, 2, board.error().message);
+  if (!board) return Fail(exit_code, board.error());
   if (std::isnan(a.square_mm)) {
-    return Fail(exit_code, 2, "--square-mm is required (side of one square in millimetres)");
+    return Usage(exit_code, "--square-mm is required (side of one square in millimetres)");
+  }
+  // A real board's squares are millimetres to decimetres; outside that the unit is wrong and
+  // so would be every length of the calibration.
+  if (!(a.square_mm >= 1.0 && a.square_mm <= 500.0)) {
+    return Usage(exit_code, "--square-mm " + std::to_string(a.square_mm) +
+                                ": must be the side of one square in millimetres, 1..500");
   }
   board->square_mm = a.square_mm;
   std::string why;
-  if (!board->IsValid(&why, true)) return Fail(exit_code, 2, why);
+  if (!board->IsValid(&why, true)) return Usage(exit_code, why);
   std::error_code ec;
   for (const std::string* path : {&a.out, &a.report_png}) {
     if (path->empty()) continue;
     fs::path p(*path);
     if (fs::exists(p, ec) && !a.force) {
-      return Fail(exit_code, 2, *path + ": exists; pass --force to replace it");
+      return Usage(exit_code, *path + ": exists; pass --force to replace it");
     }
-    if (fs::is_directory(p, ec)) return Fail(exit_code, 2, *path + ": is a directory");
+    if (fs::is_directory(p, ec)) return Usage(exit_code, *path + ": is a directory");
     fs::path parent = p.has_parent_path() ? p.parent_path() : fs::path(".");
     if (!fs::is_directory(parent, ec)) {
-      return Fail(exit_code, 2, *path + ": folder " + parent.string() + " does not exist");
+      return Usage(exit_code, *path + ": folder " + parent.string() + " does not exist");
     }
   }
   if (!a.out.empty() && a.out == a.report_png) {
-    return Fail(exit_code, 2, "--out and --report must be different files");
+    return Usage(exit_code, "--out and --report must be different files");
+  }
+  for (auto [path, flag] :
+       {std::pair<const std::string*, const char*>{&a.out, "--out"}, {&a.report_png, "--report"}}) {
+    if (path->empty()) continue;
+    if (Status s = CheckOutputApartFromSource(a.source, *path, flag); !s) {
+      return Fail(exit_code, s.error());
+    }
   }
   std::vector<std::string> labels;
-  if (Status s = CheckComplete(a.source, &labels); !s) {
-    return Fail(exit_code, s.error().code == ErrorCode::kIo ? 1 : 2, s.error().message);
-  }
+  if (Status s = CheckComplete(a.source, &labels); !s) return Fail(exit_code, s.error());
 
   a.source.pace = "fast";
   a.source.loop = false;
   a.source.keep_stored = false;
   auto source = OpenSource(a.source);
-  if (!source) return Fail(exit_code, 2, source.error().message);
+  if (!source) return Fail(exit_code, source.error());
   if ((*source)->IsLive()) {
-    return Fail(exit_code, 2,
-                "calibrate reads recordings; record one with `stereodist record "
-                "--calibration --board ...` first");
+    return Usage(exit_code,
+                 "calibrate reads recordings; record one with `stereodist record "
+                 "--calibration --board ...` first");
   }
-  if (Status s = (*source)->Start(); !s) return Fail(exit_code, 2, s.error().message);
+  if (Status s = (*source)->Start(); !s) return Fail(exit_code, s.error());
   static StopEvent stop;  // outlives the signal handler that points at it
   StopOnSignals(&stop);
   auto collected =
@@ -209,16 +230,18 @@ void RunCalibrate(CalibrateArgs a, int* exit_code) {
   const std::array<CameraInfo, 2> cameras = (*source)->Cameras();
   const std::string described = (*source)->Describe();
   (*source)->Stop();
-  if (!collected) return Fail(exit_code, 2, collected.error().message);
-  if (stop.IsSignalled()) return Fail(exit_code, 1, "interrupted; nothing written");
+  if (!collected) return Fail(exit_code, collected.error());
+  if (stop.IsSignalled()) {
+    return Fail(exit_code, MakeError(ErrorCode::kCancelled, "interrupted; nothing written"));
+  }
   if (stats.decode_failures > 0) {
-    return Fail(exit_code, 2,
-                described + ": " + std::to_string(stats.decode_failures) +
-                    " pair(s) with an unreadable frame; a calibration needs both views of "
-                    "every pair");
+    return Usage(exit_code,
+                 described + ": " + std::to_string(stats.decode_failures) +
+                     " pair(s) with an unreadable frame; a calibration needs both views of "
+                     "every pair");
   }
   CollectedViews& got = *collected;
-  if (got.pairs_seen == 0) return Fail(exit_code, 2, described + ": no frames");
+  if (got.pairs_seen == 0) return Usage(exit_code, described + ": no frames");
   if (got.views.empty()) {
     std::string detail;
     if (got.left_found + got.right_found == 0) {
@@ -229,14 +252,14 @@ void RunCalibrate(CalibrateArgs a, int* exit_code) {
                std::to_string(got.left_found) + ", right " + std::to_string(got.right_found) +
                " of " + std::to_string(got.pairs_seen) + " pairs; check --board)";
     }
-    return Fail(exit_code, 2, described + ": " + detail);
+    return Usage(exit_code, described + ": " + detail);
   }
   for (const std::string& s : got.skipped) spdlog::debug("skipped {}", s);
 
   CalibratorOptions copt;
   copt.reject_outliers = a.reject_outliers;
   auto result = CalibrateStereo(got.views, *board, got.image_size, copt);
-  if (!result) return Fail(exit_code, 2, result.error().message);
+  if (!result) return Fail(exit_code, result.error());
   CalibrationReport& rep = result->report;
   if (!got.skipped.empty()) {
     rep.warnings.insert(
@@ -245,6 +268,12 @@ void RunCalibrate(CalibrateArgs a, int* exit_code) {
             " pairs skipped (board not whole in both views), e.g. " + got.skipped.front());
   }
   StereoCalibration& calib = result->calibration;
+  // `run` refuses such a file; say why now, and write nothing.
+  if (Status s = CheckRigGeometry(calib, described,
+                                  "; check --square-mm (the side of one square in millimetres)");
+      !s) {
+    return Fail(exit_code, s.error());
+  }
   FillCalibrationMetadata(rep, &calib);
   calib.metadata["source"] = described;
   for (int i = 0; i < 2; ++i) {
@@ -263,30 +292,30 @@ void RunCalibrate(CalibrateArgs a, int* exit_code) {
     }
     cv::Mat pic = RenderCalibrationPicture(calib, used, *board, got.first_left, got.first_right);
     std::vector<uint8_t> png;
-    if (!cv::imencode(".png", pic, png)) return Fail(exit_code, 1, "cannot encode the report");
+    if (!cv::imencode(".png", pic, png)) {
+      return Fail(exit_code, MakeError(ErrorCode::kInternal, "cannot encode the report"));
+    }
     if (Status s = WriteFileAtomic(
             a.report_png, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()),
             a.force);
         !s) {
-      return Fail(exit_code, 1, s.error().message);
+      return Fail(exit_code, s.error());
     }
   }
-  if (Status s = SaveCalibration(a.out, calib, a.force); !s) {
-    return Fail(exit_code, s.error().code == ErrorCode::kInvalidArgument ? 2 : 1,
-                s.error().message);
-  }
+  if (Status s = SaveCalibration(a.out, calib, a.force); !s) return Fail(exit_code, s.error());
+  std::string out;
   if (a.format == "json") {
     nlohmann::json j = CalibrationReportToJson(rep);
     j["calibration_file"] = a.out;
     if (!a.report_png.empty()) j["report_png"] = a.report_png;
     j["skipped"] = got.skipped;
-    std::printf("%s\n", j.dump().c_str());
+    out = j.dump() + "\n";
   } else {
-    std::string text = FormatCalibrationReport(rep);
-    std::printf("%swrote %s%s%s\n", text.c_str(), a.out.c_str(),
-                a.report_png.empty() ? "" : " and ", a.report_png.c_str());
+    out = FormatCalibrationReport(rep) + "wrote " + a.out +
+          (a.report_png.empty() ? "" : " and " + a.report_png) + "\n";
   }
-  std::fflush(stdout);
+  // A closed pipe or a full disk is reported, not lost (issue 10 item 6).
+  if (Status s = WriteStdout(out); !s) return Fail(exit_code, s.error());
   *exit_code = 0;
 }
 

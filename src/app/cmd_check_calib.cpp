@@ -1,6 +1,10 @@
 // stereodist check-calib: does a calibration still rectify this rig? Measures the vertical
 // offset of matching points after rectification, now, on a session or images: board corners
 // if --board is given and the board is in view, otherwise matched image features.
+#include <fmt/printf.h>
+
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <optional>
@@ -11,6 +15,7 @@
 #include "stereodist/app/source_options.h"
 #include "stereodist/base/event.h"
 #include "stereodist/base/logging.h"
+#include "stereodist/base/output.h"
 #include "stereodist/calib/board.h"
 #include "stereodist/calib/chessboard_detector.h"
 #include "stereodist/calib/collect.h"
@@ -30,34 +35,58 @@ struct CheckArgs {
   int pairs = 60;         // pairs measured at most
   double ok_px = -1.0;    // mean |dy| at or below: OK (default by method)
   double fail_px = -1.0;  // mean |dy| above: RECALIBRATE (default by method)
+  bool ok_given = false, fail_given = false;
 };
 
-void Fail(int* exit_code, int code, const std::string& message) {
-  std::fprintf(stderr, "stereodist check-calib: error: %s\n", message.c_str());
-  *exit_code = code;
+// Reports `e` as one line; the exit code is ExitCodeFor's, as in every command.
+void Fail(int* exit_code, const Error& e) {
+  std::fprintf(stderr, "stereodist check-calib: error: %s\n", e.message.c_str());
+  *exit_code = ExitCodeFor(e);
 }
+
+// Bad input: a flag, a file, a recording that cannot be measured.
+void Usage(int* exit_code, const std::string& message) {
+  Fail(exit_code, MakeError(ErrorCode::kInvalidArgument, message));
+}
+
+// A given --ok-px / --fail-px: a mean |dy| in px, finite, above 0, at most 100.
+bool ValidThreshold(double px) { return std::isfinite(px) && px > 0.0 && px <= 100.0; }
 
 void RunCheck(CheckArgs a, int* exit_code) {
   if (!a.session.empty()) {
     if (!a.source.replay_dir.empty() && a.source.replay_dir != a.session) {
-      return Fail(exit_code, 2, "give the session once (positional, --session or --replay)");
+      return Usage(exit_code, "give the session once (positional, --session or --replay)");
     }
     a.source.replay_dir = a.session;
   }
-  if (a.pairs < 1) return Fail(exit_code, 2, "--pairs must be at least 1");
+  if (a.pairs < 1) return Usage(exit_code, "--pairs must be at least 1");
+  if (a.ok_given && !ValidThreshold(a.ok_px)) {
+    return Usage(exit_code, "--ok-px " + std::to_string(a.ok_px) +
+                                ": must be a mean |dy| in pixels, above 0 and at most 100");
+  }
+  if (a.fail_given && !ValidThreshold(a.fail_px)) {
+    return Usage(exit_code, "--fail-px " + std::to_string(a.fail_px) +
+                                ": must be a mean |dy| in pixels, above 0 and at most 100");
+  }
+  if (a.ok_given && a.fail_given && a.ok_px > a.fail_px) {
+    return Usage(exit_code, "--ok-px " + std::to_string(a.ok_px) + " is above --fail-px " +
+                                std::to_string(a.fail_px) + ": OK must not need a larger |dy|");
+  }
   std::optional<BoardSpec> board;
   if (!a.board.empty()) {
     auto b = ParseBoardSize(a.board);
-    if (!b) return Fail(exit_code, 2, b.error().message);
+    if (!b) return Fail(exit_code, b.error());
     board = *b;
   }
   auto calib = LoadCalibration(a.calib);
-  if (!calib) return Fail(exit_code, 2, "--calib " + calib.error().message);
+  if (!calib) {
+    return Fail(exit_code, MakeError(calib.error().code, "--calib " + calib.error().message));
+  }
   a.source.pace = "fast";
   a.source.keep_stored = false;
   auto source = OpenSource(a.source);
-  if (!source) return Fail(exit_code, 2, source.error().message);
-  if (Status s = (*source)->Start(); !s) return Fail(exit_code, 2, s.error().message);
+  if (!source) return Fail(exit_code, source.error());
+  if (Status s = (*source)->Start(); !s) return Fail(exit_code, s.error());
   static StopEvent stop;  // outlives the signal handler that points at it
   StopOnSignals(&stop);
 
@@ -85,11 +114,12 @@ void RunCheck(CheckArgs a, int* exit_code) {
       ErrorCode c = next.error().code;
       if (c == ErrorCode::kTimeout) continue;
       if (c == ErrorCode::kEndOfStream || c == ErrorCode::kCancelled) break;
-      return Fail(exit_code, 1, next.error().message);
+      return Fail(exit_code, next.error());
     }
     ++seen;
     if (Status s = CheckImageSize(*calib, next->left.gray.size(), (*source)->Describe()); !s) {
-      return Fail(exit_code, 2, s.error().message + " (--calib " + a.calib + ")");
+      return Fail(exit_code,
+                  MakeError(s.error().code, s.error().message + " (--calib " + a.calib + ")"));
     }
     std::vector<double> d;
     if (board) {
@@ -119,18 +149,21 @@ void RunCheck(CheckArgs a, int* exit_code) {
     dy = ConsistentDy(matches);
     if (dy.empty()) measured = 0;
   }
-  if (seen == 0) return Fail(exit_code, 2, (*source)->Describe() + ": no frames");
+  if (seen == 0) return Usage(exit_code, (*source)->Describe() + ": no frames");
   if (measured == 0) {
-    return Fail(exit_code, 2,
-                board ? "no pair with the " + board->Name() + " board whole in both views"
-                      : "no pair with enough texture to match (try --board with a chessboard "
-                        "in view)");
+    return Usage(exit_code,
+                 board ? "no pair with the " + board->Name() + " board whole in both views"
+                       : "no pair with enough texture to match (try --board with a chessboard "
+                         "in view)");
   }
   const bool by_board = board_pairs > 0;
   // Thresholds on mean |dy|: board corners are located to ~0.05 px, matched features only to
   // ~0.3 px, so their bands differ.
-  const double ok_px = a.ok_px > 0 ? a.ok_px : (by_board ? 0.3 : 0.5);
-  const double fail_px = a.fail_px > 0 ? a.fail_px : (by_board ? 1.0 : 1.2);
+  double ok_px = a.ok_given ? a.ok_px : (by_board ? 0.3 : 0.5);
+  double fail_px = a.fail_given ? a.fail_px : (by_board ? 1.0 : 1.2);
+  // One threshold given: the default of the other must not contradict it.
+  if (a.ok_given && !a.fail_given) fail_px = std::max(fail_px, ok_px);
+  if (a.fail_given && !a.ok_given) ok_px = std::min(ok_px, fail_px);
   EpipolarStats st = ComputeEpipolarStats(dy);
   std::string verdict, advice;
   if (st.mean_px <= ok_px) {
@@ -146,6 +179,7 @@ void RunCheck(CheckArgs a, int* exit_code) {
         "`stereodist record --calibration` and `stereodist calibrate` again";
   }
   const std::string method = by_board ? "board corners" : "matched features";
+  std::string out;
   if (a.format == "json") {
     nlohmann::json j = {{"calibration", a.calib},
                         {"source", (*source)->Describe()},
@@ -164,20 +198,23 @@ void RunCheck(CheckArgs a, int* exit_code) {
                         {"verdict", verdict},
                         {"advice", advice},
                         {"notes", notes}};
-    std::printf("%s\n", j.dump().c_str());
+    out = j.dump() + "\n";
   } else {
-    std::printf("check-calib: %s against %s\n", a.calib.c_str(), (*source)->Describe().c_str());
-    std::printf("measured on %d of %llu pairs, %d %s\n", measured,
-                static_cast<unsigned long long>(seen), st.points, method.c_str());
-    std::printf("rectified |dy|   mean %.3f px, median %.3f px, 95%% %.3f px, max %.2f px\n",
-                st.mean_px, st.median_px, st.p95_px, st.max_px);
-    std::printf("signed dy bias   %+.3f px (y_left - y_right)\n", st.mean_signed_px);
-    std::printf("thresholds       OK <= %.2f px < DEGRADED <= %.2f px < RECALIBRATE\n", ok_px,
-                fail_px);
-    for (const auto& n : notes) std::printf("note: %s\n", n.c_str());
-    std::printf("verdict: %s: %s\n", verdict.c_str(), advice.c_str());
+    out += fmt::sprintf("check-calib: %s against %s\n", a.calib.c_str(),
+                        (*source)->Describe().c_str());
+    out += fmt::sprintf("measured on %d of %llu pairs, %d %s\n", measured,
+                        static_cast<unsigned long long>(seen), st.points, method.c_str());
+    out +=
+        fmt::sprintf("rectified |dy|   mean %.3f px, median %.3f px, 95%% %.3f px, max %.2f px\n",
+                     st.mean_px, st.median_px, st.p95_px, st.max_px);
+    out += fmt::sprintf("signed dy bias   %+.3f px (y_left - y_right)\n", st.mean_signed_px);
+    out += fmt::sprintf("thresholds       OK <= %.2f px < DEGRADED <= %.2f px < RECALIBRATE\n",
+                        ok_px, fail_px);
+    for (const auto& n : notes) out += fmt::sprintf("note: %s\n", n.c_str());
+    out += fmt::sprintf("verdict: %s: %s\n", verdict.c_str(), advice.c_str());
   }
-  std::fflush(stdout);
+  // A closed pipe or a full disk is reported, not lost (issue 10 item 6).
+  if (Status s = WriteStdout(out); !s) return Fail(exit_code, s.error());
   *exit_code = verdict == "RECALIBRATE" ? 1 : 0;
 }
 
@@ -203,7 +240,11 @@ void RegisterCheckCalibCommand(CLI::App& app, int* exit_code) {
   sub->add_option("--fail-px", args->fail_px,
                   "Mean |dy| above which the verdict is RECALIBRATE (default 1.0 board, 1.2 "
                   "features)");
-  sub->callback([args, exit_code] { RunCheck(*args, exit_code); });
+  sub->callback([sub, args, exit_code] {
+    args->ok_given = sub->count("--ok-px") > 0;
+    args->fail_given = sub->count("--fail-px") > 0;
+    RunCheck(*args, exit_code);
+  });
 }
 
 }  // namespace stereodist

@@ -3,13 +3,17 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <fmt/printf.h>
 #include <filesystem>
 #include <memory>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "stereodist/app/commands.h"
+#include "stereodist/base/files.h"
+#include "stereodist/base/output.h"
 #include "stereodist/depthmap/depthmap.h"
 #include "stereodist/depthmap/outputs.h"
 #include "stereodist/io/calibration.h"
@@ -102,12 +106,24 @@ int RunDepthmap(const CLI::App& cmd, DepthmapFlags f) {
   Result<WlsMode> wls = ParseWlsMode(f.wls);
   if (!wls) return Fail(wls.error());
   f.options.wls = *wls;
-  f.options.subpixel_refine = !f.no_refine;
+  if (f.no_refine) f.options.subpixel = SubpixelMethod::kOff;
   std::string error;
   if (!f.options.IsValid(&error)) return Fail(ErrorCode::kInvalidArgument, error);
 
   // Refuse before any work if an output exists.
   DepthMapOutputPaths paths = OutputPathsFor(f.out);
+  // Never onto or into what is read: an input image, the calibration, the replayed session.
+  for (const fs::path* out : {&paths.disparity_pfm, &paths.depth_png, &paths.color_png, &paths.ply}) {
+    for (auto [in, flag] : {std::pair<const std::string*, const char*>{&f.left, "--left"},
+                            {&f.right, "--right"},
+                            {&f.replay, "--replay"},
+                            {&f.calib, "--calib"}}) {
+      if (in->empty() || (out == &paths.ply && !f.ply)) continue;
+      if (Status s = CheckOutputApartFromInput(*out, "--out", *in, flag); !s) {
+        return Fail(s.error());
+      }
+    }
+  }
   if (Status s = CheckOutputsWritable(paths, f.ply, f.force); !s) return Fail(s.error());
 
   cv::Mat left, right;
@@ -168,16 +184,19 @@ int RunDepthmap(const CLI::App& cmd, DepthmapFlags f) {
 
   double p5, p50, p95;
   Percentiles(map->depth_m, &p5, &p50, &p95);
-  std::printf("input: %s (%dx%d)\n", source.c_str(), left.cols, left.rows);
-  std::printf("disparity range: %d..%d px (block %d, %s, WLS %s)\n", map->range.min_disparity_px,
+  std::string out;
+  out += fmt::sprintf("input: %s (%dx%d)\n", source.c_str(), left.cols, left.rows);
+  out += fmt::sprintf("disparity range: %d..%d px (block %d, %s, WLS %s)\n", map->range.min_disparity_px,
               map->range.min_disparity_px + map->range.num_disparities - 1, f.options.block_size_px,
               f.options.mode.c_str(), map->wls_applied ? "on" : "off");
-  std::printf("valid pixels: %.1f%%\n", 100.0 * map->valid_fraction);
-  std::printf("depth: median %.3f m, 5%%..95%% %.3f..%.3f m\n", p50, p5, p95);
-  std::printf("time: rectify %.0f ms, match %.0f ms, filter %.0f ms, total %.0f ms\n",
+  out += fmt::sprintf("valid pixels: %.1f%%\n", 100.0 * map->valid_fraction);
+  out += fmt::sprintf("depth: median %.3f m, 5%%..95%% %.3f..%.3f m\n", p50, p5, p95);
+  out += fmt::sprintf("time: rectify %.0f ms, match %.0f ms, filter %.0f ms, total %.0f ms\n",
               map->rectify_ms, map->match_ms, map->filter_ms, map->total_ms);
-  std::printf("wrote: %s %s %s%s\n", paths.disparity_pfm.c_str(), paths.depth_png.c_str(),
-              paths.color_png.c_str(), f.ply ? (" " + paths.ply.string()).c_str() : "");
+  out += fmt::sprintf("wrote: %s %s %s%s\n", paths.disparity_pfm.c_str(), paths.depth_png.c_str(),
+              paths.color_png.c_str(), f.ply ? " " + paths.ply.string() : std::string());
+  // A closed pipe or a full disk is reported, not lost (issue 10 item 6).
+  if (Status s = WriteStdout(out); !s) return Fail(s.error());
   return 0;
 }
 

@@ -1,11 +1,12 @@
 // stereodist devices: lists the V4L2 capture devices (name, bus, stable paths, formats, sizes,
 // frame rates) so a person can pick the two cameras of a stereo pair.
 #include <cstdio>
-#include <iostream>
 #include <memory>
+#include <sstream>
 #include <string>
 
 #include "stereodist/app/commands.h"
+#include "stereodist/base/output.h"
 #include "stereodist/capture/device_list.h"
 
 namespace stereodist {
@@ -25,13 +26,19 @@ void RegisterDevicesCommand(CLI::App& app, int* exit_code) {
       ->check(CLI::IsMember({"text", "json"}));
   sub->callback([args, exit_code] {
     const auto devices = ListCaptureDevices(args->dev_dir);
+    std::ostringstream text;
     if (args->format == "json") {
-      std::cout << DeviceListToJson(devices).dump(2) << "\n";
+      text << DeviceListToJson(devices).dump(2) << "\n";
     } else {
-      PrintDeviceList(devices, std::cout);
+      PrintDeviceList(devices, text);
     }
-    std::cout.flush();
-    *exit_code = std::cout ? 0 : 1;
+    // A closed pipe or a full disk is reported, not lost (issue 10 item 6).
+    if (Status s = WriteStdout(text.str()); !s) {
+      std::fprintf(stderr, "stereodist devices: error: %s\n", s.error().message.c_str());
+      *exit_code = ExitCodeFor(s.error());
+      return;
+    }
+    *exit_code = 0;
   });
 }
 

@@ -365,10 +365,22 @@ Result<PointCloud> DecodePly(const std::string& bytes, const std::string& where)
   if (ix < 0 || iy < 0 || iz < 0) return corrupt("vertex has no x, y, z properties");
   const bool has_color = ir >= 0 && ig >= 0 && ib >= 0;
 
+  // The count is untrusted: it must fit the bytes that follow (an ascii vertex takes at least
+  // two bytes per property, a binary one its stride) before anything is reserved for it, so
+  // no stride * count can wrap and no huge count allocates.
+  const size_t data = end + std::strlen("end_header\n");
+  const size_t body_bytes = bytes.size() - data;
+  size_t stride = 0;
+  for (const Prop& p : props) stride += p.size;
+  const size_t min_vertex_bytes = format == "ascii" ? 2 * props.size() : stride;
+  const size_t room = format == "ascii" ? body_bytes + 1 : body_bytes;  // last '\n' optional
+  if (static_cast<unsigned long long>(count) > room / min_vertex_bytes) {
+    return corrupt("'element vertex " + std::to_string(count) + "' needs more data than the " +
+                   std::to_string(body_bytes) + " bytes after the header");
+  }
   PointCloud c;
   c.xyz_m.reserve(static_cast<size_t>(count));
   std::vector<double> v(props.size());
-  const size_t data = end + std::strlen("end_header\n");
   if (format == "ascii") {
     std::istringstream body(bytes.substr(data));
     for (long long k = 0; k < count; ++k) {
@@ -379,11 +391,6 @@ Result<PointCloud> DecodePly(const std::string& bytes, const std::string& where)
       if (has_color) c.rgb.emplace_back(v[ir], v[ig], v[ib]);
     }
     return c;
-  }
-  size_t stride = 0;
-  for (const Prop& p : props) stride += p.size;
-  if (bytes.size() < data + stride * static_cast<size_t>(count)) {
-    return corrupt("binary data is shorter than " + std::to_string(count) + " vertices");
   }
   const char* p = bytes.data() + data;
   for (long long k = 0; k < count; ++k) {

@@ -9,10 +9,27 @@ namespace stereodist {
 
 namespace {
 
-// Checks that an optional value, if given, is finite and > 0; the message names the flag.
-bool CheckPositive(const std::optional<double>& v, const char* flag, std::string* error) {
+// Inputs below this are not lengths or pixel counts of a camera (and would make results
+// overflow); each flag also has an upper bound.
+constexpr double kMinDesignValue = 1e-6;
+
+std::string Fmt(const char* fmt, double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, fmt, v);
+  return buf;
+}
+
+// Checks that an optional value, if given, is finite and > 0, and at most `max` (a bound far
+// beyond any real camera, so the results stay finite and the range table short).
+bool CheckPositive(const std::optional<double>& v, const char* flag, std::string* error,
+                   double max = 1e6) {
   if (v && !(std::isfinite(*v) && *v > 0.0)) {
     *error = std::string(flag) + " must be a positive number";
+    return false;
+  }
+  if (v && !(*v >= kMinDesignValue && *v <= max)) {
+    *error = std::string(flag) + " " + Fmt("%g", *v) + " is out of range: must be in " +
+             Fmt("%g", kMinDesignValue) + ".." + Fmt("%g", max);
     return false;
   }
   return true;
@@ -21,6 +38,10 @@ bool CheckPositive(const std::optional<double>& v, const char* flag, std::string
 bool CheckPositive(const std::optional<int>& v, const char* flag, std::string* error) {
   if (v && *v <= 0) {
     *error = std::string(flag) + " must be a positive number";
+    return false;
+  }
+  if (v && *v > 1000000) {
+    *error = std::string(flag) + " " + std::to_string(*v) + " is out of range: must be in 1..1e+06";
     return false;
   }
   return true;
@@ -32,12 +53,6 @@ std::optional<double> PixelPitchUm(const DesignInputs& in) {
   if (in.sensor_width_mm && in.width_px) return *in.sensor_width_mm * 1000.0 / *in.width_px;
   if (in.sensor_height_mm && in.height_px) return *in.sensor_height_mm * 1000.0 / *in.height_px;
   return std::nullopt;
-}
-
-std::string Fmt(const char* fmt, double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, fmt, v);
-  return buf;
 }
 
 // Round distances (1, 1.5, 2, 3, 5, 7.5 times a power of ten) in [near_m, far_m].
@@ -68,16 +83,17 @@ bool DesignInputs::IsValid(std::string* error) const {
       !CheckPositive(sensor_height_mm, "--sensor-height-mm", error) ||
       !CheckPositive(width_px, "--width-px", error) ||
       !CheckPositive(height_px, "--height-px", error) ||
-      !CheckPositive(baseline_m, "--baseline-mm/--baseline-m", error) ||
+      !CheckPositive(baseline_m, "--baseline-mm/--baseline-m (in m)", error, 1e3) ||
       !CheckPositive(disparity_px, "--disparity-px", error) ||
-      !CheckPositive(distance_m, "--distance-m", error) ||
-      !CheckPositive(max_disparity_px, "--max-disparity", error)) {
+      !CheckPositive(distance_m, "--distance-m", error, 1e9) ||
+      !CheckPositive(max_disparity_px, "--max-disparity", error, 1e5)) {
     return false;
   }
   if (!(std::isfinite(sigma_disparity_px) && sigma_disparity_px > 0.0)) {
     *error = "--sigma-d must be a positive number";
     return false;
   }
+  if (!CheckPositive(sigma_disparity_px, "--sigma-d", error, 1e3)) return false;
   if (focal_px && focal_mm) {
     *error = "give either --focal-px or --focal-mm, not both";
     return false;

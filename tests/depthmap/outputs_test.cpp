@@ -168,6 +168,32 @@ TEST(Ply, ReadsAsciiAndRejectsWhatItCannotRead) {
   EXPECT_NE(be.error().message.find("be.ply"), std::string::npos);
 }
 
+// Issue 10 item 14: a vertex count larger than the data (here one whose stride * count wraps
+// to 0 on 64 bits) is an error naming the file, not a huge reserve() that throws.
+TEST(Ply, VertexCountBeyondTheDataIsAnError) {
+  const std::string header =
+      "ply\nformat binary_little_endian 1.0\nelement vertex 4611686018427387904\n"
+      "property float x\nproperty float y\nproperty float z\nend_header\n";
+  Result<PointCloud> wrap = DecodePly(header + std::string(12, '\0'), "wrap.ply");
+  ASSERT_FALSE(wrap);
+  EXPECT_EQ(wrap.error().code, ErrorCode::kCorrupt);
+  EXPECT_NE(wrap.error().message.find("wrap.ply"), std::string::npos) << wrap.error().message;
+  EXPECT_NE(wrap.error().message.find("4611686018427387904"), std::string::npos);
+  Result<PointCloud> ascii = DecodePly(
+      "ply\nformat ascii 1.0\nelement vertex 1000000000000\nproperty float x\n"
+      "property float y\nproperty float z\nend_header\n1 2 3\n",
+      "big.ply");
+  ASSERT_FALSE(ascii);
+  EXPECT_NE(ascii.error().message.find("big.ply"), std::string::npos);
+  // Exactly enough data still reads, with or without the last newline.
+  Result<PointCloud> exact = DecodePly(
+      "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
+      "property float z\nend_header\n1 2 3\n4 5 6",
+      "exact.ply");
+  ASSERT_TRUE(exact) << exact.error().message;
+  EXPECT_EQ(exact->xyz_m.size(), 2u);
+}
+
 TEST(Outputs, WritesEverythingAndRefusesToOverwrite) {
   // A tiny depth map by hand: 4x3, one invalid pixel.
   DepthMap m;

@@ -5,7 +5,9 @@
 #include <string>
 #include <vector>
 
+#include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
+#include "stereodist/base/output.h"
 #include "stereodist/synth/generate.h"
 
 namespace {
@@ -108,11 +110,17 @@ int Report(const char* mode, const Result<GenerateSummary>& r) {
     std::fprintf(stderr, "stereodist-synth %s: error: %s\n", mode, r.error().message.c_str());
     return ExitCodeFor(r.error());
   }
-  std::printf(
-      "%s: wrote %d frame pair(s) to %s; ray casting %.1f ms per camera frame, sensor+encode "
-      "%.1f ms per camera frame, total %.2f s\n",
-      mode, r->frames, r->out_dir.string().c_str(), r->render_ms_per_camera,
-      r->sensor_encode_ms_per_camera, r->total_s);
+  char line[1024];
+  std::snprintf(line, sizeof(line),
+                "%s: wrote %d frame pair(s) to %s; ray casting %.1f ms per camera frame, "
+                "sensor+encode %.1f ms per camera frame, total %.2f s\n",
+                mode, r->frames, r->out_dir.string().c_str(), r->render_ms_per_camera,
+                r->sensor_encode_ms_per_camera, r->total_s);
+  // A closed pipe or a full disk is reported, not lost (issue 10 item 6).
+  if (Status s = WriteStdout(line); !s) {
+    std::fprintf(stderr, "stereodist-synth %s: error: %s\n", mode, s.error().message.c_str());
+    return ExitCodeFor(s.error());
+  }
   return 0;
 }
 
@@ -180,7 +188,13 @@ int main(int argc, char** argv) {
   std::string err;
   if (*faces) {
     if (!ToCommon(faces_flags, &faces_opts.common, &err)) return BadArgs("faces", err);
-    for (const auto& f : face_files) faces_opts.face_files.emplace_back(f);
+    for (const auto& f : face_files) {
+      // The photos are read while --out is replaced: never one inside it (issue 10 item 1).
+      if (Status s = CheckOutputApartFromInput(faces_flags.out, "--out", f, "--face"); !s) {
+        return BadArgs("faces", s.error().message);
+      }
+      faces_opts.face_files.emplace_back(f);
+    }
     if (!faces_opts.IsValid(&err)) return BadArgs("faces", err);
     return Report("faces", GenerateFaces(faces_opts));
   }
