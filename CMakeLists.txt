@@ -88,6 +88,7 @@ endif()
 
 add_subdirectory(src)
 add_subdirectory(tools)
+add_subdirectory(packaging)  # install rules and the .deb (tools/package.sh)
 if(STEREODIST_BUILD_TESTS)
   add_subdirectory(tests)
 endif()

@@ -88,3 +88,23 @@ run:
   calibration: ""          # path; calibration when --calib is not given; "" = the replayed session's calibration.yaml
   format: text             # text or jsonl
   opencv_threads: 1        # threads OpenCV may use; 0 = OpenCV's default (all cores)
+
+mqtt:
+  url: ""                  # mqtt://HOST[:PORT] (1883) or mqtts://HOST[:PORT] (8883); "" = off (--mqtt)
+  rig_name: ""             # topics are stereodist/<rig_name>/...; "" = the host name
+  ca_file: ""              # path; the broker's CA certificate (PEM), required for mqtts://
+  credentials_file: ""     # path; USER:PASSWORD on the first line (chmod 600); "" = anonymous
+  max_rate_hz: 10.0        # Hz; most .../faces messages per second (0 = one per pair with faces)
+  nearest_threshold_m: 0.02  # m; retained .../nearest is republished when it moves this much
+  queue_size: 256          # messages; bounded queue while the broker is slow or away (drops oldest)
+  keepalive_s: 30          # s; MQTT keep-alive
+  reconnect_min_s: 1       # s; first reconnect delay, doubled up to reconnect_max_s
+  reconnect_max_s: 30      # s; longest reconnect delay
+  homeassistant_discovery: false  # publish Home Assistant MQTT discovery (nearest distance, face present)
+  homeassistant_prefix: homeassistant  # Home Assistant's discovery topic prefix
+
+metrics:
+  listen: ""               # ADDR:PORT serving Prometheus /metrics, e.g. 127.0.0.1:9480; "" = off (--metrics)
+
+service:
+  status_interval_s: 5.0   # s; systemd STATUS= and MQTT .../status period

@@ -8,6 +8,7 @@
 
 #include "stereodist/app/commands.h"
 #include "stereodist/app/config.h"
+#include "stereodist/app/run_service.h"
 #include "stereodist/app/source_options.h"
 #include "stereodist/base/event.h"
 #include "stereodist/base/logging.h"
@@ -31,6 +32,8 @@ struct RunFlags {
   std::string format;
   std::string annotate;
   std::string filter;
+  std::string mqtt;     // --mqtt URL (mqtt.url)
+  std::string metrics;  // --metrics ADDR:PORT (metrics.listen)
   bool force = false;
   CLI::Option* pace_opt = nullptr;
   CLI::Option* fps_opt = nullptr;
@@ -88,12 +91,24 @@ int Run(const RunFlags& f) {
   }
   if (!f.format.empty()) config.run.format = f.format;
   if (!f.filter.empty()) config.pipeline.filter.enabled = f.filter == "on";
+  const AppConfig file_config = config;  // before flags: what a SIGHUP reload compares with
+  if (!f.mqtt.empty()) {
+    if (auto u = service::ParseMqttUrl(f.mqtt, "--mqtt"); !u) return Fail(u.error());
+    config.mqtt.url = f.mqtt;
+  }
+  if (!f.metrics.empty()) {
+    if (auto a = service::ParseListenAddress(f.metrics, "--metrics"); !a) return Fail(a.error());
+    config.metrics.listen = f.metrics;
+  }
   SourceOptions src = f.source;
   if (f.pace_opt->count() == 0) src.pace = config.source.pace;
   if (f.fps_opt->count() == 0) src.fps = config.source.fps;
   config.source.pace = src.pace;
   config.source.fps = src.fps;
   if (Status s = ValidateConfig(config); !s) return Fail(s.error());
+  // systemd, MQTT and /metrics; binds the metrics port now (in use: exit 2 before any camera).
+  auto service = CreateRunService(config);
+  if (!service) return Fail(service.error());
   auto format = ParseOutputFormat(config.run.format);
   if (!format) return Fail(format.error());
   src.live = config.capture;
@@ -125,11 +140,21 @@ int Run(const RunFlags& f) {
   RunOptions ro;
   ro.newest_only = (*source)->IsLive() || src.pace == "realtime";
   ro.max_frames = src.max_frames;
+  ro.on_idle = [&] { (*service)->OnIdle(); };
+  ro.queue_depth = &(*service)->queue_depth;
+  ro.queue_dropped = &(*service)->queue_dropped;
+  const bool publish_jsonl = (*service)->mqtt() != nullptr;
+  bool ready = false;
   bool annotate_failed = false;
   auto sink = [&](const FrameResult& r) -> Status {
     // A closed or full stdout (| head, > /dev/full) ends the run with "stdout: ..." and exit 1.
     const std::string line = FormatResult(r, *format);
     if (Status s = WriteStdoutLine(line); !s) return s;
+    if (!ready) {
+      (*service)->Ready();  // the first pair: both cameras stream, or the replay is open
+      ready = true;
+    }
+    (*service)->OnPair(r, publish_jsonl ? FormatJsonl(r) : std::string());
     if (!f.annotate.empty() && !annotate_failed) {
       if (Status s = WriteAnnotation(f.annotate, r, f.force); !s) {
         spdlog::error("--annotate: {} (no more annotations written)", s.error().message);
@@ -138,9 +163,13 @@ int Run(const RunFlags& f) {
     }
     return OkStatus();
   };
+  EnableConfigReload(service->get(), f.config, file_config);
+  (*service)->Start(source->get(), stop.fd());
   auto summary = RunPipeline(source->get(), pipeline->get(), ro, sink, &stop);
+  (*service)->Stop();
   if (!summary) return Fail(summary.error());
   std::fprintf(stderr, "%s\n", FormatSummary(*summary).c_str());
+  if (const std::string s = (*service)->Summary(); !s.empty()) std::fprintf(stderr, "%s\n", s.c_str());
   if (summary->error) return Fail(*summary->error);
   return 0;
 }
@@ -166,6 +195,12 @@ void RegisterRunCommand(CLI::App& app, int* exit_code) {
                   "Temporal depth filter: on or off (config filter.enabled)")
       ->check(CLI::IsMember({"on", "off"}));
   sub->add_flag("--force", flags->force, "Overwrite files in the --annotate folder");
+  sub->add_option("--mqtt", flags->mqtt,
+                  "Publish to an MQTT broker: mqtt://HOST[:PORT] or mqtts://HOST[:PORT] "
+                  "(config mqtt.*; credentials only from mqtt.credentials_file)");
+  sub->add_option("--metrics", flags->metrics,
+                  "Serve Prometheus /metrics on ADDR:PORT, e.g. 127.0.0.1:9480 (config "
+                  "metrics.listen)");
   sub->callback([flags, exit_code] { *exit_code = Run(*flags); });
 }
 

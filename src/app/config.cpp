@@ -7,6 +7,7 @@
 #include <set>
 
 #include "stereodist/base/files.h"
+#include "stereodist/service/http_server.h"
 
 namespace stereodist {
 
@@ -146,6 +147,20 @@ const std::vector<Key>& Keys() {
       SD_PATH("run.calibration", run.calibration),
       SD_KEY("run.format", run.format),
       SD_KEY("run.opencv_threads", run.opencv_threads),
+      SD_KEY("mqtt.url", mqtt.url),
+      SD_KEY("mqtt.rig_name", mqtt.rig_name),
+      SD_PATH("mqtt.ca_file", mqtt.ca_file),
+      SD_PATH("mqtt.credentials_file", mqtt.credentials_file),
+      SD_KEY("mqtt.max_rate_hz", mqtt.max_rate_hz),
+      SD_KEY("mqtt.nearest_threshold_m", mqtt.nearest_threshold_m),
+      SD_KEY("mqtt.queue_size", mqtt.queue_size),
+      SD_KEY("mqtt.keepalive_s", mqtt.keepalive_s),
+      SD_KEY("mqtt.reconnect_min_s", mqtt.reconnect_min_s),
+      SD_KEY("mqtt.reconnect_max_s", mqtt.reconnect_max_s),
+      SD_KEY("mqtt.homeassistant_discovery", mqtt.homeassistant_discovery),
+      SD_KEY("mqtt.homeassistant_prefix", mqtt.homeassistant_prefix),
+      SD_KEY("metrics.listen", metrics.listen),
+      SD_KEY("service.status_interval_s", service.status_interval_s),
   };
   return keys;
 }
@@ -227,6 +242,18 @@ Status ValidateConfig(const AppConfig& c) {
   if (!p.IsValid(&e)) return MakeError(ErrorCode::kInvalidArgument, e);
   if (!c.source.IsValid(&e)) return MakeError(ErrorCode::kInvalidArgument, "source." + e);
   if (!c.run.IsValid(&e)) return MakeError(ErrorCode::kInvalidArgument, "run." + e);
+  if (!c.mqtt.IsValid(&e)) return MakeError(ErrorCode::kInvalidArgument, e);
+  if (!c.mqtt.url.empty()) {
+    if (auto u = service::ParseMqttUrl(c.mqtt.url, "mqtt.url"); !u) return u.error();
+  }
+  if (!c.metrics.listen.empty()) {
+    auto a = service::ParseListenAddress(c.metrics.listen, "metrics.listen");
+    if (!a) return a.error();
+  }
+  if (!(c.service.status_interval_s >= 0.2 && c.service.status_interval_s <= 3600)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "service.status_interval_s must be in [0.2, 3600]");
+  }
   // Live options are checked by the capture module when cameras are opened; here only what
   // does not depend on the devices.
   LiveOptions live = c.capture;
@@ -265,7 +292,8 @@ Result<AppConfig> ParseConfig(const std::string& yaml, const std::string& where,
   // Relative paths in a file are relative to the file.
   if (!base_dir.empty()) {
     for (std::string* p :
-         {&config.pipeline.detect.cascade_path, &config.source.replay, &config.run.calibration}) {
+         {&config.pipeline.detect.cascade_path, &config.source.replay, &config.run.calibration,
+          &config.mqtt.ca_file, &config.mqtt.credentials_file}) {
       if (!p->empty() && std::filesystem::path(*p).is_relative()) *p = (base_dir / *p).string();
     }
   }

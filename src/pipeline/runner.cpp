@@ -112,8 +112,11 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
     try {
       while (!quit.load()) {
         std::optional<StereoFrame> pair = queue.Pop(timeout);
+        if (options.queue_depth) options.queue_depth->store(queue.size());
+        if (options.queue_dropped) options.queue_dropped->store(queue.dropped());
         if (!pair) {
           if (queue.stopped() && queue.size() == 0) break;
+          if (options.on_idle) options.on_idle();
           continue;
         }
         if (quit.load()) break;

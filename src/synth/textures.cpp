@@ -104,7 +104,13 @@ cv::Mat MakeProceduralTexture(int width, int height, uint64_t seed, double contr
 std::vector<fs::path> BundledFacePhotos() {
   std::vector<fs::path> out;
   std::error_code ec;
-  fs::path dir = fs::path(STEREODIST_SOURCE_DIR) / "tests" / "data" / "faces";
+  // Installed: <prefix>/share/stereodist/faces beside <prefix>/bin/<this program>; a build
+  // tree falls back to the photos in the source tree.
+  fs::path dir = fs::read_symlink("/proc/self/exe", ec).parent_path().parent_path() / "share" /
+                 "stereodist" / "faces";
+  if (ec || !fs::is_directory(dir, ec)) {
+    dir = fs::path(STEREODIST_SOURCE_DIR) / "tests" / "data" / "faces";
+  }
   for (const auto& e : fs::directory_iterator(dir, ec)) {
     std::string ext = e.path().extension().string();
     std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);

@@ -11,6 +11,7 @@
 #include "stereodist/base/result.h"
 #include "stereodist/capture/live_source.h"
 #include "stereodist/pipeline/face_pipeline.h"
+#include "stereodist/service/mqtt.h"
 
 namespace stereodist {
 
@@ -33,12 +34,25 @@ struct RunConfig {
   bool IsValid(std::string* error) const;
 };
 
+// Section metrics: the Prometheus endpoint (--metrics).
+struct MetricsConfig {
+  std::string listen;  // ADDR:PORT serving /metrics, e.g. 127.0.0.1:9480; "" = off
+};
+
+// Section service: running under systemd.
+struct ServiceConfig {
+  double status_interval_s = 5.0;  // s; systemd STATUS= and MQTT .../status period
+};
+
 struct AppConfig {
   AppConfig();
   PipelineOptions pipeline;  // sections depth, detect, disparity, tracker, filter
   LiveOptions capture;       // section capture (and capture.controls)
   SourceConfig source;       // section source
   RunConfig run;             // section run
+  service::MqttOptions mqtt;  // section mqtt (--mqtt)
+  MetricsConfig metrics;      // section metrics (--metrics)
+  ServiceConfig service;      // section service
 };
 
 // Every key the file may hold, dotted ("detect.min_neighbors"), in file order.

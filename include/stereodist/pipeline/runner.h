@@ -2,6 +2,7 @@
 // queue, the pipeline thread takes them out, processes them and hands each result to a sink.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <functional>
 #include <optional>
@@ -21,6 +22,12 @@ struct RunOptions {
   bool newest_only = true;
   int64_t max_frames = 0;    // stop after this many processed pairs; 0 = no limit
   int poll_timeout_ms = 50;  // ms; every wait in the run has this bound, so a stop is prompt
+  // Optional. Called on the pipeline thread whenever a wait for the next pair times out (about
+  // every poll_timeout_ms while no pair comes): the thread is alive but idle (systemd watchdog).
+  std::function<void()> on_idle;
+  // Optional. Updated live on the pipeline thread: pairs waiting and pairs the queue dropped.
+  std::atomic<uint64_t>* queue_depth = nullptr;
+  std::atomic<uint64_t>* queue_dropped = nullptr;
 
   bool IsValid(std::string* error) const;
 };

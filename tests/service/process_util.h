@@ -1,0 +1,233 @@
+// Test helpers for the service tests: a child process with its output in files, free loopback
+// ports, a real notify socket and a real mosquitto broker.
+#pragma once
+
+#include <fcntl.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <sys/un.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace stereodist::testing {
+
+inline std::string ReadWholeFile(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// A free TCP port on 127.0.0.1 (bound and released: a small race a caller retries).
+inline int FreeLoopbackPort() {
+  int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = 0;
+  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a));
+  socklen_t len = sizeof(a);
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+  const int port = ntohs(a.sin_port);
+  ::close(fd);
+  return port;
+}
+
+// Polls `done` every 20 ms for up to `timeout`; true once it held.
+inline bool WaitUntil(const std::function<bool()>& done, std::chrono::milliseconds timeout) {
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  while (std::chrono::steady_clock::now() < end) {
+    if (done()) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return done();
+}
+
+// A child process (argv[0] is a path), stdin /dev/null, stdout and stderr into files.
+class Child {
+ public:
+  Child(const std::vector<std::string>& argv, const std::filesystem::path& dir,
+        const std::map<std::string, std::string>& env = {}) {
+    out_ = dir / ("out_" + std::to_string(++counter_));
+    err_ = dir / ("err_" + std::to_string(counter_));
+    pid_ = ::fork();
+    if (pid_ == 0) {
+      ::setpgid(0, 0);
+      int in = ::open("/dev/null", O_RDONLY);
+      int o = ::open(out_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      int e = ::open(err_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      ::dup2(in, 0);
+      ::dup2(o, 1);
+      ::dup2(e, 2);
+      for (const auto& [k, v] : env) {
+        if (v == "@stderr") {  // systemd's JOURNAL_STREAM form: DEV:INODE of our stderr
+          struct stat st {};
+          ::fstat(2, &st);
+          const std::string id = std::to_string(static_cast<unsigned long long>(st.st_dev)) + ":" +
+                                 std::to_string(static_cast<unsigned long long>(st.st_ino));
+          ::setenv(k.c_str(), id.c_str(), 1);
+        } else {
+          ::setenv(k.c_str(), v.c_str(), 1);
+        }
+      }
+      std::vector<char*> args;
+      for (const std::string& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+      args.push_back(nullptr);
+      ::execv(args[0], args.data());
+      ::_exit(127);
+    }
+  }
+  ~Child() {
+    if (pid_ > 0 && !exited_) {
+      ::kill(pid_, SIGKILL);
+      Wait(std::chrono::seconds(5));
+    }
+  }
+  pid_t pid() const { return pid_; }
+  void Signal(int sig) const { ::kill(pid_, sig); }
+  std::string out() const { return ReadWholeFile(out_); }
+  std::string err() const { return ReadWholeFile(err_); }
+  // Waits for the exit; the exit code, 128+signal, or -1 on timeout.
+  int Wait(std::chrono::milliseconds timeout) {
+    if (exited_) return status_;
+    const auto end = std::chrono::steady_clock::now() + timeout;
+    for (;;) {
+      int st = 0;
+      const pid_t r = ::waitpid(pid_, &st, WNOHANG);
+      if (r == pid_) {
+        exited_ = true;
+        status_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+        return status_;
+      }
+      if (std::chrono::steady_clock::now() >= end) return -1;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+  }
+  bool running() { return !exited_ && Wait(std::chrono::milliseconds(0)) == -1; }
+
+ private:
+  static inline int counter_ = 0;
+  pid_t pid_ = -1;
+  bool exited_ = false;
+  int status_ = -1;
+  std::filesystem::path out_, err_;
+};
+
+// A real AF_UNIX datagram socket, as systemd's NOTIFY_SOCKET, recording what arrives.
+class NotifySocket {
+ public:
+  struct Message {
+    std::chrono::steady_clock::time_point at;
+    std::string text;
+  };
+  explicit NotifySocket(const std::filesystem::path& path) : path_(path) {
+    std::filesystem::remove(path_);
+    fd_ = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+    sockaddr_un a{};
+    a.sun_family = AF_UNIX;
+    std::snprintf(a.sun_path, sizeof(a.sun_path), "%s", path_.c_str());
+    ok_ = ::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof(a)) == 0;
+    timeval tv{0, 50000};
+    ::setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+    reader_ = std::thread([this] {
+      char buf[4096];
+      while (!quit_) {
+        const ssize_t n = ::recv(fd_, buf, sizeof(buf), 0);
+        if (n <= 0) continue;
+        std::lock_guard lock(mutex_);
+        messages_.push_back({std::chrono::steady_clock::now(), std::string(buf, n)});
+      }
+    });
+  }
+  ~NotifySocket() {
+    quit_ = true;
+    reader_.join();
+    ::close(fd_);
+    std::filesystem::remove(path_);
+  }
+  bool ok() const { return ok_; }
+  std::string path() const { return path_.string(); }
+  std::vector<Message> messages() const {
+    std::lock_guard lock(mutex_);
+    return messages_;
+  }
+  // Messages containing `needle` (a line such as "WATCHDOG=1" or a prefix "STATUS=").
+  std::vector<Message> With(const std::string& needle) const {
+    std::vector<Message> out;
+    for (const Message& m : messages()) {
+      if (m.text.find(needle) != std::string::npos) out.push_back(m);
+    }
+    return out;
+  }
+
+ private:
+  std::filesystem::path path_;
+  int fd_ = -1;
+  bool ok_ = false;
+  std::atomic<bool> quit_{false};
+  std::thread reader_;
+  mutable std::mutex mutex_;
+  std::vector<Message> messages_;
+};
+
+// Debian's mosquitto broker on a free loopback port, configured by the test.
+class Broker {
+ public:
+  explicit Broker(const std::filesystem::path& dir, int port = 0) : dir_(dir) {
+    port_ = port ? port : FreeLoopbackPort();
+    conf_ = dir_ / "mosquitto.conf";
+    std::ofstream(conf_) << "listener " << port_ << " 127.0.0.1\nallow_anonymous true\n"
+                         << "persistence false\n";
+  }
+  static bool Available() { return ::access("/usr/sbin/mosquitto", X_OK) == 0; }
+  // Starts it and waits until it accepts connections.
+  bool Start() {
+    child_ = std::make_unique<Child>(
+        std::vector<std::string>{"/usr/sbin/mosquitto", "-c", conf_.string()}, dir_);
+    return WaitUntil(
+        [&] {
+          int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+          sockaddr_in a{};
+          a.sin_family = AF_INET;
+          a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+          a.sin_port = htons(port_);
+          const bool up = ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a)) == 0;
+          ::close(fd);
+          return up;
+        },
+        std::chrono::seconds(5));
+  }
+  void Kill() {
+    if (child_) {
+      child_->Signal(SIGKILL);
+      child_->Wait(std::chrono::seconds(5));
+      child_.reset();
+    }
+  }
+  int port() const { return port_; }
+  std::string url() const { return "mqtt://127.0.0.1:" + std::to_string(port_); }
+  ~Broker() { Kill(); }
+
+ private:
+  std::filesystem::path dir_, conf_;
+  int port_ = 0;
+  std::unique_ptr<Child> child_;
+};
+
+}  // namespace stereodist::testing

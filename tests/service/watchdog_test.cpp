@@ -1,0 +1,151 @@
+// The systemd watchdog is fed by the pipeline thread: it stops when the pipeline is stalled on
+// purpose (a sink that blocks) while STATUS= goes on, and goes on while the pipeline is merely
+// idle (no pairs: a camera unplugged). Real RunPipeline, real datagram NOTIFY_SOCKET.
+#include <gtest/gtest.h>
+#include <stdlib.h>
+
+#include <condition_variable>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "service/process_util.h"
+#include "stereodist/pipeline/runner.h"
+#include "stereodist/service/service.h"
+#include "test_util.h"
+
+namespace stereodist::service {
+namespace {
+
+using std::chrono::milliseconds;
+using stereodist::testing::NotifySocket;
+
+StereoCalibration Calibration() {
+  StereoCalibration c;
+  c.image_size = cv::Size(320, 240);
+  c.M1 = (cv::Mat_<double>(3, 3) << 300, 0, 160, 0, 300, 120, 0, 0, 1);
+  c.M2 = c.M1.clone();
+  c.D1 = cv::Mat::zeros(1, 5, CV_64F);
+  c.D2 = cv::Mat::zeros(1, 5, CV_64F);
+  c.R = cv::Mat::eye(3, 3, CV_64F);
+  c.T = (cv::Mat_<double>(3, 1) << -0.06, 0, 0);
+  cv::stereoRectify(c.M1, c.D1, c.M2, c.D2, c.image_size, c.R, c.T, c.R1, c.R2, c.P1, c.P2, c.Q,
+                    cv::CALIB_ZERO_DISPARITY, 0.0);
+  return c;
+}
+
+// Textured pairs every 20 ms while `delivering`, nothing (timeouts) otherwise.
+class PacedSource : public FrameSource {
+ public:
+  PacedSource() {
+    img_.create(240, 320, CV_8U);
+    cv::randu(img_, 0, 255);
+  }
+  Status Start() override { return OkStatus(); }
+  Result<StereoFrame> Next(int timeout_ms) override {
+    if (stopped_) return MakeError(ErrorCode::kCancelled, "stopped");
+    std::this_thread::sleep_for(milliseconds(std::min(20, timeout_ms)));
+    if (!delivering) return MakeError(ErrorCode::kTimeout, "no pair");
+    StereoFrame f;
+    f.pair_id = next_++;
+    f.timestamp_ns = static_cast<int64_t>(f.pair_id) * 20'000'000;
+    f.left.gray = img_;
+    f.right.gray = img_;
+    f.left.timestamp_ns = f.right.timestamp_ns = f.timestamp_ns;
+    return f;
+  }
+  void Stop() override { stopped_ = true; }
+  std::array<CameraInfo, 2> Cameras() const override { return {}; }
+  SourceStats Stats() const override { return {}; }
+  std::string Describe() const override { return "paced"; }
+  std::atomic<bool> delivering{true};
+
+ private:
+  cv::Mat img_;
+  uint64_t next_ = 0;
+  std::atomic<bool> stopped_{false};
+};
+
+size_t CountIn(const std::vector<NotifySocket::Message>& ms,
+               std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
+  size_t n = 0;
+  for (const auto& m : ms) n += m.at >= a && m.at < b;
+  return n;
+}
+
+TEST(Watchdog, FedByThePipelineThreadStopsWhenStalledGoesOnWhenIdle) {
+  const auto dir = stereodist::testing::TempDir("watchdog");
+  NotifySocket sock(dir / "notify.sock");
+  ASSERT_TRUE(sock.ok());
+  ::setenv("NOTIFY_SOCKET", sock.path().c_str(), 1);
+  ::setenv("WATCHDOG_USEC", "200000", 1);  // ping at most every 100 ms
+  ::unsetenv("WATCHDOG_PID");
+  ServiceOptions so;
+  so.status_interval_s = 0.2;
+  auto service = Service::Create(so);
+  ASSERT_TRUE(service) << service.error().message;
+  ASSERT_EQ((*service)->notifier().watchdog_usec(), 200000u);
+
+  auto pipeline = FacePipeline::Create(Calibration(), PipelineOptions{});
+  ASSERT_TRUE(pipeline) << pipeline.error().message;
+  PacedSource source;
+  std::mutex mutex;
+  std::condition_variable cv;
+  bool stall = false;
+  RunOptions ro;
+  ro.on_idle = [&] { (*service)->OnIdle(); };
+  StopEvent stop;
+  (*service)->Start(&source, stop.fd());
+  std::thread run([&] {
+    auto summary = RunPipeline(
+        &source, pipeline->get(), ro,
+        [&](const FrameResult& r) {
+          (*service)->OnPair(r, "");
+          std::unique_lock lock(mutex);
+          cv.wait(lock, [&] { return !stall; });  // the stall, on the pipeline thread
+        },
+        &stop);
+    EXPECT_TRUE(summary);
+  });
+  using Clock = std::chrono::steady_clock;
+  const auto t0 = Clock::now();
+  std::this_thread::sleep_for(milliseconds(800));  // processing
+  const auto t1 = Clock::now();
+  {
+    std::lock_guard lock(mutex);
+    stall = true;
+  }
+  std::this_thread::sleep_for(milliseconds(1000));  // stalled
+  const auto t2 = Clock::now();
+  {
+    std::lock_guard lock(mutex);
+    stall = false;
+  }
+  cv.notify_all();
+  source.delivering = false;  // idle: no pairs come
+  std::this_thread::sleep_for(milliseconds(800));
+  const auto t3 = Clock::now();
+  stop.Signal();
+  run.join();
+  (*service)->Stop();
+  // sd_notify() reads NOTIFY_SOCKET at every call: only now may it go.
+  ::unsetenv("NOTIFY_SOCKET");
+  ::unsetenv("WATCHDOG_USEC");
+
+  const auto pings = sock.With("WATCHDOG=1");
+  const auto status = sock.With("STATUS=");
+  // Processing: one ping per ~100 ms (half the watchdog interval), never faster.
+  EXPECT_GE(CountIn(pings, t0, t1), 5u);
+  EXPECT_LE(CountIn(pings, t0, t1), 9u);
+  for (size_t i = 1; i < pings.size(); ++i) {
+    EXPECT_GE(std::chrono::duration<double>(pings[i].at - pings[i - 1].at).count(), 0.095);
+  }
+  // Stalled: silence after the pair in progress (allow 150 ms for it), STATUS= goes on.
+  EXPECT_EQ(CountIn(pings, t1 + milliseconds(150), t2), 0u);
+  EXPECT_GE(CountIn(status, t1, t2), 3u);
+  // Idle (no pairs, the thread alive): the watchdog is fed.
+  EXPECT_GE(CountIn(pings, t2 + milliseconds(150), t3), 4u);
+  EXPECT_EQ(sock.With("STOPPING=1").size(), 1u);
+}
+
+}  // namespace
+}  // namespace stereodist::service
