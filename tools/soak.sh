@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Soak test: runs `stereodist run --replay config/demo --loop --pace fast --format jsonl` for
 # MINUTES and samples its resident memory, open file descriptors, threads, CPU time and output
-# every 10 s. Then stops it with SIGINT (it must end cleanly, exit 0 or 130) and prints the
-# growth: RSS after the first minute (warm-up: caches, detector, thread stacks) against the
-# end and the peak, and the fd count.
+# every 10 s. Then stops it with SIGINT and prints the growth: RSS after the first minute of
+# work (60 s of CPU time: warm-up, caches, detector, thread stacks) against the end and the
+# peak, and the fd count.
 #
 #   tools/soak.sh MINUTES [-- extra run args...]
 #   STEREODIST_BUILD_DIR=build-x tools/soak.sh 30     # binary of another build (default build)
@@ -88,16 +88,18 @@ summary=$(awk -F, -v minutes="$minutes" -v alive="$alive" '
   NR == 1 { next }
   { t[NR] = $1; rss[NR] = $2; fd[NR] = $3; thr[NR] = $4; cpu[NR] = $5; n = NR }
   END {
-    # The reference: the first sample at or after 60 s.
-    for (i = 2; i <= n; ++i) if (t[i] >= 60) { ref = i; break }
+    # The reference: the end of the first minute of work, i.e. the first sample after 60 s of
+    # CPU time (on a busy machine wall time says little), else the first at or after 60 s.
+    for (i = 2; i <= n; ++i) if (cpu[i] >= 60) { ref = i; break }
+    if (!ref) for (i = 2; i <= n; ++i) if (t[i] >= 60) { ref = i; break }
     peak = 0; fdmin = 1e9; fdmax = 0
     for (i = ref; i <= n; ++i) {
       if (rss[i] > peak) peak = rss[i]
       if (fd[i] < fdmin) fdmin = fd[i]
       if (fd[i] > fdmax) fdmax = fd[i]
     }
-    printf "duration_s %d\nsamples %d\nrss_start_kb %d\nrss_1min_kb %d\nrss_end_kb %d\n", \
-      t[n], n - 1, rss[2], rss[ref], rss[n]
+    printf "duration_s %d\nsamples %d\nreference_sample_s %d\nrss_start_kb %d\nrss_1min_kb %d\nrss_end_kb %d\n", \
+      t[n], n - 1, t[ref], rss[2], rss[ref], rss[n]
     printf "rss_peak_after_1min_kb %d\nrss_growth_after_1min_kb %d\nrss_peak_growth_after_1min_kb %d\n", \
       peak, rss[n] - rss[ref], peak - rss[ref]
     # A frame file being read can be open at a sample: compare the lowest count of three
