@@ -10,15 +10,18 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "stereodist/app/commands.h"
+#include "stereodist/app/output_checks.h"
 #include "stereodist/app/source_options.h"
 #include "stereodist/base/event.h"
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
+#include "stereodist/base/output.h"
 #include "stereodist/calib/board.h"
 #include "stereodist/calib/coverage.h"
 #include "stereodist/calib/view_selector.h"
@@ -45,9 +48,15 @@ struct RecordArgs {
   double max_blur_px = ViewSelectorOptions().max_blur_px;
 };
 
-void Fail(int* exit_code, int code, const std::string& message) {
-  std::fprintf(stderr, "stereodist record: error: %s\n", message.c_str());
-  *exit_code = code;
+// Reports `e` as one line; the exit code is ExitCodeFor's, as in every command.
+void Fail(int* exit_code, const Error& e) {
+  std::fprintf(stderr, "stereodist record: error: %s\n", e.message.c_str());
+  *exit_code = ExitCodeFor(e);
+}
+
+// A bad flag or flag combination.
+void Usage(int* exit_code, const std::string& message) {
+  Fail(exit_code, MakeError(ErrorCode::kInvalidArgument, message));
 }
 
 // The bytes to store for a frame: as delivered, or lossless PNG of the gray image.
@@ -97,45 +106,39 @@ void RunRecord(RecordArgs a, int* exit_code) {
   // Input checks before any camera is opened or any file touched.
   std::optional<BoardSpec> board;
   if (a.calibration) {
-    if (a.board.empty()) return Fail(exit_code, 2, "--calibration needs --board COLSxROWS");
+    if (a.board.empty()) return Usage(exit_code, "--calibration needs --board COLSxROWS");
     auto b = ParseBoardSize(a.board);
-    if (!b) return Fail(exit_code, 2, b.error().message);
+    if (!b) return Fail(exit_code, b.error());
     b->square_mm = a.square_mm;
     std::string why;
-    if (!b->IsValid(&why, false)) return Fail(exit_code, 2, why);
+    if (!b->IsValid(&why, false)) return Usage(exit_code, why);
     board = *b;
   } else {
-    if (!a.board.empty()) return Fail(exit_code, 2, "--board needs --calibration");
-    if (a.max_views != 0) return Fail(exit_code, 2, "--max-views needs --calibration");
+    if (!a.board.empty()) return Usage(exit_code, "--board needs --calibration");
+    if (a.max_views != 0) return Usage(exit_code, "--max-views needs --calibration");
   }
-  if (a.max_views < 0) return Fail(exit_code, 2, "--max-views must be >= 0");
-  if (!(a.square_mm >= 0.0)) return Fail(exit_code, 2, "--square-mm must be positive");
+  if (a.max_views < 0) return Usage(exit_code, "--max-views must be >= 0");
+  // 0: not given. A real board's squares are millimetres to decimetres; outside that the unit
+  // is wrong (metres or micrometres given as mm) and every calibrated length would be too.
+  if (a.square_mm != 0.0 && !(a.square_mm >= 1.0 && a.square_mm <= 500.0)) {
+    return Usage(exit_code, "--square-mm must be the side of one square in millimetres, 1..500");
+  }
   ViewSelectorOptions vopt;
   vopt.max_motion_px = a.max_motion_px;
   vopt.max_blur_px = a.max_blur_px;
-  if (std::string why; !vopt.IsValid(&why)) return Fail(exit_code, 2, why);
-  std::error_code ec;
+  if (std::string why; !vopt.IsValid(&why)) return Usage(exit_code, why);
   const fs::path out(a.out);
-  if (fs::exists(out, ec)) {
-    if (!fs::is_directory(out, ec))
-      return Fail(exit_code, 2, a.out + ": exists and is not a directory");
-    if (!fs::is_empty(out, ec)) {
-      if (!a.force)
-        return Fail(exit_code, 2, a.out + ": exists and is not empty; pass --force to replace it");
-      if (!fs::exists(out / kManifestFile, ec)) {
-        return Fail(exit_code, 2,
-                    a.out +
-                        ": is not a stereodist session (no manifest.json); "
-                        "refusing to replace it even with --force");
-      }
-    }
+  if (Status s = CheckOutputApartFromSource(a.source, out, "--out"); !s) {
+    return Fail(exit_code, s.error());
   }
+  if (Status s = CheckSessionDestination(out, a.force); !s) return Fail(exit_code, s.error());
+
 
   a.source.keep_stored = true;
   auto opened = OpenSource(a.source);
-  if (!opened) return Fail(exit_code, 2, opened.error().message);
+  if (!opened) return Fail(exit_code, opened.error());
   std::unique_ptr<FrameSource> source = std::move(*opened);
-  if (Status s = source->Start(); !s) return Fail(exit_code, 2, s.error().message);
+  if (Status s = source->Start(); !s) return Fail(exit_code, s.error());
 
   static StopEvent stop;  // outlives the signal handler that points at it
   StopOnSignals(&stop);
@@ -169,7 +172,7 @@ void RunRecord(RecordArgs a, int* exit_code) {
     if (board->square_mm > 0) manifest.extra["board"]["square_mm"] = board->square_mm;
   }
   auto writer_r = SessionWriter::Create(out, manifest, a.force);
-  if (!writer_r) return Fail(exit_code, 2, writer_r.error().message);
+  if (!writer_r) return Fail(exit_code, writer_r.error());
   std::unique_ptr<SessionWriter> writer = std::move(*writer_r);
 
   const bool jsonl = a.format == "jsonl";
@@ -183,6 +186,7 @@ void RunRecord(RecordArgs a, int* exit_code) {
   uint64_t pairs = 0;
   bool first = true;
   std::string reason = "end of input";
+  std::optional<Error> stdout_error;  // a progress line could not be written
   auto elapsed_s = [&] {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   };
@@ -225,7 +229,8 @@ void RunRecord(RecordArgs a, int* exit_code) {
       }
       spdlog::error("{}: {}", source->Describe(), next.error().message);
       reason = "source failed: " + next.error().message;
-      *exit_code = 1;
+      // The same code `run` exits with for this error (a camera unplugged: 1).
+      *exit_code = ExitCodeFor(next.error());
       break;
     }
     StereoFrame& p = *next;
@@ -244,8 +249,10 @@ void RunRecord(RecordArgs a, int* exit_code) {
                             {"right", ProgressJson(v.right_params.AsArray())},
                             {"coverage", ProgressJson(selector->coverage().MinProgress())},
                             {"sufficient", selector->coverage().Sufficient()}};
-        std::printf("%s\n", j.dump().c_str());
-        std::fflush(stdout);
+        if (Status s = WriteStdoutLine(j.dump()); !s) {
+          stdout_error = s.error();
+          break;
+        }
       }
     }
     if (store) {
@@ -255,7 +262,7 @@ void RunRecord(RecordArgs a, int* exit_code) {
       const Frame* f[2] = {&p.left, &p.right};
       for (int i = 0; i < 2; ++i) {
         if (!StoredBytes(*f[i], &buf[i], &bytes[i], &ext[i])) {
-          Fail(exit_code, 1, "cannot encode a frame as PNG");
+          Fail(exit_code, MakeError(ErrorCode::kInternal, "cannot encode a frame as PNG"));
           return;
         }
       }
@@ -273,7 +280,7 @@ void RunRecord(RecordArgs a, int* exit_code) {
       if (Status s = writer->Append(p.pair_id, lm, *bytes[0], ext[0], rm, *bytes[1], ext[1]); !s) {
         spdlog::error("{}", s.error().message);
         reason = "write failed: " + s.error().message;
-        *exit_code = 1;
+        *exit_code = ExitCodeFor(s.error());
         break;
       }
     }
@@ -307,8 +314,10 @@ void RunRecord(RecordArgs a, int* exit_code) {
         j["coverage"] = ProgressJson(selector->coverage().MinProgress());
         j["rejected"] = rejected;
       }
-      std::printf("%s\n", j.dump().c_str());
-      std::fflush(stdout);
+      if (Status s = WriteStdoutLine(j.dump()); !s) {
+        stdout_error = s.error();
+        break;
+      }
     }
     if (selector) {
       if (a.max_views > 0 && selector->coverage().views() >= a.max_views) {
@@ -322,6 +331,12 @@ void RunRecord(RecordArgs a, int* exit_code) {
     }
   }
   source->Stop();
+  if (stdout_error) {
+    // Whoever read the progress is gone (issue 10 item 6): what was recorded stays, the
+    // manifest says why it stopped, and the exit code is a failure.
+    reason = "stdout failed: " + stdout_error->message;
+    Fail(exit_code, *stdout_error);
+  }
   const SourceStats st = source->Stats();
   const double secs = elapsed_s();
   manifest.extra["pairs_seen"] = pairs;
@@ -336,10 +351,11 @@ void RunRecord(RecordArgs a, int* exit_code) {
   }
   if (Status s = writer->UpdateManifest(manifest); !s) {
     spdlog::error("{}", s.error().message);
-    *exit_code = 1;
+    *exit_code = ExitCodeFor(s.error());
   }
   if (!jsonl || status.tty())
     status.Show(status_lines(writer->bytes_written() / 1e6 / std::max(secs, 1e-3)));
+  std::string summary;
   if (jsonl) {
     nlohmann::json j = {{"event", "done"},
                         {"out", a.out},
@@ -353,19 +369,20 @@ void RunRecord(RecordArgs a, int* exit_code) {
       j["coverage"] = ProgressJson(selector->coverage().MinProgress());
       j["sufficient"] = selector->coverage().Sufficient();
     }
-    std::printf("%s\n", j.dump().c_str());
+    summary = j.dump() + "\n";
   } else {
-    std::printf("recorded %llu %s to %s (%s, %.1f s)\n",
-                static_cast<unsigned long long>(writer->frames_written()),
-                selector ? "calibration views" : "pairs", a.out.c_str(), reason.c_str(), secs);
+    summary = Fmt("recorded %.0f ", static_cast<double>(writer->frames_written())) +
+          (selector ? "calibration views" : "pairs") + " to " + a.out + " (" + reason +
+          Fmt(", %.1f s)\n", secs);
     if (selector && !selector->coverage().Sufficient()) {
-      std::printf(
+      summary +=
           "coverage not yet sufficient: move the board to the image edges, nearer "
-          "and farther, and tilt it\n");
+          "and farther, and tilt it\n";
     }
   }
-  std::fflush(stdout);
-  if (*exit_code != 1) *exit_code = 0;
+  if (!stdout_error) {
+    if (Status s = WriteStdout(summary); !s) Fail(exit_code, s.error());
+  }
 }
 
 }  // namespace
