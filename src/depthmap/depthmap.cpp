@@ -47,10 +47,11 @@ cv::Mat MatchPadded(const cv::Mat& left, const cv::Mat& right, const DisparityRa
   cv::copyMakeBorder(right, rp, 0, 0, pad, 0, cv::BORDER_CONSTANT, cv::Scalar::all(0));
   const int cn = left.channels();
   const int bs = o.block_size_px;
-  cv::Ptr<cv::StereoSGBM> sgbm = cv::StereoSGBM::create(
-      range.min_disparity_px, range.num_disparities, bs, 8 * cn * bs * bs, 32 * cn * bs * bs,
-      /*disp12MaxDiff=*/-1, /*preFilterCap=*/63, o.uniqueness_ratio_pct, o.speckle_window_px,
-      o.speckle_range_px, SgbmMode(o.mode));
+  cv::Ptr<cv::StereoSGBM> sgbm =
+      cv::StereoSGBM::create(range.min_disparity_px, range.num_disparities, bs,
+                             o.p1_per_px * cn * bs * bs, o.p2_per_px * cn * bs * bs,
+                             /*disp12MaxDiff=*/-1, /*preFilterCap=*/63, o.uniqueness_ratio_pct,
+                             o.speckle_window_px, o.speckle_range_px, SgbmMode(o.mode));
   cv::Mat disp;
   sgbm->compute(lp, rp, disp);
   return disp.colRange(pad, disp.cols).clone();
@@ -94,6 +95,57 @@ void LeftRightCheck(const cv::Mat& right_px, double max_diff_px, cv::Mat* left_p
       }
     }
   }
+}
+
+// One direction of FillHoles: for each line (row when `rows`, else column) the runs of
+// invalid pixels inside `valid_area` get a candidate from the valid pixels bounding the run:
+// a linear ramp when both ends agree within max_step_px (a smooth surface), the farther
+// (smaller) one when they do not (an occlusion belongs to the background), the only one at
+// an image or view border. Pixels with no candidate stay +inf.
+cv::Mat FillCandidates(const cv::Mat& disp, const cv::Mat& valid_area, bool rows,
+                       double max_step_px) {
+  cv::Mat d = rows ? disp : disp.t();
+  cv::Mat area = rows ? valid_area : valid_area.t();
+  cv::Mat out(d.size(), CV_32F, cv::Scalar(kInf));
+  for (int y = 0; y < d.rows; ++y) {
+    const float* in = d.ptr<float>(y);
+    const uint8_t* a = area.ptr<uint8_t>(y);
+    float* o = out.ptr<float>(y);
+    int x = 0;
+    while (x < d.cols) {
+      if (std::isfinite(in[x]) || a[x] == 0) {
+        ++x;
+        continue;
+      }
+      const int x0 = x;
+      while (x < d.cols && !std::isfinite(in[x]) && a[x] != 0) ++x;
+      const int x1 = x;  // run is [x0, x1)
+      const float left = x0 > 0 ? in[x0 - 1] : kInf;
+      const float right = x1 < d.cols ? in[x1] : kInf;
+      const bool hl = std::isfinite(left), hr = std::isfinite(right);
+      if (!hl && !hr) continue;
+      if (hl && hr && std::abs(left - right) <= max_step_px) {
+        const float step = (right - left) / static_cast<float>(x1 - x0 + 1);
+        for (int k = x0; k < x1; ++k) o[k] = left + step * static_cast<float>(k - x0 + 1);
+      } else {
+        const float v = hl && hr ? std::min(left, right) : (hl ? left : right);
+        for (int k = x0; k < x1; ++k) o[k] = v;
+      }
+    }
+  }
+  return rows ? out : out.t();
+}
+
+// Matching cost of left pixel (x, y) at whole disparity k: sum of absolute differences over
+// a (2r+1)^2 window, on images whose windows are known to be inside.
+inline int WindowSad(const cv::Mat& l, const cv::Mat& r, int x, int y, int k, int rad) {
+  int sum = 0;
+  for (int v = y - rad; v <= y + rad; ++v) {
+    const uint8_t* a = l.ptr<uint8_t>(v) + x - rad;
+    const uint8_t* b = r.ptr<uint8_t>(v) + x - rad - k;
+    for (int u = 0; u <= 2 * rad; ++u) sum += std::abs(a[u] - b[u]);
+  }
+  return sum;
 }
 
 // One pixel's Gauss-Newton refinement (see RefineSubpixel) on float images L, R and G (the
@@ -171,10 +223,10 @@ bool RefinePixel(const cv::Mat& lf, const cv::Mat& rf, const cv::Mat& gf, int x,
 }
 
 #ifdef STEREODIST_HAVE_XIMGPROC
-// WLS filtering with left-right confidence. The filter output is dense; it is kept on the
-// valid pixels where it stays within wls_max_change_px of the raw value (so it only smooths,
-// it does not move edges), and in invalid blobs of at most wls_fill_max_px pixels (holes in
-// textured surfaces), never in large invalid areas (occlusions, no texture, out of range).
+// WLS filtering with left-right confidence, used only to fill: the filter output is kept in
+// invalid blobs of at most wls_fill_max_px pixels (holes in textured surfaces), never in
+// large invalid areas (occlusions, no texture, out of range). Valid pixels keep their
+// measured value: smoothing them trades sub-pixel accuracy for looks.
 cv::Mat ApplyWls(const cv::Mat& guide, const cv::Mat& left_px, const cv::Mat& right_px,
                  const DepthMapOptions& o) {
   // Inputs as ximgproc expects them: 16 * px, the right map negated; invalid right pixels
@@ -220,9 +272,7 @@ cv::Mat ApplyWls(const cv::Mat& guide, const cv::Mat& left_px, const cv::Mat& ri
     float* d = out.ptr<float>(y);
     for (int x = 0; x < out.cols; ++x) {
       const float v = f[x] / 16.0f;
-      if (std::isfinite(d[x])) {
-        if (std::abs(v - d[x]) <= o.wls_max_change_px) d[x] = v;
-      } else if (fill[lab[x]] && std::isfinite(v) && v > 0.0f) {
+      if (!std::isfinite(d[x]) && fill[lab[x]] && std::isfinite(v) && v > 0.0f) {
         d[x] = v;
       }
     }
@@ -264,6 +314,64 @@ double RefineSubpixel(const cv::Mat& left, const cv::Mat& right, int window_px,
     valid += n;
   });
   return valid > 0 ? static_cast<double>(moved) / static_cast<double>(valid) : 0.0;
+}
+
+double RefineOnCostCurve(const cv::Mat& left, const cv::Mat& right, int window_px,
+                         cv::Mat* disparity_px) {
+  CV_Assert(left.type() == CV_8UC1 && right.type() == CV_8UC1 && left.size() == right.size() &&
+            disparity_px->type() == CV_32FC1 && disparity_px->size() == left.size());
+  const int rad = window_px / 2;
+  std::atomic<int64_t> moved{0}, valid{0};
+  cv::parallel_for_(cv::Range(rad, left.rows - rad), [&](const cv::Range& rows) {
+    int64_t m = 0, n = 0;
+    for (int y = rows.start; y < rows.end; ++y) {
+      float* d = disparity_px->ptr<float>(y);
+      for (int x = rad; x < left.cols - rad; ++x) {
+        if (!std::isfinite(d[x])) continue;
+        ++n;
+        const int k = static_cast<int>(std::lround(d[x]));
+        if (x - rad - k - 1 < 0 || x + rad - k + 1 > left.cols - 1) continue;
+        const int c0 = WindowSad(left, right, x, y, k, rad);
+        const int cm = WindowSad(left, right, x, y, k - 1, rad);
+        const int cp = WindowSad(left, right, x, y, k + 1, rad);
+        // Only a minimum at k has a sub-pixel position between k - 1 and k + 1.
+        if (c0 >= cm || c0 >= cp) continue;
+        // Equiangular (V) fit, the bias-free model of an absolute-difference cost.
+        const double delta = 0.5 * (cm - cp) / static_cast<double>(std::max(cm, cp) - c0);
+        d[x] = static_cast<float>(k + delta);
+        ++m;
+      }
+    }
+    moved += m;
+    valid += n;
+  });
+  return valid > 0 ? static_cast<double>(moved) / static_cast<double>(valid) : 0.0;
+}
+
+cv::Mat FillHoles(const cv::Mat& valid_area, double max_step_px, cv::Mat* disparity_px) {
+  cv::Mat& d = *disparity_px;
+  const cv::Mat area = valid_area.empty() ? cv::Mat(d.size(), CV_8U, cv::Scalar(255)) : valid_area;
+  const cv::Mat h = FillCandidates(d, area, true, max_step_px);
+  const cv::Mat v = FillCandidates(d, area, false, max_step_px);
+  cv::Mat filled = cv::Mat::zeros(d.size(), CV_8U);
+  for (int y = 0; y < d.rows; ++y) {
+    float* dp = d.ptr<float>(y);
+    const float* hp = h.ptr<float>(y);
+    const float* vp = v.ptr<float>(y);
+    uint8_t* f = filled.ptr<uint8_t>(y);
+    for (int x = 0; x < d.cols; ++x) {
+      if (std::isfinite(dp[x])) continue;
+      // Only where the row and the column agree: a guess one direction alone supports
+      // (a large textureless area, an occlusion next to a far background) stays invalid.
+      if (!std::isfinite(hp[x]) || !std::isfinite(vp[x]) || std::abs(hp[x] - vp[x]) > max_step_px) {
+        continue;
+      }
+      const float value = 0.5f * (hp[x] + vp[x]);
+      dp[x] = value;
+      f[x] = 255;
+    }
+  }
+  return filled;
 }
 
 bool DepthMapHasWls() {
@@ -340,9 +448,16 @@ bool DepthMapOptions::IsValid(std::string* error) const {
     *error = "sub-pixel window must be odd and between 3 and 21";
     return false;
   }
-  if (!(wls_lambda > 0) || !(wls_sigma_color > 0) || wls_fill_max_px < 0 ||
-      !(wls_max_change_px >= 0)) {
-    *error = "WLS lambda and sigma must be > 0, fill size and max change >= 0";
+  if (!(wls_lambda > 0) || !(wls_sigma_color > 0) || wls_fill_max_px < 0) {
+    *error = "WLS lambda and sigma must be > 0, fill size >= 0";
+    return false;
+  }
+  if (p1_per_px < 0 || p2_per_px <= p1_per_px) {
+    *error = "SGBM penalties must satisfy 0 <= P1 < P2";
+    return false;
+  }
+  if (!(fill_max_step_px >= 0)) {
+    *error = "fill_max_step_px must be >= 0";
     return false;
   }
   return true;
@@ -397,7 +512,8 @@ cv::Point3f DepthMap::PointAt(int x, int y) const {
 
 Result<cv::Mat> ComputeDisparity(const cv::Mat& left_rect, const cv::Mat& right_rect,
                                  const DisparityRange& range, const DepthMapOptions& o,
-                                 DisparityStats* stats) {
+                                 DisparityStats* stats, const cv::Mat& valid_area,
+                                 cv::Mat* filled) {
   std::string error;
   if (!o.IsValid(&error)) return MakeError(ErrorCode::kInvalidArgument, error);
   if (left_rect.size() != right_rect.size() || left_rect.depth() != CV_8U ||
@@ -411,18 +527,25 @@ Result<cv::Mat> ComputeDisparity(const cv::Mat& left_rect, const cv::Mat& right_
   try {
     auto t0 = std::chrono::steady_clock::now();
     cv::Mat gl = ToGray(left_rect), gr = ToGray(right_rect);
-    cv::Mat left_px = ToFloat(MatchPadded(gl, gr, range, o), range.min_disparity_px);
+    const cv::Mat& ml = o.match_color ? left_rect : gl;
+    const cv::Mat& mr = o.match_color ? right_rect : gr;
+    cv::Mat left_px = ToFloat(MatchPadded(ml, mr, range, o), range.min_disparity_px);
     const bool want_wls = o.wls == WlsMode::kOn || (o.wls == WlsMode::kAuto && DepthMapHasWls());
     cv::Mat right_px;
     if (o.lr_check || want_wls) {
-      right_px = ToFloat(MatchRight(gl, gr, range, o), range.min_disparity_px);
+      right_px = ToFloat(MatchRight(ml, mr, range, o), range.min_disparity_px);
     }
     stats->match_ms = MsSince(t0);
     auto t1 = std::chrono::steady_clock::now();
     if (o.lr_check) LeftRightCheck(right_px, o.lr_max_diff_px, &left_px);
-    if (o.subpixel_refine) {
+    // Outside the left camera's view nothing was measured (the images are black there).
+    if (!valid_area.empty()) left_px.setTo(kInf, valid_area == 0);
+    if (o.subpixel == SubpixelMethod::kCostCurve) {
+      stats->refined_fraction = RefineOnCostCurve(gl, gr, o.subpixel_window_px, &left_px);
+    } else if (o.subpixel == SubpixelMethod::kGaussNewton) {
       stats->refined_fraction = RefineSubpixel(gl, gr, o.subpixel_window_px, &left_px);
     }
+    cv::Mat measured = left_px.clone();
 #ifdef STEREODIST_HAVE_XIMGPROC
     if (want_wls) {
       cv::Mat guide = left_rect.channels() == 4 ? ToGray(left_rect) : left_rect;
@@ -430,6 +553,18 @@ Result<cv::Mat> ComputeDisparity(const cv::Mat& left_rect, const cv::Mat& right_
       stats->wls_applied = true;
     }
 #endif
+    if (o.fill_holes) FillHoles(valid_area, o.fill_max_step_px, &left_px);
+    if (filled != nullptr) {
+      // Filled: finite now, not measured.
+      *filled = cv::Mat::zeros(left_px.size(), CV_8U);
+      for (int y = 0; y < left_px.rows; ++y) {
+        const float* a = measured.ptr<float>(y);
+        const float* b = left_px.ptr<float>(y);
+        uint8_t* f = filled->ptr<uint8_t>(y);
+        for (int x = 0; x < left_px.cols; ++x)
+          f[x] = std::isfinite(b[x]) && !std::isfinite(a[x]) ? 255 : 0;
+      }
+    }
     stats->filter_ms = MsSince(t1);
     return left_px;
   } catch (const cv::Exception& e) {
@@ -490,7 +625,8 @@ Result<DepthMap> ComputeDepthMap(const StereoCalibration& calib, const cv::Mat& 
   m.rectify_ms = MsSince(t0);
 
   DisparityStats stats;
-  Result<cv::Mat> disp = ComputeDisparity(m.left_rect, right_rect, m.range, options, &stats);
+  Result<cv::Mat> disp =
+      ComputeDisparity(m.left_rect, right_rect, m.range, options, &stats, m.left_valid, &m.filled);
   if (!disp) return disp.error();
   m.disparity_px = std::move(*disp);
   m.wls_applied = stats.wls_applied;
@@ -510,6 +646,9 @@ Result<DepthMap> ComputeDepthMap(const StereoCalibration& calib, const cv::Mat& 
   }
   m.valid_fraction = static_cast<double>(cv::countNonZero(m.depth_m < kInf)) /
                      static_cast<double>(m.depth_m.total());
+  m.filled.setTo(0, m.depth_m == kInf);
+  m.filled_fraction =
+      static_cast<double>(cv::countNonZero(m.filled)) / static_cast<double>(m.filled.total());
   m.total_ms = MsSince(t0);
   return m;
 }

@@ -46,8 +46,8 @@ Result<cv::Mat> ParseMatrix(const std::string& value, const std::string& where,
     }
   }
   if (n.size() != 9) {
-    return Corrupt(where, "key '" + key + "' must have 9 numbers, found " +
-                              std::to_string(n.size()));
+    return Corrupt(where,
+                   "key '" + key + "' must have 9 numbers, found " + std::to_string(n.size()));
   }
   cv::Mat m(3, 3, CV_64F);
   for (int i = 0; i < 9; ++i) m.at<double>(i / 3, i % 3) = n[i];
@@ -87,14 +87,15 @@ Result<MiddleburyCalib> ParseMiddleburyCalib(const std::string& text, const std:
       *out = std::stod(it->second, &used);
       if (used != it->second.size() || !std::isfinite(*out)) throw std::invalid_argument("");
     } catch (const std::exception&) {
-      return Corrupt(where, std::string("key '") + key + "' must be a number, not '" +
-                                it->second + "'");
+      return Corrupt(where,
+                     std::string("key '") + key + "' must be a number, not '" + it->second + "'");
     }
     return OkStatus();
   };
   MiddleburyCalib mc;
   for (const char* key : {"cam0", "cam1"}) {
-    if (kv.find(key) == kv.end()) return Corrupt(where, std::string("key '") + key + "' is missing");
+    if (kv.find(key) == kv.end())
+      return Corrupt(where, std::string("key '") + key + "' is missing");
   }
   Result<cv::Mat> m0 = ParseMatrix(kv["cam0"], where, "cam0");
   if (!m0) return m0.error();

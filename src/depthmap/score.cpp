@@ -1,12 +1,12 @@
 #include "stereodist/depthmap/score.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <opencv2/calib3d.hpp>
 #include <vector>
-
-#include <fmt/format.h>
 
 namespace stereodist {
 
@@ -56,8 +56,8 @@ DisparityScore ScoreDisparity(const cv::Mat& d, const cv::Mat& gt, const cv::Mat
 }
 
 std::string ScoreTableHeader() {
-  return fmt::format("| {:<28} | {:>7} | {:>7} | {:>7} | {:>7} | {:>7} | {:>9} | {:>10} |",
-                     "", "bad-0.5", "bad-1.0", "bad-2.0", "bad-4.0", "density", "avg err",
+  return fmt::format("| {:<28} | {:>7} | {:>7} | {:>7} | {:>7} | {:>7} | {:>9} | {:>10} |", "",
+                     "bad-0.5", "bad-1.0", "bad-2.0", "bad-4.0", "density", "avg err",
                      "median err");
 }
 

@@ -194,7 +194,7 @@ TEST(DepthMap, SubpixelRefinementRemovesPixelLocking) {
     o.min_depth_m = 1.0;
     o.max_depth_m = 6.0;
     o.wls = WlsMode::kOff;
-    o.subpixel_refine = refine;
+    o.subpixel = refine ? SubpixelMethod::kGaussNewton : SubpixelMethod::kOff;
     Result<DepthMap> m = ComputeDepthMap(c, left, right, o);
     EXPECT_TRUE(m);
     std::vector<float> e;
@@ -229,6 +229,10 @@ TEST(DepthMap, PlanesSceneIsAccurateAndDense) {
     o.min_depth_m = 0.6;
     o.max_depth_m = 4.0;
     o.wls = wls;
+    // The rendered pair is ideal (exact rows, no noise), where SGBM's pixel locking shows
+    // (2 % median error) and the refinement removes it; on real images (Middlebury) it
+    // costs accuracy, so it is not the default.
+    o.subpixel = SubpixelMethod::kGaussNewton;
     Result<DepthMap> m = ComputeDepthMap(c, left, right, o);
     ASSERT_TRUE(m) << m.error().message;
     Score all = ScoreDepth(m->depth_m, truth);

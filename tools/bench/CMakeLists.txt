@@ -14,3 +14,11 @@ add_executable(stereodist-bench-pair pair_bench.cpp)
 target_link_libraries(stereodist-bench-pair PRIVATE stereodist_pipeline stereodist_io
   stereodist_base opencv_calib3d opencv_objdetect opencv_imgcodecs opencv_imgproc CLI11::CLI11)
 # --- end per-pair benchmark ---
+
+# --- depth map benchmark: Middlebury scores beside OpenCV's sample SGBM (issue 14) ---
+add_executable(stereodist-bench-depthmap depthmap_bench.cpp)
+target_link_libraries(stereodist-bench-depthmap PRIVATE stereodist_depthmap stereodist_base
+  opencv_imgcodecs CLI11::CLI11)
+target_compile_definitions(stereodist-bench-depthmap PRIVATE
+  STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# --- end depth map benchmark ---

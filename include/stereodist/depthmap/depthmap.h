@@ -19,13 +19,20 @@ bool DepthMapHasWls();
 
 enum class WlsMode {
   kOff,   // raw SGBM disparities after the left-right check and speckle filter
-  kOn,    // WLS-smooth the disparities and fill small holes; an error if unavailable
+  kOn,    // fill small holes with the WLS-filtered disparity (valid pixels are kept as they
+          // are); an error if unavailable
   kAuto,  // kOn when this build has ximgproc, else kOff
 };
 
 // Parses "off", "on", "auto".
 Result<WlsMode> ParseWlsMode(const std::string& s);
 const char* WlsModeName(WlsMode m);
+
+enum class SubpixelMethod {
+  kOff,          // SGBM's own values
+  kCostCurve,    // equiangular fit on the window SAD at the whole disparities around SGBM's
+  kGaussNewton,  // Gauss-Newton on a window with gain and offset (RefineSubpixel)
+};
 
 struct DepthMapOptions {
   // Disparity search range. When num_disparities is unset, the range follows from
@@ -37,23 +44,30 @@ struct DepthMapOptions {
   std::optional<int> num_disparities;   // number of disparities searched, a multiple of 16
   double min_depth_m = 0.4;             // nearest depth searched (sets the largest disparity), m
   double max_depth_m = 0.0;             // farthest depth searched, m; 0 = infinity
-  int block_size_px = 5;                // SGBM matching block, odd, 1..31
+  int block_size_px = 3;                // SGBM matching block, odd, 1..31
   std::string mode = "sgbm";            // "sgbm", "3way" or "hh" (OpenCV StereoSGBM modes)
   int uniqueness_ratio_pct = 10;        // best cost must beat the second best by this, %
   bool lr_check = true;                 // left-right consistency check (right map from SGBM)
   double lr_max_diff_px = 1.0;          // largest left-right disagreement kept, px
   int speckle_window_px = 100;          // speckle filter: blobs smaller than this are removed
   int speckle_range_px = 2;             // disparity variation within one blob, px
-  // Sub-pixel refinement: SGBM's parabola interpolation pulls disparities towards whole
-  // pixels ("pixel locking", up to ~0.25 px). Each valid disparity is refined by Gauss-Newton
-  // on a window, with a gain and offset between the cameras.
-  bool subpixel_refine = true;     // refine after the left-right check
-  int subpixel_window_px = 7;      // refinement window side, odd, 3..21
-  WlsMode wls = WlsMode::kAuto;    // WLS filtering (see WlsMode)
-  double wls_lambda = 8000.0;      // WLS regularisation
-  double wls_sigma_color = 1.5;    // WLS edge sensitivity
-  int wls_fill_max_px = 400;       // invalid blobs up to this many pixels are filled by WLS
-  double wls_max_change_px = 1.0;  // WLS values further than this from the raw one drop, px
+  bool match_color = false;             // SGBM on the colour images (else grey: as good, faster)
+  int p1_per_px = 8;                    // SGBM P1 = this * channels * block^2
+  int p2_per_px = 32;                   // SGBM P2 = this * channels * block^2
+  // Sub-pixel refinement of SGBM's parabola values. Off by default: on the Middlebury
+  // development scenes both refinements raise the median error (0.191 px without, 0.198
+  // Gauss-Newton, 0.217 cost curve) and cost CPU.
+  SubpixelMethod subpixel = SubpixelMethod::kOff;
+  int subpixel_window_px = 5;  // refinement window side, odd, 3..21
+  // Confidence-aware hole filling: invalid pixels inside the left view get a value where the
+  // valid pixels around them agree along the row and the column (see FillHoles); valid
+  // pixels are never changed.
+  bool fill_holes = true;
+  double fill_max_step_px = 1.0;  // ends of a hole closer than this are joined by a ramp, px
+  WlsMode wls = WlsMode::kOff;    // WLS filtering (see WlsMode)
+  double wls_lambda = 8000.0;     // WLS regularisation
+  double wls_sigma_color = 1.5;   // WLS edge sensitivity
+  int wls_fill_max_px = 400;      // invalid blobs up to this many pixels are filled by WLS
 
   bool IsValid(std::string* error) const;
 };
@@ -82,9 +96,11 @@ struct DepthMap {
   StereoCalibration rectification;
   DisparityRange range;
   bool wls_applied = false;
-  double focal_px = 0.0;    // rectified focal length (P1), px
-  double baseline_m = 0.0;  // m
-  double cx_px = 0.0;       // rectified left principal point, px
+  cv::Mat filled;  // CV_8UC1, 255 where the disparity was filled in rather than measured
+  double filled_fraction = 0.0;  // filled pixels / all pixels
+  double focal_px = 0.0;         // rectified focal length (P1), px
+  double baseline_m = 0.0;       // m
+  double cx_px = 0.0;            // rectified left principal point, px
   double cy_px = 0.0;
   double doffs_px = 0.0;        // cx1 - cx2: disparity of a point at infinity, px
   double valid_fraction = 0.0;  // valid pixels / all pixels
@@ -103,11 +119,27 @@ struct DisparityStats {
   double refined_fraction = 0.0;  // share of valid disparities the refinement moved
 };
 
+// Fills the invalid pixels of `disparity_px` inside `valid_area` (255: the pixel sees the
+// scene; empty: everywhere) from the valid ones around them: along its row and its column a
+// hole whose two ends agree within max_step_px gets the ramp between them, otherwise the
+// smaller disparity; a pixel is filled only where the row and the column values agree
+// within max_step_px (their mean). Valid pixels are not changed. Returns the filled mask.
+cv::Mat FillHoles(const cv::Mat& valid_area, double max_step_px, cv::Mat* disparity_px);
+
+// Refines each finite disparity in place on the matching cost curve: the window SAD at the
+// whole disparities k - 1, k, k + 1 around it (k rounded), an equiangular fit (the bias-free
+// model for absolute differences) where k is the minimum. Returns the share moved.
+double RefineOnCostCurve(const cv::Mat& left, const cv::Mat& right, int window_px,
+                         cv::Mat* disparity_px);
+
 // SGBM on an already rectified pair (8-bit, 1 or 3 channels, same size) with the given
-// range; the result is CV_32F disparity in px with +inf where invalid. `stats` may be null.
+// range; the result is CV_32F disparity in px with +inf where invalid. `valid_area`
+// (optional) limits hole filling; `filled` (optional) gets the filled pixels' mask.
+// `stats` may be null.
 Result<cv::Mat> ComputeDisparity(const cv::Mat& left_rect, const cv::Mat& right_rect,
                                  const DisparityRange& range, const DepthMapOptions& options,
-                                 DisparityStats* stats = nullptr);
+                                 DisparityStats* stats = nullptr,
+                                 const cv::Mat& valid_area = cv::Mat(), cv::Mat* filled = nullptr);
 
 // Refines each finite disparity of `disparity_px` (left view, px) in place by minimising
 // sum (L(x) - a R(x - d) - b)^2 over a window_px square (Gauss-Newton on d, a, b). A pixel

@@ -14,9 +14,9 @@ namespace stereodist {
 // A Middlebury calib.txt: cam0, cam1 (3x3), doffs (px), baseline (mm), width, height,
 // ndisp, and optional vmin, vmax (px).
 struct MiddleburyCalib {
-  StereoCalibration calib;  // see MiddleburyToCalibration
-  double doffs_px = 0.0;    // cx1 - cx0 (Middlebury: Z = baseline f / (d + doffs))
-  int ndisp = 0;            // bound on the disparity, px
+  StereoCalibration calib;              // see MiddleburyToCalibration
+  double doffs_px = 0.0;                // cx1 - cx0 (Middlebury: Z = baseline f / (d + doffs))
+  int ndisp = 0;                        // bound on the disparity, px
   double vmin_px = 0.0, vmax_px = 0.0;  // disparity range of the scene (0, 0 if absent)
 };
 

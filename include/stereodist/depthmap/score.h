@@ -11,13 +11,13 @@ namespace stereodist {
 // Scores over the pixels the mask allows that have a finite ground truth. A pixel without
 // output (non-finite disparity) counts as bad at every threshold.
 struct DisparityScore {
-  int64_t pixels = 0;               // pixels scored
-  double bad_0_5 = 0.0;             // share with |d - gt| > 0.5 px or no output, 0..1
-  double bad_1 = 0.0;               // > 1 px or no output
-  double bad_2 = 0.0;               // > 2 px or no output
-  double bad_4 = 0.0;               // > 4 px or no output
-  double density = 0.0;             // share with an output, 0..1
-  double mean_abs_error_px = 0.0;   // mean |d - gt| over the pixels with output
+  int64_t pixels = 0;                // pixels scored
+  double bad_0_5 = 0.0;              // share with |d - gt| > 0.5 px or no output, 0..1
+  double bad_1 = 0.0;                // > 1 px or no output
+  double bad_2 = 0.0;                // > 2 px or no output
+  double bad_4 = 0.0;                // > 4 px or no output
+  double density = 0.0;              // share with an output, 0..1
+  double mean_abs_error_px = 0.0;    // mean |d - gt| over the pixels with output
   double median_abs_error_px = 0.0;  // median |d - gt| over the pixels with output
 };
 
