@@ -237,5 +237,50 @@ TEST(Rectifier, DiagnosticsRectifyAnyCalibration) {
   EXPECT_FALSE(Rectifier::Create(calib, o).has_value());
 }
 
+// Boxes go through the rectification both ways (a face found on the raw frame is measured in
+// rectified px), and SourceRect names every raw pixel a rectified region reads: remapping the
+// region from a raw frame that holds only those pixels gives the same result.
+TEST(Rectifier, BoxesMapBothWaysAndSourceRectCoversTheRegion) {
+  const StereoCalibration calib = testing::MakeCalibration(true);
+  auto rect = Rectifier::Create(calib);
+  ASSERT_TRUE(rect.has_value());
+  for (Side side : {Side::kLeft, Side::kRight}) {
+    for (const cv::Point2d p :
+         {cv::Point2d(320, 240), cv::Point2d(40, 30), cv::Point2d(600, 450)}) {
+      const cv::Point2d raw = rect->RawFromRectified(side, p);
+      const cv::Point2d back = rect->RectifiedFromRaw(side, raw);
+      EXPECT_NEAR(back.x, p.x, 0.05) << p;
+      EXPECT_NEAR(back.y, p.y, 0.05) << p;
+    }
+    const cv::Rect2d box(200, 150, 96, 110);
+    const cv::Rect2d raw_box = rect->RawFromRectifiedBox(side, box);
+    const cv::Rect2d again = rect->RectifiedFromRawBox(side, raw_box);
+    EXPECT_NEAR(again.x, box.x, 0.1);
+    EXPECT_NEAR(again.y, box.y, 0.1);
+    EXPECT_NEAR(again.width, box.width, 0.1);
+    EXPECT_NEAR(again.height, box.height, 0.1);
+
+    cv::Mat raw;
+    testing::MakeTexture(calib.image_size, 5).convertTo(raw, CV_8U);
+    const cv::Rect roi(180, 140, 140, 120);
+    const cv::Rect src = rect->SourceRect(side, roi, 0);
+    ASSERT_GT(src.area(), 0);
+    EXPECT_LT(src.area(), static_cast<int>(raw.total() / 4)) << "reads only its neighbourhood";
+    cv::Mat only = cv::Mat::zeros(raw.size(), raw.type());
+    raw(src).copyTo(only(src));
+    cv::Mat a, b;
+    rect->RectifyRoi(side, raw, roi, &a);
+    rect->RectifyRoi(side, only, roi, &b);
+    EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0);
+    // One row fewer at the top changes the result: the rectangle is tight.
+    cv::Mat less = only.clone();
+    less.row(src.y).setTo(0);
+    cv::Mat c;
+    rect->RectifyRoi(side, less, roi, &c);
+    EXPECT_GT(cv::norm(a, c, cv::NORM_INF), 0.0);
+    EXPECT_TRUE(rect->SourceRect(side, cv::Rect(-100, -100, 50, 50), 2).empty());
+  }
+}
+
 }  // namespace
 }  // namespace stereodist

@@ -11,7 +11,7 @@ target_link_libraries(stereodist-bench-capture PRIVATE stereodist_capture stereo
 
 # --- per-pair benchmark, MJPEG bytes to the output line (issue 13) ---
 add_executable(stereodist-bench-pair pair_bench.cpp)
-target_link_libraries(stereodist-bench-pair PRIVATE stereodist_pipeline stereodist_io
+target_link_libraries(stereodist-bench-pair PRIVATE stereodist_pipeline stereodist_capture stereodist_io
   stereodist_base opencv_calib3d opencv_objdetect opencv_imgcodecs opencv_imgproc CLI11::CLI11)
 # --- end per-pair benchmark ---
 

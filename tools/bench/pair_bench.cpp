@@ -30,6 +30,7 @@
 
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
+#include "stereodist/capture/jpeg_decoder.h"
 #include "stereodist/io/calibration.h"
 #include "stereodist/io/session.h"
 #include "stereodist/pipeline/face_pipeline.h"
@@ -170,7 +171,8 @@ int main(int argc, char** argv) {
       ->required();
   app.add_option("--calib", calib_path, "Calibration (default: the session's calibration.yaml)");
   app.add_option("--repeat", repeat, "Passes over the sequence per approach");
-  app.add_option("--naive-pairs", naive_pairs, "Pairs the naive approach is timed on (0: skip)");
+  app.add_option("--naive-pairs", naive_pairs,
+                 "Pairs the naive approach is timed on, once (0: skip)");
   app.add_option("--only", only, "Time only this approach (today, stereodist, naive)");
   app.add_option("--markdown", markdown,
                  "Also print one markdown table row per approach with this label");
@@ -248,6 +250,9 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "%s\n", pipeline.error().message.c_str());
       return false;
     }
+    // Keeping the rectified left frame is the pipeline's whole-frame path: the whole left
+    // frame rectified and faces found on it (plus one copy of it, about 0.05 ms).
+    (*pipeline)->set_keep_rectified(true);
     for (const Encoded& e : frames) {
       const uint64_t a0 = g_allocations.load();
       const double c0 = ThreadCpuMs();
@@ -271,6 +276,50 @@ int main(int argc, char** argv) {
         Faces faces;
         for (const auto& f : r->faces) faces.emplace_back(f.box, f.depth_m);
         today.errors.Add(*session, e.pair_id, faces);
+      }
+    }
+    return true;
+  };
+
+  // --- stereodist: libjpeg-turbo grey decodes into reused buffers, faces found on the raw
+  // left frame, only the face regions rectified.
+  sd::JpegDecoder decoder[2];
+  cv::Mat gray[2];
+  auto run_ours = [&](bool first_pass) -> bool {
+    auto pipeline = sd::FacePipeline::Create(*calib, po);
+    if (!pipeline) {
+      std::fprintf(stderr, "%s\n", pipeline.error().message.c_str());
+      return false;
+    }
+    for (const Encoded& e : frames) {
+      const uint64_t a0 = g_allocations.load();
+      const double c0 = ThreadCpuMs();
+      sd::StereoFrame p = make_pair(e);
+      for (int i = 0; i < 2; ++i) {
+        if (sd::Status st = decoder[i].DecodeGray(e.bytes[i], &gray[i]); !st) {
+          std::fprintf(stderr, "%s\n", st.error().message.c_str());
+          return false;
+        }
+      }
+      p.left.gray = gray[0];
+      p.right.gray = gray[1];
+      const double c1 = ThreadCpuMs();
+      auto r = (*pipeline)->Process(p);
+      if (!r) {
+        std::fprintf(stderr, "%s\n", r.error().message.c_str());
+        return false;
+      }
+      line_bytes += sd::FormatJsonl(*r).size();
+      ours.cpu_ms.push_back(ThreadCpuMs() - c0);
+      ours.allocations.push_back(static_cast<double>(g_allocations.load() - a0));
+      ours.decode_ms.push_back(c1 - c0);
+      ours.rectify_ms.push_back(r->times.rectify_cpu_ns * 1e-6);
+      ours.detect_ms.push_back(r->times.detect_cpu_ns * 1e-6);
+      ours.disparity_ms.push_back(r->times.disparity_cpu_ns * 1e-6);
+      if (first_pass) {
+        Faces faces;
+        for (const auto& f : r->faces) faces.emplace_back(f.box, f.depth_m);
+        ours.errors.Add(*session, e.pair_id, faces);
       }
     }
     return true;
@@ -342,7 +391,13 @@ int main(int argc, char** argv) {
     if (only.empty() || only == "today") {
       if (!run_today(pass == 0)) return 1;
     }
-    if ((only.empty() || only == "naive") && naive.pairs_per_pass > 0) run_naive(pass == 0);
+    if (only.empty() || only == "stereodist") {
+      if (!run_ours(pass == 0)) return 1;
+    }
+    // The naive approach is ~100x slower: its first pass is enough.
+    if ((only.empty() || only == "naive") && naive.pairs_per_pass > 0 && pass == 0) {
+      run_naive(true);
+    }
   }
   std::printf("(%d passes; %zu output bytes)\n", repeat, line_bytes);
   if (!today.cpu_ms.empty()) PrintVariant(today);
