@@ -108,3 +108,12 @@ metrics:
 
 service:
   status_interval_s: 5.0   # s; systemd STATUS= and MQTT .../status period
+
+http:
+  listen: ""               # ADDR:PORT serving the web page, e.g. 127.0.0.1:8480; "" = off (--http)
+  token_file: ""           # path; access token (first line, >= 16 chars); required off loopback (--http-token-file)
+  stream_fps: 10.0         # frames/s; most live-view frames a client gets
+  stream_width: 640        # px; default live-view width (?width= picks 160..1920)
+  jpeg_quality: 75         # 1..100; live-view JPEG quality
+  max_stream_clients: 4    # count; live-view connections at once (more get 503)
+  max_event_clients: 4     # count; event-stream connections at once (more get 503)

@@ -26,6 +26,7 @@
 #include "stereodist/calib/coverage.h"
 #include "stereodist/calib/view_selector.h"
 #include "stereodist/io/session.h"
+#include "stereodist/web/calib_assistant.h"
 
 namespace stereodist {
 
@@ -46,6 +47,8 @@ struct RecordArgs {
   bool keep_going = false;  // do not stop when coverage is sufficient
   double max_motion_px = ViewSelectorOptions().max_motion_px;
   double max_blur_px = ViewSelectorOptions().max_blur_px;
+  std::string http;             // --http ADDR:PORT: the calibration assistant's page
+  std::string http_token_file;  // --http-token-file FILE
 };
 
 // Reports `e` as one line; the exit code is ExitCodeFor's, as in every command.
@@ -133,6 +136,22 @@ void RunRecord(RecordArgs a, int* exit_code) {
   }
   if (Status s = CheckSessionDestination(out, a.force); !s) return Fail(exit_code, s.error());
 
+  // The calibration assistant's page: bound before any camera is opened (bad address: exit 2).
+  std::unique_ptr<web::CalibrationPage> page;
+  if (!a.http.empty()) {
+    if (!a.calibration) {
+      return Usage(exit_code,
+                   "--http needs --calibration (the page of a measuring run is `run --http`)");
+    }
+    web::WebOptions wo;
+    wo.listen = a.http;
+    wo.token_file = a.http_token_file;
+    auto p = web::CalibrationPage::Create(wo);
+    if (!p) return Fail(exit_code, p.error());
+    page = std::move(*p);
+  } else if (!a.http_token_file.empty()) {
+    return Usage(exit_code, "--http-token-file needs --http");
+  }
 
   a.source.keep_stored = true;
   auto opened = OpenSource(a.source);
@@ -174,6 +193,9 @@ void RunRecord(RecordArgs a, int* exit_code) {
   auto writer_r = SessionWriter::Create(out, manifest, a.force);
   if (!writer_r) return Fail(exit_code, writer_r.error());
   std::unique_ptr<SessionWriter> writer = std::move(*writer_r);
+  if (page) {
+    page->Attach(*board, vopt, out / "calibration.yaml", manifest.cameras, source->Describe());
+  }
 
   const bool jsonl = a.format == "jsonl";
   std::optional<ViewSelector> selector;
@@ -240,6 +262,7 @@ void RunRecord(RecordArgs a, int* exit_code) {
     bool store = true;
     if (selector) {
       ViewVerdict v = selector->Feed(p.left.gray, p.right.gray, p.skew_ms);
+      if (page) page->OnPair(p, v, *selector);
       store = v.decision == ViewDecision::kKept;
       if (store && jsonl) {
         nlohmann::json j = {{"event", "view"},
@@ -383,6 +406,16 @@ void RunRecord(RecordArgs a, int* exit_code) {
   if (!stdout_error) {
     if (Status s = WriteStdout(summary); !s) Fail(exit_code, s.error());
   }
+  if (page) {
+    // The page stays up so the views can be calibrated and saved there.
+    page->Finished(reason);
+    if (reason != "interrupted") {
+      std::fprintf(stderr, "calibration assistant: %s/ (Calibrate and Save there; Ctrl-C ends)\n",
+                   page->BaseUrl().c_str());
+      while (!stop.IsSignalled()) stop.WaitFor(200);
+    }
+    page->Stop();
+  }
 }
 
 }  // namespace
@@ -408,6 +441,11 @@ void RegisterRecordCommand(CLI::App& app, int* exit_code) {
   sub->add_option("--max-motion-px", args->max_motion_px,
                   "Largest mean corner motion since the previous pair for a still board");
   sub->add_option("--max-blur-px", args->max_blur_px, "Largest estimated edge blur (px)");
+  sub->add_option("--http", args->http,
+                  "With --calibration: serve the calibration assistant page on ADDR:PORT, e.g. "
+                  "127.0.0.1:8480 (off loopback needs --http-token-file)");
+  sub->add_option("--http-token-file", args->http_token_file,
+                  "File holding the page's access token");
   sub->callback([args, exit_code] { RunRecord(*args, exit_code); });
 }
 

@@ -18,6 +18,7 @@
 #include "stereodist/pipeline/face_pipeline.h"
 #include "stereodist/pipeline/output.h"
 #include "stereodist/pipeline/runner.h"
+#include "stereodist/web/run_monitor.h"
 
 namespace stereodist {
 
@@ -34,6 +35,8 @@ struct RunFlags {
   std::string filter;
   std::string mqtt;     // --mqtt URL (mqtt.url)
   std::string metrics;  // --metrics ADDR:PORT (metrics.listen)
+  std::string http;             // --http ADDR:PORT (http.listen)
+  std::string http_token_file;  // --http-token-file FILE (http.token_file)
   bool force = false;
   CLI::Option* pace_opt = nullptr;
   CLI::Option* fps_opt = nullptr;
@@ -100,6 +103,11 @@ int Run(const RunFlags& f) {
     if (auto a = service::ParseListenAddress(f.metrics, "--metrics"); !a) return Fail(a.error());
     config.metrics.listen = f.metrics;
   }
+  if (!f.http.empty()) {
+    if (auto a = service::ParseListenAddress(f.http, "--http"); !a) return Fail(a.error());
+    config.http.listen = f.http;
+  }
+  if (!f.http_token_file.empty()) config.http.token_file = f.http_token_file;
   SourceOptions src = f.source;
   if (f.pace_opt->count() == 0) src.pace = config.source.pace;
   if (f.fps_opt->count() == 0) src.fps = config.source.fps;
@@ -109,6 +117,14 @@ int Run(const RunFlags& f) {
   // systemd, MQTT and /metrics; binds the metrics port now (in use: exit 2 before any camera).
   auto service = CreateRunService(config);
   if (!service) return Fail(service.error());
+  // The web page (--http): binds now too; serves once the run is attached below.
+  std::unique_ptr<web::RunPage> page;
+  if (!config.http.listen.empty()) {
+    service::Service* svc = service->get();
+    auto p = web::RunPage::Create(config.http, [svc] { return svc->metrics().Render(); });
+    if (!p) return Fail(p.error());
+    page = std::move(*p);
+  }
   auto format = ParseOutputFormat(config.run.format);
   if (!format) return Fail(format.error());
   src.live = config.capture;
@@ -155,6 +171,7 @@ int Run(const RunFlags& f) {
       ready = true;
     }
     (*service)->OnPair(r, publish_jsonl ? FormatJsonl(r) : std::string());
+    if (page) page->OnResult(r, *format == OutputFormat::kJsonl ? &line : nullptr);
     if (!f.annotate.empty() && !annotate_failed) {
       if (Status s = WriteAnnotation(f.annotate, r, f.force); !s) {
         spdlog::error("--annotate: {} (no more annotations written)", s.error().message);
@@ -165,7 +182,10 @@ int Run(const RunFlags& f) {
   };
   EnableConfigReload(service->get(), f.config, file_config);
   (*service)->Start(source->get(), stop.fd());
-  auto summary = RunPipeline(source->get(), pipeline->get(), ro, sink, &stop);
+  FrameSource* run_source = source->get();
+  if (page) run_source = page->Attach(source->get(), *calib, (*pipeline)->rectifier());
+  auto summary = RunPipeline(run_source, pipeline->get(), ro, sink, &stop);
+  if (page) page->Stop();
   (*service)->Stop();
   if (!summary) return Fail(summary.error());
   std::fprintf(stderr, "%s\n", FormatSummary(*summary).c_str());
@@ -201,6 +221,11 @@ void RegisterRunCommand(CLI::App& app, int* exit_code) {
   sub->add_option("--metrics", flags->metrics,
                   "Serve Prometheus /metrics on ADDR:PORT, e.g. 127.0.0.1:9480 (config "
                   "metrics.listen)");
+  sub->add_option("--http", flags->http,
+                  "Serve the web page (live view, distances) on ADDR:PORT, e.g. "
+                  "127.0.0.1:8480 (config http.listen; off loopback needs --http-token-file)");
+  sub->add_option("--http-token-file", flags->http_token_file,
+                  "File holding the web page's access token (config http.token_file)");
   sub->callback([flags, exit_code] { *exit_code = Run(*flags); });
 }
 

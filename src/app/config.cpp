@@ -161,6 +161,13 @@ const std::vector<Key>& Keys() {
       SD_KEY("mqtt.homeassistant_prefix", mqtt.homeassistant_prefix),
       SD_KEY("metrics.listen", metrics.listen),
       SD_KEY("service.status_interval_s", service.status_interval_s),
+      SD_KEY("http.listen", http.listen),
+      SD_PATH("http.token_file", http.token_file),
+      SD_KEY("http.stream_fps", http.stream_fps),
+      SD_KEY("http.stream_width", http.stream_width),
+      SD_KEY("http.jpeg_quality", http.jpeg_quality),
+      SD_KEY("http.max_stream_clients", http.max_stream_clients),
+      SD_KEY("http.max_event_clients", http.max_event_clients),
   };
   return keys;
 }
@@ -250,6 +257,11 @@ Status ValidateConfig(const AppConfig& c) {
     auto a = service::ParseListenAddress(c.metrics.listen, "metrics.listen");
     if (!a) return a.error();
   }
+  if (!c.http.IsValid(&e)) return MakeError(ErrorCode::kInvalidArgument, e);
+  if (!c.http.listen.empty()) {
+    auto a = service::ParseListenAddress(c.http.listen, "http.listen");
+    if (!a) return a.error();
+  }
   if (!(c.service.status_interval_s >= 0.2 && c.service.status_interval_s <= 3600)) {
     return MakeError(ErrorCode::kInvalidArgument,
                      "service.status_interval_s must be in [0.2, 3600]");
@@ -293,7 +305,7 @@ Result<AppConfig> ParseConfig(const std::string& yaml, const std::string& where,
   if (!base_dir.empty()) {
     for (std::string* p :
          {&config.pipeline.detect.cascade_path, &config.source.replay, &config.run.calibration,
-          &config.mqtt.ca_file, &config.mqtt.credentials_file}) {
+          &config.mqtt.ca_file, &config.mqtt.credentials_file, &config.http.token_file}) {
       if (!p->empty() && std::filesystem::path(*p).is_relative()) *p = (base_dir / *p).string();
     }
   }

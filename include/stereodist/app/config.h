@@ -12,6 +12,7 @@
 #include "stereodist/capture/live_source.h"
 #include "stereodist/pipeline/face_pipeline.h"
 #include "stereodist/service/mqtt.h"
+#include "stereodist/web/web_options.h"
 
 namespace stereodist {
 
@@ -53,6 +54,7 @@ struct AppConfig {
   service::MqttOptions mqtt;  // section mqtt (--mqtt)
   MetricsConfig metrics;      // section metrics (--metrics)
   ServiceConfig service;      // section service
+  web::WebOptions http;       // section http (--http, --http-token-file)
 };
 
 // Every key the file may hold, dotted ("detect.min_neighbors"), in file order.
