@@ -59,4 +59,8 @@ for t in "${targets[@]}"; do
     grep -m3 -E 'ERROR|SUMMARY|fuzz check failed' "$log" >&2 || true
   fi
 done
+# Scratch folders of fuzzing processes that crashed (no atexit): those whose process is gone.
+for d in /dev/shm/stereodist_fuzz_*; do
+  [ -d "$d" ] && ! kill -0 "${d##*_}" 2> /dev/null && rm -rf "$d"
+done
 exit $status
