@@ -35,6 +35,7 @@ bool PipelineOptions::IsValid(std::string* error) const {
   if (!disparity.IsValid(&e)) return fail("disparity." + e);
   if (!tracker.IsValid(&e)) return fail("tracker." + e);
   if (!filter.IsValid(&e)) return fail("filter." + e);
+  if (!sync.IsValid(&e)) return fail("sync." + e);
   if (!(coast_confidence > 0 && coast_confidence <= 1))
     return fail("tracker.coast_confidence must be in (0, 1]");
   return true;
@@ -70,6 +71,10 @@ Result<std::unique_ptr<FacePipeline>> FacePipeline::Create(const StereoCalibrati
   if (!det) return det.error();
   p->detector_ = std::move(*det);
   p->tracker_ = std::make_unique<FaceTracker>(options.tracker, options.filter);
+  p->offset_ = TimeOffsetEstimator(p->options_.sync);
+  p->skew_ = SkewSmoother(static_cast<int>(p->options_.sync.skew_window));
+  p->right_cur_buf_ = cv::Mat::zeros(size, CV_8UC1);
+  p->right_prev_buf_ = cv::Mat::zeros(size, CV_8UC1);
   p->min_disparity_px_ = g.DisparityFromDepth(options.depth.max_m);
   p->max_disparity_px_ = g.DisparityFromDepth(options.depth.min_m);
   return p;
@@ -86,6 +91,148 @@ int64_t ThreadCpuNs() {
 }  // namespace
 
 Result<FrameResult> FacePipeline::Process(const StereoFrame& pair) {
+  ready_.clear();
+  auto r = ProcessPair(pair, false);
+  if (!r) return r.error();
+  FrameResult out = std::move(ready_.back());
+  ready_.clear();
+  return out;
+}
+
+Result<std::vector<FrameResult>> FacePipeline::Push(const StereoFrame& pair) {
+  ready_.clear();
+  auto r = ProcessPair(pair, options_.sync.mode == SyncMode::kInterpolate);
+  if (!r) return r.error();
+  std::vector<FrameResult> out = std::move(ready_);
+  ready_.clear();
+  return out;
+}
+
+std::vector<FrameResult> FacePipeline::Flush() {
+  std::vector<FrameResult> out;
+  if (!pending_) return out;
+  Pending p = std::move(*pending_);
+  pending_.reset();
+  CompletePending(&p, false);
+  out.push_back(std::move(p.result));
+  return out;
+}
+
+namespace {
+
+// Largest first; ties by id so the order is deterministic.
+void SortFaces(std::vector<FaceMeasurement>* faces) {
+  std::sort(faces->begin(), faces->end(), [](const FaceMeasurement& a, const FaceMeasurement& b) {
+    if (a.box.area() != b.box.area()) return a.box.area() > b.box.area();
+    return a.id < b.id;
+  });
+}
+
+cv::Rect ClipRect(const cv::Rect2d& r, const cv::Size& size) {
+  const cv::Rect ri(static_cast<int>(std::floor(r.x)), static_cast<int>(std::floor(r.y)),
+                    static_cast<int>(std::ceil(r.width)) + 1,
+                    static_cast<int>(std::ceil(r.height)) + 1);
+  return ri & cv::Rect(0, 0, size.width, size.height);
+}
+
+cv::Rect2d Grow(const cv::Rect2d& r, double m) {
+  return cv::Rect2d(r.x - m, r.y - m, r.width + 2 * m, r.height + 2 * m);
+}
+
+}  // namespace
+
+bool FacePipeline::MeasureRightMotion(const cv::Mat& raw_right, const cv::Rect2d& box_r,
+                                      const TrackSync& st, double interval_frames,
+                                      cv::Point2d* shift, double* sigma_px) {
+  const FaceMotionOptions& mo = options_.sync.motion;
+  const cv::Point2d guess = st.cur ? *st.cur * interval_frames : cv::Point2d(0, 0);
+  const double w = box_r.width;
+  // The current right view around the face, and the previous one where it came from.
+  const cv::Rect cur_roi = ClipRect(Grow(box_r, 0.1 * w + 12), rectifier_->image_size());
+  const cv::Rect2d came_from(box_r.x - guess.x, box_r.y - guess.y, box_r.width, box_r.height);
+  const cv::Rect prev_roi =
+      ClipRect(Grow(came_from, (mo.max_shift_frac + 0.1) * w + 12), rectifier_->image_size());
+  if (cur_roi.area() <= 0 || prev_roi.area() <= 0) return false;
+  cv::Mat patch;
+  rectifier_->RectifyRoi(Side::kRight, raw_right, cur_roi, &patch);
+  patch.copyTo(right_cur_buf_(cur_roi));
+  rectifier_->RectifyRoi(Side::kRight, prev_right_raw_, prev_roi, &patch);
+  patch.copyTo(right_prev_buf_(prev_roi));
+  // Matched backwards (current box into the previous frame), so a face seen for the first time
+  // has a motion too.
+  const FaceMotion fm = MatchFaceBetweenFrames(right_cur_buf_, right_prev_buf_, box_r, -guess, mo);
+  if (fm.status != FaceMotionStatus::kOk) return false;
+  *shift = -fm.shift_px;
+  *sigma_px = fm.shift_sigma_px;
+  return true;
+}
+
+void FacePipeline::Finish(FaceMeasurement* m, const Bridge& b, double tau, double skew_sigma_s,
+                          double period_s, int64_t timestamp_ns, bool update_filter) {
+  const StereoGeometry& g = rectifier_->geometry();
+  const SyncOptions& so = options_.sync;
+  const double v_px_s = b.velocity_px_pf.x / period_s;
+  double sync_sigma = std::hypot(b.sigma_px, v_px_s * skew_sigma_s);
+  // Beyond what the model bridges, the sigma grows with the distance in time.
+  if (std::abs(tau) > so.max_bridge_frames) {
+    sync_sigma =
+        std::hypot(sync_sigma, (std::abs(tau) - so.max_bridge_frames) * b.velocity_px_pf.x);
+  }
+  m->sync_correction_px = -b.shift_px.x;
+  m->sync_sigma_px = sync_sigma;
+  m->right_velocity_px_s = v_px_s;
+  m->compensated = b.have_motion;
+  double d = m->raw_disparity_px + m->sync_correction_px;
+  double z = g.DepthFromDisparity(d);
+  if (!(z > 0)) {  // the correction cannot make a face leave the rig's front
+    d = m->raw_disparity_px;
+    z = g.DepthFromDisparity(d);
+  }
+  const double sigma_d = std::hypot(m->detail.sigma_px, sync_sigma);
+  m->disparity_px = d;
+  m->disparity_sigma_px = sigma_d;
+  m->raw_depth_m = z;
+  m->raw_sigma_m = g.DepthSigma(z, sigma_d);
+  m->depth_m = z;
+  m->sigma_m = m->raw_sigma_m;
+  if (update_filter) {
+    for (Track& t : tracker_->tracks()) {
+      if (t.id != m->id) continue;
+      const auto [zf, sf] = t.filter.Update(timestamp_ns, m->raw_depth_m, m->raw_sigma_m);
+      m->depth_m = zf;
+      m->sigma_m = sf;
+    }
+  }
+  m->xyz_m = g.PointAt(m->detail.center_px.x, m->detail.center_px.y, m->depth_m);
+}
+
+void FacePipeline::CompletePending(Pending* p, bool have_next) {
+  for (const PendingFace& pf : p->faces) {
+    std::optional<cv::Point2d> next;
+    auto it = track_sync_.find(pf.id);
+    if (have_next && it != track_sync_.end() && it->second.pair_index == p->pair_index + 1) {
+      next = it->second.cur;
+    }
+    const Bridge b =
+        BridgeToLeftInstant(pf.tau, pf.prev, pf.cur, next, pf.shift_sigma_px, pf.prior_px_pf);
+    FaceMeasurement& m = p->result.faces[pf.result_index];
+    Finish(&m, b, pf.tau, p->skew_sigma_s, p->period_s, p->result.timestamp_ns, true);
+    AddOffsetSample(m, pf.prev.has_value() || next.has_value(), p->t_s, p->offset_used_ms);
+  }
+  p->result.delayed = true;
+  SortFaces(&p->result.faces);
+}
+
+void FacePipeline::AddOffsetSample(const FaceMeasurement& m, bool good_motion, double t_s,
+                                   double offset_used_ms) {
+  const SyncOptions& so = options_.sync;
+  if (!so.estimate_time_offset || so.time_offset_ms || !m.compensated || !good_motion) return;
+  // The disparity as the stamps' own skew would have corrected it (see TimeOffsetEstimator).
+  const double z = m.disparity_px + m.right_velocity_px_s * offset_used_ms * 1e-3;
+  offset_.Add(m.id, t_s, z, std::hypot(m.detail.sigma_px, 0.02), m.right_velocity_px_s);
+}
+
+Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   const int64_t t0 = MonotonicNowNs();
   const int64_t c0 = ThreadCpuNs();
   const cv::Size size = rectifier_->image_size();
@@ -112,21 +259,78 @@ Result<FrameResult> FacePipeline::Process(const StereoFrame& pair) {
   out.t_ns = pair.timestamp_ns - first_timestamp_ns_;
   out.skew_ms = pair.skew_ms;
 
-  rectifier_->Rectify(Side::kLeft, pair.left.gray, &rect_left_);
+  // Sync: the skew the measurement uses, from smoothed stamps and the time offset.
+  const SyncOptions& so = options_.sync;
+  const bool sync = so.mode != SyncMode::kOff;
+  const double t_s = out.t_ns * 1e-9;
+  double tau = 0.0, skew_sigma_s = 0.0, right_s = t_s, interval_frames = 1.0;
+  double offset_used_ms = 0.0;
+  if (sync) {
+    if (pair_index_ > 0) {
+      const double dt = (pair.timestamp_ns - prev_left_ns_) * 1e-9;
+      // The left frame period, from the intervals (a dropped frame is not one period).
+      if (pair_index_ == 1 && dt > 0) {
+        period_s_ = dt;
+      } else if (dt > 0.5 * period_s_ && dt < 1.5 * period_s_) {
+        period_s_ = 0.95 * period_s_ + 0.05 * dt;
+      }
+    }
+    skew_.set_period_s(period_s_);
+    double stamp_sigma_ms = 0.0;
+    const double skew_ms = skew_.Add(t_s, pair.skew_ms, &stamp_sigma_ms);
+    const TimeOffsetEstimate& est = offset_.estimate();
+    double offset_sigma_ms = so.offset_prior_sigma_ms;
+    if (est.fixed || est.determined) {
+      offset_used_ms = est.offset_ms;
+      offset_sigma_ms = est.sigma_ms;
+    }
+    out.sync_skew_ms = skew_ms - offset_used_ms;
+    tau = -out.sync_skew_ms * 1e-3 / period_s_;
+    skew_sigma_s = std::hypot(stamp_sigma_ms, offset_sigma_ms) * 1e-3;
+    right_s = t_s + out.sync_skew_ms * 1e-3;
+    if (have_prev_right_) interval_frames = (right_s - prev_right_s_) / period_s_;
+  }
+
+  // Faces are found on the raw left frame and their boxes mapped through the rectification:
+  // only the measured face regions get rectified. The whole left frame is rectified (and
+  // faces found on it, as before issue 13) only when it is kept for the annotation.
+  const bool whole_left = keep_rectified_;
+  if (whole_left) rectifier_->Rectify(Side::kLeft, pair.left.gray, &rect_left_);
   const int64_t t1 = MonotonicNowNs();
   const int64_t c1 = ThreadCpuNs();
 
   const std::vector<cv::Rect2d> predicted = tracker_->Predict();
-  const DetectionResult det = detector_->Detect(rect_left_, predicted);
+  DetectionResult det;
+  if (whole_left) {
+    det = detector_->Detect(rect_left_, predicted);
+  } else {
+    std::vector<cv::Rect2d> predicted_raw;
+    for (const cv::Rect2d& b : predicted) {
+      predicted_raw.push_back(rectifier_->RawFromRectifiedBox(Side::kLeft, b));
+    }
+    det = detector_->Detect(pair.left.gray, predicted_raw);
+    for (auto& t : det.tracked) {
+      if (t) *t = rectifier_->RectifiedFromRawBox(Side::kLeft, *t);
+    }
+    for (cv::Rect2d& f : det.found) f = rectifier_->RectifiedFromRawBox(Side::kLeft, f);
+  }
   const int64_t t2 = MonotonicNowNs();
   const int64_t c2 = ThreadCpuNs();
 
   const std::vector<size_t> to_measure = tracker_->Update(det.tracked, det.found);
   std::vector<char> measured(tracker_->tracks().size(), 0);
   std::vector<double> raw_depth(tracker_->tracks().size(), 0.0);
-  const RectifiedPair view(rectifier_.get(), pair.left.gray, pair.right.gray, &rect_left_);
+  const RectifiedPair view(rectifier_.get(), pair.left.gray, pair.right.gray,
+                           whole_left ? &rect_left_ : nullptr);
   const StereoGeometry& g = rectifier_->geometry();
-  int64_t disparity_ns = 0, disparity_cpu_ns = 0;
+  int64_t disparity_ns = 0, disparity_cpu_ns = 0, sync_cpu_ns = 0;
+  struct Current {
+    size_t index;
+    Bridge bridge;
+    bool good_motion;
+  };
+  std::vector<Current> current;
+  Pending next_pending;
   for (size_t idx : to_measure) {
     Track& track = tracker_->tracks()[idx];
     const int64_t ta = MonotonicNowNs(), ca = ThreadCpuNs();
@@ -145,26 +349,93 @@ Result<FrameResult> FacePipeline::Process(const StereoFrame& pair) {
     m.detected = track.missed == 0;
     m.disparity_px = fd.disparity_px;
     m.disparity_sigma_px = fd.sigma_px;
+    m.raw_disparity_px = fd.disparity_px;
     m.raw_depth_m = z;
     m.raw_sigma_m = g.DepthSigma(z, fd.sigma_px);
-    const auto [zf, sf] = track.filter.Update(pair.timestamp_ns, m.raw_depth_m, m.raw_sigma_m);
-    m.depth_m = zf;
-    m.sigma_m = sf;
-    m.xyz_m = g.PointAt(fd.center_px.x, fd.center_px.y, m.depth_m);
     m.confidence = fd.confidence * std::pow(options_.coast_confidence, track.missed);
     m.detail = fd;
+    if (!sync) {
+      const auto [zf, sf] = track.filter.Update(pair.timestamp_ns, m.raw_depth_m, m.raw_sigma_m);
+      m.depth_m = zf;
+      m.sigma_m = sf;
+      m.xyz_m = g.PointAt(fd.center_px.x, fd.center_px.y, m.depth_m);
+      out.faces.push_back(m);
+      continue;
+    }
+    const int64_t cs = ThreadCpuNs();
+    TrackSync& st = track_sync_[track.id];
+    if (st.pair_index + 1 != pair_index_) {  // a gap: the old motion no longer applies
+      st.prev.reset();
+      st.cur.reset();
+    }
+    cv::Point2d shift;
+    double shift_sigma = 0.0;
+    const cv::Rect2d box_r(track.box.x - fd.disparity_px, track.box.y, track.box.width,
+                           track.box.height);
+    const bool moved =
+        have_prev_right_ && interval_frames > 0.5 && interval_frames < 2.5 &&
+        MeasureRightMotion(pair.right.gray, box_r, st, interval_frames, &shift, &shift_sigma);
+    if (moved) {
+      st.prev = st.cur;
+      st.cur = shift / interval_frames;
+      st.shift_sigma_px = shift_sigma / interval_frames;
+    } else {
+      st.prev.reset();
+      st.cur.reset();
+    }
+    st.pair_index = pair_index_;
+    const double prior_px_pf = g.focal_px * so.prior_speed_mps / z * period_s_;
+    if (may_wait && tau > 0 && st.cur) {
+      PendingFace pf;
+      pf.result_index = out.faces.size();
+      pf.id = track.id;
+      pf.tau = tau;
+      pf.prev = st.prev;
+      pf.cur = st.cur;
+      pf.shift_sigma_px = st.shift_sigma_px;
+      pf.prior_px_pf = prior_px_pf;
+      next_pending.faces.push_back(pf);
+    } else {
+      current.push_back(
+          {out.faces.size(),
+           BridgeToLeftInstant(tau, st.prev, st.cur, std::nullopt, st.shift_sigma_px, prior_px_pf),
+           st.prev.has_value()});
+    }
     out.faces.push_back(m);
+    sync_cpu_ns += ThreadCpuNs() - cs;
   }
   for (size_t i = 0; i < measured.size(); ++i) {
     tracker_->MarkMeasured(i, measured[i], measured[i] ? raw_depth[i] : 0.0);
   }
   tracker_->Prune();
-  // Largest first; ties by id so the order is deterministic.
-  std::sort(out.faces.begin(), out.faces.end(),
-            [](const FaceMeasurement& a, const FaceMeasurement& b) {
-              if (a.box.area() != b.box.area()) return a.box.area() > b.box.area();
-              return a.id < b.id;
-            });
+  if (sync) {
+    const int64_t cs = ThreadCpuNs();
+    // The pair that waited for this right frame is complete now; then this pair's faces.
+    if (pending_) {
+      Pending p = std::move(*pending_);
+      pending_.reset();
+      CompletePending(&p, true);
+      ready_.push_back(std::move(p.result));
+    }
+    for (const Current& c : current) {
+      FaceMeasurement& m = out.faces[c.index];
+      Finish(&m, c.bridge, tau, skew_sigma_s, period_s_, pair.timestamp_ns, true);
+      AddOffsetSample(m, c.good_motion, t_s, offset_used_ms);
+    }
+    out.time_offset = offset_.Update();
+    // State for the next pair.
+    prev_right_raw_ = pair.right.gray.clone();
+    have_prev_right_ = true;
+    prev_right_s_ = right_s;
+    for (auto it = track_sync_.begin(); it != track_sync_.end();) {
+      const bool alive = std::any_of(tracker_->tracks().begin(), tracker_->tracks().end(),
+                                     [&](const Track& t) { return t.id == it->first; });
+      it = alive ? std::next(it) : track_sync_.erase(it);
+    }
+    sync_cpu_ns += ThreadCpuNs() - cs;
+  }
+  prev_left_ns_ = pair.timestamp_ns;
+  ++pair_index_;
   if (keep_rectified_) out.rectified_left = rect_left_.clone();
   const int64_t t3 = MonotonicNowNs();
   out.times.rectify_ns = t1 - t0;
@@ -174,10 +445,23 @@ Result<FrameResult> FacePipeline::Process(const StereoFrame& pair) {
   out.times.rectify_cpu_ns = c1 - c0;
   out.times.detect_cpu_ns = c2 - c1;
   out.times.disparity_cpu_ns = disparity_cpu_ns;
+  out.times.sync_cpu_ns = sync_cpu_ns;
   out.times.total_cpu_ns = ThreadCpuNs() - c0;
   out.times.other_ns =
       out.times.total_ns - out.times.rectify_ns - out.times.detect_ns - disparity_ns;
-  return out;
+  if (!next_pending.faces.empty()) {
+    next_pending.pair_index = pair_index_ - 1;
+    next_pending.skew_sigma_s = skew_sigma_s;
+    next_pending.period_s = period_s_;
+    next_pending.t_s = t_s;
+    next_pending.offset_used_ms = offset_used_ms;
+    next_pending.result = std::move(out);
+    pending_ = std::move(next_pending);
+    return OkStatus();
+  }
+  SortFaces(&out.faces);
+  ready_.push_back(std::move(out));
+  return OkStatus();
 }
 
 }  // namespace stereodist

@@ -110,6 +110,25 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
     // with the pair it happened on; the summary is still printed.
     uint64_t current_pair = 0;
     try {
+      // Counts and hands on finished results; false when the sink failed.
+      auto account = [&](const std::vector<FrameResult>& results) {
+        for (const FrameResult& res : results) {
+          ++summary.frames;
+          summary.faces += res.faces.size();
+          summary.frames_with_face += !res.faces.empty();
+          total_ms.push_back(res.times.total_ns * 1e-6);
+          cpu_ms_sum += res.times.total_cpu_ns * 1e-6;
+          sums.rectify_ns += res.times.rectify_ns;
+          sums.detect_ns += res.times.detect_ns;
+          sums.disparity_ns += res.times.disparity_ns;
+          sums.other_ns += res.times.other_ns;
+          if (Status sunk = sink(res); !sunk) {
+            pipeline_error = sunk.error();
+            return false;
+          }
+        }
+        return true;
+      };
       while (!quit.load()) {
         std::optional<StereoFrame> pair = queue.Pop(timeout);
         if (options.queue_depth) options.queue_depth->store(queue.size());
@@ -126,24 +145,13 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
           spdlog::warn("pair {}: no image, skipped", pair->pair_id);
           continue;
         }
-        Result<FrameResult> res = pipeline->Process(*pair);
-        if (!res) {
-          pipeline_error = res.error();
+        // In sync mode interpolate a pair may wait for the next one: zero, one or two results.
+        Result<std::vector<FrameResult>> done = pipeline->Push(*pair);
+        if (!done) {
+          pipeline_error = done.error();
           break;
         }
-        ++summary.frames;
-        summary.faces += res->faces.size();
-        summary.frames_with_face += !res->faces.empty();
-        total_ms.push_back(res->times.total_ns * 1e-6);
-        cpu_ms_sum += res->times.total_cpu_ns * 1e-6;
-        sums.rectify_ns += res->times.rectify_ns;
-        sums.detect_ns += res->times.detect_ns;
-        sums.disparity_ns += res->times.disparity_ns;
-        sums.other_ns += res->times.other_ns;
-        if (Status sunk = sink(*res); !sunk) {
-          pipeline_error = sunk.error();
-          break;
-        }
+        if (!account(*done)) break;
         if (source->IsLive()) {
           // Capture timestamp (the later of the two frames) to the line handed to the sink. Only
           // live timestamps share CLOCK_MONOTONIC with now; recorded ones do not.
@@ -153,6 +161,11 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
         if (options.max_frames > 0 && static_cast<int64_t>(summary.frames) >= options.max_frames) {
           break;
         }
+      }
+      // A pair still waiting for a right frame that will not come (end of the stream).
+      if (!pipeline_error && !quit.load() &&
+          (options.max_frames == 0 || static_cast<int64_t>(summary.frames) < options.max_frames)) {
+        account(pipeline->Flush());
       }
     } catch (...) {
       pipeline_error = ThreadException("pair " + std::to_string(current_pair));

@@ -42,3 +42,49 @@ if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   gtest_discover_tests(run_cli_test DISCOVERY_TIMEOUT 60
     PROPERTIES LABELS cli TIMEOUT 300 FIXTURES_REQUIRED synth_faces)
 endif()
+
+# `stereodist run` with a closed or full stdout (needs only the binary and config/demo).
+if(STEREODIST_BUILD_TESTS)
+  add_executable(run_stdout_test run_stdout_test.cpp)
+  target_link_libraries(run_stdout_test PRIVATE GTest::gtest GTest::gtest_main)
+  target_compile_definitions(run_stdout_test PRIVATE
+    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}"
+    STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_dependencies(run_stdout_test stereodist)
+  gtest_discover_tests(run_stdout_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS cli TIMEOUT 120)
+endif()
+
+# Issue 9 acceptance: free-running cameras (each view rendered at its own capture instant).
+if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
+  set(SYNC_FACES ${PROJECT_SOURCE_DIR}/tests/data/faces)
+  set(SYNC_WALK faces --frames 120 --motion walk --min-depth-m 0.5 --max-depth-m 1.5 --force)
+  add_test(NAME synth_sync_skew0 COMMAND stereodist-synth ${SYNC_WALK}
+    --out ${SYNTH_DIR}/sync_skew0 --seed 11 --skew-ms 0 --face ${SYNC_FACES}/grace_hopper.jpg)
+  add_test(NAME synth_sync_skew_p8 COMMAND stereodist-synth ${SYNC_WALK}
+    --out ${SYNTH_DIR}/sync_skew_p8 --seed 12 --skew-ms 8
+    --face ${SYNC_FACES}/astronaut_eileen_collins.png)
+  add_test(NAME synth_sync_skew_m8 COMMAND stereodist-synth ${SYNC_WALK}
+    --out ${SYNTH_DIR}/sync_skew_m8 --seed 13 --skew-ms -8 --face ${SYNC_FACES}/grace_hopper.jpg)
+  add_test(NAME synth_sync_skew_p16 COMMAND stereodist-synth ${SYNC_WALK}
+    --out ${SYNTH_DIR}/sync_skew_p16 --seed 14 --skew-ms 16
+    --face ${SYNC_FACES}/astronaut_eileen_collins.png)
+  # 6700 ppm: the skew sweeps -16 -> +16 ms over 150 frames and wraps once.
+  add_test(NAME synth_sync_drift COMMAND stereodist-synth faces --frames 150 --motion walk
+    --min-depth-m 0.5 --max-depth-m 1.5 --force --out ${SYNTH_DIR}/sync_drift --seed 15
+    --skew-ms -16 --clock-ppm 6700 --face ${SYNC_FACES}/grace_hopper.jpg)
+  # True skew 4 ms, stamps say 12 ms.
+  add_test(NAME synth_sync_offset8 COMMAND stereodist-synth ${SYNC_WALK}
+    --out ${SYNTH_DIR}/sync_offset8 --seed 16 --skew-ms 4 --timestamp-offset-ms 8
+    --face ${SYNC_FACES}/astronaut_eileen_collins.png)
+  set_tests_properties(synth_sync_skew0 synth_sync_skew_p8 synth_sync_skew_m8 synth_sync_skew_p16
+    synth_sync_drift synth_sync_offset8 PROPERTIES
+    FIXTURES_SETUP synth_sync LABELS fixture TIMEOUT 600)
+
+  add_executable(pipeline_sync_test sync_accuracy_test.cpp sync_test.cpp)
+  target_link_libraries(pipeline_sync_test PRIVATE stereodist_pipeline
+    GTest::gtest GTest::gtest_main)
+  target_compile_definitions(pipeline_sync_test PRIVATE
+    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  gtest_discover_tests(pipeline_sync_test DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS accuracy TIMEOUT 600 FIXTURES_REQUIRED synth_sync)
+endif()

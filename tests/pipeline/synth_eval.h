@@ -76,44 +76,52 @@ inline EvalResult EvaluateSession(const std::filesystem::path& dir, const Pipeli
   if (!pipeline) return ev;
   auto source = OpenSessionReplay(dir, ReplayOptions{});
   if (!source || !(*source)->Start()) return ev;
-  while (true) {
+  std::vector<FrameResult> done;
+  bool end = false;
+  while (!end) {
     auto pair = (*source)->Next(1000);
-    if (!pair) break;
-    auto res = (*pipeline)->Process(*pair);
-    if (!res) break;
-    ++ev.frames;
-    const auto gt_it = session->ground_truth.find(pair->pair_id);
-    std::vector<char> used(res->faces.size(), 0);
-    if (gt_it != session->ground_truth.end()) {
-      for (const GroundTruthFace& gt : gt_it->second) {
-        ++ev.faces_expected;
-        const double cx = gt.box_px[0] + gt.box_px[2] / 2, cy = gt.box_px[1] + gt.box_px[3] / 2;
-        for (size_t i = 0; i < res->faces.size(); ++i) {
-          if (used[i] || !res->faces[i].box.contains(cv::Point2d(cx, cy))) continue;
-          used[i] = 1;
-          ++ev.faces_found;
-          FaceError e{pair->pair_id, gt.depth_m, res->faces[i].depth_m, res->faces[i].sigma_m};
-          ev.errors.push_back(e);
-          if (verbose) {
-            const auto& f = res->faces[i];
-            std::printf(
-                "frame %3llu id %d Z %.4f true %.4f err %+.3f%% sig %.3f%% | d %.3f sd %.4f "
-                "noise %.4f slope %.3f %.3f lvl %d n %d vf %.2f zncc %.3f det %d | box %.1f %.1f "
-                "%.1f "
-                "gt %.1f %.1f %.1f\n",
-                static_cast<unsigned long long>(pair->pair_id), f.id, f.depth_m, gt.depth_m,
-                100 * (f.depth_m - gt.depth_m) / gt.depth_m, 100 * f.sigma_m / gt.depth_m,
-                f.disparity_px, f.disparity_sigma_px, f.detail.noise_sigma_px, f.detail.slope_x,
-                f.detail.slope_y, f.detail.level, f.detail.samples, f.detail.valid_fraction,
-                f.detail.zncc, f.detected ? 1 : 0, f.detail.center_px.x, f.detail.center_px.y,
-                f.box.width, cx, cy, gt.box_px[2]);
+    if (pair) {
+      auto res = (*pipeline)->Push(*pair);
+      if (!res) break;
+      done = std::move(*res);
+    } else {
+      done = (*pipeline)->Flush();
+      end = true;
+    }
+    for (FrameResult& r : done) {
+      ++ev.frames;
+      const auto gt_it = session->ground_truth.find(r.frame);
+      std::vector<char> used(r.faces.size(), 0);
+      if (gt_it != session->ground_truth.end()) {
+        for (const GroundTruthFace& gt : gt_it->second) {
+          ++ev.faces_expected;
+          const double cx = gt.box_px[0] + gt.box_px[2] / 2, cy = gt.box_px[1] + gt.box_px[3] / 2;
+          for (size_t i = 0; i < r.faces.size(); ++i) {
+            if (used[i] || !r.faces[i].box.contains(cv::Point2d(cx, cy))) continue;
+            used[i] = 1;
+            ++ev.faces_found;
+            FaceError e{r.frame, gt.depth_m, r.faces[i].depth_m, r.faces[i].sigma_m};
+            ev.errors.push_back(e);
+            if (verbose) {
+              const auto& f = r.faces[i];
+              std::printf(
+                  "frame %3llu id %d Z %.4f true %.4f err %+.3f%% sig %.3f%% | d %.3f sd %.4f "
+                  "noise %.4f lvl %d zncc %.3f det %d | skew %.2f corr %+.3f ssig %.4f v %.1f "
+                  "comp %d delayed %d off %.2f+-%.2f\n",
+                  static_cast<unsigned long long>(r.frame), f.id, f.depth_m, gt.depth_m,
+                  100 * (f.depth_m - gt.depth_m) / gt.depth_m, 100 * f.sigma_m / gt.depth_m,
+                  f.disparity_px, f.disparity_sigma_px, f.detail.noise_sigma_px, f.detail.level,
+                  f.detail.zncc, f.detected ? 1 : 0, r.sync_skew_ms, f.sync_correction_px,
+                  f.sync_sigma_px, f.right_velocity_px_s, f.compensated ? 1 : 0, r.delayed ? 1 : 0,
+                  r.time_offset.offset_ms, r.time_offset.sigma_ms);
+            }
+            break;
           }
-          break;
         }
       }
+      for (char u : used) ev.false_faces += !u;
+      ev.results.push_back(std::move(r));
     }
-    for (char u : used) ev.false_faces += !u;
-    ev.results.push_back(std::move(*res));
   }
   return ev;
 }

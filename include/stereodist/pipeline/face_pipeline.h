@@ -4,8 +4,10 @@
 
 #include <array>
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -13,6 +15,7 @@
 #include "stereodist/capture/frame.h"
 #include "stereodist/detect/face_detector.h"
 #include "stereodist/io/calibration.h"
+#include "stereodist/pipeline/sync.h"
 #include "stereodist/pipeline/tracker.h"
 #include "stereodist/stereo/rectifier.h"
 #include "stereodist/stereo/roi_disparity.h"
@@ -35,6 +38,7 @@ struct PipelineOptions {
   RoiDisparityOptions disparity;
   TrackerOptions tracker;
   FilterOptions filter;
+  SyncOptions sync;               // free-running cameras: right view brought to the left instant
   double coast_confidence = 0.7;  // confidence factor per frame a face is reported undetected
 
   bool IsValid(std::string* error) const;
@@ -54,6 +58,14 @@ struct FaceMeasurement {
   std::array<double, 3> xyz_m{};  // face centre point, rectified left camera frame
   double confidence = 0.0;        // 0..1
   FaceDisparity detail;           // the disparity measurement behind it
+  // Sync (sync.mode not off): the disparity as the frames gave it, the correction that brought
+  // the right view to the left instant (px, added), its sigma, and the right view's sideways
+  // velocity (px/s). compensated: a motion was known; otherwise the sigma covers a prior speed.
+  double raw_disparity_px = 0.0;
+  double sync_correction_px = 0.0;
+  double sync_sigma_px = 0.0;
+  double right_velocity_px_s = 0.0;
+  bool compensated = false;
 };
 
 // Time spent per stage (ns) for one pair: wall clock, and the processing thread's CPU time
@@ -67,14 +79,19 @@ struct StageTimes {
   int64_t rectify_cpu_ns = 0;
   int64_t detect_cpu_ns = 0;
   int64_t disparity_cpu_ns = 0;
+  int64_t sync_cpu_ns = 0;  // right-view motion and compensation (sync.mode not off)
   int64_t total_cpu_ns = 0;
 };
 
 struct FrameResult {
-  uint64_t frame = 0;                  // pair id from the source
-  int64_t t_ns = 0;                    // time since the first pair of the run
-  int64_t timestamp_ns = 0;            // the pair's own timestamp
-  double skew_ms = 0.0;                // right minus left timestamp
+  uint64_t frame = 0;        // pair id from the source
+  int64_t t_ns = 0;          // time since the first pair of the run
+  int64_t timestamp_ns = 0;  // the pair's own timestamp
+  double skew_ms = 0.0;      // right minus left timestamp
+  // The skew the measurement used (ms): smoothed stamps minus the time offset; and the offset.
+  double sync_skew_ms = 0.0;
+  TimeOffsetEstimate time_offset;
+  bool delayed = false;                // interpolate: waited for the next right frame
   std::vector<FaceMeasurement> faces;  // largest box first
   StageTimes times;
   cv::Mat rectified_left;  // kept only when asked (annotation)
@@ -88,8 +105,18 @@ class FacePipeline {
   static Result<std::unique_ptr<FacePipeline>> Create(const StereoCalibration& calib,
                                                       const PipelineOptions& options);
 
-  // Processes one pair. Fails (kInvalidArgument) if the frames do not match the calibration.
+  // Processes one pair and returns its result. Never waits: in sync mode interpolate a pair
+  // whose right frame is the earlier one is extrapolated as in mode extrapolate. Fails
+  // (kInvalidArgument) if the frames do not match the calibration.
   Result<FrameResult> Process(const StereoFrame& pair);
+  // Processes one pair and returns the results that are complete, in pair order: in sync mode
+  // interpolate a pair whose right frame is the earlier one waits for the next pair (so zero,
+  // one or two results); otherwise exactly this pair's result.
+  Result<std::vector<FrameResult>> Push(const StereoFrame& pair);
+  // The result still waiting, if any (end of the stream).
+  std::vector<FrameResult> Flush();
+  // The time offset of the right timestamps as estimated (or fixed) so far.
+  const TimeOffsetEstimate& time_offset() const { return offset_.estimate(); }
 
   void set_keep_rectified(bool keep) { keep_rectified_ = keep; }
   const Rectifier& rectifier() const { return *rectifier_; }
@@ -99,7 +126,44 @@ class FacePipeline {
   double max_disparity_px() const { return max_disparity_px_; }
 
  private:
-  FacePipeline() = default;
+  // Per track: the right view's per-frame displacement of the face point (px per frame period),
+  // and the pair it was last measured in.
+  struct TrackSync {
+    std::optional<cv::Point2d> prev, cur;
+    double shift_sigma_px = 0.0;
+    uint64_t pair_index = 0;
+  };
+  // A face of a pair that waits for the next right frame.
+  struct PendingFace {
+    size_t result_index = 0;
+    int id = 0;
+    double tau = 0.0;
+    std::optional<cv::Point2d> prev, cur;
+    double shift_sigma_px = 0.0;
+    double prior_px_pf = 0.0;
+  };
+  struct Pending {
+    FrameResult result;
+    std::vector<PendingFace> faces;
+    uint64_t pair_index = 0;
+    double skew_sigma_s = 0.0, period_s = 0.0, t_s = 0.0, offset_used_ms = 0.0;
+  };
+
+  FacePipeline() : offset_(SyncOptions{}) {}
+  // Processes a pair; complete results go to ready_ (a waiting pair to pending_).
+  Status ProcessPair(const StereoFrame& pair, bool may_wait);
+  // Fills the right-view motion of the face measured at `right_px` (rectified right px) with
+  // box width `box_w`; returns false if it could not be measured.
+  bool MeasureRightMotion(const cv::Mat& raw_right, const cv::Rect2d& box_right,
+                          const TrackSync& state, double interval_frames, cv::Point2d* shift,
+                          double* sigma_px);
+  // Applies a bridge to a face: corrected disparity, depth, sigma, position.
+  void Finish(FaceMeasurement* m, const Bridge& b, double tau, double skew_sigma_s, double period_s,
+              int64_t timestamp_ns, bool update_filter);
+  void CompletePending(Pending* pending, bool have_next);
+  void AddOffsetSample(const FaceMeasurement& m, bool good_motion, double t_s,
+                       double offset_used_ms);
+
   PipelineOptions options_;
   std::unique_ptr<Rectifier> rectifier_;
   std::unique_ptr<FaceDetector> detector_;
@@ -109,6 +173,19 @@ class FacePipeline {
   int64_t first_timestamp_ns_ = 0;
   bool keep_rectified_ = false;
   cv::Mat rect_left_;
+  // Sync state.
+  SkewSmoother skew_;
+  TimeOffsetEstimator offset_;
+  std::map<int, TrackSync> track_sync_;
+  cv::Mat prev_right_raw_;  // the previous pair's right frame
+  bool have_prev_right_ = false;
+  uint64_t pair_index_ = 0;  // pairs processed
+  int64_t prev_left_ns_ = 0;
+  double prev_right_s_ = 0.0;   // previous right frame's time (left clock, smoothed skew), s
+  double period_s_ = 1.0 / 30;  // left frame period, s (from the timestamps)
+  cv::Mat right_cur_buf_, right_prev_buf_;  // rectified right regions around faces
+  std::optional<Pending> pending_;
+  std::vector<FrameResult> ready_;
 };
 
 }  // namespace stereodist

@@ -1,0 +1,69 @@
+// Motion of one face between two frames of the SAME camera: sub-pixel whole-face matching
+// (shift and scale about the face centre, gain and offset), far more precise than the change
+// of a detector's box. Used to bring the right view to the left frame's instant (sync) and to
+// follow a face between detector runs.
+//
+// Method: the inner face region of `prev` is (1) located in `cur` by ZNCC template matching
+// at a coarse scale around the guess, then (2) refined by Gauss-Newton over all its pixels
+// at a scale where it is at most max_inner_width_px wide, with the model
+//   cur(c + s * (x - c) + t) = a * prev(x) + b,
+// c the face centre, t the shift, s the scale ratio. (3) Uncertainty: a cluster-robust
+// (block sandwich) covariance of t and s, which holds for noise correlated between
+// neighbouring pixels (JPEG blocks), times the residual's robust scale.
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <string>
+
+namespace stereodist {
+
+struct FaceMotionOptions {
+  double inner_width_frac = 0.6;      // width of the matched inner face, fraction of box width
+  double inner_height_frac = 0.7;     // its height, fraction of box height
+  double inner_center_y_frac = 0.55;  // its vertical centre (0 box top, 1 bottom)
+  int max_inner_width_px = 40;        // px at the matching scale; larger faces are downscaled
+  double max_shift_frac = 0.35;       // largest shift searched around the guess, of box width
+  int iterations = 10;                // Gauss-Newton iterations at most
+  double presmooth_sigma_px = 0.6;    // px at the matching scale, Gaussian before matching
+  double min_zncc = 0.6;              // matched patches correlating less: no match
+  double max_scale_change = 0.15;     // |scale - 1| beyond this between frames: no match
+
+  bool IsValid(std::string* error) const;
+};
+
+enum class FaceMotionStatus {
+  kOk,
+  kOutsideImage,  // the face region (or where it went) is mostly outside the image
+  kNoTexture,     // too flat to match
+  kNoMatch,       // no clear match, or the model did not converge
+};
+
+const char* FaceMotionStatusName(FaceMotionStatus status);
+
+// The motion of the face from `prev` to `cur`. Pixel quantities at full resolution.
+struct FaceMotion {
+  FaceMotionStatus status = FaceMotionStatus::kNoMatch;
+  cv::Point2d center_px;        // the face centre c in `prev` the model is about
+  cv::Point2d shift_px;         // t: where c went, minus c
+  double scale = 1.0;           // s: size in `cur` over size in `prev` (> 1: the face came nearer)
+  double shift_sigma_px = 0.0;  // standard uncertainty of each shift component
+  double scale_sigma = 0.0;     // standard uncertainty of the scale
+  double zncc = 0.0;            // correlation of the matched patches (-1..1)
+  int level = 0;                // matching scale: images downscaled by 2^level
+  int iterations = 0;           // Gauss-Newton iterations run
+
+  // Where point `p` of `prev` (full resolution px) went in `cur`, minus p.
+  cv::Point2d MotionOf(const cv::Point2d& p) const {
+    return shift_px + (scale - 1.0) * (p - center_px);
+  }
+};
+
+// Matches the face in `box_prev` (px of `prev`) into `cur`; `shift_guess_px` is where it is
+// expected to have moved (e.g. the last motion), the search covers max_shift_frac of the box
+// around it. `prev` and `cur` are CV_8UC1 images in the same pixel coordinates (whole frames,
+// or frames of which only the region around the face is filled). Deterministic; thread-safe.
+FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur,
+                                  const cv::Rect2d& box_prev, const cv::Point2d& shift_guess_px,
+                                  const FaceMotionOptions& options);
+
+}  // namespace stereodist

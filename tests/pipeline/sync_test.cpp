@@ -1,0 +1,151 @@
+// Units of the sync machinery: the bridge to the left instant, the skew smoother, the online
+// time offset regression, and the whole-face matcher between frames of one camera.
+#include "stereodist/pipeline/sync.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+
+#include "stereodist/pipeline/face_pipeline.h"
+#include "stereodist/stereo/face_motion.h"
+
+namespace stereodist {
+namespace {
+
+TEST(SyncOptions, DefaultsAreValid) {
+  std::string e;
+  EXPECT_TRUE(SyncOptions{}.IsValid(&e)) << e;
+  EXPECT_TRUE(FaceMotionOptions{}.IsValid(&e)) << e;
+  SyncOptions bad;
+  bad.offset_window_s = 0;
+  EXPECT_FALSE(bad.IsValid(&e));
+  EXPECT_NE(e.find("offset_window_s"), std::string::npos);
+}
+
+TEST(SyncMode, ParsesItsNamesOnly) {
+  for (SyncMode m : {SyncMode::kOff, SyncMode::kExtrapolate, SyncMode::kInterpolate}) {
+    auto p = ParseSyncMode(SyncModeName(m));
+    ASSERT_TRUE(p.has_value());
+    EXPECT_EQ(*p, m);
+  }
+  auto bad = ParseSyncMode("on");
+  ASSERT_FALSE(bad.has_value());
+  EXPECT_NE(bad.error().message.find("sync.mode"), std::string::npos);
+}
+
+// Positions x(t) = a t + b t^2 (px, t in frames): every quadratic is bridged exactly.
+TEST(Bridge, IsExactForConstantAcceleration) {
+  auto x = [](double t) { return 3.0 * t + 0.4 * t * t; };
+  const cv::Point2d prev(x(-1) - x(-2), 0), cur(x(0) - x(-1), 0), next(x(1) - x(0), 0);
+  for (double tau : {-0.5, -0.25, 0.0, 0.3, 0.5}) {
+    const Bridge b = BridgeToLeftInstant(tau, prev, cur, std::nullopt, 0.0, 1.0);
+    EXPECT_NEAR(b.shift_px.x, x(tau) - x(0), 1e-9) << tau;
+    EXPECT_NEAR(b.velocity_px_pf.x, 3.0 + 0.8 * tau, 1e-9) << tau;
+    const Bridge bi = BridgeToLeftInstant(tau, prev, cur, next, 0.0, 1.0);
+    EXPECT_NEAR(bi.shift_px.x, x(tau) - x(0), 1e-9) << tau;
+  }
+  // One interval only: linear; nothing known: no shift, a prior-speed sigma.
+  const Bridge lin = BridgeToLeftInstant(0.5, std::nullopt, cur, std::nullopt, 0.0, 1.0);
+  EXPECT_NEAR(lin.shift_px.x, 0.5 * cur.x, 1e-12);
+  const Bridge none = BridgeToLeftInstant(0.5, std::nullopt, std::nullopt, std::nullopt, 0, 8.0);
+  EXPECT_FALSE(none.have_motion);
+  EXPECT_DOUBLE_EQ(none.shift_px.x, 0.0);
+  EXPECT_DOUBLE_EQ(none.sigma_px, 4.0);
+}
+
+TEST(Bridge, SigmaGrowsWithNoiseAndExtrapolation) {
+  const cv::Point2d prev(5, 0), cur(6, 0);
+  const Bridge in = BridgeToLeftInstant(-0.5, prev, cur, std::nullopt, 0.05, 1.0);
+  const Bridge out = BridgeToLeftInstant(0.5, prev, cur, std::nullopt, 0.05, 1.0);
+  EXPECT_GT(in.sigma_px, 0.0);
+  EXPECT_GT(out.sigma_px, in.sigma_px);
+}
+
+TEST(SkewSmoother, RemovesStampJitterAndFollowsADrift) {
+  SkewSmoother s(60, 1.0 / 30);
+  cv::RNG rng(3);
+  double worst = 0, sigma = 0;
+  for (int i = 0; i < 300; ++i) {
+    const double t = i / 30.0;
+    const double truth = -10.0 + 2.0 * t;  // ms: drifting 2 ms/s
+    const double v = s.Add(t, truth + rng.gaussian(0.2), &sigma);
+    if (i > 30) worst = std::max(worst, std::abs(v - truth));
+  }
+  EXPECT_LT(worst, 0.15);
+  EXPECT_GT(sigma, 0.0);
+  EXPECT_LT(sigma, 0.2);
+  // A wrap (jump of a period) restarts it: the next value is the stamp itself.
+  const double after = s.Add(10.0, 20.0 - 33.3, &sigma);
+  EXPECT_DOUBLE_EQ(after, 20.0 - 33.3);
+}
+
+// Disparity = true depth motion (smooth) + offset * sideways velocity: the regression finds the
+// offset whatever the depth motion, and a fixed offset is reported as it is.
+TEST(TimeOffsetEstimator, RecoversTheOffsetFromSidewaysMotion) {
+  SyncOptions o;
+  TimeOffsetEstimator est(o);
+  cv::RNG rng(5);
+  const double offset_s = 0.008;
+  TimeOffsetEstimate e;
+  for (int i = 0; i < 120; ++i) {
+    const double t = i / 30.0;
+    const double v = 300.0 * (0.7 * std::cos(1.5 * t) + 0.3 * std::cos(4.3 * t));  // px/s
+    const double d = 40.0 + 5.0 * std::sin(0.45 * t) + 1.0 * std::sin(1.0 * t);
+    est.Add(1, t, d + offset_s * v + rng.gaussian(0.02), 0.02, v);
+    e = est.Update();
+  }
+  EXPECT_TRUE(e.determined);
+  EXPECT_NEAR(e.offset_ms, 8.0, 1.0);
+  EXPECT_GT(e.sigma_ms, 0.0);
+  EXPECT_LT(e.sigma_ms, 0.35);
+  SyncOptions fixed;
+  fixed.time_offset_ms = -3.5;
+  TimeOffsetEstimator f(fixed);
+  EXPECT_TRUE(f.Update().fixed);
+  EXPECT_DOUBLE_EQ(f.estimate().offset_ms, -3.5);
+}
+
+// A textured "face" shifted and scaled by known amounts is matched to a few hundredths of a
+// pixel, and its sigma is of the size of the error.
+TEST(FaceMotion, MatchesKnownShiftAndScale) {
+  cv::Mat tex(480, 640, CV_8UC1);
+  cv::RNG rng(9);
+  cv::Mat noise(120, 160, CV_32F);
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
+  cv::Mat big;
+  cv::resize(noise, big, tex.size(), 0, 0, cv::INTER_CUBIC);
+  cv::GaussianBlur(big, big, cv::Size(0, 0), 1.5);
+  big.convertTo(tex, CV_8U);
+  const cv::Rect2d box(250, 170, 120, 130);
+  const cv::Point2d c(box.x + box.width / 2 - 0.5, box.y + box.height / 2 - 0.5);
+  for (const auto& [tx, ty, s] :
+       {std::tuple{3.37, -1.21, 1.0}, std::tuple{-9.6, 2.45, 1.03}, std::tuple{0.0, 0.0, 0.97}}) {
+    // cur(c + s (x - c) + t) = prev(x)  <=>  cur(y) = prev(c + (y - c - t) / s).
+    const cv::Mat m =
+        (cv::Mat_<double>(2, 3) << 1 / s, 0, c.x - (c.x + tx) / s, 0, 1 / s, c.y - (c.y + ty) / s);
+    cv::Mat cur;
+    cv::warpAffine(tex, cur, m, tex.size(), cv::INTER_CUBIC | cv::WARP_INVERSE_MAP,
+                   cv::BORDER_REPLICATE);
+    const FaceMotion fm = MatchFaceBetweenFrames(tex, cur, box, {0, 0}, FaceMotionOptions{});
+    ASSERT_EQ(fm.status, FaceMotionStatus::kOk) << FaceMotionStatusName(fm.status);
+    EXPECT_NEAR(fm.shift_px.x, tx, 0.05);
+    EXPECT_NEAR(fm.shift_px.y, ty, 0.05);
+    EXPECT_NEAR(fm.scale, s, 0.002);
+    EXPECT_GT(fm.zncc, 0.95);
+    EXPECT_GT(fm.shift_sigma_px, 0.0);
+    EXPECT_LT(fm.shift_sigma_px, 0.1);
+  }
+  // A flat image has nothing to match.
+  const cv::Mat flat(480, 640, CV_8UC1, cv::Scalar(128));
+  EXPECT_EQ(MatchFaceBetweenFrames(flat, flat, box, {0, 0}, FaceMotionOptions{}).status,
+            FaceMotionStatus::kNoTexture);
+  // Outside the image.
+  EXPECT_EQ(
+      MatchFaceBetweenFrames(tex, tex, cv::Rect2d(600, 10, 120, 130), {0, 0}, FaceMotionOptions{})
+          .status,
+      FaceMotionStatus::kOutsideImage);
+}
+
+}  // namespace
+}  // namespace stereodist
