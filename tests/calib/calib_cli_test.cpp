@@ -383,5 +383,139 @@ TEST_F(CalibCli, RecordBadInput) {
   EXPECT_FALSE(fs::exists(out / "index.csv"));
 }
 
+// Issue 10 item 1: `record --replay S --out S --force` deleted the session it was reading.
+// Every spelling of the source, or a place inside it, is refused and S is left as it was.
+TEST_F(CalibCli, WritersRefuseTheirOwnSource) {
+  const fs::path src = SampleSession(dir_ / "src");
+  fs::create_symlink(src, dir_ / "link");
+  const std::string before = *ReadFile(src / kIndexFile);
+  for (const std::string out : {src.string(), src.string() + "/", (dir_ / "link").string(),
+                                (dir_ / "x" / ".." / "src").string(), (src / "copy").string()}) {
+    ExpectBadInput(B() + " record --replay " + src.string() + " --force --out " + out,
+                   "--replay " + src.string());
+  }
+  // calibrate --out / --report inside the session it reads.
+  ExpectBadInput(B() + " calibrate " + src.string() + " --board 9x6 --square-mm 25 --out " +
+                     (src / "calib.yaml").string(),
+                 "lies inside --replay");
+  ExpectBadInput(B() + " calibrate " + src.string() + " --board 9x6 --square-mm 25 --out " +
+                     (dir_ / "c.yaml").string() + " --report " + (src / "r.png").string(),
+                 "--report");
+  // record from image files into the folder holding them.
+  ExpectBadInput(B() + " record --left-images '" + (src / "left_*.jpg").string() +
+                     "' --right-images '" + (src / "right_*.jpg").string() + "' --force --out " +
+                     src.string(),
+                 "--left-images");
+  EXPECT_FALSE(fs::exists(dir_ / "c.yaml"));
+  EXPECT_FALSE(fs::exists(src / "copy"));
+  EXPECT_EQ(*ReadFile(src / kIndexFile), before);
+  auto s = ReadSession(src);
+  ASSERT_TRUE(s) << s.error().message;
+  ASSERT_EQ(s->entries.size(), 13u);
+  EXPECT_EQ(Bytes(src / s->entries[12].cams[1].file), Bytes(kData + "/right14.jpg"));
+}
+
+// Issue 10 item 2: --force took any folder with a manifest.json for a session (even "{}"),
+// and replacing a real one deleted whatever else a user kept in it.
+TEST_F(CalibCli, ForceReplacesOnlyASessionAndOnlyItsFiles) {
+  const fs::path src = SampleSession(dir_ / "src");
+  const fs::path fake = dir_ / "fake";
+  fs::create_directories(fake);
+  std::ofstream(fake / kManifestFile) << "{}";
+  std::ofstream(fake / "thesis.tex") << "mine";
+  ExpectBadInput(B() + " record --replay " + src.string() + " --force --out " + fake.string(),
+                 (fake / kManifestFile).string());
+  EXPECT_TRUE(fs::exists(fake / "thesis.tex"));
+
+  const fs::path out = dir_ / "rec";
+  ASSERT_EQ(
+      RunCommand(B() + " record --replay " + src.string() + " --out " + out.string()).exit_code, 0);
+  fs::create_directories(out / "photos");
+  std::ofstream(out / "photos" / "a.jpg") << "mine";
+  ExpectBadInput(
+      B() + " record --replay " + src.string() + " --max-frames 2 --force --out " + out.string(),
+      (out / "photos").string());
+  EXPECT_TRUE(fs::exists(out / "photos" / "a.jpg"));
+  EXPECT_EQ(ReadSession(out)->entries.size(), 13u);
+  fs::remove_all(out / "photos");
+  std::ofstream(out / "notes.txt") << "mine";
+  ExpectBadInput(
+      B() + " record --replay " + src.string() + " --max-frames 2 --force --out " + out.string(),
+      (out / "notes.txt").string());
+  fs::remove(out / "notes.txt");
+  // Only session files left: replaced, and no frame of the longer recording remains.
+  auto r = RunCommand(B() + " record --replay " + src.string() + " --max-frames 2 --force --out " +
+                      out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(ReadSession(out)->entries.size(), 2u);
+  EXPECT_FALSE(fs::exists(out / "left_000002.jpg"));
+}
+
+// Issue 10 item 9: --square-mm far outside a real board, the missing session, check-calib's
+// thresholds: one line naming the argument, exit 2.
+TEST_F(CalibCli, ArgumentsOutOfRangeAreNamed) {
+  const fs::path src = SampleSession(dir_ / "src"), out = dir_ / "c.yaml";
+  for (const char* mm : {"0.0001", "25000", "nan"}) {
+    ExpectBadInput(B() + " calibrate " + src.string() + " --board 9x6 --square-mm " + mm +
+                       " --out " + out.string(),
+                   "--square-mm");
+    ExpectBadInput(B() + " record --calibration --board 9x6 --square-mm " + mm + " --replay " +
+                       src.string() + " --out " + (dir_ / "r").string(),
+                   "--square-mm");
+  }
+  // The missing session is what is wrong, not the missing --board.
+  ExpectBadInput(B() + " calibrate " + (dir_ / "nope").string() + " --out " + out.string(),
+                 (dir_ / "nope").string() + ": no such session directory");
+  EXPECT_FALSE(fs::exists(out));
+
+  StereoCalibration c;
+  c.M1 = (cv::Mat_<double>(3, 3) << 500, 0, 320, 0, 500, 240, 0, 0, 1);
+  c.M2 = c.M1.clone();
+  c.D1 = cv::Mat::zeros(1, 5, CV_64F);
+  c.D2 = c.D1.clone();
+  c.R = cv::Mat::eye(3, 3, CV_64F);
+  c.T = (cv::Mat_<double>(3, 1) << -0.06, 0, 0);
+  c.image_size = {640, 480};
+  ASSERT_TRUE(ComputeRectification(&c));
+  ASSERT_TRUE(SaveCalibration(out, c, false));
+  const std::string check = B() + " check-calib --calib " + out.string() + " " + src.string();
+  ExpectBadInput(check + " --ok-px -1", "--ok-px");
+  ExpectBadInput(check + " --ok-px 0", "--ok-px");
+  ExpectBadInput(check + " --fail-px nan", "--fail-px");
+  ExpectBadInput(check + " --fail-px 1e9", "--fail-px");
+  ExpectBadInput(check + " --ok-px 2 --fail-px 1", "--ok-px 2");
+
+  // Issue 10 item 8: a calibration written in mm without `units: mm` (a 60 m baseline).
+  {
+    cv::FileStorage fs((dir_ / "mm.yaml").string(), cv::FileStorage::WRITE);
+    fs << "image_width" << 640 << "image_height" << 480;
+    fs << "M1" << c.M1 << "D1" << c.D1 << "M2" << c.M2 << "D2" << c.D2 << "R" << c.R << "T"
+       << cv::Mat(c.T * 1000.0);
+  }
+  ExpectBadInput(B() + " check-calib --calib " + (dir_ / "mm.yaml").string() + " " + src.string(),
+                 "units: mm");
+}
+
+// Issue 10 item 15: the same runtime failure exits with the same code in record and run (an
+// output that cannot be created is a runtime failure, 1); bad input stays 2 in both.
+TEST_F(CalibCli, RecordAndRunShareTheExitCodes) {
+  const fs::path src = SampleSession(dir_ / "src");
+  const fs::path blocker = dir_ / "blocker";
+  std::ofstream(blocker) << "a file, not a folder";
+  const std::string demo = std::string(STEREODIST_SOURCE_DIR) + "/config/demo";
+  auto rec = RunCommand(B() + " record --replay " + src.string() + " --out " +
+                        (blocker / "session").string());
+  auto run = RunCommand(B() + " run --replay " + demo + " --max-frames 1 --annotate " +
+                        (blocker / "annotated").string());
+  EXPECT_EQ(rec.exit_code, 1) << rec.err;
+  EXPECT_EQ(run.exit_code, 1) << run.err;
+  EXPECT_NE(rec.err.find((blocker / "session").string()), std::string::npos) << rec.err;
+  auto rec_bad = RunCommand(B() + " record --replay " + (dir_ / "nope").string() + " --out " +
+                            (dir_ / "r").string());
+  auto run_bad = RunCommand(B() + " run --replay " + (dir_ / "nope").string());
+  EXPECT_EQ(rec_bad.exit_code, 2) << rec_bad.err;
+  EXPECT_EQ(run_bad.exit_code, 2) << run_bad.err;
+}
+
 }  // namespace
 }  // namespace stereodist

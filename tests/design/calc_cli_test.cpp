@@ -159,6 +159,48 @@ TEST_F(CalcCli, BadInputIsOneLineAndExitTwo) {
   }
 }
 
+// Issue 10 item 9: extreme values printed overflowed results (null depth, a 1e+299 px table)
+// with exit 0; each is now refused naming its flag.
+TEST_F(CalcCli, ExtremeValuesAreRefusedNamingTheFlag) {
+  struct Case {
+    std::vector<std::string> args;
+    const char* expected;
+  };
+  const std::vector<Case> cases = {
+      {{"--focal-px", "1e308", "--baseline-m", "0.06", "--disparity-px", "1"}, "--focal-px"},
+      {{"--focal-px", "700", "--baseline-m", "1e308", "--disparity-px", "1"}, "--baseline"},
+      {{"--focal-px", "700", "--baseline-mm", "60", "--distance-m", "1e-300"}, "--distance-m"},
+      {{"--focal-px", "700", "--baseline-mm", "60", "--max-disparity", "1e300"},
+       "--max-disparity"},
+      {{"--focal-px", "700", "--baseline-mm", "60", "--disparity-px", "1e-320"},
+       "--disparity-px"},
+      {{"--focal-px", "700", "--width-px", "2000000000"}, "--width-px"},
+      {{"--focal-px", "700", "--baseline-mm", "60", "--sigma-d", "1e300"}, "--sigma-d"},
+      {{"--focal-mm", "1e300", "--pixel-um", "3"}, "--focal-mm"},
+  };
+  for (const Case& c : cases) {
+    std::vector<std::string> args = {"calc"};
+    args.insert(args.end(), c.args.begin(), c.args.end());
+    args.insert(args.end(), {"--format", "json"});
+    auto r = RunStereodist(args);
+    std::string joined;
+    for (const auto& a : args) joined += a + " ";
+    EXPECT_EQ(r.exit_code, 2) << joined << "\n" << r.out;
+    EXPECT_EQ(CountLines(r.err), 1) << joined << "\n" << r.err;
+    EXPECT_NE(r.err.find(c.expected), std::string::npos) << joined << "\n" << r.err;
+    EXPECT_TRUE(r.out.empty()) << joined << "\n" << r.out;
+  }
+  // Large but real values still compute, with finite numbers.
+  auto ok = RunStereodist({"calc", "--focal-px", "20000", "--baseline-m", "2", "--distance-m",
+                           "1000", "--max-disparity", "4096", "--format", "json"});
+  ASSERT_EQ(ok.exit_code, 0) << ok.err;
+  const auto j = ParseJson(ok.out);
+  for (const char* k : {"depth_m", "disparity_px", "depth_step_m", "sigma_depth_m", "min_depth_m"}) {
+    EXPECT_TRUE(j[k].is_number()) << k << ": " << ok.out;
+  }
+  EXPECT_NEAR(j["disparity_px"].get<double>(), 40.0, 1e-9);
+}
+
 TEST_F(CalcCli, PlotIsWrittenAndNotOverwrittenWithoutForce) {
   fs::path dir = design_test::ScratchDir("calc_cli_plot");
   const std::vector<std::string> base = {
