@@ -25,6 +25,7 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <numeric>
+#include <optional>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -440,6 +441,68 @@ TEST(Vivid, StreamsBothCamerasWithKernelTimestampsAndPairsThem) {
                               {"unpartnered_right", live->cameras[1].unpartnered},
                               {"sequence_gaps_left", live->cameras[0].sequence_gaps},
                               {"sequence_gaps_right", live->cameras[1].sequence_gaps}});
+}
+
+// Issue 10 item 5: an exception on a capture thread called std::terminate. It now stops the
+// source, and Next() returns it as one line naming the camera and the frame.
+TEST(Vivid, CaptureThreadExceptionIsTheSourcesError) {
+  VIVID_TEST_BODY_IN_VM();
+  auto src = OpenLiveSource(VividOptions());
+  ASSERT_TRUE(src) << src.error().message;
+  std::atomic<int> right_frames{0};
+  stereodist::testing::CaptureHook() = [&](int side, const Frame&) {
+    if (side == 1 && ++right_frames == 10) {
+      cv::Mat a(2, 2, CV_8U), b(3, 3, CV_8U), c;
+      cv::add(a, b, c);  // throws cv::Exception
+    }
+  };
+  ASSERT_TRUE((*src)->Start());
+  std::optional<Error> error;
+  int pairs = 0;
+  const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  while (!error && std::chrono::steady_clock::now() < end) {
+    auto p = (*src)->Next(200);
+    if (p) {
+      ++pairs;
+    } else if (p.error().code != ErrorCode::kTimeout) {
+      error = p.error();
+    }
+  }
+  (*src)->Stop();
+  stereodist::testing::CaptureHook() = nullptr;
+  ASSERT_TRUE(error.has_value()) << "no error after " << pairs << " pairs";
+  EXPECT_EQ(error->code, ErrorCode::kInternal);
+  EXPECT_EQ(error->message.rfind(std::string("right camera ") + kRight + ": at frame ", 0), 0u)
+      << error->message;
+  EXPECT_NE(error->message.find("OpenCV error"), std::string::npos) << error->message;
+  EXPECT_EQ(error->message.find('\n'), std::string::npos);
+}
+
+// Issue 10 item 13: GetLiveStats from another thread (metrics, watchdog) while Start() runs and
+// while streaming: race-free (this test is what TSan watches; without it, it checks the flags).
+TEST(Vivid, LiveStatsCanBeReadFromAnyThreadWhileStarting) {
+  VIVID_TEST_BODY_IN_VM();
+  auto src = OpenLiveSource(VividOptions());
+  ASSERT_TRUE(src) << src.error().message;
+  std::atomic<bool> done{false};
+  std::atomic<int> reads{0};
+  std::thread poller([&] {
+    while (!done) {
+      auto s = GetLiveStats(**src);
+      if (s) ++reads;
+    }
+  });
+  ASSERT_TRUE((*src)->Start());
+  auto pairs = Collect(src->get(), 1000);
+  auto live = GetLiveStats(**src);
+  done = true;
+  poller.join();
+  (*src)->Stop();
+  ASSERT_TRUE(live);
+  EXPECT_TRUE(live->cameras[0].streaming);
+  EXPECT_TRUE(live->cameras[1].streaming);
+  EXPECT_GT(reads.load(), 0);
+  EXPECT_GT(pairs.size(), 5u);
 }
 
 TEST(Vivid, StartOfExposureTimestampsAreRecognised) {
