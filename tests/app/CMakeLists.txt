@@ -1,2 +1,5 @@
 stereodist_add_test(cli_test SRCS cli_test.cpp DEPS stereodist_base)
 add_dependencies(cli_test stereodist)
+if(TARGET stereodist-synth)
+  add_dependencies(cli_test stereodist-synth)
+endif()

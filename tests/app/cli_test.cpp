@@ -1,6 +1,10 @@
 // The stereodist binary's command-line contract: bad input is one line on stderr and exit 2.
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <string>
+#include <vector>
+
 #include "test_util.h"
 
 namespace stereodist {
@@ -36,6 +40,45 @@ TEST(Cli, HelpListsEverySubcommand) {
        {"run", "record", "calibrate", "check-calib", "devices", "calc", "depthmap"}) {
     EXPECT_NE(r.out.find(std::string("  ") + sub), std::string::npos) << sub;
   }
+}
+
+// Issue 10 item 6: a write error on stdout (a full disk, a closed stdout) ends every command
+// that prints results with a message naming stdout and a non-zero exit code, instead of the
+// results being lost silently with exit 0.
+TEST(Cli, StdoutWriteErrorsFailEveryCommand) {
+  namespace fs = std::filesystem;
+  if (!fs::exists("/dev/full")) GTEST_SKIP() << "no /dev/full here";
+  const fs::path dir = testing::TempDir("cli_stdout");
+  const std::string b = StereodistBinary();
+  const std::string synth = std::string(STEREODIST_BINARY_DIR) + "/tools/synth/stereodist-synth";
+  const std::string demo = std::string(STEREODIST_SOURCE_DIR) + "/config/demo";
+  const std::string calib_data = std::string(STEREODIST_TEST_DATA_DIR) + "/opencv-stereo-calib";
+  const std::vector<std::string> commands = {
+      b + " calc --focal-px 700 --baseline-mm 60 --distance-m 1",
+      b + " calc --focal-px 700 --baseline-mm 60 --distance-m 1 --format json",
+      b + " devices --format json",
+      b + " devices",
+      b + " record --replay " + demo + " --max-frames 2 --out " + (dir / "rec").string(),
+      b + " record --replay " + demo + " --max-frames 2 --format jsonl --out " +
+          (dir / "rec_jsonl").string(),
+      b + " calibrate --image-list " + calib_data +
+          "/stereo_calib.xml --board 9x6 --square-mm 25 " + "--out " +
+          (dir / "calib.yaml").string(),
+      b + " check-calib --calib " + demo + "/calibration.yaml " + demo + " --pairs 2",
+      b + " depthmap --replay " + demo + " --out " + (dir / "depth").string(),
+      synth + " planes --width 160 --height 120 --out " + (dir / "planes").string(),
+  };
+  for (const std::string& c : commands) {
+    auto r = RunCommand(c + " >/dev/full");
+    EXPECT_NE(r.exit_code, 0) << c << "\n" << r.err;
+    EXPECT_NE(r.exit_code, -1) << c << "\n" << r.err;  // exited, not killed
+    EXPECT_NE(r.err.find("stdout: "), std::string::npos) << c << "\n" << r.err;
+  }
+  // A closed stdout (EBADF) the same way.
+  auto closed = RunCommand(commands[0] + " >&-");
+  EXPECT_EQ(closed.exit_code, 1) << closed.err;
+  EXPECT_NE(closed.err.find("stdout: "), std::string::npos) << closed.err;
+  fs::remove_all(dir);
 }
 
 }  // namespace
