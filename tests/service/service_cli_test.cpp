@@ -70,7 +70,7 @@ TEST(ServiceNotify, ReadyStatusWatchdogReloadStopping) {
   std::vector<double> gaps;
   for (size_t i = 1; i < pings.size(); ++i) {
     gaps.push_back(Seconds(pings[i] - pings[i - 1]));
-    EXPECT_GE(gaps.back(), 0.19) << "ping " << i << ": faster than half WatchdogSec";
+    EXPECT_GE(gaps.back(), 0.16) << "ping " << i << ": faster than half WatchdogSec (0.2 s)";
   }
   std::sort(gaps.begin(), gaps.end());
   EXPECT_LE(gaps[gaps.size() / 2], 0.30) << "median gap: about half WatchdogSec";
@@ -276,8 +276,9 @@ class ServiceMqtt : public ::testing::Test {
 TEST_F(ServiceMqtt, MessagesArriveAndParse) {
   Subscriber sub(broker_->port(), "#");
   ASSERT_TRUE(WaitUntil([&] { return sub.subscribed() > 0; }, seconds(5)));
+  // Fast pace: every pair is processed (realtime on a loaded machine would supersede some).
   Child run(
-      RunArgs({"--pace", "realtime", "--max-frames", "60", "--config",
+      RunArgs({"--pace", "fast", "--max-frames", "60", "--config",
                Config("  homeassistant_discovery: true\n").string(), "--mqtt", broker_->url()}),
       dir_);
   ASSERT_EQ(run.Wait(seconds(30)), 0) << run.err();

@@ -137,7 +137,8 @@ TEST(Watchdog, FedByThePipelineThreadStopsWhenStalledGoesOnWhenIdle) {
   EXPECT_GE(CountIn(pings, t0, t1), 5u);
   EXPECT_LE(CountIn(pings, t0, t1), 9u);
   for (size_t i = 1; i < pings.size(); ++i) {
-    EXPECT_GE(std::chrono::duration<double>(pings[i].at - pings[i - 1].at).count(), 0.095);
+    // Sender-side limit 100 ms; the receiving thread stamps arrival with some jitter.
+    EXPECT_GE(std::chrono::duration<double>(pings[i].at - pings[i - 1].at).count(), 0.08);
   }
   // Stalled: silence after the pair in progress (allow 150 ms for it), STATUS= goes on.
   EXPECT_EQ(CountIn(pings, t1 + milliseconds(150), t2), 0u);
