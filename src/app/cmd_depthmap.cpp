@@ -15,6 +15,7 @@
 #include "stereodist/base/files.h"
 #include "stereodist/base/output.h"
 #include "stereodist/depthmap/depthmap.h"
+#include "stereodist/depthmap/middlebury.h"
 #include "stereodist/depthmap/outputs.h"
 #include "stereodist/io/calibration.h"
 #include "stereodist/io/session.h"
@@ -27,12 +28,13 @@ namespace fs = std::filesystem;
 
 struct DepthmapFlags {
   std::string calib, left, right, replay, out;
+  std::string middlebury_calib;  // a Middlebury 2014 calib.txt instead of --calib
   int64_t frame = 0;
   bool ply = false;
   bool force = false;
   bool no_refine = false;
   int min_disparity = 0, num_disparities = 0;
-  std::string wls = "auto";
+  std::string wls = "off";
   DepthMapOptions options;
 };
 
@@ -125,6 +127,18 @@ int RunDepthmap(const CLI::App& cmd, DepthmapFlags f) {
     }
   }
   if (Status s = CheckOutputsWritable(paths, f.ply, f.force); !s) return Fail(s.error());
+  // The rectified geometry the outputs are in, beside them.
+  const fs::path geometry_yaml = f.out + "_rectification.yaml";
+  {
+    std::error_code ec;
+    if (!f.force && fs::exists(geometry_yaml, ec)) {
+      return Fail(ErrorCode::kInvalidArgument,
+                  geometry_yaml.string() + ": exists (use --force to overwrite)");
+    }
+  }
+  if (given("--middlebury-calib") && given("--calib")) {
+    return Fail(ErrorCode::kInvalidArgument, "give either --calib or --middlebury-calib, not both");
+  }
 
   cv::Mat left, right;
   std::string calib_path = f.calib;
@@ -168,12 +182,37 @@ int RunDepthmap(const CLI::App& cmd, DepthmapFlags f) {
       calib_path = (c.is_relative() ? session->dir / c : c).string();
     }
   }
-  if (calib_path.empty()) {
-    return Fail(ErrorCode::kInvalidArgument,
-                "missing calibration: give --calib (the session's manifest names none)");
+  Result<StereoCalibration> calib = MakeError(ErrorCode::kInternal, "no calibration");
+  if (!f.middlebury_calib.empty()) {
+    // Already rectified images: keep them as they are (full left view, doffs kept) and search
+    // the scene's disparity bound unless a range is given.
+    Result<MiddleburyCalib> mc = LoadMiddleburyCalib(f.middlebury_calib);
+    if (!mc) return Fail(mc.error());
+    const DepthMapOptions mo = MiddleburyDepthMapOptions(*mc);
+    if (!given("--num-disparities") && !given("--min-depth-m") && !given("--max-depth-m")) {
+      f.options.num_disparities = mo.num_disparities;
+      if (!given("--min-disparity")) f.options.min_disparity_px = mo.min_disparity_px;
+    }
+    f.options.view = RectifiedView::kFullLeft;
+    if (!f.no_refine) f.options.subpixel = mo.subpixel;
+    calib = mc->calib;
+  } else {
+    if (calib_path.empty()) {
+      return Fail(ErrorCode::kInvalidArgument,
+                  "missing calibration: give --calib (the session's manifest names none)");
+    }
+    calib = LoadCalibration(calib_path);
+    if (!calib) return Fail(calib.error());
+    // R1..Q in the file are used as given; computed ones (stereoRectify's alpha-0 crop) are
+    // replaced by the full left view so no left pixel is lost.
+    bool has_rectification = false;
+    try {
+      cv::FileStorage fs_in(calib_path, cv::FileStorage::READ);
+      has_rectification = fs_in.isOpened() && !fs_in["R1"].empty() && !fs_in["R1"].isNone();
+    } catch (const cv::Exception&) {
+    }
+    f.options.view = has_rectification ? RectifiedView::kAsCalibrated : RectifiedView::kFullLeft;
   }
-  Result<StereoCalibration> calib = LoadCalibration(calib_path);
-  if (!calib) return Fail(calib.error());
 
   Result<DepthMap> map = ComputeDepthMap(*calib, left, right, f.options);
   if (!map) return Fail(map.error());
@@ -181,6 +220,10 @@ int RunDepthmap(const CLI::App& cmd, DepthmapFlags f) {
     std::fprintf(stderr, "stereodist depthmap: %s\n", map->range.note.c_str());
   }
   if (Status s = WriteDepthMapOutputs(*map, paths, f.ply, f.force); !s) return Fail(s.error());
+  if (Status s = WriteFileAtomic(geometry_yaml, CalibrationToYaml(map->rectification), f.force);
+      !s) {
+    return Fail(s.error());
+  }
 
   double p5, p50, p95;
   Percentiles(map->depth_m, &p5, &p50, &p95);
@@ -189,7 +232,13 @@ int RunDepthmap(const CLI::App& cmd, DepthmapFlags f) {
   out += fmt::sprintf("disparity range: %d..%d px (block %d, %s, WLS %s)\n", map->range.min_disparity_px,
               map->range.min_disparity_px + map->range.num_disparities - 1, f.options.block_size_px,
               f.options.mode.c_str(), map->wls_applied ? "on" : "off");
-  out += fmt::sprintf("valid pixels: %.1f%%\n", 100.0 * map->valid_fraction);
+  out += fmt::sprintf("valid pixels: %.1f%% (%.1f%% filled)\n", 100.0 * map->valid_fraction,
+                      100.0 * map->filled_fraction);
+  out += fmt::sprintf("rectification: %s, written to %s\n",
+                      f.options.view == RectifiedView::kFullLeft
+                          ? "full left view (new P1 P2)"
+                          : "as in the calibration file (R1 R2 P1 P2 Q)",
+                      geometry_yaml.string().c_str());
   out += fmt::sprintf("depth: median %.3f m, 5%%..95%% %.3f..%.3f m\n", p50, p5, p95);
   out += fmt::sprintf("time: rectify %.0f ms, match %.0f ms, filter %.0f ms, total %.0f ms\n",
               map->rectify_ms, map->match_ms, map->filter_ms, map->total_ms);
@@ -210,6 +259,8 @@ void RegisterDepthmapCommand(CLI::App& app, int* exit_code) {
       "full-frame disparity and depth map of one pair: PREFIX_disparity.pfm, PREFIX_depth.png "
       "(16-bit mm), PREFIX_color.png, and with --ply PREFIX.ply");
   cmd->add_option("--calib", flags->calib, "calibration file (default: the session's)");
+  cmd->add_option("--middlebury-calib", flags->middlebury_calib,
+                  "a Middlebury 2014 calib.txt instead of --calib (images already rectified)");
   cmd->add_option("--left", flags->left, "left image file");
   cmd->add_option("--right", flags->right, "right image file");
   cmd->add_option("--replay", flags->replay, "a recorded session directory instead of images");

@@ -156,6 +156,7 @@ Result<MiddleburyCalib> LoadMiddleburyCalib(const std::filesystem::path& path) {
 DepthMapOptions MiddleburyDepthMapOptions(const MiddleburyCalib& mc) {
   DepthMapOptions o;
   o.view = RectifiedView::kFullLeft;
+  o.subpixel = SubpixelMethod::kOff;
   o.min_disparity_px = 0;
   o.num_disparities = (mc.ndisp + 15) / 16 * 16;
   return o;

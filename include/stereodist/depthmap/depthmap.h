@@ -54,10 +54,11 @@ struct DepthMapOptions {
   bool match_color = false;             // SGBM on the colour images (else grey: as good, faster)
   int p1_per_px = 8;                    // SGBM P1 = this * channels * block^2
   int p2_per_px = 32;                   // SGBM P2 = this * channels * block^2
-  // Sub-pixel refinement of SGBM's parabola values. Off by default: on the Middlebury
-  // development scenes both refinements raise the median error (0.191 px without, 0.198
-  // Gauss-Newton, 0.217 cost curve) and cost CPU.
-  SubpixelMethod subpixel = SubpixelMethod::kOff;
+  // Sub-pixel refinement of SGBM's parabola values. On ideal rendered pairs SGBM pixel-locks
+  // (2 % median depth error) and Gauss-Newton removes it; on the real Middlebury scenes both
+  // refinements raise the median error (0.179 px without, 0.185 Gauss-Newton at block 3),
+  // so MiddleburyDepthMapOptions turns it off.
+  SubpixelMethod subpixel = SubpixelMethod::kGaussNewton;
   int subpixel_window_px = 5;  // refinement window side, odd, 3..21
   // Confidence-aware hole filling: invalid pixels inside the left view get a value where the
   // valid pixels around them agree along the row and the column (see FillHoles); valid
