@@ -1,6 +1,7 @@
 #include "stereodist/io/calibration.h"
 
 #include <cmath>
+#include <exception>
 #include <opencv2/calib3d.hpp>
 
 #include "stereodist/base/files.h"
@@ -36,10 +37,29 @@ Status ReadMatrix(const cv::FileStorage& fs, const std::string& file, const char
   if (!n.isMap()) {
     return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' is not an opencv-matrix");
   }
+  // OpenCV reads rows/cols without checking them: a non-numeric or huge value becomes a
+  // multi-gigabyte allocation (found by the calibration fuzzer). Check the header and that
+  // `data` holds exactly rows*cols numbers before letting it read.
+  const auto bad = [&](const std::string& why) {
+    return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' " + why);
+  };
+  const cv::FileNode rows = n["rows"], cols = n["cols"], dt = n["dt"], data = n["data"];
+  if (!rows.isInt() || !cols.isInt()) return bad("needs integer 'rows' and 'cols'");
+  const int r = static_cast<int>(rows), c = static_cast<int>(cols);
+  if (r < 1 || c < 1 || r > 16 || c > 16) return bad("has rows/cols outside 1..16");
+  if (!dt.isString() || (static_cast<std::string>(dt) != "d" && static_cast<std::string>(dt) != "f")) {
+    return bad("needs dt 'd' or 'f'");
+  }
+  if (!data.isSeq() || data.size() != static_cast<size_t>(r) * static_cast<size_t>(c)) {
+    return bad("must hold rows*cols = " + std::to_string(r * c) + " values in 'data'");
+  }
+  for (const cv::FileNode& v : data) {
+    if (!v.isReal() && !v.isInt()) return bad("holds a value in 'data' that is not a number");
+  }
   cv::Mat m;
   try {
     n >> m;
-  } catch (const cv::Exception& e) {
+  } catch (const std::exception& e) {
     return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' cannot be read as a matrix");
   }
   if (m.empty()) return MakeError(ErrorCode::kCorrupt, file + ": key '" + key + "' is empty");
@@ -130,7 +150,8 @@ Result<StereoCalibration> LoadCalibration(const fs::path& path) {
     if (!fs.open(file, cv::FileStorage::READ)) {
       return MakeError(ErrorCode::kCorrupt, file + ": cannot be parsed as OpenCV YAML/XML");
     }
-  } catch (const cv::Exception& e) {
+  } catch (const std::exception& e) {
+    // cv::Exception, and std::length_error from the YAML parser on some inputs (fuzzer).
     return MakeError(ErrorCode::kCorrupt, file + ": cannot be parsed as OpenCV YAML/XML");
   }
   // cv::FileStorage asserts (an exception with library text) when asked for a key of a
@@ -144,7 +165,7 @@ Result<StereoCalibration> LoadCalibration(const fs::path& path) {
   }
   try {
     return LoadCalibrationKeys(fs, file);
-  } catch (const cv::Exception&) {
+  } catch (const std::exception&) {
     return MakeError(ErrorCode::kCorrupt,
                      file +
                          ": cannot be read as a stereo calibration (OpenCV YAML/XML with keys "
