@@ -48,7 +48,7 @@ Status ReadMatrix(const cv::FileStorage& fs, const std::string& file, const char
   const int r = static_cast<int>(rows), c = static_cast<int>(cols);
   if (r < 1 || c < 1 || r > 16 || c > 16) return bad("has rows/cols outside 1..16");
   if (!dt.isString() || (static_cast<std::string>(dt) != "d" && static_cast<std::string>(dt) != "f")) {
-    return bad("needs dt 'd' or 'f'");
+    return bad("must be a single-channel float or double matrix (dt 'd' or 'f')");
   }
   if (!data.isSeq() || data.size() != static_cast<size_t>(r) * static_cast<size_t>(c)) {
     return bad("must hold rows*cols = " + std::to_string(r * c) + " values in 'data'");
