@@ -59,16 +59,16 @@ set(CPACK_PACKAGE_NAME "stereodist")
 set(CPACK_PACKAGE_VERSION "${PROJECT_VERSION}")
 set(CPACK_PACKAGE_CONTACT "stereodist maintainers <stereodist@localhost>")
 set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "face distance from two webcams (stereo), as a daemon")
-set(CPACK_PACKAGE_DESCRIPTION
-    "Measures the distance of every face seen by a calibrated webcam pair and publishes it as "
-    "JSON lines, over MQTT and as Prometheus metrics; runs under systemd.")
+set(CPACK_PACKAGE_DESCRIPTION "Measures the distance of every face seen by a calibrated \
+webcam pair and publishes it as JSON lines, over MQTT and as Prometheus metrics; runs under systemd.")
 set(CPACK_DEBIAN_FILE_NAME "DEB-DEFAULT")  # stereodist_<version>_<arch>.deb
 set(CPACK_DEBIAN_PACKAGE_SECTION "video")
 set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
 set(CPACK_DEBIAN_PACKAGE_DEPENDS "adduser, opencv-data")
 set(CPACK_DEBIAN_PACKAGE_SUGGESTS "mosquitto-clients")
 set(CPACK_DEBIAN_PACKAGE_CONTROL_EXTRA
-    "${CMAKE_CURRENT_SOURCE_DIR}/postinst;${CMAKE_CURRENT_SOURCE_DIR}/prerm;${CMAKE_CURRENT_SOURCE_DIR}/postrm")
+    "${CMAKE_CURRENT_SOURCE_DIR}/postinst;${CMAKE_CURRENT_SOURCE_DIR}/prerm;${CMAKE_CURRENT_SOURCE_DIR}/postrm;${CMAKE_CURRENT_SOURCE_DIR}/conffiles")
+# conffiles: the config in /etc is the user's once installed (upgrades keep their edits).
 set(CPACK_DEBIAN_PACKAGE_CONTROL_STRICT_PERMISSION ON)
 set(CPACK_OUTPUT_FILE_PREFIX "${CMAKE_BINARY_DIR}")
 include(CPack)
