@@ -54,17 +54,6 @@ if(STEREODIST_BUILD_TESTS)
   gtest_discover_tests(run_stdout_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS cli TIMEOUT 120)
 endif()
 
-# `stereodist run` with a closed or full stdout (needs only the binary and config/demo).
-if(STEREODIST_BUILD_TESTS)
-  add_executable(run_stdout_test run_stdout_test.cpp)
-  target_link_libraries(run_stdout_test PRIVATE GTest::gtest GTest::gtest_main)
-  target_compile_definitions(run_stdout_test PRIVATE
-    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}"
-    STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  add_dependencies(run_stdout_test stereodist)
-  gtest_discover_tests(run_stdout_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS cli TIMEOUT 120)
-endif()
-
 # Issue 9 acceptance: free-running cameras (each view rendered at its own capture instant).
 if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   set(SYNC_FACES ${PROJECT_SOURCE_DIR}/tests/data/faces)
