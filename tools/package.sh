@@ -68,14 +68,15 @@ check_deb() {
     log "--check needs root (debootstrap and chroot)"; exit 2
   fi
   command -v debootstrap >/dev/null || { log "--check needs debootstrap (apt-get install debootstrap)"; exit 2; }
-  local mirror security tmp start
+  local mirror security start
   mirror=$(debian_mirror)
   security="${mirror%/debian}/debian-security"
-  tmp=$(mktemp -d /var/tmp/stereodist-check.XXXXXX)
-  local rootfs="$tmp/root"
+  # Globals: the EXIT trap runs after this function returned.
+  CHECK_TMP=$(mktemp -d /var/tmp/stereodist-check.XXXXXX)
+  local tmp=$CHECK_TMP rootfs="$CHECK_TMP/root"
   cleanup() {
-    umount "$rootfs/proc" 2>/dev/null || true
-    rm -rf "$tmp"
+    umount "$CHECK_TMP/root/proc" 2>/dev/null || true
+    rm -rf "$CHECK_TMP"
   }
   trap cleanup EXIT
   start=$(date +%s)
