@@ -59,6 +59,11 @@ filter:
   accel_sigma_mps2: 4.0    # m/s^2; white-noise acceleration of a head (brisk head movements)
   reset_innovation_sigma: 4  # sigma; a jump beyond this restarts the filter at the new value
 
+sync:
+  mode: off                # off, extrapolate or interpolate: bring the right view of each face to the left frame's instant (free-running cameras); off until the 2-sigma share is honest (README)
+  time_offset_ms: auto     # ms; the timestamps' constant error (right stamp skew minus true skew); auto = estimated online
+  estimate_time_offset: true  # regress the disparity on the sideways image velocity to estimate time_offset_ms
+
 capture:
   left_device: ""          # path; /dev/v4l/by-id/... (stable), /dev/v4l/by-path/... or /dev/videoN
   right_device: ""         # path; the right camera, as left_device

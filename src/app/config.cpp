@@ -2,6 +2,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <cmath>
 #include <functional>
 #include <map>
 #include <set>
@@ -75,6 +76,50 @@ Key Bind(const std::string& name, T* (*field)(AppConfig*), bool is_path = false)
   Bind(                     \
       name, +[](AppConfig* c) { return &(c->expr); }, true)
 
+// sync.mode: off, extrapolate or interpolate.
+Key SyncModeKey() {
+  Key k;
+  k.name = "sync.mode";
+  k.set = [](const YAML::Node& n, AppConfig* c) -> std::string {
+    if (!n.IsScalar()) return "expected off, extrapolate or interpolate";
+    auto mode = ParseSyncMode(n.Scalar());
+    if (!mode) return "expected off, extrapolate or interpolate, got '" + n.Scalar() + "'";
+    c->pipeline.sync.mode = *mode;
+    return "";
+  };
+  k.get = [](AppConfig* c) { return std::string(SyncModeName(c->pipeline.sync.mode)); };
+  return k;
+}
+
+// sync.time_offset_ms: "auto" (estimated online) or a fixed number of ms.
+Key TimeOffsetKey() {
+  Key k;
+  k.name = "sync.time_offset_ms";
+  k.set = [](const YAML::Node& n, AppConfig* c) -> std::string {
+    if (!n.IsScalar()) return "expected auto or a number of ms";
+    if (n.Scalar() == "auto") {
+      c->pipeline.sync.time_offset_ms.reset();
+      return "";
+    }
+    try {
+      const double v = n.as<double>();
+      if (!std::isfinite(v) || std::abs(v) > 100) return "expected auto or a number in [-100, 100]";
+      c->pipeline.sync.time_offset_ms = v;
+    } catch (const YAML::Exception&) {
+      return "expected auto or a number of ms, got '" + n.Scalar() + "'";
+    }
+    return "";
+  };
+  k.get = [](AppConfig* c) {
+    const auto& v = c->pipeline.sync.time_offset_ms;
+    if (!v) return std::string("auto");
+    YAML::Node n;
+    n = *v;
+    return YAML::Dump(n);
+  };
+  return k;
+}
+
 const std::vector<Key>& Keys() {
   static const std::vector<Key> keys = {
       SD_KEY("depth.min_m", pipeline.depth.min_m),
@@ -123,6 +168,9 @@ const std::vector<Key>& Keys() {
       SD_KEY("filter.enabled", pipeline.filter.enabled),
       SD_KEY("filter.accel_sigma_mps2", pipeline.filter.accel_sigma_mps2),
       SD_KEY("filter.reset_innovation_sigma", pipeline.filter.reset_innovation_sigma),
+      SyncModeKey(),
+      TimeOffsetKey(),
+      SD_KEY("sync.estimate_time_offset", pipeline.sync.estimate_time_offset),
       SD_KEY("capture.left_device", capture.left_device),
       SD_KEY("capture.right_device", capture.right_device),
       SD_KEY("capture.pixel_format", capture.pixel_format),

@@ -34,7 +34,7 @@ Result<SyncMode> ParseSyncMode(const std::string& name);
 const char* SyncModeName(SyncMode mode);
 
 struct SyncOptions {
-  SyncMode mode = SyncMode::kInterpolate;  // see the top of this file
+  SyncMode mode = SyncMode::kOff;  // see the top of this file (off by default: README)
   // ms, a known error of the timestamps (right stamp skew minus true skew); unset: estimated
   // online (when estimate_time_offset) or 0.
   std::optional<double> time_offset_ms;
