@@ -99,6 +99,9 @@ size_t OpenFdCount() {
 
 // Every descriptor V4l2Device::Open makes is owned (UniqueFd): failed opens leak none.
 TEST(V4l2Device, FailedOpensLeakNoDescriptor) {
+  // The first open may leave one descriptor the libraries keep for the process (seen in a
+  // clean-clone CI run: 8 vs 7); a leak per failed open would show as 49 more after 50.
+  ASSERT_FALSE(V4l2Device::Open("/dev/null"));
   const size_t before = OpenFdCount();
   for (int i = 0; i < 50; ++i) {
     auto d = V4l2Device::Open("/dev/null");  // a character device, but QUERYCAP fails
