@@ -210,7 +210,7 @@ TEST(Calculator, BadInputNamesTheFlag) {
   {
     DesignInputs in = base();
     in.baseline_m = 0.0;
-    cases.push_back({"zero baseline", in, "--baseline-mm/--baseline-m must be a positive"});
+    cases.push_back({"zero baseline", in, "--baseline-mm/--baseline-m (in m) must be a positive"});
   }
   {
     DesignInputs in = base();
