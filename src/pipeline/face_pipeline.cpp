@@ -291,10 +291,11 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     if (have_prev_right_) interval_frames = (right_s - prev_right_s_) / period_s_;
   }
 
-  // Faces are found on the raw left frame and their boxes mapped through the rectification:
-  // only the measured face regions get rectified. The whole left frame is rectified (and
-  // faces found on it, as before issue 13) only when it is kept for the annotation.
-  const bool whole_left = keep_rectified_;
+  // Detection on the raw left frame with the boxes mapped through the rectification (only the
+  // measured face regions rectified, issue 13) is kept behind detect_on_raw_: it lost faces on
+  // the two-face accuracy sequence (169/180, tolerance 97 %), so the whole left frame is still
+  // rectified and searched by default.
+  const bool whole_left = keep_rectified_ || !detect_on_raw_;
   if (whole_left) rectifier_->Rectify(Side::kLeft, pair.left.gray, &rect_left_);
   const int64_t t1 = MonotonicNowNs();
   const int64_t c1 = ThreadCpuNs();

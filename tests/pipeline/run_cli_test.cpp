@@ -193,7 +193,9 @@ TEST_F(RunCli, NonRectifiableCalibrationIsExitCode2) {
   ASSERT_TRUE(SaveCalibration(p, *calib, true).has_value());
   const Outcome r = RunBinary({"run", "--replay", kSession.string(), "--calib", p.string()});
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.err.find("not rectifiable"), std::string::npos) << r.err;
+  // Refused when the file is loaded (issue 10 item 8), naming the key and the cause.
+  EXPECT_NE(r.err.find("key 'T' has a positive x"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("cameras are swapped"), std::string::npos) << r.err;
 }
 
 TEST_F(RunCli, UndecodableFrameIsSkippedAndCounted) {

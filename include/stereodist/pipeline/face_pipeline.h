@@ -172,6 +172,7 @@ class FacePipeline {
   bool have_first_ = false;
   int64_t first_timestamp_ns_ = 0;
   bool keep_rectified_ = false;
+  bool detect_on_raw_ = false;  // issue 13's raw-frame detection: off until it keeps accuracy
   cv::Mat rect_left_;
   // Sync state.
   SkewSmoother skew_;
