@@ -62,7 +62,7 @@ function(stereodist_add_test name)
   if(NOT STEREODIST_BUILD_TESTS)
     return()
   endif()
-  cmake_parse_arguments(ARG "" "TIMEOUT" "SRCS;DEPS;LABELS" ${ARGN})
+  cmake_parse_arguments(ARG "SERIAL" "TIMEOUT" "SRCS;DEPS;LABELS" ${ARGN})
   if(NOT ARG_TIMEOUT)
     set(ARG_TIMEOUT 300)
   endif()
@@ -76,8 +76,13 @@ function(stereodist_add_test name)
     STEREODIST_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
     STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}"
     STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  # SERIAL: nothing else runs beside it (a browser test that times out on a loaded host).
+  set(serial)
+  if(ARG_SERIAL)
+    set(serial RUN_SERIAL TRUE)
+  endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS "${ARG_LABELS}" TIMEOUT "${ARG_TIMEOUT}")
+    PROPERTIES LABELS "${ARG_LABELS}" TIMEOUT "${ARG_TIMEOUT}" ${serial})
 endfunction()
 
 if(STEREODIST_BUILD_TESTS)
