@@ -1,9 +1,10 @@
 // `stereodist depthmap`: a full-frame disparity and depth map of one pair (two image files or
 // one frame of a recorded session), written as PFM, 16-bit PNG, colour PNG and PLY.
+#include <fmt/printf.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <fmt/printf.h>
 #include <filesystem>
 #include <memory>
 #include <opencv2/imgcodecs.hpp>
@@ -115,7 +116,8 @@ int RunDepthmap(const CLI::App& cmd, DepthmapFlags f) {
   // Refuse before any work if an output exists.
   DepthMapOutputPaths paths = OutputPathsFor(f.out);
   // Never onto or into what is read: an input image, the calibration, the replayed session.
-  for (const fs::path* out : {&paths.disparity_pfm, &paths.depth_png, &paths.color_png, &paths.ply}) {
+  for (const fs::path* out :
+       {&paths.disparity_pfm, &paths.depth_png, &paths.color_png, &paths.ply}) {
     for (auto [in, flag] : {std::pair<const std::string*, const char*>{&f.left, "--left"},
                             {&f.right, "--right"},
                             {&f.replay, "--replay"},
@@ -229,9 +231,10 @@ int RunDepthmap(const CLI::App& cmd, DepthmapFlags f) {
   Percentiles(map->depth_m, &p5, &p50, &p95);
   std::string out;
   out += fmt::sprintf("input: %s (%dx%d)\n", source.c_str(), left.cols, left.rows);
-  out += fmt::sprintf("disparity range: %d..%d px (block %d, %s, WLS %s)\n", map->range.min_disparity_px,
-              map->range.min_disparity_px + map->range.num_disparities - 1, f.options.block_size_px,
-              f.options.mode.c_str(), map->wls_applied ? "on" : "off");
+  out += fmt::sprintf(
+      "disparity range: %d..%d px (block %d, %s, WLS %s)\n", map->range.min_disparity_px,
+      map->range.min_disparity_px + map->range.num_disparities - 1, f.options.block_size_px,
+      f.options.mode.c_str(), map->wls_applied ? "on" : "off");
   out += fmt::sprintf("valid pixels: %.1f%% (%.1f%% filled)\n", 100.0 * map->valid_fraction,
                       100.0 * map->filled_fraction);
   out += fmt::sprintf("rectification: %s, written to %s\n",
@@ -241,9 +244,9 @@ int RunDepthmap(const CLI::App& cmd, DepthmapFlags f) {
                       geometry_yaml.string().c_str());
   out += fmt::sprintf("depth: median %.3f m, 5%%..95%% %.3f..%.3f m\n", p50, p5, p95);
   out += fmt::sprintf("time: rectify %.0f ms, match %.0f ms, filter %.0f ms, total %.0f ms\n",
-              map->rectify_ms, map->match_ms, map->filter_ms, map->total_ms);
+                      map->rectify_ms, map->match_ms, map->filter_ms, map->total_ms);
   out += fmt::sprintf("wrote: %s %s %s%s\n", paths.disparity_pfm.c_str(), paths.depth_png.c_str(),
-              paths.color_png.c_str(), f.ply ? " " + paths.ply.string() : std::string());
+                      paths.color_png.c_str(), f.ply ? " " + paths.ply.string() : std::string());
   // A closed pipe or a full disk is reported, not lost (issue 10 item 6).
   if (Status s = WriteStdout(out); !s) return Fail(s.error());
   return 0;

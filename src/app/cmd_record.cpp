@@ -395,8 +395,8 @@ void RunRecord(RecordArgs a, int* exit_code) {
     summary = j.dump() + "\n";
   } else {
     summary = Fmt("recorded %.0f ", static_cast<double>(writer->frames_written())) +
-          (selector ? "calibration views" : "pairs") + " to " + a.out + " (" + reason +
-          Fmt(", %.1f s)\n", secs);
+              (selector ? "calibration views" : "pairs") + " to " + a.out + " (" + reason +
+              Fmt(", %.1f s)\n", secs);
     if (selector && !selector->coverage().Sufficient()) {
       summary +=
           "coverage not yet sufficient: move the board to the image edges, nearer "

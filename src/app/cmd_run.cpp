@@ -33,8 +33,8 @@ struct RunFlags {
   std::string format;
   std::string annotate;
   std::string filter;
-  std::string mqtt;     // --mqtt URL (mqtt.url)
-  std::string metrics;  // --metrics ADDR:PORT (metrics.listen)
+  std::string mqtt;             // --mqtt URL (mqtt.url)
+  std::string metrics;          // --metrics ADDR:PORT (metrics.listen)
   std::string http;             // --http ADDR:PORT (http.listen)
   std::string http_token_file;  // --http-token-file FILE (http.token_file)
   bool force = false;
@@ -189,7 +189,8 @@ int Run(const RunFlags& f) {
   (*service)->Stop();
   if (!summary) return Fail(summary.error());
   std::fprintf(stderr, "%s\n", FormatSummary(*summary).c_str());
-  if (const std::string s = (*service)->Summary(); !s.empty()) std::fprintf(stderr, "%s\n", s.c_str());
+  if (const std::string s = (*service)->Summary(); !s.empty())
+    std::fprintf(stderr, "%s\n", s.c_str());
   if (summary->error) return Fail(*summary->error);
   return 0;
 }

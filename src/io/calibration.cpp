@@ -47,7 +47,8 @@ Status ReadMatrix(const cv::FileStorage& fs, const std::string& file, const char
   if (!rows.isInt() || !cols.isInt()) return bad("needs integer 'rows' and 'cols'");
   const int r = static_cast<int>(rows), c = static_cast<int>(cols);
   if (r < 1 || c < 1 || r > 16 || c > 16) return bad("has rows/cols outside 1..16");
-  if (!dt.isString() || (static_cast<std::string>(dt) != "d" && static_cast<std::string>(dt) != "f")) {
+  if (!dt.isString() ||
+      (static_cast<std::string>(dt) != "d" && static_cast<std::string>(dt) != "f")) {
     return bad("must be a single-channel float or double matrix (dt 'd' or 'f')");
   }
   if (!data.isSeq() || data.size() != static_cast<size_t>(r) * static_cast<size_t>(c)) {

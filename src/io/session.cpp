@@ -435,8 +435,9 @@ Status SessionWriter::AppendGroundTruth(const GroundTruthFace& gt) {
     if (!gt_fd_.valid()) {
       return MakeError(ErrorCode::kIo, path.string() + ": cannot create: " + std::strerror(errno));
     }
-    if (Status s = WriteAll(gt_fd_.get(), "pair_id,face,depth_m,x_m,y_m,z_m,box_x,box_y,box_w,box_h\n",
-                            path.string());
+    if (Status s =
+            WriteAll(gt_fd_.get(), "pair_id,face,depth_m,x_m,y_m,z_m,box_x,box_y,box_w,box_h\n",
+                     path.string());
         !s) {
       return s;
     }

@@ -39,8 +39,7 @@ Error ThreadException(const std::string& where) {
   } catch (const cv::Exception& e) {
     // e.what() is multi-line ("OpenCV(4.6.0) file:line: error: (-215:...) ... in function");
     // the short form names the failed check and the function.
-    return MakeError(ErrorCode::kInternal,
-                     where + ": OpenCV error: " + e.err + " in " + e.func);
+    return MakeError(ErrorCode::kInternal, where + ": OpenCV error: " + e.err + " in " + e.func);
   } catch (const std::bad_alloc&) {
     return MakeError(ErrorCode::kInternal, where + ": out of memory");
   } catch (const std::exception& e) {
@@ -94,9 +93,9 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
         break;
       }
     } catch (...) {
-      reader_error = ThreadException(any_pair ? "reading the pair after pair " +
-                                                    std::to_string(last_pair)
-                                              : std::string("reading the first pair"));
+      reader_error =
+          ThreadException(any_pair ? "reading the pair after pair " + std::to_string(last_pair)
+                                   : std::string("reading the first pair"));
     }
     queue.Stop();
   });

@@ -57,8 +57,7 @@ void Histogram::Observe(double value) {
   sum_ += value;
 }
 
-void Histogram::Render(const std::string& name, const std::string& labels,
-                       std::string* out) const {
+void Histogram::Render(const std::string& name, const std::string& labels, std::string* out) const {
   const std::string sep = labels.empty() ? "" : labels + ",";
   uint64_t cumulative = 0;
   for (size_t i = 0; i <= bounds_.size(); ++i) {
@@ -144,8 +143,7 @@ std::string ServiceMetrics::Render() const {
   Family(&out, "stereodist_camera_reopens_total", "counter",
          "Successful camera restarts after an unplug, error or stall.");
   for (int c = 0; c < 2; ++c) {
-    Sample(&out, "stereodist_camera_reopens_total",
-           c == 0 ? "camera=\"left\"" : "camera=\"right\"",
+    Sample(&out, "stereodist_camera_reopens_total", c == 0 ? "camera=\"left\"" : "camera=\"right\"",
            live ? live->cameras[c].reopens : uint64_t{0});
   }
   Family(&out, "stereodist_camera_streaming", "gauge", "1 while the camera delivers frames.");

@@ -170,10 +170,8 @@ TEST_F(CalcCli, ExtremeValuesAreRefusedNamingTheFlag) {
       {{"--focal-px", "1e308", "--baseline-m", "0.06", "--disparity-px", "1"}, "--focal-px"},
       {{"--focal-px", "700", "--baseline-m", "1e308", "--disparity-px", "1"}, "--baseline"},
       {{"--focal-px", "700", "--baseline-mm", "60", "--distance-m", "1e-300"}, "--distance-m"},
-      {{"--focal-px", "700", "--baseline-mm", "60", "--max-disparity", "1e300"},
-       "--max-disparity"},
-      {{"--focal-px", "700", "--baseline-mm", "60", "--disparity-px", "1e-320"},
-       "--disparity-px"},
+      {{"--focal-px", "700", "--baseline-mm", "60", "--max-disparity", "1e300"}, "--max-disparity"},
+      {{"--focal-px", "700", "--baseline-mm", "60", "--disparity-px", "1e-320"}, "--disparity-px"},
       {{"--focal-px", "700", "--width-px", "2000000000"}, "--width-px"},
       {{"--focal-px", "700", "--baseline-mm", "60", "--sigma-d", "1e300"}, "--sigma-d"},
       {{"--focal-mm", "1e300", "--pixel-um", "3"}, "--focal-mm"},
@@ -195,7 +193,8 @@ TEST_F(CalcCli, ExtremeValuesAreRefusedNamingTheFlag) {
                            "1000", "--max-disparity", "4096", "--format", "json"});
   ASSERT_EQ(ok.exit_code, 0) << ok.err;
   const auto j = ParseJson(ok.out);
-  for (const char* k : {"depth_m", "disparity_px", "depth_step_m", "sigma_depth_m", "min_depth_m"}) {
+  for (const char* k :
+       {"depth_m", "disparity_px", "depth_step_m", "sigma_depth_m", "min_depth_m"}) {
     EXPECT_TRUE(j[k].is_number()) << k << ": " << ok.out;
   }
   EXPECT_NEAR(j["disparity_px"].get<double>(), 40.0, 1e-9);

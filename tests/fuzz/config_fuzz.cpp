@@ -18,8 +18,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   auto valid = stereodist::ValidateConfig(*config);
   STEREODIST_FUZZ_CHECK(valid.has_value(),
                         valid ? "" : ("parsed config is valid: " + valid.error().message).c_str());
-  STEREODIST_FUZZ_CHECK(stereodist::ConfigValues(*config).size() ==
-                            stereodist::ConfigKeys().size(),
+  STEREODIST_FUZZ_CHECK(stereodist::ConfigValues(*config).size() == stereodist::ConfigKeys().size(),
                         "every key has a value");
   return 0;
 }

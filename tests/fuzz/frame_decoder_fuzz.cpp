@@ -14,10 +14,18 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size < kHeader) return 0;
   stereodist::V4l2DeviceFormat format;
   switch (data[0]) {
-    case 0: format.pixel_format.fourcc = V4L2_PIX_FMT_MJPEG; break;
-    case 1: format.pixel_format.fourcc = V4L2_PIX_FMT_YUYV; break;
-    case 2: format.pixel_format.fourcc = V4L2_PIX_FMT_GREY; break;
-    default: format.pixel_format.fourcc = V4L2_PIX_FMT_NV12; break;
+    case 0:
+      format.pixel_format.fourcc = V4L2_PIX_FMT_MJPEG;
+      break;
+    case 1:
+      format.pixel_format.fourcc = V4L2_PIX_FMT_YUYV;
+      break;
+    case 2:
+      format.pixel_format.fourcc = V4L2_PIX_FMT_GREY;
+      break;
+    default:
+      format.pixel_format.fourcc = V4L2_PIX_FMT_NV12;
+      break;
   }
   format.width = 1 + (data[1] | data[2] << 8) % 4096;
   format.height = 1 + (data[3] | data[4] << 8) % 4096;

@@ -47,10 +47,10 @@ struct ServiceConfig {
 
 struct AppConfig {
   AppConfig();
-  PipelineOptions pipeline;  // sections depth, detect, disparity, tracker, filter
-  LiveOptions capture;       // section capture (and capture.controls)
-  SourceConfig source;       // section source
-  RunConfig run;             // section run
+  PipelineOptions pipeline;   // sections depth, detect, disparity, tracker, filter
+  LiveOptions capture;        // section capture (and capture.controls)
+  SourceConfig source;        // section source
+  RunConfig run;              // section run
   service::MqttOptions mqtt;  // section mqtt (--mqtt)
   MetricsConfig metrics;      // section metrics (--metrics)
   ServiceConfig service;      // section service

@@ -78,8 +78,8 @@ struct RunSummary {
 class ResultSink {
  public:
   template <typename F>
-    requires std::is_invocable_v<F&, const FrameResult&>
-  ResultSink(F f) {  // NOLINT(google-explicit-constructor): lambdas convert
+  requires std::is_invocable_v<F&, const FrameResult&> ResultSink(
+      F f) {  // NOLINT(google-explicit-constructor): lambdas convert
     if constexpr (std::is_void_v<std::invoke_result_t<F&, const FrameResult&>>) {
       fn_ = [f = std::move(f)](const FrameResult& r) mutable {
         f(r);

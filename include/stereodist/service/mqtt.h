@@ -21,17 +21,17 @@ struct mosquitto;
 namespace stereodist::service {
 
 struct MqttOptions {
-  std::string url;               // mqtt://HOST[:PORT] (1883) or mqtts://HOST[:PORT] (8883); "" = off
-  std::string rig_name;          // topics are stereodist/<rig_name>/...; "" = the host name
-  std::string ca_file;           // mqtts: CA certificate file (PEM); required for mqtts
-  std::string credentials_file;  // "USER:PASSWORD" on the first line; "" = anonymous
-  double max_rate_hz = 10.0;     // Hz; most .../faces messages per second (0 = one per pair)
+  std::string url;       // mqtt://HOST[:PORT] (1883) or mqtts://HOST[:PORT] (8883); "" = off
+  std::string rig_name;  // topics are stereodist/<rig_name>/...; "" = the host name
+  std::string ca_file;   // mqtts: CA certificate file (PEM); required for mqtts
+  std::string credentials_file;       // "USER:PASSWORD" on the first line; "" = anonymous
+  double max_rate_hz = 10.0;          // Hz; most .../faces messages per second (0 = one per pair)
   double nearest_threshold_m = 0.02;  // m; .../nearest is republished when it moves this much
   int queue_size = 256;               // messages; the bounded queue drops the oldest when full
   int keepalive_s = 30;               // s; MQTT keep-alive
   int reconnect_min_s = 1;            // s; first reconnect delay, doubled up to reconnect_max_s
   int reconnect_max_s = 30;           // s
-  bool homeassistant_discovery = false;          // publish Home Assistant discovery configs
+  bool homeassistant_discovery = false;                // publish Home Assistant discovery configs
   std::string homeassistant_prefix = "homeassistant";  // Home Assistant's discovery prefix
 
   bool IsValid(std::string* error) const;
@@ -115,7 +115,7 @@ class MqttPublisher {
   std::condition_variable wake_;
   std::deque<Message> queue_;
   bool stop_ = false;
-  int64_t in_flight_ = 0;   // published, not yet written (QoS 0: on_publish when written)
+  int64_t in_flight_ = 0;  // published, not yet written (QoS 0: on_publish when written)
   MqttCounts counts_;
   int offline_mid_ = -1;
   bool offline_written_ = false;

@@ -22,10 +22,10 @@
 namespace stereodist::service {
 
 struct ServiceOptions {
-  MqttOptions mqtt;                // mqtt.url empty: no MQTT
-  std::string metrics_listen;      // ADDR:PORT for /metrics; empty: no endpoint
+  MqttOptions mqtt;                        // mqtt.url empty: no MQTT
+  std::string metrics_listen;              // ADDR:PORT for /metrics; empty: no endpoint
   std::string metrics_flag = "--metrics";  // names metrics_listen in messages
-  double status_interval_s = 5.0;  // s; systemd STATUS= and MQTT .../status period
+  double status_interval_s = 5.0;          // s; systemd STATUS= and MQTT .../status period
 
   bool IsValid(std::string* error) const;
 };
@@ -90,8 +90,8 @@ class Service {
   std::unique_ptr<HttpServer> http_;
   const FrameSource* source_ = nullptr;
   ReloadFunction reload_;
-  UniqueFd reload_fd_;  // eventfd written by the SIGHUP handler
-  UniqueFd stop_fd_;    // eventfd that ends the status thread
+  UniqueFd reload_fd_;    // eventfd written by the SIGHUP handler
+  UniqueFd stop_fd_;      // eventfd that ends the status thread
   int run_stop_fd_ = -1;  // the run's StopEvent, not owned
   std::atomic<bool> stopping_sent_{false};
   std::thread status_;
