@@ -4,29 +4,17 @@
 
 #include <atomic>
 #include <chrono>
-#include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <thread>
 #include <type_traits>
 
+#include "ideal_rig.h"
 #include "stereodist/base/files.h"
 
 namespace stereodist {
 namespace {
 
-StereoCalibration Calibration() {
-  StereoCalibration c;
-  c.image_size = cv::Size(640, 480);
-  c.M1 = (cv::Mat_<double>(3, 3) << 600, 0, 320, 0, 600, 240, 0, 0, 1);
-  c.M2 = c.M1.clone();
-  c.D1 = cv::Mat::zeros(1, 5, CV_64F);
-  c.D2 = cv::Mat::zeros(1, 5, CV_64F);
-  c.R = cv::Mat::eye(3, 3, CV_64F);
-  c.T = (cv::Mat_<double>(3, 1) << -0.06, 0, 0);
-  cv::stereoRectify(c.M1, c.D1, c.M2, c.D2, c.image_size, c.R, c.T, c.R1, c.R2, c.P1, c.P2, c.Q,
-                    cv::CALIB_ZERO_DISPARITY, 0.0);
-  return c;
-}
+StereoCalibration Calibration() { return testing::IdealRig(cv::Size(640, 480), 600); }
 
 // Textured frames without faces; `count` < 0 never ends. Paced at `period_ms`.
 class FakeSource : public FrameSource {

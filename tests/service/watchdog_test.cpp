@@ -5,9 +5,9 @@
 #include <stdlib.h>
 
 #include <condition_variable>
-#include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "ideal_rig.h"
 #include "service/process_util.h"
 #include "stereodist/pipeline/runner.h"
 #include "stereodist/service/service.h"
@@ -19,19 +19,7 @@ namespace {
 using std::chrono::milliseconds;
 using stereodist::testing::NotifySocket;
 
-StereoCalibration Calibration() {
-  StereoCalibration c;
-  c.image_size = cv::Size(320, 240);
-  c.M1 = (cv::Mat_<double>(3, 3) << 300, 0, 160, 0, 300, 120, 0, 0, 1);
-  c.M2 = c.M1.clone();
-  c.D1 = cv::Mat::zeros(1, 5, CV_64F);
-  c.D2 = cv::Mat::zeros(1, 5, CV_64F);
-  c.R = cv::Mat::eye(3, 3, CV_64F);
-  c.T = (cv::Mat_<double>(3, 1) << -0.06, 0, 0);
-  cv::stereoRectify(c.M1, c.D1, c.M2, c.D2, c.image_size, c.R, c.T, c.R1, c.R2, c.P1, c.P2, c.Q,
-                    cv::CALIB_ZERO_DISPARITY, 0.0);
-  return c;
-}
+StereoCalibration Calibration() { return stereodist::testing::IdealRig(cv::Size(320, 240), 300); }
 
 // Textured pairs every 20 ms while `delivering`, nothing (timeouts) otherwise.
 class PacedSource : public FrameSource {
