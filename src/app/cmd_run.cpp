@@ -43,7 +43,8 @@ struct RunFlags {
 };
 
 int Fail(const Error& e) {
-  std::fprintf(stderr, "stereodist run: error: %s\n", e.message.c_str());
+  std::fprintf(stderr, "%sstereodist run: error: %s\n", JournalPrefix(spdlog::level::err),
+               e.message.c_str());
   return ExitCodeFor(e);
 }
 
@@ -188,9 +189,10 @@ int Run(const RunFlags& f) {
   if (page) page->Stop();
   (*service)->Stop();
   if (!summary) return Fail(summary.error());
-  std::fprintf(stderr, "%s\n", FormatSummary(*summary).c_str());
+  const char* info = JournalPrefix(spdlog::level::info);
+  std::fprintf(stderr, "%s%s\n", info, FormatSummary(*summary).c_str());
   if (const std::string s = (*service)->Summary(); !s.empty())
-    std::fprintf(stderr, "%s\n", s.c_str());
+    std::fprintf(stderr, "%s%s\n", info, s.c_str());
   if (summary->error) return Fail(*summary->error);
   return 0;
 }

@@ -24,15 +24,19 @@ bool StderrIsJournal() {
          static_cast<unsigned long long>(st.st_ino) == ino;
 }
 
+const char* PriorityPrefix(spdlog::level::level_enum level) {
+  static constexpr const char* kPrefix[] = {"<7>", "<7>", "<6>", "<4>", "<3>", "<2>", "<6>"};
+  const auto i = static_cast<size_t>(level);
+  return i < std::size(kPrefix) ? kPrefix[i] : "<6>";
+}
+
 // "%*": the sd-daemon(3) priority prefix ("<4>" for a warning) that journald turns into the
 // entry's PRIORITY.
 class JournalPriorityFlag : public spdlog::custom_flag_formatter {
  public:
   void format(const spdlog::details::log_msg& msg, const std::tm&,
               spdlog::memory_buf_t& dest) override {
-    static constexpr const char* kPrefix[] = {"<7>", "<7>", "<6>", "<4>", "<3>", "<2>", "<6>"};
-    const auto level = static_cast<size_t>(msg.level);
-    const char* p = level < std::size(kPrefix) ? kPrefix[level] : "<6>";
+    const char* p = PriorityPrefix(msg.level);
     dest.append(p, p + 3);
   }
   std::unique_ptr<custom_flag_formatter> clone() const override {
@@ -41,6 +45,11 @@ class JournalPriorityFlag : public spdlog::custom_flag_formatter {
 };
 
 }  // namespace
+
+const char* JournalPrefix(spdlog::level::level_enum level) {
+  static const bool journal = StderrIsJournal();
+  return journal ? PriorityPrefix(level) : "";
+}
 
 void InitLogging(const std::string& level) {
   auto logger = spdlog::get("stereodist");

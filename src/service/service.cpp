@@ -166,6 +166,9 @@ void Service::Stop() {
   if (status_.joinable()) {
     Poke(stop_fd_.get());
     status_.join();
+    // A last status with the final counts: a run shorter than one status interval would
+    // otherwise only ever report the zeros of the READY status.
+    if (source_) SendStatus();
   }
   if (http_) http_->Stop();
   if (mqtt_) mqtt_->Stop();

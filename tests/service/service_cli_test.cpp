@@ -1,9 +1,9 @@
 // `stereodist run` as a service, end to end with the real binary: systemd's notify protocol
 // on a real datagram socket, MQTT against Debian's mosquitto, /metrics scraped over HTTP.
-#include <algorithm>
 #include <gtest/gtest.h>
 #include <httplib.h>
 
+#include <algorithm>
 #include <nlohmann/json.hpp>
 #include <regex>
 #include <set>
@@ -310,9 +310,9 @@ TEST_F(ServiceMqtt, MessagesArriveAndParse) {
   }
   const auto status = sub.On("stereodist/testrig/status");
   ASSERT_FALSE(status.empty()) << "status every 0.5 s over 2 s";
-  // KNOWN DEFECT (open): on an idle host every status of this short fast run reads pairs 0;
-  // the count is not asserted until the status counter is fixed (see the closing note).
+  // The last status (sent at the clean stop) holds the final counts.
   auto st = nlohmann::json::parse(status.back().payload);
+  EXPECT_EQ(st["pairs"].get<int>(), 60) << status.back().payload;
   EXPECT_TRUE(st.contains("fps") && st.contains("skew_ms") && st.contains("dropped") &&
               st.contains("cpu_ms_per_pair") && st["cameras"].size() == 2);
   const auto avail = sub.On("stereodist/testrig/availability");
@@ -458,12 +458,20 @@ TEST_F(ServiceMqtt, JournalPrioritiesWhenStderrIsTheJournal) {
             std::string::npos)
       << journal.err();
   EXPECT_NE(journal.err().find("<6>info: "), std::string::npos) << journal.err();
+  EXPECT_NE(journal.err().find("\n<6>summary: 2 frames"), std::string::npos) << journal.err();
+  // The run's own error line (not spdlog's) carries the error priority too.
+  Child failing(
+      RunArgs({"--pace", "fast", "--max-frames", "2", "--calib", (dir_ / "missing.yaml").string()}),
+      dir_, {{"JOURNAL_STREAM", "@stderr"}});
+  EXPECT_EQ(failing.Wait(seconds(60)), 2) << failing.err();
+  EXPECT_NE(failing.err().find("<3>stereodist run: error: "), std::string::npos) << failing.err();
   // A terminal or a file that is not the journal: unchanged.
   Child plain(RunArgs({"--pace", "fast", "--max-frames", "2", "--mqtt", url}), dir_,
               {{"JOURNAL_STREAM", "1:1"}});
   EXPECT_EQ(plain.Wait(seconds(60)), 0) << plain.err();
   EXPECT_NE(plain.err().find("warning: --mqtt " + url), std::string::npos);
   EXPECT_EQ(plain.err().find("<4>"), std::string::npos) << plain.err();
+  EXPECT_EQ(plain.err().find("<6>"), std::string::npos) << plain.err();
 }
 
 TEST(ServiceMqttBadInput, OneLineNamingTheFlagExit2) {
