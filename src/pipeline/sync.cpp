@@ -48,6 +48,8 @@ bool SyncOptions::IsValid(std::string* error) const {
     return fail("offset_window_s must be in [0.5, 60]");
   if (!(offset_use_sigma_ms > 0 && offset_use_sigma_ms <= 100))
     return fail("offset_use_sigma_ms must be in (0, 100]");
+  if (!(offset_significance >= 0 && offset_significance <= 100))
+    return fail("offset_significance must be in [0, 100]");
   if (!(offset_prior_sigma_ms >= 0 && offset_prior_sigma_ms <= 100))
     return fail("offset_prior_sigma_ms must be in [0, 100]");
   if (!(skew_window >= 1 && skew_window <= 10000)) return fail("skew_window must be in [1, 10000]");
@@ -118,6 +120,119 @@ void TimeOffsetEstimator::Add(int id, double t_s, double d_px, double sigma_px, 
   }
 }
 
+namespace {
+
+// The window's faces with each face's own smooth depth motion (a polynomial of `degree` in
+// time) projected off the disparity and the velocity: what is left of the disparity can only
+// follow the velocity through the time offset. Samples of one face are consecutive.
+struct Detrended {
+  std::vector<double> z, v, w;  // residual disparity (px), residual velocity (px/s), 1/sigma^2
+  std::vector<int> face;        // index of the face the sample belongs to
+};
+
+template <typename Sample>
+Detrended Detrend(const std::map<int, std::vector<const Sample*>>& by_id, int degree,
+                  int min_samples) {
+  Detrended out;
+  int face = 0;
+  for (const auto& [id, v] : by_id) {
+    const int n = static_cast<int>(v.size());
+    if (n < min_samples) continue;
+    const double tm = 0.5 * (v.front()->t_s + v.back()->t_s);
+    const double half = std::max(0.5 * (v.back()->t_s - v.front()->t_s), 1e-3);
+    Eigen::MatrixXd A(n, degree + 1);
+    Eigen::VectorXd z(n), vel(n), w(n);
+    for (int i = 0; i < n; ++i) {
+      const double t = (v[i]->t_s - tm) / half;
+      double p = 1;
+      for (int k = 0; k <= degree; ++k, p *= t) A(i, k) = p;
+      z(i) = v[i]->d_px;
+      vel(i) = v[i]->v_px_s;
+      w(i) = 1.0 / std::max(v[i]->sigma_px * v[i]->sigma_px, 1e-6);
+    }
+    const Eigen::MatrixXd Aw = w.asDiagonal() * A;
+    const Eigen::LDLT<Eigen::MatrixXd> ldlt(A.transpose() * Aw);
+    const Eigen::VectorXd z_res = z - A * ldlt.solve(Aw.transpose() * z);
+    const Eigen::VectorXd v_res = vel - A * ldlt.solve(Aw.transpose() * vel);
+    for (int i = 0; i < n; ++i) {
+      out.z.push_back(z_res(i));
+      out.v.push_back(v_res(i));
+      out.w.push_back(w(i));
+      out.face.push_back(face);
+    }
+    ++face;
+  }
+  return out;
+}
+
+// z = beta v (beta in s) by Tukey IRLS, with two standard uncertainties of beta that hold for
+// residuals correlated in time (what the polynomial leaves of real depth motion is smooth):
+// a HAC (Bartlett kernel, `lag` samples) sandwich within each face, and the classic variance
+// inflated by the lag-1 autocorrelation of the score (effective sample count).
+struct SlopeFit {
+  bool ok = false;
+  double beta_s = 0.0;
+  double hac_sigma_s = 0.0;
+  double ar1_sigma_s = 0.0;
+  double n_eff = 0.0;
+};
+
+SlopeFit RobustSlope(const Detrended& d, int lag) {
+  SlopeFit fit;
+  const int n = static_cast<int>(d.z.size());
+  if (n < 10) return fit;
+  std::vector<double> rw(n, 1.0);
+  double beta = 0;
+  for (int it = 0; it < 6; ++it) {
+    double num = 0, den = 0;
+    for (int i = 0; i < n; ++i) {
+      num += rw[i] * d.w[i] * d.z[i] * d.v[i];
+      den += rw[i] * d.w[i] * d.v[i] * d.v[i];
+    }
+    if (!(den > 0)) return fit;
+    beta = num / den;
+    std::vector<double> absr(n);
+    for (int i = 0; i < n; ++i) absr[i] = std::abs(d.z[i] - beta * d.v[i]) * std::sqrt(d.w[i]);
+    const double k = 4.685 * std::max(1.4826 * Median(absr), 1e-6);
+    for (int i = 0; i < n; ++i) {
+      const double u = absr[i] / k;
+      rw[i] = u < 1 ? (1 - u * u) * (1 - u * u) : 0.0;
+    }
+  }
+  double den = 0, ss = 0, used = 0;
+  std::vector<double> g(n), e(n);
+  for (int i = 0; i < n; ++i) {
+    e[i] = d.z[i] - beta * d.v[i];
+    g[i] = rw[i] * d.w[i] * d.v[i] * e[i];
+    den += rw[i] * d.w[i] * d.v[i] * d.v[i];
+    ss += rw[i] * d.w[i] * e[i] * e[i];
+    used += rw[i] > 0;
+  }
+  if (!(den > 0) || used < 10) return fit;
+  // HAC within each face.
+  double hac = 0, g0 = 0, g1 = 0;
+  for (int i = 0; i < n; ++i) {
+    hac += g[i] * g[i];
+    g0 += g[i] * g[i];
+    for (int l = 1; l <= lag && i + l < n && d.face[i + l] == d.face[i]; ++l) {
+      hac += 2.0 * (1.0 - l / (lag + 1.0)) * g[i] * g[i + l];
+    }
+    if (i + 1 < n && d.face[i + 1] == d.face[i]) {
+      g1 += g[i] * g[i + 1];
+    }
+  }
+  const double rho = g0 > 0 ? std::clamp(g1 / g0, 0.0, 0.98) : 0.0;
+  fit.n_eff = used * (1 - rho) / (1 + rho);
+  const double classic_var = ss / std::max(used - 5.0, 1.0) / den;
+  fit.ar1_sigma_s = std::sqrt(classic_var * (1 + rho) / (1 - rho));
+  fit.hac_sigma_s = std::sqrt(std::max(hac, g0)) / den;
+  fit.beta_s = beta;
+  fit.ok = true;
+  return fit;
+}
+
+}  // namespace
+
 const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
   if (options_.time_offset_ms) {
     estimate_.offset_ms = *options_.time_offset_ms;
@@ -126,91 +241,30 @@ const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
     estimate_.determined = true;
     return estimate_;
   }
-  // Per face: project the disparity and the velocity off a cubic in time (the face's real
-  // depth motion), then regress residual disparity on residual velocity.
   std::map<int, std::vector<const Sample*>> by_id;
   for (const Sample& s : samples_) by_id[s.id].push_back(&s);
-  std::vector<double> zr, vr, wr;
-  std::vector<char> block_end;  // last sample of a block of kBlock consecutive samples
-  constexpr int kBlock = 8;
-  for (auto& [id, v] : by_id) {
-    const int n = static_cast<int>(v.size());
-    if (n < 30) continue;
-    const double tm = 0.5 * (v.front()->t_s + v.back()->t_s);
-    const double half = std::max(0.5 * (v.back()->t_s - v.front()->t_s), 1e-3);
-    Eigen::MatrixXd A(n, 4);
-    Eigen::VectorXd z(n), vel(n), w(n);
-    for (int i = 0; i < n; ++i) {
-      const double t = (v[i]->t_s - tm) / half;
-      A(i, 0) = 1;
-      A(i, 1) = t;
-      A(i, 2) = t * t;
-      A(i, 3) = t * t * t;
-      z(i) = v[i]->d_px;
-      vel(i) = v[i]->v_px_s;
-      w(i) = 1.0 / std::max(v[i]->sigma_px * v[i]->sigma_px, 1e-6);
-    }
-    const Eigen::MatrixXd Aw = w.asDiagonal() * A;
-    const Eigen::MatrixXd N = A.transpose() * Aw;
-    const Eigen::LDLT<Eigen::MatrixXd> ldlt(N);
-    const Eigen::VectorXd z_res = z - A * ldlt.solve(Aw.transpose() * z);
-    const Eigen::VectorXd v_res = vel - A * ldlt.solve(Aw.transpose() * vel);
-    for (int i = 0; i < n; ++i) {
-      zr.push_back(z_res(i));
-      vr.push_back(v_res(i));
-      wr.push_back(w(i));
-      block_end.push_back(i + 1 == n || (i + 1) % kBlock == 0);
-    }
-  }
-  const int n = static_cast<int>(zr.size());
+  constexpr int kMinFaceSamples = 30;
+  const Detrended cubic = Detrend(by_id, 3, kMinFaceSamples);
+  const int n = static_cast<int>(cubic.z.size());
   estimate_.samples = n;
   // At least two seconds of faces: a shorter stretch cannot tell sideways motion from depth.
   if (n < 60 || samples_.back().t_s - samples_.front().t_s < 2.0) return estimate_;
-  // Tukey IRLS of z = beta * v (beta in s); residual scale from the MAD.
-  std::vector<double> rw(n, 1.0);
-  double beta = 0, scale = 1;
-  for (int it = 0; it < 6; ++it) {
-    double num = 0, den = 0;
-    for (int i = 0; i < n; ++i) {
-      num += rw[i] * wr[i] * zr[i] * vr[i];
-      den += rw[i] * wr[i] * vr[i] * vr[i];
-    }
-    if (!(den > 0)) return estimate_;
-    beta = num / den;
-    std::vector<double> absr(n);
-    for (int i = 0; i < n; ++i) absr[i] = std::abs(zr[i] - beta * vr[i]) * std::sqrt(wr[i]);
-    scale = std::max(1.4826 * Median(absr), 1e-6);
-    const double k = 4.685 * scale;
-    for (int i = 0; i < n; ++i) {
-      const double u = absr[i] / k;
-      rw[i] = u < 1 ? (1 - u * u) * (1 - u * u) : 0.0;
-    }
-  }
-  // Sandwich variance over blocks of consecutive samples of one face: the residuals (real
-  // depth motion the cubic does not take up, box jitter) are correlated in time.
-  double den = 0, meat = 0, block = 0;
-  for (int i = 0; i < n; ++i) {
-    const double e = zr[i] - beta * vr[i];
-    den += rw[i] * wr[i] * vr[i] * vr[i];
-    block += rw[i] * wr[i] * vr[i] * e;
-    if (i + 1 == n || block_end[i]) {
-      meat += block * block;
-      block = 0;
-    }
-  }
-  if (!(den > 0)) return estimate_;
-  // Classic variance too; the larger of the two, doubled: the cubic's leftovers of real depth
-  // motion are smooth in time and partly look like velocity.
-  double ss = 0;
-  for (int i = 0; i < n; ++i) ss += rw[i] * wr[i] * (zr[i] - beta * vr[i]) * (zr[i] - beta * vr[i]);
-  const double classic = std::sqrt(ss / std::max(n - 5, 1) / den);
-  const double sigma_s = 2.0 * std::max(std::sqrt(meat) / den, classic);
-  const double offset_ms = beta * 1e3, sigma_ms = sigma_s * 1e3;
-  // Used once well determined; afterwards only a better determined value replaces it (the
-  // faces may stop moving sideways, or move in depth in step with it, and a window of that
-  // says less than the one before).
-  if (sigma_ms <= options_.offset_use_sigma_ms &&
-      (!estimate_.determined || sigma_ms < estimate_.sigma_ms)) {
+  const int lag = 30;
+  const SlopeFit f3 = RobustSlope(cubic, lag);
+  const SlopeFit f5 = RobustSlope(Detrend(by_id, 5, kMinFaceSamples), lag);
+  if (!f3.ok) return estimate_;
+  const double model_s = f5.ok ? std::abs(f5.beta_s - f3.beta_s) : f3.hac_sigma_s;
+  const double stat_s = std::max(f3.hac_sigma_s, f3.ar1_sigma_s);
+  const double sigma_s = std::hypot(stat_s, model_s);
+  const double offset_ms = f3.beta_s * 1e3, sigma_ms = sigma_s * 1e3;
+  // Used once well determined: a small uncertainty, and (while none is in use) an offset
+  // clearly different from 0, since a window of faces that hardly move sideways, or move in
+  // depth in step with it, can show a small offset that is not there. After that each well
+  // determined window replaces it (the offset may change: auto exposure); a window that says
+  // little keeps the last one.
+  const bool small = sigma_ms <= options_.offset_use_sigma_ms;
+  const bool significant = std::abs(offset_ms) >= options_.offset_significance * sigma_ms;
+  if (small && (estimate_.determined || significant)) {
     estimate_.offset_ms = offset_ms;
     estimate_.sigma_ms = sigma_ms;
     estimate_.determined = true;
@@ -240,8 +294,11 @@ Bridge BridgeToLeftInstant(double tau, const std::optional<cv::Point2d>& prev,
     b.shift_px = 0.5 * tau * (c + n) + 0.5 * tau * tau * (n - c);
     b.velocity_px_pf = 0.5 * (c + n) + tau * (n - c);
     const double kc = 0.5 * tau - 0.5 * tau * tau, kn = 0.5 * tau + 0.5 * tau * tau;
-    // Model error: the third-order term, bounded by a fraction of the second difference.
-    const double model = 0.25 * std::abs(n.x - c.x) * std::abs(tau * (1 - tau)) * 0.5;
+    // Model error: the quadratic's remainder, x''' / 6 * tau (tau^2 - 1), from the third
+    // difference of the positions when the motion before is known; otherwise bounded by a
+    // fraction of the second difference.
+    const double model = prev ? std::abs(tau * (tau * tau - 1) / 6.0 * (n.x - 2 * c.x + prev->x))
+                              : 0.25 * std::abs(n.x - c.x) * std::abs(tau * (1 - tau)) * 0.5;
     b.sigma_px = std::hypot(shift_sigma_px * std::hypot(kc, kn), model);
     return b;
   }

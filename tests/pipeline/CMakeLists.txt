@@ -76,15 +76,20 @@ if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   add_test(NAME synth_sync_offset8 COMMAND stereodist-synth ${SYNC_WALK}
     --out ${SYNTH_DIR}/sync_offset8 --seed 16 --skew-ms 4 --timestamp-offset-ms 8
     --face ${SYNC_FACES}/astronaut_eileen_collins.png)
+  # Rolling shutter (20 ms readout, both cameras) and motion blur (4 ms exposure), -8 ms skew.
+  add_test(NAME synth_sync_rolling COMMAND stereodist-synth faces --frames 60 --motion walk
+    --min-depth-m 0.5 --max-depth-m 1.5 --force --out ${SYNTH_DIR}/sync_rolling --seed 17
+    --skew-ms -8 --rolling-shutter-ms 20 --exposure-ms 4 --face ${SYNC_FACES}/grace_hopper.jpg)
   set_tests_properties(synth_sync_skew0 synth_sync_skew_p8 synth_sync_skew_m8 synth_sync_skew_p16
-    synth_sync_drift synth_sync_offset8 PROPERTIES
+    synth_sync_drift synth_sync_offset8 synth_sync_rolling PROPERTIES
     FIXTURES_SETUP synth_sync LABELS fixture TIMEOUT 600)
 
   add_executable(pipeline_sync_test sync_accuracy_test.cpp sync_test.cpp)
   target_link_libraries(pipeline_sync_test PRIVATE stereodist_pipeline
     GTest::gtest GTest::gtest_main)
   target_compile_definitions(pipeline_sync_test PRIVATE
-    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}")
+    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}"
+    STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   gtest_discover_tests(pipeline_sync_test DISCOVERY_TIMEOUT 60
     PROPERTIES LABELS accuracy TIMEOUT 600 FIXTURES_REQUIRED synth_sync)
 endif()

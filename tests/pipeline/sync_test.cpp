@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <opencv2/imgproc.hpp>
 
 #include "stereodist/pipeline/face_pipeline.h"
@@ -104,6 +105,36 @@ TEST(TimeOffsetEstimator, RecoversTheOffsetFromSidewaysMotion) {
   TimeOffsetEstimator f(fixed);
   EXPECT_TRUE(f.Update().fixed);
   EXPECT_DOUBLE_EQ(f.estimate().offset_ms, -3.5);
+}
+
+// No offset, a face moving in depth and sideways at once (the depth motion partly looks like
+// velocity over a short window): the estimate is not put to use unless it is clearly non-zero
+// and well determined, and what is reported stays within its sigma of the truth.
+TEST(TimeOffsetEstimator, DoesNotUseAnOffsetThatIsNotThere) {
+  SyncOptions o;
+  TimeOffsetEstimator est(o);
+  cv::RNG rng(7);
+  int used = 0;
+  for (int i = 0; i < 240; ++i) {
+    const double t = i / 30.0;
+    // Depth motion at frequencies near the sideways ones; a face off the rig's axis also moves
+    // sideways in the image as it comes nearer (here 3 x the disparity's rate).
+    const double d = 40.0 + 6.0 * std::cos(0.45 * t) + 2.0 * std::cos(1.04 * t + 0.3);
+    const double d_rate = -2.7 * std::sin(0.45 * t) - 2.08 * std::sin(1.04 * t + 0.3);
+    const double v = 250.0 * (0.7 * std::cos(1.4 * t) + 0.3 * std::cos(4.1 * t)) + 3.0 * d_rate;
+    est.Add(1, t, d + rng.gaussian(0.02), 0.02, v);
+    const TimeOffsetEstimate& e = est.Update();
+    if (e.determined) {
+      ++used;
+      EXPECT_LT(std::abs(e.offset_ms), 3.0 * e.sigma_ms + 0.05) << "t " << t;
+    }
+  }
+  EXPECT_EQ(used, 0);
+  const TimeOffsetEstimate& e = est.estimate();
+  EXPECT_GT(e.samples, 60);
+  EXPECT_GT(e.sigma_ms, 0.0);
+  std::printf("zero offset: %d of 240 updates in use, last %.3f +- %.3f ms\n", used, e.offset_ms,
+              e.sigma_ms);
 }
 
 // A textured "face" shifted and scaled by known amounts is matched to a few hundredths of a

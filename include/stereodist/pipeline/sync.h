@@ -38,15 +38,19 @@ struct SyncOptions {
   // ms, a known error of the timestamps (right stamp skew minus true skew); unset: estimated
   // online (when estimate_time_offset) or 0.
   std::optional<double> time_offset_ms;
-  bool estimate_time_offset = true;    // regress disparity on sideways image velocity online
-  double offset_window_s = 3.0;        // s, sliding window of that regression
-  double offset_use_sigma_ms = 0.35;   // ms, the estimate is used once its sigma is below this
-  double offset_prior_sigma_ms = 0.5;  // ms, uncertainty of the offset while not yet estimated
-  double skew_window = 60;             // pairs over which the skew's stamping jitter is smoothed
-  double max_bridge_frames = 0.75;     // frame periods; a larger gap to the left instant is
-                                       // bridged with a sigma that grows with it
-  double prior_speed_mps = 0.5;        // m/s, sideways speed assumed for a face with no motion yet
-  FaceMotionOptions motion;            // right-camera whole-face matching between frames
+  bool estimate_time_offset = true;   // regress disparity on sideways image velocity online
+  double offset_window_s = 3.0;       // s, sliding window of that regression
+  double offset_use_sigma_ms = 0.35;  // ms, the estimate is used once its sigma is below this
+  double offset_significance = 3.0;   // sigmas; and (first time) once this far from 0
+  // ms, uncertainty of the offset while it is not estimated: 0 takes the stamps as right until
+  // the regression shows otherwise (a larger value over-covers every camera whose stamps are
+  // right; README, sync).
+  double offset_prior_sigma_ms = 0.0;
+  double skew_window = 60;          // pairs over which the skew's stamping jitter is smoothed
+  double max_bridge_frames = 0.75;  // frame periods; a larger gap to the left instant is
+                                    // bridged with a sigma that grows with it
+  double prior_speed_mps = 0.5;     // m/s, sideways speed assumed for a face with no motion yet
+  FaceMotionOptions motion;         // right-camera whole-face matching between frames
 
   bool IsValid(std::string* error) const;
 };
