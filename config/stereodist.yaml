@@ -15,7 +15,7 @@ detect:
   max_face_px: 0           # px; largest face box searched; 0 = focal_px * max_face_width_m / min_m
   search_scale_factor: 1.3 # ratio; pyramid step of the full-image search
   search_min_neighbors: 3  # count; overlapping detections a new face needs
-  search_frames_tracking: 45  # frames; one full search for new faces is spread over this many while faces are tracked
+  search_frames_tracking: 90  # frames; one full search for new faces is spread over this many while faces are tracked
   search_frames_idle: 1    # frames; the same while no face is tracked (1 = a full search every frame)
   track_margin: 0.35       # fraction of the face size; search area around a known face, per side
   track_min_margin_px: 32  # px; and at least this many pixels (small far faces move as many pixels as near ones)
@@ -52,6 +52,8 @@ tracker:
   max_lost_frames: 10      # frames; a face without detection or depth this long loses its id
   velocity_gain: 0.7       # 0..1; how fast the predicted box motion follows new detections
   box_smoothing: 0.0       # 0..1; weight of the prediction in the reported box (0 = detector's box)
+  follow_frames: 4         # frames; a face is followed by whole-face matching this long between Haar runs near it (0 = Haar every frame)
+  follow_min_zncc: 0.8     # correlation; a weaker match is re-anchored by Haar at once
   coast_confidence: 0.7    # factor; confidence multiplier per frame a face is reported undetected
 
 filter:

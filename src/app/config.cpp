@@ -164,6 +164,8 @@ const std::vector<Key>& Keys() {
       SD_KEY("tracker.max_lost_frames", pipeline.tracker.max_lost_frames),
       SD_KEY("tracker.velocity_gain", pipeline.tracker.velocity_gain),
       SD_KEY("tracker.box_smoothing", pipeline.tracker.box_smoothing),
+      SD_KEY("tracker.follow_frames", pipeline.tracker.follow_frames),
+      SD_KEY("tracker.follow_min_zncc", pipeline.tracker.follow_min_zncc),
       SD_KEY("tracker.coast_confidence", pipeline.coast_confidence),
       SD_KEY("filter.enabled", pipeline.filter.enabled),
       SD_KEY("filter.accel_sigma_mps2", pipeline.filter.accel_sigma_mps2),

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <ctime>
 #include <filesystem>
 #include <opencv2/imgproc.hpp>
 
@@ -44,6 +45,12 @@ std::vector<cv::Rect2d> MergeOverlapping(const std::vector<cv::Rect2d>& boxes) {
                      sum[i].height / count[i]);
   }
   return out;
+}
+
+int64_t ThreadCpuNs() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<int64_t>(t.tv_sec) * 1'000'000'000 + t.tv_nsec;
 }
 
 }  // namespace
@@ -276,10 +283,16 @@ std::optional<cv::Rect2d> FaceDetector::TrackNear(const cv::Mat& gray,
   return best;
 }
 
-DetectionResult FaceDetector::Detect(const cv::Mat& gray,
-                                     const std::vector<cv::Rect2d>& predicted) {
+DetectionResult FaceDetector::Detect(const cv::Mat& gray, const std::vector<cv::Rect2d>& predicted,
+                                     const std::vector<char>* search_near) {
   DetectionResult result;
-  for (const cv::Rect2d& p : predicted) result.tracked.push_back(TrackNear(gray, p));
+  const int64_t c0 = ThreadCpuNs();
+  for (size_t i = 0; i < predicted.size(); ++i) {
+    const bool near = search_near == nullptr || i >= search_near->size() || (*search_near)[i];
+    result.tracked.push_back(near ? TrackNear(gray, predicted[i]) : std::nullopt);
+  }
+  const int64_t c1 = ThreadCpuNs();
+  result.track_cpu_ns = c1 - c0;
   const bool idle = predicted.empty();
   std::vector<Slice>& slices = idle ? idle_slices_ : tracking_slices_;
   int& next = idle ? next_idle_ : next_tracking_;
@@ -287,6 +300,8 @@ DetectionResult FaceDetector::Detect(const cv::Mat& gray,
   result.search_slice = next;
   std::vector<cv::Rect2d> found = RunJobs(gray, slices[static_cast<size_t>(next)]);
   next = (next + 1) % static_cast<int>(slices.size());
+  const int64_t c2 = ThreadCpuNs();
+  result.search_cpu_ns = c2 - c1;
   if (options_.motion_search) {
     std::vector<cv::Rect2d> known = predicted;
     for (const auto& t : result.tracked) {
@@ -307,6 +322,7 @@ DetectionResult FaceDetector::Detect(const cv::Mat& gray,
       found = MergeOverlapping(found);
     }
   }
+  result.motion_cpu_ns = ThreadCpuNs() - c2;
   for (const cv::Rect2d& f : found) {
     bool known = false;
     for (size_t i = 0; i < predicted.size(); ++i) {

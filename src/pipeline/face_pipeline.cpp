@@ -6,6 +6,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "stereodist/base/files.h"
+#include "stereodist/stereo/face_motion.h"
 
 namespace stereodist {
 
@@ -232,6 +233,29 @@ void FacePipeline::AddOffsetSample(const FaceMeasurement& m, bool good_motion, d
   offset_.Add(m.id, t_s, z, std::hypot(m.detail.sigma_px, 0.02), m.right_velocity_px_s);
 }
 
+std::vector<std::optional<cv::Rect2d>> FacePipeline::FollowFaces(const cv::Mat& img, bool raw) {
+  const std::vector<Track>& tracks = tracker_->tracks();
+  std::vector<std::optional<cv::Rect2d>> out(tracks.size());
+  const TrackerOptions& to = options_.tracker;
+  if (to.follow_frames == 0 || prev_detect_raw_ != raw || prev_detect_.size() != img.size()) {
+    return out;
+  }
+  for (size_t i = 0; i < tracks.size(); ++i) {
+    const Track& t = tracks[i];
+    if (t.missed != 0 || t.followed >= to.follow_frames) continue;
+    const cv::Rect2d box = raw ? rectifier_->RawFromRectifiedBox(Side::kLeft, t.box) : t.box;
+    const FaceMotion fm =
+        MatchFaceBetweenFrames(prev_detect_, img, box, t.velocity_px, options_.sync.motion);
+    if (fm.status != FaceMotionStatus::kOk || fm.zncc < to.follow_min_zncc) continue;
+    // The box through the matched similarity: x' = c + s (x - c) + t.
+    const double s = fm.scale;
+    const cv::Point2d& c = fm.center_px;
+    out[i] = cv::Rect2d(c.x + s * (box.x - c.x) + fm.shift_px.x,
+                        c.y + s * (box.y - c.y) + fm.shift_px.y, s * box.width, s * box.height);
+  }
+  return out;
+}
+
 Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   const int64_t t0 = MonotonicNowNs();
   const int64_t c0 = ThreadCpuNs();
@@ -258,6 +282,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   }
   out.t_ns = pair.timestamp_ns - first_timestamp_ns_;
   out.skew_ms = pair.skew_ms;
+  out.sync_mode = options_.sync.mode;
 
   // Sync: the skew the measurement uses, from smoothed stamps and the time offset.
   const SyncOptions& so = options_.sync;
@@ -301,15 +326,29 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   const int64_t c1 = ThreadCpuNs();
 
   const std::vector<cv::Rect2d> predicted = tracker_->Predict();
+  const cv::Mat& detect_img = whole_left ? rect_left_ : pair.left.gray;
+  // Faces seen in the last frame are followed by matching; Haar looks only where that failed
+  // or a face is due for re-anchoring.
+  const std::vector<std::optional<cv::Rect2d>> followed = FollowFaces(detect_img, !whole_left);
+  const int64_t c1f = ThreadCpuNs();
+  std::vector<char> search_near(predicted.size(), 1);
+  for (size_t i = 0; i < followed.size() && i < search_near.size(); ++i) {
+    search_near[i] = followed[i] ? 0 : 1;
+  }
   DetectionResult det;
   if (whole_left) {
-    det = detector_->Detect(rect_left_, predicted);
+    det = detector_->Detect(rect_left_, predicted, &search_near);
   } else {
     std::vector<cv::Rect2d> predicted_raw;
     for (const cv::Rect2d& b : predicted) {
       predicted_raw.push_back(rectifier_->RawFromRectifiedBox(Side::kLeft, b));
     }
-    det = detector_->Detect(pair.left.gray, predicted_raw);
+    det = detector_->Detect(pair.left.gray, predicted_raw, &search_near);
+  }
+  for (size_t i = 0; i < followed.size() && i < det.tracked.size(); ++i) {
+    if (followed[i]) det.tracked[i] = followed[i];
+  }
+  if (!whole_left) {
     for (auto& t : det.tracked) {
       if (t) *t = rectifier_->RectifiedFromRawBox(Side::kLeft, *t);
     }
@@ -319,6 +358,11 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   const int64_t c2 = ThreadCpuNs();
 
   const std::vector<size_t> to_measure = tracker_->Update(det.tracked, det.found);
+  for (size_t idx : to_measure) out.faces_detected += tracker_->tracks()[idx].missed == 0;
+  for (size_t i = 0; i < followed.size() && i < tracker_->tracks().size(); ++i) {
+    Track& t = tracker_->tracks()[i];
+    t.followed = followed[i] ? t.followed + 1 : 0;
+  }
   std::vector<char> measured(tracker_->tracks().size(), 0);
   std::vector<double> raw_depth(tracker_->tracks().size(), 0.0);
   const RectifiedPair view(rectifier_.get(), pair.left.gray, pair.right.gray,
@@ -438,6 +482,14 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   prev_left_ns_ = pair.timestamp_ns;
   ++pair_index_;
   if (keep_rectified_) out.rectified_left = rect_left_.clone();
+  // This pair's detection image is the next one's previous (swapped, not copied, when it is
+  // the rectified frame this pipeline owns).
+  if (whole_left) {
+    std::swap(prev_detect_, rect_left_);
+  } else {
+    pair.left.gray.copyTo(prev_detect_);
+  }
+  prev_detect_raw_ = !whole_left;
   const int64_t t3 = MonotonicNowNs();
   out.times.rectify_ns = t1 - t0;
   out.times.detect_ns = t2 - t1;
@@ -448,6 +500,10 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   out.times.disparity_cpu_ns = disparity_cpu_ns;
   out.times.sync_cpu_ns = sync_cpu_ns;
   out.times.total_cpu_ns = ThreadCpuNs() - c0;
+  out.times.follow_cpu_ns = c1f - c1;
+  out.times.detect_track_cpu_ns = det.track_cpu_ns;
+  out.times.detect_search_cpu_ns = det.search_cpu_ns;
+  out.times.detect_motion_cpu_ns = det.motion_cpu_ns;
   out.times.other_ns =
       out.times.total_ns - out.times.rectify_ns - out.times.detect_ns - disparity_ns;
   if (!next_pending.faces.empty()) {

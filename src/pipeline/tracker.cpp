@@ -17,6 +17,10 @@ bool TrackerOptions::IsValid(std::string* error) const {
   }
   if (!(velocity_gain >= 0 && velocity_gain <= 1)) return fail("velocity_gain must be in [0, 1]");
   if (!(box_smoothing >= 0 && box_smoothing < 1)) return fail("box_smoothing must be in [0, 1)");
+  if (follow_frames < 0 || follow_frames > 30) return fail("follow_frames must be in [0, 30]");
+  if (!(follow_min_zncc >= 0.5 && follow_min_zncc < 1)) {
+    return fail("follow_min_zncc must be in [0.5, 1)");
+  }
   return true;
 }
 

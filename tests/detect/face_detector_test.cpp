@@ -131,6 +131,28 @@ TEST(FaceDetector, FindsRealFacesAtSeveralSizes) {
   EXPECT_GE(found, cases - 2) << found << " of " << cases;
 }
 
+// A face the caller follows by other means (search_near false) gets no cascade run near it and
+// no tracked box, and is not reported as a new face either, though the full search sees it.
+TEST(FaceDetector, AFollowedFaceIsNeitherSearchedNearNorNew) {
+  FaceDetectorOptions o = Options();
+  o.search_frames_tracking = 1;  // every slice is the whole search: it finds the face
+  auto d = FaceDetector::Create(o, kSize);
+  if (!d && d.error().code == ErrorCode::kNotFound) GTEST_SKIP() << d.error().message;
+  ASSERT_TRUE(d.has_value());
+  cv::Rect2d truth;
+  const cv::Mat scene = Scene("grace_hopper.jpg", 90, 200, 100, &truth);
+  ASSERT_FALSE(scene.empty());
+  const std::vector<char> near = {0};
+  const DetectionResult r = (*d)->Detect(scene, {truth}, &near);
+  ASSERT_EQ(r.tracked.size(), 1u);
+  EXPECT_FALSE(r.tracked[0].has_value());
+  EXPECT_TRUE(r.found.empty()) << "a followed face must not be reported as new";
+  // The same call searching near it finds it.
+  const DetectionResult s = (*d)->Detect(scene, {truth});
+  ASSERT_TRUE(s.tracked[0].has_value());
+  EXPECT_GT(Iou(*s.tracked[0], truth), 0.6);
+}
+
 TEST(FaceDetector, TracksAMovingFaceNearItsPrediction) {
   auto d = FaceDetector::Create(Options(), kSize);
   if (!d && d.error().code == ErrorCode::kNotFound) GTEST_SKIP() << d.error().message;

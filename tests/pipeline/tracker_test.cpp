@@ -14,6 +14,18 @@ TEST(TrackerOptions, DefaultsAreValid) {
   EXPECT_TRUE(FilterOptions{}.IsValid(&err)) << err;
 }
 
+TEST(TrackerOptions, FollowOptionsAreChecked) {
+  std::string err;
+  TrackerOptions o;
+  o.follow_frames = 31;
+  EXPECT_FALSE(o.IsValid(&err));
+  EXPECT_NE(err.find("follow_frames"), std::string::npos) << err;
+  o = TrackerOptions{};
+  o.follow_min_zncc = 1.0;
+  EXPECT_FALSE(o.IsValid(&err));
+  EXPECT_NE(err.find("follow_min_zncc"), std::string::npos) << err;
+}
+
 TEST(FaceTracker, IdsAreStableAndNewFacesGetNewIds) {
   FaceTracker t(TrackerOptions{}, FilterOptions{});
   auto m = t.Update({}, {cv::Rect2d(100, 100, 50, 50)});

@@ -127,6 +127,17 @@ struct Errors {
 struct Variant {
   std::string name;
   std::vector<double> cpu_ms, decode_ms, rectify_ms, detect_ms, disparity_ms;
+  // Parts of detect: following by matching, Haar near tracked faces, full-search slice, motion.
+  std::vector<double> follow_ms, near_ms, search_ms, motion_ms;
+  void AddTimes(const sd::StageTimes& t) {
+    rectify_ms.push_back(t.rectify_cpu_ns * 1e-6);
+    detect_ms.push_back(t.detect_cpu_ns * 1e-6);
+    disparity_ms.push_back(t.disparity_cpu_ns * 1e-6);
+    follow_ms.push_back(t.follow_cpu_ns * 1e-6);
+    near_ms.push_back(t.detect_track_cpu_ns * 1e-6);
+    search_ms.push_back(t.detect_search_cpu_ns * 1e-6);
+    motion_ms.push_back(t.detect_motion_cpu_ns * 1e-6);
+  }
   std::vector<double> allocations;
   Errors errors;
   size_t pairs_per_pass = 0;  // 0 = all
@@ -153,6 +164,17 @@ void PrintVariant(const Variant& v) {
       v.name.c_str(), Quantile(v.cpu_ms, 0.5), Quantile(v.cpu_ms, 0.95), Quantile(v.decode_ms, 0.5),
       Quantile(v.rectify_ms, 0.5), Quantile(v.detect_ms, 0.5), Quantile(v.disparity_ms, 0.5),
       Quantile(v.allocations, 0.5));
+  if (!v.follow_ms.empty()) {
+    auto mean = [](const std::vector<double>& x) {
+      double s = 0;
+      for (double e : x) s += e;
+      return x.empty() ? 0.0 : s / static_cast<double>(x.size());
+    };
+    std::printf(
+        "%-11s detect means: follow %.2f, Haar near faces %.2f, full-search slice %.2f, motion "
+        "%.2f ms\n",
+        "", mean(v.follow_ms), mean(v.near_ms), mean(v.search_ms), mean(v.motion_ms));
+  }
   if (v.errors.expected > 0) {
     std::printf("%-11s faces found %d/%d, |dZ|/Z median %.3f%%, p95 %.3f%%\n", "", v.errors.found,
                 v.errors.expected, 100 * Quantile(v.errors.rel, 0.5),
@@ -166,7 +188,7 @@ int main(int argc, char** argv) {
   sd::InitLogging("warn");
   CLI::App app{"stereodist per-pair benchmark: MJPEG bytes to the output line"};
   std::string replay, calib_path, only, markdown;
-  int repeat = 3, naive_pairs = 30;
+  int repeat = 3, naive_pairs = 30, follow_frames = -1, search_frames = -1;
   app.add_option("--replay", replay, "Session of MJPEG frames (e.g. from stereodist-synth faces)")
       ->required();
   app.add_option("--calib", calib_path, "Calibration (default: the session's calibration.yaml)");
@@ -176,6 +198,10 @@ int main(int argc, char** argv) {
   app.add_option("--only", only, "Time only this approach (today, stereodist, naive)");
   app.add_option("--markdown", markdown,
                  "Also print one markdown table row per approach with this label");
+  app.add_option("--follow-frames", follow_frames,
+                 "stereodist: tracker.follow_frames (default: the pipeline's)");
+  app.add_option("--search-frames", search_frames,
+                 "stereodist: detect.search_frames_tracking (default: the pipeline's)");
   CLI11_PARSE(app, argc, argv);
   cv::setNumThreads(1);  // one core: the figure is CPU per pair
 
@@ -219,6 +245,8 @@ int main(int argc, char** argv) {
   sd::PipelineOptions po;
   po.detect.min_face_px = 0;  // from the depth range, as `stereodist run` does
   po.detect.max_face_px = 0;
+  if (follow_frames >= 0) po.tracker.follow_frames = follow_frames;
+  if (search_frames > 0) po.detect.search_frames_tracking = search_frames;
 
   auto make_pair = [](const Encoded& e) {
     sd::StereoFrame p;
@@ -244,8 +272,14 @@ int main(int argc, char** argv) {
   ours.name = "stereodist";
   naive.name = "naive";
   naive.pairs_per_pass = static_cast<size_t>(std::max(0, naive_pairs));
+  // Today's approach ran Haar near every tracked face in every frame.
+  sd::PipelineOptions po_today;
+  po_today.detect.min_face_px = 0;
+  po_today.detect.max_face_px = 0;
+  po_today.tracker.follow_frames = 0;
+  po_today.detect.search_frames_tracking = 45;
   auto run_today = [&](bool first_pass) -> bool {
-    auto pipeline = sd::FacePipeline::Create(*calib, po);
+    auto pipeline = sd::FacePipeline::Create(*calib, po_today);
     if (!pipeline) {
       std::fprintf(stderr, "%s\n", pipeline.error().message.c_str());
       return false;
@@ -269,9 +303,7 @@ int main(int argc, char** argv) {
       today.cpu_ms.push_back(ThreadCpuMs() - c0);
       today.allocations.push_back(static_cast<double>(g_allocations.load() - a0));
       today.decode_ms.push_back(c1 - c0);
-      today.rectify_ms.push_back(r->times.rectify_cpu_ns * 1e-6);
-      today.detect_ms.push_back(r->times.detect_cpu_ns * 1e-6);
-      today.disparity_ms.push_back(r->times.disparity_cpu_ns * 1e-6);
+      today.AddTimes(r->times);
       if (first_pass) {
         Faces faces;
         for (const auto& f : r->faces) faces.emplace_back(f.box, f.depth_m);
@@ -313,9 +345,7 @@ int main(int argc, char** argv) {
       ours.cpu_ms.push_back(ThreadCpuMs() - c0);
       ours.allocations.push_back(static_cast<double>(g_allocations.load() - a0));
       ours.decode_ms.push_back(c1 - c0);
-      ours.rectify_ms.push_back(r->times.rectify_cpu_ns * 1e-6);
-      ours.detect_ms.push_back(r->times.detect_cpu_ns * 1e-6);
-      ours.disparity_ms.push_back(r->times.disparity_cpu_ns * 1e-6);
+      ours.AddTimes(r->times);
       if (first_pass) {
         Faces faces;
         for (const auto& f : r->faces) faces.emplace_back(f.box, f.depth_m);

@@ -7,6 +7,7 @@
 // `search_frames_idle` frames while none is) and also finds faces that keep still.
 #pragma once
 
+#include <cstdint>
 #include <memory>
 #include <opencv2/core.hpp>
 #include <opencv2/objdetect.hpp>
@@ -27,7 +28,7 @@ struct FaceDetectorOptions {
   int max_face_px = 320;             // px; largest face box searched for
   double search_scale_factor = 1.3;  // pyramid step of the full search (> 1)
   int search_min_neighbors = 3;      // detections that must agree in the full search
-  int search_frames_tracking = 45;   // frames one full search is spread over, faces tracked
+  int search_frames_tracking = 90;   // frames one full search is spread over, faces tracked
   int search_frames_idle = 1;        // frames one full search is spread over, no face tracked
   double track_margin = 0.35;    // search around a known face: box grown by this * size per side
   int track_min_margin_px = 32;  // px; ... and at least this many px (small faces move as fast)
@@ -52,6 +53,11 @@ struct DetectionResult {
   int motion_regions = 0;  // changed regions searched
   int search_slice = 0;    // which slice ran (0-based)
   int search_slices = 0;   // slices in one full search
+  // Thread CPU time (ns) of the parts: the cascade near known faces, this frame's slice of
+  // the full search, the motion search (change mask and the cascade where it changed).
+  int64_t track_cpu_ns = 0;
+  int64_t search_cpu_ns = 0;
+  int64_t motion_cpu_ns = 0;
 };
 
 // Thread-bound (the cascade keeps per-call buffers); one detector per pipeline.
@@ -64,8 +70,12 @@ class FaceDetector {
 
   // Detects on a CV_8UC1 image (the rectified left frame). `predicted` are where known faces
   // are expected (full resolution px). Deterministic: the slice schedule depends only on the
-  // number of calls and on whether `predicted` is empty.
-  DetectionResult Detect(const cv::Mat& gray, const std::vector<cv::Rect2d>& predicted);
+  // number of calls and on whether `predicted` is empty. `search_near` (optional, one flag per
+  // predicted box): false skips the cascade near that box (the caller follows the face by
+  // other means); its `tracked` entry is then empty, but the box still counts as a known face
+  // for the motion and full searches.
+  DetectionResult Detect(const cv::Mat& gray, const std::vector<cv::Rect2d>& predicted,
+                         const std::vector<char>* search_near = nullptr);
 
   // Runs a complete full search at once (the first frame, tests).
   std::vector<cv::Rect2d> FullSearch(const cv::Mat& gray);

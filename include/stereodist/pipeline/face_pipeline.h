@@ -81,6 +81,12 @@ struct StageTimes {
   int64_t disparity_cpu_ns = 0;
   int64_t sync_cpu_ns = 0;  // right-view motion and compensation (sync.mode not off)
   int64_t total_cpu_ns = 0;
+  // Parts of detect_cpu_ns: faces followed by matching, the cascade near tracked faces, the
+  // slice of the full search, the motion search.
+  int64_t follow_cpu_ns = 0;
+  int64_t detect_track_cpu_ns = 0;
+  int64_t detect_search_cpu_ns = 0;
+  int64_t detect_motion_cpu_ns = 0;
 };
 
 struct FrameResult {
@@ -92,7 +98,9 @@ struct FrameResult {
   double sync_skew_ms = 0.0;
   TimeOffsetEstimate time_offset;
   bool delayed = false;                // interpolate: waited for the next right frame
+  SyncMode sync_mode = SyncMode::kOff;  // the mode it was measured in (off: no sync output)
   std::vector<FaceMeasurement> faces;  // largest box first
+  int faces_detected = 0;              // boxes the detector found (measured or not)
   StageTimes times;
   cv::Mat rectified_left;  // kept only when asked (annotation)
 };
@@ -163,6 +171,10 @@ class FacePipeline {
   void CompletePending(Pending* pending, bool have_next);
   void AddOffsetSample(const FaceMeasurement& m, bool good_motion, double t_s,
                        double offset_used_ms);
+  // Follows each face seen in the last frame from prev_detect_ to `img` (the detection image;
+  // raw: the raw left frame, else the rectified one) by whole-face matching; per track the box
+  // in `img`'s px, or none where Haar must look (a weak match, or due for re-anchoring).
+  std::vector<std::optional<cv::Rect2d>> FollowFaces(const cv::Mat& img, bool raw);
 
   PipelineOptions options_;
   std::unique_ptr<Rectifier> rectifier_;
@@ -174,6 +186,8 @@ class FacePipeline {
   bool keep_rectified_ = false;
   bool detect_on_raw_ = false;  // issue 13's raw-frame detection: off until it keeps accuracy
   cv::Mat rect_left_;
+  cv::Mat prev_detect_;  // the previous pair's detection image (for following faces)
+  bool prev_detect_raw_ = false;
   // Sync state.
   SkewSmoother skew_;
   TimeOffsetEstimator offset_;

@@ -17,6 +17,11 @@ struct TrackerOptions {
       10;  // frames a track is kept without a measurement before its id is dropped
   double velocity_gain = 0.7;  // 0..1, how fast the box velocity follows new detections
   double box_smoothing = 0.0;  // 0..1, weight of the prediction in the reported box (0 = raw)
+  // Between Haar runs a detected face is followed by whole-face matching with the previous
+  // frame (stereo/face_motion.h) for at most this many frames, then re-anchored by Haar
+  // (0 = Haar near every tracked face in every frame).
+  int follow_frames = 4;
+  double follow_min_zncc = 0.8;  // a weaker match re-anchors with Haar in the same frame
 
   bool IsValid(std::string* error) const;
 };
@@ -56,6 +61,7 @@ struct Track {
   double last_depth_m = 0.0;     // last raw depth measured
   int frames_since_depth = 0;    // frames since last_depth_m
   double scale_per_frame = 1.0;  // predicted box size change per frame (from the depth change)
+  int followed = 0;              // consecutive frames followed by matching since Haar found it
   DepthFilter filter{FilterOptions{}};
 };
 
