@@ -3,7 +3,7 @@
 stereodist_add_test(web_test SRCS frame_slot_test.cpp web_server_test.cpp DEPS stereodist_web)
 stereodist_add_test(web_cli_test SRCS web_cli_test.cpp
   DEPS stereodist_io stereodist_service stereodist_base nlohmann_json::nlohmann_json
-  LABELS cli TIMEOUT 300 SERIAL)
+  LABELS cli TIMEOUT 300)
 if(TARGET web_cli_test)
   add_dependencies(web_cli_test stereodist)
 endif()

@@ -7,9 +7,11 @@
 #include <cmath>
 #include <fstream>
 #include <map>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <regex>
 #include <thread>
 
 #include "stereodist/base/files.h"
@@ -32,13 +34,18 @@ const std::string kOpenCv = std::string(STEREODIST_TEST_DATA_DIR) + "/opencv-ste
 const std::string kDemoImages = " --left-images '" + kDemo + "/left_*.jpg' --right-images '" +
                                 kDemo + "/right_*.jpg' --calib " + kDemo +
                                 "/calibration.yaml --fps 30";
+// The same at 10 fps, for paced runs with room to spare on a loaded host.
+const std::string kDemoImages10 = " --left-images '" + kDemo + "/left_*.jpg' --right-images '" +
+                                  kDemo + "/right_*.jpg' --calib " + kDemo +
+                                  "/calibration.yaml --fps 10";
 const std::string kUrlPattern = R"((http://127\.0\.0\.1:[0-9]+))";
 
-// Where the tests leave their screenshots (copied to docs/ by hand).
-fs::path ShotPath(const std::string& name) {
-  fs::path d = fs::path(STEREODIST_BINARY_DIR) / "tests" / "web";
+// Leaves a screenshot in BUILD/tests/web/ (tools/web_screenshots.sh copies them to docs/).
+void WriteShot(const std::string& name, const std::vector<uint8_t>& png) {
+  const fs::path d = fs::path(STEREODIST_BINARY_DIR) / "tests" / "web";
   fs::create_directories(d);
-  return d / name;
+  auto w = WriteFileAtomic(d / name, std::string(png.begin(), png.end()), true);
+  EXPECT_TRUE(w) << w.error().message;
 }
 
 std::map<uint64_t, nlohmann::json> JsonlByFrame(const std::string& out) {
@@ -86,69 +93,68 @@ TEST_F(WebCli, BadHttpFlagsAreOneLineExit2) {
   EXPECT_FALSE(fs::exists(dir_ / "rec"));
 }
 
-// DISABLED: flaky on the loaded CI host (passed 3 of 5 runs here, failing at random waits even
-// when run alone). Run with --gtest_also_run_disabled_tests; make it deterministic first.
-TEST_F(WebCli, DISABLED_RunPageShowsTheDistancesAChartAndTheAnnotatedVideo) {
+// Why this test once failed at random (3 of 5 runs, also alone): it replayed at 30 fps with
+// --pace realtime, where a loaded host drops pairs (newest only); the tracker then gave the
+// face a new id after a gap, so the chart held several short lines, and the test looked at the
+// first (often < 20 points); between its waits and its reads the page kept changing. Now the
+// replay runs at 10 fps (the pipeline has 100 ms per pair, about 10x its time on this host
+// under load; a drop changes nothing checked below), --loop (the page never sees the end),
+// every value checked comes from one evaluation of the page, the points are counted over all
+// lines, and the waits have one generous deadline (they end as soon as the page is there).
+TEST_F(WebCli, RunPageShowsTheDistancesAChartAndTheAnnotatedVideo) {
   Chromium chrome;
   std::string why;
   if (!chrome.Start(dir_, &why)) GTEST_SKIP() << "chromium cannot start here: " << why;
-  Background run(
-      StereodistBinary() + " run" + kDemoImages + " --loop --format jsonl --http 127.0.0.1:0",
-      dir_ / "run.out", dir_ / "run.err");
-  auto url = run.WaitForStderr("web page at " + kUrlPattern, 30000);
+  Background run(StereodistBinary() + " run" + kDemoImages10 +
+                     " --pace realtime --loop --format jsonl --http 127.0.0.1:0",
+                 dir_ / "run.out", dir_ / "run.err");
+  auto url = run.WaitForStderr("web page at " + kUrlPattern, 60000);
   ASSERT_TRUE(url) << run.err();
   const std::string s = chrome.OpenPage(*url + "/");
   ASSERT_FALSE(s.empty()) << chrome.last_error();
-  // Faces shown, the chart drawn, the video playing.
-  ASSERT_TRUE(chrome.WaitFor(s, "document.querySelector('#faces td.depth')", 30000))
-      << chrome.Eval(s, "document.body.innerText").value_or("?").dump() << "\n"
-      << run.err();
-  ASSERT_TRUE(chrome.WaitFor(
-      s,
-      "(document.querySelector('#chart polyline.line')||{}).getAttribute && "
-      "document.querySelector('#chart polyline.line').getAttribute('points').split(' ')"
-      ".length >= 20",
-      20000))
-      << chrome
-             .Eval(s,
-                   "document.getElementById('chart').outerHTML.slice(0, 600) + ' | ' + "
-                   "document.getElementById('legend').textContent")
-             .value_or("?")
-             .dump();
-  ASSERT_TRUE(chrome.WaitFor(s, "document.getElementById('view').naturalWidth > 0", 20000));
-  ASSERT_TRUE(chrome.WaitFor(s, "document.querySelector('#rig td')", 10000));
-  std::this_thread::sleep_for(std::chrono::milliseconds(500));
 
-  // The distance on the page equals the JSONL line of the same frame (within 1 %).
-  auto shown = chrome.Eval(s,
-                           "(() => { const td = document.querySelector('#faces td.depth'); "
-                           "return {frame: Number(td.dataset.frame), text: td.textContent}; })()");
-  ASSERT_TRUE(shown);
-  auto points = chrome.Eval(
-      s, "document.querySelector('#chart polyline.line').getAttribute('points').split(' ').length");
-  const std::vector<uint8_t> png = chrome.Screenshot(s);
+  // One state of the page, once it shows a face, >= 20 chart points, a video frame and the rig.
+  std::string last;
+  auto state = chrome.PollValue(s, R"JS((() => {
+      const td = document.querySelector('#faces td.depth');
+      let points = 0;
+      for (const l of document.querySelectorAll('#chart polyline.line'))
+        points += l.getAttribute('points').trim().split(/\s+/).length;
+      const v = document.getElementById('view');
+      const rig = document.querySelector('#rig td');
+      const now = {face: !!td, points: points, video: v.naturalWidth, rig: !!rig,
+                   text: document.body.innerText.slice(0, 300)};
+      if (!td || points < 20 || !(v.naturalWidth > 0) || !rig) return {waiting: now};
+      return {frame: Number(td.dataset.frame), text: td.textContent, depth: td.dataset.depth,
+              points: points};
+    })())JS",
+                                120000, &last);
+  ASSERT_TRUE(state) << last << "\n" << run.err();
+  // The video region where the page puts it, then the screenshot.
   auto rect = chrome.Eval(s,
                           "(() => { const r = document.getElementById('view')"
                           ".getBoundingClientRect(); return [r.x, r.y, r.width, r.height]; })()");
+  const std::vector<uint8_t> png = chrome.Screenshot(s);
   run.Signal(SIGINT);
-  ASSERT_TRUE(run.Exited(15000));
+  ASSERT_TRUE(run.Exited(30000));
   EXPECT_EQ(run.exit_code(), 0) << run.err();
 
-  const uint64_t frame = (*shown)["frame"].get<uint64_t>();
-  const std::string text = (*shown)["text"];
-  const double on_page = std::stod(text);
+  // The distance on the page is the JSONL line of the same frame: shown within 1 %, and the
+  // number behind it is the printed one.
+  const uint64_t frame = (*state)["frame"].get<uint64_t>();
+  const std::string text = (*state)["text"];
   const auto lines = JsonlByFrame(run.out());
   ASSERT_TRUE(lines.count(frame)) << "frame " << frame << " not in the JSONL output";
   const auto& faces = lines.at(frame)["faces"];
-  ASSERT_FALSE(faces.empty());
+  ASSERT_FALSE(faces.empty()) << lines.at(frame).dump();
   const double printed = faces[0]["depth_m"].get<double>();
-  EXPECT_NEAR(on_page, printed, 0.01 * printed) << text << " vs " << printed;
-  EXPECT_GE(points->get<int>(), 20);
+  EXPECT_NEAR(std::stod(text), printed, 0.01 * printed) << text << " vs " << printed;
+  EXPECT_DOUBLE_EQ(std::stod((*state)["depth"].get<std::string>()), printed);
+  EXPECT_GE((*state)["points"].get<int>(), 20);
 
-  // The screenshot shows the annotated video where the page puts it: not blank.
-  ASSERT_FALSE(png.empty());
-  std::ofstream(ShotPath("web_run.png"), std::ios::binary)
-      .write(reinterpret_cast<const char*>(png.data()), static_cast<std::streamsize>(png.size()));
+  // The screenshot shows the annotated video where the page puts it: not blank, a box drawn.
+  ASSERT_FALSE(png.empty()) << chrome.last_error();
+  WriteShot("web_run.png", png);
   cv::Mat shot = cv::imdecode(png, cv::IMREAD_COLOR);
   ASSERT_FALSE(shot.empty());
   ASSERT_TRUE(rect && rect->size() == 4);
@@ -160,10 +166,12 @@ TEST_F(WebCli, DISABLED_RunPageShowsTheDistancesAChartAndTheAnnotatedVideo) {
   cv::Scalar mean, stddev;
   cv::meanStdDev(shot(r), mean, stddev);
   EXPECT_GT(stddev[0] + stddev[1] + stddev[2], 30.0) << "the video region is blank";
-  // The overlay's green box (0, 220, 0) is in the picture.
-  cv::Mat green;
+  // The overlay's face box: green (0, 220, 0) when detected, orange (0, 200, 255) when only
+  // tracked on that frame; the demo's picture is grey, so neither colour is there without it.
+  cv::Mat green, orange;
   cv::inRange(shot(r), cv::Scalar(0, 170, 0), cv::Scalar(90, 255, 90), green);
-  EXPECT_GT(cv::countNonZero(green), 200) << "no face box drawn";
+  cv::inRange(shot(r), cv::Scalar(0, 150, 200), cv::Scalar(90, 240, 255), orange);
+  EXPECT_GT(cv::countNonZero(green) + cv::countNonZero(orange), 200) << "no face box drawn";
 }
 
 // A calibration recording as a person holds the board: each of OpenCV's sample pairs three
@@ -279,59 +287,132 @@ TEST_F(WebCli, CalibrationAssistantCountsCalibratesAndNeverOverwritesUnasked) {
   EXPECT_EQ(fs::last_write_time(saved), mtime);
 
   const std::vector<uint8_t> png = chrome.Screenshot(s);
-  std::ofstream(ShotPath("web_calibration.png"), std::ios::binary)
-      .write(reinterpret_cast<const char*>(png.data()), static_cast<std::streamsize>(png.size()));
+  ASSERT_FALSE(png.empty()) << chrome.last_error();
+  WriteShot("web_calibration.png", png);
   rec.Signal(SIGINT);
   ASSERT_TRUE(rec.Exited(15000));
   EXPECT_EQ(rec.exit_code(), 0) << rec.err();
 }
 
-// The summary line's "N dropped".
-int Dropped(const std::string& err) {
-  const size_t p = err.find(" dropped");
-  if (p == std::string::npos) return -1;
-  size_t b = err.rfind(' ', p - 1);
-  return std::stoi(err.substr(b + 1, p - b - 1));
+// A number from the summary line: the one after `key` ("superseded 3", "p95 20.37").
+double SummaryValue(const std::string& err, const std::string& key) {
+  const std::regex re(key + " ([0-9.]+)");
+  std::smatch m;
+  return std::regex_search(err, m, re) ? std::stod(m[1].str()) : -1.0;
 }
 
-TEST_F(WebCli, TwoLiveViewClientsCostThePipelineNoPairs) {
-  const std::string cmd = StereodistBinary() + " run" + kDemoImages +
-                          " --pace realtime --format jsonl --http 127.0.0.1:0";
-  // Without clients first: on a machine too loaded to keep up even then, the claim cannot be
-  // tested.
-  auto alone =
-      RunCommand(StereodistBinary() + " run" + kDemoImages + " --pace realtime --format jsonl");
-  ASSERT_EQ(alone.exit_code, 0) << alone.err;
-  if (Dropped(alone.err) != 0) {
-    GTEST_SKIP() << "this machine drops pairs even without clients: " << alone.err;
-  }
-  Background run(cmd, dir_ / "run.out", dir_ / "run.err");
-  auto url = run.WaitForStderr("web page at " + kUrlPattern, 30000);
-  ASSERT_TRUE(url) << run.err();
-  std::atomic<int> parts[2] = {0, 0};
-  std::vector<std::thread> clients;
-  for (int i = 0; i < 2; ++i) {
-    clients.emplace_back([&, i] {
-      httplib::Client c("127.0.0.1", Port(*url));
-      std::string tail;
-      c.Get(i == 0 ? "/stream.mjpg" : "/stream.mjpg?side=both", [&](const char* d, size_t n) {
-        tail.append(d, n);
-        for (size_t p; (p = tail.find("--stereodistframe")) != std::string::npos;) {
-          ++parts[i];
-          tail.erase(0, p + 17);
-        }
-        if (tail.size() > 64) tail.erase(0, tail.size() - 64);
-        return true;
-      });
+// A live-view client: reads /stream.mjpg and notes each part's X-Frame-Id. After `keep` parts
+// it stops reading (a stalled client: the server's thread for it blocks once the socket
+// buffers fill) until `release`.
+struct StreamClient {
+  std::vector<uint64_t> ids;
+  std::mutex mutex;
+  void Run(int port, const std::string& path, int keep, const std::atomic<bool>* release) {
+    httplib::Client c("127.0.0.1", port);
+    c.set_read_timeout(60, 0);
+    std::string tail;
+    c.Get(path, [&](const char* d, size_t n) {
+      tail.append(d, n);
+      for (size_t p; (p = tail.find("X-Frame-Id: ")) != std::string::npos;) {
+        const size_t e = tail.find("\r\n", p);
+        if (e == std::string::npos) break;
+        std::lock_guard lock(mutex);
+        ids.push_back(std::stoull(tail.substr(p + 12, e - p - 12)));
+        tail.erase(0, e);
+      }
+      if (tail.size() > 256) tail.erase(0, tail.size() - 256);
+      int got;
+      {
+        std::lock_guard lock(mutex);
+        got = static_cast<int>(ids.size());
+      }
+      if (keep > 0 && got >= keep) {
+        while (!release->load()) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+        return false;
+      }
+      return !release->load();
     });
   }
-  ASSERT_TRUE(run.Exited(60000));
-  for (auto& t : clients) t.join();
+  // The id of the k-th part received (0 = first).
+  std::optional<uint64_t> Part(size_t k) {
+    std::lock_guard lock(mutex);
+    if (ids.size() <= k) return std::nullopt;
+    return ids[k];
+  }
+  size_t Count() {
+    std::lock_guard lock(mutex);
+    return ids.size();
+  }
+};
+
+// With two clients on the stream (one reading every part it is sent, one that stops reading
+// after its first), the pipeline drops no pair: every frame from the moment both clients
+// have a picture to the end of the run is in the JSONL output.
+//
+// Paced like a camera (--pace realtime: newest pair only), at 5 fps: the pipeline has 200 ms
+// per pair, where it needs ~10 ms (~55 ms on this 2-core host under a parallel build). The
+// page's work for a pair on the pipeline thread (OnResult) is a copy of the face list and
+// two hand-overs that never wait for a client (WebServerTest.StalledClientsNeverHoldUpThe-
+// Producer shows that without any timing); the pictures are drawn and encoded on the server's
+// threads. So a pair lost here means the page held the pipeline thread up, unless the host
+// itself was too slow: the test skips only when pairs were lost AND the pipeline's own
+// processing time per pair (the summary's p95, which excludes the result sink where the page
+// runs) exceeded half the 200 ms, i.e. the host, not the page, explains the loss.
+TEST_F(WebCli, TwoLiveViewClientsCostThePipelineNoPairs) {
+  constexpr double kIntervalMs = 200.0;  // --fps 5
+  Background run(StereodistBinary() + " run --left-images '" + kDemo + "/left_*.jpg' " +
+                     "--right-images '" + kDemo + "/right_*.jpg' --calib " + kDemo +
+                     "/calibration.yaml --fps 5 --pace realtime --max-frames 40 --format jsonl "
+                     "--http 127.0.0.1:0",
+                 dir_ / "run.out", dir_ / "run.err");
+  auto url = run.WaitForStderr("web page at " + kUrlPattern, 60000);
+  ASSERT_TRUE(url) << run.err();
+  std::atomic<bool> release{false};
+  StreamClient reading, stalled;
+  std::thread a([&] { reading.Run(Port(*url), "/stream.mjpg", 0, &release); });
+  std::thread b([&] { stalled.Run(Port(*url), "/stream.mjpg?side=both&width=1280", 1, &release); });
+  // The stalled client is let go once the last pair is printed (else the run's shutdown would
+  // wait for the server's write timeout on it, 5 s).
+  for (int i = 0; i < 1200 && !run.Exited(0) && run.err().find("summary:") == std::string::npos;
+       ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  release = true;
+  const bool ended = run.Exited(60000);
+  a.join();
+  b.join();
+  ASSERT_TRUE(ended) << run.err();
   EXPECT_EQ(run.exit_code(), 0) << run.err();
-  EXPECT_EQ(JsonlByFrame(run.out()).size(), 90u);
-  EXPECT_EQ(Dropped(run.err()), 0) << run.err();
-  EXPECT_GE(parts[0].load(), 5);
-  EXPECT_GE(parts[1].load(), 5);
+
+  const auto lines = JsonlByFrame(run.out());
+  // --max-frames counts the pairs read, so a pair superseded at the start (the first pair's
+  // processing is the slowest) leaves fewer than 40 lines.
+  ASSERT_GE(lines.size(), 30u) << run.err();
+  // Counted from the reading client's second picture on, once the stalled one has its first:
+  // both are on the stream and the pipeline is past its first pair (the slowest, the detector
+  // starting up; the pair after it can be superseded on a loaded host before anyone watches).
+  const auto second_a = reading.Part(1), first_b = stalled.Part(0);
+  ASSERT_TRUE(second_a && first_b) << "a client got no picture: " << run.err();
+  EXPECT_EQ(stalled.Count(), 1u);
+  const uint64_t from = std::max(*second_a, *first_b), to = lines.rbegin()->first;
+  // Both clients must have watched most of the run for the claim to mean something.
+  ASSERT_LE(from, 20u) << "the clients connected late (frame " << from << ")";
+  std::vector<uint64_t> lost;
+  for (uint64_t f = from; f <= to; ++f) {
+    if (!lines.count(f)) lost.push_back(f);
+  }
+  EXPECT_GE(reading.Count(), 5u) << "the reading client stopped getting pictures";
+  if (!lost.empty()) {
+    const double p95 = SummaryValue(run.err(), "p95");
+    if (p95 > kIntervalMs / 2) {
+      GTEST_SKIP() << lost.size() << " pairs lost, but the pipeline itself took p95 " << p95
+                   << " ms per pair of the " << kIntervalMs
+                   << " ms: this host is too loaded to tell: " << run.err();
+    }
+    ADD_FAILURE() << "pairs lost while two clients watched: " << ::testing::PrintToString(lost)
+                  << " (frames " << from << ".." << to << ")\n"
+                  << run.err();
+  }
 }
 
 }  // namespace

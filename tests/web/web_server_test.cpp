@@ -27,6 +27,25 @@ class Grey : public WebFrame {
   uint64_t id_;
 };
 
+// A large noisy frame (1920x1080: a JPEG of about a megabyte), so that a client that stops
+// reading fills the socket buffers after a few parts.
+class Noise : public WebFrame {
+ public:
+  explicit Noise(uint64_t id) : id_(id) {}
+  uint64_t id() const override { return id_; }
+  cv::Mat Render(ViewSide) const override {
+    static const cv::Mat noise = [] {
+      cv::Mat m(1080, 1920, CV_8UC3);
+      cv::randu(m, cv::Scalar::all(0), cv::Scalar::all(255));
+      return m;
+    }();
+    return noise;
+  }
+
+ private:
+  uint64_t id_;
+};
+
 constexpr const char* kToken = "0123456789abcdef0123";
 
 class WebServerTest : public ::testing::Test {
@@ -281,6 +300,76 @@ TEST_F(WebServerTest, StreamsJpegPartsAtMostAtTheConfiguredRateAndCapsClients) {
   EXPECT_LE(b, 60);
   EXPECT_NE(head.find("Content-Type: image/jpeg"), std::string::npos) << head;
   EXPECT_GT(w->frames().dropped(), 0u);
+}
+
+// Slow clients get fewer frames, never a stall: with both live-view clients and the event
+// client connected and not reading (their server threads blocked in a socket write), the
+// producer (the pipeline thread's calls) hands over 300 frames and 300 lines without waiting.
+// Nothing here depends on timing: a producer that waited for a client would never finish.
+TEST_F(WebServerTest, StalledClientsNeverHoldUpTheProducer) {
+  auto w = Make();
+  ASSERT_TRUE(w);
+  std::atomic<bool> release{false};
+  std::atomic<int> reading{0};
+  // Each client takes its first bytes, then reads nothing until released.
+  auto stalled = [&](const std::string& path) {
+    httplib::Client c("127.0.0.1", w->port());
+    c.set_read_timeout(60, 0);
+    bool first = true;
+    c.Get(path, [&](const char*, size_t) {
+      if (first) ++reading;
+      first = false;
+      while (!release) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      return false;
+    });
+  };
+  std::vector<std::thread> clients;
+  clients.emplace_back(stalled, "/stream.mjpg?width=1920");
+  clients.emplace_back(stalled, "/stream.mjpg?side=both&width=1920");
+  clients.emplace_back(stalled, "/api/events");
+  auto cleanup = [&] {
+    release = true;
+    w->Stop();
+    for (auto& t : clients) t.join();
+  };
+  const std::string line = "{\"pad\": \"" + std::string(2000, 'x') + "\"}";
+  // Offer frames until both live-view threads are stuck: a frame left untaken for a second
+  // (an idle stream thread takes a new frame within 1/stream_fps = 20 ms).
+  uint64_t id = 0;
+  bool stuck = false;
+  for (int i = 0; i < 60 && !stuck; ++i) {
+    const uint64_t dropped = w->frames().dropped();
+    w->frames().Put(std::make_shared<Noise>(++id));
+    w->events().Publish(line);
+    std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+    w->frames().Put(std::make_shared<Noise>(++id));
+    stuck = reading == 3 && w->frames().watchers() == 2 && w->frames().dropped() > dropped;
+  }
+  if (!stuck) {
+    cleanup();
+    FAIL() << "the live-view clients never stalled (" << reading << " reading, "
+           << w->jpeg_parts_sent() << " parts sent)";
+  }
+  const uint64_t dropped_before = w->frames().dropped();
+  std::atomic<bool> done{false};
+  std::thread producer([&] {
+    for (int i = 0; i < 300; ++i) {
+      if (w->frames().watched()) w->frames().Put(std::make_shared<Noise>(++id));
+      if (w->events().has_subscribers()) w->events().Publish(line);
+    }
+    done = true;
+  });
+  for (int i = 0; i < 3000 && !done; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_TRUE(done) << "the producer waited for a stalled client";
+  // The stalled threads took (almost) none of them: replaced in the slot, i.e. dropped for
+  // the view, not for the pipeline.
+  EXPECT_GE(w->frames().dropped() - dropped_before, 290u);
+  EXPECT_EQ(w->frames().watchers(), 2);
+  EXPECT_EQ(w->events().subscribers(), 1);
+  cleanup();
+  producer.join();
 }
 
 TEST_F(WebServerTest, EventsCarryEachPublishedLine) {

@@ -189,7 +189,8 @@ class Chromium {
     ::close(from[1]);
     to_ = to[1];
     from_ = from[0];
-    auto v = Call("Browser.getVersion", nlohmann::json::object(), "", 20000);
+    // A cold start on a loaded 2-core host (ctest -j2 beside a build) has taken over 20 s.
+    auto v = Call("Browser.getVersion", nlohmann::json::object(), "", 90000);
     if (!v) {
       *why = "chromium did not answer on --remote-debugging-pipe: " + ReadText(log).substr(0, 400);
       return false;
@@ -236,7 +237,11 @@ class Chromium {
   std::optional<nlohmann::json> Eval(const std::string& session, const std::string& expression) {
     auto r =
         Call("Runtime.evaluate", {{"expression", expression}, {"returnByValue", true}}, session);
-    if (!r || r->contains("exceptionDetails")) return std::nullopt;
+    if (!r) return std::nullopt;
+    if (r->contains("exceptionDetails")) {
+      last_error_ = (*r)["exceptionDetails"].dump().substr(0, 400);
+      return std::nullopt;
+    }
     const auto& v = (*r)["result"];
     return v.contains("value") ? v["value"] : nlohmann::json();
   }
@@ -252,8 +257,25 @@ class Chromium {
     return false;
   }
 
+  // Polls `expression` until it yields an object without the key "waiting" (it yields
+  // {waiting: what it has seen} until what it waits for is there, then the values to check),
+  // up to `timeout_ms`. All values come from one evaluation, so they describe one state of the
+  // page (no change between a wait and a read). On timeout returns nullopt and leaves the
+  // last answer (or error) in *last.
+  std::optional<nlohmann::json> PollValue(const std::string& session, const std::string& expression,
+                                          int timeout_ms, std::string* last) {
+    const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+    while (std::chrono::steady_clock::now() < end) {
+      auto v = Eval(session, expression);
+      if (v && v->is_object() && !v->contains("waiting")) return v;
+      if (last) *last = v ? v->dump() : "evaluation failed: " + last_error_;
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    }
+    return std::nullopt;
+  }
+
   std::vector<uint8_t> Screenshot(const std::string& session) {
-    auto r = Call("Page.captureScreenshot", {{"format", "png"}}, session, 20000);
+    auto r = Call("Page.captureScreenshot", {{"format", "png"}}, session, 60000);
     if (!r) return {};
     return Base64Decode((*r)["data"].get<std::string>());
   }

@@ -111,8 +111,9 @@ function drawChart() {
   const chart = $('chart');
   const W = 600, H = 240, L = 44, B = 18;
   chart.textContent = '';
-  let zmin = Infinity, zmax = -Infinity;
+  let zmin = Infinity, zmax = -Infinity, first = Infinity;
   for (const pts of history.values()) {
+    if (pts.length) first = Math.min(first, pts[0].t);
     for (const p of pts) {
       zmin = Math.min(zmin, p.z - 2 * p.s);
       zmax = Math.max(zmax, p.z + 2 * p.s);
@@ -121,8 +122,10 @@ function drawChart() {
   if (!isFinite(zmin)) return;
   const pad = Math.max(0.02, (zmax - zmin) * 0.08);
   zmin -= pad; zmax += pad;
-  const t1 = lastT, t0 = t1 - 60;
-  const X = t => L + (t - t0) / 60 * (W - L - 4);
+  // The last minute, or less while the run is younger (10 s at least), so a new run's line
+  // is not squeezed into the right edge.
+  const t1 = lastT, span = Math.min(60, Math.max(10, t1 - first)), t0 = t1 - span;
+  const X = t => L + (t - t0) / span * (W - L - 4);
   const Y = z => 4 + (zmax - z) / (zmax - zmin) * (H - B - 8);
   for (let k = 0; k <= 4; ++k) {
     const z = zmin + (zmax - zmin) * k / 4;
@@ -131,9 +134,10 @@ function drawChart() {
     label.textContent = z.toFixed(2) + ' m';
     chart.appendChild(label);
   }
-  for (let s = 0; s <= 60; s += 15) {
+  for (let k = 0; k <= 4; ++k) {
+    const s = span * k / 4;
     const label = svg('text', { x: X(t0 + s) - 8, y: H - 4 });
-    label.textContent = (s - 60) + ' s';
+    label.textContent = (s - span).toFixed(0) + ' s';
     chart.appendChild(label);
   }
   const legend = [];
