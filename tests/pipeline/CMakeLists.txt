@@ -1,6 +1,6 @@
 # Tests of module pipeline (and of `stereodist run`'s config file).
 stereodist_add_test(pipeline_test
-  SRCS output_test.cpp tracker_test.cpp runner_test.cpp
+  SRCS output_test.cpp tracker_test.cpp runner_test.cpp health_test.cpp
   DEPS stereodist_pipeline opencv_calib3d)
 
 stereodist_add_test(run_config_test

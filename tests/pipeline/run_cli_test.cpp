@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -208,6 +209,35 @@ TEST_F(RunCli, UndecodableFrameIsSkippedAndCounted) {
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(r.out.find("frame 3 "), std::string::npos) << "the broken pair must be skipped";
   EXPECT_NE(r.err.find("1 decode failures"), std::string::npos) << r.err;
+}
+
+TEST_F(RunCli, SwappedCameraFilesWarnOnceNamingTheLikelyCause) {
+  // The devices plugged in the other way round: each camera's frames are the other's. Faces
+  // are found, no disparity is ever valid, and the run says why instead of "no face" forever.
+  const fs::path copy = TempDir("swapped_files") / "session";
+  fs::remove_all(copy);
+  fs::copy(kSession, copy, fs::copy_options::recursive);
+  for (int i = 0; i < 60; ++i) {
+    char l[32], r[32];
+    std::snprintf(l, sizeof l, "left_%06d.jpg", i);
+    std::snprintf(r, sizeof r, "right_%06d.jpg", i);
+    fs::rename(copy / l, copy / "swap.tmp");
+    fs::rename(copy / r, copy / l);
+    fs::rename(copy / "swap.tmp", copy / r);
+  }
+  const Outcome swapped =
+      RunBinary({"run", "--replay", copy.string(), "--pace", "fast", "--max-frames", "60"});
+  EXPECT_EQ(swapped.exit_code, 0) << swapped.err;
+  const std::string warning = "gave a valid disparity in";
+  const size_t at = swapped.err.find(warning);
+  ASSERT_NE(at, std::string::npos) << swapped.err;
+  EXPECT_EQ(swapped.err.find(warning, at + 1), std::string::npos) << "once: " << swapped.err;
+  EXPECT_NE(swapped.err.find("cameras swapped"), std::string::npos) << swapped.err;
+  // The same frames the right way round: no warning.
+  const Outcome good =
+      RunBinary({"run", "--replay", kSession.string(), "--pace", "fast", "--max-frames", "60"});
+  EXPECT_EQ(good.exit_code, 0) << good.err;
+  EXPECT_EQ(good.err.find(warning), std::string::npos) << good.err;
 }
 
 TEST_F(RunCli, AnnotateWritesPicturesAndRefusesToOverwrite) {
