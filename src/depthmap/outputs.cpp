@@ -251,8 +251,45 @@ cv::Mat ColorizeDepth(const cv::Mat& depth_m, double near_m, double far_m) {
   return out;
 }
 
+namespace {
+
+// "name a b c ..." with the matrix's values row by row, full double precision.
+std::string MatrixComment(const char* name, const cv::Mat& m) {
+  std::string out = name;
+  if (m.empty()) return out + " (none)";
+  cv::Mat d;
+  m.convertTo(d, CV_64F);
+  char v[32];
+  for (int r = 0; r < d.rows; ++r) {
+    for (int col = 0; col < d.cols; ++col) {
+      std::snprintf(v, sizeof v, " %.17g", d.at<double>(r, col));
+      out += v;
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
 PointCloud DepthMapToPointCloud(const DepthMap& map) {
   PointCloud c;
+  char line[320];
+  std::snprintf(line, sizeof line,
+                "stereodist geometry: rectified left image %dx%d, focal_px %.17g, cx_px %.17g, "
+                "cy_px %.17g, baseline_m %.17g, doffs_px %.17g",
+                map.depth_m.cols, map.depth_m.rows, map.focal_px, map.cx_px, map.cy_px,
+                map.baseline_m, map.doffs_px);
+  c.comments.push_back(line);
+  c.comments.push_back(
+      "stereodist geometry: pixel (u, v) with depth Z is X = (u - cx_px) Z / focal_px, "
+      "Y = (v - cy_px) Z / focal_px; Z = focal_px baseline_m / (disparity - doffs_px)");
+  c.comments.push_back(
+      "stereodist geometry: " +
+      MatrixComment("R1 (left camera to rectified, row-major; camera = R1^T rectified)",
+                    map.rectification.R1));
+  c.comments.push_back(
+      "stereodist geometry: " +
+      MatrixComment("P1 (rectified projection, 3x4 row-major)", map.rectification.P1));
   for (int y = 0; y < map.depth_m.rows; ++y) {
     const float* z = map.depth_m.ptr<float>(y);
     for (int x = 0; x < map.depth_m.cols; ++x) {
@@ -270,17 +307,23 @@ std::string EncodePly(const PointCloud& cloud) {
       "ply\n"
       "format binary_little_endian 1.0\n"
       "comment stereodist depthmap: metres, rectified left camera frame "
-      "(X right, Y down, Z forward)\n"
-      "element vertex " +
-      std::to_string(cloud.xyz_m.size()) +
-      "\n"
-      "property float x\n"
-      "property float y\n"
-      "property float z\n"
-      "property uchar red\n"
-      "property uchar green\n"
-      "property uchar blue\n"
-      "end_header\n";
+      "(X right, Y down, Z forward)\n";
+  for (const std::string& comment : cloud.comments) {
+    // One header line each: a newline inside would end the comment and corrupt the header.
+    std::string one = comment;
+    std::replace(one.begin(), one.end(), '\n', ' ');
+    std::replace(one.begin(), one.end(), '\r', ' ');
+    out += "comment " + one + "\n";
+  }
+  out += "element vertex " + std::to_string(cloud.xyz_m.size()) +
+         "\n"
+         "property float x\n"
+         "property float y\n"
+         "property float z\n"
+         "property uchar red\n"
+         "property uchar green\n"
+         "property uchar blue\n"
+         "end_header\n";
   const size_t header = out.size();
   constexpr size_t kVertexBytes = 3 * sizeof(float) + 3;
   out.resize(header + kVertexBytes * cloud.xyz_m.size());
@@ -314,6 +357,7 @@ Result<PointCloud> DecodePly(const std::string& bytes, const std::string& where)
     int size;
   };
   std::vector<Prop> props;
+  std::vector<std::string> cloud_comments;
   auto type_size = [](const std::string& t) {
     if (t == "char" || t == "uchar" || t == "int8" || t == "uint8") return 1;
     if (t == "short" || t == "ushort" || t == "int16" || t == "uint16") return 2;
@@ -328,7 +372,11 @@ Result<PointCloud> DecodePly(const std::string& bytes, const std::string& where)
     std::istringstream ls(line);
     std::string kw;
     ls >> kw;
-    if (kw == "format") {
+    if (kw == "comment") {
+      if (line.size() > 8 && line.rfind("comment stereodist depthmap:", 0) != 0) {
+        cloud_comments.push_back(line.substr(8));
+      }
+    } else if (kw == "format") {
       ls >> format;
     } else if (kw == "element") {
       std::string name;
@@ -379,6 +427,7 @@ Result<PointCloud> DecodePly(const std::string& bytes, const std::string& where)
                    std::to_string(body_bytes) + " bytes after the header");
   }
   PointCloud c;
+  c.comments = std::move(cloud_comments);
   c.xyz_m.reserve(static_cast<size_t>(count));
   std::vector<double> v(props.size());
   if (format == "ascii") {

@@ -104,6 +104,24 @@ cv::Mat CheckPfmAndPly(const std::string& prefix, const StereoCalibration& calib
     }
   }
   EXPECT_EQ(k, cloud->xyz_m.size()) << "one point per valid disparity";
+  // The header says the geometry the points are in, so a user can map them back to pixels.
+  double hf = 0, hcx = 0, hcy = 0, hb = 0, hdoffs = 1e9;
+  int hw = 0, hh = 0;
+  for (const std::string& c : cloud->comments) {
+    std::sscanf(c.c_str(),
+                "stereodist geometry: rectified left image %dx%d, focal_px %lf, cx_px %lf, "
+                "cy_px %lf, baseline_m %lf, doffs_px %lf",
+                &hw, &hh, &hf, &hcx, &hcy, &hb, &hdoffs);
+  }
+  EXPECT_EQ(cv::Size(hw, hh), calib.image_size);
+  EXPECT_NEAR(hf, f, 1e-9 * f);
+  EXPECT_NEAR(hcx, cx, 1e-9);
+  EXPECT_NEAR(hcy, cy, 1e-9);
+  EXPECT_NEAR(hb, b, 1e-12);
+  EXPECT_NEAR(hdoffs, doffs, 1e-9);
+  EXPECT_TRUE(std::any_of(cloud->comments.begin(), cloud->comments.end(), [](const auto& c) {
+    return c.rfind("stereodist geometry: R1 ", 0) == 0 && c.find("(none)") == std::string::npos;
+  }));
   EXPECT_EQ(mismatches, 0u);
   EXPECT_EQ(cloud->rgb.size(), cloud->xyz_m.size());
   // The 16-bit depth PNG agrees with the PFM where both are valid.

@@ -135,7 +135,10 @@ TEST(Ply, BinaryRoundTrip) {
   PointCloud c;
   c.xyz_m = {{0.1f, -0.2f, 1.5f}, {1, 2, 3}};
   c.rgb = {{255, 0, 10}, {1, 2, 3}};
+  c.comments = {"stereodist geometry: focal_px 600", "two\nlines"};
   std::string bytes = EncodePly(c);
+  EXPECT_NE(bytes.find("\ncomment stereodist geometry: focal_px 600\n"), std::string::npos);
+  EXPECT_NE(bytes.find("\ncomment two lines\n"), std::string::npos) << "one header line each";
   EXPECT_EQ(bytes.rfind("ply\nformat binary_little_endian 1.0\n", 0), 0u);
   EXPECT_NE(bytes.find("element vertex 2\n"), std::string::npos);
   Result<PointCloud> back = DecodePly(bytes, "t.ply");
@@ -145,6 +148,8 @@ TEST(Ply, BinaryRoundTrip) {
   EXPECT_EQ(back->xyz_m[1], c.xyz_m[1]);
   EXPECT_EQ(back->rgb[0], c.rgb[0]);
   EXPECT_EQ(back->rgb[1], c.rgb[1]);
+  EXPECT_EQ(back->comments,
+            (std::vector<std::string>{"stereodist geometry: focal_px 600", "two lines"}));
 }
 
 TEST(Ply, ReadsAsciiAndRejectsWhatItCannotRead) {

@@ -32,17 +32,20 @@ cv::Mat ColorizeDepth(const cv::Mat& depth_m, double near_m = 0.0, double far_m 
 // A point cloud: X Y Z metres in the rectified left camera frame and 8-bit colour.
 struct PointCloud {
   std::vector<cv::Point3f> xyz_m;
-  std::vector<cv::Vec3b> rgb;  // red, green, blue
+  std::vector<cv::Vec3b> rgb;         // red, green, blue
+  std::vector<std::string> comments;  // PLY header comments, one line each (no newline)
 };
 
-// Valid pixels of `map` as points, coloured from the rectified left image.
+// Valid pixels of `map` as points, coloured from the rectified left image. The comments say
+// the rectified geometry the points are in (image size, focal_px, cx_px, cy_px, baseline_m,
+// doffs_px, R1 and P1), so a user can map points back to pixels and to the left camera.
 PointCloud DepthMapToPointCloud(const DepthMap& map);
 
-// Binary little-endian PLY 1.0: vertex x y z (float) red green blue (uchar). MeshLab and
-// CloudCompare read it.
+// Binary little-endian PLY 1.0: vertex x y z (float) red green blue (uchar), the cloud's
+// comments in the header. MeshLab and CloudCompare read it.
 std::string EncodePly(const PointCloud& cloud);
 // Reads a vertex-only PLY (ascii or binary_little_endian) with float or double x y z and
-// optional uchar red green blue. Errors name `where`.
+// optional uchar red green blue; header comments are kept. Errors name `where`.
 Result<PointCloud> DecodePly(const std::string& bytes, const std::string& where);
 Result<PointCloud> ReadPly(const std::filesystem::path& path);
 
