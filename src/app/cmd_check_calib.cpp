@@ -21,6 +21,8 @@
 #include "stereodist/calib/collect.h"
 #include "stereodist/calib/epipolar.h"
 #include "stereodist/io/calibration.h"
+#include "stereodist/pipeline/face_pipeline.h"
+#include "stereodist/pipeline/output.h"
 
 namespace stereodist {
 
@@ -108,7 +110,22 @@ void RunCheck(CheckArgs a, int* exit_code) {
   int measured = 0, board_pairs = 0, feature_pairs = 0;
   uint64_t seen = 0;
   const DetectorOptions det = OfflineDetectorOptions();
-  while (measured < a.pairs && !stop.IsSignalled()) {
+  // The timestamps' offset (sync, issue 9) from faces moving sideways: the face pipeline on
+  // every pair; past --pairs only while a face is in view and the offset is not yet estimated
+  // (at most kOffsetPairs pairs). Without a cascade there is no estimate, and no error.
+  constexpr uint64_t kOffsetPairs = 600;
+  PipelineOptions face_options;
+  face_options.detect.min_face_px = 0;  // from the depth range, as `run` does
+  face_options.detect.max_face_px = 0;
+  face_options.sync.mode = SyncMode::kExtrapolate;
+  auto face_pipeline = FacePipeline::Create(*calib, face_options);
+  uint64_t face_pairs = 0;
+  auto want_offset = [&] {
+    if (!face_pipeline || seen >= kOffsetPairs) return false;
+    const TimeOffsetEstimate& o = (*face_pipeline)->time_offset();
+    return face_pairs + 30 > seen && !o.determined;  // faces in view lately
+  };
+  while ((measured < a.pairs || want_offset()) && !stop.IsSignalled()) {
     auto next = (*source)->Next(2000);
     if (!next) {
       ErrorCode c = next.error().code;
@@ -121,6 +138,11 @@ void RunCheck(CheckArgs a, int* exit_code) {
       return Fail(exit_code,
                   MakeError(s.error().code, s.error().message + " (--calib " + a.calib + ")"));
     }
+    if (face_pipeline) {
+      auto fr = (*face_pipeline)->Process(*next);
+      if (fr && !fr->faces.empty()) ++face_pairs;
+    }
+    if (measured >= a.pairs) continue;  // only the offset still wanted
     std::vector<double> d;
     if (board) {
       ChessboardDetection l = DetectChessboard(next->left.gray, *board, det);
@@ -157,6 +179,9 @@ void RunCheck(CheckArgs a, int* exit_code) {
                          "in view)");
   }
   const bool by_board = board_pairs > 0;
+  // Reported when faces were seen.
+  std::optional<TimeOffsetEstimate> offset;
+  if (face_pipeline && face_pairs > 0) offset = (*face_pipeline)->time_offset();
   // Thresholds on mean |dy|: board corners are located to ~0.05 px, matched features only to
   // ~0.3 px, so their bands differ.
   double ok_px = a.ok_given ? a.ok_px : (by_board ? 0.3 : 0.5);
@@ -198,6 +223,12 @@ void RunCheck(CheckArgs a, int* exit_code) {
                         {"verdict", verdict},
                         {"advice", advice},
                         {"notes", notes}};
+    if (offset) {
+      j["time_offset_ms"] = {{"value", offset->offset_ms},
+                             {"sigma", offset->sigma_ms},
+                             {"state", TimeOffsetStateName(*offset)},
+                             {"samples", offset->samples}};
+    }
     out = j.dump() + "\n";
   } else {
     out += fmt::sprintf("check-calib: %s against %s\n", a.calib.c_str(),
@@ -210,6 +241,17 @@ void RunCheck(CheckArgs a, int* exit_code) {
     out += fmt::sprintf("signed dy bias   %+.3f px (y_left - y_right)\n", st.mean_signed_px);
     out += fmt::sprintf("thresholds       OK <= %.2f px < DEGRADED <= %.2f px < RECALIBRATE\n",
                         ok_px, fail_px);
+    if (offset && offset->determined) {
+      out += fmt::sprintf(
+          "time offset      %+.2f ms +- %.2f (right stamps' skew minus the true skew, from %d face "
+          "measurements; store it as time_offset_ms in the calibration file)\n",
+          offset->offset_ms, offset->sigma_ms, offset->samples);
+    } else if (offset) {
+      out += fmt::sprintf(
+          "time offset      not determined (%d face measurements; needs a face moving "
+          "sideways for about 3 s)\n",
+          offset->samples);
+    }
     for (const auto& n : notes) out += fmt::sprintf("note: %s\n", n.c_str());
     out += fmt::sprintf("verdict: %s: %s\n", verdict.c_str(), advice.c_str());
   }

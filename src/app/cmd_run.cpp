@@ -2,6 +2,7 @@
 // from a frame source and prints one line per pair on stdout.
 #include <cstdio>
 #include <filesystem>
+#include <fmt/format.h>
 #include <memory>
 #include <opencv2/core.hpp>
 #include <string>
@@ -16,7 +17,6 @@
 #include "stereodist/io/calibration.h"
 #include "stereodist/pipeline/annotate.h"
 #include "stereodist/pipeline/face_pipeline.h"
-#include "stereodist/pipeline/health.h"
 #include "stereodist/pipeline/output.h"
 #include "stereodist/pipeline/runner.h"
 #include "stereodist/web/run_monitor.h"
@@ -139,7 +139,13 @@ int Run(const RunFlags& f) {
   auto calib = LoadCalibration(*calib_path);
   if (!calib) return Fail(calib.error());
   if (config.run.opencv_threads > 0) cv::setNumThreads(config.run.opencv_threads);
-  auto pipeline = FacePipeline::Create(*calib, config.pipeline);
+  // The timestamps' offset stored with the calibration (time_offset_ms) is used unless the
+  // config fixes one (sync.time_offset_ms: a number).
+  PipelineOptions pipeline_options = config.pipeline;
+  if (!pipeline_options.sync.time_offset_ms && calib->time_offset_ms) {
+    pipeline_options.sync.time_offset_ms = calib->time_offset_ms;
+  }
+  auto pipeline = FacePipeline::Create(*calib, pipeline_options);
   if (!pipeline) return Fail(pipeline.error());
   if (!f.annotate.empty()) {
     if (Status s = PrepareAnnotateDir(f.annotate, f.force); !s) return Fail(s.error());
@@ -164,19 +170,29 @@ int Run(const RunFlags& f) {
   const bool publish_jsonl = (*service)->mqtt() != nullptr;
   bool ready = false;
   bool annotate_failed = false;
-  DisparityHealthWatch health;
+  // JSONL with sync on: a time offset event first, at once when it is put to use (or fixed),
+  // and every 2 s while it changes.
+  std::string offset_printed, offset_state;
+  int64_t offset_event_ns = 0;
   auto sink = [&](const FrameResult& r) -> Status {
     // A closed or full stdout (| head, > /dev/full) ends the run with "stdout: ..." and exit 1.
     const std::string line = FormatResult(r, *format);
     if (Status s = WriteStdoutLine(line); !s) return s;
+    if (*format == OutputFormat::kJsonl && r.sync_mode != SyncMode::kOff) {
+      const TimeOffsetEstimate& o = r.time_offset;
+      const std::string now =
+          fmt::format("{:.3f} {:.3f} {}", o.offset_ms, o.sigma_ms, TimeOffsetStateName(o));
+      if (offset_printed.empty() || offset_state != TimeOffsetStateName(o) ||
+          (now != offset_printed && r.t_ns - offset_event_ns >= 2'000'000'000)) {
+        if (Status s = WriteStdoutLine(FormatTimeOffsetEvent(r)); !s) return s;
+        offset_printed = now;
+        offset_state = TimeOffsetStateName(o);
+        offset_event_ns = r.t_ns;
+      }
+    }
     if (!ready) {
       (*service)->Ready();  // the first pair: both cameras stream, or the replay is open
       ready = true;
-    }
-    if (health.Observe(r)) {
-      spdlog::warn("{}", NoDisparityWarning(health.pairs(), health.measured(), po.depth.min_m,
-                                            po.depth.max_m, (*pipeline)->min_disparity_px(),
-                                            (*pipeline)->max_disparity_px()));
     }
     (*service)->OnPair(r, publish_jsonl ? FormatJsonl(r) : std::string());
     if (page) page->OnResult(r, *format == OutputFormat::kJsonl ? &line : nullptr);
@@ -198,6 +214,12 @@ int Run(const RunFlags& f) {
   if (!summary) return Fail(summary.error());
   const char* info = JournalPrefix(spdlog::level::info);
   std::fprintf(stderr, "%s%s\n", info, FormatSummary(*summary).c_str());
+  if (po.sync.mode != SyncMode::kOff) {
+    const TimeOffsetEstimate& o = (*pipeline)->time_offset();
+    std::fprintf(stderr, "%ssync: mode %s, time_offset_ms %.3f +- %.3f (%s, %d face samples)\n",
+                 info, SyncModeName(po.sync.mode), o.offset_ms, o.sigma_ms, TimeOffsetStateName(o),
+                 o.samples);
+  }
   if (const std::string s = (*service)->Summary(); !s.empty())
     std::fprintf(stderr, "%s%s\n", info, s.c_str());
   if (summary->error) return Fail(*summary->error);

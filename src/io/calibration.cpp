@@ -20,7 +20,7 @@ double StereoCalibration::BaselineM() const {
 namespace {
 
 const char* kMatrixKeys[] = {"M1", "D1", "M2", "D2", "R", "T", "R1", "R2", "P1", "P2", "Q"};
-const char* kMetaSkip[] = {"image_width", "image_height", "units"};
+const char* kMetaSkip[] = {"image_width", "image_height", "units", "time_offset_ms"};
 
 std::string Shape(const cv::Mat& m) {
   return std::to_string(m.rows) + "x" + std::to_string(m.cols);
@@ -295,6 +295,18 @@ Result<StereoCalibration> LoadCalibrationKeys(const cv::FileStorage& fs, const s
                          "left of the left one (cameras swapped?); calibrate again");
   }
 
+  // Optional: the right timestamps' constant error (ms), for sync (README, sync).
+  if (const cv::FileNode n = fs["time_offset_ms"]; !n.empty()) {
+    if (!n.isReal() && !n.isInt()) {
+      return MakeError(ErrorCode::kCorrupt, file + ": key 'time_offset_ms' must be a number (ms)");
+    }
+    const double v = static_cast<double>(n);
+    if (!(std::abs(v) <= 1000)) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       file + ": key 'time_offset_ms' must be within +-1000 ms");
+    }
+    c.time_offset_ms = v;
+  }
   for (cv::FileNodeIterator it = fs.root().begin(); it != fs.root().end(); ++it) {
     cv::FileNode n = *it;
     std::string name = n.name();
@@ -337,6 +349,7 @@ std::string CalibrationToYaml(const StereoCalibration& c) {
   for (int i = 0; i < 11; ++i) {
     if (!mats[i]->empty()) fs << kMatrixKeys[i] << *mats[i];
   }
+  if (c.time_offset_ms) fs << "time_offset_ms" << *c.time_offset_ms;
   for (const auto& [k, v] : c.metadata) fs << k << v;
   return fs.releaseAndGetString();
 }

@@ -49,6 +49,7 @@ std::string FormatJsonl(const FrameResult& r) {
   std::string s = Fmt("{\"frame\": %llu, \"t_ns\": %lld, \"skew_ms\": ",
                       static_cast<unsigned long long>(r.frame), static_cast<long long>(r.t_ns));
   s += Num(r.skew_ms, 3) + ", \"faces\": [";
+  const bool sync = r.sync_mode != SyncMode::kOff;
   for (size_t i = 0; i < r.faces.size(); ++i) {
     const FaceMeasurement& f = r.faces[i];
     if (i) s += ", ";
@@ -57,9 +58,40 @@ std::string FormatJsonl(const FrameResult& r) {
     s += "\"disparity_px\": " + Num(f.disparity_px, 3) + ", \"depth_m\": " + Num(f.depth_m, 4) +
          ", \"sigma_m\": " + Num(f.sigma_m, 4) + ", \"xyz_m\": [" + Num(f.xyz_m[0], 4) + ", " +
          Num(f.xyz_m[1], 4) + ", " + Num(f.xyz_m[2], 4) +
-         "], \"confidence\": " + Num(f.confidence, 2) + "}";
+         "], \"confidence\": " + Num(f.confidence, 2);
+    if (sync) {
+      s += ", \"raw_disparity_px\": " + Num(f.raw_disparity_px, 3) +
+           ", \"sync_correction_px\": " + Num(f.sync_correction_px, 3) +
+           ", \"sync_sigma_px\": " + Num(f.sync_sigma_px, 3) +
+           ", \"right_velocity_px_s\": " + Num(f.right_velocity_px_s, 1) +
+           ", \"compensated\": " + (f.compensated ? "true" : "false");
+    }
+    s += "}";
   }
-  return s + "]}";
+  s += "]";
+  if (sync) {
+    const TimeOffsetEstimate& o = r.time_offset;
+    s += ", \"sync_skew_ms\": " + Num(r.sync_skew_ms, 3) +
+         ", \"delayed\": " + (r.delayed ? "true" : "false") +
+         ", \"time_offset_ms\": " + Num(o.offset_ms, 3) +
+         ", \"time_offset_sigma_ms\": " + Num(o.sigma_ms, 3) + ", \"time_offset_state\": \"" +
+         TimeOffsetStateName(o) + "\"";
+  }
+  return s + "}";
+}
+
+const char* TimeOffsetStateName(const TimeOffsetEstimate& o) {
+  if (o.fixed) return "fixed";
+  return o.determined ? "estimated" : "estimating";
+}
+
+std::string FormatTimeOffsetEvent(const FrameResult& r) {
+  const TimeOffsetEstimate& o = r.time_offset;
+  return Fmt("{\"event\": \"time_offset\", \"frame\": %llu, \"t_ns\": %lld, ",
+             static_cast<unsigned long long>(r.frame), static_cast<long long>(r.t_ns)) +
+         "\"time_offset_ms\": " + Num(o.offset_ms, 3) +
+         ", \"time_offset_sigma_ms\": " + Num(o.sigma_ms, 3) + ", \"time_offset_state\": \"" +
+         TimeOffsetStateName(o) + "\", \"samples\": " + std::to_string(o.samples) + "}";
 }
 
 std::string FormatResult(const FrameResult& result, OutputFormat format) {

@@ -3,12 +3,17 @@
 #include "stereodist/pipeline/sync.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <opencv2/imgproc.hpp>
 
+#include "stereodist/io/calibration.h"
 #include "stereodist/pipeline/face_pipeline.h"
+#include "stereodist/pipeline/output.h"
 #include "stereodist/stereo/face_motion.h"
 
 namespace stereodist {
@@ -176,6 +181,103 @@ TEST(FaceMotion, MatchesKnownShiftAndScale) {
       MatchFaceBetweenFrames(tex, tex, cv::Rect2d(600, 10, 120, 130), {0, 0}, FaceMotionOptions{})
           .status,
       FaceMotionStatus::kOutsideImage);
+}
+
+}  // namespace
+}  // namespace stereodist
+
+namespace stereodist {
+namespace {
+
+FrameResult SyncedResult(SyncMode mode) {
+  FrameResult r;
+  r.frame = 12;
+  r.t_ns = 400000000;
+  r.skew_ms = 8.25;
+  r.sync_mode = mode;
+  r.sync_skew_ms = 8.1;
+  r.time_offset.offset_ms = 0.0;
+  r.time_offset.sigma_ms = 0.0;
+  r.time_offset.samples = 40;
+  FaceMeasurement f;
+  f.id = 1;
+  f.box = cv::Rect2d(100, 80, 60, 60);
+  f.disparity_px = 41.234;
+  f.depth_m = 0.874;
+  f.sigma_m = 0.006;
+  f.xyz_m = {-0.052, 0.021, 0.874};
+  f.confidence = 0.93;
+  f.raw_disparity_px = 41.634;
+  f.sync_correction_px = -0.4;
+  f.sync_sigma_px = 0.012;
+  f.right_velocity_px_s = -49.4;
+  f.compensated = true;
+  r.faces.push_back(f);
+  return r;
+}
+
+// The JSONL contract: sync keys only with sync on, after the existing ones; off is today's line.
+TEST(SyncOutput, JsonlKeysComeAfterTheExistingOnes) {
+  const std::string today =
+      "{\"frame\": 12, \"t_ns\": 400000000, \"skew_ms\": 8.250, \"faces\": [{\"id\": 1, \"box\": "
+      "[100, 80, 60, 60], \"disparity_px\": 41.234, \"depth_m\": 0.8740, \"sigma_m\": 0.0060, "
+      "\"xyz_m\": [-0.0520, 0.0210, 0.8740], \"confidence\": 0.93";
+  EXPECT_EQ(FormatJsonl(SyncedResult(SyncMode::kOff)), today + "}]}");
+  EXPECT_EQ(FormatJsonl(SyncedResult(SyncMode::kInterpolate)),
+            today +
+                ", \"raw_disparity_px\": 41.634, \"sync_correction_px\": -0.400, "
+                "\"sync_sigma_px\": 0.012, \"right_velocity_px_s\": -49.4, \"compensated\": "
+                "true}], \"sync_skew_ms\": 8.100, \"delayed\": false, \"time_offset_ms\": 0.000, "
+                "\"time_offset_sigma_ms\": 0.000, \"time_offset_state\": \"estimating\"}");
+  // The text line does not change with sync.
+  EXPECT_EQ(FormatText(SyncedResult(SyncMode::kInterpolate)),
+            FormatText(SyncedResult(SyncMode::kOff)));
+  FrameResult fixed = SyncedResult(SyncMode::kExtrapolate);
+  fixed.time_offset.offset_ms = 7.93;
+  fixed.time_offset.sigma_ms = 0.24;
+  fixed.time_offset.determined = true;
+  EXPECT_EQ(FormatTimeOffsetEvent(fixed),
+            "{\"event\": \"time_offset\", \"frame\": 12, \"t_ns\": 400000000, \"time_offset_ms\": "
+            "7.930, \"time_offset_sigma_ms\": 0.240, \"time_offset_state\": \"estimated\", "
+            "\"samples\": 40}");
+  fixed.time_offset.fixed = true;
+  EXPECT_STREQ(TimeOffsetStateName(fixed.time_offset), "fixed");
+}
+
+// The calibration file's optional time_offset_ms: read, written when set, checked.
+TEST(SyncCalibrationKey, TimeOffsetIsReadWrittenAndChecked) {
+  const std::filesystem::path demo =
+      std::filesystem::path(STEREODIST_SOURCE_DIR) / "config/demo/calibration.yaml";
+  auto calib = LoadCalibration(demo);
+  ASSERT_TRUE(calib) << calib.error().message;
+  EXPECT_FALSE(calib->time_offset_ms);
+  EXPECT_EQ(CalibrationToYaml(*calib).find("time_offset_ms"), std::string::npos);
+  calib->time_offset_ms = 1.25;
+  const std::string yaml = CalibrationToYaml(*calib);
+  EXPECT_NE(yaml.find("time_offset_ms: 1.25"), std::string::npos) << yaml;
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() /
+                                    ("stereodist_sync_calib_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  ASSERT_TRUE(SaveCalibration(dir / "c.yaml", *calib, true));
+  auto back = LoadCalibration(dir / "c.yaml");
+  ASSERT_TRUE(back) << back.error().message;
+  ASSERT_TRUE(back->time_offset_ms);
+  EXPECT_DOUBLE_EQ(*back->time_offset_ms, 1.25);
+  EXPECT_EQ(back->metadata.count("time_offset_ms"), 0u);
+  for (const char* bad : {"\"soon\"", "5000"}) {
+    std::string text = yaml;
+    const size_t at = text.find("time_offset_ms: ");
+    text.replace(at, text.find('\n', at) - at, std::string("time_offset_ms: ") + bad);
+    {
+      std::ofstream out(dir / "bad.yaml");
+      out << text;
+    }
+    auto r = LoadCalibration(dir / "bad.yaml");
+    ASSERT_FALSE(r) << bad;
+    EXPECT_NE(r.error().message.find("time_offset_ms"), std::string::npos)
+        << bad << ": " << r.error().message;
+  }
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

@@ -115,7 +115,16 @@ int main(int argc, char** argv) {
   app.add_option("--search-scale-factor", po.detect.search_scale_factor,
                  "Pyramid step of the full search");
   app.add_option("--max-depth", po.depth.max_m, "m, farthest face");
+  std::string sync_mode = "off";
+  app.add_option("--sync", sync_mode,
+                 "sync.mode: off, extrapolate or interpolate (Process: a pair never waits)");
   CLI11_PARSE(app, argc, argv);
+  if (auto m = sd::ParseSyncMode(sync_mode)) {
+    po.sync.mode = *m;
+  } else {
+    std::fprintf(stderr, "--sync: %s\n", m.error().message.c_str());
+    return 2;
+  }
   cv::setNumThreads(threads);
 
   auto session = sd::ReadSession(replay);
@@ -145,6 +154,7 @@ int main(int argc, char** argv) {
 
   // --- The pipeline.
   std::vector<double> total, cpu, rect, det, disp, other, rect_cpu, det_cpu, disp_cpu;
+  std::vector<double> sync_cpu_per_face;  // ms, pairs with faces: sync CPU / faces
   Errors ours;
   for (int pass = 0; pass < repeat; ++pass) {
     auto pipeline = sd::FacePipeline::Create(*calib, po);
@@ -168,6 +178,9 @@ int main(int argc, char** argv) {
       rect_cpu.push_back(r->times.rectify_cpu_ns * 1e-6);
       det_cpu.push_back(r->times.detect_cpu_ns * 1e-6);
       disp_cpu.push_back(r->times.disparity_cpu_ns * 1e-6);
+      if (!r->faces.empty()) {
+        sync_cpu_per_face.push_back(r->times.sync_cpu_ns * 1e-6 / r->faces.size());
+      }
       if (pass == 0) {
         std::vector<std::pair<cv::Rect2d, double>> faces;
         std::vector<double> sigmas;
@@ -194,6 +207,13 @@ int main(int argc, char** argv) {
       "disparity %.2f / %.2f\n",
       Median(rect_cpu), Mean(rect_cpu), Median(det_cpu), Mean(det_cpu), Median(disp_cpu),
       Mean(disp_cpu));
+  if (po.sync.mode != sd::SyncMode::kOff && !sync_cpu_per_face.empty()) {
+    std::printf(
+        "  sync (%s) CPU per face pair: median %.3f ms, mean %.3f, p95 %.3f (%zu pairs with "
+        "faces)\n",
+        sd::SyncModeName(po.sync.mode), Median(sync_cpu_per_face), Mean(sync_cpu_per_face),
+        Quantile(sync_cpu_per_face, 0.95), sync_cpu_per_face.size());
+  }
   ours.Print("pipeline");
   if (skip_naive) return 0;
 

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <map>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <string>
 
 #include "stereodist/base/result.h"
@@ -27,6 +28,10 @@ struct StereoCalibration {
   cv::Size image_size;
   // Free metadata written as extra keys (date, board, square_mm, rms, camera ids, ...).
   std::map<std::string, std::string> metadata;
+  // Optional key time_offset_ms: the right timestamps' constant error (right stamp skew minus
+  // true skew, ms) for sync; `calibrate` does not set it, `run` uses it unless the config
+  // fixes sync.time_offset_ms.
+  std::optional<double> time_offset_ms;
 
   // Rectified focal length (px) and baseline (m), from P1/P2.
   double FocalPx() const;

@@ -23,7 +23,20 @@ std::string FormatText(const FrameResult& result);
 //   {"frame": 12, "t_ns": 400000000, "skew_ms": 0.0, "faces": [{"id": 1, "box": [x, y, w, h],
 //    "disparity_px": 41.23, "depth_m": 0.874, "sigma_m": 0.006, "xyz_m": [-0.052, 0.021, 0.874],
 //    "confidence": 0.93}]}
+// With sync.mode not off, each face also has (after those) "raw_disparity_px",
+// "sync_correction_px" (added to it), "sync_sigma_px", "right_velocity_px_s", "compensated",
+// and the pair (after "faces") "sync_skew_ms" (the skew the measurement used), "delayed"
+// (interpolate: waited for the next right frame), "time_offset_ms", "time_offset_sigma_ms",
+// "time_offset_state" ("fixed", "estimated": in use, "estimating": not yet in use).
 std::string FormatJsonl(const FrameResult& result);
+
+// "fixed", "estimated" or "estimating" (see FormatJsonl).
+const char* TimeOffsetStateName(const TimeOffsetEstimate& offset);
+
+// The time offset status event (a JSONL line told from frame lines by its "event" key):
+//   {"event": "time_offset", "frame": 90, "t_ns": 3000000000, "time_offset_ms": 7.93,
+//    "time_offset_sigma_ms": 0.24, "time_offset_state": "estimated", "samples": 90}
+std::string FormatTimeOffsetEvent(const FrameResult& result);
 
 std::string FormatResult(const FrameResult& result, OutputFormat format);
 
