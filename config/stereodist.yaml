@@ -54,6 +54,8 @@ tracker:
   box_smoothing: 0.0       # 0..1; weight of the prediction in the reported box (0 = detector's box)
   follow_frames: 4         # frames; a face is followed by whole-face matching this long between Haar runs near it (0 = Haar every frame)
   follow_min_zncc: 0.8     # correlation; a weaker match is re-anchored by Haar at once
+  follow_inner_width_px: 40  # px; the followed inner face is matched at a scale where it is at most this wide
+  follow_max_shift_frac: 0.2 # fraction of box width; search around the predicted motion when following
   coast_confidence: 0.7    # factor; confidence multiplier per frame a face is reported undetected
 
 filter:

@@ -166,6 +166,8 @@ const std::vector<Key>& Keys() {
       SD_KEY("tracker.box_smoothing", pipeline.tracker.box_smoothing),
       SD_KEY("tracker.follow_frames", pipeline.tracker.follow_frames),
       SD_KEY("tracker.follow_min_zncc", pipeline.tracker.follow_min_zncc),
+      SD_KEY("tracker.follow_inner_width_px", pipeline.tracker.follow_inner_width_px),
+      SD_KEY("tracker.follow_max_shift_frac", pipeline.tracker.follow_max_shift_frac),
       SD_KEY("tracker.coast_confidence", pipeline.coast_confidence),
       SD_KEY("filter.enabled", pipeline.filter.enabled),
       SD_KEY("filter.accel_sigma_mps2", pipeline.filter.accel_sigma_mps2),

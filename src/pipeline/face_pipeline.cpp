@@ -240,12 +240,16 @@ std::vector<std::optional<cv::Rect2d>> FacePipeline::FollowFaces(const cv::Mat& 
   if (to.follow_frames == 0 || prev_detect_raw_ != raw || prev_detect_.size() != img.size()) {
     return out;
   }
+  // A box needs about a pixel, not sync's hundredths: matched at a coarser scale, searched
+  // closer to the predicted motion.
+  FaceMotionOptions mo = options_.sync.motion;
+  mo.max_inner_width_px = std::min(mo.max_inner_width_px, to.follow_inner_width_px);
+  mo.max_shift_frac = std::min(mo.max_shift_frac, to.follow_max_shift_frac);
   for (size_t i = 0; i < tracks.size(); ++i) {
     const Track& t = tracks[i];
     if (t.missed != 0 || t.followed >= to.follow_frames) continue;
     const cv::Rect2d box = raw ? rectifier_->RawFromRectifiedBox(Side::kLeft, t.box) : t.box;
-    const FaceMotion fm =
-        MatchFaceBetweenFrames(prev_detect_, img, box, t.velocity_px, options_.sync.motion);
+    const FaceMotion fm = MatchFaceBetweenFrames(prev_detect_, img, box, t.velocity_px, mo);
     if (fm.status != FaceMotionStatus::kOk || fm.zncc < to.follow_min_zncc) continue;
     // The box through the matched similarity: x' = c + s (x - c) + t.
     const double s = fm.scale;
@@ -317,9 +321,12 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   }
 
   // Detection on the raw left frame with the boxes mapped through the rectification (only the
-  // measured face regions rectified, issue 13) is kept behind detect_on_raw_: it lost faces on
-  // the two-face accuracy sequence (169/180, tolerance 97 %), so the whole left frame is still
-  // rectified and searched by default.
+  // measured face regions rectified, issue 13) is kept behind detect_on_raw_: without following
+  // it lost faces on the two-face accuracy sequence (169/180, tolerance 97 %); with following it
+  // finds 178/180 but the one-face 95th pct error grows from 0.19 % to 0.34 % and the filtered
+  // run's share within 2 sigma falls to 86 % (tolerance 90 %). Not the boxes' mapping (a round
+  // trip is within 0.1 px): Haar's boxes on the raw frame differ. So the whole left frame is
+  // still rectified and searched.
   const bool whole_left = keep_rectified_ || !detect_on_raw_;
   if (whole_left) rectifier_->Rectify(Side::kLeft, pair.left.gray, &rect_left_);
   const int64_t t1 = MonotonicNowNs();

@@ -21,6 +21,12 @@ bool TrackerOptions::IsValid(std::string* error) const {
   if (!(follow_min_zncc >= 0.5 && follow_min_zncc < 1)) {
     return fail("follow_min_zncc must be in [0.5, 1)");
   }
+  if (follow_inner_width_px < 16 || follow_inner_width_px > 256) {
+    return fail("follow_inner_width_px must be in [16, 256]");
+  }
+  if (!(follow_max_shift_frac >= 0.05 && follow_max_shift_frac <= 1)) {
+    return fail("follow_max_shift_frac must be in [0.05, 1]");
+  }
   return true;
 }
 

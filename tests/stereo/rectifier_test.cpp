@@ -3,9 +3,11 @@
 #include <gtest/gtest.h>
 
 #include <opencv2/calib3d.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "stereo_test_util.h"
+#include "stereodist/capture/jpeg_decoder.h"
 
 namespace stereodist {
 namespace {
@@ -279,6 +281,44 @@ TEST(Rectifier, BoxesMapBothWaysAndSourceRectCoversTheRegion) {
     rect->RectifyRoi(side, less, roi, &c);
     EXPECT_GT(cv::norm(a, c, cv::NORM_INF), 0.0);
     EXPECT_TRUE(rect->SourceRect(side, cv::Rect(-100, -100, 50, 50), 2).empty());
+  }
+}
+
+// Decoding only what a face region's rectification reads (issue 13): the rows and columns
+// SourceRect names, decoded from the MJPEG bytes (4:2:0, as webcams send) into their place in
+// a frame that holds nothing else, rectify to exactly the pixels the full decode gives.
+TEST(Rectifier, RegionsFromAPartialJpegDecodeAreBitIdentical) {
+  const StereoCalibration calib = testing::MakeCalibration(true);
+  auto rect = Rectifier::Create(calib);
+  ASSERT_TRUE(rect.has_value());
+  cv::Mat planes[3];
+  for (int i = 0; i < 3; ++i) {
+    testing::MakeTexture(calib.image_size, 11 + i).convertTo(planes[i], CV_8U);
+  }
+  cv::Mat bgr;
+  cv::merge(planes, 3, bgr);
+  std::vector<uint8_t> jpeg;
+  ASSERT_TRUE(cv::imencode(".jpg", bgr, jpeg, {cv::IMWRITE_JPEG_QUALITY, 80}));
+  JpegDecoder dec;
+  cv::Mat full;
+  ASSERT_TRUE(dec.DecodeGray(jpeg, &full));
+  for (Side side : {Side::kLeft, Side::kRight}) {
+    for (const cv::Rect roi : {cv::Rect(180, 140, 140, 120), cv::Rect(0, 0, 100, 90),
+                               cv::Rect(500, 380, 140, 100), cv::Rect(37, 201, 301, 77)}) {
+      SCOPED_TRACE(::testing::Message() << "side " << static_cast<int>(side) << " roi " << roi);
+      const cv::Rect src = rect->SourceRect(side, roi, 1);
+      ASSERT_GT(src.area(), 0);
+      cv::Mat canvas(full.size(), CV_8UC1, cv::Scalar(0));
+      cv::Mat view = canvas(src);
+      const Status s =
+          dec.DecodeGrayRows(jpeg, src.y, src.y + src.height, &view, src.x, src.x + src.width);
+      ASSERT_TRUE(s) << s.error().message;
+      EXPECT_EQ(cv::norm(canvas(src), full(src), cv::NORM_INF), 0.0);
+      cv::Mat a, b;
+      rect->RectifyRoi(side, full, roi, &a);
+      rect->RectifyRoi(side, canvas, roi, &b);
+      EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0);
+    }
   }
 }
 

@@ -21,7 +21,9 @@ struct TrackerOptions {
   // frame (stereo/face_motion.h) for at most this many frames, then re-anchored by Haar
   // (0 = Haar near every tracked face in every frame).
   int follow_frames = 4;
-  double follow_min_zncc = 0.8;  // a weaker match re-anchors with Haar in the same frame
+  double follow_min_zncc = 0.8;        // a weaker match re-anchors with Haar in the same frame
+  int follow_inner_width_px = 40;      // px; the followed inner face is matched at most this wide
+  double follow_max_shift_frac = 0.2;  // of box width; search around the predicted motion
 
   bool IsValid(std::string* error) const;
 };
