@@ -32,6 +32,8 @@ constexpr const char* kPagePolicy =
     "connect-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'";
 
 constexpr int kWaitMs = 250;  // ms; every wait in a streaming handler, so Stop() is prompt
+// A live-view client with no new frame for this long gets the last one again (see below).
+constexpr std::chrono::milliseconds kRepeatAfter{1000};
 
 void CommonHeaders(Response& res) {
   res.set_header("X-Content-Type-Options", "nosniff");
@@ -288,7 +290,10 @@ void WebServer::RegisterRoutes() {
       explicit State(FrameSlot* slot) : watch(slot) {}
       FrameSlot::Watch watch;
       uint64_t seq = 0;
-      std::chrono::steady_clock::time_point next{};
+      std::chrono::steady_clock::time_point next{}, sent{};
+      bool opened = false;                             // the first boundary is out
+      std::shared_ptr<const std::vector<uchar>> jpeg;  // the last part sent, and its frame
+      uint64_t frame_id = 0;
     };
     auto st = std::make_shared<State>(&frames_);
     const auto period = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
@@ -297,6 +302,11 @@ void WebServer::RegisterRoutes() {
         "multipart/x-mixed-replace; boundary=stereodistframe",
         [this, http, st, side, width, period](size_t, httplib::DataSink& sink) {
           if (http->stopping()) return false;
+          if (!st->opened) {
+            st->opened = true;
+            static const std::string open = "--stereodistframe\r\n";
+            if (!sink.write(open.data(), open.size())) return false;
+          }
           // Rate cap: a client gets at most stream_fps frames; the pipeline is never waited on.
           const auto now = std::chrono::steady_clock::now();
           if (now < st->next) {
@@ -306,19 +316,31 @@ void WebServer::RegisterRoutes() {
           }
           uint64_t seq = 0;
           auto frame = frames_.WaitNewer(st->seq, kWaitMs, &seq);
-          if (!frame) return !http->stopping();
-          st->seq = seq;
+          if (http->stopping()) return false;
+          if (frame) {
+            auto jpeg = cache_->Get(*frame, seq, side, width, options_.jpeg_quality);
+            st->seq = seq;
+            if (!jpeg) return true;
+            st->jpeg = std::move(jpeg);
+            st->frame_id = frame->id();
+          } else if (!st->jpeg || std::chrono::steady_clock::now() - st->sent < kRepeatAfter) {
+            return true;
+          }
+          // Chromium draws a part only when the next part's headers arrive, so with no new
+          // frame (a finished recording, a paused source) the last one is sent again: the
+          // page then shows it, not the one before.
           st->next = std::chrono::steady_clock::now() + period;
-          auto jpeg = cache_->Get(*frame, seq, side, width, options_.jpeg_quality);
-          if (!jpeg) return true;
+          st->sent = std::chrono::steady_clock::now();
           const std::string head = fmt::format(
-              "--stereodistframe\r\nContent-Type: image/jpeg\r\nContent-Length: {}\r\n"
-              "X-Frame-Id: {}\r\n\r\n",
-              jpeg->size(), frame->id());
+              "Content-Type: image/jpeg\r\nContent-Length: {}\r\nX-Frame-Id: {}\r\n\r\n",
+              st->jpeg->size(), st->frame_id);
           if (!sink.write(head.data(), head.size())) return false;
-          if (!sink.write(reinterpret_cast<const char*>(jpeg->data()), jpeg->size())) return false;
+          if (!sink.write(reinterpret_cast<const char*>(st->jpeg->data()), st->jpeg->size())) {
+            return false;
+          }
           parts_sent_.fetch_add(1);
-          return sink.write("\r\n", 2);
+          static const std::string close = "\r\n--stereodistframe\r\n";
+          return sink.write(close.data(), close.size());
         },
         [this](bool) { stream_clients_.fetch_sub(1); });
   });

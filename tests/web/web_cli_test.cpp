@@ -5,6 +5,7 @@
 
 #include <atomic>
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <map>
 #include <mutex>
@@ -130,6 +131,11 @@ TEST_F(WebCli, RunPageShowsTheDistancesAChartAndTheAnnotatedVideo) {
     })())JS",
                                 120000, &last);
   ASSERT_TRUE(state) << last << "\n" << run.err();
+  // tools/web_screenshots.sh lets the chart fill for the README's picture (nothing checked
+  // depends on it).
+  if (const char* wait = std::getenv("STEREODIST_WEB_SHOT_WAIT_S")) {
+    std::this_thread::sleep_for(std::chrono::seconds(std::atoi(wait)));
+  }
   // The video region where the page puts it, then the screenshot.
   auto rect = chrome.Eval(s,
                           "(() => { const r = document.getElementById('view')"
@@ -203,6 +209,9 @@ fs::path HeldOpenCvSession(const fs::path& dir) {
     for (int k = 0; k < 3; ++k) add(*l, *r);
     add(blank, blank);
   }
+  // Last, the first board once more (refused: seen before): the pair the page shows at the
+  // end, with its corners drawn, after an empty one.
+  add(*ReadFileBytes(kOpenCv + "/left01.jpg"), *ReadFileBytes(kOpenCv + "/right01.jpg"));
   return dir;
 }
 
@@ -228,6 +237,27 @@ TEST_F(WebCli, CalibrationAssistantCountsCalibratesAndNeverOverwritesUnasked) {
   ASSERT_TRUE(chrome.WaitFor(
       s, "document.getElementById('views').textContent === '" + std::to_string(kept) + "'", 20000))
       << chrome.Eval(s, "document.body.innerText").value_or("?").dump();
+  // The live view shows the recording's last pair (a board, its corners drawn in colour),
+  // not the empty grey pair before it.
+  std::string last;
+  auto shown = chrome.PollValue(s, R"JS((() => {
+      const v = document.getElementById('view');
+      if (!(v.naturalWidth > 0)) return {waiting: 'no picture'};
+      const c = document.createElement('canvas');
+      c.width = v.naturalWidth; c.height = v.naturalHeight;
+      const g = c.getContext('2d');
+      g.drawImage(v, 0, 0);
+      const d = g.getImageData(0, c.height >> 3, c.width, c.height - (c.height >> 3)).data;
+      let n = 0, coloured = 0;
+      for (let i = 0; i < d.length; i += 4 * 7) {
+        ++n;
+        const hi = Math.max(d[i], d[i + 1], d[i + 2]), lo = Math.min(d[i], d[i + 1], d[i + 2]);
+        if (hi - lo > 80) ++coloured;
+      }
+      return coloured > 0.002 * n ? {coloured: coloured / n} : {waiting: {coloured: coloured / n}};
+    })())JS",
+                                20000, &last);
+  EXPECT_TRUE(shown) << "the view does not show the last pair: " << last;
   // Coverage bars filled (X and Y spread at least a little).
   auto progress = chrome.Eval(
       s,

@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "test_util.h"
+#include "web_test_util.h"
 
 namespace stereodist::web {
 namespace {
@@ -17,14 +18,15 @@ namespace fs = std::filesystem;
 
 class Grey : public WebFrame {
  public:
-  explicit Grey(uint64_t id) : id_(id) {}
+  explicit Grey(uint64_t id, cv::Scalar bgr = cv::Scalar(40, 90, 200)) : id_(id), bgr_(bgr) {}
   uint64_t id() const override { return id_; }
   cv::Mat Render(ViewSide side) const override {
-    return cv::Mat(120, side == ViewSide::kBoth ? 320 : 160, CV_8UC3, cv::Scalar(40, 90, 200));
+    return cv::Mat(120, side == ViewSide::kBoth ? 320 : 160, CV_8UC3, bgr_);
   }
 
  private:
   uint64_t id_;
+  cv::Scalar bgr_;
 };
 
 // A large noisy frame (1920x1080: a JPEG of about a megabyte), so that a client that stops
@@ -260,8 +262,8 @@ int CountParts(int port, const std::string& path, int ms, std::string* first_par
     return std::chrono::steady_clock::now() < end;
   });
   int parts = 0;
-  for (size_t p = data.find("--stereodistframe"); p != std::string::npos;
-       p = data.find("--stereodistframe", p + 1)) {
+  for (size_t p = data.find("Content-Type: image/jpeg"); p != std::string::npos;
+       p = data.find("Content-Type: image/jpeg", p + 1)) {
     ++parts;
   }
   if (first_part) *first_part = data.substr(0, 200);
@@ -298,7 +300,7 @@ TEST_F(WebServerTest, StreamsJpegPartsAtMostAtTheConfiguredRateAndCapsClients) {
   EXPECT_LE(a, 60);
   EXPECT_GE(b, 10);
   EXPECT_LE(b, 60);
-  EXPECT_NE(head.find("Content-Type: image/jpeg"), std::string::npos) << head;
+  EXPECT_EQ(head.rfind("--stereodistframe\r\nContent-Type: image/jpeg\r\n", 0), 0u) << head;
   EXPECT_GT(w->frames().dropped(), 0u);
 }
 
@@ -370,6 +372,75 @@ TEST_F(WebServerTest, StalledClientsNeverHoldUpTheProducer) {
   EXPECT_EQ(w->events().subscribers(), 1);
   cleanup();
   producer.join();
+}
+
+// Each part is closed by the boundary as soon as it is sent (a client that reads parts by
+// boundaries has the frame at once, not when the next one comes).
+TEST_F(WebServerTest, EachJpegPartIsClosedByTheBoundaryAtOnce) {
+  auto w = Make();
+  ASSERT_TRUE(w);
+  std::string data;
+  std::atomic<bool> closed{false};
+  std::thread client([&] {
+    httplib::Client c("127.0.0.1", w->port());
+    c.Get("/stream.mjpg", [&](const char* d, size_t n) {
+      data.append(d, n);
+      const size_t h = data.find("\r\n\r\n");
+      const size_t len = data.find("Content-Length: ");
+      if (h == std::string::npos || len == std::string::npos) return true;
+      const size_t body = h + 4 + std::stoul(data.substr(len + 16));
+      closed = data.size() >= body + 21;
+      return !closed;
+    });
+  });
+  for (int i = 0; i < 500 && !w->frames().watched(); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_TRUE(w->frames().watched());
+  w->frames().Put(std::make_shared<Grey>(7));  // one frame, then nothing
+  client.join();
+  ASSERT_TRUE(closed) << data.substr(0, 200);
+  EXPECT_EQ(data.substr(data.size() - 21), "\r\n--stereodistframe\r\n");
+  EXPECT_NE(data.find("X-Frame-Id: 7\r\n"), std::string::npos);
+}
+
+// The page shows the newest frame, also when no other follows it (a finished recording's
+// last pair): Chromium draws a part only once the next part's headers arrive, so the server
+// sends the last frame again after a second without a new one.
+TEST_F(WebServerTest, TheBrowserShowsTheLastFrameSent) {
+  testing::Chromium chrome;
+  std::string why;
+  if (!chrome.Start(dir_, &why)) GTEST_SKIP() << "chromium cannot start here: " << why;
+  auto w = Make();
+  ASSERT_TRUE(w);
+  const std::string s = chrome.OpenPage(w->BaseUrl() + "/");
+  ASSERT_FALSE(s.empty()) << chrome.last_error();
+  for (int i = 0; i < 3000 && !w->frames().watched(); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_TRUE(w->frames().watched()) << "the page never opened the live view";
+  // The view's centre pixel, as the page draws it (BGR of the frame: 40, 90, 200 -> RGB).
+  const std::string pixel = R"JS((() => {
+      const v = document.getElementById('view');
+      if (!(v.naturalWidth > 0)) return {waiting: 'no picture'};
+      const c = document.createElement('canvas');
+      c.width = v.naturalWidth; c.height = v.naturalHeight;
+      const g = c.getContext('2d');
+      g.drawImage(v, 0, 0);
+      const d = g.getImageData(c.width >> 1, c.height >> 1, 1, 1).data;
+      return {rgb: [d[0], d[1], d[2]]};
+    })())JS";
+  w->frames().Put(std::make_shared<Grey>(1));
+  std::string last;
+  auto first = chrome.PollValue(s, pixel, 30000, &last);
+  ASSERT_TRUE(first) << last;
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  w->frames().Put(std::make_shared<Grey>(2, cv::Scalar(200, 60, 20)));  // then nothing
+  auto second = chrome.PollValue(
+      s,
+      "(() => { const p = " + pixel + "; return p.rgb && p.rgb[2] > 150 ? p : {waiting: p}; })()",
+      10000, &last);
+  EXPECT_TRUE(second) << "the page still shows the frame before the last: " << last;
 }
 
 TEST_F(WebServerTest, EventsCarryEachPublishedLine) {

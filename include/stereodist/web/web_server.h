@@ -6,7 +6,9 @@
 //   GET  /              the page (plus /app.js, /style.css it loads)
 //   GET  /api/status    JSON status (WebHandlers::status, plus a "server" section)
 //   GET  /api/events    text/event-stream, one `data:` line per published line
-//   GET  /stream.mjpg   multipart/x-mixed-replace JPEGs; ?side=left|right|both, ?width=PX
+//   GET  /stream.mjpg   multipart/x-mixed-replace JPEGs; ?side=left|right|both, ?width=PX;
+//                       at most stream_fps parts/s, the last frame again after 1 s without
+//                       a new one (a browser draws a part only when the next one starts)
 //   GET  /metrics       Prometheus text (WebHandlers::metrics; 404 without it)
 //   POST /api/calibrate, POST /api/save   the assistant's actions (404 without them; GET: 405)
 // Everything else is 404. When the server has a token (required off loopback), every route
