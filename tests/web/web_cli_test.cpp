@@ -13,6 +13,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <regex>
+#include <sstream>
 #include <thread>
 
 #include "stereodist/base/files.h"
@@ -443,6 +444,124 @@ TEST_F(WebCli, TwoLiveViewClientsCostThePipelineNoPairs) {
                   << " (frames " << from << ".." << to << ")\n"
                   << run.err();
   }
+}
+
+// The contracts of `run --http` from outside, set up by the config file alone (http.*): the
+// event stream carries exactly the lines `run --format jsonl` prints; /metrics is the
+// service's text from the same server; the page has its policy; anything else is 404; the
+// caps on clients and the live-view rate hold (checked as upper bounds, so a slow host
+// cannot fail them).
+TEST_F(WebCli, RunServesTheContractsWithTheConfigsCaps) {
+  const fs::path config = dir_ / "web.yaml";
+  std::ofstream(config) << "http:\n  listen: \"127.0.0.1:0\"\n  stream_fps: 2.0\n"
+                        << "  max_stream_clients: 1\n  max_event_clients: 1\n";
+  Background run(StereodistBinary() + " run --config " + config.string() + kDemoImages10 +
+                     " --pace realtime --max-frames 40 --format jsonl",
+                 dir_ / "run.out", dir_ / "run.err");
+  auto url = run.WaitForStderr("web page at " + kUrlPattern, 60000);
+  ASSERT_TRUE(url) << run.err();
+  const int port = Port(*url);
+  std::string events;
+  std::atomic<bool> events_on{false}, stream_on{false};
+  std::vector<std::chrono::steady_clock::time_point> parts;
+  std::mutex mutex;
+  std::thread ev([&] {
+    httplib::Client c("127.0.0.1", port);
+    c.set_read_timeout(60, 0);
+    c.Get("/api/events", [&](const char* d, size_t n) {
+      events_on = true;
+      std::lock_guard lock(mutex);
+      events.append(d, n);
+      return true;
+    });
+  });
+  std::thread st([&] {
+    httplib::Client c("127.0.0.1", port);
+    c.set_read_timeout(60, 0);
+    std::string tail;
+    c.Get("/stream.mjpg", [&](const char* d, size_t n) {
+      stream_on = true;
+      tail.append(d, n);
+      for (size_t p; (p = tail.find("X-Frame-Id: ")) != std::string::npos;) {
+        std::lock_guard lock(mutex);
+        parts.push_back(std::chrono::steady_clock::now());
+        tail.erase(0, p + 12);
+      }
+      if (tail.size() > 64) tail.erase(0, tail.size() - 64);
+      return true;
+    });
+  });
+  for (int i = 0; i < 300 && !(events_on && stream_on); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_TRUE(events_on && stream_on) << run.err();
+  httplib::Client c("127.0.0.1", port);
+  // One of each at once (http.max_*_clients: 1).
+  auto second_stream = c.Get("/stream.mjpg");
+  ASSERT_TRUE(second_stream);
+  EXPECT_EQ(second_stream->status, 503);
+  auto second_events = c.Get("/api/events");
+  ASSERT_TRUE(second_events);
+  EXPECT_EQ(second_events->status, 503);
+  auto page = c.Get("/");
+  ASSERT_TRUE(page);
+  EXPECT_EQ(page->status, 200);
+  EXPECT_NE(page->get_header_value("Content-Security-Policy").find("default-src 'none'"),
+            std::string::npos);
+  auto metrics = c.Get("/metrics");
+  ASSERT_TRUE(metrics);
+  EXPECT_EQ(metrics->status, 200);
+  EXPECT_NE(metrics->body.find("stereodist_frames_total"), std::string::npos) << metrics->body;
+  auto status = c.Get("/api/status");
+  ASSERT_TRUE(status);
+  auto sj = nlohmann::json::parse(status->body, nullptr, false);
+  ASSERT_FALSE(sj.is_discarded()) << status->body;
+  EXPECT_EQ(sj["server"]["stream_fps"], 2.0);
+  EXPECT_EQ(sj["cameras"].size(), 2u);
+  EXPECT_TRUE(sj["pipeline"].contains("cpu_ms_per_pair"));
+  // The assistant's actions do not exist on a measuring run; nor does anything else.
+  for (const char* path : {"/api/calibrate", "/api/save", "/api/nope", "/../etc/passwd"}) {
+    auto r = c.Get(path);
+    ASSERT_TRUE(r) << path;
+    EXPECT_EQ(r->status, 404) << path;
+  }
+  auto post = c.Post("/api/save", {{"X-Stereodist-Request", "1"}}, "{}", "application/json");
+  ASSERT_TRUE(post);
+  EXPECT_EQ(post->status, 404);
+
+  ASSERT_TRUE(run.Exited(60000)) << run.err();
+  ev.join();
+  st.join();
+  EXPECT_EQ(run.exit_code(), 0) << run.err();
+
+  // Every event is a stdout line, byte for byte.
+  std::map<uint64_t, std::string> printed;
+  {
+    std::istringstream in(run.out());
+    for (std::string line; std::getline(in, line);) {
+      auto j = nlohmann::json::parse(line, nullptr, false);
+      if (!j.is_discarded()) printed[j["frame"].get<uint64_t>()] = line;
+    }
+  }
+  int matched = 0;
+  std::istringstream in(events);
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("data: ", 0) != 0) continue;
+    const std::string data = line.substr(6);
+    auto j = nlohmann::json::parse(data, nullptr, false);
+    ASSERT_FALSE(j.is_discarded()) << data;
+    const uint64_t frame = j["frame"].get<uint64_t>();
+    ASSERT_TRUE(printed.count(frame)) << data;
+    EXPECT_EQ(data, printed[frame]);
+    ++matched;
+  }
+  EXPECT_GE(matched, 10) << events.substr(0, 300);
+  // http.stream_fps: 2 -- at most 2 parts a second (plus the one at the start).
+  std::lock_guard lock(mutex);
+  ASSERT_GE(parts.size(), 2u);
+  const double span_s = std::chrono::duration<double>(parts.back() - parts.front()).count();
+  EXPECT_LE(static_cast<double>(parts.size() - 1), 2.0 * span_s + 1.0)
+      << parts.size() << " parts in " << span_s << " s";
 }
 
 }  // namespace
