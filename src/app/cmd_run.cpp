@@ -17,6 +17,7 @@
 #include "stereodist/io/calibration.h"
 #include "stereodist/pipeline/annotate.h"
 #include "stereodist/pipeline/face_pipeline.h"
+#include "stereodist/pipeline/health.h"
 #include "stereodist/pipeline/output.h"
 #include "stereodist/pipeline/runner.h"
 #include "stereodist/web/run_monitor.h"
@@ -174,6 +175,7 @@ int Run(const RunFlags& f) {
   // and every 2 s while it changes.
   std::string offset_printed, offset_state;
   int64_t offset_event_ns = 0;
+  DisparityHealthWatch health;
   auto sink = [&](const FrameResult& r) -> Status {
     // A closed or full stdout (| head, > /dev/full) ends the run with "stdout: ..." and exit 1.
     const std::string line = FormatResult(r, *format);
@@ -193,6 +195,11 @@ int Run(const RunFlags& f) {
     if (!ready) {
       (*service)->Ready();  // the first pair: both cameras stream, or the replay is open
       ready = true;
+    }
+    if (health.Observe(r)) {
+      spdlog::warn("{}", NoDisparityWarning(health.pairs(), health.measured(), po.depth.min_m,
+                                            po.depth.max_m, (*pipeline)->min_disparity_px(),
+                                            (*pipeline)->max_disparity_px()));
     }
     (*service)->OnPair(r, publish_jsonl ? FormatJsonl(r) : std::string());
     if (page) page->OnResult(r, *format == OutputFormat::kJsonl ? &line : nullptr);
