@@ -171,9 +171,10 @@ void PrintVariant(const Variant& v) {
       return x.empty() ? 0.0 : s / static_cast<double>(x.size());
     };
     std::printf(
-        "%-11s detect means: follow %.2f, Haar near faces %.2f, full-search slice %.2f, motion "
-        "%.2f ms\n",
-        "", mean(v.follow_ms), mean(v.near_ms), mean(v.search_ms), mean(v.motion_ms));
+        "%-11s detect means: follow %.2f, Haar near faces %.2f, full-search slice %.2f (median "
+        "%.2f, first pair's complete search %.1f), motion %.2f ms\n",
+        "", mean(v.follow_ms), mean(v.near_ms), mean(v.search_ms), Quantile(v.search_ms, 0.5),
+        v.search_ms.front(), mean(v.motion_ms));
   }
   if (v.errors.expected > 0) {
     std::printf("%-11s faces found %d/%d, |dZ|/Z median %.3f%%, p95 %.3f%%\n", "", v.errors.found,
