@@ -66,7 +66,7 @@ int Port(const std::string& url) { return std::stoi(url.substr(url.rfind(':') + 
 class WebCli : public ::testing::Test {
  protected:
   void SetUp() override { dir_ = testing::TempDir("web_cli"); }
-  void TearDown() override { fs::remove_all(dir_); }
+  void TearDown() override { EXPECT_TRUE(testing::RemoveTree(dir_)) << dir_; }
   // Bad input: exit 2 and one line on stderr naming `what`.
   void ExpectBadInput(const std::string& cmd, const std::string& what) {
     auto r = RunCommand(cmd);

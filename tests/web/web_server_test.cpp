@@ -53,7 +53,7 @@ constexpr const char* kToken = "0123456789abcdef0123";
 class WebServerTest : public ::testing::Test {
  protected:
   void SetUp() override { dir_ = testing::TempDir("web_server"); }
-  void TearDown() override { fs::remove_all(dir_); }
+  void TearDown() override { EXPECT_TRUE(testing::RemoveTree(dir_)) << dir_; }
 
   std::unique_ptr<WebServer> Make(const std::string& token = "") {
     WebOptions o;

@@ -30,6 +30,18 @@ inline std::string ReadText(const std::filesystem::path& p) {
   return ss.str();
 }
 
+// Removes a directory tree without throwing, retrying for a second while something (a browser
+// helper that is ending) still writes into it. True if it is gone.
+inline bool RemoveTree(const std::filesystem::path& dir) {
+  for (int i = 0; i < 50; ++i) {
+    std::error_code ec;
+    std::filesystem::remove_all(dir, ec);
+    if (!ec && !std::filesystem::exists(dir, ec)) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return false;
+}
+
 // A child process (through /bin/sh -c) with stdout and stderr in files. Killed on destruction.
 class Background {
  public:
@@ -131,25 +143,21 @@ class Chromium {
  public:
   ~Chromium() {
     if (pid_ > 0) {
+      // Closing the pipe ends the browser; its helpers (renderer, zygote, crashpad) are in
+      // its process group, which is ended as a whole so none writes to the profile later.
       ::close(to_);
       ::close(from_);
-      ::kill(pid_, SIGTERM);
-      for (int i = 0; i < 100; ++i) {
-        if (::waitpid(pid_, nullptr, WNOHANG) == pid_) {
-          pid_ = -1;
-          break;
-        }
-        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      ::kill(-pid_, SIGTERM);
+      bool reaped = false;
+      for (int i = 0; i < 250 && !reaped; ++i) {
+        reaped = ::waitpid(pid_, nullptr, WNOHANG) == pid_;
+        if (!reaped) std::this_thread::sleep_for(std::chrono::milliseconds(20));
       }
-      if (pid_ > 0) {
-        ::kill(pid_, SIGKILL);
-        ::waitpid(pid_, nullptr, 0);
-      }
+      ::kill(-pid_, SIGKILL);
+      if (!reaped) ::waitpid(pid_, nullptr, 0);
     }
-    std::error_code ec;
-    if (!profile_.empty()) std::filesystem::remove_all(profile_, ec);
+    if (!profile_.empty()) RemoveTree(profile_);
   }
-
   // Starts the browser; on failure returns false with the reason.
   bool Start(const std::filesystem::path& scratch, std::string* why) {
     const char* exe = "/usr/bin/chromium";
@@ -168,6 +176,7 @@ class Chromium {
     const std::string user_dir = "--user-data-dir=" + profile_.string();
     pid_ = ::fork();
     if (pid_ == 0) {
+      ::setpgid(0, 0);
       int n = ::open("/dev/null", O_RDONLY);
       int l = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
       // fds 3 and 4 as the protocol wants them (moved out of the way first).
