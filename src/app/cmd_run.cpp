@@ -1,8 +1,9 @@
 // `stereodist run`: the headless daemon. Measures each face's distance on every frame pair
 // from a frame source and prints one line per pair on stdout.
+#include <fmt/format.h>
+
 #include <cstdio>
 #include <filesystem>
-#include <fmt/format.h>
 #include <memory>
 #include <opencv2/core.hpp>
 #include <string>

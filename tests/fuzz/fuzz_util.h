@@ -15,13 +15,13 @@ namespace stereodist::fuzz {
 
 // Ends the process with `what` when `cond` is false: libFuzzer and the replay driver both
 // report an abort as a failing input.
-#define STEREODIST_FUZZ_CHECK(cond, what)                                                  \
-  do {                                                                                     \
-    if (!(cond)) {                                                                         \
-      std::fprintf(stderr, "fuzz check failed at %s:%d: %s (%s)\n", __FILE__, __LINE__, \
-                   #cond, what);                                                           \
-      std::abort();                                                                        \
-    }                                                                                      \
+#define STEREODIST_FUZZ_CHECK(cond, what)                                                      \
+  do {                                                                                         \
+    if (!(cond)) {                                                                             \
+      std::fprintf(stderr, "fuzz check failed at %s:%d: %s (%s)\n", __FILE__, __LINE__, #cond, \
+                   what);                                                                      \
+      std::abort();                                                                            \
+    }                                                                                          \
   } while (0)
 
 // A folder unique to this process, in /dev/shm when it exists (the readers are given a real

@@ -30,8 +30,8 @@ const fs::path& SessionDir() {
     m.timestamp_source = "synthetic";
     WriteBytes(d / stereodist::kManifestFile, stereodist::ToJson(m).dump(2));
     // The files the seeds' lines name, so a last line is not dropped as torn.
-    for (const char* f : {"left_000000.jpg", "right_000000.jpg", "left_000001.jpg",
-                          "right_000001.jpg"}) {
+    for (const char* f :
+         {"left_000000.jpg", "right_000000.jpg", "left_000001.jpg", "right_000001.jpg"}) {
       WriteBytes(d / f, std::string("\xff\xd8\xff\xd9", 4));
     }
     return d;

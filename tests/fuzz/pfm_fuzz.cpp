@@ -20,9 +20,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   STEREODIST_FUZZ_CHECK(encoded.has_value(), "a decoded image encodes");
   auto again = stereodist::DecodePfm(*encoded, "roundtrip.pfm");
   STEREODIST_FUZZ_CHECK(again.has_value(), "an encoded image decodes");
-  STEREODIST_FUZZ_CHECK(again->size() == image->size() && again->type() == image->type() &&
-                            std::memcmp(again->data, image->data,
-                                        image->total() * image->elemSize()) == 0,
-                        "same pixels, bit for bit");
+  STEREODIST_FUZZ_CHECK(
+      again->size() == image->size() && again->type() == image->type() &&
+          std::memcmp(again->data, image->data, image->total() * image->elemSize()) == 0,
+      "same pixels, bit for bit");
   return 0;
 }

@@ -97,10 +97,10 @@ struct FrameResult {
   // The skew the measurement used (ms): smoothed stamps minus the time offset; and the offset.
   double sync_skew_ms = 0.0;
   TimeOffsetEstimate time_offset;
-  bool delayed = false;                // interpolate: waited for the next right frame
+  bool delayed = false;                 // interpolate: waited for the next right frame
   SyncMode sync_mode = SyncMode::kOff;  // the mode it was measured in (off: no sync output)
-  std::vector<FaceMeasurement> faces;  // largest box first
-  int faces_detected = 0;              // boxes the detector found (measured or not)
+  std::vector<FaceMeasurement> faces;   // largest box first
+  int faces_detected = 0;               // boxes the detector found (measured or not)
   StageTimes times;
   cv::Mat rectified_left;  // kept only when asked (annotation)
 };
