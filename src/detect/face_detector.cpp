@@ -2,9 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
-#include <ctime>
 #include <filesystem>
 #include <opencv2/imgproc.hpp>
+
+#include "stereodist/base/files.h"
 
 namespace stereodist {
 
@@ -45,12 +46,6 @@ std::vector<cv::Rect2d> MergeOverlapping(const std::vector<cv::Rect2d>& boxes) {
                      sum[i].height / count[i]);
   }
   return out;
-}
-
-int64_t ThreadCpuNs() {
-  timespec t;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return static_cast<int64_t>(t.tv_sec) * 1'000'000'000 + t.tv_nsec;
 }
 
 }  // namespace

@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <ctime>
 #include <opencv2/imgproc.hpp>
 
 #include "stereodist/base/files.h"
@@ -74,22 +73,14 @@ Result<std::unique_ptr<FacePipeline>> FacePipeline::Create(const StereoCalibrati
   p->tracker_ = std::make_unique<FaceTracker>(options.tracker, options.filter);
   p->offset_ = TimeOffsetEstimator(p->options_.sync);
   p->skew_ = SkewSmoother(static_cast<int>(p->options_.sync.skew_window));
-  p->right_cur_buf_ = cv::Mat::zeros(size, CV_8UC1);
-  p->right_prev_buf_ = cv::Mat::zeros(size, CV_8UC1);
+  if (p->options_.sync.mode != SyncMode::kOff) {  // only sync matches the right view's motion
+    p->right_cur_buf_ = cv::Mat::zeros(size, CV_8UC1);
+    p->right_prev_buf_ = cv::Mat::zeros(size, CV_8UC1);
+  }
   p->min_disparity_px_ = g.DisparityFromDepth(options.depth.max_m);
   p->max_disparity_px_ = g.DisparityFromDepth(options.depth.min_m);
   return p;
 }
-
-namespace {
-
-int64_t ThreadCpuNs() {
-  timespec t;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return static_cast<int64_t>(t.tv_sec) * 1'000'000'000 + t.tv_nsec;
-}
-
-}  // namespace
 
 Result<FrameResult> FacePipeline::Process(const StereoFrame& pair) {
   ready_.clear();
@@ -476,7 +467,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     }
     out.time_offset = offset_.Update();
     // State for the next pair.
-    prev_right_raw_ = pair.right.gray.clone();
+    pair.right.gray.copyTo(prev_right_raw_);  // the buffer is reused
     have_prev_right_ = true;
     prev_right_s_ = right_s;
     for (auto it = track_sync_.begin(); it != track_sync_.end();) {

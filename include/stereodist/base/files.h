@@ -40,6 +40,10 @@ Result<std::vector<std::string>> ExpandGlob(const std::string& pattern);
 // Monotonic clock (CLOCK_MONOTONIC) in nanoseconds, the clock V4L2 timestamps use.
 int64_t MonotonicNowNs();
 
+// CPU time of the calling thread (CLOCK_THREAD_CPUTIME_ID) in nanoseconds: what a stage costs,
+// not counting the time it waited for a core.
+int64_t ThreadCpuNs();
+
 // Current UTC time as ISO 8601, e.g. "2026-12-12T10:48:44Z".
 std::string UtcNowIso8601();
 
