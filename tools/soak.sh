@@ -12,8 +12,14 @@
 # Results in SOAK_OUT (default BUILD/soak): samples.csv, stderr.log, summary.txt. Exit 0 when
 # RSS grew less than 1 MiB after the first minute, no fd was leaked and the run ended
 # cleanly; 1 otherwise; 2 for bad arguments.
-# The vivid part of the issue (a live pair unplugged and replugged every minute under qemu)
-# is not implemented here.
+#
+#   tools/soak.sh MINUTES --vivid [-- extra run args...]
+#       the same sampling of `stereodist run --left /dev/video0 --right /dev/video1` on the
+#       real V4L2 stack (vivid under qemu, tools/vivid/vivid_vm.sh), both cameras unplugged
+#       (the vivid platform device unbound) and replugged 3 s later every minute. Results in
+#       BUILD/soak-vivid (summary.txt also counts the unplugs and the recoveries the run logged);
+#       exit 77 where qemu cannot run. The VM's clock and CPU are emulated (TCG): RSS and fd
+#       growth are what it measures, not speed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 minutes=${1:-}
@@ -22,11 +28,32 @@ if ! [[ "$minutes" =~ ^[0-9]+$ ]] || [ "$minutes" -lt 2 ]; then
   exit 2
 fi
 shift
+mode=replay
+case "${1:-}" in
+  --vivid) mode=vivid; shift ;;
+  # Inside the VM (the environment is cleared there): --vivid-guest BUILD OUT.
+  --vivid-guest) mode=guest; STEREODIST_BUILD_DIR=$2; SOAK_OUT=$3; shift 3 ;;
+esac
 [ "${1:-}" = "--" ] && shift
 build=${STEREODIST_BUILD_DIR:-build}
 bin="$build/src/app/stereodist"
 [ -x "$bin" ] || { echo "tools/soak.sh: $bin is not built (tools/bootstrap.sh)" >&2; exit 2; }
 interval=${SOAK_INTERVAL_S:-10}
+
+if [ "$mode" = vivid ]; then
+  out=$(mkdir -p "${SOAK_OUT:-$build/soak-vivid}" && cd "${SOAK_OUT:-$build/soak-vivid}" && pwd)
+  build_abs=$(cd "$build" && pwd)
+  find "$out" -mindepth 1 -delete
+  # Two vivid webcams (/dev/video0, /dev/video1), 640x480 like the demo calibration.
+  rc=0
+  tools/vivid/vivid_vm.sh --cache "$build/vivid/cache" --results "$out" \
+    --vivid "n_devs=2 node_types=0x1,0x1 num_inputs=1,1 input_types=0x0,0x0" \
+    --timeout $(( minutes * 60 + 300 )) -- \
+    "$PWD/tools/soak.sh" "$minutes" --vivid-guest "$build_abs" "$out" "$@" || rc=$?
+  [ -f "$out/guest_output.log" ] && cat "$out/guest_output.log" >&2
+  [ $rc -eq 77 ] && { echo "tools/soak.sh: skipped: $(cat "$out/skip_reason")" >&2; exit 77; }
+  exit $rc
+fi
 out=${SOAK_OUT:-$build/soak}
 mkdir -p "$out"
 samples="$out/samples.csv"
@@ -36,7 +63,12 @@ page_kb=$(( $(getconf PAGESIZE) / 1024 ))
 # Output lines are counted, not kept (the pace is as fast as the machine goes).
 lines_file="$out/output_lines"
 rm -f "$lines_file"
-("$bin" run --replay config/demo --loop --pace fast --format jsonl "$@" 2> "$out/stderr.log" |
+if [ "$mode" = guest ]; then
+  source_args=(--left /dev/video0 --right /dev/video1 --calib config/demo/calibration.yaml)
+else
+  source_args=(--replay config/demo --loop --pace fast)
+fi
+("$bin" run "${source_args[@]}" --format jsonl "$@" 2> "$out/stderr.log" |
    wc -l > "$lines_file") &
 pipeline=$!
 pid=""
@@ -64,12 +96,39 @@ sample() {
   wchar=$(awk '/^wchar:/{print $2}' "/proc/$pid/io" 2> /dev/null || echo 0)
   echo "$now,$rss,$fds,$thr,$cpu,$wchar" >> "$samples"
 }
+unplugger=""
+unplugs_file="$out/unplugs"
+echo 0 > "$unplugs_file"
+if [ "$mode" = guest ]; then
+  # Every minute both cameras go away (the platform device unbound: every node removed) and
+  # come back 3 s later as new devices, as a replugged USB hub would.
+  drv=/sys/bus/platform/drivers/vivid
+  (
+    n=0
+    # None in the last 30 s: the last sample is taken with both cameras streaming (during a
+    # reopen the old and the new driver buffers are both mapped for a moment).
+    while sleep 57 && [ $(( $(date +%s) + 30 )) -lt "$end" ]; do
+      echo vivid.0 > "$drv/unbind" 2> /dev/null || continue
+      sleep 3
+      echo vivid.0 > "$drv/bind"
+      n=$((n + 1))
+      echo "$n" > "$unplugs_file"
+    done
+  ) &
+  unplugger=$!
+fi
 alive=1
 while [ "$(date +%s)" -lt "$end" ]; do
   sample || { alive=0; break; }
   sleep "$interval"
 done
 [ $alive = 1 ] && sample || alive=0
+if [ -n "$unplugger" ]; then
+  kill "$unplugger" 2> /dev/null || true
+  wait "$unplugger" 2> /dev/null || true
+  # The last unplug may have been cut short: leave the cameras plugged in.
+  [ -e /dev/video0 ] || echo vivid.0 > /sys/bus/platform/drivers/vivid/bind 2> /dev/null || true
+fi
 
 rc=0
 if [ $alive = 1 ]; then
@@ -115,6 +174,11 @@ summary=$(awk -F, -v minutes="$minutes" -v alive="$alive" '
 {
   echo "$summary"
   echo "output_lines $(cat "$lines_file" 2> /dev/null || echo 0)"
+  if [ "$mode" = guest ]; then
+    echo "unplugs $(cat "$unplugs_file")"
+    echo "measurement_paused_logged $(grep -c 'measurement paused' "$out/stderr.log" || true)"
+    echo "streaming_again_logged $(grep -c 'streaming again' "$out/stderr.log" || true)"
+  fi
   echo "last_stderr_line $run_status"
 } | tee "$out/summary.txt"
 
@@ -132,6 +196,16 @@ fi
 if [ "$fd2" -gt "$fd1" ]; then
   echo "tools/soak.sh: FAIL: open fds grew from $fd1 (1 min) to $fd2 (end)" >&2
   rc=1
+fi
+if [ "$mode" = guest ]; then
+  # Each unplug takes both cameras away: each of them must say it streams again (the last
+  # unplug may fall after the end).
+  unplugs=$(cat "$unplugs_file")
+  again=$(grep -c 'streaming again' "$out/stderr.log" || true)
+  if [ "$again" -lt $(( 2 * (unplugs - 1) )) ]; then
+    echo "tools/soak.sh: FAIL: $unplugs unplugs but only $again recoveries logged" >&2
+    rc=1
+  fi
 fi
 [ $rc = 0 ] && echo "tools/soak.sh: PASS ($minutes min)" >&2
 exit $rc
