@@ -54,8 +54,11 @@ if command -v ccache > /dev/null; then
   LAUNCHER=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
 fi
 start=$(date +%s)
+# -O1 -g1: the optimisation the sanitizers' docs recommend and line tables for the reports'
+# stacks (full debug info and -O2 double the build time for nothing the reports use); asserts
+# stay on.
 cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo "${LAUNCHER[@]}" \
-  -DSTEREODIST_SANITIZE="$sanitize" > /dev/null
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" -DSTEREODIST_SANITIZE="$sanitize" > /dev/null
 cmake --build "$build" -j"$JOBS" --target "${targets[@]}"
 built=$(date +%s)
 echo "tools/test.sh: --sanitize $sanitize build took $(( built - start )) s" >&2
