@@ -120,38 +120,62 @@ void SortFaces(std::vector<FaceMeasurement>* faces) {
   });
 }
 
-cv::Rect ClipRect(const cv::Rect2d& r, const cv::Size& size) {
-  const cv::Rect ri(static_cast<int>(std::floor(r.x)), static_cast<int>(std::floor(r.y)),
-                    static_cast<int>(std::ceil(r.width)) + 1,
-                    static_cast<int>(std::ceil(r.height)) + 1);
-  return ri & cv::Rect(0, 0, size.width, size.height);
-}
-
-cv::Rect2d Grow(const cv::Rect2d& r, double m) {
-  return cv::Rect2d(r.x - m, r.y - m, r.width + 2 * m, r.height + 2 * m);
+// a minus b, as up to four rectangles appended to `out`.
+void Subtract(const cv::Rect& a, const cv::Rect& b, std::vector<cv::Rect>* out) {
+  const cv::Rect i = a & b;
+  if (i.area() <= 0) {
+    out->push_back(a);
+    return;
+  }
+  if (i.y > a.y) out->emplace_back(a.x, a.y, a.width, i.y - a.y);
+  if (i.br().y < a.br().y) out->emplace_back(a.x, i.br().y, a.width, a.br().y - i.br().y);
+  if (i.x > a.x) out->emplace_back(a.x, i.y, i.x - a.x, i.height);
+  if (i.br().x < a.br().x) out->emplace_back(i.br().x, i.y, a.br().x - i.br().x, i.height);
 }
 
 }  // namespace
 
+void FacePipeline::FillRightView(const cv::Mat& raw, const cv::Rect& roi, cv::Mat* buf,
+                                 std::vector<cv::Rect>* valid) const {
+  std::vector<cv::Rect> todo{roi}, rest;
+  for (const cv::Rect& v : *valid) {
+    rest.clear();
+    for (const cv::Rect& t : todo) Subtract(t, v, &rest);
+    todo.swap(rest);
+  }
+  for (const cv::Rect& t : todo) {
+    if (t.area() <= 0) continue;
+    cv::Mat dst = (*buf)(t);  // RectifyRoi writes into it (same size and type: no reallocation)
+    rectifier_->RectifyRoi(Side::kRight, raw, t, &dst);
+    valid->push_back(t);
+  }
+}
+
 bool FacePipeline::MeasureRightMotion(const cv::Mat& raw_right, const cv::Rect2d& box_r,
                                       const TrackSync& st, double interval_frames,
                                       cv::Point2d* shift, double* sigma_px) {
-  const FaceMotionOptions& mo = options_.sync.motion;
+  const SyncOptions& so = options_.sync;
+  // Matched at the sync's own (coarser) scale; with a motion known the face is searched closer
+  // to where it predicts.
+  FaceMotionOptions first = so.motion;
+  first.max_inner_width_px = std::min(first.max_inner_width_px, so.motion_inner_width_px);
+  FaceMotionOptions known = first;
+  known.max_shift_frac = std::min(known.max_shift_frac, so.known_motion_shift_frac);
+  const FaceMotionOptions& mo = st.cur ? known : first;
   const cv::Point2d guess = st.cur ? *st.cur * interval_frames : cv::Point2d(0, 0);
-  const double w = box_r.width;
-  // The current right view around the face, and the previous one where it came from.
-  const cv::Rect cur_roi = ClipRect(Grow(box_r, 0.1 * w + 12), rectifier_->image_size());
-  const cv::Rect2d came_from(box_r.x - guess.x, box_r.y - guess.y, box_r.width, box_r.height);
-  const cv::Rect prev_roi =
-      ClipRect(Grow(came_from, (mo.max_shift_frac + 0.1) * w + 12), rectifier_->image_size());
-  if (cur_roi.area() <= 0 || prev_roi.area() <= 0) return false;
-  cv::Mat patch;
-  rectifier_->RectifyRoi(Side::kRight, raw_right, cur_roi, &patch);
-  patch.copyTo(right_cur_buf_(cur_roi));
-  rectifier_->RectifyRoi(Side::kRight, prev_right_raw_, prev_roi, &patch);
-  patch.copyTo(right_prev_buf_(prev_roi));
+  const cv::Size size = rectifier_->image_size();
+  const cv::Rect image(0, 0, size.width, size.height);
   // Matched backwards (current box into the previous frame), so a face seen for the first time
-  // has a motion too.
+  // has a motion too. It reads fp.prev of this frame and fp.cur of the previous one; this frame
+  // is rectified also where the next pair's match will read it (the face where it is now,
+  // searched with a known motion), so that the next pair finds it rectified.
+  const FaceMatchFootprint fp = MatchFootprint(box_r, -guess, mo);
+  const cv::Rect ahead = MatchFootprint(box_r, cv::Point2d(0, 0), known).cur;
+  const cv::Rect cur_roi = (fp.prev | ahead) & image;
+  const cv::Rect prev_roi = fp.cur & image;
+  if (cur_roi.area() <= 0 || prev_roi.area() <= 0) return false;
+  FillRightView(raw_right, cur_roi, &right_cur_buf_, &right_cur_valid_);
+  FillRightView(prev_right_raw_, prev_roi, &right_prev_buf_, &right_prev_valid_);
   const FaceMotion fm = MatchFaceBetweenFrames(right_cur_buf_, right_prev_buf_, box_r, -guess, mo);
   if (fm.status != FaceMotionStatus::kOk) return false;
   *shift = -fm.shift_px;
@@ -469,6 +493,10 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     // State for the next pair.
     pair.right.gray.copyTo(prev_right_raw_);  // the buffer is reused
     have_prev_right_ = true;
+    // This pair's rectified right regions are the next pair's previous ones.
+    std::swap(right_cur_buf_, right_prev_buf_);
+    right_prev_valid_.swap(right_cur_valid_);
+    right_cur_valid_.clear();
     prev_right_s_ = right_s;
     for (auto it = track_sync_.begin(); it != track_sync_.end();) {
       const bool alive = std::any_of(tracker_->tracks().begin(), tracker_->tracks().end(),

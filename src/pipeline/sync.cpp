@@ -57,6 +57,10 @@ bool SyncOptions::IsValid(std::string* error) const {
     return fail("max_bridge_frames must be in (0, 2]");
   if (!(prior_speed_mps >= 0 && prior_speed_mps <= 10))
     return fail("prior_speed_mps must be in [0, 10]");
+  if (!(known_motion_shift_frac > 0 && known_motion_shift_frac <= 1))
+    return fail("known_motion_shift_frac must be in (0, 1]");
+  if (motion_inner_width_px < 16 || motion_inner_width_px > 256)
+    return fail("motion_inner_width_px must be in [16, 256]");
   std::string e;
   if (!motion.IsValid(&e)) return fail("motion." + e);
   return true;

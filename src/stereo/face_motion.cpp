@@ -18,24 +18,51 @@ struct Level {
   bool Inside(double x, double y) const {
     return x >= x0 && y >= y0 && x <= x0 + img.cols - 1.001 && y <= y0 + img.rows - 1.001;
   }
-  // Bilinear sample at level coordinates (must be Inside).
-  float At(const cv::Mat& m, double x, double y) const {
+  // Bilinear samples at level coordinates (must be Inside) of img and of two images of its size
+  // (its gradients), the weights computed once.
+  void At3(const cv::Mat& gx, const cv::Mat& gy, double x, double y, float* v, float* vx,
+           float* vy) const {
     const double fx = x - x0, fy = y - y0;
     const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
     const float ax = static_cast<float>(fx - ix), ay = static_cast<float>(fy - iy);
-    const float* r0 = m.ptr<float>(iy) + ix;
-    const float* r1 = m.ptr<float>(iy + 1) + ix;
-    return (1 - ay) * ((1 - ax) * r0[0] + ax * r0[1]) + ay * ((1 - ax) * r1[0] + ax * r1[1]);
+    auto at = [&](const cv::Mat& m) {
+      const float* r0 = m.ptr<float>(iy) + ix;
+      const float* r1 = m.ptr<float>(iy + 1) + ix;
+      return (1 - ay) * ((1 - ax) * r0[0] + ax * r0[1]) + ay * ((1 - ax) * r1[0] + ax * r1[1]);
+    };
+    *v = at(img);
+    *vx = at(gx);
+    *vy = at(gy);
   }
 };
 
 // Level `level` image of the level-coordinate rectangle `lroi` of `src`; parts outside the
 // source replicate its border. `sigma` (level px) smooths after the reduction.
-Level FetchLevel(const cv::Mat& src, int level, const cv::Rect& lroi, double sigma) {
+// One region of an image reduced to a level (not smoothed), from which the level images of
+// rectangles inside it are cut, at that level and one further down: each image is converted
+// and reduced from full resolution once per match.
+struct Reduced {
+  cv::Mat f;           // CV_32F, level px
+  int x0 = 0, y0 = 0;  // level coordinates of f(0, 0) (even: one more pyrDown keeps the grid)
+};
+
+int PadOf(double sigma) { return 3 + (sigma > 0 ? static_cast<int>(std::ceil(3 * sigma)) : 0); }
+
+// The level rectangle a Cut of `lroi` reads, and (`down`) what it reads one level further down,
+// in level coordinates (the padding covers the smoothing and that pyrDown's border).
+cv::Rect CutNeed(const cv::Rect& lroi, double sigma, bool down) {
+  const int pad = PadOf(sigma);
+  const cv::Rect r(lroi.x - pad, lroi.y - pad, lroi.width + 2 * pad, lroi.height + 2 * pad);
+  return down ? cv::Rect(2 * r.x, 2 * r.y, 2 * r.width, 2 * r.height) : r;
+}
+
+Reduced Reduce(const cv::Mat& src, int level, const cv::Rect& need) {
   const int s = 1 << level;
-  const int pad = 3 + (sigma > 0 ? static_cast<int>(std::ceil(3 * sigma)) : 0);
-  const cv::Rect padded(lroi.x - pad, lroi.y - pad, lroi.width + 2 * pad, lroi.height + 2 * pad);
-  const cv::Rect full(padded.x * s, padded.y * s, padded.width * s, padded.height * s);
+  Reduced out;
+  out.x0 = need.x - (((need.x % 2) + 2) % 2);
+  out.y0 = need.y - (((need.y % 2) + 2) % 2);
+  const cv::Rect lr(out.x0, out.y0, need.x + need.width - out.x0, need.y + need.height - out.y0);
+  const cv::Rect full(lr.x * s, lr.y * s, lr.width * s, lr.height * s);
   const cv::Rect inside = full & cv::Rect(0, 0, src.cols, src.rows);
   cv::Mat region;
   if (inside.area() > 0) {
@@ -45,9 +72,29 @@ Level FetchLevel(const cv::Mat& src, int level, const cv::Rect& lroi, double sig
   } else {
     region = cv::Mat::zeros(full.size(), src.type());
   }
-  cv::Mat f;
-  region.convertTo(f, CV_32F);
-  for (int l = 0; l < level; ++l) cv::pyrDown(f, f);
+  region.convertTo(out.f, CV_32F);
+  for (int l = 0; l < level; ++l) cv::pyrDown(out.f, out.f);
+  return out;
+}
+
+Reduced Down(const Reduced& r) {
+  Reduced out;
+  cv::pyrDown(r.f, out.f);
+  out.x0 = r.x0 / 2;
+  out.y0 = r.y0 / 2;
+  return out;
+}
+
+// The level image of `lroi` (level coordinates, with its padding inside `r`), smoothed.
+Level Cut(const Reduced& r, const cv::Rect& lroi, double sigma) {
+  const int pad = PadOf(sigma);
+  const cv::Rect padded(lroi.x - pad - r.x0, lroi.y - pad - r.y0, lroi.width + 2 * pad,
+                        lroi.height + 2 * pad);
+  cv::Mat f = r.f(padded & cv::Rect(0, 0, r.f.cols, r.f.rows)).clone();
+  if (f.size() != padded.size()) {  // not expected: the caller reduced what CutNeed asked for
+    cv::copyMakeBorder(f, f, 0, padded.height - f.rows, 0, padded.width - f.cols,
+                       cv::BORDER_REPLICATE);
+  }
   if (sigma > 0) cv::GaussianBlur(f, f, cv::Size(0, 0), sigma, sigma, cv::BORDER_REPLICATE);
   Level out;
   out.img = f(cv::Rect(pad, pad, lroi.width, lroi.height)).clone();
@@ -60,6 +107,54 @@ cv::Rect LevelRect(double x0, double y0, double x1, double y1, int s) {
   const int a = static_cast<int>(std::floor(x0 / s)), b = static_cast<int>(std::floor(y0 / s));
   const int c = static_cast<int>(std::ceil(x1 / s)), d = static_cast<int>(std::ceil(y1 / s));
   return cv::Rect(a, b, std::max(c - a + 1, 1), std::max(d - b + 1, 1));
+}
+
+// Where the matcher looks: the inner face, the matching levels and the level rectangles of the
+// coarse template (`prev`), the coarse search window (`cur`) and the fine patch (`prev`).
+struct Regions {
+  double iw = 0, ih = 0;
+  cv::Rect2d inner;
+  int level = 0, lc = 1;
+  double search = 0, reach = 0;
+  cv::Rect tpl_r, win_r, p_r;
+};
+
+Regions MatchRegions(const cv::Rect2d& box, const cv::Point2d& guess, const FaceMotionOptions& o) {
+  Regions g;
+  g.iw = box.width * o.inner_width_frac;
+  g.ih = box.height * o.inner_height_frac;
+  const double icx = box.x + 0.5 * box.width - 0.5;
+  const double icy = box.y + o.inner_center_y_frac * box.height - 0.5;
+  g.inner = cv::Rect2d(icx - g.iw / 2, icy - g.ih / 2, g.iw, g.ih);
+  while (g.iw / (1 << g.level) > o.max_inner_width_px && g.level < 5) ++g.level;
+  g.lc = g.level + 1;
+  const int s = 1 << g.level, sc = 1 << g.lc;
+  g.search = o.max_shift_frac * box.width;
+  g.reach = 0.5 * std::max(g.iw, g.ih) * o.max_scale_change + 2.0 * s;
+  const cv::Rect2d& in = g.inner;
+  g.tpl_r = LevelRect(in.x, in.y, in.x + g.iw, in.y + g.ih, sc);
+  g.win_r = LevelRect(in.x + guess.x - g.search, in.y + guess.y - g.search,
+                      in.x + g.iw + guess.x + g.search, in.y + g.ih + guess.y + g.search, sc);
+  g.p_r = LevelRect(in.x, in.y, in.x + g.iw - 1, in.y + g.ih - 1, s);
+  return g;
+}
+
+// The fine level rectangle of `cur` for a coarse shift (tx, ty) (full resolution px).
+cv::Rect FineCurRect(const Regions& g, double tx, double ty) {
+  const cv::Rect2d& in = g.inner;
+  return LevelRect(in.x + tx - g.reach, in.y + ty - g.reach, in.x + g.iw + tx + g.reach,
+                   in.y + g.ih + ty + g.reach, 1 << g.level);
+}
+
+// Every fine level rectangle of `cur` the coarse step can lead to: the coarse shift lies within
+// the window (the peak's sub-pixel step at most half a coarse pixel).
+cv::Rect FineCurBound(const Regions& g) {
+  const int sc = 1 << g.lc;
+  const double tx0 = (g.win_r.x - g.tpl_r.x - 0.5) * sc;
+  const double ty0 = (g.win_r.y - g.tpl_r.y - 0.5) * sc;
+  const double tx1 = (g.win_r.x + g.win_r.width - g.tpl_r.width - g.tpl_r.x + 0.5) * sc;
+  const double ty1 = (g.win_r.y + g.win_r.height - g.tpl_r.height - g.tpl_r.y + 0.5) * sc;
+  return FineCurRect(g, tx0, ty0) | FineCurRect(g, tx1, ty1);
 }
 
 double Median(std::vector<double> v) {
@@ -117,30 +212,30 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const
     out.status = FaceMotionStatus::kNoMatch;
     return out;
   }
-  const double iw = box.width * o.inner_width_frac, ih = box.height * o.inner_height_frac;
-  const double icx = out.center_px.x, icy = box.y + o.inner_center_y_frac * box.height - 0.5;
+  const Regions g = MatchRegions(box, guess, o);
+  const double iw = g.iw, ih = g.ih;
+  const cv::Rect2d& inner = g.inner;
   // The face must be mostly inside both images.
-  const cv::Rect2d inner(icx - iw / 2, icy - ih / 2, iw, ih);
   const cv::Rect2d img(0, 0, prev.cols, prev.rows);
   const cv::Rect2d moved(inner.x + guess.x, inner.y + guess.y, iw, ih);
   if ((inner & img).area() < 0.8 * inner.area() || (moved & img).area() < 0.5 * inner.area()) {
     out.status = FaceMotionStatus::kOutsideImage;
     return out;
   }
-  int level = 0;
-  while (iw / (1 << level) > o.max_inner_width_px && level < 5) ++level;
+  const int level = g.level;
   out.level = level;
   const int s = 1 << level;
 
   // (1) Coarse: ZNCC template matching one level down, around the guess.
-  const int lc = level + 1, sc = 1 << lc;
-  const double search = o.max_shift_frac * box.width;
-  const cv::Rect tpl_r = LevelRect(inner.x, inner.y, inner.x + iw, inner.y + ih, sc);
-  const cv::Rect win_r =
-      LevelRect(inner.x + guess.x - search, inner.y + guess.y - search,
-                inner.x + iw + guess.x + search, inner.y + ih + guess.y + search, sc);
-  const Level tpl = FetchLevel(prev, lc, tpl_r, o.presmooth_sigma_px);
-  const Level win = FetchLevel(cur, lc, win_r, o.presmooth_sigma_px);
+  const int lc = g.lc, sc = 1 << lc;
+  const double search = g.search;
+  const double sigma = o.presmooth_sigma_px;
+  const Reduced prev_r =
+      Reduce(prev, level, CutNeed(g.p_r, sigma, false) | CutNeed(g.tpl_r, sigma, true));
+  const Level tpl = Cut(Down(prev_r), g.tpl_r, sigma);
+  const Reduced cur_r =
+      Reduce(cur, level, CutNeed(FineCurBound(g), sigma, false) | CutNeed(g.win_r, sigma, true));
+  const Level win = Cut(Down(cur_r), g.win_r, sigma);
   cv::Scalar mean, stddev;
   cv::meanStdDev(tpl.img, mean, stddev);
   if (stddev[0] < 1.5) {
@@ -171,12 +266,8 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const
   double ty = ((win.y0 + at.y + sub(at.x, at.y, false)) - tpl.y0) * sc;
 
   // (2) Gauss-Newton at `level` on the whole inner patch.
-  const cv::Rect p_r = LevelRect(inner.x, inner.y, inner.x + iw - 1, inner.y + ih - 1, s);
-  const Level P = FetchLevel(prev, level, p_r, o.presmooth_sigma_px);
-  const double reach = 0.5 * std::max(iw, ih) * o.max_scale_change + 2.0 * s;
-  const cv::Rect c_r = LevelRect(inner.x + tx - reach, inner.y + ty - reach,
-                                 inner.x + iw + tx + reach, inner.y + ih + ty + reach, s);
-  const Level C = FetchLevel(cur, level, c_r, o.presmooth_sigma_px);
+  const Level P = Cut(prev_r, g.p_r, sigma);
+  const Level C = Cut(cur_r, FineCurRect(g, tx, ty), sigma);
   cv::Mat gx, gy;
   cv::Sobel(C.img, gx, CV_32F, 1, 0, 3, 1.0 / 8.0);
   cv::Sobel(C.img, gy, CV_32F, 0, 1, 3, 1.0 / 8.0);
@@ -208,7 +299,6 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const
   for (int it = 0; it < o.iterations; ++it) {
     out.iterations = it + 1;
     const double sc_ = std::exp(q(2));
-    H.setZero();
     Eigen::Matrix<double, 5, 1> g = Eigen::Matrix<double, 5, 1>::Zero();
     std::vector<double> absr;
     absr.reserve(n);
@@ -219,9 +309,11 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const
         w[i] = 0.0;
         continue;
       }
-      const double I = C.At(C.img, X, Y), Ix = C.At(gx, X, Y), Iy = C.At(gy, X, Y);
+      float I, Ix, Iy;
+      C.At3(gx, gy, X, Y, &I, &Ix, &Iy);
       r[i] = I - (q(3) * px[i].p + q(4));
       J[i] << Ix, Iy, sc_ * (Ix * px[i].dx + Iy * px[i].dy), -px[i].p, -1.0;
+      w[i] = 1.0;  // inside; the Huber weight below
       absr.push_back(std::abs(r[i]));
       ++used;
     }
@@ -231,13 +323,40 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const
     }
     res_scale = std::max(1.4826 * Median(absr), 0.3);
     const double k = 1.345 * res_scale;  // Huber
+    // The normal equations accumulated term by term (J(4) is -1): a 5x5 outer product per pixel
+    // is most of the matcher's cost.
+    double h00 = 0, h01 = 0, h02 = 0, h03 = 0, h04 = 0, h11 = 0, h12 = 0, h13 = 0, h14 = 0;
+    double h22 = 0, h23 = 0, h24 = 0, h33 = 0, h34 = 0, h44 = 0;
     for (int i = 0; i < n; ++i) {
-      const double X = cxl + sc_ * px[i].dx + q(0), Y = cyl + sc_ * px[i].dy + q(1);
-      if (!C.Inside(X, Y)) continue;
-      w[i] = std::abs(r[i]) <= k ? 1.0 : k / std::abs(r[i]);
-      H += w[i] * J[i] * J[i].transpose();
-      g += w[i] * J[i] * r[i];
+      if (w[i] <= 0) continue;
+      const double wi = std::abs(r[i]) <= k ? 1.0 : k / std::abs(r[i]);
+      w[i] = wi;
+      const double j0 = J[i](0), j1 = J[i](1), j2 = J[i](2), j3 = J[i](3);
+      const double w0 = wi * j0, w1 = wi * j1, w2 = wi * j2, w3 = wi * j3;
+      h00 += w0 * j0;
+      h01 += w0 * j1;
+      h02 += w0 * j2;
+      h03 += w0 * j3;
+      h04 -= w0;
+      h11 += w1 * j1;
+      h12 += w1 * j2;
+      h13 += w1 * j3;
+      h14 -= w1;
+      h22 += w2 * j2;
+      h23 += w2 * j3;
+      h24 -= w2;
+      h33 += w3 * j3;
+      h34 -= w3;
+      h44 += wi;
+      const double ri = r[i];
+      g(0) += w0 * ri;
+      g(1) += w1 * ri;
+      g(2) += w2 * ri;
+      g(3) += w3 * ri;
+      g(4) -= wi * ri;
     }
+    H << h00, h01, h02, h03, h04, h01, h11, h12, h13, h14, h02, h12, h22, h23, h24, h03, h13, h23,
+        h33, h34, h04, h14, h24, h34, h44;
     H.diagonal().array() += 1e-6;
     const Eigen::Matrix<double, 5, 1> step = -H.ldlt().solve(g);
     q += step;
@@ -291,6 +410,22 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const
   out.scale_sigma = out.scale * std::sqrt(std::max(cov(2, 2), 0.0));
   out.status = FaceMotionStatus::kOk;
   return out;
+}
+
+FaceMatchFootprint MatchFootprint(const cv::Rect2d& box, const cv::Point2d& guess,
+                                  const FaceMotionOptions& o) {
+  const Regions g = MatchRegions(box, guess, o);
+  const double sigma = o.presmooth_sigma_px;
+  const int s = 1 << g.level;
+  auto full = [&](const cv::Rect& lr) {
+    const cv::Rect even(lr.x - (((lr.x % 2) + 2) % 2), lr.y - (((lr.y % 2) + 2) % 2), 0, 0);
+    return cv::Rect(even.x * s, even.y * s, (lr.x + lr.width - even.x) * s,
+                    (lr.y + lr.height - even.y) * s);
+  };
+  FaceMatchFootprint f;
+  f.prev = full(CutNeed(g.p_r, sigma, false) | CutNeed(g.tpl_r, sigma, true));
+  f.cur = full(CutNeed(FineCurBound(g), sigma, false) | CutNeed(g.win_r, sigma, true));
+  return f;
 }
 
 }  // namespace stereodist

@@ -183,6 +183,44 @@ TEST(FaceMotion, MatchesKnownShiftAndScale) {
       FaceMotionStatus::kOutsideImage);
 }
 
+// The matcher reads only its footprint: images filled only there (noise elsewhere, as in a
+// buffer where only the region around a face is rectified) give bit-identical results.
+TEST(FaceMotion, ReadsOnlyItsFootprint) {
+  cv::RNG rng(9);
+  cv::Mat noise(120, 160, CV_32F), big;
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
+  cv::resize(noise, big, cv::Size(640, 480), 0, 0, cv::INTER_CUBIC);
+  cv::GaussianBlur(big, big, cv::Size(0, 0), 1.5);
+  cv::Mat prev, cur;
+  big.convertTo(prev, CV_8U);
+  const cv::Mat shift = (cv::Mat_<double>(2, 3) << 1, 0, -4.3, 0, 1, 1.7);
+  cv::warpAffine(prev, cur, shift, prev.size(), cv::INTER_CUBIC | cv::WARP_INVERSE_MAP,
+                 cv::BORDER_REPLICATE);
+  const cv::Rect image(0, 0, 640, 480);
+  for (const cv::Rect2d& box : {cv::Rect2d(250, 170, 120, 130), cv::Rect2d(10, 300, 90, 100),
+                                cv::Rect2d(400, 60, 200, 210)}) {
+    for (const cv::Point2d guess : {cv::Point2d(0, 0), cv::Point2d(4, -1)}) {
+      FaceMotionOptions o;
+      const FaceMotion full = MatchFaceBetweenFrames(prev, cur, box, guess, o);
+      const FaceMatchFootprint fp = MatchFootprint(box, guess, o);
+      cv::Mat p2(prev.size(), CV_8UC1), c2(prev.size(), CV_8UC1);
+      rng.fill(p2, cv::RNG::UNIFORM, 0, 255);
+      rng.fill(c2, cv::RNG::UNIFORM, 0, 255);
+      prev(fp.prev & image).copyTo(p2(fp.prev & image));
+      cur(fp.cur & image).copyTo(c2(fp.cur & image));
+      const FaceMotion part = MatchFaceBetweenFrames(p2, c2, box, guess, o);
+      ASSERT_EQ(full.status, part.status) << box;
+      if (full.status != FaceMotionStatus::kOk) continue;
+      EXPECT_EQ(full.shift_px, part.shift_px) << box;
+      EXPECT_EQ(full.scale, part.scale) << box;
+      EXPECT_EQ(full.shift_sigma_px, part.shift_sigma_px) << box;
+      // It matched the shift (its precision is MatchesKnownShiftAndScale's).
+      EXPECT_NEAR(full.shift_px.x, 4.3, 0.15) << box;
+      EXPECT_NEAR(full.shift_px.y, -1.7, 0.15) << box;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace stereodist
 

@@ -165,6 +165,10 @@ class FacePipeline {
   bool MeasureRightMotion(const cv::Mat& raw_right, const cv::Rect2d& box_right,
                           const TrackSync& state, double interval_frames, cv::Point2d* shift,
                           double* sigma_px);
+  // Rectifies the parts of `roi` (rectified right px, inside the image) of `raw` that `valid`
+  // does not cover yet into `buf`, and adds them to `valid`.
+  void FillRightView(const cv::Mat& raw, const cv::Rect& roi, cv::Mat* buf,
+                     std::vector<cv::Rect>* valid) const;
   // Applies a bridge to a face: corrected disparity, depth, sigma, position.
   void Finish(FaceMeasurement* m, const Bridge& b, double tau, double skew_sigma_s, double period_s,
               int64_t timestamp_ns, bool update_filter);
@@ -198,7 +202,11 @@ class FacePipeline {
   int64_t prev_left_ns_ = 0;
   double prev_right_s_ = 0.0;   // previous right frame's time (left clock, smoothed skew), s
   double period_s_ = 1.0 / 30;  // left frame period, s (from the timestamps)
-  cv::Mat right_cur_buf_, right_prev_buf_;  // rectified right regions around faces
+  // The rectified right view around faces: this pair's and the last pair's (swapped every
+  // pair, so a region rectified as this pair's is the next one's previous view), and the
+  // rectangles of each that are filled.
+  cv::Mat right_cur_buf_, right_prev_buf_;
+  std::vector<cv::Rect> right_cur_valid_, right_prev_valid_;
   std::optional<Pending> pending_;
   std::vector<FrameResult> ready_;
 };

@@ -51,6 +51,12 @@ struct SyncOptions {
                                     // bridged with a sigma that grows with it
   double prior_speed_mps = 0.5;     // m/s, sideways speed assumed for a face with no motion yet
   FaceMotionOptions motion;         // right-camera whole-face matching between frames
+  // Of the box width: the largest shift searched around the prediction once the face's motion
+  // is known (motion.max_shift_frac before: a face seen for the first time).
+  double known_motion_shift_frac = 0.1;
+  // px, the inner face's width at the matching scale of the right-view motion match (the smaller
+  // of this and motion.max_inner_width_px, which following uses; a few hundredths of a px).
+  int motion_inner_width_px = 32;
 
   bool IsValid(std::string* error) const;
 };

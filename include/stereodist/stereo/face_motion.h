@@ -66,4 +66,13 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur,
                                   const cv::Rect2d& box_prev, const cv::Point2d& shift_guess_px,
                                   const FaceMotionOptions& options);
 
+// The full resolution pixels of `prev` and of `cur` that MatchFaceBetweenFrames reads for these
+// arguments (before clipping to the image; outside it the border is replicated): a caller that
+// fills only the region around a face fills these.
+struct FaceMatchFootprint {
+  cv::Rect prev, cur;
+};
+FaceMatchFootprint MatchFootprint(const cv::Rect2d& box_prev, const cv::Point2d& shift_guess_px,
+                                  const FaceMotionOptions& options);
+
 }  // namespace stereodist
