@@ -98,6 +98,123 @@ Status DecodeStoredInPlace(Frame* frame, const DecodeOptions& options) {
   return OkStatus();
 }
 
+Status DeferStoredInPlace(Frame* frame, const DecodeOptions& options) {
+  if (!LooksLikeJpeg(frame->stored)) return DecodeStoredInPlace(frame, options);
+  JpegDecoder& dec = ThreadDecoder();
+  auto header = dec.ReadHeader(frame->stored);
+  if (!header) return MakeError(ErrorCode::kCorrupt, "MJPEG frame: " + header.error().message);
+  if (Status s = CheckSize(header->width, header->height, options); !s) return s;
+  if (options.want_color) {
+    if (Status s = dec.DecodeColor(frame->stored, &frame->color); !s) {
+      return MakeError(ErrorCode::kCorrupt, "MJPEG frame: " + s.error().message);
+    }
+  }
+  EncodedImage& e = frame->deferred;
+  e.kind = EncodedImage::Kind::kJpeg;
+  e.width = header->width;
+  e.height = header->height;
+  e.stride = 0;
+  if (options.keep_stored) {
+    e.bytes = frame->stored;
+  } else {
+    e.bytes = std::move(frame->stored);
+    DropStored(frame, options);
+  }
+  frame->gray.release();
+  return OkStatus();
+}
+
+Status DecodeDeferredRows(const EncodedImage& image, std::span<const cv::Range> rows,
+                          cv::Mat* full) {
+  switch (image.kind) {
+    case EncodedImage::Kind::kJpeg: {
+      if (Status s = ThreadDecoder().DecodeGrayRowRanges(image.bytes, rows, full); !s) {
+        const ErrorCode code = s.error().code == ErrorCode::kInvalidArgument
+                                   ? ErrorCode::kInvalidArgument
+                                   : ErrorCode::kCorrupt;
+        return MakeError(code, "MJPEG frame: " + s.error().message);
+      }
+      return OkStatus();
+    }
+    case EncodedImage::Kind::kYuyv: {
+      const int w = image.width, h = image.height;
+      if (w <= 0 || h <= 0 || image.stride < static_cast<size_t>(w) * 2 ||
+          image.bytes.size() < image.stride * (h - 1) + static_cast<size_t>(w) * 2) {
+        return MakeError(ErrorCode::kCorrupt, "short YUYV frame");
+      }
+      int prev_end = 0;
+      for (const cv::Range& r : rows) {
+        if (r.start < prev_end || r.start >= r.end || r.end > h) {
+          return MakeError(ErrorCode::kInvalidArgument,
+                           "YUYV: row ranges must be sorted, disjoint and inside the image");
+        }
+        prev_end = r.end;
+      }
+      full->create(h, w, CV_8UC1);
+      for (const cv::Range& r : rows) {
+        for (int y = r.start; y < r.end; ++y) {
+          const uint8_t* src = image.bytes.data() + image.stride * static_cast<size_t>(y);
+          uint8_t* dst = full->ptr<uint8_t>(y);
+          for (int x = 0; x < w; ++x) dst[x] = src[2 * x];  // Y0 U Y1 V: every other byte
+        }
+      }
+      return OkStatus();
+    }
+    case EncodedImage::Kind::kNone:
+      break;
+  }
+  return MakeError(ErrorCode::kInvalidArgument, "frame has no deferred image");
+}
+
+Status DecodeDeferredInPlace(Frame* frame) {
+  if (frame->deferred.empty()) return OkStatus();
+  const cv::Range all(0, frame->deferred.height);
+  if (Status s = DecodeDeferredRows(frame->deferred, std::span(&all, 1), &frame->gray); !s) {
+    return s;
+  }
+  frame->deferred = EncodedImage{};
+  return OkStatus();
+}
+
+Result<Frame> DeferFrame(const V4l2DeviceFormat& format, const uint8_t* data, size_t bytes_used,
+                         const DecodeOptions& options) {
+  const uint32_t fourcc = format.pixel_format.fourcc;
+  if (format.pixel_format.IsJpeg()) {
+    if (bytes_used < 4 || data[0] != 0xFF || data[1] != 0xD8) {
+      return MakeError(ErrorCode::kCorrupt, "MJPEG frame without a JPEG start marker");
+    }
+    Frame frame;
+    frame.pixel_format = format.pixel_format.ToString();
+    frame.stored.assign(data, data + bytes_used);
+    frame.stored_ext = "jpg";
+    DecodeOptions o = options;
+    o.expected_width = static_cast<int>(format.width);
+    o.expected_height = static_cast<int>(format.height);
+    if (Status s = DeferStoredInPlace(&frame, o); !s) return s.error();
+    return frame;
+  }
+  if (fourcc != V4L2_PIX_FMT_YUYV || options.want_color || options.keep_stored) {
+    return DecodeFrame(format, data, bytes_used, options);  // nothing to gain by deferring
+  }
+  const int w = static_cast<int>(format.width);
+  const int h = static_cast<int>(format.height);
+  const size_t min_stride = static_cast<size_t>(w) * 2;
+  const size_t stride = std::max<size_t>(format.bytes_per_line, min_stride);
+  if (w <= 0 || h <= 0 || bytes_used < stride * (h - 1) + min_stride) {
+    return MakeError(ErrorCode::kCorrupt, "short frame: " + std::to_string(bytes_used) +
+                                              " bytes for " + ToString(format));
+  }
+  Frame frame;
+  frame.pixel_format = format.pixel_format.ToString();
+  EncodedImage& e = frame.deferred;
+  e.kind = EncodedImage::Kind::kYuyv;
+  e.bytes.assign(data, data + stride * (h - 1) + min_stride);
+  e.width = w;
+  e.height = h;
+  e.stride = stride;
+  return frame;
+}
+
 Result<Frame> DecodeFrame(const V4l2DeviceFormat& format, const uint8_t* data, size_t bytes_used,
                           const DecodeOptions& options) {
   Frame frame;

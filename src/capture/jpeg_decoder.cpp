@@ -220,8 +220,45 @@ struct JpegDecoder::Impl {
     return true;
   }
 
-  Status Decode(std::span<const uint8_t> jpeg, const Request& req, cv::Mat* out) {
-    ++decodes;
+  // Decodes the rows of `ranges` (sorted, disjoint, checked by the caller) into the full-size
+  // *out in one pass: the gaps are skipped with jpeg_skip_scanlines, rows below the last range
+  // are never read. False after a libjpeg error.
+  bool ReadRanges(std::span<const cv::Range> ranges, cv::Mat* out) {
+    if (setjmp(err.jump)) {
+      jpeg_abort_decompress(&cinfo);
+      return false;
+    }
+    jpeg_start_decompress(&cinfo);
+    for (const cv::Range& r : ranges) {
+      const int at = static_cast<int>(cinfo.output_scanline);
+      if (r.start > at) jpeg_skip_scanlines(&cinfo, static_cast<JDIMENSION>(r.start - at));
+      while (static_cast<int>(cinfo.output_scanline) < r.end) {
+        const int row = static_cast<int>(cinfo.output_scanline);
+        JSAMPROW ptrs[16];
+        const int want = std::min({r.end - row, 16, std::max(1, cinfo.rec_outbuf_height)});
+        for (int k = 0; k < want; ++k) ptrs[k] = out->ptr<JSAMPLE>(row + k);
+        const int got =
+            static_cast<int>(jpeg_read_scanlines(&cinfo, ptrs, static_cast<JDIMENSION>(want)));
+        if (got <= 0) {
+          std::snprintf(err.message, sizeof(err.message), "decoder returned no rows at row %d",
+                        row);
+          err.error_code = 0;
+          jpeg_abort_decompress(&cinfo);
+          return false;
+        }
+      }
+    }
+    if (cinfo.output_scanline < cinfo.output_height) {
+      jpeg_abort_decompress(&cinfo);
+    } else {
+      jpeg_finish_decompress(&cinfo);
+    }
+    return true;
+  }
+
+  // Reads and checks the header (size limit) and sets the output parameters. An error (the
+  // struct reset) when it fails.
+  Status Begin(std::span<const uint8_t> jpeg, const Request& req) {
     if (!created) return Failure(ErrorCode::kInternal, "JPEG: decoder could not be created");
     if (jpeg.empty()) return Failure(ErrorCode::kCorrupt, "JPEG: empty frame");
     if (!ReadHeaderRaw(jpeg)) return LibjpegFailure();
@@ -233,6 +270,45 @@ struct JpegDecoder::Impl {
                                               std::to_string(options.max_pixels) + " pixels");
     }
     if (!Configure(req)) return LibjpegFailure();
+    return OkStatus();
+  }
+
+  Status DecodeRanges(std::span<const uint8_t> jpeg, std::span<const cv::Range> ranges,
+                      cv::Mat* full) {
+    ++decodes;
+    if (Status s = Begin(jpeg, Request{}); !s) return s;
+    const int w = static_cast<int>(cinfo.output_width);
+    const int h = static_cast<int>(cinfo.output_height);
+    int prev_end = 0;
+    for (const cv::Range& r : ranges) {
+      if (r.start < prev_end || r.start >= r.end || r.end > h) {
+        jpeg_abort_decompress(&cinfo);
+        return Failure(ErrorCode::kInvalidArgument,
+                       "JPEG: row ranges must be sorted, disjoint and inside the " +
+                           std::to_string(w) + "x" + std::to_string(h) + " image (got [" +
+                           std::to_string(r.start) + ", " + std::to_string(r.end) + "))");
+      }
+      prev_end = r.end;
+    }
+    try {
+      full->create(h, w, CV_8UC1);
+    } catch (const std::exception& e) {
+      jpeg_abort_decompress(&cinfo);
+      return Failure(ErrorCode::kInternal,
+                     std::string("JPEG: output allocation failed: ") + e.what());
+    }
+    if (ranges.empty()) {
+      jpeg_abort_decompress(&cinfo);
+      return OkStatus();
+    }
+    if (!ReadRanges(ranges, full)) return LibjpegFailure();
+    if (err.warnings > 0) return WarningFailure();
+    return OkStatus();
+  }
+
+  Status Decode(std::span<const uint8_t> jpeg, const Request& req, cv::Mat* out) {
+    ++decodes;
+    if (Status s = Begin(jpeg, req); !s) return s;
     const int w = static_cast<int>(cinfo.output_width);
     const int h = static_cast<int>(cinfo.output_height);
     const int last_row = req.last_row < 0 ? h : req.last_row;
@@ -313,6 +389,11 @@ Status JpegDecoder::DecodeGrayRows(std::span<const uint8_t> jpeg, int first_row,
   r.last_col = last_col;
   if (last_row < 0) r.last_row = 0;  // an explicit range is required; 0 makes it empty
   return impl_->Decode(jpeg, r, out);
+}
+
+Status JpegDecoder::DecodeGrayRowRanges(std::span<const uint8_t> jpeg,
+                                        std::span<const cv::Range> rows, cv::Mat* full) {
+  return impl_->DecodeRanges(jpeg, rows, full);
 }
 
 Status JpegDecoder::DecodeColor(std::span<const uint8_t> jpeg, cv::Mat* bgr) {

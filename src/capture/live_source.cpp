@@ -196,6 +196,14 @@ class LiveSource final : public FrameSource {
 
   bool IsLive() const override { return true; }
 
+  bool DeferRightDecoding() override {
+    std::lock_guard start_lock(start_mutex_);
+    // A recording source (keep_stored) stores a PNG of each YUYV frame's grey: it decodes.
+    if (started_ || options_.keep_stored) return false;
+    defer_right_ = true;  // read by the capture threads, which start later
+    return true;
+  }
+
   LiveStats Detailed() const {
     std::lock_guard lock(mutex_);
     LiveStats s = stats_;
@@ -331,6 +339,7 @@ class LiveSource final : public FrameSource {
     {
       std::optional<Frame> frame;
       bool jpeg = format_[side].pixel_format.IsJpeg();
+      const bool defer = side == 1 && defer_right_;
       bool failed_decode = false;
       auto got = capture_[side]->DequeueAndRequeue([&](const V4l2BufferView& buf) {
         if (buf.error()) {
@@ -347,7 +356,8 @@ class LiveSource final : public FrameSource {
         } else {
           DecodeOptions d;
           d.want_color = options_.want_color;
-          auto decoded = DecodeFrame(format_[side], buf.data, buf.bytes_used, d);
+          auto decoded = defer ? DeferFrame(format_[side], buf.data, buf.bytes_used, d)
+                               : DecodeFrame(format_[side], buf.data, buf.bytes_used, d);
           if (!decoded) {
             LogDecodeFailure(side, decoded.error());
             failed_decode = true;
@@ -389,7 +399,7 @@ class LiveSource final : public FrameSource {
       d.expected_height = static_cast<int>(format_[side].height);
       Status post = OkStatus();
       if (jpeg) {
-        post = DecodeJpegInPlace(&*frame, d);
+        post = defer ? DeferStoredInPlace(&*frame, d) : DecodeJpegInPlace(&*frame, d);
       } else if (options_.keep_stored) {
         post = EncodeStoredPng(&*frame);
       }
@@ -581,6 +591,7 @@ class LiveSource final : public FrameSource {
   StopEvent stop_;
   std::mutex start_mutex_;
   bool started_ = false;
+  bool defer_right_ = false;  // right frames' grey left undecoded (DeferRightDecoding)
   std::array<std::thread, 2> threads_;
 };
 

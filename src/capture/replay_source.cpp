@@ -106,18 +106,20 @@ class ReplaySource final : public FrameSource {
         // is skipped like an undecodable one (a pipeline would refuse it and end the run).
         d.expected_width = cameras_[i].width > 0 ? cameras_[i].width : first_size_[i].width;
         d.expected_height = cameras_[i].height > 0 ? cameras_[i].height : first_size_[i].height;
-        if (Status s = DecodeStoredInPlace(&f, d); !s) {
+        const Status decoded =
+            i == 1 && defer_right_ ? DeferStoredInPlace(&f, d) : DecodeStoredInPlace(&f, d);
+        if (Status s = decoded; !s) {
           wrong_size = IsWrongSize(s.error());
           spdlog::warn("{}: {}; skipped", item.files[i].string(), s.error().message);
           ok = false;
           break;
         }
-        if (first_size_[i].empty()) first_size_[i] = f.gray.size();
+        if (first_size_[i].empty()) first_size_[i] = f.size();
       }
-      if (ok && pair.left.gray.size() != pair.right.gray.size()) {
+      if (ok && pair.left.size() != pair.right.size()) {
         spdlog::warn("{}: is {}x{} but {} is {}x{}; pair skipped", item.files[1].string(),
-                     pair.right.gray.cols, pair.right.gray.rows, item.files[0].string(),
-                     pair.left.gray.cols, pair.left.gray.rows);
+                     pair.right.size().width, pair.right.size().height, item.files[0].string(),
+                     pair.left.size().width, pair.left.size().height);
         ok = false;
         wrong_size = true;
       }
@@ -158,6 +160,11 @@ class ReplaySource final : public FrameSource {
   }
 
   void Stop() override { stop_.Signal(); }
+  bool DeferRightDecoding() override {
+    // Colour is decoded by the source anyway; only the grey is left to the consumer.
+    defer_right_ = !started_;
+    return defer_right_;
+  }
   std::array<CameraInfo, 2> Cameras() const override { return cameras_; }
   std::string TimestampSource() const override { return timestamp_source_; }
   SourceStats Stats() const override {
@@ -177,6 +184,7 @@ class ReplaySource final : public FrameSource {
   std::optional<Session> session_;
   StopEvent stop_;
   bool started_ = false;
+  bool defer_right_ = false;  // right frames' grey left undecoded (DeferRightDecoding)
   size_t index_ = 0;
   int64_t loops_ = 0;
   uint64_t delivered_ = 0;

@@ -130,6 +130,96 @@ TEST(FrameDecoder, TruncatedMjpegIsADecodeFailure) {
   }
 }
 
+// Issue 13: a deferred frame carries the bytes; its rows decode as the whole frame would.
+TEST(FrameDecoder, DeferredMjpegDecodesRowsLikeTheFullDecode) {
+  cv::Mat img(480, 640, CV_8UC3);
+  cv::randu(img, 0, 255);
+  cv::GaussianBlur(img, img, cv::Size(5, 5), 1.5);
+  std::vector<uint8_t> jpeg;
+  ASSERT_TRUE(cv::imencode(".jpg", img, jpeg, {cv::IMWRITE_JPEG_QUALITY, 80}));
+  const V4l2DeviceFormat fmt = Format(V4L2_PIX_FMT_MJPEG, 640, 480, 0);
+  auto whole = DecodeFrame(fmt, jpeg.data(), jpeg.size(), {});
+  ASSERT_TRUE(whole) << whole.error().message;
+  auto f = DeferFrame(fmt, jpeg.data(), jpeg.size(), {});
+  ASSERT_TRUE(f) << f.error().message;
+  EXPECT_TRUE(f->gray.empty());
+  EXPECT_TRUE(f->stored.empty());
+  EXPECT_EQ(f->deferred.kind, EncodedImage::Kind::kJpeg);
+  EXPECT_EQ(f->deferred.bytes, jpeg);
+  EXPECT_EQ(f->size(), cv::Size(640, 480));
+  EXPECT_TRUE(f->has_image());
+  const std::vector<cv::Range> rows = {{3, 50}, {200, 260}};
+  cv::Mat part;
+  ASSERT_TRUE(DecodeDeferredRows(f->deferred, rows, &part));
+  for (const cv::Range& r : rows) {
+    EXPECT_EQ(cv::norm(part.rowRange(r), whole->gray.rowRange(r), cv::NORM_INF), 0.0);
+  }
+  ASSERT_TRUE(DecodeDeferredInPlace(&*f));
+  EXPECT_TRUE(f->deferred.empty());
+  EXPECT_EQ(cv::norm(f->gray, whole->gray, cv::NORM_INF), 0.0);
+  EXPECT_TRUE(DecodeDeferredInPlace(&*f)) << "nothing left to do";
+
+  // Kept bytes (recording) stay as they came; the header's size is checked up front.
+  DecodeOptions keep;
+  keep.keep_stored = true;
+  f = DeferFrame(fmt, jpeg.data(), jpeg.size(), keep);
+  ASSERT_TRUE(f);
+  EXPECT_EQ(f->stored, jpeg);
+  auto wrong = DeferFrame(Format(V4L2_PIX_FMT_MJPEG, 320, 240, 0), jpeg.data(), jpeg.size(), {});
+  ASSERT_FALSE(wrong);
+  EXPECT_TRUE(IsWrongSize(wrong.error()));
+  std::vector<uint8_t> junk(1000, 0x55);
+  auto bad = DeferFrame(fmt, junk.data(), junk.size(), {});
+  ASSERT_FALSE(bad);
+  EXPECT_EQ(bad.error().code, ErrorCode::kCorrupt);
+
+  // A truncated frame has a valid header: deferred, its failure comes where rows are decoded.
+  std::vector<uint8_t> cut(jpeg.begin(), jpeg.begin() + static_cast<long>(jpeg.size() / 3));
+  f = DeferFrame(fmt, cut.data(), cut.size(), {});
+  ASSERT_TRUE(f) << f.error().message;
+  const std::vector<cv::Range> low = {{400, 480}};
+  Status s = DecodeDeferredRows(f->deferred, low, &part);
+  ASSERT_FALSE(s);
+  EXPECT_EQ(s.error().code, ErrorCode::kCorrupt);
+  EXPECT_NE(s.error().message.find("Premature end of JPEG file"), std::string::npos)
+      << s.error().message;
+  EXPECT_FALSE(DecodeDeferredInPlace(&*f));
+}
+
+TEST(FrameDecoder, DeferredYuyvGivesTheYOfTheRows) {
+  const int w = 64, h = 16, stride = 64 * 2 + 32;
+  cv::Mat y = Pattern(w, h);
+  std::vector<uint8_t> buf(stride * h, 0xEE);
+  for (int r = 0; r < h; ++r) {
+    for (int x = 0; x < w; ++x) {
+      buf[r * stride + 2 * x] = y.at<uint8_t>(r, x);
+      buf[r * stride + 2 * x + 1] = 128;
+    }
+  }
+  auto f = DeferFrame(Format(V4L2_PIX_FMT_YUYV, w, h, stride), buf.data(), buf.size(), {});
+  ASSERT_TRUE(f) << f.error().message;
+  EXPECT_TRUE(f->gray.empty());
+  EXPECT_EQ(f->deferred.kind, EncodedImage::Kind::kYuyv);
+  cv::Mat part(h, w, CV_8UC1, cv::Scalar(3));
+  const std::vector<cv::Range> rows = {{2, 5}, {9, 10}};
+  ASSERT_TRUE(DecodeDeferredRows(f->deferred, rows, &part));
+  for (int r = 0; r < h; ++r) {
+    const bool in = (r >= 2 && r < 5) || r == 9;
+    EXPECT_EQ(cv::norm(part.row(r), in ? y.row(r) : cv::Mat(1, w, CV_8UC1, 3), cv::NORM_INF), 0)
+        << "row " << r;
+  }
+  ASSERT_TRUE(DecodeDeferredInPlace(&*f));
+  EXPECT_EQ(cv::norm(f->gray, y, cv::NORM_INF), 0.0);
+  auto shorter = DeferFrame(Format(V4L2_PIX_FMT_YUYV, w, h, stride), buf.data(), 100, {});
+  ASSERT_FALSE(shorter);
+  EXPECT_NE(shorter.error().message.find("short frame"), std::string::npos);
+  // GREY has nothing to defer: it comes decoded.
+  auto grey = DeferFrame(Format(V4L2_PIX_FMT_GREY, w, h, w), y.data, y.total(), {});
+  ASSERT_TRUE(grey);
+  EXPECT_TRUE(grey->deferred.empty());
+  EXPECT_EQ(cv::norm(grey->gray, y, cv::NORM_INF), 0.0);
+}
+
 // Issue 10 item 4: a live MJPEG frame of another size than negotiated went to the pipeline (the
 // in-place path had no size check) and ended the run. It is now refused where it is decoded.
 TEST(FrameDecoder, FrameOfAnotherSizeIsRefusedWhereDecoded) {

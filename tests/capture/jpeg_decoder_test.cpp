@@ -268,6 +268,70 @@ TEST_F(JpegDecoderTest, RowsBelowTheDamageStillFailButRowsAboveDecode) {
   EXPECT_NE(s.error().message.find("Premature end"), std::string::npos);
 }
 
+// Issue 13: the pipeline decodes the right frame's face rows in one pass into a reused
+// full-size buffer. Those rows are the full decode's bit for bit; the others keep what they held.
+TEST_F(JpegDecoderTest, RowRangesInOnePassAreBitIdenticalAndLeaveTheOtherRows) {
+  cv::Mat gray_photo;
+  cv::cvtColor(photo_, gray_photo, cv::COLOR_BGR2GRAY);
+  const std::vector<std::vector<uint8_t>> files = {
+      Encode(photo_, 80, 2, 2), Encode(photo_, 80, 2, 1),       Encode(photo_, 80, 1, 1),
+      Encode(gray_photo, 80),   Encode(photo_, 85, 2, 2, true), Encode(photo_, 85, 2, 2, false, 1)};
+  const std::vector<std::vector<cv::Range>> sets = {
+      {{0, 480}},           {{37, 80}, {81, 82}, {200, 333}},
+      {{5, 6}, {470, 480}}, {{16, 32}, {32, 48}},
+      {{479, 480}},         {}};
+  for (size_t i = 0; i < files.size(); ++i) {
+    cv::Mat full;
+    ASSERT_TRUE(dec_.DecodeGray(files[i], &full));
+    for (size_t k = 0; k < sets.size(); ++k) {
+      SCOPED_TRACE("file " + std::to_string(i) + " set " + std::to_string(k));
+      cv::Mat out(480, 640, CV_8UC1, cv::Scalar(77));
+      const uint8_t* before = out.data;
+      Status s = dec_.DecodeGrayRowRanges(files[i], sets[k], &out);
+      ASSERT_TRUE(s) << s.error().message;
+      EXPECT_EQ(out.data, before) << "the buffer is reused";
+      std::vector<char> in_range(480, 0);
+      for (const cv::Range& r : sets[k]) {
+        for (int y = r.start; y < r.end; ++y) in_range[y] = 1;
+      }
+      for (int y = 0; y < 480; ++y) {
+        const cv::Mat expected = in_range[y] ? full.row(y) : cv::Mat(1, 640, CV_8UC1, 77);
+        ASSERT_EQ(MaxDiff(out.row(y), expected), 0.0) << "row " << y;
+      }
+    }
+  }
+  // An empty buffer is made full-size.
+  cv::Mat fresh;
+  const std::vector<cv::Range> one = {{100, 116}};
+  ASSERT_TRUE(dec_.DecodeGrayRowRanges(files[0], one, &fresh));
+  ASSERT_EQ(fresh.size(), cv::Size(640, 480));
+  cv::Mat full;
+  ASSERT_TRUE(dec_.DecodeGray(files[0], &full));
+  EXPECT_EQ(MaxDiff(fresh.rowRange(100, 116), full.rowRange(100, 116)), 0.0);
+}
+
+TEST_F(JpegDecoderTest, RowRangesFailOnlyForDamageUpToTheirLastRow) {
+  const auto j = Encode(photo_, 90, 2, 2);
+  std::vector<uint8_t> t(j.begin(), j.begin() + static_cast<long>(j.size() / 2));
+  cv::Mat full, out;
+  ASSERT_TRUE(dec_.DecodeGray(j, &full));
+  const std::vector<cv::Range> top = {{0, 16}, {40, 64}};
+  ASSERT_TRUE(dec_.DecodeGrayRowRanges(t, top, &out));
+  EXPECT_EQ(MaxDiff(out.rowRange(40, 64), full.rowRange(40, 64)), 0.0);
+  const std::vector<cv::Range> low = {{0, 16}, {400, 480}};
+  Status s = dec_.DecodeGrayRowRanges(t, low, &out);
+  ASSERT_FALSE(s);
+  EXPECT_EQ(s.error().code, ErrorCode::kCorrupt);
+  EXPECT_NE(s.error().message.find("Premature end"), std::string::npos) << s.error().message;
+  for (const std::vector<cv::Range>& bad : std::vector<std::vector<cv::Range>>{
+           {{10, 5}}, {{0, 0}}, {{0, 481}}, {{-1, 5}}, {{20, 30}, {10, 15}}, {{0, 20}, {10, 30}}}) {
+    s = dec_.DecodeGrayRowRanges(j, bad, &out);
+    ASSERT_FALSE(s);
+    EXPECT_EQ(s.error().code, ErrorCode::kInvalidArgument);
+  }
+  EXPECT_TRUE(dec_.DecodeGrayRowRanges(j, top, &out)) << "the decoder still works";
+}
+
 TEST_F(JpegDecoderTest, BadRangesAreInvalidArguments) {
   const auto j = Encode(photo_, 90);
   cv::Mat out;

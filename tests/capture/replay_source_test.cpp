@@ -9,6 +9,7 @@
 #include <type_traits>
 
 #include "stereodist/base/files.h"
+#include "stereodist/capture/frame_decoder.h"
 #include "test_util.h"
 
 namespace stereodist {
@@ -237,6 +238,46 @@ TEST(ReplaySource, TruncatedJpegIsSkippedAndCounted) {
   ASSERT_EQ(frames.size(), 2u);
   EXPECT_EQ(frames[1].pair_id, 2u);
   EXPECT_EQ((*src)->Stats().decode_failures, 1u);
+}
+
+// Issue 13: asked before Start(), a replay hands each right frame on undecoded (the file's
+// bytes); decoded, it is the frame a decoding replay gives. A truncated right frame's header is
+// valid: the source delivers it and its failure is found where it is decoded.
+TEST(ReplaySource, DeferredRightFramesCarryTheFileBytes) {
+  fs::path dir = TempDir("replay_deferred");
+  for (int i = 1; i <= 3; ++i) {
+    fs::copy_file(kCalibData / cv::format("left0%d.jpg", i), dir / cv::format("left%d.jpg", i));
+    fs::copy_file(kCalibData / cv::format("right0%d.jpg", i), dir / cv::format("right%d.jpg", i));
+  }
+  fs::resize_file(dir / "right2.jpg", 10000);
+  const std::string lg = (dir / "left*.jpg").string(), rg = (dir / "right*.jpg").string();
+  auto decoded = OpenImageSequenceReplay(lg, rg, {});
+  auto deferred = OpenImageSequenceReplay(lg, rg, {});
+  ASSERT_TRUE(decoded && deferred);
+  ASSERT_TRUE((*deferred)->DeferRightDecoding());
+  ASSERT_TRUE((*decoded)->Start());
+  ASSERT_TRUE((*deferred)->Start());
+  EXPECT_FALSE((*decoded)->DeferRightDecoding()) << "too late once started";
+  const auto a = Drain(**decoded);
+  const auto b = Drain(**deferred);
+  ASSERT_EQ(a.size(), 2u);
+  ASSERT_EQ(b.size(), 3u);
+  EXPECT_EQ((*deferred)->Stats().decode_failures, 0u);
+  for (size_t i = 0; i < b.size(); ++i) {
+    EXPECT_FALSE(b[i].left.gray.empty());
+    EXPECT_TRUE(b[i].right.gray.empty());
+    EXPECT_EQ(b[i].right.deferred.bytes,
+              *ReadFileBytes(dir / cv::format("right%d.jpg", static_cast<int>(i) + 1)));
+    EXPECT_EQ(b[i].right.size(), b[i].left.size());
+  }
+  Frame right = b[2].right;
+  ASSERT_TRUE(DecodeDeferredInPlace(&right));
+  EXPECT_EQ(cv::norm(right.gray, a[1].right.gray, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(b[2].left.gray, a[1].left.gray, cv::NORM_INF), 0.0);
+  right = b[1].right;
+  Status s = DecodeDeferredInPlace(&right);
+  ASSERT_FALSE(s);
+  EXPECT_EQ(s.error().code, ErrorCode::kCorrupt);
 }
 
 // Issue 10 item 4: a frame of another size in a replay ended the run; it is skipped with a

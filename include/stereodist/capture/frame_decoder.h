@@ -4,6 +4,8 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <opencv2/core.hpp>
+#include <span>
 
 #include "stereodist/base/result.h"
 #include "stereodist/capture/frame.h"
@@ -43,6 +45,33 @@ Status DecodeJpegInPlace(Frame* frame, const DecodeOptions& options);
 // A stored image file's bytes in `frame.stored` (replay): JPEG (by its SOI marker) as
 // DecodeJpegInPlace, anything else (PNG) with cv::imdecode; then the same size check.
 Status DecodeStoredInPlace(Frame* frame, const DecodeOptions& options);
+
+// --- Deferred decoding: the source keeps the bytes (Frame::deferred), the consumer decodes
+// what it reads.
+
+// As DecodeFrame, but the grey image is left undecoded in Frame::deferred: MJPEG bytes copied
+// and their header checked (kCorrupt without a valid header, kUnsupported for another size
+// than the format); YUYV bytes copied (kCorrupt for a short frame); GREY is copied into gray
+// (nothing to defer). Colour (want_color) and stored bytes (keep_stored) as DecodeFrame.
+Result<Frame> DeferFrame(const V4l2DeviceFormat& format, const uint8_t* data, size_t bytes_used,
+                         const DecodeOptions& options);
+
+// The MJPEG bytes in `frame.stored` become `frame.deferred` (moved, or copied when
+// keep_stored), after the header's check (expected_width/height); colour is decoded if asked.
+// A stored PNG (not a JPEG) is decoded as DecodeStoredInPlace does.
+Status DeferStoredInPlace(Frame* frame, const DecodeOptions& options);
+
+// Rows of a deferred grey image into their place in *full, made full-size CV_8UC1 if it is not
+// (allocated once when reused; rows outside `rows` keep what they held). `rows`: sorted,
+// disjoint, inside the image. JPEG: the calling thread's JpegDecoder, bit-identical to a full
+// decode in those rows; kCorrupt for data libjpeg rejects or warns about up to the last row
+// decoded (a decode failure, as a source counts it). YUYV: the Y of those rows.
+Status DecodeDeferredRows(const EncodedImage& image, std::span<const cv::Range> rows,
+                          cv::Mat* full);
+
+// Decodes a deferred grey image in full into frame->gray and clears frame->deferred; nothing
+// to do (OK) when the frame is not deferred. kCorrupt as DecodeDeferredRows.
+Status DecodeDeferredInPlace(Frame* frame);
 
 // Fills `frame.stored` with a PNG of `frame.gray` (fast compression), stored_ext "png".
 Status EncodeStoredPng(Frame* frame);

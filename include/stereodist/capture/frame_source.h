@@ -48,6 +48,12 @@ class FrameSource {
 
   // True for live cameras (pairs may be dropped to stay fresh).
   virtual bool IsLive() const { return false; }
+
+  // Asks the source to leave each right frame's grey image undecoded (Frame::deferred, the
+  // bytes as delivered), for a consumer that decodes only the rows it reads (the face
+  // pipeline). Call before Start(). False if this source cannot: its frames come decoded, as
+  // without the call. A deferred frame's data is checked only as far as the consumer decodes.
+  virtual bool DeferRightDecoding() { return false; }
 };
 
 }  // namespace stereodist

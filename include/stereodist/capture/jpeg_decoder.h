@@ -82,6 +82,16 @@ class JpegDecoder {
   Status DecodeGrayRows(std::span<const uint8_t> jpeg, int first_row, int last_row, cv::Mat* out,
                         int first_col = 0, int last_col = -1);
 
+  // Only the rows of `rows` (sorted, disjoint, each [start, end) inside the image) of the
+  // full-size gray image, written into their place in *full (made full-size CV_8UC1 if it is
+  // not; rows outside the ranges keep what they held), in one pass: bit-identical to the same
+  // rows of DecodeGray; the gaps are skipped with jpeg_skip_scanlines (entropy-decoded, no
+  // IDCT), rows below the last range never read. No range: nothing decoded (the header is
+  // still read). kInvalidArgument for unsorted, overlapping or outside ranges. Warnings count
+  // only up to the last requested row.
+  Status DecodeGrayRowRanges(std::span<const uint8_t> jpeg, std::span<const cv::Range> rows,
+                             cv::Mat* full);
+
   // The whole image as 8-bit BGR (JCS_EXT_BGR; a gray JPEG is replicated into three channels).
   Status DecodeColor(std::span<const uint8_t> jpeg, cv::Mat* bgr);
 
