@@ -5,6 +5,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "stereodist/base/files.h"
+#include "stereodist/capture/frame_decoder.h"
 #include "stereodist/stereo/face_motion.h"
 
 namespace stereodist {
@@ -71,6 +72,7 @@ Result<std::unique_ptr<FacePipeline>> FacePipeline::Create(const StereoCalibrati
   if (!det) return det.error();
   p->detector_ = std::move(*det);
   p->tracker_ = std::make_unique<FaceTracker>(options.tracker, options.filter);
+  p->tracker_before_ = std::make_unique<FaceTracker>(options.tracker, options.filter);
   p->offset_ = TimeOffsetEstimator(p->options_.sync);
   p->skew_ = SkewSmoother(static_cast<int>(p->options_.sync.skew_window));
   if (p->options_.sync.mode != SyncMode::kOff) {  // only sync matches the right view's motion
@@ -248,6 +250,66 @@ void FacePipeline::AddOffsetSample(const FaceMeasurement& m, bool good_motion, d
   offset_.Add(m.id, t_s, z, std::hypot(m.detail.sigma_px, 0.02), m.right_velocity_px_s);
 }
 
+Error FacePipeline::DecodeFailure(uint64_t pair_id, const char* side, const Error& error) {
+  return MakeError(ErrorCode::kCorrupt,
+                   "pair " + std::to_string(pair_id) + ": " + side + " frame: " + error.message);
+}
+
+Status FacePipeline::DecodeDeferredInFull(const EncodedImage& image, cv::Mat* full) {
+  const cv::Range all(0, image.height);
+  return DecodeDeferredRows(image, std::span(&all, 1), full);
+}
+
+Status FacePipeline::DecodeRightRows(const EncodedImage& image,
+                                     const std::vector<size_t>& to_measure) {
+  // The rows MeasureFaceDisparity reads of the rectified right view for each face (its
+  // FaceRegionPlan, FetchLevel's padding, the full-resolution refinement's rows), mapped to raw
+  // rows through the rectification with its bilinear neighbour. The columns are not cropped:
+  // the entropy decoding of a row, which cannot be skipped, is most of its cost.
+  const cv::Size size = rectifier_->image_size();
+  const RoiDisparityOptions& o = options_.disparity;
+  const double sigma = o.presmooth_sigma_px;
+  right_rows_.clear();
+  for (size_t idx : to_measure) {
+    FaceRegionPlan plan;
+    FaceDisparity unused;
+    if (!PlanFaceRegion(size, tracker_->tracks()[idx].box, min_disparity_px_, max_disparity_px_, o,
+                        &plan, &unused)) {
+      continue;  // measured as outside the image: nothing read
+    }
+    const int s = plan.scale;
+    const int pad = (sigma > 0 ? static_cast<int>(std::ceil(3.0 * sigma)) : 0) + (s > 1 ? 3 : 0);
+    int top = (plan.right_roi.y - pad) * s;
+    int bottom = (plan.right_roi.y + plan.right_roi.height + pad) * s;
+    if (s > 1) {
+      const int pad_full = static_cast<int>(std::ceil(3.0 * sigma * s));
+      top = std::min(top, plan.y0 * s - 2 - pad_full);
+      bottom = std::max(bottom, plan.y1 * s + 3 + pad_full);
+    }
+    const int margin = 2;
+    const cv::Rect src = rectifier_->SourceRect(
+        Side::kRight, cv::Rect(0, top - margin, size.width, bottom - top + 2 * margin), 1);
+    if (src.area() > 0) right_rows_.emplace_back(src.y, src.y + src.height);
+  }
+  // Sorted and merged: one decoding pass, the gaps skipped.
+  std::sort(right_rows_.begin(), right_rows_.end(),
+            [](const cv::Range& a, const cv::Range& b) { return a.start < b.start; });
+  size_t n = 0;
+  for (const cv::Range& r : right_rows_) {
+    if (n > 0 && r.start <= right_rows_[n - 1].end) {
+      right_rows_[n - 1].end = std::max(right_rows_[n - 1].end, r.end);
+    } else {
+      right_rows_[n++] = r;
+    }
+  }
+  right_rows_.resize(n);
+  if (scramble_undecoded_) {
+    right_decoded_.create(size, CV_8UC1);
+    right_decoded_.setTo(cv::Scalar((pair_index_ % 2) ? 255 : 0));
+  }
+  return DecodeDeferredRows(image, right_rows_, &right_decoded_);
+}
+
 std::vector<std::optional<cv::Rect2d>> FacePipeline::FollowFaces(const cv::Mat& img, bool raw) {
   const std::vector<Track>& tracks = tracker_->tracks();
   std::vector<std::optional<cv::Rect2d>> out(tracks.size());
@@ -280,26 +342,45 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   const int64_t c0 = ThreadCpuNs();
   const cv::Size size = rectifier_->image_size();
   for (const Frame* f : {&pair.left, &pair.right}) {
-    if (f->gray.empty() || f->gray.type() != CV_8UC1) {
+    if (!f->has_image() || (f->deferred.empty() && f->gray.type() != CV_8UC1)) {
       return MakeError(ErrorCode::kInvalidArgument,
                        "pair " + std::to_string(pair.pair_id) + ": no grey image");
     }
-    if (f->gray.size() != size) {
+    if (f->size() != size) {
       return MakeError(ErrorCode::kInvalidArgument,
                        "pair " + std::to_string(pair.pair_id) + ": frames are " +
-                           std::to_string(f->gray.cols) + "x" + std::to_string(f->gray.rows) +
-                           " but the calibration is for " + std::to_string(size.width) + "x" +
-                           std::to_string(size.height));
+                           std::to_string(f->size().width) + "x" +
+                           std::to_string(f->size().height) + " but the calibration is for " +
+                           std::to_string(size.width) + "x" + std::to_string(size.height));
     }
   }
+  // Deferred frames (issue 13): the left one is rectified and searched whole, so decoded in
+  // full; the right one only in the rows the face regions read (below, once the boxes are
+  // known), or in full with sync on (its motion is matched around the faces in this and the
+  // previous right frame).
+  const int64_t cd0 = ThreadCpuNs();
+  const cv::Mat* left_raw = &pair.left.gray;
+  if (!pair.left.deferred.empty()) {
+    if (Status s = DecodeDeferredInFull(pair.left.deferred, &left_decoded_); !s) {
+      return DecodeFailure(pair.pair_id, "left", s.error());
+    }
+    left_raw = &left_decoded_;
+  }
+  const bool right_deferred = !pair.right.deferred.empty();
+  const bool right_partial = right_deferred && options_.sync.mode == SyncMode::kOff;
+  const cv::Mat* right_raw = right_deferred ? &right_decoded_ : &pair.right.gray;
+  if (right_deferred && !right_partial) {
+    if (Status s = DecodeDeferredInFull(pair.right.deferred, &right_decoded_); !s) {
+      return DecodeFailure(pair.pair_id, "right", s.error());
+    }
+  }
+  int64_t decode_cpu_ns = ThreadCpuNs() - cd0;
   FrameResult out;
   out.frame = pair.pair_id;
   out.timestamp_ns = pair.timestamp_ns;
-  if (!have_first_) {
-    have_first_ = true;
-    first_timestamp_ns_ = pair.timestamp_ns;
-  }
-  out.t_ns = pair.timestamp_ns - first_timestamp_ns_;
+  // Set for good only once the pair cannot fail any more (a deferred right frame).
+  const int64_t first_timestamp_ns = have_first_ ? first_timestamp_ns_ : pair.timestamp_ns;
+  out.t_ns = pair.timestamp_ns - first_timestamp_ns;
   out.skew_ms = pair.skew_ms;
   out.sync_mode = options_.sync.mode;
 
@@ -343,12 +424,12 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   // trip is within 0.1 px): Haar's boxes on the raw frame differ. So the whole left frame is
   // still rectified and searched.
   const bool whole_left = keep_rectified_ || !detect_on_raw_;
-  if (whole_left) rectifier_->Rectify(Side::kLeft, pair.left.gray, &rect_left_);
+  if (whole_left) rectifier_->Rectify(Side::kLeft, *left_raw, &rect_left_);
   const int64_t t1 = MonotonicNowNs();
   const int64_t c1 = ThreadCpuNs();
 
   const std::vector<cv::Rect2d> predicted = tracker_->Predict();
-  const cv::Mat& detect_img = whole_left ? rect_left_ : pair.left.gray;
+  const cv::Mat& detect_img = whole_left ? rect_left_ : *left_raw;
   // Faces seen in the last frame are followed by matching; Haar looks only where that failed
   // or a face is due for re-anchoring.
   const std::vector<std::optional<cv::Rect2d>> followed = FollowFaces(detect_img, !whole_left);
@@ -365,7 +446,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     for (const cv::Rect2d& b : predicted) {
       predicted_raw.push_back(rectifier_->RawFromRectifiedBox(Side::kLeft, b));
     }
-    det = detector_->Detect(pair.left.gray, predicted_raw, &search_near);
+    det = detector_->Detect(*left_raw, predicted_raw, &search_near);
   }
   for (size_t i = 0; i < followed.size() && i < det.tracked.size(); ++i) {
     if (followed[i]) det.tracked[i] = followed[i];
@@ -379,15 +460,27 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   const int64_t t2 = MonotonicNowNs();
   const int64_t c2 = ThreadCpuNs();
 
+  if (right_partial) *tracker_before_ = *tracker_;  // capacity reused: no allocation
   const std::vector<size_t> to_measure = tracker_->Update(det.tracked, det.found);
   for (size_t idx : to_measure) out.faces_detected += tracker_->tracks()[idx].missed == 0;
   for (size_t i = 0; i < followed.size() && i < tracker_->tracks().size(); ++i) {
     Track& t = tracker_->tracks()[i];
     t.followed = followed[i] ? t.followed + 1 : 0;
   }
+  if (right_partial) {
+    const int64_t cd = ThreadCpuNs();
+    const Status decoded = DecodeRightRows(pair.right.deferred, to_measure);
+    decode_cpu_ns += ThreadCpuNs() - cd;
+    if (!decoded) {
+      std::swap(tracker_, tracker_before_);  // as if the pair had not come
+      return DecodeFailure(pair.pair_id, "right", decoded.error());
+    }
+  }
+  have_first_ = true;
+  first_timestamp_ns_ = first_timestamp_ns;
   std::vector<char> measured(tracker_->tracks().size(), 0);
   std::vector<double> raw_depth(tracker_->tracks().size(), 0.0);
-  const RectifiedPair view(rectifier_.get(), pair.left.gray, pair.right.gray,
+  const RectifiedPair view(rectifier_.get(), *left_raw, *right_raw,
                            whole_left ? &rect_left_ : nullptr);
   const StereoGeometry& g = rectifier_->geometry();
   int64_t disparity_ns = 0, disparity_cpu_ns = 0, sync_cpu_ns = 0;
@@ -441,7 +534,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
                            track.box.height);
     const bool moved =
         have_prev_right_ && interval_frames > 0.5 && interval_frames < 2.5 &&
-        MeasureRightMotion(pair.right.gray, box_r, st, interval_frames, &shift, &shift_sigma);
+        MeasureRightMotion(*right_raw, box_r, st, interval_frames, &shift, &shift_sigma);
     if (moved) {
       st.prev = st.cur;
       st.cur = shift / interval_frames;
@@ -491,7 +584,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     }
     out.time_offset = offset_.Update();
     // State for the next pair.
-    pair.right.gray.copyTo(prev_right_raw_);  // the buffer is reused
+    right_raw->copyTo(prev_right_raw_);  // the buffer is reused
     have_prev_right_ = true;
     // This pair's rectified right regions are the next pair's previous ones.
     std::swap(right_cur_buf_, right_prev_buf_);
@@ -513,7 +606,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   if (whole_left) {
     std::swap(prev_detect_, rect_left_);
   } else {
-    pair.left.gray.copyTo(prev_detect_);
+    left_raw->copyTo(prev_detect_);
   }
   prev_detect_raw_ = !whole_left;
   const int64_t t3 = MonotonicNowNs();
@@ -525,6 +618,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   out.times.detect_cpu_ns = c2 - c1;
   out.times.disparity_cpu_ns = disparity_cpu_ns;
   out.times.sync_cpu_ns = sync_cpu_ns;
+  out.times.decode_cpu_ns = decode_cpu_ns;
   out.times.total_cpu_ns = ThreadCpuNs() - c0;
   out.times.follow_cpu_ns = c1f - c1;
   out.times.detect_track_cpu_ns = det.track_cpu_ns;

@@ -102,6 +102,7 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
 
   std::vector<double> total_ms;
   std::vector<double> latency_ms;
+  uint64_t pipeline_decode_failures = 0;  // deferred frames the pipeline could not decode
   double cpu_ms_sum = 0.0;
   StageTimes sums;
   std::thread worker([&] {
@@ -139,13 +140,24 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
         }
         if (quit.load()) break;
         current_pair = pair->pair_id;
-        if (pair->left.gray.empty() || pair->right.gray.empty()) {
+        if (!pair->left.has_image() || !pair->right.has_image()) {
           ++summary.skipped;
           spdlog::warn("pair {}: no image, skipped", pair->pair_id);
           continue;
         }
         // In sync mode interpolate a pair may wait for the next one: zero, one or two results.
         Result<std::vector<FrameResult>> done = pipeline->Push(*pair);
+        if (!done && done.error().code == ErrorCode::kCorrupt) {
+          // A deferred frame that failed where the pipeline decoded it (issue 13): skipped and
+          // counted like the source's own decode failures.
+          if (pipeline_decode_failures++ == 0) {
+            spdlog::warn("{}; skipped (further ones are counted, not logged)",
+                         done.error().message);
+          } else {
+            spdlog::debug("{}; skipped", done.error().message);
+          }
+          continue;
+        }
         if (!done) {
           pipeline_error = done.error();
           break;
@@ -195,11 +207,11 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
   const SourceStats st = source->Stats();
   summary.drops.superseded = queue.dropped() + st.pairs_skipped;
   summary.drops.camera = st.frames_dropped;
-  summary.drops.decode = st.decode_failures;
+  summary.drops.decode = st.decode_failures + pipeline_decode_failures;
   summary.drops.wrong_size = st.wrong_size;
   summary.drops.no_image = summary.skipped;
   summary.dropped = summary.drops.Total();
-  summary.decode_failures = st.decode_failures;
+  summary.decode_failures = st.decode_failures + pipeline_decode_failures;
   if (!total_ms.empty()) {
     const double n = static_cast<double>(total_ms.size());
     double sum = 0;

@@ -314,30 +314,39 @@ int main(int argc, char** argv) {
     return true;
   };
 
-  // --- stereodist: libjpeg-turbo grey decodes into reused buffers, faces found on the raw
-  // left frame, only the face regions rectified.
-  sd::JpegDecoder decoder[2];
-  cv::Mat gray[2];
+  // --- stereodist: as `run` does it: the left frame decoded in full (libjpeg-turbo grey into
+  // a reused buffer), the right frame handed on undecoded (Frame::deferred, as a source does
+  // after DeferRightDecoding: header read, bytes kept) and decoded by the pipeline only in the
+  // rows its face regions read.
+  sd::JpegDecoder decoder;
+  cv::Mat gray;
   auto run_ours = [&](bool first_pass) -> bool {
     auto pipeline = sd::FacePipeline::Create(*calib, po);
     if (!pipeline) {
       std::fprintf(stderr, "%s\n", pipeline.error().message.c_str());
       return false;
     }
-    for (const Encoded& e : frames) {
+    for (Encoded& e : frames) {
       const uint64_t a0 = g_allocations.load();
       const double c0 = ThreadCpuMs();
       sd::StereoFrame p = make_pair(e);
-      for (int i = 0; i < 2; ++i) {
-        if (sd::Status st = decoder[i].DecodeGray(e.bytes[i], &gray[i]); !st) {
-          std::fprintf(stderr, "%s\n", st.error().message.c_str());
-          return false;
-        }
+      if (sd::Status st = decoder.DecodeGray(e.bytes[0], &gray); !st) {
+        std::fprintf(stderr, "%s\n", st.error().message.c_str());
+        return false;
       }
-      p.left.gray = gray[0];
-      p.right.gray = gray[1];
+      p.left.gray = gray;
+      auto header = decoder.ReadHeader(e.bytes[1]);
+      if (!header) {
+        std::fprintf(stderr, "%s\n", header.error().message.c_str());
+        return false;
+      }
+      p.right.deferred.kind = sd::EncodedImage::Kind::kJpeg;
+      p.right.deferred.width = header->width;
+      p.right.deferred.height = header->height;
+      p.right.deferred.bytes.swap(e.bytes[1]);  // handed on without a copy, given back below
       const double c1 = ThreadCpuMs();
       auto r = (*pipeline)->Process(p);
+      p.right.deferred.bytes.swap(e.bytes[1]);
       if (!r) {
         std::fprintf(stderr, "%s\n", r.error().message.c_str());
         return false;
@@ -345,7 +354,7 @@ int main(int argc, char** argv) {
       line_bytes += sd::FormatJsonl(*r).size();
       ours.cpu_ms.push_back(ThreadCpuMs() - c0);
       ours.allocations.push_back(static_cast<double>(g_allocations.load() - a0));
-      ours.decode_ms.push_back(c1 - c0);
+      ours.decode_ms.push_back(c1 - c0 + r->times.decode_cpu_ns * 1e-6);
       ours.AddTimes(r->times);
       if (first_pass) {
         Faces faces;

@@ -79,7 +79,8 @@ struct StageTimes {
   int64_t rectify_cpu_ns = 0;
   int64_t detect_cpu_ns = 0;
   int64_t disparity_cpu_ns = 0;
-  int64_t sync_cpu_ns = 0;  // right-view motion and compensation (sync.mode not off)
+  int64_t sync_cpu_ns = 0;    // right-view motion and compensation (sync.mode not off)
+  int64_t decode_cpu_ns = 0;  // deferred frames decoded here (the right view's face rows)
   int64_t total_cpu_ns = 0;
   // Parts of detect_cpu_ns: faces followed by matching, the cascade near tracked faces, the
   // slice of the full search, the motion search.
@@ -115,7 +116,11 @@ class FacePipeline {
 
   // Processes one pair and returns its result. Never waits: in sync mode interpolate a pair
   // whose right frame is the earlier one is extrapolated as in mode extrapolate. Fails
-  // (kInvalidArgument) if the frames do not match the calibration.
+  // (kInvalidArgument) if the frames do not match the calibration, and with kCorrupt if a
+  // deferred frame (Frame::deferred) cannot be decoded where it is read: a decode failure, the
+  // pair skipped (the pipeline's state is as if it had not come). A deferred right frame is
+  // decoded only in the rows the face regions' rectification reads (in full with sync on); a
+  // deferred left frame in full.
   Result<FrameResult> Process(const StereoFrame& pair);
   // Processes one pair and returns the results that are complete, in pair order: in sync mode
   // interpolate a pair whose right frame is the earlier one waits for the next pair (so zero,
@@ -127,6 +132,12 @@ class FacePipeline {
   const TimeOffsetEstimate& time_offset() const { return offset_.estimate(); }
 
   void set_keep_rectified(bool keep) { keep_rectified_ = keep; }
+  // Tests: the rows of a partially decoded right frame that were not decoded are overwritten
+  // with a pattern every pair, so that a read outside the decoded rows changes the result.
+  void set_scramble_undecoded_rows(bool scramble) { scramble_undecoded_ = scramble; }
+  // The last pair's partially decoded right frame (raw px) and its rows that were decoded.
+  const cv::Mat& right_decoded() const { return right_decoded_; }
+  const std::vector<cv::Range>& right_rows_decoded() const { return right_rows_; }
   const Rectifier& rectifier() const { return *rectifier_; }
   const PipelineOptions& options() const { return options_; }
   // Disparity search range (px) from the depth range.
@@ -175,6 +186,11 @@ class FacePipeline {
   void CompletePending(Pending* pending, bool have_next);
   void AddOffsetSample(const FaceMeasurement& m, bool good_motion, double t_s,
                        double offset_used_ms);
+  // Deferred frames: the error for a decode failure (kCorrupt, naming the pair and the side);
+  // a whole grey image into *full; the right frame's rows that the faces of `to_measure` read.
+  static Error DecodeFailure(uint64_t pair_id, const char* side, const Error& error);
+  static Status DecodeDeferredInFull(const EncodedImage& image, cv::Mat* full);
+  Status DecodeRightRows(const EncodedImage& image, const std::vector<size_t>& to_measure);
   // Follows each face seen in the last frame from prev_detect_ to `img` (the detection image;
   // raw: the raw left frame, else the rectified one) by whole-face matching; per track the box
   // in `img`'s px, or none where Haar must look (a weak match, or due for re-anchoring).
@@ -189,6 +205,12 @@ class FacePipeline {
   int64_t first_timestamp_ns_ = 0;
   bool keep_rectified_ = false;
   bool detect_on_raw_ = false;  // issue 13's raw-frame detection: off until it keeps accuracy
+  // Deferred frames: decoded into these reused full-size buffers (the right one only in the
+  // rows read); the tracker as it was before this pair, restored if the right frame fails.
+  cv::Mat left_decoded_, right_decoded_;
+  std::vector<cv::Range> right_rows_;
+  std::unique_ptr<FaceTracker> tracker_before_;
+  bool scramble_undecoded_ = false;
   cv::Mat rect_left_;
   cv::Mat prev_detect_;  // the previous pair's detection image (for following faces)
   bool prev_detect_raw_ = false;
