@@ -175,32 +175,28 @@ TEST(SyncAccuracy, RollingShutterAndMotionBlur) {
   }
 }
 
-// The bundled demo (config/demo) was rendered before issue 9: both views at the same instant,
-// the right stamps 1.2 ms later. Its stamps misstate the skew by 1.2 ms while the face moves
-// sideways at up to 2.5 m/s (800 px/s), so a sync mode that believes them moves the right view
-// by up to 1 px: the cause of its 1.1 % median under interpolate. With the recording's true
-// offset the bridge keeps the one-face tolerances (accuracy_test.cpp) at that speed, as off
-// does.
-TEST(SyncAccuracy, DemoKeepsItsAccuracyWithItsTrueTimestampOffset) {
+// The bundled demo (config/demo, tools/make_demo.sh): both views rendered at the same instant
+// and stamped so (each stamp with 0.15 ms jitter), while the face moves sideways at up to
+// 2.5 m/s (800 px/s). Every mode keeps the one-face tolerances (accuracy_test.cpp) at that
+// speed. Given a time offset that misstates the skew by 1.2 ms (what the demo's stamps did
+// before issue 9: the right stamps 1.2 ms late) a sync mode moves the right view by up to 1 px.
+TEST(SyncAccuracy, DemoKeepsItsAccuracyInEveryMode) {
   const std::filesystem::path demo = std::filesystem::path(STEREODIST_SOURCE_DIR) / "config/demo";
   ASSERT_TRUE(std::filesystem::exists(demo / "index.csv"));
-  PipelineOptions with_offset = Options(SyncMode::kInterpolate);
-  with_offset.sync.time_offset_ms = 1.2;
-  PipelineOptions believing = Options(SyncMode::kInterpolate);
-  believing.sync.time_offset_ms = 0.0;
-  for (const auto& [name, options] : {std::pair{"off", Options(SyncMode::kOff)},
-                                      std::pair{"interpolate, offset 1.2 ms", with_offset}}) {
-    const testing::EvalResult ev = testing::EvaluateSession(demo, options, Verbose());
-    ev.Print((std::string("demo, sync ") + name).c_str());
+  for (SyncMode mode : {SyncMode::kOff, SyncMode::kInterpolate, SyncMode::kExtrapolate}) {
+    const testing::EvalResult ev = testing::EvaluateSession(demo, Options(mode), Verbose());
+    ev.Print((std::string("demo, sync ") + SyncModeName(mode)).c_str());
     ASSERT_GT(ev.frames, 80);
-    EXPECT_GE(ev.FoundFraction(), 0.97) << name;
-    EXPECT_LE(ev.RelErrorQuantile(0.5), 0.003) << name;
-    EXPECT_LE(ev.RelErrorQuantile(0.95), 0.01) << name;
-    EXPECT_GE(ev.WithinTwoSigma(), 0.90) << name;
-    EXPECT_LE(ev.WithinTwoSigma(), 0.99) << name;
+    EXPECT_GE(ev.FoundFraction(), 0.97) << SyncModeName(mode);
+    EXPECT_LE(ev.RelErrorQuantile(0.5), 0.003) << SyncModeName(mode);
+    EXPECT_LE(ev.RelErrorQuantile(0.95), 0.01) << SyncModeName(mode);
+    EXPECT_GE(ev.WithinTwoSigma(), 0.90) << SyncModeName(mode);
+    EXPECT_LE(ev.WithinTwoSigma(), 0.99) << SyncModeName(mode);
   }
-  const testing::EvalResult wrong = testing::EvaluateSession(demo, believing);
-  wrong.Print("demo, sync interpolate, stamps believed");
+  PipelineOptions misstated = Options(SyncMode::kInterpolate);
+  misstated.sync.time_offset_ms = 1.2;
+  const testing::EvalResult wrong = testing::EvaluateSession(demo, misstated);
+  wrong.Print("demo, sync interpolate, time offset misstated by 1.2 ms");
   EXPECT_GT(wrong.RelErrorQuantile(0.5), 0.005);
 }
 
