@@ -34,10 +34,12 @@ struct Case {
   const char* session;
   SyncMode mode;
   // Whether the upper bound (at most 99 % within 2 sigma) is met, so asserted. Not met
-  // (README, sync): at +16 ms the disparity's own sigma (roi_disparity: the views are 16 ms
-  // apart, the face has another size and pose in each, the photometric residual grows) covers
-  // every error even with the sync terms removed (99.2 %); at -8 ms under interpolate 119 of
-  // 120 errors are within 2 sigma (99.2 %; 97.5 % with the sync terms removed).
+  // (README, sync): at +16 ms the disparity's own sigma (roi_disparity's block sandwich) covers
+  // every error: the face nods, the views are up to 1.3 px apart vertically, which the
+  // horizontal disparity model cannot take up, and the residual it leaves is counted as noise
+  // (its noise sigma follows |vertical offset| with correlation 0.96; 0.011-0.018 px on the same
+  // motion rendered at 0 ms, 0.02-0.16 px at +16 ms); at -8 ms under interpolate 119 of 120
+  // errors are within 2 sigma (99.2 %).
   bool upper_bound_met = true;
 };
 
