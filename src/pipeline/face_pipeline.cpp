@@ -401,6 +401,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
       }
     }
     skew_.set_period_s(period_s_);
+    right_cur_valid_.clear();  // nothing of this pair's right frame is rectified yet
     double stamp_sigma_ms = 0.0;
     const double skew_ms = skew_.Add(t_s, pair.skew_ms, &stamp_sigma_ms);
     const TimeOffsetEstimate& est = offset_.estimate();
