@@ -435,7 +435,8 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   // or a face is due for re-anchoring.
   const std::vector<std::optional<cv::Rect2d>> followed = FollowFaces(detect_img, !whole_left);
   const int64_t c1f = ThreadCpuNs();
-  std::vector<char> search_near(predicted.size(), 1);
+  std::vector<char>& search_near = search_near_;  // reused: no allocation per pair
+  search_near.assign(predicted.size(), 1);
   for (size_t i = 0; i < followed.size() && i < search_near.size(); ++i) {
     search_near[i] = followed[i] ? 0 : 1;
   }
@@ -479,8 +480,10 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   }
   have_first_ = true;
   first_timestamp_ns_ = first_timestamp_ns;
-  std::vector<char> measured(tracker_->tracks().size(), 0);
-  std::vector<double> raw_depth(tracker_->tracks().size(), 0.0);
+  std::vector<char>& measured = measured_;  // reused: no allocation per pair
+  std::vector<double>& raw_depth = raw_depth_;
+  measured.assign(tracker_->tracks().size(), 0);
+  raw_depth.assign(tracker_->tracks().size(), 0.0);
   const RectifiedPair view(rectifier_.get(), *left_raw, *right_raw,
                            whole_left ? &rect_left_ : nullptr);
   const StereoGeometry& g = rectifier_->geometry();

@@ -211,6 +211,10 @@ class FacePipeline {
   std::vector<cv::Range> right_rows_;
   std::unique_ptr<FaceTracker> tracker_before_;
   bool scramble_undecoded_ = false;
+  // Per-pair scratch, reused: per predicted box whether Haar looks near it; per track whether
+  // it was measured and its raw depth.
+  std::vector<char> search_near_, measured_;
+  std::vector<double> raw_depth_;
   cv::Mat rect_left_;
   cv::Mat prev_detect_;  // the previous pair's detection image (for following faces)
   bool prev_detect_raw_ = false;
