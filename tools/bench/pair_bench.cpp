@@ -3,7 +3,8 @@
 // bytes, passes interleaved so that a loaded machine weighs on each alike:
 //   today:  OpenCV imdecode of both full frames (grey), the whole left frame rectified, the
 //           face pipeline, the JSON line;
-//   stereodist: the current pipeline as `run` uses it (decode included);
+//   stereodist: the current pipeline as `run` uses it, decode included: the left frame decoded
+//           in full, the right one deferred and decoded by the pipeline in the face rows only;
 //   naive:  imdecode, both full frames rectified, full-resolution detectMultiScale (1.1) and
 //           full-frame StereoSGBM, median disparity in the face box.
 // Also counts heap allocations per pair (malloc family, interposed in this program) and checks
