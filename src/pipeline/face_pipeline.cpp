@@ -185,6 +185,51 @@ bool FacePipeline::MeasureRightMotion(const cv::Mat& raw_right, const cv::Rect2d
   return true;
 }
 
+bool FacePipeline::AlignRightView(const cv::Mat& raw_right, const Track& track, double tau,
+                                  double* dx_rect_px) {
+  const auto it = track_sync_.find(track.id);
+  if (it == track_sync_.end() || !it->second.cur || it->second.pair_index + 1 != pair_index_) {
+    return false;
+  }
+  // Rectified px the face moves down from the right frame's time to the left instant.
+  const double down_px = tau * it->second.cur->y;
+  if (!(std::abs(down_px) >= options_.sync.min_align_px)) return false;
+  // The raw vertical shift that moves the rectified face by down_px (and sideways by a little:
+  // the rectification rotates), from the map at the face.
+  const cv::Rect2d& box = track.box;
+  const cv::Point2d c(box.x + 0.5 * box.width, box.y + 0.5 * box.height);
+  const cv::Point2d raw_c = rectifier_->RawFromRectified(Side::kRight, c);
+  const cv::Point2d e = rectifier_->RectifiedFromRaw(Side::kRight, raw_c + cv::Point2d(0, 1)) -
+                        rectifier_->RectifiedFromRaw(Side::kRight, raw_c);
+  if (!(e.y > 0.5)) return false;
+  const double delta = down_px / e.y;
+  *dx_rect_px = e.x * delta;
+  // The raw pixels the face's disparity region comes from (generously: the box and its whole
+  // disparity search range, grown by 0.3 of its height and 16 px), each the linear
+  // interpolation of the two pixels delta above it; the rest of the frame as it is.
+  const cv::Size size = rectifier_->image_size();
+  const double margin = 0.3 * box.height + 16;
+  const cv::Rect image(0, 0, size.width, size.height);
+  const cv::Rect region =
+      cv::Rect(static_cast<int>(std::floor(box.x - max_disparity_px_ - margin)),
+               static_cast<int>(std::floor(box.y - margin)),
+               static_cast<int>(std::ceil(box.width + max_disparity_px_ + 2 * margin)),
+               static_cast<int>(std::ceil(box.height + 2 * margin))) &
+      image;
+  if (region.area() <= 0) return false;
+  const cv::Rect src = rectifier_->SourceRect(Side::kRight, region, 2);
+  const int i = static_cast<int>(std::floor(-delta));
+  const double f = -delta - i;
+  const int r0 = std::max(src.y, -i), r1 = std::min(src.y + src.height, size.height - i - 1);
+  if (r1 <= r0 || src.width <= 0) return false;
+  raw_right.copyTo(right_aligned_);
+  const cv::Range cols(src.x, src.x + src.width);
+  cv::addWeighted(raw_right(cv::Range(r0 + i, r1 + i), cols), 1.0 - f,
+                  raw_right(cv::Range(r0 + i + 1, r1 + i + 1), cols), f, 0.0,
+                  right_aligned_(cv::Range(r0, r1), cols));
+  return true;
+}
+
 void FacePipeline::Finish(FaceMeasurement* m, const Bridge& b, double tau, double skew_sigma_s,
                           double period_s, int64_t timestamp_ns, bool update_filter) {
   const StereoGeometry& g = rectifier_->geometry();
@@ -498,10 +543,23 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   for (size_t idx : to_measure) {
     Track& track = tracker_->tracks()[idx];
     const int64_t ta = MonotonicNowNs(), ca = ThreadCpuNs();
-    const FaceDisparity fd = MeasureFaceDisparity(view, track.box, min_disparity_px_,
-                                                  max_disparity_px_, options_.disparity);
+    // Sync: the disparity model is horizontal, so a face that moves vertically between the two
+    // exposures leaves a residual (counted as noise: a sigma several times too large at 16 ms);
+    // the right frame is first brought to the face's height at the left instant.
+    double align_dx_px = 0.0;
+    std::optional<RectifiedPair> aligned;
+    const int64_t align_c0 = ThreadCpuNs();
+    if (sync && AlignRightView(*right_raw, track, tau, &align_dx_px)) {
+      aligned.emplace(rectifier_.get(), *left_raw, right_aligned_,
+                      whole_left ? &rect_left_ : nullptr);
+    }
+    const int64_t align_cpu_ns = ThreadCpuNs() - align_c0;  // sync's, not the disparity's
+    FaceDisparity fd = MeasureFaceDisparity(aligned ? *aligned : view, track.box, min_disparity_px_,
+                                            max_disparity_px_, options_.disparity);
+    fd.disparity_px += align_dx_px;  // the shift moved the right view sideways by this too
     disparity_ns += MonotonicNowNs() - ta;
-    disparity_cpu_ns += ThreadCpuNs() - ca;
+    disparity_cpu_ns += ThreadCpuNs() - ca - align_cpu_ns;
+    sync_cpu_ns += align_cpu_ns;
     if (fd.status != DisparityStatus::kOk) continue;
     const double z = g.DepthFromDisparity(fd.disparity_px);
     if (!(z > 0) || z < options_.depth.min_m || z > options_.depth.max_m) continue;

@@ -61,6 +61,7 @@ bool SyncOptions::IsValid(std::string* error) const {
     return fail("known_motion_shift_frac must be in (0, 1]");
   if (motion_inner_width_px < 16 || motion_inner_width_px > 256)
     return fail("motion_inner_width_px must be in [16, 256]");
+  if (!(min_align_px >= 0 && min_align_px <= 100)) return fail("min_align_px must be in [0, 100]");
   std::string e;
   if (!motion.IsValid(&e)) return fail("motion." + e);
   return true;

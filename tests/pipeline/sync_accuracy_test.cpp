@@ -34,12 +34,9 @@ struct Case {
   const char* session;
   SyncMode mode;
   // Whether the upper bound (at most 99 % within 2 sigma) is met, so asserted. Not met
-  // (README, sync): at +16 ms the disparity's own sigma (roi_disparity's block sandwich) covers
-  // every error: the face nods, the views are up to 1.3 px apart vertically, which the
-  // horizontal disparity model cannot take up, and the residual it leaves is counted as noise
-  // (its noise sigma follows |vertical offset| with correlation 0.96; 0.011-0.018 px on the same
-  // motion rendered at 0 ms, 0.02-0.16 px at +16 ms); at -8 ms under interpolate 119 of 120
-  // errors are within 2 sigma (99.2 %).
+  // (README, sync): at -8 ms under extrapolate 119 of 120 errors are within 2 sigma (99.2 %).
+  // (Before the right frame was shifted to the face's height at the left instant, +16 ms read
+  // 100 %: the disparity's noise sigma followed the views' vertical offset, correlation 0.96.)
   bool upper_bound_met = true;
 };
 
@@ -91,13 +88,13 @@ std::string CaseName(const ::testing::TestParamInfo<Case>& info) {
 INSTANTIATE_TEST_SUITE_P(Skews, SyncAccuracy,
                          ::testing::Values(Case{"sync_skew0", SyncMode::kInterpolate},
                                            Case{"sync_skew_p8", SyncMode::kInterpolate},
-                                           Case{"sync_skew_m8", SyncMode::kInterpolate, false},
-                                           Case{"sync_skew_p16", SyncMode::kInterpolate, false},
+                                           Case{"sync_skew_m8", SyncMode::kInterpolate},
+                                           Case{"sync_skew_p16", SyncMode::kInterpolate},
                                            Case{"sync_drift", SyncMode::kInterpolate},
                                            Case{"sync_skew0", SyncMode::kExtrapolate},
                                            Case{"sync_skew_p8", SyncMode::kExtrapolate},
-                                           Case{"sync_skew_m8", SyncMode::kExtrapolate},
-                                           Case{"sync_skew_p16", SyncMode::kExtrapolate, false},
+                                           Case{"sync_skew_m8", SyncMode::kExtrapolate, false},
+                                           Case{"sync_skew_p16", SyncMode::kExtrapolate},
                                            Case{"sync_drift", SyncMode::kExtrapolate}),
                          CaseName);
 

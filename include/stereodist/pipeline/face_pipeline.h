@@ -180,6 +180,11 @@ class FacePipeline {
   // does not cover yet into `buf`, and adds them to `valid`.
   void FillRightView(const cv::Mat& raw, const cv::Rect& roi, cv::Mat* buf,
                      std::vector<cv::Rect>* valid) const;
+  // Sync: shifts the right frame vertically around `track`'s face by its last right-view
+  // motion times `tau` into right_aligned_ (the face's height at the left instant); sets
+  // the horizontal shift (rectified px) that came with it. False: nothing to shift.
+  bool AlignRightView(const cv::Mat& raw_right, const Track& track, double tau,
+                      double* dx_rect_px);
   // Applies a bridge to a face: corrected disparity, depth, sigma, position.
   void Finish(FaceMeasurement* m, const Bridge& b, double tau, double skew_sigma_s, double period_s,
               int64_t timestamp_ns, bool update_filter);
@@ -233,6 +238,7 @@ class FacePipeline {
   // rectangles of each that are filled.
   cv::Mat right_cur_buf_, right_prev_buf_;
   std::vector<cv::Rect> right_cur_valid_, right_prev_valid_;
+  cv::Mat right_aligned_;  // the right frame shifted vertically around one face
   std::optional<Pending> pending_;
   std::vector<FrameResult> ready_;
 };

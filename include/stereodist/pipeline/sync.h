@@ -57,6 +57,9 @@ struct SyncOptions {
   // px, the inner face's width at the matching scale of the right-view motion match (the smaller
   // of this and motion.max_inner_width_px, which following uses; a few hundredths of a px).
   int motion_inner_width_px = 32;
+  // px (rectified): the right frame is shifted vertically to the left instant around a face
+  // before its disparity is taken once the face moves at least this far vertically in between.
+  double min_align_px = 0.05;
 
   bool IsValid(std::string* error) const;
 };
