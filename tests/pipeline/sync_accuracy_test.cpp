@@ -160,7 +160,7 @@ TEST(SyncAccuracy, ModeOffIsTodaysPipeline) {
 // exposure) on top of a -8 ms skew: the face is measured at the rows' own instants, which for a
 // face off the middle rows are a few ms from the frame's stamp (its depth motion in that time
 // is the error left). Tolerance: the skew acceptance (median 0.15 %, 95th pct 0.5 %);
-// measured 0.085 % / 0.31 % (interpolate).
+// measured 0.030 % / 0.149 % (interpolate).
 TEST(SyncAccuracy, RollingShutterAndMotionBlur) {
   const auto dir = testing::SynthSession("sync_rolling");
   REQUIRE_SESSION(dir);
