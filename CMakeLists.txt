@@ -43,6 +43,21 @@ find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBV4L2 REQUIRED IMPORTED_TARGET libv4l2)
 
+# Under TSan every program runs OpenCV's parallel loops serially (tests/sanitizers/
+# opencv_serial.cpp says why); linked into each target defined below.
+if(STEREODIST_SANITIZE MATCHES "thread")
+  add_library(stereodist_tsan_opencv_serial OBJECT tests/sanitizers/opencv_serial.cpp)
+  target_link_libraries(stereodist_tsan_opencv_serial PRIVATE opencv_core)
+  link_libraries(stereodist_tsan_opencv_serial)
+endif()
+
+# The stereodist-synth that renders the tests' fixture sequences (ctest FIXTURES_SETUP): this
+# build's, or a path to another build's. tools/test.sh --sanitize passes the normal build's:
+# rendering the 120-frame sequences under ASan takes many minutes and checks nothing that the
+# generator's own tests (synth_test, run under the sanitizers) do not.
+set(STEREODIST_FIXTURE_SYNTH "stereodist-synth" CACHE STRING
+  "stereodist-synth target or program that renders the test fixtures")
+
 # Where opencv-data puts the Haar cascades on Debian.
 set(STEREODIST_CASCADE_DIR "/usr/share/opencv4/haarcascades" CACHE PATH "Haar cascade folder")
 

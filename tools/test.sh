@@ -30,8 +30,14 @@ if [ -z "$sanitize" ]; then
 fi
 
 # The capture, pipeline and runner test programs TSan runs (every test in them).
-TSAN_PROGRAMS=(replay_source_test pairer_test live_source_test pipeline_test run_cli_test
-               vivid_test)
+TSAN_PROGRAMS=(replay_source_test pairer_test live_source_test pipeline_test run_cli_test)
+# And the vivid batch (the real driver under qemu) with the tests that start, stop, reopen and
+# read the capture threads' statistics from other threads. Under TSan in software emulation
+# the capture runs several times slower than vivid's 25 fps, so the tests' pair-rate
+# assertions cannot hold: this run takes the races (any report fails it), the normal run
+# (tools/test.sh) asserts their results; the Vivid.* verdicts are not selected here.
+TSAN_VIVID_FILTER='Vivid.StreamsBothCameras*:Vivid.LiveStatsCanBeReadFromAnyThread*:Vivid.DisconnectedCamera*:Vivid.BothCamerasRemoved*:Vivid.FatalStreamingError*'
+
 case "$sanitize" in
   address,undefined | undefined,address | address | undefined)
     build=${STEREODIST_BUILD_DIR:-build-asan}
@@ -42,7 +48,8 @@ case "$sanitize" in
   thread)
     build=${STEREODIST_BUILD_DIR:-build-tsan}
     # stereodist-synth renders the sequences the run CLI and vivid tests need (fixtures).
-    targets=("${TSAN_PROGRAMS[@]}" stereodist stereodist-synth)
+    targets=("${TSAN_PROGRAMS[@]}" vivid_test stereodist stereodist-synth)
+    export STEREODIST_VIVID_FILTER="$TSAN_VIVID_FILTER" STEREODIST_VIVID_TIMEOUT=600
     ;;
   *) echo "tools/test.sh: --sanitize takes address,undefined or thread, not '$sanitize'" >&2
      exit 2 ;;
@@ -54,11 +61,19 @@ if command -v ccache > /dev/null; then
   LAUNCHER=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
 fi
 start=$(date +%s)
+# The tests' fixture sequences are rendered by the normal build's generator when there is one
+# (tools/test.sh builds it; brought up to date here): under ASan rendering them takes many
+# minutes. The generator's own tests still run under the sanitizer.
+fixture_synth=()
+if [ -f build/build.ninja ] && cmake --build build --target stereodist-synth > /dev/null; then
+  fixture_synth=(-DSTEREODIST_FIXTURE_SYNTH="$PWD/build/tools/synth/stereodist-synth")
+fi
 # -O1 -g1: the optimisation the sanitizers' docs recommend and line tables for the reports'
 # stacks (full debug info and -O2 double the build time for nothing the reports use); asserts
 # stay on.
 cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo "${LAUNCHER[@]}" \
-  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" -DSTEREODIST_SANITIZE="$sanitize" > /dev/null
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" -DSTEREODIST_SANITIZE="$sanitize" \
+  "${fixture_synth[@]}" > /dev/null
 cmake --build "$build" -j"$JOBS" --target "${targets[@]}"
 built=$(date +%s)
 echo "tools/test.sh: --sanitize $sanitize build took $(( built - start )) s" >&2
@@ -93,10 +108,15 @@ fi
 rc=0
 ctest --test-dir "$build" --output-on-failure -j"$JOBS" "${selection[@]}" "$@" || rc=$?
 
-# The vivid batch runs in the VM with a clean environment: its reports go to the guest's log.
-guest_log="$build/vivid/results/guest_output.log"
-if [ "$sanitize" = thread ] && [ -f "$guest_log" ] && grep -q "ThreadSanitizer" "$guest_log"; then
-  cp "$guest_log" "$logs/report.vivid_guest"
+# The vivid batch runs in the VM: run_vivid_tests.sh gives it these options, its reports land
+# in the batch's results folder (and anything else a sanitizer printed in the guest's log).
+guest_results="$build/vivid/results"
+for f in "$guest_results"/sanitizer-report.*; do
+  [ -f "$f" ] && cp "$f" "$logs/vivid_guest.${f##*/}"
+done
+guest_log="$guest_results/guest_output.log"
+if [ -f "$guest_log" ] && grep -q "Sanitizer" "$guest_log"; then
+  cp "$guest_log" "$logs/report.vivid_guest_output"
 fi
 reports=$(find "$logs" -type f | sort)
 if [ -n "$reports" ]; then

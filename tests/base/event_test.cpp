@@ -32,6 +32,10 @@ TEST(StopEvent, SignalWakesWaiterFromAnotherThread) {
 // WaitFor() polled fd -1 until its timeout: every stop became a timeout. The stop must still
 // arrive, promptly.
 TEST(StopEvent, WorksWithoutAnEventfd) {
+#ifdef STEREODIST_UBSAN
+  GTEST_SKIP() << "under UBSan: its vptr check probes memory through a pipe, and this test "
+                  "leaves no descriptor free for one (a false report, not a defect)";
+#endif
   GTEST_FLAG_SET(death_test_style, "threadsafe");
   EXPECT_EXIT(
       {

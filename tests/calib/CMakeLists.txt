@@ -12,7 +12,7 @@ add_dependencies(calib_cli_test stereodist)
 if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   set(CALIB_SYNTH_DIR ${CMAKE_CURRENT_BINARY_DIR}/synth)
   add_test(NAME calib_synth_chessboard
-    COMMAND stereodist-synth chessboard --out ${CALIB_SYNTH_DIR}/chessboard --board 9x6
+    COMMAND ${STEREODIST_FIXTURE_SYNTH} chessboard --out ${CALIB_SYNTH_DIR}/chessboard --board 9x6
             --square-mm 25 --views 30 --width 640 --height 480 --focal-px 600 --baseline-mm 60
             --noise 1.5 --jpeg-quality 85 --force)
   # The end-to-end test also needs tests/pipeline's face sequence (fixture synth_faces); one

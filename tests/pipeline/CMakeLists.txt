@@ -12,9 +12,9 @@ stereodist_add_test(run_config_test
 if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   set(SYNTH_DIR ${CMAKE_CURRENT_BINARY_DIR}/synth)
   add_test(NAME synth_faces_one
-    COMMAND stereodist-synth faces --out ${SYNTH_DIR}/one_face --frames 120 --faces 1 --seed 7 --force)
+    COMMAND ${STEREODIST_FIXTURE_SYNTH} faces --out ${SYNTH_DIR}/one_face --frames 120 --faces 1 --seed 7 --force)
   add_test(NAME synth_faces_two
-    COMMAND stereodist-synth faces --out ${SYNTH_DIR}/two_faces --frames 90 --faces 2 --seed 8 --force)
+    COMMAND ${STEREODIST_FIXTURE_SYNTH} faces --out ${SYNTH_DIR}/two_faces --frames 90 --faces 2 --seed 8 --force)
   set_tests_properties(synth_faces_one synth_faces_two PROPERTIES
     FIXTURES_SETUP synth_faces LABELS fixture TIMEOUT 600)
 
@@ -67,26 +67,26 @@ endif()
 if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   set(SYNC_FACES ${PROJECT_SOURCE_DIR}/tests/data/faces)
   set(SYNC_WALK faces --frames 120 --motion walk --min-depth-m 0.5 --max-depth-m 1.5 --force)
-  add_test(NAME synth_sync_skew0 COMMAND stereodist-synth ${SYNC_WALK}
+  add_test(NAME synth_sync_skew0 COMMAND ${STEREODIST_FIXTURE_SYNTH} ${SYNC_WALK}
     --out ${SYNTH_DIR}/sync_skew0 --seed 11 --skew-ms 0 --face ${SYNC_FACES}/grace_hopper.jpg)
-  add_test(NAME synth_sync_skew_p8 COMMAND stereodist-synth ${SYNC_WALK}
+  add_test(NAME synth_sync_skew_p8 COMMAND ${STEREODIST_FIXTURE_SYNTH} ${SYNC_WALK}
     --out ${SYNTH_DIR}/sync_skew_p8 --seed 12 --skew-ms 8
     --face ${SYNC_FACES}/astronaut_eileen_collins.png)
-  add_test(NAME synth_sync_skew_m8 COMMAND stereodist-synth ${SYNC_WALK}
+  add_test(NAME synth_sync_skew_m8 COMMAND ${STEREODIST_FIXTURE_SYNTH} ${SYNC_WALK}
     --out ${SYNTH_DIR}/sync_skew_m8 --seed 13 --skew-ms -8 --face ${SYNC_FACES}/grace_hopper.jpg)
-  add_test(NAME synth_sync_skew_p16 COMMAND stereodist-synth ${SYNC_WALK}
+  add_test(NAME synth_sync_skew_p16 COMMAND ${STEREODIST_FIXTURE_SYNTH} ${SYNC_WALK}
     --out ${SYNTH_DIR}/sync_skew_p16 --seed 14 --skew-ms 16
     --face ${SYNC_FACES}/astronaut_eileen_collins.png)
   # 6700 ppm: the skew sweeps -16 -> +16 ms over 150 frames and wraps once.
-  add_test(NAME synth_sync_drift COMMAND stereodist-synth faces --frames 150 --motion walk
+  add_test(NAME synth_sync_drift COMMAND ${STEREODIST_FIXTURE_SYNTH} faces --frames 150 --motion walk
     --min-depth-m 0.5 --max-depth-m 1.5 --force --out ${SYNTH_DIR}/sync_drift --seed 15
     --skew-ms -16 --clock-ppm 6700 --face ${SYNC_FACES}/grace_hopper.jpg)
   # True skew 4 ms, stamps say 12 ms.
-  add_test(NAME synth_sync_offset8 COMMAND stereodist-synth ${SYNC_WALK}
+  add_test(NAME synth_sync_offset8 COMMAND ${STEREODIST_FIXTURE_SYNTH} ${SYNC_WALK}
     --out ${SYNTH_DIR}/sync_offset8 --seed 16 --skew-ms 4 --timestamp-offset-ms 8
     --face ${SYNC_FACES}/astronaut_eileen_collins.png)
   # Rolling shutter (20 ms readout, both cameras) and motion blur (4 ms exposure), -8 ms skew.
-  add_test(NAME synth_sync_rolling COMMAND stereodist-synth faces --frames 60 --motion walk
+  add_test(NAME synth_sync_rolling COMMAND ${STEREODIST_FIXTURE_SYNTH} faces --frames 60 --motion walk
     --min-depth-m 0.5 --max-depth-m 1.5 --force --out ${SYNTH_DIR}/sync_rolling --seed 17
     --skew-ms -8 --rolling-shutter-ms 20 --exposure-ms 4 --face ${SYNC_FACES}/grace_hopper.jpg)
   set_tests_properties(synth_sync_skew0 synth_sync_skew_p8 synth_sync_skew_m8 synth_sync_skew_p16

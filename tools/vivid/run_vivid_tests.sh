@@ -5,6 +5,8 @@
 # the host side of each vivid test (ctest label vivid) reads its verdict.
 #
 #   run_vivid_tests.sh BUILD_DIR [extra gtest args...]
+#   STEREODIST_VIVID_FILTER=PATTERN   only these tests (gtest filter; tools/test.sh --sanitize
+#                                     thread uses it), STEREODIST_VIVID_TIMEOUT=S the VM's limit
 #
 # Exit status: 0 when the batch ran (each test reports its own result), 77 when the VM cannot
 # run here (reason in BUILD/vivid/results/skip_reason), 1 when the batch itself failed.
@@ -34,9 +36,19 @@ fi
 params="n_devs=4 node_types=0x1,0x1,0x101,0x101 num_inputs=1,1,1,1 input_types=0x0,0x0,0x3,0x3"
 params+=" num_outputs=1,1,1,1 output_types=0x0,0x0,0x1,0x1"
 
+# The guest starts with a clean environment: a sanitizer run's options (tools/test.sh
+# --sanitize) go with the command, its reports into the results folder (the only one the guest
+# can write), as RESULTS/sanitizer-report.PID.
+guest_env=()
+for v in ASAN_OPTIONS LSAN_OPTIONS UBSAN_OPTIONS TSAN_OPTIONS; do
+  [ -n "${!v:-}" ] || continue
+  guest_env+=("$v=$(sed -E "s#(^|:)log_path=[^:]*#\1log_path=$results/sanitizer-report#" <<< "${!v}")")
+done
+
 "$here/vivid_vm.sh" --cache "$build/vivid/cache" --results "$results" --vivid "$params" \
   --timeout "${STEREODIST_VIVID_TIMEOUT:-300}" -- \
-  "$test_bin" --gtest_output="json:$results/vivid_test.json" "$@"
+  env "${guest_env[@]}" "$test_bin" --gtest_output="json:$results/vivid_test.json" \
+  ${STEREODIST_VIVID_FILTER:+--gtest_filter="$STEREODIST_VIVID_FILTER"} "$@"
 rc=$?
 [ $rc -eq 77 ] && exit 77
 if [ ! -s "$results/vivid_test.json" ]; then
