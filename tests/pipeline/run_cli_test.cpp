@@ -72,9 +72,25 @@ Outcome RunBinary(const std::vector<std::string>& args, int signal = 0, int sign
   int status = 0;
   if (signal != 0) {
     std::this_thread::sleep_for(std::chrono::milliseconds(signal_after_ms));
+    // A slow start (a sanitizer build, a loaded machine) must not make the signal arrive before
+    // the run has installed its handlers: it is sent once the run has printed a line.
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    std::error_code ec;
+    bool exited = false;
+    while (std::chrono::steady_clock::now() < deadline) {
+      const auto size = fs::file_size(out, ec);
+      if (!ec && size > 0) break;
+      if (waitpid(pid, &status, WNOHANG) == pid) {
+        exited = true;
+        break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
     const int64_t t0 = MonotonicNowNs();
-    kill(pid, signal);
-    waitpid(pid, &status, 0);
+    if (!exited) {
+      kill(pid, signal);
+      waitpid(pid, &status, 0);
+    }
     if (exit_after_signal_ms) *exit_after_signal_ms = (MonotonicNowNs() - t0) * 1e-6;
   } else {
     waitpid(pid, &status, 0);
