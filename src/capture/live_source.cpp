@@ -204,6 +204,13 @@ class LiveSource final : public FrameSource {
     return true;
   }
 
+  bool AddDecodeFailure(int side) override {
+    if (side != 0 && side != 1) return false;
+    std::lock_guard lock(mutex_);
+    ++stats_.cameras[side].decode_failures;
+    return true;
+  }
+
   LiveStats Detailed() const {
     std::lock_guard lock(mutex_);
     LiveStats s = stats_;

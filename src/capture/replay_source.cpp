@@ -165,6 +165,11 @@ class ReplaySource final : public FrameSource {
     defer_right_ = !started_;
     return defer_right_;
   }
+  bool AddDecodeFailure(int /*side*/) override {
+    std::lock_guard lock(stats_mutex_);
+    ++stats_.decode_failures;
+    return true;
+  }
   std::array<CameraInfo, 2> Cameras() const override { return cameras_; }
   std::string TimestampSource() const override { return timestamp_source_; }
   SourceStats Stats() const override {

@@ -102,7 +102,8 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
 
   std::vector<double> total_ms;
   std::vector<double> latency_ms;
-  uint64_t pipeline_decode_failures = 0;  // deferred frames the pipeline could not decode
+  uint64_t pipeline_decode_failures = 0;  // of deferred frames, not counted by the source
+  uint64_t decode_failures_logged = 0;
   double cpu_ms_sum = 0.0;
   StageTimes sums;
   std::thread worker([&] {
@@ -149,8 +150,10 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
         Result<std::vector<FrameResult>> done = pipeline->Push(*pair);
         if (!done && done.error().code == ErrorCode::kCorrupt) {
           // A deferred frame that failed where the pipeline decoded it (issue 13): skipped and
-          // counted like the source's own decode failures.
-          if (pipeline_decode_failures++ == 0) {
+          // counted by the source like its own decode failures (here if it keeps no count).
+          // Sources defer only right frames (FrameSource::DeferRightDecoding).
+          if (!source->AddDecodeFailure(1)) ++pipeline_decode_failures;
+          if (decode_failures_logged++ == 0) {
             spdlog::warn("{}; skipped (further ones are counted, not logged)",
                          done.error().message);
           } else {

@@ -33,6 +33,7 @@
 
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
+#include "stereodist/capture/frame_decoder.h"
 #include "stereodist/capture/live_source.h"
 #include "stereodist/capture/v4l2_camera.h"
 #include "stereodist/capture/v4l2_capture.h"
@@ -441,6 +442,40 @@ TEST(Vivid, StreamsBothCamerasWithKernelTimestampsAndPairsThem) {
                               {"unpartnered_right", live->cameras[1].unpartnered},
                               {"sequence_gaps_left", live->cameras[0].sequence_gaps},
                               {"sequence_gaps_right", live->cameras[1].sequence_gaps}});
+}
+
+// Issue 13: asked before Start(), the live source hands each right frame on undecoded (the YUYV
+// bytes as dequeued); the consumer's decode gives the Y plane. A recording source keeps
+// decoding (it stores a PNG of each frame's grey).
+TEST(Vivid, DeferredRightFramesCarryTheYuyvBytes) {
+  VIVID_TEST_BODY_IN_VM();
+  LiveOptions rec = VividOptions();
+  rec.keep_stored = true;
+  auto recording = OpenLiveSource(rec);
+  ASSERT_TRUE(recording) << recording.error().message;
+  EXPECT_FALSE((*recording)->DeferRightDecoding());
+  recording->reset();
+  auto src = OpenLiveSource(VividOptions());
+  ASSERT_TRUE(src) << src.error().message;
+  ASSERT_TRUE((*src)->DeferRightDecoding());
+  ASSERT_TRUE((*src)->Start());
+  EXPECT_FALSE((*src)->DeferRightDecoding()) << "too late once started";
+  int checked = 0;
+  for (int i = 0; i < 200 && checked < 5; ++i) {
+    auto pair = (*src)->Next(1000);
+    if (!pair) continue;
+    ASSERT_FALSE(pair->left.gray.empty());
+    ASSERT_TRUE(pair->right.gray.empty());
+    ASSERT_EQ(pair->right.deferred.kind, EncodedImage::Kind::kYuyv);
+    EXPECT_EQ(pair->right.size(), pair->left.size());
+    Frame right = std::move(pair->right);
+    ASSERT_TRUE(DecodeDeferredInPlace(&right));
+    ASSERT_EQ(right.gray.size(), pair->left.size());
+    EXPECT_GT(cv::mean(right.gray)[0], 10.0) << "vivid's colour bars, not a black frame";
+    ++checked;
+  }
+  (*src)->Stop();
+  EXPECT_EQ(checked, 5);
 }
 
 // Issue 10 item 5: an exception on a capture thread called std::terminate. It now stops the

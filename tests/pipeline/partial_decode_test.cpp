@@ -139,6 +139,7 @@ TEST(PipelinePartialDecode, RightFrameFailingWhereDecodedIsSkippedAndCounted) {
   EXPECT_FALSE(summary->error) << summary->error->message;
   EXPECT_EQ(summary->decode_failures, 1u);
   EXPECT_EQ(summary->drops.decode, 1u);
+  EXPECT_EQ((*source)->Stats().decode_failures, 1u) << "counted where /metrics and MQTT read it";
   EXPECT_EQ(frames, (std::vector<uint64_t>{0, 1, 2, 4, 5, 6, 7}));
   EXPECT_GE(faces, 6u) << "the face must be measured, or nothing was decoded";
   fs::remove_all(dir.parent_path());

@@ -54,6 +54,12 @@ class FrameSource {
   // pipeline). Call before Start(). False if this source cannot: its frames come decoded, as
   // without the call. A deferred frame's data is checked only as far as the consumer decodes.
   virtual bool DeferRightDecoding() { return false; }
+
+  // A consumer that failed to decode a deferred frame of `side` (0 left, 1 right) reports it
+  // here, so that the source's counters, and what reads them (the run's summary, /metrics,
+  // MQTT), count it as one of its own decode failures. Thread-safe. False if this source
+  // keeps no such counter (it defers nothing): the caller counts it itself.
+  virtual bool AddDecodeFailure(int /*side*/) { return false; }
 };
 
 }  // namespace stereodist
