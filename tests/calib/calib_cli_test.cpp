@@ -303,9 +303,15 @@ TEST_F(CalibCli, RecordStoresFramesUnchangedAndNeverOverwrites) {
 
 TEST_F(CalibCli, RecordStopsCleanlyOnSigint) {
   const fs::path src = SampleSession(dir_ / "src"), out = dir_ / "rec";
+  // A background job of a non-interactive shell starts with SIGINT ignored: the signal counts
+  // only once `record` has installed its handler, so it is sent 1.5 s after the first pairs
+  // are in the index (a sanitizer build can take longer than 1.5 s to get there).
+  const std::string index = (out / "index.csv").string();
   auto r =
       RunCommand("(" + B() + " record --replay " + src.string() + " --pace realtime --loop --out " +
-                 out.string() + " & p=$!; sleep 1.5; kill -INT $p; wait $p)");
+                 out.string() + " & p=$!; for i in $(seq 600); do [ \"$(wc -l < " + index +
+                 " 2> /dev/null || echo 0)\" -ge 3 ] && break; sleep 0.1; done; sleep 1.5; "
+                 "kill -INT $p; wait $p)");
   EXPECT_EQ(r.exit_code, 0) << r.err;
   auto s = ReadSession(out);
   ASSERT_TRUE(s) << s.error().message;
