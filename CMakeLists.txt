@@ -43,12 +43,12 @@ find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBV4L2 REQUIRED IMPORTED_TARGET libv4l2)
 
-# Under TSan every program runs OpenCV's parallel loops serially (tests/sanitizers/
+# Under the sanitizers every program runs OpenCV's parallel loops serially (tests/sanitizers/
 # opencv_serial.cpp says why); linked into each target defined below.
-if(STEREODIST_SANITIZE MATCHES "thread")
-  add_library(stereodist_tsan_opencv_serial OBJECT tests/sanitizers/opencv_serial.cpp)
-  target_link_libraries(stereodist_tsan_opencv_serial PRIVATE opencv_core)
-  link_libraries(stereodist_tsan_opencv_serial)
+if(STEREODIST_SANITIZE)
+  add_library(stereodist_sanitizer_opencv_serial OBJECT tests/sanitizers/opencv_serial.cpp)
+  target_link_libraries(stereodist_sanitizer_opencv_serial PRIVATE opencv_core)
+  link_libraries(stereodist_sanitizer_opencv_serial)
 endif()
 
 # The stereodist-synth that renders the tests' fixture sequences (ctest FIXTURES_SETUP): this
