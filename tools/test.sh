@@ -87,6 +87,9 @@ export ASAN_OPTIONS="$common:detect_leaks=1:strict_string_checks=1:detect_stack_
 export LSAN_OPTIONS="$common:suppressions=$supp/lsan.supp:print_suppressions=0"
 export UBSAN_OPTIONS="$common:print_stacktrace=1:halt_on_error=1"
 export TSAN_OPTIONS="$common:halt_on_error=1:second_deadlock_stack=1:suppressions=$supp/tsan.supp"
+# Tests that bound a duration (a run ends within half a second of SIGINT) scale it by this:
+# an instrumented build on a busy machine is several times slower.
+export STEREODIST_SANITIZER_TIME_SCALE=4
 
 selection=()
 if [ "$sanitize" = thread ]; then

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -160,7 +161,9 @@ TEST_F(RunCli, SigintEndsTheRunCleanlyWithinHalfASecond) {
         RunBinary({"run", "--replay", kSession.string(), "--pace", "realtime", "--loop"}, sig, 1500,
                   &after_ms);
     EXPECT_EQ(r.exit_code, 0) << r.err;
-    EXPECT_LT(after_ms, 500.0) << "signal " << sig;
+    // tools/test.sh --sanitize sets the scale: an instrumented build is several times slower.
+    const char* scale = std::getenv("STEREODIST_SANITIZER_TIME_SCALE");
+    EXPECT_LT(after_ms, 500.0 * (scale ? std::atof(scale) : 1.0)) << "signal " << sig;
     EXPECT_NE(r.err.find("summary: "), std::string::npos) << r.err;
     EXPECT_NE(r.err.find("(interrupted)"), std::string::npos) << r.err;
     EXPECT_GT(Lines(r.out), 0);
