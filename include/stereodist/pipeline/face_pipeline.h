@@ -183,8 +183,7 @@ class FacePipeline {
   // Sync: shifts the right frame vertically around `track`'s face by its last right-view
   // motion times `tau` into right_aligned_ (the face's height at the left instant); sets
   // the horizontal shift (rectified px) that came with it. False: nothing to shift.
-  bool AlignRightView(const cv::Mat& raw_right, const Track& track, double tau,
-                      double* dx_rect_px);
+  bool AlignRightView(const cv::Mat& raw_right, const Track& track, double tau, double* dx_rect_px);
   // Applies a bridge to a face: corrected disparity, depth, sigma, position.
   void Finish(FaceMeasurement* m, const Bridge& b, double tau, double skew_sigma_s, double period_s,
               int64_t timestamp_ns, bool update_filter);
