@@ -31,10 +31,6 @@ const char* TypeName<int>() {
   return "an integer";
 }
 template <>
-const char* TypeName<int64_t>() {
-  return "an integer";
-}
-template <>
 const char* TypeName<double>() {
   return "a number";
 }

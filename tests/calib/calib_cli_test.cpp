@@ -395,8 +395,8 @@ TEST_F(CalibCli, WritersRefuseTheirOwnSource) {
   const fs::path src = SampleSession(dir_ / "src");
   fs::create_symlink(src, dir_ / "link");
   const std::string before = *ReadFile(src / kIndexFile);
-  for (const std::string out : {src.string(), src.string() + "/", (dir_ / "link").string(),
-                                (dir_ / "x" / ".." / "src").string(), (src / "copy").string()}) {
+  for (const std::string& out : {src.string(), src.string() + "/", (dir_ / "link").string(),
+                                 (dir_ / "x" / ".." / "src").string(), (src / "copy").string()}) {
     ExpectBadInput(B() + " record --replay " + src.string() + " --force --out " + out,
                    "--replay " + src.string());
   }

@@ -648,8 +648,14 @@ FaultRun RunWithFault(int total_ms, int at_ms, const std::function<void()>& inje
 }
 
 // Checks how often `needle` was logged (when the log was captured).
+// (The switch is gtest's own guard against a dangling else; more text may be streamed in.)
 #define EXPECT_LOGGED(run, needle, times) \
-  if ((run).log_captured) EXPECT_EQ(Count((run).log, needle), size_t{times}) << (run).log
+  switch (0)                              \
+  case 0:                                 \
+  default:                                \
+    if (!(run).log_captured) {            \
+    } else                                \
+      EXPECT_EQ(Count((run).log, needle), size_t{times}) << (run).log
 
 size_t Count(const std::string& haystack, const std::string& needle) {
   size_t n = 0;
