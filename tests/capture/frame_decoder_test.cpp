@@ -28,16 +28,22 @@ V4l2DeviceFormat Format(uint32_t fourcc, uint32_t w, uint32_t h, uint32_t stride
   return f;
 }
 
+// YUYV bytes with Y = `y`, neutral chroma, `stride` bytes a row (padding 0xEE).
+std::vector<uint8_t> YuyvBytes(const cv::Mat& y, int stride) {
+  std::vector<uint8_t> buf(static_cast<size_t>(stride) * y.rows, 0xEE);
+  for (int r = 0; r < y.rows; ++r) {
+    for (int x = 0; x < y.cols; ++x) {
+      buf[r * stride + 2 * x] = y.at<uint8_t>(r, x);
+      buf[r * stride + 2 * x + 1] = 128;
+    }
+  }
+  return buf;
+}
+
 TEST(FrameDecoder, YuyvGivesTheYPlaneWithPaddedStride) {
   const int w = 64, h = 16, stride = 64 * 2 + 32;
   cv::Mat y = Pattern(w, h);
-  std::vector<uint8_t> buf(stride * h, 0xEE);
-  for (int r = 0; r < h; ++r) {
-    for (int x = 0; x < w; ++x) {
-      buf[r * stride + 2 * x] = y.at<uint8_t>(r, x);
-      buf[r * stride + 2 * x + 1] = 128;  // U/V: neutral chroma
-    }
-  }
+  std::vector<uint8_t> buf = YuyvBytes(y, stride);
   DecodeOptions o;
   o.want_color = true;
   auto f = DecodeFrame(Format(V4L2_PIX_FMT_YUYV, w, h, stride), buf.data(), buf.size(), o);
@@ -189,13 +195,7 @@ TEST(FrameDecoder, DeferredMjpegDecodesRowsLikeTheFullDecode) {
 TEST(FrameDecoder, DeferredYuyvGivesTheYOfTheRows) {
   const int w = 64, h = 16, stride = 64 * 2 + 32;
   cv::Mat y = Pattern(w, h);
-  std::vector<uint8_t> buf(stride * h, 0xEE);
-  for (int r = 0; r < h; ++r) {
-    for (int x = 0; x < w; ++x) {
-      buf[r * stride + 2 * x] = y.at<uint8_t>(r, x);
-      buf[r * stride + 2 * x + 1] = 128;
-    }
-  }
+  std::vector<uint8_t> buf = YuyvBytes(y, stride);
   auto f = DeferFrame(Format(V4L2_PIX_FMT_YUYV, w, h, stride), buf.data(), buf.size(), {});
   ASSERT_TRUE(f) << f.error().message;
   EXPECT_TRUE(f->gray.empty());

@@ -15,22 +15,10 @@ namespace {
 
 bool Verbose() { return std::getenv("STEREODIST_VERBOSE") != nullptr; }
 
-PipelineOptions Defaults() {
-  PipelineOptions o;
-  o.detect.min_face_px = 0;  // derived from the depth range, as `stereodist run` does
-  o.detect.max_face_px = 0;
-  return o;
-}
-
-#define REQUIRE_SESSION(dir)                                                           \
-  if (!std::filesystem::exists((dir) / "index.csv")) {                                 \
-    GTEST_SKIP() << (dir) << " was not rendered (run ctest: the synth_faces fixture)"; \
-  }
-
 TEST(Accuracy, OneFaceAgainstGroundTruth) {
   const auto dir = testing::SynthSession("one_face");
   REQUIRE_SESSION(dir);
-  const testing::EvalResult ev = testing::EvaluateSession(dir, Defaults(), Verbose());
+  const testing::EvalResult ev = testing::EvaluateSession(dir, testing::RunDefaults(), Verbose());
   ev.Print("one face");
   ASSERT_GT(ev.frames, 0);
   EXPECT_GE(ev.FoundFraction(), 0.97);
@@ -44,7 +32,7 @@ TEST(Accuracy, OneFaceAgainstGroundTruth) {
 TEST(Accuracy, OneFaceWithTheTemporalFilter) {
   const auto dir = testing::SynthSession("one_face");
   REQUIRE_SESSION(dir);
-  PipelineOptions o = Defaults();
+  PipelineOptions o = testing::RunDefaults();
   o.filter.enabled = true;
   const testing::EvalResult ev = testing::EvaluateSession(dir, o, Verbose());
   ev.Print("one face, filtered");
@@ -57,7 +45,7 @@ TEST(Accuracy, OneFaceWithTheTemporalFilter) {
 TEST(Accuracy, TwoFacesEachWithItsOwnDepth) {
   const auto dir = testing::SynthSession("two_faces");
   REQUIRE_SESSION(dir);
-  const testing::EvalResult ev = testing::EvaluateSession(dir, Defaults(), Verbose());
+  const testing::EvalResult ev = testing::EvaluateSession(dir, testing::RunDefaults(), Verbose());
   ev.Print("two faces");
   ASSERT_GT(ev.frames, 0);
   EXPECT_GE(ev.FoundFraction(), 0.97);
@@ -78,8 +66,8 @@ TEST(Accuracy, TwoFacesEachWithItsOwnDepth) {
 TEST(Accuracy, TwoRunsPrintIdenticalOutput) {
   const auto dir = testing::SynthSession("two_faces");
   REQUIRE_SESSION(dir);
-  const testing::EvalResult a = testing::EvaluateSession(dir, Defaults());
-  const testing::EvalResult b = testing::EvaluateSession(dir, Defaults());
+  const testing::EvalResult a = testing::EvaluateSession(dir, testing::RunDefaults());
+  const testing::EvalResult b = testing::EvaluateSession(dir, testing::RunDefaults());
   ASSERT_EQ(a.results.size(), b.results.size());
   ASSERT_GT(a.results.size(), 0u);
   for (size_t i = 0; i < a.results.size(); ++i) {

@@ -23,18 +23,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-PipelineOptions Defaults() {
-  PipelineOptions o;
-  o.detect.min_face_px = 0;  // derived from the depth range, as `stereodist run` does
-  o.detect.max_face_px = 0;
-  return o;
-}
-
-#define REQUIRE_SESSION(dir)                                                           \
-  if (!fs::exists((dir) / "index.csv")) {                                              \
-    GTEST_SKIP() << (dir) << " was not rendered (run ctest: the synth_faces fixture)"; \
-  }
-
 void CompareWithWholeFrames(const fs::path& dir, const PipelineOptions& options) {
   auto calib = LoadCalibration(dir / "calibration.yaml");
   ASSERT_TRUE(calib) << calib.error().message;
@@ -82,20 +70,20 @@ void CompareWithWholeFrames(const fs::path& dir, const PipelineOptions& options)
 TEST(PipelinePartialDecode, OneFaceGivesTheSameJsonlAsWholeFrames) {
   const auto dir = testing::SynthSession("one_face");
   REQUIRE_SESSION(dir);
-  CompareWithWholeFrames(dir, Defaults());
+  CompareWithWholeFrames(dir, testing::RunDefaults());
 }
 
 TEST(PipelinePartialDecode, TwoFacesGiveTheSameJsonlAsWholeFrames) {
   const auto dir = testing::SynthSession("two_faces");
   REQUIRE_SESSION(dir);
-  CompareWithWholeFrames(dir, Defaults());
+  CompareWithWholeFrames(dir, testing::RunDefaults());
 }
 
 // The filter's and the coasting's state too: the same through a whole run.
 TEST(PipelinePartialDecode, FilteredRunGivesTheSameJsonl) {
   const auto dir = testing::SynthSession("one_face");
   REQUIRE_SESSION(dir);
-  PipelineOptions o = Defaults();
+  PipelineOptions o = testing::RunDefaults();
   o.filter.enabled = true;
   CompareWithWholeFrames(dir, o);
 }
@@ -117,7 +105,7 @@ TEST(PipelinePartialDecode, RightFrameFailingWhereDecodedIsSkippedAndCounted) {
   fs::resize_file(broken, fs::file_size(broken) / 8);
   auto calib = LoadCalibration(dir / "calibration.yaml");
   ASSERT_TRUE(calib);
-  auto pipeline = FacePipeline::Create(*calib, Defaults());
+  auto pipeline = FacePipeline::Create(*calib, testing::RunDefaults());
   ASSERT_TRUE(pipeline);
   ReplayOptions ro;
   ro.max_frames = 8;

@@ -25,11 +25,6 @@ PipelineOptions Options(SyncMode mode) {
   return o;
 }
 
-#define REQUIRE_SESSION(dir)                                                          \
-  if (!std::filesystem::exists((dir) / "index.csv")) {                                \
-    GTEST_SKIP() << (dir) << " was not rendered (run ctest: the synth_sync fixture)"; \
-  }
-
 struct Case {
   const char* session;
   SyncMode mode;

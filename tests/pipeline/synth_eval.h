@@ -14,6 +14,12 @@
 #include "stereodist/io/session.h"
 #include "stereodist/pipeline/face_pipeline.h"
 
+// Skips the test (with the reason) when a fixture's session was not rendered.
+#define REQUIRE_SESSION(dir)                                                          \
+  if (!std::filesystem::exists((dir) / "index.csv")) {                                \
+    GTEST_SKIP() << (dir) << " was not rendered (run ctest: its fixture renders it)"; \
+  }
+
 namespace stereodist::testing {
 
 // The session the fixture generated (see tests/pipeline/CMakeLists.txt).
@@ -22,6 +28,15 @@ inline std::filesystem::path SynthSession(const std::string& name) {
   if (const char* dir = std::getenv("STEREODIST_SYNTH_DIR"))
     return std::filesystem::path(dir) / name;
   return std::filesystem::path(STEREODIST_BINARY_DIR) / "tests" / "pipeline" / "synth" / name;
+}
+
+// The pipeline's options as `stereodist run` sets them up: face sizes derived from the depth
+// range.
+inline PipelineOptions RunDefaults() {
+  PipelineOptions o;
+  o.detect.min_face_px = 0;
+  o.detect.max_face_px = 0;
+  return o;
 }
 
 struct FaceError {
