@@ -224,7 +224,9 @@ const std::vector<Key>& Keys() {
 #undef SD_PATH
 
 Error Bad(const std::string& where, const std::string& key, const std::string& what) {
-  return MakeError(ErrorCode::kInvalidArgument, where + ": key '" + key + "': " + what);
+  // Both may hold the file's own text (a mistyped key, a value): kept to one line.
+  return MakeError(ErrorCode::kInvalidArgument,
+                   where + ": key '" + MessageText(key) + "': " + MessageText(what, 160));
 }
 
 // Walks a YAML map, calling `leaf` with the dotted key of every non-map value.
@@ -330,8 +332,9 @@ Result<AppConfig> ParseConfig(const std::string& yaml, const std::string& where,
   try {
     root = YAML::Load(yaml);
   } catch (const YAML::Exception& e) {
-    return MakeError(ErrorCode::kInvalidArgument,
-                     where + ": line " + std::to_string(e.mark.line + 1) + ": " + e.msg);
+    return MakeError(
+        ErrorCode::kInvalidArgument,
+        where + ": line " + std::to_string(e.mark.line + 1) + ": " + MessageText(e.msg, 160));
   }
   AppConfig config;
   if (root.IsNull()) return config;

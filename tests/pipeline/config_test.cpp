@@ -90,6 +90,25 @@ TEST(Config, SyntaxErrorNamesTheLine) {
   EXPECT_NE(c.error().message.find("my.yaml: line"), std::string::npos) << c.error().message;
 }
 
+// Found by the config fuzzer: the file's own text quoted in an error (a key with a control
+// character or a line break in it, a parser message that ends in the offending character, a
+// value) broke the message over several lines.
+TEST(Config, ErrorsQuotingTheFileStayOneLine) {
+  for (const std::string& yaml :
+       {std::string("depth:\n  \"mi\\n_m\": 1\n"), std::string("depth:\n  \"mi\\x08_m\": 1\n"),
+        std::string("a: \"\\\n\"\n"), std::string("detect:\n  search_min_neighbors: \"3\\nx\"\n"),
+        std::string("\"") + std::string(300, 'k') + "\": 1\n"}) {
+    auto c = ParseConfig(yaml, "my.yaml");
+    ASSERT_FALSE(c.has_value()) << yaml;
+    EXPECT_EQ(c.error().message.find('\n'), std::string::npos) << c.error().message;
+    EXPECT_EQ(c.error().message.rfind("my.yaml: ", 0), 0u) << c.error().message;
+    EXPECT_LT(c.error().message.size(), 300u) << c.error().message;
+  }
+  auto c = ParseConfig("depth:\n  \"mi\\n_m\": 1\n", "my.yaml");
+  ASSERT_FALSE(c.has_value());
+  EXPECT_EQ(c.error().message, "my.yaml: key 'depth.mi\\n_m': unknown key");
+}
+
 TEST(Config, RelativePathsAreRelativeToTheFile) {
   auto c = ParseConfig("source:\n  replay: seq\nrun:\n  calibration: /abs/calib.yaml\n", "x.yaml",
                        "/etc/stereodist");

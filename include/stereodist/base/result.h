@@ -3,6 +3,7 @@
 
 #include <optional>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <variant>
 
@@ -36,6 +37,11 @@ struct Error {
 // The process exit code for a failure: 2 for bad input (an argument, a file, a device that is
 // not what was asked for: invalid, missing, corrupt, unsupported, busy), 1 for the rest.
 int ExitCodeFor(const Error& error);
+
+// Text taken from an input (a key, a value, a parser's message) made fit for a one-line error
+// message: control characters escaped (\n, \t, \r, other bytes below 0x20 and 0x7f as \xHH),
+// cut after `max_chars` characters with "...".
+std::string MessageText(std::string_view text, size_t max_chars = 80);
 
 inline Error MakeError(ErrorCode code, std::string message) {
   return Error{code, std::move(message)};
