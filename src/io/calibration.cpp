@@ -1,5 +1,7 @@
 #include "stereodist/io/calibration.h"
 
+#include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <exception>
 #include <opencv2/calib3d.hpp>
@@ -21,6 +23,15 @@ namespace {
 
 const char* kMatrixKeys[] = {"M1", "D1", "M2", "D2", "R", "T", "R1", "R2", "P1", "P2", "Q"};
 const char* kMetaSkip[] = {"image_width", "image_height", "units", "time_offset_ms"};
+
+bool IsWritableKey(const std::string& name) {
+  if (name.empty() || !(std::isalpha(static_cast<unsigned char>(name[0])) || name[0] == '_')) {
+    return false;
+  }
+  return std::all_of(name.begin(), name.end(), [](char ch) {
+    return std::isalnum(static_cast<unsigned char>(ch)) || ch == '-' || ch == '_';
+  });
+}
 
 std::string Shape(const cv::Mat& m) {
   return std::to_string(m.rows) + "x" + std::to_string(m.cols);
@@ -277,8 +288,30 @@ Result<StereoCalibration> LoadCalibrationKeys(const cv::FileStorage& fs, const s
                                               ": keys M1 D1 M2 D2 R T cannot be rectified "
                                               "(cv::stereoRectify failed); check them");
   }
+  // Given or computed by cv::stereoRectify from M1..T, whose values can overflow it (a focal
+  // length of 6e42 px reads as a number): every rectification value finite, the focal length
+  // plausible.
+  const char* rect_keys[] = {"R1", "R2", "P1", "P2", "Q"};
+  const cv::Mat* rect_mats[] = {&c.R1, &c.R2, &c.P1, &c.P2, &c.Q};
+  const std::string from = has_rect ? "" : " (computed from M1 D1 M2 D2 R T)";
+  for (int i = 0; i < 5; ++i) {
+    if (!cv::checkRange(*rect_mats[i])) {
+      return MakeError(ErrorCode::kCorrupt,
+                       file + ": key '" + rect_keys[i] + "'" + from + " holds a non-finite value");
+    }
+  }
   if (c.P1.at<double>(0, 0) <= 0 || c.P2.at<double>(0, 0) <= 0) {
     return MakeError(ErrorCode::kCorrupt, file + ": keys 'P1'/'P2' have no positive focal length");
+  }
+  const double max_focal_px =
+      kMaxFocalImageWidths * std::max(c.image_size.width, c.image_size.height);
+  if (c.P1.at<double>(0, 0) > max_focal_px || c.P2.at<double>(0, 0) > max_focal_px) {
+    return MakeError(
+        ErrorCode::kCorrupt,
+        file + ": keys 'P1'/'P2'" + from + ": a focal length of " +
+            cv::format("%.4g", std::max(c.P1.at<double>(0, 0), c.P2.at<double>(0, 0))) +
+            " px is not plausible (at most " + std::to_string(kMaxFocalImageWidths) +
+            " times the image width); check M1 and M2");
   }
   if (std::abs(c.P2.at<double>(1, 3)) > 1e-9 * std::abs(c.P2.at<double>(0, 3)) + 1e-12) {
     return MakeError(
@@ -314,6 +347,9 @@ Result<StereoCalibration> LoadCalibrationKeys(const cv::FileStorage& fs, const s
     for (const char* k : kMatrixKeys) skip |= name == k;
     for (const char* k : kMetaSkip) skip |= name == k;
     if (skip) continue;
+    // Kept only under a name cv::FileStorage can write back (SaveCalibration): a letter or
+    // '_', then letters, digits, '-' and '_'. Other keys are not stereodist's and not kept.
+    if (!IsWritableKey(name)) continue;
     if (n.isString()) {
       c.metadata[name] = static_cast<std::string>(n);
     } else if (n.isReal()) {

@@ -55,18 +55,14 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
 
   const fs::path saved = stereodist::fuzz::ScratchDir() / "saved.yaml";
   auto s = stereodist::SaveCalibration(saved, c, /*force=*/true);
-  if (!AllKeysWritable(c)) {
-    // Finding (reported, src/io is under edit): the loader keeps extra keys that
-    // cv::FileStorage cannot write back ("\x9bnits: m"), so such a file loads but does not
-    // save again. Until the loader refuses or drops them, the save must fail cleanly.
-    STEREODIST_FUZZ_CHECK(!s.has_value() && !s.error().message.empty(),
-                          "an unwritable key fails the save with a message");
-    return 0;
-  }
+  // The loader keeps only extra keys that cv::FileStorage can write back (it kept
+  // "\x9bnits: m" and "P2iu s: m" before), so whatever loads saves and loads again.
+  STEREODIST_FUZZ_CHECK(AllKeysWritable(c), "every kept key can be written");
   STEREODIST_FUZZ_CHECK(s.has_value(), s ? "" : s.error().message.c_str());
   auto again = stereodist::LoadCalibration(saved);
   STEREODIST_FUZZ_CHECK(again.has_value(),
                         again ? "" : ("saved calibration loads: " + again.error().message).c_str());
   STEREODIST_FUZZ_CHECK(again->image_size == c.image_size, "image size survives a save");
+  STEREODIST_FUZZ_CHECK(again->metadata == c.metadata, "the extra keys survive a save");
   return 0;
 }

@@ -157,6 +157,58 @@ TEST(Calibration, ImplausibleBaselineSuggestsUnits) {
   }
 }
 
+// Found by the calibration fuzzer: intrinsics so large that the rectification computed from
+// them overflows (or a focal length no lens has) loaded, and depth became inf or NaN.
+TEST(Calibration, ImplausibleFocalLengthIsRefused) {
+  fs::path d = TempDir("calib_focal");
+  StereoCalibration c = Rig();
+  for (double fy : {6.0e42, 1.0e6}) {
+    cv::Mat m1 = c.M1.clone();
+    m1.at<double>(1, 1) = fy;
+    m1.at<double>(0, 0) = fy;
+    {
+      cv::FileStorage fs((d / "f.yaml").string(), cv::FileStorage::WRITE);
+      fs << "image_width" << 640 << "image_height" << 480;
+      fs << "M1" << m1 << "D1" << c.D1 << "M2" << c.M2 << "D2" << c.D2 << "R" << c.R << "T" << c.T;
+    }
+    auto r = LoadCalibration(d / "f.yaml");
+    ASSERT_FALSE(r) << fy;
+    EXPECT_EQ(ExitCodeFor(r.error()), 2);
+    EXPECT_EQ(r.error().message.rfind((d / "f.yaml").string() + ": key", 0), 0u)
+        << r.error().message;
+    EXPECT_EQ(r.error().message.find('\n'), std::string::npos) << r.error().message;
+  }
+  // A long lens still loads: f = 10 image widths.
+  StereoCalibration tele = Rig();
+  for (cv::Mat* m : {&tele.M1, &tele.M2}) {
+    m->at<double>(0, 0) = m->at<double>(1, 1) = 6400;
+  }
+  tele.D1 = cv::Mat::zeros(1, 5, CV_64F);
+  tele.D2 = cv::Mat::zeros(1, 5, CV_64F);
+  ASSERT_TRUE(ComputeRectification(&tele));
+  ASSERT_TRUE(SaveCalibration(d / "tele.yaml", tele, true));
+  auto t = LoadCalibration(d / "tele.yaml");
+  EXPECT_TRUE(t) << (t ? "" : t.error().message);
+}
+
+// Found by the calibration fuzzer: an extra key cv::FileStorage cannot write ("P2iu s") was
+// kept, so the calibration loaded but did not save again. Only writable names are kept.
+TEST(Calibration, ExtraKeysAreKeptOnlyWhenTheyCanBeWrittenBack) {
+  fs::path d = TempDir("calib_keys");
+  ASSERT_TRUE(SaveCalibration(d / "c.yaml", Rig(), true));
+  std::string text = *ReadFile(d / "c.yaml");
+  text += "board: \"9x6\"\nP2iu s: m\n";
+  ASSERT_TRUE(WriteFileAtomic(d / "c.yaml", text, true));
+  auto c = LoadCalibration(d / "c.yaml");
+  ASSERT_TRUE(c) << c.error().message;
+  EXPECT_EQ(c->metadata.count("board"), 1u);
+  EXPECT_EQ(c->metadata.count("P2iu s"), 0u);
+  ASSERT_TRUE(SaveCalibration(d / "again.yaml", *c, false));
+  auto again = LoadCalibration(d / "again.yaml");
+  ASSERT_TRUE(again) << again.error().message;
+  EXPECT_EQ(again->metadata, c->metadata);
+}
+
 // Issue 10 item 8: swapped cameras (the right camera left of the left one, T x > 0) are
 // refused with the likely cause, whether the file carries P2 or not.
 TEST(Calibration, SwappedCamerasAreRefused) {

@@ -18,6 +18,8 @@ inline constexpr int kMaxCalibrationImageSidePx = 8192;
 // Plausible baselines; outside them the file's units are almost surely wrong.
 inline constexpr double kMinBaselineM = 0.005;
 inline constexpr double kMaxBaselineM = 2.0;
+// The longest plausible rectified focal length, in image widths (a 100x telephoto).
+inline constexpr int kMaxFocalImageWidths = 100;
 
 // A calibrated pair. All matrices CV_64F; lengths (T, P2(0,3), Q) in metres.
 // right_from_left: X_right = R * X_left + T.
@@ -26,7 +28,9 @@ struct StereoCalibration {
   cv::Mat R, T;               // 3x3, 3x1
   cv::Mat R1, R2, P1, P2, Q;  // rectification (3x3, 3x3, 3x4, 3x4, 4x4)
   cv::Size image_size;
-  // Free metadata written as extra keys (date, board, square_mm, rms, camera ids, ...).
+  // Free metadata written as extra keys (date, board, square_mm, rms, camera ids, ...). A
+  // loaded file's other keys are kept when cv::FileStorage can write their names back (a
+  // letter or '_', then letters, digits, '-', '_'); others are not kept.
   std::map<std::string, std::string> metadata;
   // Optional key time_offset_ms: the right timestamps' constant error (right stamp skew minus
   // true skew, ms) for sync; `calibrate` does not set it, `run` uses it unless the config
