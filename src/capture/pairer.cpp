@@ -126,6 +126,7 @@ void Pairer::Match(std::vector<StereoFrame>* out) {
     pair.right = std::move(right.front());
     pair.skew_ms = static_cast<double>(tr - tl) / 1e6;
     pair.timestamp_ns = tl;
+    pair.captured_ns = std::max(tl, tr);
     left.pop_front();
     right.pop_front();
     ++stats_.pairs;

@@ -1,5 +1,6 @@
 #include "stereodist/capture/replay_source.h"
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <mutex>
@@ -149,6 +150,8 @@ class ReplaySource final : public FrameSource {
         if (due > now && stop_.WaitFor(static_cast<int>((due - now + 999999) / 1000000))) {
           return MakeError(ErrorCode::kCancelled, "stopped");
         }
+        pair.captured_ns =
+            due + std::max<int64_t>(0, pair.right.timestamp_ns - pair.left.timestamp_ns);
       }
       ++delivered_;
       {

@@ -166,11 +166,10 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
           break;
         }
         if (!account(*done)) break;
-        if (source->IsLive()) {
-          // Capture timestamp (the later of the two frames) to the line handed to the sink. Only
-          // live timestamps share CLOCK_MONOTONIC with now; recorded ones do not.
-          const int64_t captured = std::max(pair->left.timestamp_ns, pair->right.timestamp_ns);
-          latency_ms.push_back(static_cast<double>(MonotonicNowNs() - captured) * 1e-6);
+        if (pair->captured_ns > 0) {
+          // Capture (the later of the two frames; for a replay paced in real time, its release
+          // as if captured now) to the line handed to the sink.
+          latency_ms.push_back(static_cast<double>(MonotonicNowNs() - pair->captured_ns) * 1e-6);
         }
         if (options.max_frames > 0 && static_cast<int64_t>(summary.frames) >= options.max_frames) {
           break;

@@ -46,6 +46,7 @@ TEST(ReplaySource, OpenCvImageList) {
   ASSERT_EQ(frames.size(), 13u);
   EXPECT_EQ(frames[0].left.gray.size(), cv::Size(640, 480));
   EXPECT_EQ(frames[0].left.gray.type(), CV_8UC1);
+  EXPECT_EQ(frames[0].captured_ns, 0) << "not paced: no capture instant, no latency";
   // Pair 9 is left11/right11 (the list skips 10).
   cv::Mat l11 = cv::imread((kCalibData / "left11.jpg").string(), cv::IMREAD_GRAYSCALE);
   EXPECT_EQ(cv::norm(frames[9].left.gray, l11, cv::NORM_INF), 0.0);
@@ -105,6 +106,17 @@ TEST(ReplaySource, RealtimePacingHonoursTimestampsAndStops) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   ASSERT_EQ(frames.size(), 6u);
   EXPECT_GE(elapsed, 5 * 0.020 * 0.95);  // 5 intervals of 20 ms
+  // Each pair's capture instant is its recorded time on this run's clock (latency is measured
+  // from it), already past when it is handed on.
+  for (size_t i = 0; i < frames.size(); ++i) {
+    EXPECT_GT(frames[i].captured_ns, 0) << i;
+    EXPECT_LE(frames[i].captured_ns, MonotonicNowNs()) << i;
+    if (i > 0) {
+      EXPECT_EQ(frames[i].captured_ns - frames[0].captured_ns,
+                frames[i].timestamp_ns - frames[0].timestamp_ns)
+          << i;
+    }
+  }
   // Stop() from another thread ends a paced wait promptly.
   opt.fps = 0.5;
   opt.max_frames = 0;

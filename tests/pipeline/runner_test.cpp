@@ -104,6 +104,38 @@ TEST(RunPipeline, ProcessesEveryPairInOrderWhenNotDropping) {
   EXPECT_NE(FormatSummary(*s).find("12 frames"), std::string::npos) << FormatSummary(*s);
 }
 
+// The summary's latency runs from each pair's capture instant (a live camera's kernel
+// timestamp, a paced replay's release) to its line; a source without one reports none.
+TEST(RunPipeline, LatencyFromTheCaptureInstantToTheLine) {
+  auto pipeline = MakePipeline();
+  if (!pipeline) GTEST_SKIP() << "no cascade";
+  class Captured : public FakeSource {
+   public:
+    Captured() : FakeSource(8, cv::Size(640, 480), 0) {}
+    Result<StereoFrame> Next(int timeout_ms) override {
+      auto f = FakeSource::Next(timeout_ms);
+      if (f) f->captured_ns = MonotonicNowNs() - 40'000'000;  // captured 40 ms ago
+      return f;
+    }
+  } captured;
+  RunOptions o;
+  o.newest_only = false;
+  auto s = RunPipeline(
+      &captured, pipeline.get(), o, [](const FrameResult&) {}, nullptr);
+  ASSERT_TRUE(s.has_value());
+  ASSERT_TRUE(s->latency_median_ms.has_value());
+  EXPECT_GE(*s->latency_median_ms, 40.0);
+  EXPECT_GE(*s->latency_p95_ms, *s->latency_median_ms);
+  EXPECT_NE(FormatSummary(*s).find("latency capture to output median"), std::string::npos);
+
+  FakeSource uncaptured(8, cv::Size(640, 480), 0);
+  auto u = RunPipeline(
+      &uncaptured, pipeline.get(), o, [](const FrameResult&) {}, nullptr);
+  ASSERT_TRUE(u.has_value());
+  EXPECT_FALSE(u->latency_median_ms.has_value());
+  EXPECT_EQ(FormatSummary(*u).find("latency"), std::string::npos);
+}
+
 TEST(RunPipeline, MaxFramesStops) {
   auto pipeline = MakePipeline();
   if (!pipeline) GTEST_SKIP() << "no cascade";

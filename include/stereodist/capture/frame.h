@@ -49,6 +49,11 @@ struct StereoFrame {
   Frame right;
   double skew_ms = 0.0;      // right.timestamp - left.timestamp
   int64_t timestamp_ns = 0;  // the pair's time: the left frame's timestamp
+  // When the later of the two frames was captured, on this process's CLOCK_MONOTONIC: the
+  // kernel timestamp for live cameras; for a replay paced in real time, its recorded time
+  // moved onto this run's clock (when it is released, as if it were being captured now); 0
+  // where there is no such instant (a replay at `--pace fast`). Latency is measured from it.
+  int64_t captured_ns = 0;
 };
 
 }  // namespace stereodist

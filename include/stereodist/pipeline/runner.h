@@ -66,7 +66,8 @@ struct RunSummary {
   double p95_ms = 0.0;
   double mean_cpu_ms = 0.0;  // the pipeline thread's CPU time per pair
   StageMeans stages;
-  // Live sources only: capture timestamp (kernel, CLOCK_MONOTONIC) to the printed line, ms.
+  // Capture (StereoFrame::captured_ns: live cameras, replays paced in real time) to the line
+  // handed to the sink, ms; unset when no pair had a capture instant (a replay at fast pace).
   std::optional<double> latency_median_ms;
   std::optional<double> latency_p95_ms;
   bool interrupted = false;    // ended by the stop event (SIGINT/SIGTERM)
