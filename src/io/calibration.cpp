@@ -1,5 +1,7 @@
 #include "stereodist/io/calibration.h"
 
+#include <yaml-cpp/yaml.h>
+
 #include <algorithm>
 #include <cctype>
 #include <cmath>
@@ -136,6 +138,46 @@ Status CheckRotation(const std::string& file, const char* key, const cv::Mat& m)
 // Reads and validates every key of an opened calibration file.
 Result<StereoCalibration> LoadCalibrationKeys(const cv::FileStorage& fs, const std::string& file);
 
+// OpenCV 4.6's YAML parser does not return on some damaged files (found by the calibration
+// fuzzer: brackets nested 40 deep, a broken document header; minutes, or for ever, on a
+// 75-byte file). So a calibration is first checked to be well-formed by yaml-cpp (YAML 1.2,
+// which has a nesting guard; OpenCV's "%YAML:1.0" header is its own spelling, read as a
+// comment), nested at most kMaxNesting deep (a calibration nests 1 deep) and of a plausible
+// size; only then is it read with cv::FileStorage. An XML file (first character '<') is
+// checked for size and nesting only.
+constexpr int kMaxNesting = 16;
+constexpr size_t kMaxCalibrationBytes = 16u << 20;
+
+Status CheckParsable(const std::string& file, const std::string& text) {
+  if (text.size() > kMaxCalibrationBytes) {
+    return MakeError(ErrorCode::kCorrupt, file + ": " + std::to_string(text.size() >> 20) +
+                                              " MB is too large for a calibration file");
+  }
+  int depth = 0;
+  for (const char c : text) {
+    if (c == '[' || c == '{') {
+      if (++depth > kMaxNesting) {
+        return MakeError(ErrorCode::kCorrupt, file + ": brackets nested more than " +
+                                                  std::to_string(kMaxNesting) +
+                                                  " deep: not a calibration file");
+      }
+    } else if ((c == ']' || c == '}') && depth > 0) {
+      --depth;
+    }
+  }
+  const size_t first = text.find_first_not_of(" \t\r\n");
+  if (first != std::string::npos && text[first] == '<') return OkStatus();  // XML
+  std::string yaml = text;
+  if (yaml.rfind("%YAML:", 0) == 0) yaml[0] = '#';
+  try {
+    (void)YAML::Load(yaml);
+  } catch (const YAML::Exception& e) {
+    return MakeError(ErrorCode::kCorrupt, file + ": line " + std::to_string(e.mark.line + 1) +
+                                              ": not well-formed YAML: " + MessageText(e.msg, 120));
+  }
+  return OkStatus();
+}
+
 }  // namespace
 
 Status ComputeRectification(StereoCalibration* c, double alpha) {
@@ -157,9 +199,12 @@ Result<StereoCalibration> LoadCalibration(const fs::path& path) {
     return MakeError(ErrorCode::kInvalidArgument,
                      file + ": is a directory, not a calibration file");
   }
+  auto text = ReadFile(path);
+  if (!text) return text.error();
+  if (Status s = CheckParsable(file, *text); !s) return s.error();
   cv::FileStorage fs;
   try {
-    if (!fs.open(file, cv::FileStorage::READ)) {
+    if (!fs.open(*text, cv::FileStorage::READ | cv::FileStorage::MEMORY)) {
       return MakeError(ErrorCode::kCorrupt, file + ": cannot be parsed as OpenCV YAML/XML");
     }
   } catch (const std::exception& e) {

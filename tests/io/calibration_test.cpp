@@ -191,6 +191,25 @@ TEST(Calibration, ImplausibleFocalLengthIsRefused) {
   EXPECT_TRUE(t) << (t ? "" : t.error().message);
 }
 
+// Found by the calibration fuzzer: OpenCV's YAML parser never returned on some damaged files
+// (tests/fuzz/corpus/calibration/hang_*.yaml: nested brackets, a broken document header).
+// They are refused, one line naming the file, before OpenCV reads them.
+TEST(Calibration, FilesThatOpenCvCannotParseInTimeAreRefused) {
+  fs::path d = TempDir("calib_hang");
+  const std::string cases[] = {
+      "%YAML:1.0\n---\n" + std::string(40, '[') + "\n",
+      "%YAML:1.0\n-----------------opencv-matrix\n2 D--: !!opencv-matrix\n2 D2 iol:$s",
+      "%YAML:1.0\n---\nimage_width: [ 640\n"};
+  for (const std::string& text : cases) {
+    ASSERT_TRUE(WriteFileAtomic(d / "h.yaml", text, true));
+    auto r = LoadCalibration(d / "h.yaml");
+    ASSERT_FALSE(r) << text;
+    EXPECT_EQ(ExitCodeFor(r.error()), 2);
+    EXPECT_EQ(r.error().message.rfind((d / "h.yaml").string() + ": ", 0), 0u) << r.error().message;
+    EXPECT_EQ(r.error().message.find('\n'), std::string::npos) << r.error().message;
+  }
+}
+
 // Found by the calibration fuzzer: an extra key cv::FileStorage cannot write ("P2iu s") was
 // kept, so the calibration loaded but did not save again. Only writable names are kept.
 TEST(Calibration, ExtraKeysAreKeptOnlyWhenTheyCanBeWrittenBack) {
