@@ -171,11 +171,17 @@ std::vector<FaceDetector::Slice> FaceDetector::PlanSlices(int frames) const {
   return slices;
 }
 
-std::vector<cv::Rect2d> FaceDetector::RunJobs(const cv::Mat& gray, const Slice& slice) {
+void WholeDetectionImage::Quarter(cv::Mat* small) {
+  cv::resize(gray_, *small, cv::Size(gray_.cols / 4, gray_.rows / 4), 0, 0, cv::INTER_AREA);
+}
+
+std::vector<cv::Rect2d> FaceDetector::RunJobs(DetectionImage& image, const Slice& slice) {
   std::vector<cv::Rect2d> out;
+  const cv::Size size = image.size();
   for (const Job& job : slice) {
-    const cv::Rect roi = job.roi & cv::Rect(0, 0, gray.cols, gray.rows);
+    const cv::Rect roi = job.roi & cv::Rect(0, 0, size.width, size.height);
     if (roi.width < job.min_px || roi.height < job.min_px) continue;
+    const cv::Mat& gray = image.Ensure(roi);
     std::vector<cv::Rect> rects;
     cascade_.detectMultiScale(gray(roi), rects, options_.search_scale_factor,
                               options_.search_min_neighbors, 0, cv::Size(job.min_px, job.min_px),
@@ -195,15 +201,15 @@ cv::Rect FaceDetector::Grown(const cv::Rect2d& box) const {
          cv::Rect(0, 0, image_size_.width, image_size_.height);
 }
 
-std::vector<cv::Rect> FaceDetector::MotionRegions(const cv::Mat& gray,
+std::vector<cv::Rect> FaceDetector::MotionRegions(DetectionImage& image,
                                                   const std::vector<cv::Rect2d>& known) {
   constexpr int kScale = 4;
-  cv::Mat small;
-  cv::resize(gray, small, cv::Size(gray.cols / kScale, gray.rows / kScale), 0, 0, cv::INTER_AREA);
+  const cv::Size size = image.size();
+  image.Quarter(&small_);
   std::vector<cv::Rect> regions;
-  if (previous_small_.size() == small.size()) {
+  if (previous_small_.size() == small_.size()) {
     cv::Mat mask;
-    cv::absdiff(small, previous_small_, mask);
+    cv::absdiff(small_, previous_small_, mask);
     cv::threshold(mask, mask, options_.motion_threshold_grey, 255, cv::THRESH_BINARY);
     // A known face moves its whole person: head, hair and shoulders around and below the
     // face box change too. That change is not a new face.
@@ -230,21 +236,23 @@ std::vector<cv::Rect> FaceDetector::MotionRegions(const cv::Mat& gray,
         const int pad = std::max(options_.min_face_px, side / 2);
         cv::Rect r(b.x * kScale - pad, b.y * kScale - pad, b.width * kScale + 2 * pad,
                    b.height * kScale + 2 * pad);
-        r &= cv::Rect(0, 0, gray.cols, gray.rows);
+        r &= cv::Rect(0, 0, size.width, size.height);
         if (r.width >= options_.min_face_px && r.height >= options_.min_face_px) {
           regions.push_back(r);
         }
       }
     }
   }
-  previous_small_ = small;
+  std::swap(small_, previous_small_);  // buffers reused
   return regions;
 }
 
-std::optional<cv::Rect2d> FaceDetector::TrackNear(const cv::Mat& gray,
+std::optional<cv::Rect2d> FaceDetector::TrackNear(DetectionImage& image,
                                                   const cv::Rect2d& predicted) {
-  const cv::Rect roi = Grown(predicted) & cv::Rect(0, 0, gray.cols, gray.rows);
+  const cv::Size size = image.size();
+  const cv::Rect roi = Grown(predicted) & cv::Rect(0, 0, size.width, size.height);
   if (roi.width < window_.width || roi.height < window_.height) return std::nullopt;
+  const cv::Mat& gray = image.Ensure(roi);
   // Never upscale: a face smaller than the target is searched at full resolution.
   const double scale = std::min(1.0, options_.track_window_px / predicted.width);
   cv::Mat small;
@@ -280,11 +288,18 @@ std::optional<cv::Rect2d> FaceDetector::TrackNear(const cv::Mat& gray,
 
 DetectionResult FaceDetector::Detect(const cv::Mat& gray, const std::vector<cv::Rect2d>& predicted,
                                      const std::vector<char>* search_near) {
+  WholeDetectionImage image(gray);
+  return Detect(image, predicted, search_near);
+}
+
+DetectionResult FaceDetector::Detect(DetectionImage& image,
+                                     const std::vector<cv::Rect2d>& predicted,
+                                     const std::vector<char>* search_near) {
   DetectionResult result;
   const int64_t c0 = ThreadCpuNs();
   for (size_t i = 0; i < predicted.size(); ++i) {
     const bool near = search_near == nullptr || i >= search_near->size() || (*search_near)[i];
-    result.tracked.push_back(near ? TrackNear(gray, predicted[i]) : std::nullopt);
+    result.tracked.push_back(near ? TrackNear(image, predicted[i]) : std::nullopt);
   }
   const int64_t c1 = ThreadCpuNs();
   result.track_cpu_ns = c1 - c0;
@@ -293,7 +308,7 @@ DetectionResult FaceDetector::Detect(const cv::Mat& gray, const std::vector<cv::
   int& next = idle ? next_idle_ : next_tracking_;
   result.search_slices = static_cast<int>(slices.size());
   result.search_slice = next;
-  std::vector<cv::Rect2d> found = RunJobs(gray, slices[static_cast<size_t>(next)]);
+  std::vector<cv::Rect2d> found = RunJobs(image, slices[static_cast<size_t>(next)]);
   next = (next + 1) % static_cast<int>(slices.size());
   const int64_t c2 = ThreadCpuNs();
   result.search_cpu_ns = c2 - c1;
@@ -302,13 +317,14 @@ DetectionResult FaceDetector::Detect(const cv::Mat& gray, const std::vector<cv::
     for (const auto& t : result.tracked) {
       if (t) known.push_back(*t);
     }
-    const std::vector<cv::Rect> regions = MotionRegions(gray, known);
+    const std::vector<cv::Rect> regions = MotionRegions(image, known);
     // While nothing is tracked the full search runs anyway; changes only count with faces.
     if (!idle) {
       result.motion_regions = static_cast<int>(regions.size());
       for (const cv::Rect& r : regions) {
         std::vector<cv::Rect> rects;
         const int max_px = std::min({options_.max_face_px, r.width, r.height});
+        const cv::Mat& gray = image.Ensure(r);
         cascade_.detectMultiScale(
             gray(r), rects, options_.search_scale_factor, options_.search_min_neighbors, 0,
             cv::Size(options_.min_face_px, options_.min_face_px), cv::Size(max_px, max_px));
@@ -331,8 +347,9 @@ DetectionResult FaceDetector::Detect(const cv::Mat& gray, const std::vector<cv::
 
 std::vector<cv::Rect2d> FaceDetector::FullSearch(const cv::Mat& gray) {
   std::vector<cv::Rect2d> all;
+  WholeDetectionImage image(gray);
   for (const Slice& s : idle_slices_) {
-    for (const cv::Rect2d& b : RunJobs(gray, s)) all.push_back(b);
+    for (const cv::Rect2d& b : RunJobs(image, s)) all.push_back(b);
   }
   return MergeOverlapping(all);
 }

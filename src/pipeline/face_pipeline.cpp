@@ -122,6 +122,33 @@ void SortFaces(std::vector<FaceMeasurement>* faces) {
   });
 }
 
+// The left view as the detector reads it: full resolution regions rectified where asked;
+// the 1/4 scale view of the motion search rectified directly from the raw frame
+// (Rectifier::RectifyQuarter), whether or not the whole frame is rectified, so that the output
+// does not depend on it.
+class LeftDetectionImage final : public DetectionImage {
+ public:
+  LeftDetectionImage(const Rectifier* rectifier, PartialRectification* view, cv::Mat* scratch)
+      : rectifier_(rectifier), view_(view), scratch_(scratch) {}
+  cv::Size size() const override { return rectifier_->image_size(); }
+  const cv::Mat& Ensure(const cv::Rect& roi) override {
+    view_->Ensure(roi);
+    return view_->image();
+  }
+  void Quarter(cv::Mat* small) override {
+    const int64_t c0 = ThreadCpuNs();
+    rectifier_->RectifyQuarter(Side::kLeft, *view_->raw(), small, scratch_);
+    quarter_cpu_ns_ += ThreadCpuNs() - c0;
+  }
+  int64_t quarter_cpu_ns() const { return quarter_cpu_ns_; }
+
+ private:
+  const Rectifier* rectifier_;
+  PartialRectification* view_;
+  cv::Mat* scratch_;
+  int64_t quarter_cpu_ns_ = 0;
+};
+
 // a minus b, as up to four rectangles appended to `out`.
 void Subtract(const cv::Rect& a, const cv::Rect& b, std::vector<cv::Rect>* out) {
   const cv::Rect i = a & b;
@@ -355,13 +382,17 @@ Status FacePipeline::DecodeRightRows(const EncodedImage& image,
   return DecodeDeferredRows(image, right_rows_, &right_decoded_);
 }
 
-std::vector<std::optional<cv::Rect2d>> FacePipeline::FollowFaces(const cv::Mat& img, bool raw) {
+void FacePipeline::set_scramble_unrectified_left(bool scramble) {
+  for (LeftView& v : left_views_) v.rect.set_scramble(scramble);
+}
+
+std::vector<std::optional<cv::Rect2d>> FacePipeline::FollowFaces() {
   const std::vector<Track>& tracks = tracker_->tracks();
   std::vector<std::optional<cv::Rect2d>> out(tracks.size());
   const TrackerOptions& to = options_.tracker;
-  if (to.follow_frames == 0 || prev_detect_raw_ != raw || prev_detect_.size() != img.size()) {
-    return out;
-  }
+  if (to.follow_frames == 0 || !have_prev_left_) return out;
+  PartialRectification& cur = left_views_[cur_left_].rect;
+  PartialRectification& prev = left_views_[1 - cur_left_].rect;
   // A box needs about a pixel, not sync's hundredths: matched at a coarser scale, searched
   // closer to the predicted motion.
   FaceMotionOptions mo = options_.sync.motion;
@@ -370,8 +401,12 @@ std::vector<std::optional<cv::Rect2d>> FacePipeline::FollowFaces(const cv::Mat& 
   for (size_t i = 0; i < tracks.size(); ++i) {
     const Track& t = tracks[i];
     if (t.missed != 0 || t.followed >= to.follow_frames) continue;
-    const cv::Rect2d box = raw ? rectifier_->RawFromRectifiedBox(Side::kLeft, t.box) : t.box;
-    const FaceMotion fm = MatchFaceBetweenFrames(prev_detect_, img, box, t.velocity_px, mo);
+    const cv::Rect2d& box = t.box;
+    // The last pair's view was rectified where that pair read it; the match may read more.
+    const FaceMatchFootprint fp = MatchFootprint(box, t.velocity_px, mo);
+    prev.Ensure(fp.prev);
+    cur.Ensure(fp.cur);
+    const FaceMotion fm = MatchFaceBetweenFrames(prev.image(), cur.image(), box, t.velocity_px, mo);
     if (fm.status != FaceMotionStatus::kOk || fm.zncc < to.follow_min_zncc) continue;
     // The box through the matched similarity: x' = c + s (x - c) + t.
     const double s = fm.scale;
@@ -399,17 +434,19 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
                            std::to_string(size.width) + "x" + std::to_string(size.height));
     }
   }
-  // Deferred frames (issue 13): the left one is rectified and searched whole, so decoded in
-  // full; the right one only in the rows the face regions read (below, once the boxes are
-  // known), or in full with sync on (its motion is matched around the faces in this and the
-  // previous right frame).
+  // Deferred frames (issue 13): the left one is read across the whole frame (the full search
+  // and the motion search), so decoded in full; the right one only in the rows the face
+  // regions read (below, once the boxes are known), or in full with sync on (its motion is
+  // matched around the faces in this and the previous right frame). A left frame that came
+  // decoded is copied: the next pair's following reads it too.
   const int64_t cd0 = ThreadCpuNs();
-  const cv::Mat* left_raw = &pair.left.gray;
+  LeftView& left = left_views_[cur_left_];
   if (!pair.left.deferred.empty()) {
-    if (Status s = DecodeDeferredInFull(pair.left.deferred, &left_decoded_); !s) {
+    if (Status s = DecodeDeferredInFull(pair.left.deferred, &left.raw); !s) {
       return DecodeFailure(pair.pair_id, "left", s.error());
     }
-    left_raw = &left_decoded_;
+  } else {
+    pair.left.gray.copyTo(left.raw);  // the buffer is reused
   }
   const bool right_deferred = !pair.right.deferred.empty();
   const bool right_partial = right_deferred && options_.sync.mode == SyncMode::kOff;
@@ -462,47 +499,33 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     if (have_prev_right_) interval_frames = (right_s - prev_right_s_) / period_s_;
   }
 
-  // Detection on the raw left frame with the boxes mapped through the rectification (only the
-  // measured face regions rectified, issue 13) is kept behind detect_on_raw_: without following
-  // it lost faces on the two-face accuracy sequence (169/180, tolerance 97 %); with following it
-  // finds 178/180 but the one-face 95th pct error grows from 0.19 % to 0.34 % and the filtered
-  // run's share within 2 sigma falls to 86 % (tolerance 90 %). Not the boxes' mapping (a round
-  // trip is within 0.1 px): Haar's boxes on the raw frame differ. So the whole left frame is
-  // still rectified and searched.
-  const bool whole_left = keep_rectified_ || !detect_on_raw_;
-  if (whole_left) rectifier_->Rectify(Side::kLeft, *left_raw, &rect_left_);
+  // The left view is rectified where following, detection and the disparity read it: the same
+  // pixels as a whole-frame rectification there, so the same output, for about a third of
+  // the cost on a typical pair (issue 13). (Detecting on the raw frame and mapping the boxes
+  // through the rectification cost accuracy: Haar's boxes on the distorted frame differ; the
+  // one-face 95th pct error grew from 0.19 % to 0.34 %.) The whole frame only when kept.
+  left.rect.Reset(rectifier_.get(), Side::kLeft, &left.raw);
+  if (keep_rectified_) left.rect.EnsureAll();
+  PartialRectification& prev_left = left_views_[1 - cur_left_].rect;
+  const int64_t prev_rect_cpu0 = have_prev_left_ ? prev_left.rectify_cpu_ns() : 0;
+  const int64_t prev_rect_px0 = have_prev_left_ ? prev_left.pixels_rectified() : 0;
   const int64_t t1 = MonotonicNowNs();
   const int64_t c1 = ThreadCpuNs();
 
   const std::vector<cv::Rect2d> predicted = tracker_->Predict();
-  const cv::Mat& detect_img = whole_left ? rect_left_ : *left_raw;
   // Faces seen in the last frame are followed by matching; Haar looks only where that failed
   // or a face is due for re-anchoring.
-  const std::vector<std::optional<cv::Rect2d>> followed = FollowFaces(detect_img, !whole_left);
+  const std::vector<std::optional<cv::Rect2d>> followed = FollowFaces();
   const int64_t c1f = ThreadCpuNs();
   std::vector<char>& search_near = search_near_;  // reused: no allocation per pair
   search_near.assign(predicted.size(), 1);
   for (size_t i = 0; i < followed.size() && i < search_near.size(); ++i) {
     search_near[i] = followed[i] ? 0 : 1;
   }
-  DetectionResult det;
-  if (whole_left) {
-    det = detector_->Detect(rect_left_, predicted, &search_near);
-  } else {
-    std::vector<cv::Rect2d> predicted_raw;
-    for (const cv::Rect2d& b : predicted) {
-      predicted_raw.push_back(rectifier_->RawFromRectifiedBox(Side::kLeft, b));
-    }
-    det = detector_->Detect(*left_raw, predicted_raw, &search_near);
-  }
+  LeftDetectionImage detect_img(rectifier_.get(), &left.rect, &quarter_scratch_);
+  DetectionResult det = detector_->Detect(detect_img, predicted, &search_near);
   for (size_t i = 0; i < followed.size() && i < det.tracked.size(); ++i) {
     if (followed[i]) det.tracked[i] = followed[i];
-  }
-  if (!whole_left) {
-    for (auto& t : det.tracked) {
-      if (t) *t = rectifier_->RectifiedFromRawBox(Side::kLeft, *t);
-    }
-    for (cv::Rect2d& f : det.found) f = rectifier_->RectifiedFromRawBox(Side::kLeft, f);
   }
   const int64_t t2 = MonotonicNowNs();
   const int64_t c2 = ThreadCpuNs();
@@ -529,8 +552,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   std::vector<double>& raw_depth = raw_depth_;
   measured.assign(tracker_->tracks().size(), 0);
   raw_depth.assign(tracker_->tracks().size(), 0.0);
-  const RectifiedPair view(rectifier_.get(), *left_raw, *right_raw,
-                           whole_left ? &rect_left_ : nullptr);
+  const RectifiedPair view(rectifier_.get(), &left.rect, *right_raw);
   const StereoGeometry& g = rectifier_->geometry();
   int64_t disparity_ns = 0, disparity_cpu_ns = 0, sync_cpu_ns = 0;
   struct Current {
@@ -550,8 +572,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     std::optional<RectifiedPair> aligned;
     const int64_t align_c0 = ThreadCpuNs();
     if (sync && AlignRightView(*right_raw, track, tau, &align_dx_px)) {
-      aligned.emplace(rectifier_.get(), *left_raw, right_aligned_,
-                      whole_left ? &rect_left_ : nullptr);
+      aligned.emplace(rectifier_.get(), &left.rect, right_aligned_);
     }
     const int64_t align_cpu_ns = ThreadCpuNs() - align_c0;  // sync's, not the disparity's
     FaceDisparity fd = MeasureFaceDisparity(aligned ? *aligned : view, track.box, min_disparity_px_,
@@ -662,21 +683,24 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   }
   prev_left_ns_ = pair.timestamp_ns;
   ++pair_index_;
-  if (keep_rectified_) out.rectified_left = rect_left_.clone();
-  // This pair's detection image is the next one's previous (swapped, not copied, when it is
-  // the rectified frame this pipeline owns).
-  if (whole_left) {
-    std::swap(prev_detect_, rect_left_);
-  } else {
-    left_raw->copyTo(prev_detect_);
+  if (keep_rectified_) out.rectified_left = left.rect.image().clone();
+  int64_t left_rect_cpu_ns = left.rect.rectify_cpu_ns();
+  int64_t left_rect_px = left.rect.pixels_rectified();
+  if (have_prev_left_) {  // what following rectified of the last pair's frame
+    left_rect_cpu_ns += prev_left.rectify_cpu_ns() - prev_rect_cpu0;
+    left_rect_px += prev_left.pixels_rectified() - prev_rect_px0;
   }
-  prev_detect_raw_ = !whole_left;
+  // This pair's left view is the next one's previous.
+  cur_left_ = 1 - cur_left_;
+  have_prev_left_ = true;
   const int64_t t3 = MonotonicNowNs();
   out.times.rectify_ns = t1 - t0;
   out.times.detect_ns = t2 - t1;
   out.times.disparity_ns = disparity_ns;
   out.times.total_ns = t3 - t0;
-  out.times.rectify_cpu_ns = c1 - c0;
+  out.times.rectify_cpu_ns = left_rect_cpu_ns + detect_img.quarter_cpu_ns();
+  out.times.rectify_quarter_cpu_ns = detect_img.quarter_cpu_ns();
+  out.times.left_rectified_frac = static_cast<double>(left_rect_px) / size.area();
   out.times.detect_cpu_ns = c2 - c1;
   out.times.disparity_cpu_ns = disparity_cpu_ns;
   out.times.sync_cpu_ns = sync_cpu_ns;

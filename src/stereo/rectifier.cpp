@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "stereodist/base/files.h"
+
 namespace stereodist {
 
 namespace {
@@ -87,6 +89,36 @@ Status FullLeftView(StereoCalibration* c) {
   c->Q = (cv::Mat_<double>(4, 4) << 1, 0, 0, -cx1, 0, 1, 0, -cy, 0, 0, 0, f, 0, 0, -1.0 / tx,
           (cx1 - cx2) / tx);
   return OkStatus();
+}
+
+// Maps of the 1/4 scale rectification (RectifyQuarter): small pixel (u, v) is the 4x4 block of
+// the rectified image centred on (4u + 1.5, 4v + 1.5); its source is the float maps' point
+// there (bilinear between the four central samples), in px of the raw image averaged over
+// 2x2 blocks (whose pixel i is centred on raw 2i + 0.5). Odd sizes use the actual ratios.
+void QuarterMaps(const cv::Mat& mapx, const cv::Mat& mapy, cv::Mat* map1, cv::Mat* map2) {
+  const cv::Size small(mapx.cols / 4, mapx.rows / 4), half(mapx.cols / 2, mapx.rows / 2);
+  if (small.width < 1 || small.height < 1) return;
+  const double sx = static_cast<double>(mapx.cols) / small.width;
+  const double sy = static_cast<double>(mapx.rows) / small.height;
+  const double hx = static_cast<double>(mapx.cols) / half.width;
+  const double hy = static_cast<double>(mapx.rows) / half.height;
+  cv::Mat qx(small, CV_32FC1), qy(small, CV_32FC1);
+  auto sample = [](const cv::Mat& m, double x, double y) {
+    const int x0 = std::clamp(static_cast<int>(std::floor(x)), 0, m.cols - 2);
+    const int y0 = std::clamp(static_cast<int>(std::floor(y)), 0, m.rows - 2);
+    const double tx = x - x0, ty = y - y0;
+    const double a = m.at<float>(y0, x0), b = m.at<float>(y0, x0 + 1);
+    const double c = m.at<float>(y0 + 1, x0), d = m.at<float>(y0 + 1, x0 + 1);
+    return (a * (1 - tx) + b * tx) * (1 - ty) + (c * (1 - tx) + d * tx) * ty;
+  };
+  for (int v = 0; v < small.height; ++v) {
+    for (int u = 0; u < small.width; ++u) {
+      const double x = (u + 0.5) * sx - 0.5, y = (v + 0.5) * sy - 0.5;
+      qx.at<float>(v, u) = static_cast<float>((sample(mapx, x, y) + 0.5) / hx - 0.5);
+      qy.at<float>(v, u) = static_cast<float>((sample(mapy, x, y) + 0.5) / hy - 0.5);
+    }
+  }
+  cv::convertMaps(qx, qy, *map1, *map2, CV_16SC2, false);
 }
 
 Status CheckGeometry(const StereoCalibration& calib, const StereoGeometry& g) {
@@ -170,6 +202,7 @@ Result<Rectifier> Rectifier::Create(const StereoCalibration& calib,
       r.valid_fraction_[s] = static_cast<double>(cv::countNonZero(r.valid_mask_[s])) /
                              static_cast<double>(r.valid_mask_[s].total());
       cv::convertMaps(mapx, mapy, r.map1_[s], r.map2_[s], CV_16SC2, false);
+      QuarterMaps(mapx, mapy, &r.quarter_map1_[s], &r.quarter_map2_[s]);
     } catch (const cv::Exception& e) {
       return Bad(std::string("cannot compute the ") + names[s] + " maps: " + e.err);
     }
@@ -206,15 +239,28 @@ void Rectifier::RectifyRoi(Side side, const cv::Mat& raw, const cv::Rect& roi, c
   }
   // The maps hold absolute source coordinates, so remapping a sub-rectangle of the maps
   // rectifies exactly that part of the image.
-  cv::Mat part;
-  cv::remap(raw, part, map1_[s](inside), map2_[s](inside), cv::INTER_LINEAR, options_.border_mode);
-  if (inside == roi) {
-    part.copyTo(*out);
+  if (inside == roi) {  // straight into `out` (remap keeps a destination of the right size)
+    cv::remap(raw, *out, map1_[s](inside), map2_[s](inside), cv::INTER_LINEAR,
+              options_.border_mode);
     return;
   }
+  cv::Mat part;
+  cv::remap(raw, part, map1_[s](inside), map2_[s](inside), cv::INTER_LINEAR, options_.border_mode);
   const int top = inside.y - roi.y, left = inside.x - roi.x;
   cv::copyMakeBorder(part, *out, top, roi.height - inside.height - top, left,
                      roi.width - inside.width - left, cv::BORDER_REPLICATE);
+}
+
+void Rectifier::RectifyQuarter(Side side, const cv::Mat& raw, cv::Mat* small,
+                               cv::Mat* scratch) const {
+  const int s = static_cast<int>(side);
+  // Averaging 2x2 blocks, then sampling bilinearly at the 4x4 blocks' centres, weighs about
+  // the raw pixels the 4x4 block of the rectified image covers (4x4 blocks would blur twice
+  // as wide).
+  const cv::Size half(image_size_.width / 2, image_size_.height / 2);
+  cv::resize(raw, *scratch, half, 0, 0, cv::INTER_AREA);
+  cv::remap(*scratch, *small, quarter_map1_[s], quarter_map2_[s], cv::INTER_LINEAR,
+            options_.border_mode);
 }
 
 namespace {
@@ -311,6 +357,13 @@ RectifiedPair::RectifiedPair(const Rectifier* rectifier, const cv::Mat& raw_left
   rectified_[0] = rectified_left;
 }
 
+RectifiedPair::RectifiedPair(const Rectifier* rectifier, PartialRectification* left,
+                             const cv::Mat& raw_right)
+    : rectifier_(rectifier), partial_left_(left), size_(rectifier->image_size()) {
+  raw_[0] = left->raw();
+  raw_[1] = &raw_right;
+}
+
 RectifiedPair::RectifiedPair(const cv::Mat& rectified_left, const cv::Mat& rectified_right)
     : size_(rectified_left.size()) {
   rectified_[0] = &rectified_left;
@@ -319,6 +372,10 @@ RectifiedPair::RectifiedPair(const cv::Mat& rectified_left, const cv::Mat& recti
 
 void RectifiedPair::Region(Side side, const cv::Rect& roi, cv::Mat* out) const {
   const int s = static_cast<int>(side);
+  if (side == Side::kLeft && partial_left_ != nullptr) {
+    partial_left_->Region(roi, out);
+    return;
+  }
   if (rectified_[s] != nullptr && !rectified_[s]->empty()) {
     const cv::Rect image(0, 0, size_.width, size_.height);
     const cv::Rect inside = roi & image;
@@ -338,6 +395,98 @@ void RectifiedPair::Region(Side side, const cv::Rect& roi, cv::Mat* out) const {
     return;
   }
   rectifier_->RectifyRoi(side, *raw_[s], roi, out);
+}
+
+}  // namespace stereodist
+
+namespace stereodist {
+
+namespace {
+
+// a minus b, as up to four disjoint rectangles appended to `out`.
+void Subtract(const cv::Rect& a, const cv::Rect& b, std::vector<cv::Rect>* out) {
+  const cv::Rect i = a & b;
+  if (i.area() <= 0) {
+    out->push_back(a);
+    return;
+  }
+  if (i.y > a.y) out->emplace_back(a.x, a.y, a.width, i.y - a.y);
+  if (i.br().y < a.br().y) out->emplace_back(a.x, i.br().y, a.width, a.br().y - i.br().y);
+  if (i.x > a.x) out->emplace_back(a.x, i.y, i.x - a.x, i.height);
+  if (i.br().x < a.br().x) out->emplace_back(i.br().x, i.y, a.br().x - i.br().x, i.height);
+}
+
+// The same region of a full-size image as RectifiedPair::Region cuts it (border replicated).
+void CutRegion(const cv::Mat& image, const cv::Rect& roi, cv::Mat* out) {
+  const cv::Rect inside = roi & cv::Rect(0, 0, image.cols, image.rows);
+  if (inside == roi) {
+    image(roi).copyTo(*out);
+    return;
+  }
+  if (inside.area() <= 0) {
+    out->create(roi.size(), image.type());
+    out->setTo(cv::Scalar::all(0));
+    return;
+  }
+  const int top = inside.y - roi.y, left = inside.x - roi.x;
+  cv::copyMakeBorder(image(inside), *out, top, roi.height - inside.height - top, left,
+                     roi.width - inside.width - left, cv::BORDER_REPLICATE);
+}
+
+}  // namespace
+
+void PartialRectification::Reset(const Rectifier* rectifier, Side side, const cv::Mat* raw) {
+  rectifier_ = rectifier;
+  side_ = side;
+  raw_ = raw;
+  buffer_.create(rectifier->image_size(), raw->type());  // reused: no allocation per frame
+  rects_.clear();
+  whole_ = false;
+  pixels_ = 0;
+  cpu_ns_ = 0;
+  ++frames_;
+  if (scramble_) {
+    cv::RNG rng(frames_);
+    rng.fill(buffer_, cv::RNG::UNIFORM, 0, 256);
+  }
+}
+
+void PartialRectification::EnsureAll() {
+  if (whole_) return;
+  const int64_t c0 = ThreadCpuNs();
+  rectifier_->Rectify(side_, *raw_, &buffer_);
+  cpu_ns_ += ThreadCpuNs() - c0;
+  const cv::Size size = rectifier_->image_size();
+  pixels_ = static_cast<int64_t>(size.area());
+  rects_.assign(1, cv::Rect(0, 0, size.width, size.height));
+  whole_ = true;
+}
+
+void PartialRectification::Ensure(const cv::Rect& roi) {
+  if (whole_) return;
+  const cv::Size size = rectifier_->image_size();
+  todo_.assign(1, roi & cv::Rect(0, 0, size.width, size.height));
+  if (todo_[0].area() <= 0) return;
+  for (const cv::Rect& done : rects_) {
+    rest_.clear();
+    for (const cv::Rect& t : todo_) Subtract(t, done, &rest_);
+    todo_.swap(rest_);
+    if (todo_.empty()) return;
+  }
+  const int64_t c0 = ThreadCpuNs();
+  for (const cv::Rect& t : todo_) {
+    if (t.area() <= 0) continue;
+    cv::Mat dst = buffer_(t);  // written in place (same size and type: no reallocation)
+    rectifier_->RectifyRoi(side_, *raw_, t, &dst);
+    rects_.push_back(t);
+    pixels_ += t.area();
+  }
+  cpu_ns_ += ThreadCpuNs() - c0;
+}
+
+void PartialRectification::Region(const cv::Rect& roi, cv::Mat* out) {
+  Ensure(roi);
+  CutRegion(buffer_, roi, out);
 }
 
 }  // namespace stereodist

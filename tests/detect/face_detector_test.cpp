@@ -197,6 +197,82 @@ TEST(FaceDetector, NewFaceIsFoundWithinOneStaggeredSearch) {
   EXPECT_GE(found_at, 0) << "the second face was not found in one full search";
 }
 
+// An image that holds only what Detect asked for: the scene copied in where ensured, noise
+// that changes every frame elsewhere. It counts the pixels asked for.
+class OnlyEnsured final : public DetectionImage {
+ public:
+  OnlyEnsured(const cv::Mat& scene, uint64_t seed) : scene_(scene), image_(scene.size(), CV_8U) {
+    cv::RNG rng(seed);
+    rng.fill(image_, cv::RNG::UNIFORM, 0, 256);
+    done_ = cv::Mat::zeros(scene.size(), CV_8U);
+  }
+  cv::Size size() const override { return scene_.size(); }
+  const cv::Mat& Ensure(const cv::Rect& roi) override {
+    const cv::Rect r = roi & cv::Rect(0, 0, scene_.cols, scene_.rows);
+    scene_(r).copyTo(image_(r));
+    done_(r).setTo(255);
+    return image_;
+  }
+  void Quarter(cv::Mat* small) override { WholeDetectionImage(scene_).Quarter(small); }
+  double EnsuredFraction() const {
+    return static_cast<double>(cv::countNonZero(done_)) / static_cast<double>(done_.total());
+  }
+
+ private:
+  const cv::Mat& scene_;
+  cv::Mat image_, done_;
+};
+
+bool SameBoxes(const DetectionResult& a, const DetectionResult& b) {
+  if (a.tracked.size() != b.tracked.size() || a.found.size() != b.found.size()) return false;
+  for (size_t i = 0; i < a.tracked.size(); ++i) {
+    if (a.tracked[i].has_value() != b.tracked[i].has_value()) return false;
+    if (a.tracked[i] && *a.tracked[i] != *b.tracked[i]) return false;
+  }
+  for (size_t i = 0; i < a.found.size(); ++i) {
+    if (a.found[i] != b.found[i]) return false;
+  }
+  return a.motion_regions == b.motion_regions && a.search_slice == b.search_slice;
+}
+
+// Detect reads only the regions it asks for (issue 13: the pipeline rectifies only those):
+// through a whole full search, with a face tracked near its prediction and a second one
+// coming into view (the motion search), an image that holds nothing else gives the same
+// boxes as the whole image; and a frame without motion asks for much less than the whole
+// image.
+TEST(FaceDetector, ReadsOnlyTheRegionsItAsksFor) {
+  FaceDetectorOptions o = Options();
+  o.search_frames_tracking = 30;  // slices of the fine pyramid levels: stripes of the image
+  auto whole = FaceDetector::Create(o, kSize);
+  auto parts = FaceDetector::Create(o, kSize);
+  if (!whole && whole.error().code == ErrorCode::kNotFound) GTEST_SKIP() << whole.error().message;
+  ASSERT_TRUE(whole.has_value() && parts.has_value());
+  int partial_frames = 0, faces_found = 0, motion_regions = 0;
+  cv::Rect2d box;
+  ASSERT_FALSE(Scene("grace_hopper.jpg", 80, 80, 120, &box).empty());
+  for (int frame = 0; frame < o.search_frames_tracking; ++frame) {
+    cv::Rect2d truth, second;
+    cv::Mat scene = Scene("grace_hopper.jpg", 80, 80 + 2 * frame, 120, &truth);
+    const cv::Mat other =
+        Scene("obama_2012_official_400x500.jpg", 80, 560 - 6 * frame, 140, &second, 2);
+    ASSERT_FALSE(scene.empty() || other.empty());
+    const int x = std::max(340, 520 - 6 * frame);
+    other(cv::Rect(x, 0, kSize.width - x, 480)).copyTo(scene(cv::Rect(x, 0, kSize.width - x, 480)));
+    OnlyEnsured only(scene, 100 + frame);
+    const DetectionResult a = (*whole)->Detect(scene, {box});
+    const DetectionResult b = (*parts)->Detect(only, {box});
+    ASSERT_TRUE(SameBoxes(a, b)) << "frame " << frame;
+    ASSERT_TRUE(a.tracked[0].has_value()) << "frame " << frame;
+    box = *a.tracked[0];
+    faces_found += static_cast<int>(a.found.size());
+    motion_regions += a.motion_regions;
+    partial_frames += only.EnsuredFraction() < 0.5;  // the moving second face asks for much
+  }
+  EXPECT_GT(faces_found, 0) << "the second face must be found for the comparison to mean much";
+  EXPECT_GT(motion_regions, 0) << "the motion search must have looked somewhere";
+  EXPECT_GT(partial_frames, 0);
+}
+
 TEST(FaceDetector, NoFaceInClutter) {
   auto d = FaceDetector::Create(Options(), kSize);
   if (!d && d.error().code == ErrorCode::kNotFound) GTEST_SKIP() << d.error().message;

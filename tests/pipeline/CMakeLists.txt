@@ -63,6 +63,17 @@ if(STEREODIST_BUILD_TESTS)
   gtest_discover_tests(run_stdout_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS cli TIMEOUT 120)
 endif()
 
+# Issue 13: the left frame rectified only where read measures as the whole frame (same JSONL).
+if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
+  add_executable(pipeline_partial_rectify_test partial_rectify_test.cpp)
+  target_link_libraries(pipeline_partial_rectify_test PRIVATE stereodist_pipeline
+    GTest::gtest GTest::gtest_main)
+  target_compile_definitions(pipeline_partial_rectify_test PRIVATE
+    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  gtest_discover_tests(pipeline_partial_rectify_test DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS accuracy TIMEOUT 300 FIXTURES_REQUIRED "synth_faces;synth_sync")
+endif()
+
 # Issue 9 acceptance: free-running cameras (each view rendered at its own capture instant).
 if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   set(SYNC_FACES ${PROJECT_SOURCE_DIR}/tests/data/faces)

@@ -86,6 +86,131 @@ TEST(Rectifier, RoiMatchesTheWholeFrame) {
   EXPECT_EQ(cv::norm(rb, roi, cv::NORM_INF), 0.0);
 }
 
+// Issue 13 rectifies the left view region by region: every region, of any size or place, in
+// either view, with either border mode and either rectified view (kFullLeft has pixels whose
+// source is outside the raw frame), is the whole-frame rectification bit for bit, also when
+// written in place into a larger image.
+TEST(Rectifier, RoiIsTheWholeFrameBitForBitAnywhere) {
+  const StereoCalibration calib = testing::MakeCalibration(true);
+  cv::Mat raw;
+  testing::MakeTexture(calib.image_size, 5, 0.6).convertTo(raw, CV_8U);
+  cv::RNG rng(17);
+  const cv::Size size = calib.image_size;
+  int compared = 0;
+  for (RectifiedView v : {RectifiedView::kAsCalibrated, RectifiedView::kFullLeft}) {
+    for (int border : {cv::BORDER_REPLICATE, cv::BORDER_CONSTANT}) {
+      RectifierOptions o;
+      o.view = v;
+      o.border_mode = border;
+      auto rect = Rectifier::Create(calib, o);
+      ASSERT_TRUE(rect.has_value()) << rect.error().message;
+      for (Side side : {Side::kLeft, Side::kRight}) {
+        cv::Mat full;
+        rect->Rectify(side, raw, &full);
+        std::vector<cv::Rect> rois = {cv::Rect(0, 0, size.width, size.height), cv::Rect(0, 0, 1, 1),
+                                      cv::Rect(size.width - 1, size.height - 1, 1, 1),
+                                      cv::Rect(0, 200, size.width, 7),
+                                      cv::Rect(313, 0, 3, size.height)};
+        for (int i = 0; i < 40; ++i) {
+          const int x = rng.uniform(0, size.width - 1), y = rng.uniform(0, size.height - 1);
+          rois.emplace_back(x, y, rng.uniform(1, size.width - x + 1),
+                            rng.uniform(1, size.height - y + 1));
+        }
+        for (const cv::Rect& r : rois) {
+          SCOPED_TRACE(::testing::Message() << "side " << static_cast<int>(side) << " roi " << r);
+          cv::Mat out;
+          rect->RectifyRoi(side, raw, r, &out);
+          ASSERT_EQ(cv::norm(out, full(r), cv::NORM_INF), 0.0);
+          cv::Mat canvas(size, CV_8U, cv::Scalar(7));
+          cv::Mat dst = canvas(r);
+          rect->RectifyRoi(side, raw, r, &dst);
+          ASSERT_EQ(dst.data, canvas(r).data) << "written in place";
+          ASSERT_EQ(cv::norm(canvas(r), full(r), cv::NORM_INF), 0.0);
+          ++compared;
+        }
+      }
+    }
+  }
+  EXPECT_EQ(compared, 2 * 2 * 2 * 45);
+}
+
+// Regions ensured in any order, overlapping, partly outside the image: the buffer holds the
+// whole-frame rectification in every rectified rectangle, the rectangles are disjoint (each
+// pixel rectified once), and Region() is RectifiedPair's region of the whole frame.
+TEST(PartialRectification, EnsuredRegionsAreTheWholeFrameAndRectifiedOnce) {
+  const StereoCalibration calib = testing::MakeCalibration(true);
+  auto rect = Rectifier::Create(calib);
+  ASSERT_TRUE(rect.has_value());
+  const cv::Size size = calib.image_size;
+  cv::RNG rng(3);
+  PartialRectification part;
+  part.set_scramble(true);
+  for (int frame = 0; frame < 3; ++frame) {
+    cv::Mat raw, full;
+    testing::MakeTexture(size, 20 + frame, 0.8).convertTo(raw, CV_8U);
+    rect->Rectify(Side::kLeft, raw, &full);
+    const RectifiedPair whole(full, full);
+    part.Reset(&*rect, Side::kLeft, &raw);
+    EXPECT_TRUE(part.rects().empty());
+    cv::Mat covered = cv::Mat::zeros(size, CV_8U);
+    for (int i = 0; i < 30; ++i) {
+      const cv::Rect r(rng.uniform(-50, size.width), rng.uniform(-50, size.height),
+                       rng.uniform(1, 200), rng.uniform(1, 160));
+      cv::Mat a, b;
+      part.Region(r, &a);
+      whole.Region(Side::kLeft, r, &b);
+      ASSERT_EQ(a.size(), r.size());
+      ASSERT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0) << "frame " << frame << " roi " << r;
+      covered(r & cv::Rect(0, 0, size.width, size.height)).setTo(255);
+    }
+    int64_t area = 0;
+    cv::Mat count = cv::Mat::zeros(size, CV_8U);
+    for (const cv::Rect& r : part.rects()) {
+      ASSERT_EQ(r & cv::Rect(0, 0, size.width, size.height), r);
+      ASSERT_EQ(cv::norm(part.image()(r), full(r), cv::NORM_INF), 0.0);
+      count(r) += 1;
+      area += r.area();
+    }
+    double most = 0;
+    cv::minMaxLoc(count, nullptr, &most);
+    EXPECT_EQ(most, 1.0) << "rectangles overlap";
+    EXPECT_EQ(area, part.pixels_rectified());
+    EXPECT_EQ(area, cv::countNonZero(covered)) << "exactly what was asked for";
+    EXPECT_LT(area, size.area());
+    EXPECT_GT(cv::norm(part.image(), full, cv::NORM_INF), 0.0) << "the rest is scrambled";
+    part.EnsureAll();
+    EXPECT_TRUE(part.whole());
+    EXPECT_EQ(cv::norm(part.image(), full, cv::NORM_INF), 0.0);
+  }
+}
+
+// The 1/4 scale view of the motion search is close to the INTER_AREA of the whole rectified
+// frame: it averages before resampling instead of after, which differs where the image has
+// detail finer than the blocks (this texture: grey levels with a standard deviation of 38,
+// blurred by 4 px; with 1.2 px the mean difference is 4.4).
+TEST(Rectifier, QuarterIsCloseToTheAreaAverageOfTheRectifiedFrame) {
+  const StereoCalibration calib = testing::MakeCalibration(true);
+  auto rect = Rectifier::Create(calib);
+  ASSERT_TRUE(rect.has_value());
+  cv::Mat raw;
+  testing::MakeTexture(calib.image_size, 9, 4.0).convertTo(raw, CV_8U);
+  for (Side side : {Side::kLeft, Side::kRight}) {
+    cv::Mat full, area, quarter, scratch;
+    rect->Rectify(side, raw, &full);
+    cv::resize(full, area, cv::Size(160, 120), 0, 0, cv::INTER_AREA);
+    rect->RectifyQuarter(side, raw, &quarter, &scratch);
+    ASSERT_EQ(quarter.size(), cv::Size(160, 120));
+    cv::Mat diff;
+    cv::absdiff(area, quarter, diff);
+    // Away from the image border (where replicated pixels enter either average differently).
+    const cv::Mat inner = diff(cv::Rect(4, 4, 152, 112));
+    EXPECT_LT(cv::mean(inner)[0], 1.0) << "side " << static_cast<int>(side);
+    double worst = 0;
+    cv::minMaxLoc(inner, nullptr, &worst);
+    EXPECT_LE(worst, 6.0) << "side " << static_cast<int>(side);
+  }
+}
+
 TEST(Rectifier, RejectsAVerticalRig) {
   StereoCalibration calib = testing::MakeCalibration(false);
   calib.T = (cv::Mat_<double>(3, 1) << 0.0005, -0.06, 0.0);

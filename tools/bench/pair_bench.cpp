@@ -130,7 +130,11 @@ struct Variant {
   std::vector<double> cpu_ms, decode_ms, rectify_ms, detect_ms, disparity_ms;
   // Parts of detect: following by matching, Haar near tracked faces, full-search slice, motion.
   std::vector<double> follow_ms, near_ms, search_ms, motion_ms;
+  // Fraction of the left frame rectified at full resolution; its 1/4 scale rectification.
+  std::vector<double> left_rectified, quarter_ms;
   void AddTimes(const sd::StageTimes& t) {
+    left_rectified.push_back(t.left_rectified_frac);
+    quarter_ms.push_back(t.rectify_quarter_cpu_ns * 1e-6);
     rectify_ms.push_back(t.rectify_cpu_ns * 1e-6);
     detect_ms.push_back(t.detect_cpu_ns * 1e-6);
     disparity_ms.push_back(t.disparity_cpu_ns * 1e-6);
@@ -176,6 +180,11 @@ void PrintVariant(const Variant& v) {
         "%.2f, first pair's complete search %.1f), motion %.2f ms\n",
         "", mean(v.follow_ms), mean(v.near_ms), mean(v.search_ms), Quantile(v.search_ms, 0.5),
         v.search_ms.front(), mean(v.motion_ms));
+    std::printf(
+        "%-11s left view: rectify mean %.2f ms (on demand, inside follow, detect and disparity; "
+        "1/4 scale view %.2f ms), %.1f %% of its pixels rectified (mean; median %.1f %%)\n",
+        "", mean(v.rectify_ms), mean(v.quarter_ms), 100 * mean(v.left_rectified),
+        100 * Quantile(v.left_rectified, 0.5));
   }
   if (v.errors.expected > 0) {
     std::printf("%-11s faces found %d/%d, |dZ|/Z median %.3f%%, p95 %.3f%%\n", "", v.errors.found,

@@ -60,6 +60,34 @@ struct DetectionResult {
   int64_t motion_cpu_ns = 0;
 };
 
+// The image FaceDetector::Detect searches (CV_8UC1, full resolution), handed out by region:
+// Detect asks for every region before it reads it, so an implementation may produce only
+// the pixels that are read (the pipeline rectifies the left frame only there). Thread-bound.
+class DetectionImage {
+ public:
+  virtual ~DetectionImage() = default;
+  virtual cv::Size size() const = 0;
+  // The full-size image, valid at least inside `roi` (clipped to the image) once this returns.
+  // Later calls may make more of it valid; they never change pixels already valid.
+  virtual const cv::Mat& Ensure(const cv::Rect& roi) = 0;
+  // The whole image at 1/4 scale (size() / 4, rounded down) for the motion search, into
+  // `small` (reused by the caller).
+  virtual void Quarter(cv::Mat* small) = 0;
+};
+
+// A whole image in memory (tests, tools): Ensure returns it, Quarter is its INTER_AREA
+// resize. Holds a reference: `gray` must outlive it.
+class WholeDetectionImage final : public DetectionImage {
+ public:
+  explicit WholeDetectionImage(const cv::Mat& gray) : gray_(gray) {}
+  cv::Size size() const override { return gray_.size(); }
+  const cv::Mat& Ensure(const cv::Rect&) override { return gray_; }
+  void Quarter(cv::Mat* small) override;
+
+ private:
+  const cv::Mat& gray_;
+};
+
 // Thread-bound (the cascade keeps per-call buffers); one detector per pipeline.
 class FaceDetector {
  public:
@@ -75,6 +103,13 @@ class FaceDetector {
   // other means); its `tracked` entry is then empty, but the box still counts as a known face
   // for the motion and full searches.
   DetectionResult Detect(const cv::Mat& gray, const std::vector<cv::Rect2d>& predicted,
+                         const std::vector<char>* search_near = nullptr);
+  // The same on an image handed out by region (see DetectionImage). What it asks for: near
+  // each searched predicted box the box grown by track_margin; the rois of this frame's slice
+  // of the full search (stripes of the image; the coarse pyramid levels' stripes span the
+  // whole image); the motion search's Quarter(), and the regions around what changed. With a
+  // WholeDetectionImage of `gray` the result is Detect(gray, ...)'s.
+  DetectionResult Detect(DetectionImage& image, const std::vector<cv::Rect2d>& predicted,
                          const std::vector<char>* search_near = nullptr);
 
   // Runs a complete full search at once (the first frame, tests).
@@ -95,10 +130,10 @@ class FaceDetector {
 
   FaceDetector() = default;
   std::vector<Slice> PlanSlices(int frames) const;
-  std::vector<cv::Rect2d> RunJobs(const cv::Mat& gray, const Slice& slice);
-  std::optional<cv::Rect2d> TrackNear(const cv::Mat& gray, const cv::Rect2d& predicted);
+  std::vector<cv::Rect2d> RunJobs(DetectionImage& image, const Slice& slice);
+  std::optional<cv::Rect2d> TrackNear(DetectionImage& image, const cv::Rect2d& predicted);
   // Regions (full resolution) where the image changed, outside `known` faces.
-  std::vector<cv::Rect> MotionRegions(const cv::Mat& gray, const std::vector<cv::Rect2d>& known);
+  std::vector<cv::Rect> MotionRegions(DetectionImage& image, const std::vector<cv::Rect2d>& known);
   cv::Rect Grown(const cv::Rect2d& box) const;
 
   FaceDetectorOptions options_;
@@ -109,7 +144,7 @@ class FaceDetector {
   std::vector<Slice> idle_slices_;
   int next_tracking_ = 0;
   int next_idle_ = 0;
-  cv::Mat previous_small_;  // last frame at 1/4 scale, for the motion search
+  cv::Mat small_, previous_small_;  // this and the last frame at 1/4 scale (motion search)
 };
 
 }  // namespace stereodist

@@ -71,6 +71,10 @@ struct FaceMeasurement {
 // Time spent per stage (ns) for one pair: wall clock, and the processing thread's CPU time
 // (on a shared machine wall time also counts waiting for a core).
 struct StageTimes {
+  // rectify: the left view's rectification. It is done on demand, region by region, where
+  // following, detection and the disparity read it (whole frames only when the rectified
+  // frame is kept), so rectify_cpu_ns is also part of follow, detect and disparity's CPU time;
+  // rectify_ns is the wall time before detection (decoding a deferred left frame).
   int64_t rectify_ns = 0;
   int64_t detect_ns = 0;
   int64_t disparity_ns = 0;
@@ -88,6 +92,10 @@ struct StageTimes {
   int64_t detect_track_cpu_ns = 0;
   int64_t detect_search_cpu_ns = 0;
   int64_t detect_motion_cpu_ns = 0;
+  // Fraction of the left frame's pixels rectified at full resolution (1: the whole frame), and
+  // the CPU time of its 1/4 scale rectification for the motion search (part of motion's).
+  double left_rectified_frac = 0.0;
+  int64_t rectify_quarter_cpu_ns = 0;
 };
 
 struct FrameResult {
@@ -131,7 +139,13 @@ class FacePipeline {
   // The time offset of the right timestamps as estimated (or fixed) so far.
   const TimeOffsetEstimate& time_offset() const { return offset_.estimate(); }
 
+  // Keeps each pair's whole rectified left frame in FrameResult::rectified_left (annotation,
+  // the web view). The whole frame is then rectified at once; otherwise only the regions that
+  // following, detection and the disparity read (the output is the same either way).
   void set_keep_rectified(bool keep) { keep_rectified_ = keep; }
+  // Tests: the left view's pixels that were not rectified are overwritten with a pattern every
+  // pair, so that a read of a region that was not rectified changes the result.
+  void set_scramble_unrectified_left(bool scramble);
   // Tests: the rows of a partially decoded right frame that were not decoded are overwritten
   // with a pattern every pair, so that a read outside the decoded rows changes the result.
   void set_scramble_undecoded_rows(bool scramble) { scramble_undecoded_ = scramble; }
@@ -195,10 +209,10 @@ class FacePipeline {
   static Error DecodeFailure(uint64_t pair_id, const char* side, const Error& error);
   static Status DecodeDeferredInFull(const EncodedImage& image, cv::Mat* full);
   Status DecodeRightRows(const EncodedImage& image, const std::vector<size_t>& to_measure);
-  // Follows each face seen in the last frame from prev_detect_ to `img` (the detection image;
-  // raw: the raw left frame, else the rectified one) by whole-face matching; per track the box
-  // in `img`'s px, or none where Haar must look (a weak match, or due for re-anchoring).
-  std::vector<std::optional<cv::Rect2d>> FollowFaces(const cv::Mat& img, bool raw);
+  // Follows each face seen in the last frame from the previous left view to the current one
+  // by whole-face matching (rectifying the regions each match reads in both); per track the
+  // box in rectified px, or none where Haar must look (a weak match, or due for re-anchoring).
+  std::vector<std::optional<cv::Rect2d>> FollowFaces();
 
   PipelineOptions options_;
   std::unique_ptr<Rectifier> rectifier_;
@@ -208,10 +222,9 @@ class FacePipeline {
   bool have_first_ = false;
   int64_t first_timestamp_ns_ = 0;
   bool keep_rectified_ = false;
-  bool detect_on_raw_ = false;  // issue 13's raw-frame detection: off until it keeps accuracy
-  // Deferred frames: decoded into these reused full-size buffers (the right one only in the
+  // Deferred frames: the right one decoded into this reused full-size buffer (only in the
   // rows read); the tracker as it was before this pair, restored if the right frame fails.
-  cv::Mat left_decoded_, right_decoded_;
+  cv::Mat right_decoded_;
   std::vector<cv::Range> right_rows_;
   std::unique_ptr<FaceTracker> tracker_before_;
   bool scramble_undecoded_ = false;
@@ -219,9 +232,17 @@ class FacePipeline {
   // it was measured and its raw depth.
   std::vector<char> search_near_, measured_;
   std::vector<double> raw_depth_;
-  cv::Mat rect_left_;
-  cv::Mat prev_detect_;  // the previous pair's detection image (for following faces)
-  bool prev_detect_raw_ = false;
+  // The left view of this pair and of the last one (following reads both): each raw frame
+  // (decoded or copied into a reused buffer) and its rectification, done only where read.
+  // Swapped every pair.
+  struct LeftView {
+    cv::Mat raw;
+    PartialRectification rect;
+  };
+  LeftView left_views_[2];
+  int cur_left_ = 0;             // left_views_[cur_left_] is this pair's
+  bool have_prev_left_ = false;  // the other one holds the last pair's frame
+  cv::Mat quarter_scratch_;      // the raw left frame at 1/4 scale (motion search)
   // Sync state.
   SkewSmoother skew_;
   TimeOffsetEstimator offset_;

@@ -3,8 +3,10 @@
 // project: the pipeline, `depthmap` and the calibration checks all use it.
 #pragma once
 
+#include <cstdint>
 #include <opencv2/core.hpp>
 #include <string>
+#include <vector>
 
 #include "stereodist/base/result.h"
 #include "stereodist/io/calibration.h"
@@ -72,8 +74,19 @@ class Rectifier {
   void Rectify(Side side, const cv::Mat& raw, cv::Mat* rectified) const;
 
   // Rectifies only `roi` of the rectified image (rectified px; parts outside the image are
-  // filled by replicating the border). `out` gets roi.size(). Cost is proportional to roi.
+  // filled by replicating the border). `out` gets roi.size(); inside the image its pixels are
+  // Rectify()'s bit for bit (remap is per pixel: the same map entries, the same fixed-point
+  // arithmetic). Cost is proportional to roi. `out` may be a region of a larger image of
+  // roi's size and raw's type: it is written in place.
   void RectifyRoi(Side side, const cv::Mat& raw, const cv::Rect& roi, cv::Mat* out) const;
+
+  // The rectified image of `side` at 1/4 scale (CV_8UC1, image_size() / 4 rounded down), for
+  // searches that only need a coarse whole view: the raw frame averaged over 2x2 blocks
+  // (INTER_AREA) into `scratch`, then sampled bilinearly at the centres of the rectified 4x4
+  // blocks. Close to, not equal to, the INTER_AREA of the full rectified image (the averaging
+  // comes before the resampling instead of after it: they differ where the image has detail
+  // finer than the blocks), for about a tenth of Rectify()'s cost.
+  void RectifyQuarter(Side side, const cv::Mat& raw, cv::Mat* small, cv::Mat* scratch) const;
 
   // Where rectified point `p` of `side` comes from in the raw frame (px), from the maps
   // (1/32 px; bilinear between map samples, clamped to the image).
@@ -100,9 +113,53 @@ class Rectifier {
   StereoCalibration calib_;
   RectifierOptions options_;
   cv::Mat valid_mask_[2];
-  cv::Mat map1_[2];  // CV_16SC2 integer source coordinates
-  cv::Mat map2_[2];  // CV_16UC1 interpolation table index
+  cv::Mat map1_[2];                            // CV_16SC2 integer source coordinates
+  cv::Mat map2_[2];                            // CV_16UC1 interpolation table index
+  cv::Mat quarter_map1_[2], quarter_map2_[2];  // the same for RectifyQuarter
   double valid_fraction_[2] = {0.0, 0.0};
+};
+
+// One raw frame of one side rectified only where asked, into a full-size buffer reused from
+// frame to frame: Ensure(roi) rectifies the parts of `roi` that are not rectified yet, with
+// Rectifier::RectifyRoi (so every pixel is Rectify()'s bit for bit), and records them. The
+// buffer's other pixels are left from earlier frames (or scrambled, for tests): a reader must
+// Ensure what it reads. Holds pointers: the rectifier and the raw frame must outlive the
+// frame's use (until the next Reset). Thread-bound.
+class PartialRectification {
+ public:
+  // Starts a frame: `raw` (CV_8UC1, the rectifier's image size) of `side`, nothing rectified.
+  void Reset(const Rectifier* rectifier, Side side, const cv::Mat* raw);
+  // Rectifies what of `roi` (rectified px, clipped to the image) is not rectified yet.
+  void Ensure(const cv::Rect& roi);
+  // Rectifies the whole frame (one Rectify, not pieces).
+  void EnsureAll();
+  // Ensure(roi), then the content of `roi` (may extend past the image: the border is
+  // replicated) into `out`, as RectifiedPair::Region gives it.
+  void Region(const cv::Rect& roi, cv::Mat* out);
+
+  // The full-size rectified image; valid inside rects().
+  const cv::Mat& image() const { return buffer_; }
+  const std::vector<cv::Rect>& rects() const { return rects_; }
+  const cv::Mat* raw() const { return raw_; }
+  bool whole() const { return whole_; }
+  // This frame's pixels rectified so far, and the thread CPU time (ns) it took.
+  int64_t pixels_rectified() const { return pixels_; }
+  int64_t rectify_cpu_ns() const { return cpu_ns_; }
+  // Tests: every Reset fills the buffer with a pattern that changes from frame to frame, so
+  // that a read of a pixel that was not ensured changes the result.
+  void set_scramble(bool scramble) { scramble_ = scramble; }
+
+ private:
+  const Rectifier* rectifier_ = nullptr;
+  Side side_ = Side::kLeft;
+  const cv::Mat* raw_ = nullptr;
+  cv::Mat buffer_;
+  std::vector<cv::Rect> rects_;        // disjoint, inside the image
+  std::vector<cv::Rect> todo_, rest_;  // scratch of Ensure, reused
+  bool whole_ = false;
+  int64_t pixels_ = 0, cpu_ns_ = 0;
+  bool scramble_ = false;
+  uint64_t frames_ = 0;
 };
 
 }  // namespace stereodist
@@ -118,6 +175,10 @@ class RectifiedPair {
   // already rectified, used instead of remapping left regions again.
   RectifiedPair(const Rectifier* rectifier, const cv::Mat& raw_left, const cv::Mat& raw_right,
                 const cv::Mat* rectified_left = nullptr);
+  // The left view from a partial rectification of this pair's left frame (its regions are
+  // ensured there, so what other stages rectified is not remapped again), the right one
+  // rectified on demand from `raw_right`.
+  RectifiedPair(const Rectifier* rectifier, PartialRectification* left, const cv::Mat& raw_right);
   // Images that are already rectified (tests, benchmarks).
   RectifiedPair(const cv::Mat& rectified_left, const cv::Mat& rectified_right);
 
@@ -130,6 +191,7 @@ class RectifiedPair {
   const Rectifier* rectifier_ = nullptr;
   const cv::Mat* raw_[2] = {nullptr, nullptr};
   const cv::Mat* rectified_[2] = {nullptr, nullptr};
+  PartialRectification* partial_left_ = nullptr;
   cv::Size size_;
 };
 
