@@ -349,6 +349,27 @@ cv::Rect Rectifier::SourceRect(Side side, const cv::Rect& roi, int margin_px) co
 
 namespace stereodist {
 
+namespace {
+
+// `roi` of a full-size image (may extend past it: the border is replicated) into `out`.
+void CutRegion(const cv::Mat& image, const cv::Rect& roi, cv::Mat* out) {
+  const cv::Rect inside = roi & cv::Rect(0, 0, image.cols, image.rows);
+  if (inside == roi) {
+    image(roi).copyTo(*out);
+    return;
+  }
+  if (inside.area() <= 0) {
+    out->create(roi.size(), image.type());
+    out->setTo(cv::Scalar::all(0));
+    return;
+  }
+  const int top = inside.y - roi.y, left = inside.x - roi.x;
+  cv::copyMakeBorder(image(inside), *out, top, roi.height - inside.height - top, left,
+                     roi.width - inside.width - left, cv::BORDER_REPLICATE);
+}
+
+}  // namespace
+
 RectifiedPair::RectifiedPair(const Rectifier* rectifier, const cv::Mat& raw_left,
                              const cv::Mat& raw_right, const cv::Mat* rectified_left)
     : rectifier_(rectifier), size_(rectifier->image_size()) {
@@ -377,21 +398,7 @@ void RectifiedPair::Region(Side side, const cv::Rect& roi, cv::Mat* out) const {
     return;
   }
   if (rectified_[s] != nullptr && !rectified_[s]->empty()) {
-    const cv::Rect image(0, 0, size_.width, size_.height);
-    const cv::Rect inside = roi & image;
-    if (inside == roi) {
-      rectified_[s]->operator()(roi).copyTo(*out);
-      return;
-    }
-    if (inside.area() <= 0) {
-      out->create(roi.size(), rectified_[s]->type());
-      out->setTo(cv::Scalar::all(0));
-      return;
-    }
-    const int top = inside.y - roi.y, left = inside.x - roi.x;
-    cv::copyMakeBorder(rectified_[s]->operator()(inside), *out, top,
-                       roi.height - inside.height - top, left, roi.width - inside.width - left,
-                       cv::BORDER_REPLICATE);
+    CutRegion(*rectified_[s], roi, out);
     return;
   }
   rectifier_->RectifyRoi(side, *raw_[s], roi, out);
@@ -414,23 +421,6 @@ void Subtract(const cv::Rect& a, const cv::Rect& b, std::vector<cv::Rect>* out) 
   if (i.br().y < a.br().y) out->emplace_back(a.x, i.br().y, a.width, a.br().y - i.br().y);
   if (i.x > a.x) out->emplace_back(a.x, i.y, i.x - a.x, i.height);
   if (i.br().x < a.br().x) out->emplace_back(i.br().x, i.y, a.br().x - i.br().x, i.height);
-}
-
-// The same region of a full-size image as RectifiedPair::Region cuts it (border replicated).
-void CutRegion(const cv::Mat& image, const cv::Rect& roi, cv::Mat* out) {
-  const cv::Rect inside = roi & cv::Rect(0, 0, image.cols, image.rows);
-  if (inside == roi) {
-    image(roi).copyTo(*out);
-    return;
-  }
-  if (inside.area() <= 0) {
-    out->create(roi.size(), image.type());
-    out->setTo(cv::Scalar::all(0));
-    return;
-  }
-  const int top = inside.y - roi.y, left = inside.x - roi.x;
-  cv::copyMakeBorder(image(inside), *out, top, roi.height - inside.height - top, left,
-                     roi.width - inside.width - left, cv::BORDER_REPLICATE);
 }
 
 }  // namespace

@@ -132,6 +132,9 @@ struct Variant {
   std::vector<double> follow_ms, near_ms, search_ms, motion_ms;
   // Fraction of the left frame rectified at full resolution; its 1/4 scale rectification.
   std::vector<double> left_rectified, quarter_ms;
+  // Fraction of the left frame's rows that hold rectified pixels (what a decode of only the
+  // rows read would need, before the rectification's reach into the raw frame).
+  std::vector<double> left_rows;
   void AddTimes(const sd::StageTimes& t) {
     left_rectified.push_back(t.left_rectified_frac);
     quarter_ms.push_back(t.rectify_quarter_cpu_ns * 1e-6);
@@ -185,6 +188,10 @@ void PrintVariant(const Variant& v) {
         "1/4 scale view %.2f ms), %.1f %% of its pixels rectified (mean; median %.1f %%)\n",
         "", mean(v.rectify_ms), mean(v.quarter_ms), 100 * mean(v.left_rectified),
         100 * Quantile(v.left_rectified, 0.5));
+    if (!v.left_rows.empty()) {
+      std::printf("%-11s left rows holding rectified pixels: mean %.1f %%, median %.1f %%\n", "",
+                  100 * mean(v.left_rows), 100 * Quantile(v.left_rows, 0.5));
+    }
   }
   if (v.errors.expected > 0) {
     std::printf("%-11s faces found %d/%d, |dZ|/Z median %.3f%%, p95 %.3f%%\n", "", v.errors.found,
@@ -366,6 +373,14 @@ int main(int argc, char** argv) {
       ours.allocations.push_back(static_cast<double>(g_allocations.load() - a0));
       ours.decode_ms.push_back(c1 - c0 + r->times.decode_cpu_ns * 1e-6);
       ours.AddTimes(r->times);
+      {
+        std::vector<char> row(static_cast<size_t>(calib->image_size.height), 0);
+        for (const cv::Rect& rr : (*pipeline)->left_rectified()) {
+          for (int y = rr.y; y < rr.br().y; ++y) row[static_cast<size_t>(y)] = 1;
+        }
+        ours.left_rows.push_back(std::count(row.begin(), row.end(), 1) /
+                                 static_cast<double>(row.size()));
+      }
       if (first_pass) {
         Faces faces;
         for (const auto& f : r->faces) faces.emplace_back(f.box, f.depth_m);

@@ -152,6 +152,11 @@ class FacePipeline {
   // The last pair's partially decoded right frame (raw px) and its rows that were decoded.
   const cv::Mat& right_decoded() const { return right_decoded_; }
   const std::vector<cv::Range>& right_rows_decoded() const { return right_rows_; }
+  // The rectangles of the last pair's left view that were rectified so far (rectified px;
+  // the next pair's following may add some).
+  const std::vector<cv::Rect>& left_rectified() const {
+    return left_views_[1 - cur_left_].rect.rects();
+  }
   const Rectifier& rectifier() const { return *rectifier_; }
   const PipelineOptions& options() const { return options_; }
   // Disparity search range (px) from the depth range.
