@@ -19,18 +19,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-PipelineOptions Defaults() {
-  PipelineOptions o;
-  o.detect.min_face_px = 0;  // derived from the depth range, as `stereodist run` does
-  o.detect.max_face_px = 0;
-  return o;
-}
-
-#define REQUIRE_SESSION(dir)                                                      \
-  if (!fs::exists((dir) / "index.csv")) {                                         \
-    GTEST_SKIP() << (dir) << " was not rendered (run ctest: the synth fixtures)"; \
-  }
-
 // Runs `dir` through a whole-frame pipeline and a region-by-region one (its unrectified left
 // pixels scrambled; the right frame deferred, as `run` hands it on, with its undecoded rows
 // scrambled too) and compares the JSONL of every pair (all of it, with `Push` for sync).
@@ -85,20 +73,20 @@ void CompareWithWholeFrame(const fs::path& dir, const PipelineOptions& options) 
 TEST(PipelinePartialRectify, OneFaceGivesTheSameJsonlAsTheWholeFrame) {
   const auto dir = testing::SynthSession("one_face");
   REQUIRE_SESSION(dir);
-  CompareWithWholeFrame(dir, Defaults());
+  CompareWithWholeFrame(dir, testing::RunDefaults());
 }
 
 TEST(PipelinePartialRectify, TwoFacesGiveTheSameJsonlAsTheWholeFrame) {
   const auto dir = testing::SynthSession("two_faces");
   REQUIRE_SESSION(dir);
-  CompareWithWholeFrame(dir, Defaults());
+  CompareWithWholeFrame(dir, testing::RunDefaults());
 }
 
 // Haar near every face on every pair (no following), and the filter's state through the run.
 TEST(PipelinePartialRectify, WithoutFollowingAndFilteredTheSameJsonl) {
   const auto dir = testing::SynthSession("one_face");
   REQUIRE_SESSION(dir);
-  PipelineOptions o = Defaults();
+  PipelineOptions o = testing::RunDefaults();
   o.tracker.follow_frames = 0;
   o.filter.enabled = true;
   CompareWithWholeFrame(dir, o);
@@ -111,7 +99,7 @@ TEST(PipelinePartialRectify, SyncGivesTheSameJsonlAsTheWholeFrame) {
   REQUIRE_SESSION(dir);
   for (SyncMode mode : {SyncMode::kInterpolate, SyncMode::kExtrapolate}) {
     SCOPED_TRACE(static_cast<int>(mode));
-    PipelineOptions o = Defaults();
+    PipelineOptions o = testing::RunDefaults();
     o.sync.mode = mode;
     CompareWithWholeFrame(dir, o);
   }
