@@ -222,11 +222,30 @@ bool FacePipeline::AlignRightView(const cv::Mat& raw_right, const Track& track, 
   const double f = -delta - i;
   const int r0 = std::max(src.y, -i), r1 = std::min(src.y + src.height, size.height - i - 1);
   if (r1 <= r0 || src.width <= 0) return false;
-  raw_right.copyTo(right_aligned_);
-  const cv::Range cols(src.x, src.x + src.width);
-  cv::addWeighted(raw_right(cv::Range(r0 + i, r1 + i), cols), 1.0 - f,
-                  raw_right(cv::Range(r0 + i + 1, r1 + i + 1), cols), f, 0.0,
-                  right_aligned_(cv::Range(r0, r1), cols));
+  // Only the raw pixels the disparity of this face reads are made (issue 9's speed: a copy of
+  // the whole frame per face was most of the alignment's cost): the shifted ones where they
+  // meet `src`, the frame's own elsewhere. The rest of the reused buffer is stale (scrambled
+  // in tests, so that a read outside shows).
+  FaceRegionPlan plan;
+  FaceDisparity unused;
+  if (!PlanFaceRegion(size, box, min_disparity_px_, max_disparity_px_, options_.disparity, &plan,
+                      &unused)) {
+    return false;  // measured as outside the image: nothing is read
+  }
+  const cv::Rect read = rectifier_->SourceRect(
+      Side::kRight, MeasuredRegion(plan, Side::kRight, options_.disparity) & image, 2);
+  if (read.area() <= 0) return false;
+  right_aligned_.create(size, raw_right.type());  // allocated once
+  if (scramble_undecoded_) right_aligned_.setTo(cv::Scalar((pair_index_ % 2) ? 255 : 0));
+  raw_right(read).copyTo(right_aligned_(read));
+  const cv::Rect shifted = cv::Rect(src.x, r0, src.width, r1 - r0) & read;
+  if (shifted.area() > 0) {
+    const cv::Range cols(shifted.x, shifted.x + shifted.width);
+    const int s0 = shifted.y, s1 = shifted.y + shifted.height;
+    cv::addWeighted(raw_right(cv::Range(s0 + i, s1 + i), cols), 1.0 - f,
+                    raw_right(cv::Range(s0 + i + 1, s1 + i + 1), cols), f, 0.0,
+                    right_aligned_(cv::Range(s0, s1), cols));
+  }
   return true;
 }
 
@@ -313,7 +332,6 @@ Status FacePipeline::DecodeRightRows(const EncodedImage& image,
   // the entropy decoding of a row, which cannot be skipped, is most of its cost.
   const cv::Size size = rectifier_->image_size();
   const RoiDisparityOptions& o = options_.disparity;
-  const double sigma = o.presmooth_sigma_px;
   right_rows_.clear();
   for (size_t idx : to_measure) {
     FaceRegionPlan plan;
@@ -322,15 +340,8 @@ Status FacePipeline::DecodeRightRows(const EncodedImage& image,
                         &plan, &unused)) {
       continue;  // measured as outside the image: nothing read
     }
-    const int s = plan.scale;
-    const int pad = (sigma > 0 ? static_cast<int>(std::ceil(3.0 * sigma)) : 0) + (s > 1 ? 3 : 0);
-    int top = (plan.right_roi.y - pad) * s;
-    int bottom = (plan.right_roi.y + plan.right_roi.height + pad) * s;
-    if (s > 1) {
-      const int pad_full = static_cast<int>(std::ceil(3.0 * sigma * s));
-      top = std::min(top, plan.y0 * s - 2 - pad_full);
-      bottom = std::max(bottom, plan.y1 * s + 3 + pad_full);
-    }
+    const cv::Rect read = MeasuredRegion(plan, Side::kRight, o);
+    const int top = read.y, bottom = read.y + read.height;
     const int margin = 2;
     const cv::Rect src = rectifier_->SourceRect(
         Side::kRight, cv::Rect(0, top - margin, size.width, bottom - top + 2 * margin), 1);

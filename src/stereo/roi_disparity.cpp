@@ -141,10 +141,55 @@ bool RoiDisparityOptions::IsValid(std::string* error) const {
   return true;
 }
 
+namespace {
+
+// FetchLevel's padding (level px) around a region fetched at `level` smoothed with `sigma`.
+int FetchPad(int level, double sigma) {
+  return (sigma > 0 ? static_cast<int>(std::ceil(3.0 * sigma)) : 0) + (level > 0 ? 3 : 0);
+}
+
+// The refinement's full-resolution regions (before FetchLevel's padding) for coarse disparity
+// `dci` and relief `rel` (level px).
+cv::Rect RefineLeftRect(const FaceRegionPlan& p) {
+  const int s = p.scale, m = 2;
+  return cv::Rect(p.x0 * s - m, p.y0 * s - m, (p.x1 - p.x0) * s + 1 + 2 * m,
+                  (p.y1 - p.y0) * s + 1 + 2 * m);
+}
+cv::Rect RefineRightRect(const FaceRegionPlan& p, int dci, int rel) {
+  const int s = p.scale, m = 2;
+  const int rxa = p.x0 * s - (dci + rel + 2) * s - 4, rxb = p.x1 * s - (dci - rel - 2) * s + 4;
+  return cv::Rect(rxa, p.y0 * s - m, rxb - rxa + 1, (p.y1 - p.y0) * s + 1 + 2 * m);
+}
+
+cv::Rect Grown(const cv::Rect& r, int pad) {
+  return cv::Rect(r.x - pad, r.y - pad, r.width + 2 * pad, r.height + 2 * pad);
+}
+
+}  // namespace
+
+cv::Rect MeasuredRegion(const FaceRegionPlan& p, Side side, const RoiDisparityOptions& o) {
+  const int s = p.scale;
+  const cv::Rect level = Grown(side == Side::kLeft ? p.left_roi : p.right_roi,
+                               FetchPad(p.level, o.presmooth_sigma_px));
+  cv::Rect need(level.x * s, level.y * s, level.width * s, level.height * s);
+  if (s > 1) {
+    const int pad_full = FetchPad(0, o.presmooth_sigma_px * s);
+    if (side == Side::kLeft) {
+      need |= Grown(RefineLeftRect(p), pad_full);
+    } else {
+      // The coarse disparity lies inside [dlo_c, dhi_c] (CoarseFaceMatch rejects a peak at
+      // either end), the relief is at most rmax.
+      need |= Grown(RefineRightRect(p, p.dhi_c, p.rmax), pad_full) |
+              Grown(RefineRightRect(p, p.dlo_c, p.rmax), pad_full);
+    }
+  }
+  return need;
+}
+
 LevelImage FetchLevel(const RectifiedPair& pair, Side side, int level, const cv::Rect& lroi,
                       double sigma) {
   const int s = 1 << level;
-  const int pad = (sigma > 0 ? static_cast<int>(std::ceil(3.0 * sigma)) : 0) + (level > 0 ? 3 : 0);
+  const int pad = FetchPad(level, sigma);
   const cv::Rect padded(lroi.x - pad, lroi.y - pad, lroi.width + 2 * pad, lroi.height + 2 * pad);
   const cv::Rect full(padded.x * s, padded.y * s, padded.width * s, padded.height * s);
   cv::Mat img;
@@ -369,21 +414,14 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
   // texture does not move with the disparity, which biases a subpixel estimate by a few
   // hundredths of a pixel. Smoothing grows with the stride so that every pixel still counts.
   const int s = p.scale;
-  const int x0 = p.x0, x1 = p.x1, y0 = p.y0, y1 = p.y1;
+  const int x0 = p.x0, y0 = p.y0;
   const double hw = p.hw, hh = p.hh;
   const int dci = static_cast<int>(std::lround(dc));
   LevelImage lfull = lim, rfull = rim;
   if (s > 1) {
     const double sigma_full = o.presmooth_sigma_px * s;
-    const int m = 2;
-    lfull = FetchLevel(
-        pair, Side::kLeft, 0,
-        cv::Rect(x0 * s - m, y0 * s - m, (x1 - x0) * s + 1 + 2 * m, (y1 - y0) * s + 1 + 2 * m),
-        sigma_full);
-    const int rxa = x0 * s - (dci + rel + 2) * s - 4, rxb = x1 * s - (dci - rel - 2) * s + 4;
-    rfull =
-        FetchLevel(pair, Side::kRight, 0,
-                   cv::Rect(rxa, y0 * s - m, rxb - rxa + 1, (y1 - y0) * s + 1 + 2 * m), sigma_full);
+    lfull = FetchLevel(pair, Side::kLeft, 0, RefineLeftRect(p), sigma_full);
+    rfull = FetchLevel(pair, Side::kRight, 0, RefineRightRect(p, dci, rel), sigma_full);
   }
   struct Pixel {
     int x, y;  // full-resolution coordinates

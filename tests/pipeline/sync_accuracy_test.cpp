@@ -156,6 +156,38 @@ TEST(SyncAccuracy, ModeOffIsTodaysPipeline) {
   EXPECT_GT(off.RelErrorQuantile(0.5), 2 * on.RelErrorQuantile(0.5));
 }
 
+// The vertically aligned right frame is made only where the face's disparity reads it: with
+// every other pixel of it overwritten each pair, the results are the same to the last bit.
+TEST(SyncAccuracy, AlignedRightViewIsMadeWhereTheDisparityReads) {
+  const auto dir = testing::SynthSession("sync_skew_p16");
+  REQUIRE_SESSION(dir);
+  auto calib = LoadCalibration(dir / "calibration.yaml");
+  ASSERT_TRUE(calib) << calib.error().message;
+  auto plain = FacePipeline::Create(*calib, Options(SyncMode::kExtrapolate));
+  auto scrambled = FacePipeline::Create(*calib, Options(SyncMode::kExtrapolate));
+  ASSERT_TRUE(plain && scrambled);
+  (*scrambled)->set_scramble_undecoded_rows(true);
+  auto source = OpenSessionReplay(dir, ReplayOptions{});
+  ASSERT_TRUE(source);
+  ASSERT_TRUE((*source)->Start());
+  int faces = 0, corrected = 0;
+  while (auto pair = (*source)->Next(1000)) {
+    auto a = (*plain)->Process(*pair);
+    auto b = (*scrambled)->Process(*pair);
+    ASSERT_TRUE(a && b);
+    ASSERT_EQ(a->faces.size(), b->faces.size()) << "pair " << pair->pair_id;
+    for (size_t i = 0; i < a->faces.size(); ++i) {
+      EXPECT_EQ(a->faces[i].detail.disparity_px, b->faces[i].detail.disparity_px)
+          << "pair " << pair->pair_id;
+      EXPECT_EQ(a->faces[i].detail.sigma_px, b->faces[i].detail.sigma_px);
+      ++faces;
+      corrected += a->faces[i].compensated;
+    }
+  }
+  EXPECT_GE(faces, 100);
+  EXPECT_GE(corrected, faces / 2) << "the faces' motion must be known for them to be aligned";
+}
+
 // Rolling shutter (rows read out over 20 ms, the same in both cameras) and motion blur (4 ms
 // exposure) on top of a -8 ms skew: the face is measured at the rows' own instants, which for a
 // face off the middle rows are a few ms from the frame's stamp (its depth motion in that time

@@ -132,8 +132,9 @@ class FacePipeline {
   const TimeOffsetEstimate& time_offset() const { return offset_.estimate(); }
 
   void set_keep_rectified(bool keep) { keep_rectified_ = keep; }
-  // Tests: the rows of a partially decoded right frame that were not decoded are overwritten
-  // with a pattern every pair, so that a read outside the decoded rows changes the result.
+  // Tests: the rows of a partially decoded right frame that were not decoded, and (sync) the
+  // pixels of the vertically aligned right frame that were not made, are overwritten with a
+  // pattern every pair, so that a read outside what was provided changes the result.
   void set_scramble_undecoded_rows(bool scramble) { scramble_undecoded_ = scramble; }
   // The last pair's partially decoded right frame (raw px) and its rows that were decoded.
   const cv::Mat& right_decoded() const { return right_decoded_; }
@@ -237,7 +238,9 @@ class FacePipeline {
   // rectangles of each that are filled.
   cv::Mat right_cur_buf_, right_prev_buf_;
   std::vector<cv::Rect> right_cur_valid_, right_prev_valid_;
-  cv::Mat right_aligned_;  // the right frame shifted vertically around one face
+  // The right frame shifted vertically around one face: reused, and made only in the raw
+  // pixels that face's disparity reads (MeasuredRegion through the rectification).
+  cv::Mat right_aligned_;
   std::optional<Pending> pending_;
   std::vector<FrameResult> ready_;
 };

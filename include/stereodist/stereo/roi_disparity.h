@@ -128,6 +128,12 @@ bool PlanFaceRegion(cv::Size size, const cv::Rect2d& box, double min_disparity_p
                     double max_disparity_px, const RoiDisparityOptions& options,
                     FaceRegionPlan* plan, FaceDisparity* out);
 
+// The rectified px of `side` that MeasureFaceDisparity reads for a face planned as `plan`
+// (before clipping to the image): FetchLevel's padded regions at the plan's level and, when it
+// downscales, the refinement's full-resolution regions for any coarse disparity the plan allows.
+// A caller that provides only part of a view (a partial decode, a shifted copy) provides these.
+cv::Rect MeasuredRegion(const FaceRegionPlan& plan, Side side, const RoiDisparityOptions& options);
+
 // Level-`level` pixels `lroi` (level coordinates) of one side: rectified, pyrDown-ed `level`
 // times and smoothed with a Gaussian of `sigma` level px. Level pixel X is centred on
 // full-resolution pixel X * 2^level.
