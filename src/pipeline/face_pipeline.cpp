@@ -178,7 +178,8 @@ bool FacePipeline::MeasureRightMotion(const cv::Mat& raw_right, const cv::Rect2d
   if (cur_roi.area() <= 0 || prev_roi.area() <= 0) return false;
   FillRightView(raw_right, cur_roi, &right_cur_buf_, &right_cur_valid_);
   FillRightView(prev_right_raw_, prev_roi, &right_prev_buf_, &right_prev_valid_);
-  const FaceMotion fm = MatchFaceBetweenFrames(right_cur_buf_, right_prev_buf_, box_r, -guess, mo);
+  const FaceMotion fm =
+      MatchFaceBetweenFrames(right_cur_buf_, right_prev_buf_, box_r, -guess, mo, &motion_ws_);
   if (fm.status != FaceMotionStatus::kOk) return false;
   *shift = -fm.shift_px;
   *sigma_px = fm.shift_sigma_px;
@@ -566,7 +567,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     }
     const int64_t align_cpu_ns = ThreadCpuNs() - align_c0;  // sync's, not the disparity's
     FaceDisparity fd = MeasureFaceDisparity(aligned ? *aligned : view, track.box, min_disparity_px_,
-                                            max_disparity_px_, options_.disparity);
+                                            max_disparity_px_, options_.disparity, &disparity_ws_);
     fd.disparity_px += align_dx_px;  // the shift moved the right view sideways by this too
     disparity_ns += MonotonicNowNs() - ta;
     disparity_cpu_ns += ThreadCpuNs() - ca - align_cpu_ns;

@@ -4,7 +4,10 @@
 #include <algorithm>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
+#include <utility>
 #include <vector>
+
+#include "image_buffer.h"
 
 namespace stereodist {
 
@@ -56,7 +59,17 @@ cv::Rect CutNeed(const cv::Rect& lroi, double sigma, bool down) {
   return down ? cv::Rect(2 * r.x, 2 * r.y, 2 * r.width, 2 * r.height) : r;
 }
 
-Reduced Reduce(const cv::Mat& src, int level, const cv::Rect& need) {
+// A Reduce's buffers: the region of the source, then its float image and reductions.
+struct ReduceBuffers {
+  ImageBuffer region, a, b;
+};
+
+// A Cut's scratch (the padded region and its smoothing), shared by every Cut of a match.
+struct CutBuffers {
+  ImageBuffer copy, blur;
+};
+
+Reduced Reduce(const cv::Mat& src, int level, const cv::Rect& need, ReduceBuffers* rb) {
   const int s = 1 << level;
   Reduced out;
   out.x0 = need.x - (((need.x % 2) + 2) % 2);
@@ -64,40 +77,60 @@ Reduced Reduce(const cv::Mat& src, int level, const cv::Rect& need) {
   const cv::Rect lr(out.x0, out.y0, need.x + need.width - out.x0, need.y + need.height - out.y0);
   const cv::Rect full(lr.x * s, lr.y * s, lr.width * s, lr.height * s);
   const cv::Rect inside = full & cv::Rect(0, 0, src.cols, src.rows);
-  cv::Mat region;
+  cv::Mat region = rb->region.Take(full.size(), src.type());
   if (inside.area() > 0) {
     cv::copyMakeBorder(src(inside), region, inside.y - full.y,
                        full.y + full.height - inside.y - inside.height, inside.x - full.x,
                        full.x + full.width - inside.x - inside.width, cv::BORDER_REPLICATE);
   } else {
-    region = cv::Mat::zeros(full.size(), src.type());
+    region.setTo(cv::Scalar::all(0));
   }
+  ImageBuffer* cur = &rb->a;
+  ImageBuffer* next = &rb->b;
+  out.f = cur->Take(region.size(), CV_32F);
   region.convertTo(out.f, CV_32F);
-  for (int l = 0; l < level; ++l) cv::pyrDown(out.f, out.f);
+  for (int l = 0; l < level; ++l) {
+    cv::Mat down = next->Take((out.f.rows + 1) / 2, (out.f.cols + 1) / 2, CV_32F);
+    cv::pyrDown(out.f, down);
+    out.f = down;
+    std::swap(cur, next);
+  }
   return out;
 }
 
-Reduced Down(const Reduced& r) {
+Reduced Down(const Reduced& r, ImageBuffer* buf) {
   Reduced out;
+  out.f = buf->Take((r.f.rows + 1) / 2, (r.f.cols + 1) / 2, CV_32F);
   cv::pyrDown(r.f, out.f);
   out.x0 = r.x0 / 2;
   out.y0 = r.y0 / 2;
   return out;
 }
 
-// The level image of `lroi` (level coordinates, with its padding inside `r`), smoothed.
-Level Cut(const Reduced& r, const cv::Rect& lroi, double sigma) {
+// The level image of `lroi` (level coordinates, with its padding inside `r`), smoothed, into
+// `out_buf` (an image of its own: filters on it see its border, not its neighbours).
+Level Cut(const Reduced& r, const cv::Rect& lroi, double sigma, CutBuffers* cb,
+          ImageBuffer* out_buf) {
   const int pad = PadOf(sigma);
   const cv::Rect padded(lroi.x - pad - r.x0, lroi.y - pad - r.y0, lroi.width + 2 * pad,
                         lroi.height + 2 * pad);
-  cv::Mat f = r.f(padded & cv::Rect(0, 0, r.f.cols, r.f.rows)).clone();
+  const cv::Rect avail = padded & cv::Rect(0, 0, r.f.cols, r.f.rows);
+  cv::Mat f = cb->copy.Take(avail.size(), CV_32F);
+  r.f(avail).copyTo(f);
   if (f.size() != padded.size()) {  // not expected: the caller reduced what CutNeed asked for
-    cv::copyMakeBorder(f, f, 0, padded.height - f.rows, 0, padded.width - f.cols,
+    cv::Mat grown;
+    cv::copyMakeBorder(f, grown, 0, padded.height - f.rows, 0, padded.width - f.cols,
                        cv::BORDER_REPLICATE);
+    f = grown;
   }
-  if (sigma > 0) cv::GaussianBlur(f, f, cv::Size(0, 0), sigma, sigma, cv::BORDER_REPLICATE);
+  if (sigma > 0) {
+    cv::Mat smooth = cb->blur.Take(f.size(), CV_32F);
+    cv::GaussianBlur(f, smooth, cv::Size(0, 0), sigma, sigma, cv::BORDER_REPLICATE);
+    f = smooth;
+  }
   Level out;
-  out.img = f(cv::Rect(pad, pad, lroi.width, lroi.height)).clone();
+  out.img = out_buf->Take(lroi.height, lroi.width, CV_32F);
+  f(cv::Rect(pad, pad, lroi.width, lroi.height)).copyTo(out.img);
   out.x0 = lroi.x;
   out.y0 = lroi.y;
   return out;
@@ -157,14 +190,40 @@ cv::Rect FineCurBound(const Regions& g) {
   return FineCurRect(g, tx0, ty0) | FineCurRect(g, tx1, ty1);
 }
 
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  const size_t mid = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + static_cast<long>(mid), v.end());
-  return v[mid];
+// The median of `v`, which it reorders.
+double MedianInPlace(std::vector<double>* v) {
+  if (v->empty()) return 0.0;
+  const size_t mid = v->size() / 2;
+  std::nth_element(v->begin(), v->begin() + static_cast<long>(mid), v->end());
+  return (*v)[mid];
 }
 
+using Vec5 = Eigen::Matrix<double, 5, 1>;
+
+// A fine-stage pixel: level offsets from the centre, its `prev` value, its covariance block.
+struct MatchPixel {
+  double dx, dy;
+  float p;
+  int block;
+};
+
 }  // namespace
+
+struct FaceMotionWorkspace::Buffers {
+  ReduceBuffers prev_reduced, cur_reduced;
+  ImageBuffer prev_down, cur_down;      // one level further down, for the coarse step
+  CutBuffers cut;                       // shared by every Cut
+  ImageBuffer tpl, win, patch, target;  // the cut level images
+  ImageBuffer zncc, gx, gy;
+  std::vector<MatchPixel> px;
+  std::vector<double> r, w, absr;
+  std::vector<Vec5> jac, block_grad;
+};
+
+FaceMotionWorkspace::FaceMotionWorkspace() : buffers_(std::make_unique<Buffers>()) {}
+FaceMotionWorkspace::~FaceMotionWorkspace() = default;
+FaceMotionWorkspace::FaceMotionWorkspace(FaceMotionWorkspace&&) noexcept = default;
+FaceMotionWorkspace& FaceMotionWorkspace::operator=(FaceMotionWorkspace&&) noexcept = default;
 
 const char* FaceMotionStatusName(FaceMotionStatus status) {
   switch (status) {
@@ -204,7 +263,8 @@ bool FaceMotionOptions::IsValid(std::string* error) const {
 }
 
 FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const cv::Rect2d& box,
-                                  const cv::Point2d& guess, const FaceMotionOptions& o) {
+                                  const cv::Point2d& guess, const FaceMotionOptions& o,
+                                  FaceMotionWorkspace* workspace) {
   FaceMotion out;
   out.center_px = cv::Point2d(box.x + 0.5 * box.width - 0.5, box.y + 0.5 * box.height - 0.5);
   if (prev.empty() || cur.empty() || prev.type() != CV_8UC1 || cur.type() != CV_8UC1 ||
@@ -225,24 +285,29 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const
   const int level = g.level;
   out.level = level;
   const int s = 1 << level;
+  std::unique_ptr<FaceMotionWorkspace> temporary;
+  if (workspace == nullptr) workspace = (temporary = std::make_unique<FaceMotionWorkspace>()).get();
+  FaceMotionWorkspace::Buffers& ws = workspace->buffers();
 
   // (1) Coarse: ZNCC template matching one level down, around the guess.
   const int lc = g.lc, sc = 1 << lc;
   const double search = g.search;
   const double sigma = o.presmooth_sigma_px;
-  const Reduced prev_r =
-      Reduce(prev, level, CutNeed(g.p_r, sigma, false) | CutNeed(g.tpl_r, sigma, true));
-  const Level tpl = Cut(Down(prev_r), g.tpl_r, sigma);
+  const Reduced prev_r = Reduce(
+      prev, level, CutNeed(g.p_r, sigma, false) | CutNeed(g.tpl_r, sigma, true), &ws.prev_reduced);
+  const Level tpl = Cut(Down(prev_r, &ws.prev_down), g.tpl_r, sigma, &ws.cut, &ws.tpl);
   const Reduced cur_r =
-      Reduce(cur, level, CutNeed(FineCurBound(g), sigma, false) | CutNeed(g.win_r, sigma, true));
-  const Level win = Cut(Down(cur_r), g.win_r, sigma);
+      Reduce(cur, level, CutNeed(FineCurBound(g), sigma, false) | CutNeed(g.win_r, sigma, true),
+             &ws.cur_reduced);
+  const Level win = Cut(Down(cur_r, &ws.cur_down), g.win_r, sigma, &ws.cut, &ws.win);
   cv::Scalar mean, stddev;
   cv::meanStdDev(tpl.img, mean, stddev);
   if (stddev[0] < 1.5) {
     out.status = FaceMotionStatus::kNoTexture;
     return out;
   }
-  cv::Mat zncc;
+  cv::Mat zncc =
+      ws.zncc.Take(win.img.rows - tpl.img.rows + 1, win.img.cols - tpl.img.cols + 1, CV_32F);
   cv::matchTemplate(win.img, tpl.img, zncc, cv::TM_CCOEFF_NORMED);
   double peak = 0;
   cv::Point at;
@@ -266,18 +331,14 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const
   double ty = ((win.y0 + at.y + sub(at.x, at.y, false)) - tpl.y0) * sc;
 
   // (2) Gauss-Newton at `level` on the whole inner patch.
-  const Level P = Cut(prev_r, g.p_r, sigma);
-  const Level C = Cut(cur_r, FineCurRect(g, tx, ty), sigma);
-  cv::Mat gx, gy;
+  const Level P = Cut(prev_r, g.p_r, sigma, &ws.cut, &ws.patch);
+  const Level C = Cut(cur_r, FineCurRect(g, tx, ty), sigma, &ws.cut, &ws.target);
+  cv::Mat gx = ws.gx.Take(C.img.size(), CV_32F), gy = ws.gy.Take(C.img.size(), CV_32F);
   cv::Sobel(C.img, gx, CV_32F, 1, 0, 3, 1.0 / 8.0);
   cv::Sobel(C.img, gy, CV_32F, 0, 1, 3, 1.0 / 8.0);
   const double cxl = out.center_px.x / s, cyl = out.center_px.y / s;
-  struct Px {
-    double dx, dy;  // level offsets from the centre
-    float p;        // prev value
-    int block;
-  };
-  std::vector<Px> px;
+  std::vector<MatchPixel>& px = ws.px;
+  px.clear();
   px.reserve(static_cast<size_t>(P.img.total()));
   const int bcols = (P.img.cols + 3) / 4;
   for (int y = 0; y < P.img.rows; ++y) {
@@ -290,8 +351,12 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const
   // Parameters: t (level px, 2), log scale, gain, offset.
   Eigen::Matrix<double, 5, 1> q;
   q << tx / s, ty / s, 0.0, 1.0, 0.0;
-  std::vector<double> r(n), w(n, 1.0);
-  std::vector<Eigen::Matrix<double, 5, 1>> J(n);
+  std::vector<double>& r = ws.r;
+  std::vector<double>& w = ws.w;
+  std::vector<Vec5>& J = ws.jac;
+  r.assign(n, 0.0);
+  w.assign(n, 1.0);
+  J.resize(n);  // each entry is set before it is read
   Eigen::Matrix<double, 5, 5> H;
   double res_scale = 1.0;
   int used = 0;
@@ -300,7 +365,8 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const
     out.iterations = it + 1;
     const double sc_ = std::exp(q(2));
     Eigen::Matrix<double, 5, 1> g = Eigen::Matrix<double, 5, 1>::Zero();
-    std::vector<double> absr;
+    std::vector<double>& absr = ws.absr;
+    absr.clear();
     absr.reserve(n);
     used = 0;
     for (int i = 0; i < n; ++i) {
@@ -321,7 +387,7 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const
       out.status = FaceMotionStatus::kOutsideImage;
       return out;
     }
-    res_scale = std::max(1.4826 * Median(absr), 0.3);
+    res_scale = std::max(1.4826 * MedianInPlace(&absr), 0.3);
     const double k = 1.345 * res_scale;  // Huber
     // The normal equations accumulated term by term (J(4) is -1): a 5x5 outer product per pixel
     // is most of the matcher's cost.
@@ -374,7 +440,8 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const
 
   // (3) Cluster-robust covariance over 4x4 level-pixel blocks, and the final correlation.
   const int nblocks = bcols * ((P.img.rows + 3) / 4);
-  std::vector<Eigen::Matrix<double, 5, 1>> gb(nblocks, Eigen::Matrix<double, 5, 1>::Zero());
+  std::vector<Vec5>& gb = ws.block_grad;
+  gb.assign(nblocks, Vec5::Zero());
   double sp = 0, sc2 = 0, spp = 0, scc = 0, spc = 0;
   int m = 0;
   for (int i = 0; i < n; ++i) {

@@ -3,21 +3,68 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
-#include <map>
 #include <opencv2/imgproc.hpp>
 #include <utility>
 #include <vector>
+
+#include "image_buffer.h"
 
 namespace stereodist {
 
 namespace {
 
-// Unnormalised box sums over (2r+1)^2 windows; valid where the window is inside `src`.
-cv::Mat BoxSums(const cv::Mat& src, int r) {
-  cv::Mat dst;
-  cv::boxFilter(src, dst, CV_32F, cv::Size(2 * r + 1, 2 * r + 1), cv::Point(-1, -1), false,
-                cv::BORDER_CONSTANT);
-  return dst;
+// Scratch of BoxSums: the rows' sums, the running column sums, one zero-padded row.
+struct BoxScratch {
+  std::vector<double> rows, sum, padded;
+};
+
+// Unnormalised box sums over (2r+1)^2 windows of `src` (CV_32F) into `dst` (its size, CV_32F),
+// zero outside `src`; valid where the window is inside. Bit for bit what
+// cv::boxFilter(src, dst, CV_32F, (2r+1)^2, centre, false, BORDER_CONSTANT) gives, as it does it
+// for float (row sums, then running column sums, in double and in the same order: OpenCV 4.6's
+// RowSum and ColumnSum), without its filter engine's allocations per call.
+void BoxSums(const cv::Mat& src, int r, const cv::Mat& dst, BoxScratch* scratch) {
+  const int h = src.rows, w = src.cols, k = 2 * r + 1;
+  const size_t ws = static_cast<size_t>(w);
+  std::vector<double>& rows = scratch->rows;  // h + 2r rows: r zero rows above and below
+  rows.assign(static_cast<size_t>(h + 2 * r) * ws, 0.0);
+  std::vector<double>& pad = scratch->padded;
+  pad.assign(ws + 2 * static_cast<size_t>(r), 0.0);
+  for (int y = 0; y < h; ++y) {
+    const float* in = src.ptr<float>(y);
+    for (int x = 0; x < w; ++x) pad[static_cast<size_t>(x + r)] = in[x];
+    const double* p = pad.data();
+    double* d = rows.data() + static_cast<size_t>(y + r) * ws;
+    if (k == 3) {
+      for (int i = 0; i < w; ++i) d[i] = p[i] + p[i + 1] + p[i + 2];
+    } else if (k == 5) {
+      for (int i = 0; i < w; ++i) d[i] = p[i] + p[i + 1] + p[i + 2] + p[i + 3] + p[i + 4];
+    } else {
+      double acc = 0;
+      for (int i = 0; i < k; ++i) acc += p[i];
+      d[0] = acc;
+      for (int i = 0; i + 1 < w; ++i) {
+        acc += p[i + k] - p[i];
+        d[i + 1] = acc;
+      }
+    }
+  }
+  std::vector<double>& sum = scratch->sum;
+  sum.assign(ws, 0.0);
+  for (int j = 0; j < k - 1; ++j) {
+    const double* rj = rows.data() + static_cast<size_t>(j) * ws;
+    for (int x = 0; x < w; ++x) sum[static_cast<size_t>(x)] += rj[x];
+  }
+  for (int y = 0; y < h; ++y) {
+    const double* add = rows.data() + static_cast<size_t>(y + k - 1) * ws;
+    const double* sub = rows.data() + static_cast<size_t>(y) * ws;
+    float* out = const_cast<float*>(dst.ptr<float>(y));
+    for (int x = 0; x < w; ++x) {
+      const double s0 = sum[static_cast<size_t>(x)] + add[x];
+      out[x] = static_cast<float>(s0);
+      sum[static_cast<size_t>(x)] = s0 - sub[x];
+    }
+  }
 }
 
 // Vertex of the parabola through (-1, a), (0, b), (1, c); 0 if not a maximum.
@@ -27,14 +74,57 @@ double ParabolaPeak(double a, double b, double c) {
   return std::clamp(0.5 * (a - c) / denom, -0.5, 0.5);
 }
 
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  const size_t mid = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + static_cast<long>(mid), v.end());
-  return v[mid];
+// The median of `v`, which it reorders.
+double MedianInPlace(std::vector<double>* v) {
+  if (v->empty()) return 0.0;
+  const size_t mid = v->size() / 2;
+  std::nth_element(v->begin(), v->begin() + static_cast<long>(mid), v->end());
+  return (*v)[mid];
 }
 
 constexpr int kMaxBasis = 6;
+constexpr int kMaxParams = kMaxBasis + 2;  // the surface, gain and offset
+
+// Dynamic sizes with fixed maxima: the same arithmetic as Eigen::MatrixXd, on the stack.
+using SurfaceVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxBasis, 1>;
+using SurfaceMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxBasis, kMaxBasis>;
+using ParamVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxParams, 1>;
+using ParamMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxParams, kMaxParams>;
+
+// A refinement pixel: full-resolution coordinates, basis at its normalised offsets, left value.
+struct RefinePixel {
+  int x, y;
+  double phi[kMaxBasis];
+  float l;
+};
+
+// One level image's buffers: the rectified region, the float image and its reductions.
+struct FetchBuffers {
+  ImageBuffer region, a, b;
+};
+
+}  // namespace
+
+struct RoiDisparityWorkspace::Buffers {
+  FetchBuffers fetch[4];  // left and right at the plan's level, then at full resolution
+  ImageBuffer coarse;     // whole-patch ZNCC along the epipolar line
+  ImageBuffer lz, rz, sq, sl, sll, sr, srr, prod, slr, vol;  // dense stage
+  BoxScratch box;
+  std::vector<DenseSample> samples;
+  std::vector<char> inlier;
+  std::vector<double> coef, weights, abs_res, scratch;  // surface fit (scratch: medians)
+  std::vector<RefinePixel> pix;
+  std::vector<double> res, wts;
+  std::vector<char> used, block_used;
+  std::vector<ParamVec> block_grad;
+};
+
+RoiDisparityWorkspace::RoiDisparityWorkspace() : buffers_(std::make_unique<Buffers>()) {}
+RoiDisparityWorkspace::~RoiDisparityWorkspace() = default;
+RoiDisparityWorkspace::RoiDisparityWorkspace(RoiDisparityWorkspace&&) noexcept = default;
+RoiDisparityWorkspace& RoiDisparityWorkspace::operator=(RoiDisparityWorkspace&&) noexcept = default;
+
+namespace {
 
 // Basis of the disparity surface: 1, x, y, x^2, xy, y^2.
 inline void Basis(double xn, double yn, double* phi) {
@@ -48,16 +138,18 @@ inline void Basis(double xn, double yn, double* phi) {
 
 // Tukey-IRLS fit of the surface to dense disparities. Returns the coefficients; `scale` gets
 // the robust residual scale, `inlier` the final inlier flags.
-Eigen::VectorXd RobustSurfaceFitEigen(const std::vector<DenseSample>& samples, int nb,
-                                      double* scale, std::vector<char>* inlier) {
+SurfaceVec RobustSurfaceFitEigen(const std::vector<DenseSample>& samples, int nb, double* scale,
+                                 std::vector<char>* inlier, RoiDisparityWorkspace::Buffers& ws) {
   const int n = static_cast<int>(samples.size());
-  std::vector<double> w(n, 1.0);
-  Eigen::VectorXd c = Eigen::VectorXd::Zero(nb);
+  std::vector<double>& w = ws.weights;
+  w.assign(n, 1.0);
+  SurfaceVec c = SurfaceVec::Zero(nb);
   double sc = 1.0;
-  std::vector<double> abs_res(n);
+  std::vector<double>& abs_res = ws.abs_res;
+  abs_res.assign(n, 0.0);
   for (int iter = 0; iter < 8; ++iter) {
-    Eigen::MatrixXd A = Eigen::MatrixXd::Zero(nb, nb);
-    Eigen::VectorXd rhs = Eigen::VectorXd::Zero(nb);
+    SurfaceMat A = SurfaceMat::Zero(nb, nb);
+    SurfaceVec rhs = SurfaceVec::Zero(nb);
     double phi[kMaxBasis];
     for (int i = 0; i < n; ++i) {
       if (w[i] <= 0.0) continue;
@@ -77,7 +169,8 @@ Eigen::VectorXd RobustSurfaceFitEigen(const std::vector<DenseSample>& samples, i
     }
     // 1.4826 * MAD is the normal-consistent scale; the floor keeps a perfect fit from
     // rejecting everything.
-    sc = std::max(1.4826 * Median(abs_res), 0.02);
+    ws.scratch.assign(abs_res.begin(), abs_res.end());
+    sc = std::max(1.4826 * MedianInPlace(&ws.scratch), 0.02);
     const double k = 4.685 * sc;
     for (int i = 0; i < n; ++i) {
       const double u = abs_res[i] / k;
@@ -165,6 +258,38 @@ cv::Rect Grown(const cv::Rect& r, int pad) {
   return cv::Rect(r.x - pad, r.y - pad, r.width + 2 * pad, r.height + 2 * pad);
 }
 
+// FetchLevel into `fb`: the image is a part of fb's memory, valid until fb is used again.
+LevelImage FetchLevelInto(const RectifiedPair& pair, Side side, int level, const cv::Rect& lroi,
+                          double sigma, FetchBuffers* fb) {
+  const int s = 1 << level;
+  const int pad = FetchPad(level, sigma);
+  const cv::Rect padded(lroi.x - pad, lroi.y - pad, lroi.width + 2 * pad, lroi.height + 2 * pad);
+  const cv::Rect full(padded.x * s, padded.y * s, padded.width * s, padded.height * s);
+  cv::Mat img = fb->region.Take(full.size(), CV_8UC1);  // colour frames get their own
+  pair.Region(side, full, &img);
+  if (img.channels() == 3) cv::cvtColor(img, img, cv::COLOR_BGR2GRAY);
+  ImageBuffer* cur = &fb->a;
+  ImageBuffer* next = &fb->b;
+  cv::Mat f = cur->Take(img.size(), CV_32F);
+  img.convertTo(f, CV_32F);
+  for (int l = 0; l < level; ++l) {
+    cv::Mat down = next->Take((f.rows + 1) / 2, (f.cols + 1) / 2, CV_32F);
+    cv::pyrDown(f, down);
+    f = down;
+    std::swap(cur, next);
+  }
+  if (sigma > 0) {
+    cv::Mat smooth = next->Take(f.size(), CV_32F);
+    cv::GaussianBlur(f, smooth, cv::Size(0, 0), sigma, sigma, cv::BORDER_REPLICATE);
+    f = smooth;
+  }
+  LevelImage li;
+  li.img = f(cv::Rect(pad, pad, lroi.width, lroi.height));
+  li.x0 = lroi.x;
+  li.y0 = lroi.y;
+  return li;
+}
+
 }  // namespace
 
 cv::Rect MeasuredRegion(const FaceRegionPlan& p, Side side, const RoiDisparityOptions& o) {
@@ -188,27 +313,21 @@ cv::Rect MeasuredRegion(const FaceRegionPlan& p, Side side, const RoiDisparityOp
 
 LevelImage FetchLevel(const RectifiedPair& pair, Side side, int level, const cv::Rect& lroi,
                       double sigma) {
-  const int s = 1 << level;
-  const int pad = FetchPad(level, sigma);
-  const cv::Rect padded(lroi.x - pad, lroi.y - pad, lroi.width + 2 * pad, lroi.height + 2 * pad);
-  const cv::Rect full(padded.x * s, padded.y * s, padded.width * s, padded.height * s);
-  cv::Mat img;
-  pair.Region(side, full, &img);
-  if (img.channels() == 3) cv::cvtColor(img, img, cv::COLOR_BGR2GRAY);
-  cv::Mat f;
-  img.convertTo(f, CV_32F);
-  for (int l = 0; l < level; ++l) cv::pyrDown(f, f);
-  if (sigma > 0) cv::GaussianBlur(f, f, cv::Size(0, 0), sigma, sigma, cv::BORDER_REPLICATE);
-  LevelImage li;
-  li.img = f(cv::Rect(pad, pad, lroi.width, lroi.height));
-  li.x0 = lroi.x;
-  li.y0 = lroi.y;
+  FetchBuffers fb;
+  LevelImage li = FetchLevelInto(pair, side, level, lroi, sigma, &fb);
+  // The same part of an image of its own (the buffers go out of scope).
+  cv::Size whole;
+  cv::Point at;
+  li.img.locateROI(whole, at);
+  const cv::Mat own = cv::Mat(whole, CV_32F, const_cast<uchar*>(li.img.datastart)).clone();
+  li.img = own(cv::Rect(at, li.img.size()));
   return li;
 }
 
 std::vector<double> RobustSurfaceFit(const std::vector<DenseSample>& samples, int nb, double* scale,
                                      std::vector<char>* inlier) {
-  const Eigen::VectorXd c = RobustSurfaceFitEigen(samples, nb, scale, inlier);
+  RoiDisparityWorkspace ws;
+  const SurfaceVec c = RobustSurfaceFitEigen(samples, nb, scale, inlier, ws.buffers());
   return std::vector<double>(c.data(), c.data() + c.size());
 }
 
@@ -276,13 +395,18 @@ bool PlanFaceRegion(cv::Size size, const cv::Rect2d& box, double min_disparity_p
 }
 
 bool CoarseFaceMatch(const FaceRegionPlan& p, const LevelImage& lim, const LevelImage& rim,
-                     const RoiDisparityOptions& o, double* dc, FaceDisparity* out) {
+                     const RoiDisparityOptions& o, double* dc, FaceDisparity* out,
+                     RoiDisparityWorkspace* workspace) {
+  std::unique_ptr<RoiDisparityWorkspace> temporary;
+  if (workspace == nullptr)
+    workspace = (temporary = std::make_unique<RoiDisparityWorkspace>()).get();
   const int x0 = p.x0, y0 = p.y0, dhi_c = p.dhi_c, dlo_c = p.dlo_c;
   const int nrow = p.rows(), ncol = p.cols();
   const cv::Mat tmpl = lim.img(cv::Rect(x0 - lim.x0, y0 - lim.y0, ncol, nrow));
   const cv::Mat strip =
       rim.img(cv::Rect(x0 - dhi_c - rim.x0, y0 - rim.y0, ncol + dhi_c - dlo_c, nrow));
-  cv::Mat res;
+  cv::Mat res = workspace->buffers().coarse.Take(strip.rows - tmpl.rows + 1,
+                                                 strip.cols - tmpl.cols + 1, CV_32F);
   cv::matchTemplate(strip, tmpl, res, cv::TM_CCOEFF_NORMED);
   const float* rp = res.ptr<float>(0);
   int best = -1;
@@ -309,7 +433,12 @@ bool CoarseFaceMatch(const FaceRegionPlan& p, const LevelImage& lim, const Level
 
 bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const LevelImage& rim,
                           double dc, const RoiDisparityOptions& o,
-                          std::vector<DenseSample>* samples_out, int* rel_out, FaceDisparity* out) {
+                          std::vector<DenseSample>* samples_out, int* rel_out, FaceDisparity* out,
+                          RoiDisparityWorkspace* workspace) {
+  std::unique_ptr<RoiDisparityWorkspace> temporary;
+  if (workspace == nullptr)
+    workspace = (temporary = std::make_unique<RoiDisparityWorkspace>()).get();
+  RoiDisparityWorkspace::Buffers& ws = workspace->buffers();
   const int x0 = p.x0, y0 = p.y0, nrow = p.rows(), ncol = p.cols();
   const int r = o.window_radius_px;
   const int wl = p.level_width;
@@ -320,21 +449,34 @@ bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const 
   const int vx0 = x0 - 2 * rel, vcols = ncol + 4 * rel;  // volume columns (left image)
   const float n_win = static_cast<float>((2 * r + 1) * (2 * r + 1));
   const double mean_l = cv::mean(lim.img)[0], mean_r = cv::mean(rim.img)[0];
-  cv::Mat lz, rz;
+  const cv::Mat lz = ws.lz.Take(lim.img.size(), CV_32F), rz = ws.rz.Take(rim.img.size(), CV_32F);
   lim.img.convertTo(lz, CV_32F, 1.0, -mean_l);
   rim.img.convertTo(rz, CV_32F, 1.0, -mean_r);
-  const cv::Mat sl = BoxSums(lz, r), sll = BoxSums(lz.mul(lz), r);
-  const cv::Mat sr = BoxSums(rz, r), srr = BoxSums(rz.mul(rz), r);
+  const cv::Mat sl = ws.sl.Take(lz.size(), CV_32F), sll = ws.sll.Take(lz.size(), CV_32F);
+  const cv::Mat sr = ws.sr.Take(rz.size(), CV_32F), srr = ws.srr.Take(rz.size(), CV_32F);
+  BoxSums(lz, r, sl, &ws.box);
+  cv::Mat sq = ws.sq.Take(lz.size(), CV_32F);
+  cv::multiply(lz, lz, sq);
+  BoxSums(sq, r, sll, &ws.box);
+  BoxSums(rz, r, sr, &ws.box);
+  sq = ws.sq.Take(rz.size(), CV_32F);
+  cv::multiply(rz, rz, sq);
+  BoxSums(sq, r, srr, &ws.box);
   const float min_var = static_cast<float>(o.min_texture_grey * o.min_texture_grey) * n_win;
-  std::vector<cv::Mat> vol(nd);
+  // The cost volume: nd planes of nrow x vcols.
+  float* const vol = ws.vol.Take(nd * nrow, vcols, CV_32F).ptr<float>();
+  const size_t plane = static_cast<size_t>(nrow) * static_cast<size_t>(vcols);
+  auto cost = [&](int k, int y, int x) {
+    return vol[k * plane + static_cast<size_t>(y * vcols + x)];
+  };
   for (int k = 0; k < nd; ++k) {
     const int d = dlo + k;
     const cv::Rect lr(vx0 - r - lim.x0, y0 - r - lim.y0, vcols + 2 * r, nrow + 2 * r);
     const cv::Rect rr(vx0 - d - r - rim.x0, y0 - r - rim.y0, vcols + 2 * r, nrow + 2 * r);
-    cv::Mat prod = lz(lr).mul(rz(rr));
-    const cv::Mat slr = BoxSums(prod, r);
-    cv::Mat& c = vol[k];
-    c.create(nrow, vcols, CV_32F);
+    const cv::Mat prod = ws.prod.Take(lr.size(), CV_32F);
+    cv::multiply(lz(lr), rz(rr), prod);
+    const cv::Mat slr = ws.slr.Take(lr.size(), CV_32F);
+    BoxSums(prod, r, slr, &ws.box);
     for (int y = 0; y < nrow; ++y) {
       const int ly = y + y0 - lim.y0, ry = y + y0 - rim.y0;
       const float* pslr = slr.ptr<float>(y + r) + r;
@@ -342,7 +484,7 @@ bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const 
       const float* psll = sll.ptr<float>(ly) + (vx0 - lim.x0);
       const float* psr = sr.ptr<float>(ry) + (vx0 - d - rim.x0);
       const float* psrr = srr.ptr<float>(ry) + (vx0 - d - rim.x0);
-      float* pc = c.ptr<float>(y);
+      float* pc = vol + k * plane + static_cast<size_t>(y * vcols);
       for (int x = 0; x < vcols; ++x) {
         const float vl = psll[x] - psl[x] * psl[x] / n_win;
         const float vr = psrr[x] - psr[x] * psr[x] / n_win;
@@ -362,9 +504,9 @@ bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const 
   for (int y = 0; y < nrow; ++y) {
     for (int x = 2 * rel; x < 2 * rel + ncol; ++x) {
       int best = 0;
-      float bv = vol[0].at<float>(y, x);
+      float bv = cost(0, y, x);
       for (int k = 1; k < nd; ++k) {
-        const float v = vol[k].at<float>(y, x);
+        const float v = cost(k, y, x);
         if (v > bv) {
           bv = v;
           best = k;
@@ -377,15 +519,14 @@ bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const 
       for (int k = 0; k < nd; ++k) {
         const int xl = x - best + k;
         if (xl < 0 || xl >= vcols) continue;
-        const float v = vol[k].at<float>(y, xl);
+        const float v = cost(k, y, xl);
         if (v > rbv) {
           rbv = v;
           rbest = k;
         }
       }
       if (std::abs(rbest - best) > lr_tol) continue;
-      const double sub =
-          ParabolaPeak(vol[best - 1].at<float>(y, x), bv, vol[best + 1].at<float>(y, x));
+      const double sub = ParabolaPeak(cost(best - 1, y, x), bv, cost(best + 1, y, x));
       DenseSample smp;
       smp.x = vx0 + x;
       smp.y = y0 + y;
@@ -408,27 +549,30 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
                          const LevelImage& lim, const LevelImage& rim,
                          const std::vector<DenseSample>& samples, const std::vector<char>& inlier,
                          const std::vector<double>& coef, int nb, int rel, double dc,
-                         double dense_scale, const RoiDisparityOptions& o, FaceDisparity* out) {
+                         double dense_scale, const RoiDisparityOptions& o, FaceDisparity* out,
+                         RoiDisparityWorkspace* workspace) {
+  std::unique_ptr<RoiDisparityWorkspace> temporary;
+  if (workspace == nullptr)
+    workspace = (temporary = std::make_unique<RoiDisparityWorkspace>()).get();
+  RoiDisparityWorkspace::Buffers& ws = workspace->buffers();
   // --- Refinement: Gauss-Newton on L = a R(x - d(x, y)) + b over the inlier pixels, at full
   // resolution (sampled every 2^level px): the downscaled images alias a little, and aliased
   // texture does not move with the disparity, which biases a subpixel estimate by a few
   // hundredths of a pixel. Smoothing grows with the stride so that every pixel still counts.
   const int s = p.scale;
-  const int x0 = p.x0, y0 = p.y0;
+  const int x0 = p.x0, y0 = p.y0, x1 = p.x1, y1 = p.y1;
   const double hw = p.hw, hh = p.hh;
   const int dci = static_cast<int>(std::lround(dc));
   LevelImage lfull = lim, rfull = rim;
   if (s > 1) {
     const double sigma_full = o.presmooth_sigma_px * s;
-    lfull = FetchLevel(pair, Side::kLeft, 0, RefineLeftRect(p), sigma_full);
-    rfull = FetchLevel(pair, Side::kRight, 0, RefineRightRect(p, dci, rel), sigma_full);
+    lfull = FetchLevelInto(pair, Side::kLeft, 0, RefineLeftRect(p), sigma_full, &ws.fetch[2]);
+    rfull = FetchLevelInto(pair, Side::kRight, 0, RefineRightRect(p, dci, rel), sigma_full,
+                           &ws.fetch[3]);
   }
-  struct Pixel {
-    int x, y;  // full-resolution coordinates
-    double phi[kMaxBasis];
-    float l;
-  };
-  std::vector<Pixel> pix;
+  using Pixel = RefinePixel;
+  std::vector<Pixel>& pix = ws.pix;
+  pix.clear();
   pix.reserve(samples.size());
   for (size_t i = 0; i < samples.size(); ++i) {
     if (!inlier[i]) continue;
@@ -440,7 +584,7 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
     pix.push_back(p);
   }
   const int np = nb + 2;
-  Eigen::VectorXd param(np);
+  ParamVec param(np);
   for (int a = 0; a < nb; ++a) param(a) = coef[static_cast<size_t>(a)] * s;
   param(nb) = 1.0;
   param(nb + 1) = 0.0;
@@ -450,7 +594,7 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
   // interpolant's exact derivative, so Gauss-Newton works on one consistent model. Linear
   // interpolation would blur by an amount that depends on the fractional disparity (t(1-t)),
   // which biases the estimate by a few hundredths of a pixel.
-  auto sample_right = [&](const Pixel& p, const Eigen::VectorXd& prm, double* rv, double* gv) {
+  auto sample_right = [&](const Pixel& p, const ParamVec& prm, double* rv, double* gv) {
     double d = 0.0;
     for (int a = 0; a < nb; ++a) d += prm(a) * p.phi[a];
     const double xr = p.x - d - rfull.x0;
@@ -489,18 +633,23 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
     }
   }
 
-  const Eigen::VectorXd dense_param = param;
-  Eigen::MatrixXd hess(np, np);
+  const ParamVec dense_param = param;
+  ParamMat hess(np, np);
   double res_scale = 0.0;  // robust photometric residual scale (grey levels)
   bool refined = false;
-  std::vector<double> res(pix.size()), wts(pix.size());
-  std::vector<char> used(pix.size());
-  auto accumulate = [&](const Eigen::VectorXd& prm, Eigen::MatrixXd* h, Eigen::VectorXd* g) {
+  std::vector<double>& res = ws.res;
+  std::vector<double>& wts = ws.wts;
+  std::vector<char>& used = ws.used;
+  res.assign(pix.size(), 0.0);
+  wts.assign(pix.size(), 0.0);
+  used.assign(pix.size(), 0);
+  auto accumulate = [&](const ParamVec& prm, ParamMat* h, ParamVec* g) {
     h->setZero(np, np);
     g->setZero(np);
-    std::vector<double> absr;
+    std::vector<double>& absr = ws.scratch;
+    absr.clear();
     absr.reserve(pix.size());
-    Eigen::VectorXd jac(np);
+    ParamVec jac(np);
     for (size_t i = 0; i < pix.size(); ++i) {
       double rv = 0.0, gv = 0.0;
       used[i] = sample_right(pix[i], prm, &rv, &gv);
@@ -508,7 +657,7 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
       res[i] = prm(nb) * rv + prm(nb + 1) - pix[i].l;
       absr.push_back(std::abs(res[i]));
     }
-    res_scale = std::max(1.4826 * Median(absr), 0.05);
+    res_scale = std::max(1.4826 * MedianInPlace(&absr), 0.05);
     const double k = 2.0 * res_scale;  // Huber
     for (size_t i = 0; i < pix.size(); ++i) {
       if (!used[i]) continue;
@@ -522,16 +671,16 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
       h->selfadjointView<Eigen::Lower>().rankUpdate(jac, wts[i]);
       *g += wts[i] * res[i] * jac;
     }
-    const Eigen::MatrixXd full = h->selfadjointView<Eigen::Lower>();
+    const ParamMat full = h->selfadjointView<Eigen::Lower>();
     *h = full;
   };
 
-  Eigen::VectorXd grad_vec(np);
+  ParamVec grad_vec(np);
   for (int it = 0; it < o.refine_iterations && pix.size() >= 12; ++it) {
     accumulate(param, &hess, &grad_vec);
-    Eigen::MatrixXd damped = hess;
+    ParamMat damped = hess;
     damped.diagonal() *= 1.0 + 1e-6;
-    const Eigen::VectorXd step = damped.ldlt().solve(-grad_vec);
+    const ParamVec step = damped.ldlt().solve(-grad_vec);
     if (!step.allFinite()) break;
     param += step;
     out->iterations = it + 1;
@@ -549,9 +698,13 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
 
   // Cluster-robust covariance: residuals are summed over blocks of pixels so that noise
   // correlated inside a block (smoothing, JPEG 8x8 blocks, interpolation) is accounted for.
+  // The blocks tile the inner face from its corner; summed in row-major order, as a map keyed by
+  // (row, column) would.
   const int block = std::max(8, 4 * s);  // full-resolution px
-  std::map<std::pair<int, int>, Eigen::VectorXd> blocks;
-  Eigen::VectorXd jac(np);
+  const int block_cols = (x1 - x0) * s / block + 1, block_rows = (y1 - y0) * s / block + 1;
+  ws.block_grad.assign(static_cast<size_t>(block_rows * block_cols), ParamVec::Zero(np));
+  ws.block_used.assign(static_cast<size_t>(block_rows * block_cols), 0);
+  ParamVec jac(np);
   int n_used = 0;
   double sum_l = 0, sum_r = 0, sum_ll = 0, sum_rr = 0, sum_lr = 0;
   for (size_t i = 0; i < pix.size(); ++i) {
@@ -561,10 +714,10 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
     for (int a = 0; a < nb; ++a) jac(a) = -param(nb) * gv * pix[i].phi[a];
     jac(nb) = rv;
     jac(nb + 1) = 1.0;
-    auto key = std::make_pair((pix[i].y - y0 * s) / block, (pix[i].x - x0 * s) / block);
-    auto it = blocks.find(key);
-    if (it == blocks.end()) it = blocks.emplace(key, Eigen::VectorXd::Zero(np)).first;
-    it->second += wts[i] * res[i] * jac;
+    const size_t b = static_cast<size_t>(((pix[i].y - y0 * s) / block) * block_cols +
+                                         (pix[i].x - x0 * s) / block);
+    ws.block_used[b] = 1;
+    ws.block_grad[b] += wts[i] * res[i] * jac;
     ++n_used;
     const double w = param(nb) * rv + param(nb + 1);
     sum_l += pix[i].l;
@@ -578,12 +731,17 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
     out->status = DisparityStatus::kNoTexture;
     return false;
   }
-  Eigen::MatrixXd meat = Eigen::MatrixXd::Zero(np, np);
-  for (const auto& [key, g] : blocks) meat += g * g.transpose();
-  const double nblocks = static_cast<double>(blocks.size());
+  ParamMat meat = ParamMat::Zero(np, np);
+  int blocks_used = 0;
+  for (size_t b = 0; b < ws.block_grad.size(); ++b) {
+    if (!ws.block_used[b]) continue;
+    meat += ws.block_grad[b] * ws.block_grad[b].transpose();
+    ++blocks_used;
+  }
+  const double nblocks = static_cast<double>(blocks_used);
   const double correction = nblocks > 1 ? nblocks / (nblocks - 1) : 1.0;
-  const Eigen::MatrixXd hinv = hess.ldlt().solve(Eigen::MatrixXd::Identity(np, np));
-  const Eigen::MatrixXd cov = correction * hinv * meat * hinv;
+  const ParamMat hinv = hess.ldlt().solve(ParamMat::Identity(np, np));
+  const ParamMat cov = correction * hinv * meat * hinv;
   double var_d = cov(0, 0);
   if (!refined) {
     var_d = std::max(var_d, dense_scale * dense_scale * s * s / static_cast<double>(n_used));
@@ -607,28 +765,32 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
 
 FaceDisparity MeasureFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box,
                                    double min_disparity_px, double max_disparity_px,
-                                   const RoiDisparityOptions& o) {
+                                   const RoiDisparityOptions& o, RoiDisparityWorkspace* workspace) {
   FaceDisparity out;
   FaceRegionPlan plan;
   if (!PlanFaceRegion(pair.size(), box, min_disparity_px, max_disparity_px, o, &plan, &out)) {
     return out;
   }
-  const LevelImage lim =
-      FetchLevel(pair, Side::kLeft, plan.level, plan.left_roi, o.presmooth_sigma_px);
-  const LevelImage rim =
-      FetchLevel(pair, Side::kRight, plan.level, plan.right_roi, o.presmooth_sigma_px);
+  std::unique_ptr<RoiDisparityWorkspace> temporary;
+  if (workspace == nullptr)
+    workspace = (temporary = std::make_unique<RoiDisparityWorkspace>()).get();
+  RoiDisparityWorkspace::Buffers& ws = workspace->buffers();
+  const LevelImage lim = FetchLevelInto(pair, Side::kLeft, plan.level, plan.left_roi,
+                                        o.presmooth_sigma_px, &ws.fetch[0]);
+  const LevelImage rim = FetchLevelInto(pair, Side::kRight, plan.level, plan.right_roi,
+                                        o.presmooth_sigma_px, &ws.fetch[1]);
   double dc = 0.0;
-  if (!CoarseFaceMatch(plan, lim, rim, o, &dc, &out)) return out;
-  std::vector<DenseSample> samples;
+  if (!CoarseFaceMatch(plan, lim, rim, o, &dc, &out, workspace)) return out;
+  std::vector<DenseSample>& samples = ws.samples;
   int rel = 0;
-  if (!DenseFaceDisparities(plan, lim, rim, dc, o, &samples, &rel, &out)) return out;
+  if (!DenseFaceDisparities(plan, lim, rim, dc, o, &samples, &rel, &out, workspace)) return out;
   const int nb = samples.size() >= 80 && plan.hw >= 6 ? 6 : 3;
   double dense_scale = 0.0;
-  std::vector<char> inlier;
-  const std::vector<double> coef = RobustSurfaceFit(samples, nb, &dense_scale, &inlier);
+  const SurfaceVec c = RobustSurfaceFitEigen(samples, nb, &dense_scale, &ws.inlier, ws);
+  ws.coef.assign(c.data(), c.data() + c.size());
   out.spread_px = dense_scale * plan.scale;
-  RefineFaceDisparity(pair, box, plan, lim, rim, samples, inlier, coef, nb, rel, dc, dense_scale, o,
-                      &out);
+  RefineFaceDisparity(pair, box, plan, lim, rim, samples, ws.inlier, ws.coef, nb, rel, dc,
+                      dense_scale, o, &out, workspace);
   return out;
 }
 

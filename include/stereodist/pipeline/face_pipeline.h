@@ -17,6 +17,7 @@
 #include "stereodist/io/calibration.h"
 #include "stereodist/pipeline/sync.h"
 #include "stereodist/pipeline/tracker.h"
+#include "stereodist/stereo/face_motion.h"
 #include "stereodist/stereo/rectifier.h"
 #include "stereodist/stereo/roi_disparity.h"
 
@@ -221,6 +222,10 @@ class FacePipeline {
   std::vector<char> search_near_, measured_;
   std::vector<double> raw_depth_;
   cv::Mat rect_left_;
+  // Buffers reused pair to pair: every face's disparity, and the whole-face matching (sync's
+  // right-view motion, following faces).
+  RoiDisparityWorkspace disparity_ws_;
+  FaceMotionWorkspace motion_ws_;
   cv::Mat prev_detect_;  // the previous pair's detection image (for following faces)
   bool prev_detect_raw_ = false;
   // Sync state.

@@ -12,6 +12,7 @@
 // neighbouring pixels (JPEG blocks), times the residual's robust scale.
 #pragma once
 
+#include <memory>
 #include <opencv2/core.hpp>
 #include <string>
 
@@ -58,13 +59,34 @@ struct FaceMotion {
   }
 };
 
+// The buffers the matcher reuses from face to face and frame to frame: the reduced and
+// smoothed regions, their gradients, the per-pixel terms. They grow to the largest face seen
+// and stay, so that in steady state the matcher allocates nothing itself (the OpenCV filters it
+// calls, GaussianBlur, Sobel, matchTemplate, still allocate their own scratch). Results never
+// depend on it. Thread-bound: one per thread and caller; never used by two calls at once.
+class FaceMotionWorkspace {
+ public:
+  FaceMotionWorkspace();
+  ~FaceMotionWorkspace();
+  FaceMotionWorkspace(FaceMotionWorkspace&&) noexcept;
+  FaceMotionWorkspace& operator=(FaceMotionWorkspace&&) noexcept;
+
+  struct Buffers;  // defined in face_motion.cpp
+  Buffers& buffers() { return *buffers_; }
+
+ private:
+  std::unique_ptr<Buffers> buffers_;
+};
+
 // Matches the face in `box_prev` (px of `prev`) into `cur`; `shift_guess_px` is where it is
 // expected to have moved (e.g. the last motion), the search covers max_shift_frac of the box
 // around it. `prev` and `cur` are CV_8UC1 images in the same pixel coordinates (whole frames,
-// or frames of which only the region around the face is filled). Deterministic; thread-safe.
+// or frames of which only the region around the face is filled). Deterministic; thread-safe
+// (with a workspace: as the workspace). Without a workspace it uses a temporary one.
 FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur,
                                   const cv::Rect2d& box_prev, const cv::Point2d& shift_guess_px,
-                                  const FaceMotionOptions& options);
+                                  const FaceMotionOptions& options,
+                                  FaceMotionWorkspace* workspace = nullptr);
 
 // The full resolution pixels of `prev` and of `cur` that MatchFaceBetweenFrames reads for these
 // arguments (before clipping to the image; outside it the border is replicated): a caller that

@@ -19,6 +19,7 @@
 //     effect of the face centre's position uncertainty on a slanted face, plus a floor.
 #pragma once
 
+#include <memory>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
@@ -78,15 +79,37 @@ struct FaceDisparity {
   double confidence = 0.0;      // 0..1: zncc (clamped at 0) times sqrt(valid_fraction)
 };
 
+// The buffers the measurement reuses from face to face and pair to pair: the level images, the
+// cost volume, the dense samples and the fits' scratch (its matrices are fixed-size, on the
+// stack). They grow to the largest face seen and stay, so that in steady state the measurement
+// allocates nothing itself (the OpenCV filters it calls, GaussianBlur, boxFilter, matchTemplate,
+// still allocate their own scratch). Results never depend on it. Thread-bound: one per thread
+// (the pipeline owns one); it must not be used by two calls at once.
+class RoiDisparityWorkspace {
+ public:
+  RoiDisparityWorkspace();
+  ~RoiDisparityWorkspace();
+  RoiDisparityWorkspace(RoiDisparityWorkspace&&) noexcept;
+  RoiDisparityWorkspace& operator=(RoiDisparityWorkspace&&) noexcept;
+
+  struct Buffers;  // defined in roi_disparity.cpp
+  Buffers& buffers() { return *buffers_; }
+
+ private:
+  std::unique_ptr<Buffers> buffers_;
+};
+
 // Measures the disparity of the face in `box` (rectified left px) with the disparity searched
 // in [min_disparity_px, max_disparity_px]. Deterministic; thread-safe for distinct pairs.
 // Runs the five stages below in order; each returns false (with out->status set) when the face
-// cannot be measured.
+// cannot be measured. Without a workspace it uses a temporary one (allocating every call).
 FaceDisparity MeasureFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box,
                                    double min_disparity_px, double max_disparity_px,
-                                   const RoiDisparityOptions& options);
+                                   const RoiDisparityOptions& options,
+                                   RoiDisparityWorkspace* workspace = nullptr);
 
-// --- The stages, visible to the benchmark and the tests.
+// --- The stages, visible to the benchmark and the tests. A `workspace` is used as
+// MeasureFaceDisparity uses it (none: a temporary one).
 
 // Where a face is measured: the measuring scale and the level-pixel rectangles of both views.
 struct FaceRegionPlan {
@@ -143,14 +166,16 @@ LevelImage FetchLevel(const RectifiedPair& pair, Side side, int level, const cv:
 // Stage 2, coarse: ZNCC of the whole inner patch along the epipolar line. Sets *dc (level px)
 // and out->coarse_zncc; kNoMatch, kOutOfRange or kNoTexture when there is no clear peak.
 bool CoarseFaceMatch(const FaceRegionPlan& plan, const LevelImage& left, const LevelImage& right,
-                     const RoiDisparityOptions& options, double* dc, FaceDisparity* out);
+                     const RoiDisparityOptions& options, double* dc, FaceDisparity* out,
+                     RoiDisparityWorkspace* workspace = nullptr);
 
 // Stage 3, dense: per-pixel ZNCC in a window around the coarse disparity `dc`, left-right
 // checked, subpixel. Sets out->valid_fraction; kNoTexture when too few pixels pass. *rel gets
 // the relief searched (level px).
 bool DenseFaceDisparities(const FaceRegionPlan& plan, const LevelImage& left,
                           const LevelImage& right, double dc, const RoiDisparityOptions& options,
-                          std::vector<DenseSample>* samples, int* rel, FaceDisparity* out);
+                          std::vector<DenseSample>* samples, int* rel, FaceDisparity* out,
+                          RoiDisparityWorkspace* workspace = nullptr);
 
 // Tukey-IRLS fit of a disparity surface with `nb` (3 or 6) basis functions (1, x, y, x^2,
 // xy, y^2 of the normalised offsets) to dense samples: the coefficients (level px); *scale is
@@ -167,6 +192,6 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box,
                          const LevelImage& right, const std::vector<DenseSample>& samples,
                          const std::vector<char>& inlier, const std::vector<double>& coef, int nb,
                          int rel, double dc, double dense_scale, const RoiDisparityOptions& options,
-                         FaceDisparity* out);
+                         FaceDisparity* out, RoiDisparityWorkspace* workspace = nullptr);
 
 }  // namespace stereodist
