@@ -383,7 +383,8 @@ std::vector<std::optional<cv::Rect2d>> FacePipeline::FollowFaces(const cv::Mat& 
     const Track& t = tracks[i];
     if (t.missed != 0 || t.followed >= to.follow_frames) continue;
     const cv::Rect2d box = raw ? rectifier_->RawFromRectifiedBox(Side::kLeft, t.box) : t.box;
-    const FaceMotion fm = MatchFaceBetweenFrames(prev_detect_, img, box, t.velocity_px, mo);
+    const FaceMotion fm =
+        MatchFaceBetweenFrames(prev_detect_, img, box, t.velocity_px, mo, &motion_ws_);
     if (fm.status != FaceMotionStatus::kOk || fm.zncc < to.follow_min_zncc) continue;
     // The box through the matched similarity: x' = c + s (x - c) + t.
     const double s = fm.scale;
