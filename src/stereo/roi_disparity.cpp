@@ -6,6 +6,9 @@
 #include <opencv2/imgproc.hpp>
 #include <utility>
 #include <vector>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "image_buffer.h"
 
@@ -13,56 +16,90 @@ namespace stereodist {
 
 namespace {
 
-// Scratch of BoxSums: the rows' sums, the running column sums, one zero-padded row.
+// Scratch of BoxSums: the rows' sums (r zero rows above and below) and the running column sums.
 struct BoxScratch {
-  std::vector<double> rows, sum, padded;
+  std::vector<double> rows, sum;
 };
 
 // Unnormalised box sums over (2r+1)^2 windows of `src` (CV_32F) into `dst` (its size, CV_32F),
 // zero outside `src`; valid where the window is inside. Bit for bit what
-// cv::boxFilter(src, dst, CV_32F, (2r+1)^2, centre, false, BORDER_CONSTANT) gives, as it does it
-// for float (row sums, then running column sums, in double and in the same order: OpenCV 4.6's
-// RowSum and ColumnSum), without its filter engine's allocations per call.
+// cv::boxFilter(src, dst, CV_32F, (2r+1)^2, centre, false, BORDER_CONSTANT) gives, computed as it
+// does for float (OpenCV 4.6's RowSum and ColumnSum: row sums, then running column sums, in
+// double and in the same order), without its filter engine's allocations per call.
 void BoxSums(const cv::Mat& src, int r, const cv::Mat& dst, BoxScratch* scratch) {
   const int h = src.rows, w = src.cols, k = 2 * r + 1;
   const size_t ws = static_cast<size_t>(w);
-  std::vector<double>& rows = scratch->rows;  // h + 2r rows: r zero rows above and below
-  rows.assign(static_cast<size_t>(h + 2 * r) * ws, 0.0);
-  std::vector<double>& pad = scratch->padded;
-  pad.assign(ws + 2 * static_cast<size_t>(r), 0.0);
+  std::vector<double>& rows = scratch->rows;
+  if (rows.size() < static_cast<size_t>(h + 2 * r) * ws)
+    rows.resize(static_cast<size_t>(h + 2 * r) * ws);
+  double* const sums = rows.data();
+  std::fill(sums, sums + static_cast<size_t>(r) * ws, 0.0);
+  std::fill(sums + static_cast<size_t>(h + r) * ws, sums + static_cast<size_t>(h + 2 * r) * ws,
+            0.0);
   for (int y = 0; y < h; ++y) {
     const float* in = src.ptr<float>(y);
-    for (int x = 0; x < w; ++x) pad[static_cast<size_t>(x + r)] = in[x];
-    const double* p = pad.data();
-    double* d = rows.data() + static_cast<size_t>(y + r) * ws;
+    double* d = sums + static_cast<size_t>(y + r) * ws;
+    // The row padded with r zeros on each side, as OpenCV's border makes it.
+    auto at = [&](int j) {
+      const int x = j - r;
+      return x >= 0 && x < w ? static_cast<double>(in[x]) : 0.0;
+    };
     if (k == 3) {
-      for (int i = 0; i < w; ++i) d[i] = p[i] + p[i + 1] + p[i + 2];
+      for (int i = 0; i < w; ++i) d[i] = at(i) + at(i + 1) + at(i + 2);
     } else if (k == 5) {
-      for (int i = 0; i < w; ++i) d[i] = p[i] + p[i + 1] + p[i + 2] + p[i + 3] + p[i + 4];
-    } else {
+      for (int i = 0; i < w; ++i) d[i] = at(i) + at(i + 1) + at(i + 2) + at(i + 3) + at(i + 4);
+    } else if (w < 2 * k) {
       double acc = 0;
-      for (int i = 0; i < k; ++i) acc += p[i];
+      for (int i = 0; i < k; ++i) acc += at(i);
       d[0] = acc;
       for (int i = 0; i + 1 < w; ++i) {
-        acc += p[i + k] - p[i];
+        acc += at(i + k) - at(i);
+        d[i + 1] = acc;
+      }
+    } else {  // the same running sum, its zero terms written out
+      double acc = 0;
+      for (int i = 0; i < r; ++i) acc += 0.0;
+      for (int i = 0; i <= r; ++i) acc += static_cast<double>(in[i]);
+      d[0] = acc;
+      int i = 0;
+      for (; i < r; ++i) {
+        acc += static_cast<double>(in[i + r + 1]) - 0.0;
+        d[i + 1] = acc;
+      }
+      for (; i + r + 1 < w; ++i) {
+        acc += static_cast<double>(in[i + r + 1]) - static_cast<double>(in[i - r]);
+        d[i + 1] = acc;
+      }
+      for (; i + 1 < w; ++i) {
+        acc += 0.0 - static_cast<double>(in[i - r]);
         d[i + 1] = acc;
       }
     }
   }
-  std::vector<double>& sum = scratch->sum;
-  sum.assign(ws, 0.0);
+  std::vector<double>& sum_v = scratch->sum;
+  sum_v.assign(ws, 0.0);
+  double* const sum = sum_v.data();
   for (int j = 0; j < k - 1; ++j) {
-    const double* rj = rows.data() + static_cast<size_t>(j) * ws;
-    for (int x = 0; x < w; ++x) sum[static_cast<size_t>(x)] += rj[x];
+    const double* rj = sums + static_cast<size_t>(j) * ws;
+    for (int x = 0; x < w; ++x) sum[x] += rj[x];
   }
   for (int y = 0; y < h; ++y) {
-    const double* add = rows.data() + static_cast<size_t>(y + k - 1) * ws;
-    const double* sub = rows.data() + static_cast<size_t>(y) * ws;
+    const double* add = sums + static_cast<size_t>(y + k - 1) * ws;
+    const double* sub = sums + static_cast<size_t>(y) * ws;
     float* out = const_cast<float*>(dst.ptr<float>(y));
-    for (int x = 0; x < w; ++x) {
-      const double s0 = sum[static_cast<size_t>(x)] + add[x];
+    int x = 0;
+#if defined(__SSE2__)
+    // Two columns at a time: the same IEEE additions, subtractions and rounding to float.
+    for (; x + 2 <= w; x += 2) {
+      const __m128d s0 = _mm_add_pd(_mm_loadu_pd(sum + x), _mm_loadu_pd(add + x));
+      _mm_storel_pi(reinterpret_cast<__m64*>(out + x), _mm_cvtpd_ps(s0));
+      _mm_storeu_pd(sum + x, _mm_sub_pd(s0, _mm_loadu_pd(sub + x)));
+    }
+#endif
+    for (; x < w; ++x) {
+      const double s0 = sum[x] + add[x];
       out[x] = static_cast<float>(s0);
-      sum[static_cast<size_t>(x)] = s0 - sub[x];
+      sum[x] = s0 - sub[x];
     }
   }
 }
