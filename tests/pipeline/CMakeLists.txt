@@ -63,6 +63,17 @@ if(STEREODIST_BUILD_TESTS)
   gtest_discover_tests(run_stdout_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS cli TIMEOUT 120)
 endif()
 
+# Issue 13: allocations per pair in steady state (a counting allocator: its own executable).
+if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
+  add_executable(pipeline_allocation_test allocation_test.cpp)
+  target_link_libraries(pipeline_allocation_test PRIVATE stereodist_pipeline
+    GTest::gtest GTest::gtest_main)
+  target_compile_definitions(pipeline_allocation_test PRIVATE
+    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  gtest_discover_tests(pipeline_allocation_test DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS unit TIMEOUT 300 FIXTURES_REQUIRED "synth_faces;synth_sync")
+endif()
+
 # Issue 9 acceptance: free-running cameras (each view rendered at its own capture instant).
 if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   set(SYNC_FACES ${PROJECT_SOURCE_DIR}/tests/data/faces)
