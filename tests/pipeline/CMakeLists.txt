@@ -71,7 +71,7 @@ if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   target_compile_definitions(pipeline_allocation_test PRIVATE
     STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}")
   gtest_discover_tests(pipeline_allocation_test DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS unit TIMEOUT 300 FIXTURES_REQUIRED "synth_faces;synth_sync")
+    PROPERTIES LABELS unit TIMEOUT 300 FIXTURES_REQUIRED synth_faces)
 endif()
 
 # Issue 9 acceptance: free-running cameras (each view rendered at its own capture instant).

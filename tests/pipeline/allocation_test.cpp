@@ -164,10 +164,10 @@ TEST(PipelineAllocations, OneFaceSteadyStateIsBounded) {
 
 // The same with sync interpolate: the right view's motion matched every pair adds a whole-face
 // match (its GaussianBlur, matchTemplate and Sobel calls, ~130) and the rectifier's region
-// remaps. Measured 2026-12-18: median 512, max 640.
+// remaps. Measured 2026-12-18: median 465, max 645 (on sync_skew_p8, +8 ms skew: 511, 640).
 TEST(PipelineAllocations, SyncSteadyStateIsBounded) {
   REQUIRE_COUNTING();
-  const auto dir = testing::SynthSession("sync_skew_p8");
+  const auto dir = testing::SynthSession("one_face");
   REQUIRE_SESSION(dir);
   const Counts c = CountSession(dir, Options(SyncMode::kInterpolate), 20);
   std::printf(
