@@ -205,7 +205,8 @@ bool FacePipeline::MeasureRightMotion(const cv::Mat& raw_right, const cv::Rect2d
   if (cur_roi.area() <= 0 || prev_roi.area() <= 0) return false;
   FillRightView(raw_right, cur_roi, &right_cur_buf_, &right_cur_valid_);
   FillRightView(prev_right_raw_, prev_roi, &right_prev_buf_, &right_prev_valid_);
-  const FaceMotion fm = MatchFaceBetweenFrames(right_cur_buf_, right_prev_buf_, box_r, -guess, mo);
+  const FaceMotion fm =
+      MatchFaceBetweenFrames(right_cur_buf_, right_prev_buf_, box_r, -guess, mo, &motion_ws_);
   if (fm.status != FaceMotionStatus::kOk) return false;
   *shift = -fm.shift_px;
   *sigma_px = fm.shift_sigma_px;
@@ -249,11 +250,30 @@ bool FacePipeline::AlignRightView(const cv::Mat& raw_right, const Track& track, 
   const double f = -delta - i;
   const int r0 = std::max(src.y, -i), r1 = std::min(src.y + src.height, size.height - i - 1);
   if (r1 <= r0 || src.width <= 0) return false;
-  raw_right.copyTo(right_aligned_);
-  const cv::Range cols(src.x, src.x + src.width);
-  cv::addWeighted(raw_right(cv::Range(r0 + i, r1 + i), cols), 1.0 - f,
-                  raw_right(cv::Range(r0 + i + 1, r1 + i + 1), cols), f, 0.0,
-                  right_aligned_(cv::Range(r0, r1), cols));
+  // Only the raw pixels the disparity of this face reads are made (issue 9's speed: a copy of
+  // the whole frame per face was most of the alignment's cost): the shifted ones where they
+  // meet `src`, the frame's own elsewhere. The rest of the reused buffer is stale (scrambled
+  // in tests, so that a read outside shows).
+  FaceRegionPlan plan;
+  FaceDisparity unused;
+  if (!PlanFaceRegion(size, box, min_disparity_px_, max_disparity_px_, options_.disparity, &plan,
+                      &unused)) {
+    return false;  // measured as outside the image: nothing is read
+  }
+  const cv::Rect read = rectifier_->SourceRect(
+      Side::kRight, MeasuredRegion(plan, Side::kRight, options_.disparity) & image, 2);
+  if (read.area() <= 0) return false;
+  right_aligned_.create(size, raw_right.type());  // allocated once
+  if (scramble_undecoded_) right_aligned_.setTo(cv::Scalar((pair_index_ % 2) ? 255 : 0));
+  raw_right(read).copyTo(right_aligned_(read));
+  const cv::Rect shifted = cv::Rect(src.x, r0, src.width, r1 - r0) & read;
+  if (shifted.area() > 0) {
+    const cv::Range cols(shifted.x, shifted.x + shifted.width);
+    const int s0 = shifted.y, s1 = shifted.y + shifted.height;
+    cv::addWeighted(raw_right(cv::Range(s0 + i, s1 + i), cols), 1.0 - f,
+                    raw_right(cv::Range(s0 + i + 1, s1 + i + 1), cols), f, 0.0,
+                    right_aligned_(cv::Range(s0, s1), cols));
+  }
   return true;
 }
 
@@ -340,7 +360,6 @@ Status FacePipeline::DecodeRightRows(const EncodedImage& image,
   // the entropy decoding of a row, which cannot be skipped, is most of its cost.
   const cv::Size size = rectifier_->image_size();
   const RoiDisparityOptions& o = options_.disparity;
-  const double sigma = o.presmooth_sigma_px;
   right_rows_.clear();
   for (size_t idx : to_measure) {
     FaceRegionPlan plan;
@@ -349,15 +368,8 @@ Status FacePipeline::DecodeRightRows(const EncodedImage& image,
                         &plan, &unused)) {
       continue;  // measured as outside the image: nothing read
     }
-    const int s = plan.scale;
-    const int pad = (sigma > 0 ? static_cast<int>(std::ceil(3.0 * sigma)) : 0) + (s > 1 ? 3 : 0);
-    int top = (plan.right_roi.y - pad) * s;
-    int bottom = (plan.right_roi.y + plan.right_roi.height + pad) * s;
-    if (s > 1) {
-      const int pad_full = static_cast<int>(std::ceil(3.0 * sigma * s));
-      top = std::min(top, plan.y0 * s - 2 - pad_full);
-      bottom = std::max(bottom, plan.y1 * s + 3 + pad_full);
-    }
+    const cv::Rect read = MeasuredRegion(plan, Side::kRight, o);
+    const int top = read.y, bottom = read.y + read.height;
     const int margin = 2;
     const cv::Rect src = rectifier_->SourceRect(
         Side::kRight, cv::Rect(0, top - margin, size.width, bottom - top + 2 * margin), 1);
@@ -406,7 +418,8 @@ std::vector<std::optional<cv::Rect2d>> FacePipeline::FollowFaces() {
     const FaceMatchFootprint fp = MatchFootprint(box, t.velocity_px, mo);
     prev.Ensure(fp.prev);
     cur.Ensure(fp.cur);
-    const FaceMotion fm = MatchFaceBetweenFrames(prev.image(), cur.image(), box, t.velocity_px, mo);
+    const FaceMotion fm =
+        MatchFaceBetweenFrames(prev.image(), cur.image(), box, t.velocity_px, mo, &motion_ws_);
     if (fm.status != FaceMotionStatus::kOk || fm.zncc < to.follow_min_zncc) continue;
     // The box through the matched similarity: x' = c + s (x - c) + t.
     const double s = fm.scale;
@@ -576,7 +589,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     }
     const int64_t align_cpu_ns = ThreadCpuNs() - align_c0;  // sync's, not the disparity's
     FaceDisparity fd = MeasureFaceDisparity(aligned ? *aligned : view, track.box, min_disparity_px_,
-                                            max_disparity_px_, options_.disparity);
+                                            max_disparity_px_, options_.disparity, &disparity_ws_);
     fd.disparity_px += align_dx_px;  // the shift moved the right view sideways by this too
     disparity_ns += MonotonicNowNs() - ta;
     disparity_cpu_ns += ThreadCpuNs() - ca - align_cpu_ns;

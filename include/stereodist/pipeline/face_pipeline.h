@@ -17,6 +17,7 @@
 #include "stereodist/io/calibration.h"
 #include "stereodist/pipeline/sync.h"
 #include "stereodist/pipeline/tracker.h"
+#include "stereodist/stereo/face_motion.h"
 #include "stereodist/stereo/rectifier.h"
 #include "stereodist/stereo/roi_disparity.h"
 
@@ -146,8 +147,9 @@ class FacePipeline {
   // Tests: the left view's pixels that were not rectified are overwritten with a pattern every
   // pair, so that a read of a region that was not rectified changes the result.
   void set_scramble_unrectified_left(bool scramble);
-  // Tests: the rows of a partially decoded right frame that were not decoded are overwritten
-  // with a pattern every pair, so that a read outside the decoded rows changes the result.
+  // Tests: the rows of a partially decoded right frame that were not decoded, and (sync) the
+  // pixels of the vertically aligned right frame that were not made, are overwritten with a
+  // pattern every pair, so that a read outside what was provided changes the result.
   void set_scramble_undecoded_rows(bool scramble) { scramble_undecoded_ = scramble; }
   // The last pair's partially decoded right frame (raw px) and its rows that were decoded.
   const cv::Mat& right_decoded() const { return right_decoded_; }
@@ -248,6 +250,10 @@ class FacePipeline {
   int cur_left_ = 0;             // left_views_[cur_left_] is this pair's
   bool have_prev_left_ = false;  // the other one holds the last pair's frame
   cv::Mat quarter_scratch_;      // the raw left frame at 1/4 scale (motion search)
+  // Buffers reused pair to pair: every face's disparity, and the whole-face matching (sync's
+  // right-view motion, following faces).
+  RoiDisparityWorkspace disparity_ws_;
+  FaceMotionWorkspace motion_ws_;
   // Sync state.
   SkewSmoother skew_;
   TimeOffsetEstimator offset_;
@@ -263,7 +269,9 @@ class FacePipeline {
   // rectangles of each that are filled.
   cv::Mat right_cur_buf_, right_prev_buf_;
   std::vector<cv::Rect> right_cur_valid_, right_prev_valid_;
-  cv::Mat right_aligned_;  // the right frame shifted vertically around one face
+  // The right frame shifted vertically around one face: reused, and made only in the raw
+  // pixels that face's disparity reads (MeasuredRegion through the rectification).
+  cv::Mat right_aligned_;
   std::optional<Pending> pending_;
   std::vector<FrameResult> ready_;
 };
