@@ -88,11 +88,6 @@ namespace fs = std::filesystem;
   if (!STEREODIST_COUNTING_ALLOCATOR) {                                                \
     GTEST_SKIP() << "sanitizer build: the sanitizer's allocator cannot be interposed"; \
   }
-#define REQUIRE_SESSION(dir)                                                      \
-  if (!fs::exists((dir) / "index.csv")) {                                         \
-    GTEST_SKIP() << (dir) << " was not rendered (run ctest: the synth fixtures)"; \
-  }
-
 // Allocations on this thread while `f` runs.
 template <typename F>
 uint64_t CountAllocations(F&& f) {
