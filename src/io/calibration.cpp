@@ -139,12 +139,12 @@ Status CheckRotation(const std::string& file, const char* key, const cv::Mat& m)
 Result<StereoCalibration> LoadCalibrationKeys(const cv::FileStorage& fs, const std::string& file);
 
 // OpenCV 4.6's YAML parser does not return on some damaged files (found by the calibration
-// fuzzer: brackets nested 40 deep, a broken document header; minutes, or for ever, on a
-// 75-byte file). So a calibration is first checked to be well-formed by yaml-cpp (YAML 1.2,
-// which has a nesting guard; OpenCV's "%YAML:1.0" header is its own spelling, read as a
-// comment), nested at most kMaxNesting deep (a calibration nests 1 deep) and of a plausible
-// size; only then is it read with cv::FileStorage. An XML file (first character '<') is
-// checked for size and nesting only.
+// fuzzer: brackets nested 40 deep, a broken document header, a damaged second document;
+// minutes, or for ever, on a 75-byte file). So a calibration is first checked to be one
+// well-formed YAML document by yaml-cpp (YAML 1.2, which has a nesting guard; OpenCV's
+// "%YAML:1.0" header is its own spelling, read as a comment), nested at most kMaxNesting deep
+// (a calibration nests 1 deep) and of a plausible size; only then is it read with
+// cv::FileStorage. An XML file (first character '<') is checked for size and nesting only.
 constexpr int kMaxNesting = 16;
 constexpr size_t kMaxCalibrationBytes = 16u << 20;
 
@@ -170,7 +170,12 @@ Status CheckParsable(const std::string& file, const std::string& text) {
   std::string yaml = text;
   if (yaml.rfind("%YAML:", 0) == 0) yaml[0] = '#';
   try {
-    (void)YAML::Load(yaml);
+    // Every document: OpenCV reads past the first (and hung on a damaged later one).
+    const size_t documents = YAML::LoadAll(yaml).size();
+    if (documents > 1) {
+      return MakeError(ErrorCode::kCorrupt, file + ": holds " + std::to_string(documents) +
+                                                " YAML documents; a calibration file is one");
+    }
   } catch (const YAML::Exception& e) {
     return MakeError(ErrorCode::kCorrupt, file + ": line " + std::to_string(e.mark.line + 1) +
                                               ": not well-formed YAML: " + MessageText(e.msg, 120));
