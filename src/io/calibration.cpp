@@ -169,13 +169,22 @@ Status CheckParsable(const std::string& file, const std::string& text) {
   if (first != std::string::npos && text[first] == '<') return OkStatus();  // XML
   std::string yaml = text;
   if (yaml.rfind("%YAML:", 0) == 0) yaml[0] = '#';
+  // One document: OpenCV reads past the first (and hung on a damaged second one), and
+  // yaml-cpp's loader of every document does not return on some inputs either (the fuzzer's
+  // fourth run), so document markers are counted in the text and yaml-cpp reads the first.
+  int documents = 0;
+  for (size_t at = 0; at != std::string::npos && at < yaml.size();) {
+    if (yaml.compare(at, 3, "---") == 0 || yaml.compare(at, 3, "...") == 0) ++documents;
+    at = yaml.find('\n', at);
+    if (at != std::string::npos) ++at;
+  }
+  if (documents > 1) {
+    return MakeError(ErrorCode::kCorrupt, file + ": holds " + std::to_string(documents) +
+                                              " YAML document markers ('---', '...'); a "
+                                              "calibration file is one document");
+  }
   try {
-    // Every document: OpenCV reads past the first (and hung on a damaged later one).
-    const size_t documents = YAML::LoadAll(yaml).size();
-    if (documents > 1) {
-      return MakeError(ErrorCode::kCorrupt, file + ": holds " + std::to_string(documents) +
-                                                " YAML documents; a calibration file is one");
-    }
+    (void)YAML::Load(yaml);
   } catch (const YAML::Exception& e) {
     return MakeError(ErrorCode::kCorrupt, file + ": line " + std::to_string(e.mark.line + 1) +
                                               ": not well-formed YAML: " + MessageText(e.msg, 120));
