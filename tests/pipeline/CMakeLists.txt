@@ -16,7 +16,7 @@ if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   add_test(NAME synth_faces_two
     COMMAND ${STEREODIST_FIXTURE_SYNTH} faces --out ${SYNTH_DIR}/two_faces --frames 90 --faces 2 --seed 8 --force)
   set_tests_properties(synth_faces_one synth_faces_two PROPERTIES
-    FIXTURES_SETUP synth_faces LABELS fixture TIMEOUT 600)
+    FIXTURES_SETUP "synth_faces;synth_all" LABELS fixture TIMEOUT 600)
 
   add_executable(pipeline_accuracy_test accuracy_test.cpp)
   target_link_libraries(pipeline_accuracy_test PRIVATE stereodist_pipeline
@@ -64,6 +64,8 @@ if(STEREODIST_BUILD_TESTS)
 endif()
 
 # Issue 13: the left frame rectified only where read measures as the whole frame (same JSONL).
+# It reads the face and the sync sessions: one fixture name for both (synth_all), since
+# gtest_discover_tests passes a property's value as one word.
 if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   add_executable(pipeline_partial_rectify_test partial_rectify_test.cpp)
   target_link_libraries(pipeline_partial_rectify_test PRIVATE stereodist_pipeline
@@ -71,7 +73,7 @@ if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   target_compile_definitions(pipeline_partial_rectify_test PRIVATE
     STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}")
   gtest_discover_tests(pipeline_partial_rectify_test DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS accuracy TIMEOUT 300 FIXTURES_REQUIRED "synth_faces;synth_sync")
+    PROPERTIES LABELS accuracy TIMEOUT 300 FIXTURES_REQUIRED synth_all)
 endif()
 
 # Issue 13: allocations per pair in steady state (a counting allocator: its own executable).
@@ -113,7 +115,7 @@ if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
     --skew-ms -8 --rolling-shutter-ms 20 --exposure-ms 4 --face ${SYNC_FACES}/grace_hopper.jpg)
   set_tests_properties(synth_sync_skew0 synth_sync_skew_p8 synth_sync_skew_m8 synth_sync_skew_p16
     synth_sync_drift synth_sync_offset8 synth_sync_rolling PROPERTIES
-    FIXTURES_SETUP synth_sync LABELS fixture TIMEOUT 600)
+    FIXTURES_SETUP "synth_sync;synth_all" LABELS fixture TIMEOUT 600)
 
   add_executable(pipeline_sync_test sync_accuracy_test.cpp sync_test.cpp)
   target_link_libraries(pipeline_sync_test PRIVATE stereodist_pipeline
