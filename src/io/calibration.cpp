@@ -165,6 +165,27 @@ Status CheckParsable(const std::string& file, const std::string& text) {
       --depth;
     }
   }
+  // A calibration is text: no control characters (OpenCV's parser hung on a header line with
+  // one in it), and OpenCV's own header line holds nothing else.
+  int line = 1;
+  for (const char ch : text) {
+    const auto c = static_cast<unsigned char>(ch);
+    if (c == '\n') ++line;
+    if ((c < 0x20 && c != '\n' && c != '\r' && c != '\t') || c == 0x7f) {
+      return MakeError(ErrorCode::kCorrupt,
+                       file + ": line " + std::to_string(line) + ": control character " +
+                           MessageText(std::string(1, ch)) + ": not a text file");
+    }
+  }
+  if (text.rfind("%YAML", 0) == 0) {
+    const std::string header = text.substr(0, text.find('\n'));
+    if (header.find_first_not_of(" \t\r", 9) != std::string::npos ||
+        !(header.rfind("%YAML:1.", 0) == 0 || header.rfind("%YAML 1.", 0) == 0) ||
+        header.size() < 9 || !std::isdigit(static_cast<unsigned char>(header[8]))) {
+      return MakeError(ErrorCode::kCorrupt,
+                       file + ": line 1: the header must be %YAML:1.0 and nothing else");
+    }
+  }
   const size_t first = text.find_first_not_of(" \t\r\n");
   if (first != std::string::npos && text[first] == '<') return OkStatus();  // XML
   std::string yaml = text;

@@ -200,7 +200,9 @@ TEST(Calibration, FilesThatOpenCvCannotParseInTimeAreRefused) {
       "%YAML:1.0\n---\n" + std::string(40, '[') + "\n",
       "%YAML:1.0\n-----------------opencv-matrix\n2 D--: !!opencv-matrix\n2 D2 iol:$s",
       "%YAML:1.0\n---\nimage_width: [ 640\n",
-      "%YAML:1.0\n---\nimage_width: 640\n---\nimage_height: 480\n"};
+      "%YAML:1.0\n---\nimage_width: 640\n---\nimage_height: 480\n",
+      "%YAML:1.0\x1a---ncv-\n   rows: 1\n 99e-_heig0000000000\n",
+      "%YAML:1.0 ---\nimage_width: 640\n"};
   for (const std::string& text : cases) {
     ASSERT_TRUE(WriteFileAtomic(d / "h.yaml", text, true));
     auto r = LoadCalibration(d / "h.yaml");
