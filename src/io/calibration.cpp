@@ -195,7 +195,19 @@ Status CheckParsable(const std::string& file, const std::string& text) {
   // fourth run), so document markers are counted in the text and yaml-cpp reads the first.
   int documents = 0;
   for (size_t at = 0; at != std::string::npos && at < yaml.size();) {
-    if (yaml.compare(at, 3, "---") == 0 || yaml.compare(at, 3, "...") == 0) ++documents;
+    if (yaml.compare(at, 3, "---") == 0 || yaml.compare(at, 3, "...") == 0) {
+      ++documents;
+      // OpenCV writes the marker alone on its line and hung on "---@image: 640".
+      const size_t end = std::min(yaml.find('\n', at), yaml.size());
+      const size_t rest = yaml.find_first_not_of(" \t\r", at + 3);
+      if (rest < end) {
+        const int marker_line =
+            1 + static_cast<int>(std::count(yaml.begin(), yaml.begin() + at, '\n'));
+        return MakeError(ErrorCode::kCorrupt,
+                         file + ": line " + std::to_string(marker_line) +
+                             ": a document marker must stand alone on its line");
+      }
+    }
     at = yaml.find('\n', at);
     if (at != std::string::npos) ++at;
   }

@@ -202,7 +202,8 @@ TEST(Calibration, FilesThatOpenCvCannotParseInTimeAreRefused) {
       "%YAML:1.0\n---\nimage_width: [ 640\n",
       "%YAML:1.0\n---\nimage_width: 640\n---\nimage_height: 480\n",
       "%YAML:1.0\x1a---ncv-\n   rows: 1\n 99e-_heig0000000000\n",
-      "%YAML:1.0 ---\nimage_width: 640\n"};
+      "%YAML:1.0 ---\nimage_width: 640\n",
+      "%YAML:1.0\n---@image: 640\ni-/-e_height: 480\nunits: m\nM1: ! cols:s:+ 3\n   col"};
   for (const std::string& text : cases) {
     ASSERT_TRUE(WriteFileAtomic(d / "h.yaml", text, true));
     auto r = LoadCalibration(d / "h.yaml");
