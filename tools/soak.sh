@@ -81,11 +81,14 @@ for _ in $(seq 50); do
 done
 [ -n "$pid" ] || { echo "tools/soak.sh: stereodist did not start; see $out/stderr.log" >&2; exit 1; }
 
-echo "elapsed_s,rss_kb,fds,threads,cpu_s,written_bytes" > "$samples"
+# RSS split (kernel 4.5+): anonymous memory (the heap, the frame pool) and file-backed pages
+# (shared libraries' code as it is first run, mapped driver buffers), to tell a leak from pages
+# of code that a rare path (a reopen) touches for the first time.
+echo "elapsed_s,rss_kb,fds,threads,cpu_s,written_bytes,rss_anon_kb,rss_file_kb" > "$samples"
 start=$(date +%s)
 end=$(( start + minutes * 60 ))
 sample() {
-  local now rss fds thr cpu wchar
+  local now rss fds thr cpu wchar anon file
   now=$(( $(date +%s) - start ))
   [ -r "/proc/$pid/statm" ] || return 1
   rss=$(( $(awk '{print $2}' "/proc/$pid/statm") * page_kb ))
@@ -94,7 +97,9 @@ sample() {
   # utime and stime are fields 14 and 15; the command name (field 2) has no spaces here.
   cpu=$(awk -v hz="$hz" '{printf "%.1f", ($14 + $15) / hz}' "/proc/$pid/stat")
   wchar=$(awk '/^wchar:/{print $2}' "/proc/$pid/io" 2> /dev/null || echo 0)
-  echo "$now,$rss,$fds,$thr,$cpu,$wchar" >> "$samples"
+  anon=$(awk '/^RssAnon:/{print $2}' "/proc/$pid/status")
+  file=$(awk '/^RssFile:/{print $2}' "/proc/$pid/status")
+  echo "$now,$rss,$fds,$thr,$cpu,$wchar,${anon:-0},${file:-0}" >> "$samples"
 }
 unplugger=""
 unplugs_file="$out/unplugs"
@@ -145,7 +150,8 @@ run_status=$(sed -n '$p' "$out/stderr.log" 2> /dev/null || true)
 
 summary=$(awk -F, -v minutes="$minutes" -v alive="$alive" '
   NR == 1 { next }
-  { t[NR] = $1; rss[NR] = $2; fd[NR] = $3; thr[NR] = $4; cpu[NR] = $5; n = NR }
+  { t[NR] = $1; rss[NR] = $2; fd[NR] = $3; thr[NR] = $4; cpu[NR] = $5; an[NR] = $7; fi[NR] = $8
+    n = NR }
   END {
     # The reference: the end of the first minute of work, i.e. the first sample after 60 s of
     # CPU time (on a busy machine wall time says little), else the first at or after 60 s.
@@ -161,6 +167,8 @@ summary=$(awk -F, -v minutes="$minutes" -v alive="$alive" '
       t[n], n - 1, t[ref], rss[2], rss[ref], rss[n]
     printf "rss_peak_after_1min_kb %d\nrss_growth_after_1min_kb %d\nrss_peak_growth_after_1min_kb %d\n", \
       peak, rss[n] - rss[ref], peak - rss[ref]
+    printf "rss_anon_growth_after_1min_kb %d\nrss_file_growth_after_1min_kb %d\n", \
+      an[n] - an[ref], fi[n] - fi[ref]
     # A frame file being read can be open at a sample: compare the lowest count of three
     # samples at one minute with the lowest of the last three.
     a = 1e9; b = 1e9

@@ -1,5 +1,6 @@
 #include "stereodist/capture/frame_decoder.h"
 
+#include <cstring>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -66,6 +67,7 @@ Status DecodeJpegInPlace(Frame* frame, const DecodeOptions& options) {
     if (!header) return MakeError(ErrorCode::kCorrupt, "MJPEG frame: " + header.error().message);
     if (Status s = CheckSize(header->width, header->height, options); !s) return s;
   }
+  if (options.pool && frame->gray.empty()) frame->gray.allocator = options.pool;
   // Gray is the Y plane (JCS_GRAYSCALE) with or without colour, so what is measured does not
   // depend on whether colour was asked for (cv::imdecode(IMREAD_GRAYSCALE) gave the same).
   if (Status s = dec.DecodeGray(bytes, &frame->gray); !s) {
@@ -139,7 +141,8 @@ Status DecodeDeferredRows(const EncodedImage& image, std::span<const cv::Range> 
     case EncodedImage::Kind::kYuyv: {
       const int w = image.width, h = image.height;
       if (w <= 0 || h <= 0 || image.stride < static_cast<size_t>(w) * 2 ||
-          image.bytes.size() < image.stride * (h - 1) + static_cast<size_t>(w) * 2) {
+          image.packed.type() != CV_8UC1 || image.packed.rows != h ||
+          static_cast<size_t>(image.packed.cols) != image.stride || !image.packed.isContinuous()) {
         return MakeError(ErrorCode::kCorrupt, "short YUYV frame");
       }
       int prev_end = 0;
@@ -153,7 +156,7 @@ Status DecodeDeferredRows(const EncodedImage& image, std::span<const cv::Range> 
       full->create(h, w, CV_8UC1);
       for (const cv::Range& r : rows) {
         for (int y = r.start; y < r.end; ++y) {
-          const uint8_t* src = image.bytes.data() + image.stride * static_cast<size_t>(y);
+          const uint8_t* src = image.packed.ptr<uint8_t>(y);
           uint8_t* dst = full->ptr<uint8_t>(y);
           for (int x = 0; x < w; ++x) dst[x] = src[2 * x];  // Y0 U Y1 V: every other byte
         }
@@ -208,7 +211,13 @@ Result<Frame> DeferFrame(const V4l2DeviceFormat& format, const uint8_t* data, si
   frame.pixel_format = format.pixel_format.ToString();
   EncodedImage& e = frame.deferred;
   e.kind = EncodedImage::Kind::kYuyv;
-  e.bytes.assign(data, data + stride * (h - 1) + min_stride);
+  if (options.pool) {
+    CreateFromPool(options.pool, h, static_cast<int>(stride), CV_8UC1, &e.packed);
+  } else {
+    e.packed.create(h, static_cast<int>(stride), CV_8UC1);
+  }
+  // The last row's padding need not be in the buffer.
+  std::memcpy(e.packed.data, data, stride * (h - 1) + min_stride);
   e.width = w;
   e.height = h;
   e.stride = stride;
@@ -250,6 +259,7 @@ Result<Frame> DecodeFrame(const V4l2DeviceFormat& format, const uint8_t* data, s
   }
   try {
     uint8_t* p = const_cast<uint8_t*>(data);  // cv::Mat wants non-const; only read here
+    if (options.pool) CreateFromPool(options.pool, h, w, CV_8UC1, &frame.gray);
     if (fourcc == V4L2_PIX_FMT_YUYV) {
       cv::Mat yuyv(h, w, CV_8UC2, p, stride);
       cv::extractChannel(yuyv, frame.gray, 0);

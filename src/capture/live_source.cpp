@@ -363,6 +363,7 @@ class LiveSource final : public FrameSource {
         } else {
           DecodeOptions d;
           d.want_color = options_.want_color;
+          d.pool = &FramePool::Shared();
           auto decoded = defer ? DeferFrame(format_[side], buf.data, buf.bytes_used, d)
                                : DecodeFrame(format_[side], buf.data, buf.bytes_used, d);
           if (!decoded) {
@@ -400,6 +401,7 @@ class LiveSource final : public FrameSource {
       DecodeOptions d;
       d.want_color = options_.want_color;
       d.keep_stored = options_.keep_stored;
+      d.pool = &FramePool::Shared();
       // A frame of another size than negotiated never reaches the pipeline (which would end
       // the run on it): checked from the JPEG header, skipped and counted.
       d.expected_width = static_cast<int>(format_[side].width);

@@ -1,7 +1,9 @@
-// Fuzzes DecodeFrame (MJPEG, YUYV, GREY), the one decoder live capture and replay share.
+// Fuzzes DecodeFrame (MJPEG, YUYV, GREY), the one decoder live capture and replay share, and
+// the deferred path (DeferFrame, then DecodeDeferredInPlace) against it.
 // Input: byte 0 the format (0 MJPG, 1 YUYV, 2 GREY, others: an unsupported fourcc), bytes 1-2
 // and 3-4 width and height (little-endian, 1..4096), bytes 5-6 extra bytes per line, byte 7
-// option bits (1 colour, 2 keep the stored bytes), then the frame.
+// option bits (1 colour, 2 keep the stored bytes, 4 images from the capture's frame pool,
+// 8 also decode deferred), then the frame.
 #include <linux/videodev2.h>
 
 #include <cstdint>
@@ -35,6 +37,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   stereodist::DecodeOptions options;
   options.want_color = data[7] & 1;
   options.keep_stored = data[7] & 2;
+  if (data[7] & 4) options.pool = &stereodist::FramePool::Shared();
 
   auto frame = stereodist::DecodeFrame(format, data + kHeader, size - kHeader, options);
   if (!frame) {
@@ -52,6 +55,16 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (options.keep_stored) {
     STEREODIST_FUZZ_CHECK(!frame->stored.empty() && !frame->stored_ext.empty(),
                           "stored bytes kept");
+  }
+  if (data[7] & 8) {
+    // What decodes in full decodes deferred, to the same pixels.
+    auto deferred = stereodist::DeferFrame(format, data + kHeader, size - kHeader, options);
+    STEREODIST_FUZZ_CHECK(deferred.has_value(), "a frame that decodes can be deferred");
+    const stereodist::Status s = stereodist::DecodeDeferredInPlace(&*deferred);
+    STEREODIST_FUZZ_CHECK(s.has_value(), "a deferred frame decodes as the full decode did");
+    STEREODIST_FUZZ_CHECK(deferred->gray.size() == expected &&
+                              cv::norm(deferred->gray, frame->gray, cv::NORM_INF) == 0,
+                          "deferred decode gives the full decode's pixels");
   }
   return 0;
 }

@@ -15,7 +15,9 @@ namespace stereodist {
 struct EncodedImage {
   enum class Kind { kNone, kJpeg, kYuyv };
   Kind kind = Kind::kNone;
-  std::vector<uint8_t> bytes;  // a JPEG as delivered, or packed YUYV rows
+  std::vector<uint8_t> bytes;  // kJpeg: the JPEG as delivered
+  cv::Mat packed;              // kYuyv: the packed rows as delivered, height x stride bytes
+                               // (CV_8UC1; the last row may hold only width * 2 of them)
   int width = 0;               // px, of the grey image (checked from the JPEG header)
   int height = 0;              // px
   size_t stride = 0;           // bytes per YUYV row (kYuyv only)

@@ -9,6 +9,7 @@
 
 #include "stereodist/base/result.h"
 #include "stereodist/capture/frame.h"
+#include "stereodist/capture/frame_pool.h"
 #include "stereodist/capture/v4l2_format.h"
 
 namespace stereodist {
@@ -21,6 +22,10 @@ struct DecodeOptions {
   // them from the format.
   int expected_width = 0;
   int expected_height = 0;
+  // Where the frame-sized images (grey, a deferred YUYV frame's rows) get their memory: a
+  // capture thread passes FramePool::Shared() so that frames reuse blocks instead of
+  // allocating (frame_pool.h); null: OpenCV's allocator.
+  FramePool* pool = nullptr;
 };
 
 // True if `error` (from DecodeFrame, DecodeJpegInPlace or DecodeStoredInPlace) is a frame of
