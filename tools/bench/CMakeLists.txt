@@ -22,3 +22,9 @@ target_link_libraries(stereodist-bench-depthmap PRIVATE stereodist_depthmap ster
 target_compile_definitions(stereodist-bench-depthmap PRIVATE
   STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # --- end depth map benchmark ---
+
+# --- error terms: each face's disparity error split into what its sigma models (issue 9) ---
+add_executable(stereodist-error-terms error_terms.cpp)
+target_link_libraries(stereodist-error-terms PRIVATE stereodist_pipeline stereodist_capture
+  stereodist_io stereodist_base CLI11::CLI11)
+# --- end error terms ---
