@@ -3,11 +3,11 @@
 // each term's calibration can be checked on sequences other than the test fixtures (README,
 // sync: why the default sync.mode stays off). Prints numbers; asserts nothing.
 //
-//   stereodist-error-terms --sync interpolate SESSION... [--per-face]
+//   stereodist-error-terms --sync interpolate SESSION... [--per-face] [--filter]
 //
 // Per session: faces found, median / 95th pct of |dZ|/Z and the share within 2 sigma (as the
-// accuracy tests compute them, unrounded), median and rms of |error| / sigma (0.67 and 1 for a
-// calibrated Gaussian sigma), and per term:
+// accuracy tests compute them, unrounded, from the depth and its sigma: filtered with --filter),
+// median and rms of |error| / sigma (0.67 and 1 for a calibrated Gaussian sigma), and per term:
 //  - centre: the face centre point's offset from the truth's (the box's offset, px, in box
 //    widths) times the disparity slopes, against sigma_centre = center_sigma_frac * box width *
 //    |slope|;
@@ -133,13 +133,16 @@ int main(int argc, char** argv) {
   std::vector<std::string> sessions;
   std::string sync_mode = "off";
   bool per_face = false;
+  bool filter = false;
   app.add_option("sessions", sessions, "Rendered sessions (stereodist-synth faces)")->required();
   app.add_option("--sync", sync_mode, "sync.mode: off, extrapolate or interpolate");
   app.add_flag("--per-face", per_face, "Print every face's terms too");
+  app.add_flag("--filter", filter, "Temporal depth filter on (depth and sigma filtered)");
   CLI11_PARSE(app, argc, argv);
   sd::PipelineOptions po;
   po.detect.min_face_px = 0;  // as `stereodist run` and the accuracy tests: from the depth range
   po.detect.max_face_px = 0;
+  po.filter.enabled = filter;
   if (auto m = sd::ParseSyncMode(sync_mode)) {
     po.sync.mode = *m;
   } else {
