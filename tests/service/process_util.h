@@ -14,6 +14,8 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -145,13 +147,40 @@ class NotifySocket {
     ok_ = ::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof(a)) == 0;
     timeval tv{0, 50000};
     ::setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+    // The kernel stamps each datagram as it is queued: on a loaded machine this reader may
+    // run late and take two messages at once, which must not look like two sent at once.
+    const int on = 1;
+    ::setsockopt(fd_, SOL_SOCKET, SO_TIMESTAMPNS, &on, sizeof(on));
     reader_ = std::thread([this] {
       char buf[4096];
+      alignas(cmsghdr) char control[CMSG_SPACE(sizeof(timespec))];
       while (!quit_) {
-        const ssize_t n = ::recv(fd_, buf, sizeof(buf), 0);
+        iovec iov{buf, sizeof(buf)};
+        msghdr msg{};
+        msg.msg_iov = &iov;
+        msg.msg_iovlen = 1;
+        msg.msg_control = control;
+        msg.msg_controllen = sizeof(control);
+        const ssize_t n = ::recvmsg(fd_, &msg, 0);
         if (n <= 0) continue;
+        auto at = std::chrono::steady_clock::now();
+        for (cmsghdr* c = CMSG_FIRSTHDR(&msg); c; c = CMSG_NXTHDR(&msg, c)) {
+          if (c->cmsg_level == SOL_SOCKET && c->cmsg_type == SCM_TIMESTAMPNS) {
+            timespec queued{};
+            std::memcpy(&queued, CMSG_DATA(c), sizeof(queued));
+            // CLOCK_REALTIME: moved onto the steady clock by how long ago it was.
+            const auto ago = std::chrono::system_clock::now() -
+                             std::chrono::system_clock::time_point(
+                                 std::chrono::duration_cast<std::chrono::system_clock::duration>(
+                                     std::chrono::seconds(queued.tv_sec) +
+                                     std::chrono::nanoseconds(queued.tv_nsec)));
+            if (ago > std::chrono::system_clock::duration::zero()) {
+              at -= std::chrono::duration_cast<std::chrono::steady_clock::duration>(ago);
+            }
+          }
+        }
         std::lock_guard lock(mutex_);
-        messages_.push_back({std::chrono::steady_clock::now(), std::string(buf, n)});
+        messages_.push_back({at, std::string(buf, static_cast<size_t>(n))});
       }
     });
   }
