@@ -3,6 +3,8 @@
 #include <sys/mman.h>
 #include <unistd.h>
 
+#include <algorithm>
+
 namespace stereodist {
 
 namespace {
@@ -38,6 +40,24 @@ FramePoolStats FramePool::Stats() const {
   return stats_;
 }
 
+bool FramePool::Reserve(size_t image_bytes, int count) {
+  const size_t bytes = PageRound(image_bytes);
+  std::lock_guard lock(mutex_);
+  int& reserved = reserved_[bytes];
+  reserved += count;
+  std::vector<void*>& blocks = held_[bytes];
+  while (static_cast<int>(blocks.size()) + in_use_[bytes] < reserved) {
+    // MAP_POPULATE: the pages are resident now, not when a frame first touches them.
+    void* b = ::mmap(nullptr, bytes, PROT_READ | PROT_WRITE,
+                     MAP_PRIVATE | MAP_ANONYMOUS | MAP_POPULATE, -1, 0);
+    if (b == MAP_FAILED) return false;
+    blocks.push_back(b);
+    stats_.bytes_held += bytes;
+    ++stats_.blocks_mapped;
+  }
+  return true;
+}
+
 void* FramePool::Take(size_t bytes) const {
   {
     std::lock_guard lock(mutex_);
@@ -47,6 +67,7 @@ void* FramePool::Take(size_t bytes) const {
       it->second.pop_back();
       stats_.bytes_held -= bytes;
       stats_.bytes_in_use += bytes;
+      ++in_use_[bytes];
       ++stats_.blocks_reused;
       return b;
     }
@@ -55,6 +76,7 @@ void* FramePool::Take(size_t bytes) const {
   if (b == MAP_FAILED) return nullptr;
   std::lock_guard lock(mutex_);
   stats_.bytes_in_use += bytes;
+  ++in_use_[bytes];
   ++stats_.blocks_mapped;
   return b;
 }
@@ -63,9 +85,14 @@ void FramePool::Give(void* block, size_t bytes) const {
   {
     std::lock_guard lock(mutex_);
     stats_.bytes_in_use -= bytes;
+    --in_use_[bytes];
     std::vector<void*>& blocks = held_[bytes];
-    if (static_cast<int>(blocks.size()) < max_held_per_size_ &&
-        stats_.bytes_held + bytes <= max_held_bytes_) {
+    // Reserved blocks are always kept; beyond them, up to the caps.
+    auto r = reserved_.find(bytes);
+    const int reserved = r == reserved_.end() ? 0 : r->second;
+    const int held = static_cast<int>(blocks.size());
+    if (held < reserved ||
+        (held < max_held_per_size_ && stats_.bytes_held + bytes <= max_held_bytes_)) {
       blocks.push_back(block);
       stats_.bytes_held += bytes;
       return;

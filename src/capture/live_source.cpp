@@ -93,6 +93,10 @@ class LiveSource final : public FrameSource {
         requests_(std::move(requests)),
         pairer_(pairer_options),
         tolerance_ms_(pairer_options.tolerance_ms),
+        // The most frames of one camera alive at once: the pairer's pending ones (one more
+        // while it trims), the one being decoded, the output queue's, and downstream the
+        // reader's, the run queue's, the pair being measured and the one kept from before.
+        max_frames_in_flight_(pairer_options.max_pending + 7),
         output_(1, QueueFullPolicy::kDropOldest) {
     for (int i = 0; i < 2; ++i) {
       info_[i] = cameras[i].info;
@@ -115,6 +119,7 @@ class LiveSource final : public FrameSource {
         return s;
       }
     }
+    ReserveFrameMemory();
     const int64_t now = MonotonicNowNs();
     {
       // GetLiveStats() may already be polled from another thread (metrics, watchdog).
@@ -338,6 +343,29 @@ class LiveSource final : public FrameSource {
     capture_[side].reset();
     std::lock_guard lock(mutex_);
     stats_.cameras[side].streaming = false;
+  }
+
+  // The frame pool's blocks for the most frames in flight, mapped now: what the capture path
+  // needs is resident from the start and never grows (an unplug, when the other camera's
+  // frames wait for a partner, is when the most are alive at once). A camera that comes back
+  // with another format is refused (Reopen), so the sizes hold for the whole run.
+  void ReserveFrameMemory() {
+    for (int side = 0; side < 2; ++side) {
+      const V4l2DeviceFormat& f = format_[side];
+      const size_t w = f.width, h = f.height;
+      const bool plain = !options_.want_color && !options_.keep_stored;
+      size_t bytes = w * h;  // the grey image
+      if (side == 1 && defer_right_ && plain) {
+        if (f.pixel_format.IsJpeg()) continue;  // the JPEG bytes, not a frame-sized image
+        if (f.pixel_format.fourcc == V4L2_PIX_FMT_YUYV) {
+          bytes = std::max<size_t>(f.bytes_per_line, 2 * w) * h;  // the packed rows
+        }
+      }
+      if (!FramePool::Shared().Reserve(bytes, max_frames_in_flight_)) {
+        spdlog::debug("{}: cannot reserve {} frame buffers of {} bytes", Name(side),
+                      max_frames_in_flight_, bytes);
+      }
+    }
   }
 
   // Dequeues one buffer if one is ready, decodes it and hands it to the pairer. Returns true if
@@ -594,6 +622,7 @@ class LiveSource final : public FrameSource {
   double latency_sum_ms_ = 0.0;
   bool pairing_stall_reported_ = false;
   const double tolerance_ms_;
+  const int max_frames_in_flight_;
 
   BoundedQueue<StereoFrame> output_;
   std::atomic<uint64_t> delivered_{0};

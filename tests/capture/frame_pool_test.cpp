@@ -84,6 +84,29 @@ TEST(FramePool, BlocksBeyondTheCapAreUnmapped) {
   EXPECT_EQ(s.bytes_held, 2u * 640u * 480u);
 }
 
+TEST(FramePool, ReservedBlocksAreMappedAtOnceAndKeptBeyondTheCaps) {
+  FramePool pool(FramePool::kDefaultMinBlockBytes, /*max_held_bytes=*/1,
+                 /*max_held_per_size=*/1);
+  ASSERT_TRUE(pool.Reserve(640 * 480, 6));
+  EXPECT_EQ(pool.Stats().blocks_mapped, 6u);
+  EXPECT_EQ(pool.Stats().bytes_held, 6u * 640u * 480u);
+  {
+    std::vector<cv::Mat> images(6);
+    for (cv::Mat& m : images) CreateFromPool(&pool, 480, 640, CV_8UC1, &m);
+    EXPECT_EQ(pool.Stats().blocks_mapped, 6u);  // all six from the reservation
+    EXPECT_EQ(pool.Stats().blocks_reused, 6u);
+    cv::Mat seventh;
+    CreateFromPool(&pool, 480, 640, CV_8UC1, &seventh);  // beyond it: mapped, then unmapped
+    EXPECT_EQ(pool.Stats().blocks_mapped, 7u);
+  }
+  const FramePoolStats s = pool.Stats();
+  EXPECT_EQ(s.blocks_unmapped, 1u);  // the caps (1 block, 1 byte) hold for what is not reserved
+  EXPECT_EQ(s.bytes_held, 6u * 640u * 480u);
+  // A second reservation of the size adds to the first.
+  ASSERT_TRUE(pool.Reserve(640 * 480, 2));
+  EXPECT_EQ(pool.Stats().bytes_held, 8u * 640u * 480u);
+}
+
 // YUYV with neutral chroma and Y = a pattern, `stride` bytes a row.
 std::vector<uint8_t> Yuyv(int w, int h, int stride) {
   std::vector<uint8_t> buf(static_cast<size_t>(stride) * h, 0xEE);

@@ -34,7 +34,7 @@ class FramePool : public cv::MatAllocator {
  public:
   static constexpr size_t kDefaultMinBlockBytes = 64 * 1024;
   static constexpr size_t kDefaultMaxHeldBytes = 64 * 1024 * 1024;
-  static constexpr int kDefaultMaxHeldPerSize = 16;
+  static constexpr int kDefaultMaxHeldPerSize = 16;  // or what Reserve() asked, if more
 
   explicit FramePool(size_t min_block_bytes = kDefaultMinBlockBytes,
                      size_t max_held_bytes = kDefaultMaxHeldBytes,
@@ -47,6 +47,13 @@ class FramePool : public cv::MatAllocator {
   static FramePool& Shared();
 
   FramePoolStats Stats() const;
+
+  // Makes `count` more blocks for images of `image_bytes` exist from now on (mapped and
+  // faulted in, kept when freed): a capture that reserves the most frames it can have in
+  // flight at once has its memory at its plateau from the start, instead of reaching it at
+  // some later rare moment (an unplug while the other camera's frames wait for a partner).
+  // Reservations of one size add up. False if the memory cannot be mapped.
+  bool Reserve(size_t image_bytes, int count);
 
   // cv::MatAllocator.
   cv::UMatData* allocate(int dims, const int* sizes, int type, void* data, size_t* step,
@@ -63,6 +70,8 @@ class FramePool : public cv::MatAllocator {
   const int max_held_per_size_;
   mutable std::mutex mutex_;                           // guards what follows
   mutable std::map<size_t, std::vector<void*>> held_;  // mapped size -> free blocks
+  mutable std::map<size_t, int> in_use_;               // mapped size -> blocks in images
+  std::map<size_t, int> reserved_;                     // mapped size -> blocks reserved
   mutable FramePoolStats stats_;
 };
 
