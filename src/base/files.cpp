@@ -11,10 +11,8 @@
 #include <chrono>
 #include <cstring>
 #include <ctime>
-#include <fstream>
 #include <iterator>
 #include <random>
-#include <sstream>
 
 #include "stereodist/base/unique_fd.h"
 
@@ -123,25 +121,59 @@ Status CheckOutputApartFromInput(const fs::path& output, std::string_view output
   return OkStatus();
 }
 
-Result<std::string> ReadFile(const fs::path& path) {
-  std::error_code ec;
-  if (!fs::exists(path, ec))
-    return MakeError(ErrorCode::kNotFound, path.string() + ": no such file");
-  if (fs::is_directory(path, ec)) {
+namespace {
+
+// Reads the whole file into `out` (a std::string or std::vector<uint8_t>): sized once from
+// fstat and filled by read(2), so a frame file costs one allocation and no copy (a stream into
+// a std::ostringstream, then into a string, then into a vector, cost three of each). Files
+// whose size fstat does not know (procfs, pipes) are read until EOF.
+template <typename Bytes>
+Status ReadWhole(const fs::path& path, Bytes* out) {
+  UniqueFd fd(::open(path.c_str(), O_RDONLY | O_CLOEXEC));
+  if (!fd.valid()) {
+    if (errno == ENOENT || errno == ENOTDIR) {
+      return MakeError(ErrorCode::kNotFound, path.string() + ": no such file");
+    }
+    return MakeError(ErrorCode::kIo, path.string() + ": cannot open for reading");
+  }
+  struct stat st {};
+  if (::fstat(fd.get(), &st) != 0) {
+    return MakeError(ErrorCode::kIo, path.string() + ": read failed");
+  }
+  if (S_ISDIR(st.st_mode)) {
     return MakeError(ErrorCode::kInvalidArgument, path.string() + ": is a directory, not a file");
   }
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return MakeError(ErrorCode::kIo, path.string() + ": cannot open for reading");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  if (in.bad()) return MakeError(ErrorCode::kIo, path.string() + ": read failed");
-  return ss.str();
+  out->resize(S_ISREG(st.st_mode) && st.st_size > 0 ? static_cast<size_t>(st.st_size) : 0);
+  size_t done = 0;
+  char more[4096];
+  for (;;) {
+    // Into the buffer while it has room; then a small read that finds EOF (or what the file
+    // grew by, or all of a file of unknown size) without growing the buffer first.
+    const bool room = done < out->size();
+    const ssize_t n = room ? ::read(fd.get(), out->data() + done, out->size() - done)
+                           : ::read(fd.get(), more, sizeof(more));
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) return MakeError(ErrorCode::kIo, path.string() + ": read failed");
+    if (n == 0) break;
+    if (!room) out->insert(out->end(), more, more + n);
+    done += static_cast<size_t>(n);
+  }
+  out->resize(done);
+  return OkStatus();
+}
+
+}  // namespace
+
+Result<std::string> ReadFile(const fs::path& path) {
+  std::string out;
+  if (Status s = ReadWhole(path, &out); !s) return s.error();
+  return out;
 }
 
 Result<std::vector<uint8_t>> ReadFileBytes(const fs::path& path) {
-  auto s = ReadFile(path);
-  if (!s) return s.error();
-  return std::vector<uint8_t>(s->begin(), s->end());
+  std::vector<uint8_t> out;
+  if (Status s = ReadWhole(path, &out); !s) return s.error();
+  return out;
 }
 
 bool NaturalLess(std::string_view a, std::string_view b) {
