@@ -107,8 +107,8 @@ class ReplaySource final : public FrameSource {
         // is skipped like an undecodable one (a pipeline would refuse it and end the run).
         d.expected_width = cameras_[i].width > 0 ? cameras_[i].width : first_size_[i].width;
         d.expected_height = cameras_[i].height > 0 ? cameras_[i].height : first_size_[i].height;
-        const Status decoded =
-            i == 1 && defer_right_ ? DeferStoredInPlace(&f, d) : DecodeStoredInPlace(&f, d);
+        const bool defer = i == 0 ? defer_left_ : defer_right_;
+        const Status decoded = defer ? DeferStoredInPlace(&f, d) : DecodeStoredInPlace(&f, d);
         if (Status s = decoded; !s) {
           wrong_size = IsWrongSize(s.error());
           spdlog::warn("{}: {}; skipped", item.files[i].string(), s.error().message);
@@ -168,6 +168,10 @@ class ReplaySource final : public FrameSource {
     defer_right_ = !started_;
     return defer_right_;
   }
+  bool DeferLeftDecoding() override {
+    defer_left_ = !started_;
+    return defer_left_;
+  }
   bool AddDecodeFailure(int /*side*/) override {
     std::lock_guard lock(stats_mutex_);
     ++stats_.decode_failures;
@@ -193,6 +197,7 @@ class ReplaySource final : public FrameSource {
   StopEvent stop_;
   bool started_ = false;
   bool defer_right_ = false;  // right frames' grey left undecoded (DeferRightDecoding)
+  bool defer_left_ = false;   // and the left frames' (DeferLeftDecoding)
   size_t index_ = 0;
   int64_t loops_ = 0;
   uint64_t delivered_ = 0;

@@ -151,7 +151,7 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
         if (!done && done.error().code == ErrorCode::kCorrupt) {
           // A deferred frame that failed where the pipeline decoded it (issue 13): skipped and
           // counted by the source like its own decode failures (here if it keeps no count).
-          // Sources defer only right frames (FrameSource::DeferRightDecoding).
+          // The side does not matter to the sources' counters (the message names it).
           if (!source->AddDecodeFailure(1)) ++pipeline_decode_failures;
           if (decode_failures_logged++ == 0) {
             spdlog::warn("{}; skipped (further ones are counted, not logged)",

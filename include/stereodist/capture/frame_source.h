@@ -54,6 +54,10 @@ class FrameSource {
   // pipeline). Call before Start(). False if this source cannot: its frames come decoded, as
   // without the call. A deferred frame's data is checked only as far as the consumer decodes.
   virtual bool DeferRightDecoding() { return false; }
+  // The same for each left frame, for a consumer that decodes it in full itself, into a buffer
+  // of its own reused pair to pair (the face pipeline: then no frame-sized image is allocated,
+  // and none copied, per pair). Call before Start(). False if this source cannot.
+  virtual bool DeferLeftDecoding() { return false; }
 
   // A consumer that failed to decode a deferred frame of `side` (0 left, 1 right) reports it
   // here, so that the source's counters, and what reads them (the run's summary, /metrics,
