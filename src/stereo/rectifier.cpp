@@ -198,9 +198,9 @@ Result<Rectifier> Rectifier::Create(const StereoCalibration& calib,
     try {
       cv::initUndistortRectifyMap(*M[s], *D[s], *Rr[s], *P[s], calib.image_size, CV_32FC1, mapx,
                                   mapy);
-      r.valid_mask_[s] = InsideMask(mapx, mapy, calib.image_size);
-      r.valid_fraction_[s] = static_cast<double>(cv::countNonZero(r.valid_mask_[s])) /
-                             static_cast<double>(r.valid_mask_[s].total());
+      const cv::Mat valid = InsideMask(mapx, mapy, calib.image_size);
+      r.valid_fraction_[s] =
+          static_cast<double>(cv::countNonZero(valid)) / static_cast<double>(valid.total());
       cv::convertMaps(mapx, mapy, r.map1_[s], r.map2_[s], CV_16SC2, false);
       QuarterMaps(mapx, mapy, &r.quarter_map1_[s], &r.quarter_map2_[s]);
     } catch (const cv::Exception& e) {
@@ -215,6 +215,19 @@ Result<Rectifier> Rectifier::Create(const StereoCalibration& calib,
     }
   }
   return r;
+}
+
+cv::Mat Rectifier::ValidMask(Side side) const {
+  // Made again from the maps as Create made them (the same float maps, so the same mask):
+  // the pipeline never reads it, and kept it would cost a frame's memory per side.
+  const int s = static_cast<int>(side);
+  const cv::Mat& M = s == 0 ? calib_.M1 : calib_.M2;
+  const cv::Mat& D = s == 0 ? calib_.D1 : calib_.D2;
+  const cv::Mat& R = s == 0 ? calib_.R1 : calib_.R2;
+  const cv::Mat& P = s == 0 ? calib_.P1 : calib_.P2;
+  cv::Mat mapx, mapy;
+  cv::initUndistortRectifyMap(M, D, R, P, image_size_, CV_32FC1, mapx, mapy);
+  return InsideMask(mapx, mapy, image_size_);
 }
 
 void Rectifier::RectifyPair(const cv::Mat& raw_left, const cv::Mat& raw_right, cv::Mat* left_rect,

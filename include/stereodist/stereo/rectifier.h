@@ -67,8 +67,8 @@ class Rectifier {
   void RectifyPair(const cv::Mat& raw_left, const cv::Mat& raw_right, cv::Mat* left_rect,
                    cv::Mat* right_rect) const;
   // 255 where the rectified pixel of `side` has its source inside the raw image, else 0
-  // (CV_8UC1, image_size()).
-  const cv::Mat& ValidMask(Side side) const { return valid_mask_[static_cast<int>(side)]; }
+  // (CV_8UC1, image_size()). Computed on each call (a few ms at 640x480), not kept.
+  cv::Mat ValidMask(Side side) const;
 
   // Rectifies a whole raw frame of `side` (CV_8UC1 or CV_8UC3) into `rectified`.
   void Rectify(Side side, const cv::Mat& raw, cv::Mat* rectified) const;
@@ -112,7 +112,6 @@ class Rectifier {
   StereoGeometry geometry_;
   StereoCalibration calib_;
   RectifierOptions options_;
-  cv::Mat valid_mask_[2];
   cv::Mat map1_[2];                            // CV_16SC2 integer source coordinates
   cv::Mat map2_[2];                            // CV_16UC1 interpolation table index
   cv::Mat quarter_map1_[2], quarter_map2_[2];  // the same for RectifyQuarter
