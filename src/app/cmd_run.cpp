@@ -1,6 +1,7 @@
 // `stereodist run`: the headless daemon. Measures each face's distance on every frame pair
 // from a frame source and prints one line per pair on stdout.
 #include <fmt/format.h>
+#include <malloc.h>
 
 #include <cstdio>
 #include <filesystem>
@@ -89,6 +90,14 @@ Status PrepareAnnotateDir(const fs::path& dir, bool force) {
 }
 
 int Run(const RunFlags& f) {
+  // Blocks of 256 kB and more (frame-sized images, the disparity and matching workspaces, the
+  // rectification maps) get mappings of their own, given back to the kernel when freed. By
+  // default glibc raises that threshold to the largest such block freed so far (the
+  // rectification's float maps at start-up, 3.7 MB each at 1280x720), and then serves them
+  // from the arenas, where the holes they leave as buffers grow are never given back: the
+  // 720p daemon's peak RSS was 10 MB higher. Per pair almost nothing is that large (the
+  // workspaces keep their buffers), so this costs no page faults in steady state.
+  mallopt(M_MMAP_THRESHOLD, 256 * 1024);
   // Configuration: defaults, the file, then flags.
   AppConfig config;
   if (!f.config.empty()) {
