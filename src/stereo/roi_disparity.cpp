@@ -150,8 +150,10 @@ struct RoiDisparityWorkspace::Buffers {
   std::vector<DenseSample> samples;
   std::vector<char> inlier;
   std::vector<double> coef, weights, abs_res, scratch;  // surface fit (scratch: medians)
+  std::vector<double> phis;                             // surface fit: each sample's basis
   std::vector<RefinePixel> pix;
   std::vector<double> res, wts;
+  std::vector<double> rvs, gvs;  // refinement: the right image and its slope at each pixel
   std::vector<char> used, block_used;
   std::vector<ParamVec> block_grad;
 };
@@ -173,6 +175,62 @@ inline void Basis(double xn, double yn, double* phi) {
   phi[5] = yn * yn;
 }
 
+// Unrolls the next loop (its trip count is a template constant below): -O2 does not, and the
+// loops over the 3 to 8 parameters are most of the surface fit's and the refinement's cost.
+#if defined(__clang__)
+#define STEREODIST_UNROLL _Pragma("unroll")
+#elif defined(__GNUC__)
+#define STEREODIST_UNROLL _Pragma("GCC unroll 8")
+#else
+#define STEREODIST_UNROLL
+#endif
+
+// The lower triangle of the weighted normal equations of the surface fit, and their right-hand
+// side, over `n` samples with basis `phis` (kMaxBasis a sample) and weights `w`. NB is the
+// number of basis functions as a constant, so that the loops unroll (3 and 6, the ones
+// MeasureFaceDisparity uses), or 0: `nb` of them.
+template <int NB>
+void NormalEquations(const double* phis, const double* w, const std::vector<DenseSample>& samples,
+                     int n, int nb, double (*lower)[kMaxBasis], double* right) {
+  const int count = NB > 0 ? NB : nb;
+  // Sums of their own (the outputs may alias the inputs as far as the compiler knows), each
+  // formed from 0 in sample order.
+  double acc[kMaxBasis][kMaxBasis] = {};
+  double rhs[kMaxBasis] = {};
+  for (int i = 0; i < n; ++i) {
+    const double wi = w[i];
+    if (wi <= 0.0) continue;
+    const double* phi = phis + static_cast<ptrdiff_t>(i) * kMaxBasis;
+    const double di = samples[static_cast<size_t>(i)].d;
+    STEREODIST_UNROLL
+    for (int a = 0; a < count; ++a) {
+      const double wa = wi * phi[a];
+      rhs[a] += wa * di;
+      STEREODIST_UNROLL
+      for (int b = 0; b <= a; ++b) acc[a][b] += wa * phi[b];
+    }
+  }
+  for (int a = 0; a < count; ++a) {
+    right[a] = rhs[a];
+    for (int b = 0; b <= a; ++b) lower[a][b] = acc[a][b];
+  }
+}
+
+// The lower triangle of the column-major np x np matrix `h` += w v v^T, formed as Eigen's
+// rankUpdate forms it (column a: (w v(a)) v(b) added for b >= a), so the sums are the same,
+// without its set-up per call. NP as a constant unrolls the loops; 0: `np`.
+template <int NP>
+void AddLowerOuter(double w, const double* v, int np, double* h) {
+  const int n = NP > 0 ? NP : np;
+  STEREODIST_UNROLL
+  for (int a = 0; a < n; ++a) {
+    const double t = w * v[a];
+    double* col = h + static_cast<ptrdiff_t>(a) * n;
+    STEREODIST_UNROLL
+    for (int b = a; b < n; ++b) col[b] += t * v[b];
+  }
+}
+
 // Tukey-IRLS fit of the surface to dense disparities. Returns the coefficients; `scale` gets
 // the robust residual scale, `inlier` the final inlier flags.
 SurfaceVec RobustSurfaceFitEigen(const std::vector<DenseSample>& samples, int nb, double* scale,
@@ -184,24 +242,36 @@ SurfaceVec RobustSurfaceFitEigen(const std::vector<DenseSample>& samples, int nb
   double sc = 1.0;
   std::vector<double>& abs_res = ws.abs_res;
   abs_res.assign(n, 0.0);
+  // Each sample's basis, once for the eight iterations.
+  std::vector<double>& phis = ws.phis;
+  phis.resize(static_cast<size_t>(n) * kMaxBasis);
+  for (int i = 0; i < n; ++i) Basis(samples[i].xn, samples[i].yn, &phis[i * kMaxBasis]);
   for (int iter = 0; iter < 8; ++iter) {
+    // The normal equations' lower triangle only: LDLT reads no other element. Each sum is
+    // formed term by term in the same order as over the whole matrix, so it is the same.
+    double lower[kMaxBasis][kMaxBasis] = {};
+    double right[kMaxBasis] = {};
+    if (nb == 6) {
+      NormalEquations<6>(phis.data(), w.data(), samples, n, nb, lower, right);
+    } else if (nb == 3) {
+      NormalEquations<3>(phis.data(), w.data(), samples, n, nb, lower, right);
+    } else {
+      NormalEquations<0>(phis.data(), w.data(), samples, n, nb, lower, right);
+    }
     SurfaceMat A = SurfaceMat::Zero(nb, nb);
-    SurfaceVec rhs = SurfaceVec::Zero(nb);
-    double phi[kMaxBasis];
-    for (int i = 0; i < n; ++i) {
-      if (w[i] <= 0.0) continue;
-      Basis(samples[i].xn, samples[i].yn, phi);
-      for (int a = 0; a < nb; ++a) {
-        rhs(a) += w[i] * phi[a] * samples[i].d;
-        for (int b = 0; b < nb; ++b) A(a, b) += w[i] * phi[a] * phi[b];
-      }
+    SurfaceVec rhs(nb);
+    for (int a = 0; a < nb; ++a) {
+      rhs(a) = right[a];
+      for (int b = 0; b <= a; ++b) A(a, b) = lower[a][b];
     }
     A.diagonal().array() += 1e-9;
     c = A.ldlt().solve(rhs);
+    double ca[kMaxBasis] = {};
+    for (int a = 0; a < nb; ++a) ca[a] = c(a);
     for (int i = 0; i < n; ++i) {
-      Basis(samples[i].xn, samples[i].yn, phi);
+      const double* phi = &phis[i * kMaxBasis];
       double pred = 0.0;
-      for (int a = 0; a < nb; ++a) pred += c(a) * phi[a];
+      for (int a = 0; a < nb; ++a) pred += ca[a] * phi[a];
       abs_res[i] = std::abs(samples[i].d - pred);
     }
     // 1.4826 * MAD is the normal-consistent scale; the floor keeps a perfect fit from
@@ -680,6 +750,12 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
   res.assign(pix.size(), 0.0);
   wts.assign(pix.size(), 0.0);
   used.assign(pix.size(), 0);
+  // The right image's value and slope at each pixel for the parameters of the last
+  // accumulate (sampled once, read by both its passes and by the covariance below).
+  std::vector<double>& rvs = ws.rvs;
+  std::vector<double>& gvs = ws.gvs;
+  rvs.assign(pix.size(), 0.0);
+  gvs.assign(pix.size(), 0.0);
   auto accumulate = [&](const ParamVec& prm, ParamMat* h, ParamVec* g) {
     h->setZero(np, np);
     g->setZero(np);
@@ -688,24 +764,29 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
     absr.reserve(pix.size());
     ParamVec jac(np);
     for (size_t i = 0; i < pix.size(); ++i) {
-      double rv = 0.0, gv = 0.0;
-      used[i] = sample_right(pix[i], prm, &rv, &gv);
+      used[i] = sample_right(pix[i], prm, &rvs[i], &gvs[i]);
       if (!used[i]) continue;
-      res[i] = prm(nb) * rv + prm(nb + 1) - pix[i].l;
+      res[i] = prm(nb) * rvs[i] + prm(nb + 1) - pix[i].l;
       absr.push_back(std::abs(res[i]));
     }
     res_scale = std::max(1.4826 * MedianInPlace(&absr), 0.05);
     const double k = 2.0 * res_scale;  // Huber
+    double* hd = h->data();            // column-major, np x np
     for (size_t i = 0; i < pix.size(); ++i) {
       if (!used[i]) continue;
-      double rv = 0.0, gv = 0.0;
-      sample_right(pix[i], prm, &rv, &gv);
+      const double rv = rvs[i], gv = gvs[i];
       const double ar = std::abs(res[i]);
       wts[i] = ar <= k ? 1.0 : k / ar;
       for (int a = 0; a < nb; ++a) jac(a) = -prm(nb) * gv * pix[i].phi[a];
       jac(nb) = rv;
       jac(nb + 1) = 1.0;
-      h->selfadjointView<Eigen::Lower>().rankUpdate(jac, wts[i]);
+      if (np == 8) {
+        AddLowerOuter<8>(wts[i], jac.data(), np, hd);
+      } else if (np == 5) {
+        AddLowerOuter<5>(wts[i], jac.data(), np, hd);
+      } else {
+        AddLowerOuter<0>(wts[i], jac.data(), np, hd);
+      }
       *g += wts[i] * res[i] * jac;
     }
     const ParamMat full = h->selfadjointView<Eigen::Lower>();
@@ -746,8 +827,7 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
   double sum_l = 0, sum_r = 0, sum_ll = 0, sum_rr = 0, sum_lr = 0;
   for (size_t i = 0; i < pix.size(); ++i) {
     if (!used[i]) continue;
-    double rv = 0.0, gv = 0.0;
-    sample_right(pix[i], param, &rv, &gv);
+    const double rv = rvs[i], gv = gvs[i];  // accumulate(param, ...) just sampled them
     for (int a = 0; a < nb; ++a) jac(a) = -param(nb) * gv * pix[i].phi[a];
     jac(nb) = rv;
     jac(nb + 1) = 1.0;
