@@ -56,6 +56,34 @@ TEST(ReadFile, NamesTheMissingFile) {
 }
 
 // Issue 10 item 1: an output is never the input, inside it, or around it, however spelt.
+// ReadFile sizes its buffer from fstat and reads with read(2): every byte (binary, a file of
+// several reads' size), an empty file, a file whose size fstat does not know (procfs), and a
+// folder refused by name.
+TEST(ReadFile, ReadsEveryByteOfAnyFile) {
+  const fs::path d = TempDir("read_file");
+  std::string bytes(300000, '\0');
+  for (size_t i = 0; i < bytes.size(); ++i) bytes[i] = static_cast<char>((i * 7919) % 251);
+  std::ofstream(d / "frame.jpg", std::ios::binary) << bytes;
+  auto text = ReadFile(d / "frame.jpg");
+  ASSERT_TRUE(text) << text.error().message;
+  EXPECT_EQ(*text, bytes);
+  auto raw = ReadFileBytes(d / "frame.jpg");
+  ASSERT_TRUE(raw) << raw.error().message;
+  EXPECT_EQ(*raw, std::vector<uint8_t>(bytes.begin(), bytes.end()));
+  std::ofstream(d / "empty.txt").close();
+  auto empty = ReadFileBytes(d / "empty.txt");
+  ASSERT_TRUE(empty);
+  EXPECT_TRUE(empty->empty());
+  auto proc = ReadFile("/proc/self/status");  // st_size is 0
+  ASSERT_TRUE(proc) << proc.error().message;
+  EXPECT_NE(proc->find("Name:"), std::string::npos);
+  EXPECT_NE(proc->find("VmRSS:"), std::string::npos) << "read to its end";
+  auto dir = ReadFile(d);
+  ASSERT_FALSE(dir);
+  EXPECT_EQ(dir.error().code, ErrorCode::kInvalidArgument);
+  EXPECT_NE(dir.error().message.find("is a directory"), std::string::npos);
+}
+
 TEST(CheckOutputApartFromInput, ComparesRealPaths) {
   fs::path d = TempDir("apart");
   fs::create_directories(d / "session" / "sub");

@@ -292,6 +292,38 @@ TEST(ReplaySource, DeferredRightFramesCarryTheFileBytes) {
   EXPECT_EQ(s.error().code, ErrorCode::kCorrupt);
 }
 
+// Issue 13: asked before Start(), a replay leaves the left frames undecoded too (the pipeline
+// decodes them into its own buffer); decoded, they are the frames a decoding replay gives.
+TEST(ReplaySource, DeferredLeftFramesCarryTheFileBytes) {
+  fs::path dir = TempDir("replay_deferred_left");
+  for (int i = 1; i <= 2; ++i) {
+    fs::copy_file(kCalibData / cv::format("left0%d.jpg", i), dir / cv::format("left%d.jpg", i));
+    fs::copy_file(kCalibData / cv::format("right0%d.jpg", i), dir / cv::format("right%d.jpg", i));
+  }
+  const std::string lg = (dir / "left*.jpg").string(), rg = (dir / "right*.jpg").string();
+  auto decoded = OpenImageSequenceReplay(lg, rg, {});
+  auto deferred = OpenImageSequenceReplay(lg, rg, {});
+  ASSERT_TRUE(decoded && deferred);
+  ASSERT_TRUE((*deferred)->DeferLeftDecoding());
+  ASSERT_TRUE((*decoded)->Start());
+  ASSERT_TRUE((*deferred)->Start());
+  EXPECT_FALSE((*decoded)->DeferLeftDecoding()) << "too late once started";
+  const auto a = Drain(**decoded);
+  const auto b = Drain(**deferred);
+  ASSERT_EQ(a.size(), 2u);
+  ASSERT_EQ(b.size(), 2u);
+  for (size_t i = 0; i < b.size(); ++i) {
+    EXPECT_TRUE(b[i].left.gray.empty());
+    EXPECT_FALSE(b[i].right.gray.empty()) << "only the left side was asked for";
+    EXPECT_EQ(b[i].left.deferred.bytes,
+              *ReadFileBytes(dir / cv::format("left%d.jpg", static_cast<int>(i) + 1)));
+    EXPECT_EQ(b[i].left.size(), a[i].left.size());
+    Frame left = b[i].left;
+    ASSERT_TRUE(DecodeDeferredInPlace(&left));
+    EXPECT_EQ(cv::norm(left.gray, a[i].left.gray, cv::NORM_INF), 0.0);
+  }
+}
+
 // Issue 10 item 4: a frame of another size in a replay ended the run; it is skipped with a
 // warning and counted, and the frames after it are replayed.
 TEST(ReplaySource, FrameOfAnotherSizeIsSkippedNotTheEndOfTheRun) {

@@ -1,8 +1,8 @@
-// Issue 13: the pipeline decodes a deferred right frame only in the rows its face regions read.
-// On the rendered MJPEG sessions that gives the same output, byte for byte, as whole frames
-// decoded by the source, even with every row it did not decode overwritten; the rows it
-// decoded are the full decode's bit for bit; a right frame that fails where it is decoded is
-// a decode failure: the pair is skipped and counted.
+// Issue 13: the pipeline decodes a deferred right frame only in the rows its face regions read
+// (and a deferred left frame in full, into its own buffer). On the rendered MJPEG sessions that
+// gives the same output, byte for byte, as whole frames decoded by the source, even with every row
+// it did not decode overwritten; the rows it decoded are the full decode's bit for bit; a right
+// frame that fails where it is decoded is a decode failure: the pair is skipped and counted.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -34,6 +34,7 @@ void CompareWithWholeFrames(const fs::path& dir, const PipelineOptions& options)
   auto b = OpenSessionReplay(dir, ReplayOptions{});
   ASSERT_TRUE(a && b);
   ASSERT_TRUE((*b)->DeferRightDecoding());
+  ASSERT_TRUE((*b)->DeferLeftDecoding());  // as `run` asks: the pipeline decodes both
   ASSERT_TRUE((*a)->Start());
   ASSERT_TRUE((*b)->Start());
   int pairs = 0, faces = 0;
@@ -45,6 +46,8 @@ void CompareWithWholeFrames(const fs::path& dir, const PipelineOptions& options)
     if (!pa) break;
     ASSERT_TRUE(pb->right.gray.empty()) << "the right frame comes undecoded";
     ASSERT_FALSE(pb->right.deferred.empty());
+    ASSERT_TRUE(pb->left.gray.empty()) << "the left frame comes undecoded";
+    ASSERT_FALSE(pb->left.deferred.empty());
     auto ra = (*whole)->Process(*pa);
     auto rb = (*partial)->Process(*pb);
     ASSERT_TRUE(ra && rb);
