@@ -104,6 +104,10 @@ sample() {
 unplugger=""
 unplugs_file="$out/unplugs"
 echo 0 > "$unplugs_file"
+# Each unplug's unbind and bind times (s since the start): the summary takes neither its
+# reference nor its fd counts while a camera is away or reopening.
+unplug_times="$out/unplug_times.csv"
+: > "$unplug_times"
 if [ "$mode" = guest ]; then
   # Every minute both cameras go away (the platform device unbound: every node removed) and
   # come back 3 s later as new devices, as a replugged USB hub would.
@@ -113,9 +117,11 @@ if [ "$mode" = guest ]; then
     # None in the last 30 s: the last sample is taken with both cameras streaming (during a
     # reopen the old and the new driver buffers are both mapped for a moment).
     while sleep 57 && [ $(( $(date +%s) + 30 )) -lt "$end" ]; do
+      gone=$(( $(date +%s) - start ))
       echo vivid.0 > "$drv/unbind" 2> /dev/null || continue
       sleep 3
       echo vivid.0 > "$drv/bind"
+      echo "$gone,$(( $(date +%s) - start ))" >> "$unplug_times"
       n=$((n + 1))
       echo "$n" > "$unplugs_file"
     done
@@ -123,10 +129,18 @@ if [ "$mode" = guest ]; then
   unplugger=$!
 fi
 alive=1
+smaps_taken=0
 while [ "$(date +%s)" -lt "$end" ]; do
   sample || { alive=0; break; }
+  # Where the memory is, by mapping, once after the first minute and at the end: a growth
+  # shows in which mapping it is (heap, frame pool, a library's pages, driver buffers).
+  if [ $smaps_taken = 0 ] && [ $(( $(date +%s) - start )) -ge 90 ]; then
+    cp "/proc/$pid/smaps" "$out/smaps_90s.txt" 2> /dev/null || true
+    smaps_taken=1
+  fi
   sleep "$interval"
 done
+cp "/proc/$pid/smaps" "$out/smaps_end.txt" 2> /dev/null || true
 [ $alive = 1 ] && sample || alive=0
 if [ -n "$unplugger" ]; then
   kill "$unplugger" 2> /dev/null || true
@@ -148,14 +162,19 @@ fi
 wait "$pipeline" 2> /dev/null || true
 run_status=$(sed -n '$p' "$out/stderr.log" 2> /dev/null || true)
 
-summary=$(awk -F, -v minutes="$minutes" -v alive="$alive" '
-  NR == 1 { next }
-  { t[NR] = $1; rss[NR] = $2; fd[NR] = $3; thr[NR] = $4; cpu[NR] = $5; an[NR] = $7; fi[NR] = $8
-    n = NR }
+summary=$(awk -F, -v minutes="$minutes" -v alive="$alive" -v ut="$unplug_times" '
+  FILENAME == ut { gone[++u] = $1; back[u] = $2; next }  # unplug_times.csv (may be empty)
+  FNR == 1 { next }
+  { i = FNR; t[i] = $1; rss[i] = $2; fd[i] = $3; thr[i] = $4; cpu[i] = $5; an[i] = $7; fi[i] = $8
+    n = i
+    # Settled: not while a camera is away or within 15 s of its coming back (its reopen).
+    settled[i] = 1
+    for (k = 1; k <= u; ++k) if (t[i] >= gone[k] - 1 && t[i] <= back[k] + 15) settled[i] = 0 }
   END {
-    # The reference: the end of the first minute of work, i.e. the first sample after 60 s of
-    # CPU time (on a busy machine wall time says little), else the first at or after 60 s.
-    for (i = 2; i <= n; ++i) if (cpu[i] >= 60) { ref = i; break }
+    # The reference: the end of the first minute of work, i.e. the first settled sample after
+    # 60 s of CPU time (on a busy machine wall time says little), else the first at or after
+    # 60 s.
+    for (i = 2; i <= n; ++i) if (cpu[i] >= 60 && settled[i]) { ref = i; break }
     if (!ref) for (i = 2; i <= n; ++i) if (t[i] >= 60) { ref = i; break }
     peak = 0; fdmin = 1e9; fdmax = 0
     for (i = ref; i <= n; ++i) {
@@ -170,15 +189,16 @@ summary=$(awk -F, -v minutes="$minutes" -v alive="$alive" '
     printf "rss_anon_growth_after_1min_kb %d\nrss_file_growth_after_1min_kb %d\n", \
       an[n] - an[ref], fi[n] - fi[ref]
     # A frame file being read can be open at a sample: compare the lowest count of three
-    # samples at one minute with the lowest of the last three.
-    a = 1e9; b = 1e9
-    for (i = ref; i <= n && i < ref + 3; ++i) if (fd[i] < a) a = fd[i]
-    for (i = (n - 2 > ref ? n - 2 : ref); i <= n; ++i) if (fd[i] < b) b = fd[i]
+    # settled samples at one minute with the lowest of the last three.
+    a = 1e9; b = 1e9; m = 0
+    for (i = ref; i <= n && m < 3; ++i) if (settled[i]) { if (fd[i] < a) a = fd[i]; ++m }
+    m = 0
+    for (i = n; i >= ref && m < 3; --i) if (settled[i]) { if (fd[i] < b) b = fd[i]; ++m }
     printf "fds_start %d\nfds_min_after_1min %d\nfds_max_after_1min %d\nfds_end %d\n", \
       fd[2], fdmin, fdmax, fd[n]
     printf "fds_base_1min %d\nfds_base_end %d\n", a, b
     printf "threads_end %d\ncpu_s %.1f\nalive_at_end %d\n", thr[n], cpu[n], alive
-  }' "$samples")
+  }' "$unplug_times" "$samples")
 {
   echo "$summary"
   echo "output_lines $(cat "$lines_file" 2> /dev/null || echo 0)"

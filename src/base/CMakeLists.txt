@@ -1,3 +1,3 @@
 stereodist_add_library(base
-  SRCS result.cpp unique_fd.cpp event.cpp files.cpp logging.cpp output.cpp
+  SRCS result.cpp unique_fd.cpp event.cpp files.cpp logging.cpp output.cpp quantiles.cpp
   DEPS spdlog::spdlog Threads::Threads)

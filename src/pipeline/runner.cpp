@@ -15,6 +15,7 @@
 #include "stereodist/base/bounded_queue.h"
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
+#include "stereodist/base/quantiles.h"
 
 namespace stereodist {
 
@@ -100,8 +101,9 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
     queue.Stop();
   });
 
-  std::vector<double> total_ms;
-  std::vector<double> latency_ms;
+  // Bounded memory whatever the run's length (a daemon's runs last weeks).
+  StreamQuantiles total_ms;
+  StreamQuantiles latency_ms;
   uint64_t pipeline_decode_failures = 0;  // of deferred frames, not counted by the source
   uint64_t decode_failures_logged = 0;
   double cpu_ms_sum = 0.0;
@@ -117,7 +119,7 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
           ++summary.frames;
           summary.faces += res.faces.size();
           summary.frames_with_face += !res.faces.empty();
-          total_ms.push_back(res.times.total_ns * 1e-6);
+          total_ms.Add(res.times.total_ns * 1e-6);
           cpu_ms_sum += res.times.total_cpu_ns * 1e-6;
           sums.rectify_ns += res.times.rectify_ns;
           sums.detect_ns += res.times.detect_ns;
@@ -169,7 +171,7 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
         if (pair->captured_ns > 0) {
           // Capture (the later of the two frames; for a replay paced in real time, its release
           // as if captured now) to the line handed to the sink.
-          latency_ms.push_back(static_cast<double>(MonotonicNowNs() - pair->captured_ns) * 1e-6);
+          latency_ms.Add(static_cast<double>(MonotonicNowNs() - pair->captured_ns) * 1e-6);
         }
         if (options.max_frames > 0 && static_cast<int64_t>(summary.frames) >= options.max_frames) {
           break;
@@ -214,26 +216,20 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
   summary.drops.no_image = summary.skipped;
   summary.dropped = summary.drops.Total();
   summary.decode_failures = st.decode_failures + pipeline_decode_failures;
-  if (!total_ms.empty()) {
-    const double n = static_cast<double>(total_ms.size());
-    double sum = 0;
-    for (double t : total_ms) sum += t;
-    summary.mean_ms = sum / n;
+  if (total_ms.count() > 0) {
+    const double n = static_cast<double>(total_ms.count());
+    summary.mean_ms = total_ms.sum() / n;
     summary.mean_cpu_ms = cpu_ms_sum / n;
-    std::vector<double> sorted = total_ms;
-    std::sort(sorted.begin(), sorted.end());
-    summary.median_ms = sorted[sorted.size() / 2];
-    summary.p95_ms = sorted[std::min(sorted.size() - 1, static_cast<size_t>(0.95 * n))];
+    summary.median_ms = total_ms.Quantile(0.5);
+    summary.p95_ms = total_ms.Quantile(0.95);
     summary.stages.rectify_ms = sums.rectify_ns * 1e-6 / n;
     summary.stages.detect_ms = sums.detect_ns * 1e-6 / n;
     summary.stages.disparity_ms = sums.disparity_ns * 1e-6 / n;
     summary.stages.other_ms = sums.other_ns * 1e-6 / n;
   }
-  if (!latency_ms.empty()) {
-    std::sort(latency_ms.begin(), latency_ms.end());
-    summary.latency_median_ms = latency_ms[latency_ms.size() / 2];
-    summary.latency_p95_ms = latency_ms[std::min(
-        latency_ms.size() - 1, static_cast<size_t>(0.95 * static_cast<double>(latency_ms.size())))];
+  if (latency_ms.count() > 0) {
+    summary.latency_median_ms = latency_ms.Quantile(0.5);
+    summary.latency_p95_ms = latency_ms.Quantile(0.95);
   }
   return summary;
 }
