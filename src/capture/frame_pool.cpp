@@ -58,6 +58,26 @@ bool FramePool::Reserve(size_t image_bytes, int count) {
   return true;
 }
 
+void FramePool::Release(size_t image_bytes, int count) {
+  const size_t bytes = PageRound(image_bytes);
+  std::vector<void*> unmap;
+  {
+    std::lock_guard lock(mutex_);
+    int& reserved = reserved_[bytes];
+    reserved = std::max(0, reserved - count);
+    std::vector<void*>& blocks = held_[bytes];
+    while (static_cast<int>(blocks.size()) > reserved &&
+           (static_cast<int>(blocks.size()) > max_held_per_size_ ||
+            stats_.bytes_held > max_held_bytes_)) {
+      unmap.push_back(blocks.back());
+      blocks.pop_back();
+      stats_.bytes_held -= bytes;
+      ++stats_.blocks_unmapped;
+    }
+  }
+  for (void* b : unmap) ::munmap(b, bytes);
+}
+
 void* FramePool::Take(size_t bytes) const {
   {
     std::lock_guard lock(mutex_);

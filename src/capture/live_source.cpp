@@ -105,7 +105,10 @@ class LiveSource final : public FrameSource {
     }
   }
 
-  ~LiveSource() override { Stop(); }
+  ~LiveSource() override {
+    Stop();
+    for (size_t bytes : reserved_bytes_) FramePool::Shared().Release(bytes, max_frames_in_flight_);
+  }
 
   Status Start() override {
     std::lock_guard start_lock(start_mutex_);
@@ -361,6 +364,7 @@ class LiveSource final : public FrameSource {
           bytes = std::max<size_t>(f.bytes_per_line, 2 * w) * h;  // the packed rows
         }
       }
+      reserved_bytes_.push_back(bytes);  // released by the destructor, mapped or not
       if (!FramePool::Shared().Reserve(bytes, max_frames_in_flight_)) {
         spdlog::debug("{}: cannot reserve {} frame buffers of {} bytes", Name(side),
                       max_frames_in_flight_, bytes);
@@ -623,6 +627,7 @@ class LiveSource final : public FrameSource {
   bool pairing_stall_reported_ = false;
   const double tolerance_ms_;
   const int max_frames_in_flight_;
+  std::vector<size_t> reserved_bytes_;  // FramePool::Shared() reservations, one per camera
 
   BoundedQueue<StereoFrame> output_;
   std::atomic<uint64_t> delivered_{0};

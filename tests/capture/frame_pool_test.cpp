@@ -105,6 +105,14 @@ TEST(FramePool, ReservedBlocksAreMappedAtOnceAndKeptBeyondTheCaps) {
   // A second reservation of the size adds to the first.
   ASSERT_TRUE(pool.Reserve(640 * 480, 2));
   EXPECT_EQ(pool.Stats().bytes_held, 8u * 640u * 480u);
+  // Released, the blocks beyond what is still reserved and the caps go back to the kernel:
+  // sources made one after another (a test program, a service that restarts its capture) do
+  // not pile up reservations.
+  pool.Release(640 * 480, 6);
+  EXPECT_EQ(pool.Stats().bytes_held, 2u * 640u * 480u);
+  pool.Release(640 * 480, 2);
+  EXPECT_EQ(pool.Stats().bytes_held, 0u);
+  EXPECT_EQ(pool.Stats().blocks_unmapped, 9u);
 }
 
 // YUYV with neutral chroma and Y = a pattern, `stride` bytes a row.

@@ -54,6 +54,9 @@ class FramePool : public cv::MatAllocator {
   // some later rare moment (an unplug while the other camera's frames wait for a partner).
   // Reservations of one size add up. False if the memory cannot be mapped.
   bool Reserve(size_t image_bytes, int count);
+  // Takes back what Reserve(image_bytes, count) asked (a source that ends): the blocks beyond
+  // the remaining reservations and the caps are unmapped now, those in images when freed.
+  void Release(size_t image_bytes, int count);
 
   // cv::MatAllocator.
   cv::UMatData* allocate(int dims, const int* sizes, int type, void* data, size_t* step,
