@@ -64,7 +64,7 @@ filter:
   reset_innovation_sigma: 4  # sigma; a jump beyond this restarts the filter at the new value
 
 sync:
-  mode: off                # off, extrapolate (no latency) or interpolate (up to one frame later): bring the right view of each face to the left frame's instant (free-running cameras); off by default: README, sync
+  mode: interpolate        # interpolate (up to one frame later), extrapolate (no latency) or off (cameras triggered together): bring the right view of each face to the left frame's instant (free-running webcams; README, sync)
   time_offset_ms: auto     # ms; the timestamps' constant error (right stamp skew minus true skew); auto = the calibration file's time_offset_ms if it has one, else estimated online
   estimate_time_offset: true  # regress the disparity on the sideways image velocity to estimate time_offset_ms
 

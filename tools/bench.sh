@@ -28,16 +28,22 @@ PAIR=$BUILD/tools/bench/stereodist-bench-pair
 SESS=$BUILD/bench-sessions
 mkdir -p "$SESS"
 
-render() {  # name, then stereodist-synth faces flags
-  local name=$1
-  shift
+render() {  # name, frames, then stereodist-synth faces flags
+  local name=$1 frames=$2
+  shift 2
   if [ ! -f "$SESS/$name/index.csv" ]; then
-    "$SYNTH" faces --out "$SESS/$name" --force --jpeg-quality 80 --frames 120 "$@" >/dev/null
+    "$SYNTH" faces --out "$SESS/$name" --force --jpeg-quality 80 --frames "$frames" "$@" >/dev/null
   fi
 }
-render s640 --width 640 --height 480 --focal-px 600
-render s640x2 --width 640 --height 480 --focal-px 600 --faces 2
-render s720 --width 1280 --height 720 --focal-px 1000
+render s640 120 --width 640 --height 480 --focal-px 600
+render s640x2 120 --width 640 --height 480 --focal-px 600 --faces 2
+render s720 120 --width 1280 --height 720 --focal-px 1000
+# The live-equivalent runs replay sessions as long as the run (the same sweep, 0.4-2.5-0.4 m,
+# over the whole run): a 120-pair session looped would make the face jump back every 4 s, lose
+# its track for about 9 pairs and search the whole frame anew, which a face in front of a
+# camera does not do.
+render "l640_$live_s" $((live_s * 30)) --width 640 --height 480 --focal-px 600
+render "l720_$live_s" $((live_s * 30)) --width 1280 --height 720 --focal-px 1000
 
 echo "## host: $(nproc) cores, load average $(cut -d' ' -f1-3 /proc/loadavg) at $(date -u +%H:%M) UTC"
 rows=$(mktemp)
@@ -48,6 +54,10 @@ for spec in "s640|640x480, one face" "s640x2|640x480, two faces" "s720|1280x720,
   echo "## $label ($SESS/$name)"
   "$PAIR" --replay "$SESS/$name" --repeat "$repeat" --markdown "$label" | tee -a "$rows" |
     grep -v '^|'
+  # The default sync.mode is interpolate (free-running webcams); cameras triggered together
+  # can set it off: that row too.
+  "$PAIR" --replay "$SESS/$name" --repeat "$repeat" --only stereodist --sync off \
+    --markdown "$label, sync off" | tee -a "$rows" | grep -v '^|'
 done
 echo
 echo "| frames | approach | CPU per pair, median ms | p95 ms | decode ms | faces found | median abs(dZ)/Z | allocations per pair |"
@@ -55,15 +65,15 @@ echo "|---|---|---|---|---|---|---|---|"
 grep '^|' "$rows"
 
 echo
-echo "## live-equivalent: run --replay --pace realtime --loop for $live_s s, 30 fps pairs"
+echo "## live-equivalent: run --replay --pace realtime for $live_s s, 30 fps pairs, a $live_s s session"
 echo "| frames | CPU % of one core | peak RSS MB | latency median ms | p95 ms | pairs | dropped |"
 echo "|---|---|---|---|---|---|---|"
-for spec in "s640|2x640x480@30" "s720|2x1280x720@30"; do
+for spec in "l640_$live_s|2x640x480@30" "l720_$live_s|2x1280x720@30"; do
   name=${spec%%|*}
   label=${spec#*|}
   log=$(mktemp)
   /usr/bin/time -f 'RUSAGE %e %U %S %M' "$BIN" run --replay "$SESS/$name" --pace realtime \
-    --loop --max-frames $((live_s * 30)) --format jsonl >/dev/null 2>"$log" || {
+    --max-frames $((live_s * 30)) --format jsonl >/dev/null 2>"$log" || {
     cat "$log" >&2
     exit 1
   }

@@ -17,6 +17,17 @@ if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
     COMMAND ${STEREODIST_FIXTURE_SYNTH} faces --out ${SYNTH_DIR}/two_faces --frames 90 --faces 2 --seed 8 --force)
   set_tests_properties(synth_faces_one synth_faces_two PROPERTIES
     FIXTURES_SETUP "synth_faces;synth_all" LABELS fixture TIMEOUT 600)
+  # The one-face sequence with eight more seeds: a 2-sigma share of 90-99 % is a claim about
+  # many faces, which one 120-pair sequence cannot check (README, sync: the default mode).
+  set(SEEDED_FACES "")
+  foreach(seed 21 22 23 24 25 26 27 28)
+    add_test(NAME synth_faces_seed${seed}
+      COMMAND ${STEREODIST_FIXTURE_SYNTH} faces --out ${SYNTH_DIR}/one_face_seed${seed}
+        --frames 120 --faces 1 --seed ${seed} --force)
+    list(APPEND SEEDED_FACES synth_faces_seed${seed})
+  endforeach()
+  set_tests_properties(${SEEDED_FACES} PROPERTIES
+    FIXTURES_SETUP "synth_faces;synth_all" LABELS fixture TIMEOUT 600)
 
   add_executable(pipeline_accuracy_test accuracy_test.cpp)
   target_link_libraries(pipeline_accuracy_test PRIVATE stereodist_pipeline

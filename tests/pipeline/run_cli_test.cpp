@@ -104,6 +104,13 @@ Outcome RunBinary(const std::vector<std::string>& args, int signal = 0, int sign
 }
 
 int Lines(const std::string& s) { return static_cast<int>(std::count(s.begin(), s.end(), '\n')); }
+// JSONL lines of pairs: sync's status lines (`{"event": ...}`) are not pairs.
+int PairLines(const std::string& s) {
+  std::istringstream in(s);
+  int n = 0;
+  for (std::string line; std::getline(in, line);) n += line.rfind("{\"event\": ", 0) != 0;
+  return n;
+}
 
 class RunCli : public ::testing::Test {
  protected:
@@ -129,8 +136,17 @@ TEST_F(RunCli, JsonlHasTheIssuesKeys) {
   std::istringstream in(r.out);
   std::string line;
   int n = 0;
+  int events = 0;
   while (std::getline(in, line)) {
     const nlohmann::json j = nlohmann::json::parse(line);
+    if (j.contains("event")) {  // sync's status line (the default mode), after the first pair
+      for (const char* k : {"frame", "t_ns", "time_offset_ms", "time_offset_sigma_ms",
+                            "time_offset_state", "samples"}) {
+        EXPECT_TRUE(j.contains(k)) << k;
+      }
+      ++events;
+      continue;
+    }
     for (const char* k : {"frame", "t_ns", "skew_ms", "faces"}) EXPECT_TRUE(j.contains(k)) << k;
     ASSERT_EQ(j["faces"].size(), 1u);
     for (const char* k :
@@ -142,6 +158,7 @@ TEST_F(RunCli, JsonlHasTheIssuesKeys) {
     ++n;
   }
   EXPECT_EQ(n, 3);
+  EXPECT_EQ(events, 1);  // at the start; the next when the offset's state changes, or in 2 s
 }
 
 TEST_F(RunCli, TwoRunsPrintIdenticalOutput) {
@@ -150,7 +167,7 @@ TEST_F(RunCli, TwoRunsPrintIdenticalOutput) {
                                          "jsonl",  "--max-frames", "40"};
   const Outcome a = RunBinary(args), b = RunBinary(args);
   ASSERT_EQ(a.exit_code, 0) << a.err;
-  EXPECT_EQ(Lines(a.out), 40);
+  EXPECT_EQ(PairLines(a.out), 40);
   EXPECT_EQ(a.out, b.out);
 }
 

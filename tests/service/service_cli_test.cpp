@@ -27,11 +27,12 @@ std::vector<std::string> RunArgs(std::vector<std::string> extra) {
   return a;
 }
 
+// The pairs' lines of a JSONL run (sync's status lines, `{"event": ...}`, are not pairs).
 std::vector<std::string> Lines(const std::string& text) {
   std::vector<std::string> out;
   std::stringstream s(text);
   for (std::string line; std::getline(s, line);) {
-    if (!line.empty()) out.push_back(line);
+    if (!line.empty() && line.rfind("{\"event\": ", 0) != 0) out.push_back(line);
   }
   return out;
 }

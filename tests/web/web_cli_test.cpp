@@ -534,13 +534,14 @@ TEST_F(WebCli, RunServesTheContractsWithTheConfigsCaps) {
   st.join();
   EXPECT_EQ(run.exit_code(), 0) << run.err();
 
-  // Every event is a stdout line, byte for byte.
+  // Every event is a stdout line, byte for byte (the pairs' lines: sync's status lines, with
+  // an "event" key, are not pairs).
   std::map<uint64_t, std::string> printed;
   {
     std::istringstream in(run.out());
     for (std::string line; std::getline(in, line);) {
       auto j = nlohmann::json::parse(line, nullptr, false);
-      if (!j.is_discarded()) printed[j["frame"].get<uint64_t>()] = line;
+      if (!j.is_discarded() && !j.contains("event")) printed[j["frame"].get<uint64_t>()] = line;
     }
   }
   int matched = 0;

@@ -130,6 +130,7 @@ struct Variant {
   std::vector<double> cpu_ms, decode_ms, rectify_ms, detect_ms, disparity_ms;
   // Parts of detect: following by matching, Haar near tracked faces, full-search slice, motion.
   std::vector<double> follow_ms, near_ms, search_ms, motion_ms;
+  std::vector<double> sync_ms;  // the right view's motion and the compensation (sync on)
   // Fraction of the left frame rectified at full resolution; its 1/4 scale rectification.
   std::vector<double> left_rectified, quarter_ms;
   // Fraction of the left frame's rows that hold rectified pixels (what a decode of only the
@@ -145,6 +146,7 @@ struct Variant {
     near_ms.push_back(t.detect_track_cpu_ns * 1e-6);
     search_ms.push_back(t.detect_search_cpu_ns * 1e-6);
     motion_ms.push_back(t.detect_motion_cpu_ns * 1e-6);
+    sync_ms.push_back(t.sync_cpu_ns * 1e-6);
   }
   std::vector<double> allocations;
   Errors errors;
@@ -188,6 +190,8 @@ void PrintVariant(const Variant& v) {
         "1/4 scale view %.2f ms), %.1f %% of its pixels rectified (mean; median %.1f %%)\n",
         "", mean(v.rectify_ms), mean(v.quarter_ms), 100 * mean(v.left_rectified),
         100 * Quantile(v.left_rectified, 0.5));
+    std::printf("%-11s sync (right-view motion, alignment, compensation): mean %.2f ms\n", "",
+                mean(v.sync_ms));
     if (!v.left_rows.empty()) {
       std::printf("%-11s left rows holding rectified pixels: mean %.1f %%, median %.1f %%\n", "",
                   100 * mean(v.left_rows), 100 * Quantile(v.left_rows, 0.5));
@@ -220,7 +224,15 @@ int main(int argc, char** argv) {
                  "stereodist: tracker.follow_frames (default: the pipeline's)");
   app.add_option("--search-frames", search_frames,
                  "stereodist: detect.search_frames_tracking (default: the pipeline's)");
+  std::string sync_mode = sd::SyncModeName(sd::PipelineOptions().sync.mode);
+  app.add_option("--sync", sync_mode,
+                 "stereodist: sync.mode (default: the pipeline's); today's is always off");
   CLI11_PARSE(app, argc, argv);
+  auto sync = sd::ParseSyncMode(sync_mode);
+  if (!sync) {
+    std::fprintf(stderr, "--sync: %s\n", sync.error().message.c_str());
+    return 2;
+  }
   cv::setNumThreads(1);  // one core: the figure is CPU per pair
 
   auto session = sd::ReadSession(replay);
@@ -265,6 +277,7 @@ int main(int argc, char** argv) {
   po.detect.max_face_px = 0;
   if (follow_frames >= 0) po.tracker.follow_frames = follow_frames;
   if (search_frames > 0) po.detect.search_frames_tracking = search_frames;
+  po.sync.mode = *sync;
 
   auto make_pair = [](const Encoded& e) {
     sd::StereoFrame p;
@@ -296,6 +309,7 @@ int main(int argc, char** argv) {
   po_today.detect.max_face_px = 0;
   po_today.tracker.follow_frames = 0;
   po_today.detect.search_frames_tracking = 45;
+  po_today.sync.mode = sd::SyncMode::kOff;  // before issue 9
   auto run_today = [&](bool first_pass) -> bool {
     auto pipeline = sd::FacePipeline::Create(*calib, po_today);
     if (!pipeline) {
@@ -362,17 +376,23 @@ int main(int argc, char** argv) {
       p.right.deferred.height = header->height;
       p.right.deferred.bytes.swap(e.bytes[1]);  // handed on without a copy, given back below
       const double c1 = ThreadCpuMs();
-      auto r = (*pipeline)->Process(p);
+      // As `run`: Push, so that in sync mode interpolate a pair may wait for the next one (its
+      // completion is then timed with the pair that completes it).
+      auto results = (*pipeline)->Push(p);
       p.right.deferred.bytes.swap(e.bytes[1]);
-      if (!r) {
-        std::fprintf(stderr, "%s\n", r.error().message.c_str());
+      if (!results) {
+        std::fprintf(stderr, "%s\n", results.error().message.c_str());
         return false;
       }
-      line_bytes += sd::FormatJsonl(*r).size();
+      double decode_ms = c1 - c0;
+      for (const sd::FrameResult& r : *results) line_bytes += sd::FormatJsonl(r).size();
       ours.cpu_ms.push_back(ThreadCpuMs() - c0);
       ours.allocations.push_back(static_cast<double>(g_allocations.load() - a0));
-      ours.decode_ms.push_back(c1 - c0 + r->times.decode_cpu_ns * 1e-6);
-      ours.AddTimes(r->times);
+      for (const sd::FrameResult& r : *results) {
+        decode_ms += r.times.decode_cpu_ns * 1e-6;
+        ours.AddTimes(r.times);
+      }
+      ours.decode_ms.push_back(decode_ms);
       {
         std::vector<char> row(static_cast<size_t>(calib->image_size.height), 0);
         for (const cv::Rect& rr : (*pipeline)->left_rectified()) {
@@ -382,9 +402,19 @@ int main(int argc, char** argv) {
                                  static_cast<double>(row.size()));
       }
       if (first_pass) {
+        for (const sd::FrameResult& r : *results) {
+          Faces faces;
+          for (const auto& f : r.faces) faces.emplace_back(f.box, f.depth_m);
+          ours.errors.Add(*session, r.frame, faces);
+        }
+      }
+    }
+    for (const sd::FrameResult& r : (*pipeline)->Flush()) {
+      line_bytes += sd::FormatJsonl(r).size();
+      if (first_pass) {
         Faces faces;
-        for (const auto& f : r->faces) faces.emplace_back(f.box, f.depth_m);
-        ours.errors.Add(*session, e.pair_id, faces);
+        for (const auto& f : r.faces) faces.emplace_back(f.box, f.depth_m);
+        ours.errors.Add(*session, r.frame, faces);
       }
     }
     return true;

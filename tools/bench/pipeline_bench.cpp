@@ -115,9 +115,10 @@ int main(int argc, char** argv) {
   app.add_option("--search-scale-factor", po.detect.search_scale_factor,
                  "Pyramid step of the full search");
   app.add_option("--max-depth", po.depth.max_m, "m, farthest face");
-  std::string sync_mode = "off";
+  std::string sync_mode = sd::SyncModeName(po.sync.mode);
   app.add_option("--sync", sync_mode,
-                 "sync.mode: off, extrapolate or interpolate (Process: a pair never waits)");
+                 "sync.mode: off, extrapolate or interpolate (default: the pipeline's; Process: a "
+                 "pair never waits)");
   CLI11_PARSE(app, argc, argv);
   if (auto m = sd::ParseSyncMode(sync_mode)) {
     po.sync.mode = *m;

@@ -34,7 +34,9 @@ Result<SyncMode> ParseSyncMode(const std::string& name);
 const char* SyncModeName(SyncMode mode);
 
 struct SyncOptions {
-  SyncMode mode = SyncMode::kOff;  // see the top of this file (off by default: README)
+  // See the top of this file. interpolate by default: ordinary webcams are free-running, and
+  // a daemon can afford one frame of latency on half the pairs (README, sync).
+  SyncMode mode = SyncMode::kInterpolate;
   // ms, a known error of the timestamps (right stamp skew minus true skew); unset: estimated
   // online (when estimate_time_offset) or 0.
   std::optional<double> time_offset_ms;
