@@ -138,7 +138,7 @@ bool CommonOptions::IsValid(std::string* error) const {
 bool FacesOptions::IsValid(std::string* error) const {
   if (!common.IsValid(error)) return false;
   if (frames < 1 || frames > 100000) return Fail(error, "--frames must be in 1..100000");
-  if (faces < 1 || faces > 2) return Fail(error, "--faces must be 1 or 2");
+  if (faces < 0 || faces > 2) return Fail(error, "--faces must be 0, 1 or 2");
   if (!(min_depth_m >= 0.25)) return Fail(error, "--min-depth-m must be >= 0.25");
   if (!(max_depth_m > min_depth_m))
     return Fail(error, "--max-depth-m must be greater than --min-depth-m");

@@ -143,7 +143,8 @@ int main(int argc, char** argv) {
   CLI::App* faces = app.add_subcommand("faces", "face sequence with ground truth");
   AddCommonFlags(faces, &faces_flags, true);
   faces->add_option("--frames", faces_opts.frames, "frame pairs");
-  faces->add_option("--faces", faces_opts.faces, "1 or 2 faces (side by side, different depths)");
+  faces->add_option("--faces", faces_opts.faces,
+                    "0, 1 or 2 faces (side by side, different depths; 0: the empty scene)");
   faces->add_option("--min-depth-m", faces_opts.min_depth_m, "nearest face depth, m");
   faces->add_option("--max-depth-m", faces_opts.max_depth_m, "farthest face depth, m");
   faces->add_option("--face", face_files, "face photo(s); default: the bundled portraits");

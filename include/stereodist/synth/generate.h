@@ -60,7 +60,7 @@ struct CommonOptions {
 struct FacesOptions {
   CommonOptions common;
   int frames = 120;                               // frame pairs to render
-  int faces = 1;                                  // 1 or 2 (side by side, different depths)
+  int faces = 1;                                  // 0, 1 or 2 (side by side, different depths)
   double min_depth_m = 0.4;                       // nearest face centre depth
   double max_depth_m = 2.5;                       // farthest face centre depth
   std::vector<std::filesystem::path> face_files;  // photos; empty = bundled; face i uses i % n
