@@ -28,3 +28,12 @@ add_executable(stereodist-error-terms error_terms.cpp)
 target_link_libraries(stereodist-error-terms PRIVATE stereodist_pipeline stereodist_capture
   stereodist_io stereodist_base CLI11::CLI11)
 # --- end error terms ---
+
+# --- full search: faces found and CPU with and without the shrunk coarse levels (issue 13) ---
+add_executable(stereodist-bench-full-search full_search_bench.cpp)
+target_link_libraries(stereodist-bench-full-search PRIVATE stereodist_detect opencv_imgcodecs
+  opencv_imgproc opencv_objdetect CLI11::CLI11)
+target_compile_definitions(stereodist-bench-full-search PRIVATE
+  STEREODIST_CASCADE_DIR="${STEREODIST_CASCADE_DIR}"
+  STEREODIST_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
+# --- end full search ---
