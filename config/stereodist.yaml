@@ -16,7 +16,8 @@ detect:
   search_scale_factor: 1.3 # ratio; pyramid step of the full-image search
   search_min_neighbors: 3  # count; overlapping detections a new face needs
   search_frames_tracking: 90  # frames; one full search for new faces is spread over this many while faces are tracked
-  search_frames_idle: 1    # frames; the same while no face is tracked (1 = a full search every frame)
+  search_frames_idle: 15   # frames; the same while no face is tracked (the first frame has a whole one; motion is searched at once)
+  search_downscale: true   # pyramid levels of scale >= 2 on the image shrunk by 2, 4, ...: OpenCV steps 2 px there, not 1 (1/4 the windows)
   track_margin: 0.35       # fraction of the face size; search area around a known face, per side
   track_min_margin_px: 32  # px; and at least this many pixels (small far faces move as many pixels as near ones)
   track_window_px: 30      # px; a known face is downscaled to about this width before searching

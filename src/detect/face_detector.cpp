@@ -48,6 +48,27 @@ std::vector<cv::Rect2d> MergeOverlapping(const std::vector<cv::Rect2d>& boxes) {
   return out;
 }
 
+// How many pyramid levels detectMultiScale visits on an image of `image` px with this
+// scaleFactor and min = max = `window` (OpenCV 4.6, detectMultiScaleNoGrouping: factors
+// scale_factor^n while the window, round(train * factor), fits the image; those of exactly
+// that window kept; with none it would take the nearest level instead).
+int LevelsAt(cv::Size train, double scale_factor, cv::Size window, cv::Size image) {
+  int n = 0;
+  for (double factor = 1;; factor *= scale_factor) {
+    const cv::Size w(cvRound(train.width * factor), cvRound(train.height * factor));
+    if (w.width > image.width || w.height > image.height) break;
+    const float f = static_cast<float>(factor);
+    const cv::Size wf(cvRound(train.width * f), cvRound(train.height * f));
+    if (wf.width > window.width || wf.height > window.height) break;
+    n += wf == window;
+  }
+  return n;
+}
+
+// Relative cost of a pixel of the image OpenCV scales to (resize, integral images) against
+// one window evaluated.
+constexpr double kPixelCost = 0.3;
+
 }  // namespace
 
 std::string DefaultCascadePath() {
@@ -114,7 +135,53 @@ Result<std::unique_ptr<FaceDetector>> FaceDetector::Create(const FaceDetectorOpt
   if (d->window_.width <= 0) d->window_ = cv::Size(24, 24);
   d->tracking_slices_ = d->PlanSlices(options.search_frames_tracking);
   d->idle_slices_ = d->PlanSlices(options.search_frames_idle);
+  d->complete_ = d->PlanSlices(1).front();
   return d;
+}
+
+// OpenCV 4.6 (cascadedetect.cpp, updateScaleData) steps 1 px on the scaled image at a scale
+// >= 2 and 2 px below: the coarse levels, a small share of the faces, were most of the
+// windows. Such a level runs instead on the image shrunk by the largest power of two k <=
+// factor, at scale factor / k < 2, so OpenCV steps 2 px (1/12 of the window) as at the fine
+// levels. Its scaleFactor is factor / k so that OpenCV's scale loop reaches the level at its
+// first step; where that loop would visit the window twice (factor / k just above 1), k is
+// halved, down to 1 (the level as before).
+FaceDetector::Level FaceDetector::PlanLevel(double factor) const {
+  Level l;
+  l.downscale = 1;
+  l.scale = factor;
+  l.scale_factor = options_.search_scale_factor;
+  l.window = cv::Size(cvRound(window_.width * factor), cvRound(window_.height * factor));
+  l.full_window = l.window;
+  int k = 1;
+  while (options_.search_downscale && 2.0 * k <= factor * (1 + 1e-9)) k *= 2;
+  for (; k >= 2; k /= 2) {
+    const cv::Size base(image_size_.width / k, image_size_.height / k);
+    double s = factor / k;
+    double scale_factor = s;
+    if (std::abs(s - 1.0) < 1e-9) {  // the level is OpenCV's first; any step beyond it
+      s = 1.0;
+      scale_factor = 2.0;
+    }
+    const float sf = static_cast<float>(s);
+    const cv::Size window(cvRound(window_.width * sf), cvRound(window_.height * sf));
+    if (LevelsAt(window_, scale_factor, window, base) == 1) {
+      l.downscale = k;
+      l.scale = s;
+      l.scale_factor = scale_factor;
+      l.window = window;
+      break;
+    }
+  }
+  const int k_used = l.downscale;
+  l.base = cv::Size(image_size_.width / k_used, image_size_.height / k_used);
+  l.step = static_cast<float>(l.scale) >= 2.0f ? 1 : 2;
+  const int scaled_w = cvRound(l.base.width / l.scale);
+  const int scaled_h = cvRound(l.base.height / l.scale);
+  const int nx = std::max(1, (scaled_w - window_.width) / l.step + 1);
+  l.positions = std::max(1, (scaled_h - window_.height) / l.step + 1);
+  l.cost = 1.0 * nx * l.positions + kPixelCost * scaled_w * scaled_h;
+  return l;
 }
 
 // The full search is every pyramid level whose window lies in [min_face_px, max_face_px]
@@ -122,10 +189,6 @@ Result<std::unique_ptr<FaceDetector>> FaceDetector::Create(const FaceDetectorOpt
 // so that no job is much more than one frame's share, packed in order into `frames` slices
 // of about equal cost.
 std::vector<FaceDetector::Slice> FaceDetector::PlanSlices(int frames) const {
-  struct Level {
-    int window_px;
-    double cost;
-  };
   std::vector<Level> levels;
   double total = 0.0;
   const double sf = options_.search_scale_factor;
@@ -135,32 +198,38 @@ std::vector<FaceDetector::Slice> FaceDetector::PlanSlices(int frames) const {
     if (win > options_.max_face_px) break;
     if (win_h > image_size_.height || win > image_size_.width) break;
     if (win < options_.min_face_px) continue;
-    // Windows evaluated at this level: positions on the scaled image, step 2 below a scale
-    // of 2 and 1 above (OpenCV's rule).
-    const double step = factor > 2.0 ? 1.0 : 2.0;
-    const double nx = (image_size_.width / factor - window_.width) / step + 1;
-    const double ny = (image_size_.height / factor - window_.height) / step + 1;
-    const double cost = std::max(nx, 1.0) * std::max(ny, 1.0);
-    levels.push_back({win, cost});
-    total += cost;
+    levels.push_back(PlanLevel(factor));
+    total += levels.back().cost;
   }
   std::vector<Slice> slices(static_cast<size_t>(frames));
   if (levels.empty()) return slices;
   const double target = total / frames;
   double done = 0.0;
   for (const Level& l : levels) {
-    const int stripes = std::max(1, static_cast<int>(std::lround(l.cost / target)));
+    const int k = l.downscale;
+    const int rows = l.base.height;
+    const int stripes =
+        std::clamp(static_cast<int>(std::lround(l.cost / target)), 1, std::max(1, l.positions));
     for (int i = 0; i < stripes; ++i) {
+      // Window rows j0 .. j1 - 1 of the level's grid (step `l.step` on the image OpenCV
+      // scales to) belong to this stripe: it starts at row j0's place and is just tall enough
+      // for OpenCV to visit row j1 - 1 and not j1 (the next stripe's first), so every window
+      // start is visited exactly once, on about the grid of one search of the whole image.
+      const int j0 = l.positions * i / stripes;
+      const int j1 = l.positions * (i + 1) / stripes;
+      const int y0 = i == 0 ? 0 : cvRound(j0 * l.step * l.scale);
+      int h = rows - y0;
+      if (i + 1 < stripes) {
+        const double scaled_rows = l.step * (j1 - j0 - 1) + window_.height + 0.5 * (l.step - 1);
+        h = std::min(h, cvRound(scaled_rows * l.scale));
+      }
       Job job;
-      const int y0 = image_size_.height * i / stripes;
-      const int y1 = image_size_.height * (i + 1) / stripes;
-      // Windows starting in [y0, y1) belong to this stripe.
-      const int h = std::min(image_size_.height,
-                             y1 + cvRound(l.window_px * 1.0 * window_.height / window_.width)) -
-                    y0;
-      job.roi = cv::Rect(0, y0, image_size_.width, h);
-      job.min_px = l.window_px;
-      job.max_px = l.window_px;
+      job.roi = cv::Rect(0, y0 * k, l.base.width * k, h * k);
+      job.downscale = k;
+      job.scale_factor = l.scale_factor;
+      job.window = l.window;
+      job.full_window = l.full_window;
+      job.full_factor = l.downscale * l.scale;
       job.cost = l.cost / stripes;
       const double mid = done + 0.5 * job.cost;
       const int slice = std::min(frames - 1, static_cast<int>(mid / target));
@@ -175,20 +244,109 @@ void WholeDetectionImage::Quarter(cv::Mat* small) {
   cv::resize(gray_, *small, cv::Size(gray_.cols / 4, gray_.rows / 4), 0, 0, cv::INTER_AREA);
 }
 
+// The part of the image a job reads: its roi, in whole k x k blocks (INTER_AREA's exact
+// path); empty if the level's window does not fit (OpenCV would run the nearest smaller
+// level instead).
+cv::Rect FaceDetector::JobRoi(const Job& job, cv::Size size) const {
+  const int k = job.downscale;
+  cv::Rect roi = job.roi & cv::Rect(0, 0, size.width, size.height);
+  roi.width -= roi.width % k;
+  roi.height -= roi.height % k;
+  if (roi.width / k < job.window.width || roi.height / k < job.window.height) return cv::Rect();
+  return roi;
+}
+
+// At a step of 2 px a face's cluster has about 1/4 of the hits it has at OpenCV's 1 px step,
+// too few for search_min_neighbors: most faces the 1 px search found would be lost. So a
+// level on a shrunk image only finds candidates (every hit, no neighbours asked), and around
+// them (the window grown by half its size per side) the level runs as before, at full
+// resolution and 1 px steps, its neighbours counted over those hits as OpenCV counts them:
+// what it finds is what the search before found there. A face missed by its own level's
+// 2 px grid is mostly hit at a neighbouring level: the hits of the levels next to it (scale
+// within one pyramid step) in the same slice are its candidates too. Hits are rare (a face, a
+// little clutter), so this costs little.
 std::vector<cv::Rect2d> FaceDetector::RunJobs(DetectionImage& image, const Slice& slice) {
   std::vector<cv::Rect2d> out;
+  for (ShrunkImage& s : shrunk_) s.valid = false;  // a new frame
   const cv::Size size = image.size();
-  for (const Job& job : slice) {
-    const cv::Rect roi = job.roi & cv::Rect(0, 0, size.width, size.height);
-    if (roi.width < job.min_px || roi.height < job.min_px) continue;
+  if (level_hits_.size() < slice.size()) level_hits_.resize(slice.size());
+  for (size_t j = 0; j < slice.size(); ++j) {
+    const Job& job = slice[j];
+    const int k = job.downscale;
+    level_hits_[j].clear();
+    const cv::Rect roi = JobRoi(job, size);
+    if (roi.empty()) continue;
     const cv::Mat& gray = image.Ensure(roi);
-    std::vector<cv::Rect> rects;
-    cascade_.detectMultiScale(gray(roi), rects, options_.search_scale_factor,
-                              options_.search_min_neighbors, 0, cv::Size(job.min_px, job.min_px),
-                              cv::Size(job.max_px, job.max_px));
-    for (const cv::Rect& r : rects) out.emplace_back(r.x + roi.x, r.y + roi.y, r.width, r.height);
+    cascade_.detectMultiScale(k == 1 ? gray(roi) : Shrunk(gray, roi, k), hits_, job.scale_factor, 0,
+                              0, job.window, job.window);
+    for (const cv::Rect& h : hits_) {
+      level_hits_[j].emplace_back(roi.x + k * h.x, roi.y + k * h.y, k * h.width, k * h.height);
+    }
+  }
+  const double neighbour = options_.search_scale_factor * 1.01;
+  for (size_t j = 0; j < slice.size(); ++j) {
+    const Job& job = slice[j];
+    const cv::Rect roi = JobRoi(job, size);
+    if (roi.empty()) continue;
+    if (job.downscale == 1) {  // detectMultiScale's own result, grouped as it groups
+      rects_ = level_hits_[j];
+      cv::groupRectangles(rects_, options_.search_min_neighbors, 0.2);
+      for (const cv::Rect& r : rects_) out.emplace_back(r.x, r.y, r.width, r.height);
+      continue;
+    }
+    const cv::Mat& gray = image.Ensure(roi);
+    candidates_.clear();
+    for (size_t i = 0; i < slice.size(); ++i) {
+      const double ratio = 1.0 * slice[i].full_window.width / job.full_window.width;
+      if (ratio > neighbour || ratio < 1.0 / neighbour) continue;
+      for (const cv::Rect& h : level_hits_[i]) {
+        const int cx = h.x + h.width / 2, cy = h.y + h.height / 2;
+        const cv::Size w = job.full_window;
+        // On the grid of the level's search of the whole image (OpenCV's scaled pixels), so
+        // that the same windows are looked at.
+        const double f = job.full_factor;
+        const int x0 = cvRound(cvFloor((cx - w.width) / f) * f);
+        const int y0 = cvRound(cvFloor((cy - w.height) / f) * f);
+        cv::Rect c = cv::Rect(x0, y0, cx + w.width - x0, cy + w.height - y0) & roi;
+        // Overlapping areas are one, so that no window is counted twice.
+        for (size_t n = 0; n < candidates_.size();) {
+          if ((candidates_[n] & c).area() > 0) {
+            c |= candidates_[n];
+            candidates_.erase(candidates_.begin() + static_cast<std::ptrdiff_t>(n));
+            n = 0;
+          } else {
+            ++n;
+          }
+        }
+        candidates_.push_back(c);
+      }
+    }
+    rects_.clear();
+    for (const cv::Rect& c : candidates_) {
+      if (c.width < job.full_window.width || c.height < job.full_window.height) continue;
+      cascade_.detectMultiScale(gray(c), confirm_, options_.search_scale_factor, 0, 0,
+                                job.full_window, job.full_window);
+      for (const cv::Rect& r : confirm_)
+        rects_.emplace_back(r.x + c.x, r.y + c.y, r.width, r.height);
+    }
+    cv::groupRectangles(rects_, options_.search_min_neighbors, 0.2);  // OpenCV's own grouping
+    for (const cv::Rect& r : rects_) out.emplace_back(r.x, r.y, r.width, r.height);
   }
   return MergeOverlapping(out);
+}
+
+const cv::Mat& FaceDetector::Shrunk(const cv::Mat& gray, const cv::Rect& roi, int downscale) {
+  size_t index = 0;
+  while ((size_t{2} << index) < static_cast<size_t>(downscale)) ++index;
+  if (shrunk_.size() <= index) shrunk_.resize(index + 1);
+  if (shrunk_[index].valid && shrunk_[index].roi == roi) return shrunk_[index].image;
+  // By halving: the same pixels whichever level asks first.
+  const cv::Mat src = downscale == 2 ? gray(roi) : Shrunk(gray, roi, downscale / 2);
+  ShrunkImage& s = shrunk_[index];
+  cv::resize(src, s.image, cv::Size(src.cols / 2, src.rows / 2), 0, 0, cv::INTER_AREA);
+  s.valid = true;
+  s.roi = roi;
+  return s.image;
 }
 
 cv::Rect FaceDetector::Grown(const cv::Rect2d& box) const {
@@ -304,12 +462,20 @@ DetectionResult FaceDetector::Detect(DetectionImage& image,
   const int64_t c1 = ThreadCpuNs();
   result.track_cpu_ns = c1 - c0;
   const bool idle = predicted.empty();
-  std::vector<Slice>& slices = idle ? idle_slices_ : tracking_slices_;
-  int& next = idle ? next_idle_ : next_tracking_;
-  result.search_slices = static_cast<int>(slices.size());
-  result.search_slice = next;
-  std::vector<cv::Rect2d> found = RunJobs(image, slices[static_cast<size_t>(next)]);
-  next = (next + 1) % static_cast<int>(slices.size());
+  std::vector<cv::Rect2d> found;
+  if (idle && !searched_) {
+    // The first frame: a face in view from the start is found at once.
+    result.search_slices = 1;
+    found = RunJobs(image, complete_);
+  } else {
+    std::vector<Slice>& slices = idle ? idle_slices_ : tracking_slices_;
+    int& next = idle ? next_idle_ : next_tracking_;
+    result.search_slices = static_cast<int>(slices.size());
+    result.search_slice = next;
+    found = RunJobs(image, slices[static_cast<size_t>(next)]);
+    next = (next + 1) % static_cast<int>(slices.size());
+  }
+  searched_ = true;
   const int64_t c2 = ThreadCpuNs();
   result.search_cpu_ns = c2 - c1;
   if (options_.motion_search) {
@@ -317,21 +483,19 @@ DetectionResult FaceDetector::Detect(DetectionImage& image,
     for (const auto& t : result.tracked) {
       if (t) known.push_back(*t);
     }
+    // Also while nothing is tracked: the idle full search is spread over frames too, and a
+    // person who walks in is found in the next frame.
     const std::vector<cv::Rect> regions = MotionRegions(image, known);
-    // While nothing is tracked the full search runs anyway; changes only count with faces.
-    if (!idle) {
-      result.motion_regions = static_cast<int>(regions.size());
-      for (const cv::Rect& r : regions) {
-        std::vector<cv::Rect> rects;
-        const int max_px = std::min({options_.max_face_px, r.width, r.height});
-        const cv::Mat& gray = image.Ensure(r);
-        cascade_.detectMultiScale(
-            gray(r), rects, options_.search_scale_factor, options_.search_min_neighbors, 0,
-            cv::Size(options_.min_face_px, options_.min_face_px), cv::Size(max_px, max_px));
-        for (const cv::Rect& b : rects) found.emplace_back(b.x + r.x, b.y + r.y, b.width, b.height);
-      }
-      found = MergeOverlapping(found);
+    result.motion_regions = static_cast<int>(regions.size());
+    for (const cv::Rect& r : regions) {
+      const int max_px = std::min({options_.max_face_px, r.width, r.height});
+      const cv::Mat& gray = image.Ensure(r);
+      cascade_.detectMultiScale(
+          gray(r), rects_, options_.search_scale_factor, options_.search_min_neighbors, 0,
+          cv::Size(options_.min_face_px, options_.min_face_px), cv::Size(max_px, max_px));
+      for (const cv::Rect& b : rects_) found.emplace_back(b.x + r.x, b.y + r.y, b.width, b.height);
     }
+    found = MergeOverlapping(found);
   }
   result.motion_cpu_ns = ThreadCpuNs() - c2;
   for (const cv::Rect2d& f : found) {
@@ -346,12 +510,8 @@ DetectionResult FaceDetector::Detect(DetectionImage& image,
 }
 
 std::vector<cv::Rect2d> FaceDetector::FullSearch(const cv::Mat& gray) {
-  std::vector<cv::Rect2d> all;
   WholeDetectionImage image(gray);
-  for (const Slice& s : idle_slices_) {
-    for (const cv::Rect2d& b : RunJobs(image, s)) all.push_back(b);
-  }
-  return MergeOverlapping(all);
+  return RunJobs(image, complete_);
 }
 
 }  // namespace stereodist

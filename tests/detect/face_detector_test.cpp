@@ -273,6 +273,59 @@ TEST(FaceDetector, ReadsOnlyTheRegionsItAsksFor) {
   EXPECT_GT(partial_frames, 0);
 }
 
+// The detector's first call with nothing tracked (the pipeline's first frame) searches the
+// whole image at once; after it, the idle full search is spread over search_frames_idle
+// frames and still finds a face that keeps still (no motion) within that many frames.
+TEST(FaceDetector, FirstCallSearchesAllThenIdleSearchIsSpread) {
+  FaceDetectorOptions o = Options();
+  o.search_frames_idle = 12;
+  o.motion_search = false;  // only the full search can find a face that keeps still
+  auto d = FaceDetector::Create(o, kSize);
+  if (!d && d.error().code == ErrorCode::kNotFound) GTEST_SKIP() << d.error().message;
+  ASSERT_TRUE(d.has_value());
+  EXPECT_EQ((*d)->idle_slices(), o.search_frames_idle);
+  cv::Rect2d truth;
+  const cv::Mat scene = Scene("grace_hopper.jpg", 90, 300, 150, &truth);
+  ASSERT_FALSE(scene.empty());
+  const DetectionResult first = (*d)->Detect(scene, {});
+  EXPECT_EQ(first.search_slices, 1);
+  ASSERT_EQ(first.found.size(), 1u) << "the first call must find the face at once";
+  EXPECT_GT(Iou(first.found[0], truth), 0.4);
+  int found = 0;
+  for (int frame = 0; frame < o.search_frames_idle; ++frame) {
+    const DetectionResult r = (*d)->Detect(scene, {});
+    EXPECT_EQ(r.search_slices, o.search_frames_idle);
+    EXPECT_EQ(r.search_slice, frame);
+    for (const cv::Rect2d& f : r.found) found += Iou(f, truth) > 0.4;
+  }
+  EXPECT_GE(found, 1) << "the still face must be found within one idle full search";
+  EXPECT_LT(found, o.search_frames_idle) << "the idle search must be spread over frames";
+}
+
+// With nothing tracked, the motion search counts: a face that comes into an empty scene is
+// found in the first frame it is in, whatever slice of the idle full search runs.
+TEST(FaceDetector, AFaceComingIntoAnEmptySceneIsFoundAtOnce) {
+  FaceDetectorOptions o = Options();
+  o.search_frames_idle = 30;
+  auto d = FaceDetector::Create(o, kSize);
+  if (!d && d.error().code == ErrorCode::kNotFound) GTEST_SKIP() << d.error().message;
+  ASSERT_TRUE(d.has_value());
+  cv::Mat empty(kSize, CV_8U);
+  cv::RNG rng(1);  // the clutter of Scene(..., seed 1)
+  rng.fill(empty, cv::RNG::UNIFORM, 60, 200);
+  cv::GaussianBlur(empty, empty, cv::Size(0, 0), 3.0);
+  for (int frame = 0; frame < 3; ++frame) {
+    EXPECT_TRUE((*d)->Detect(empty, {}).found.empty());
+  }
+  cv::Rect2d truth;
+  const cv::Mat scene = Scene("obama_2012_official_400x500.jpg", 80, 400, 160, &truth);
+  ASSERT_FALSE(scene.empty());
+  const DetectionResult r = (*d)->Detect(scene, {});
+  EXPECT_GT(r.motion_regions, 0);
+  ASSERT_EQ(r.found.size(), 1u) << "the face that came in must be found in its first frame";
+  EXPECT_GT(Iou(r.found[0], truth), 0.4);
+}
+
 TEST(FaceDetector, NoFaceInClutter) {
   auto d = FaceDetector::Create(Options(), kSize);
   if (!d && d.error().code == ErrorCode::kNotFound) GTEST_SKIP() << d.error().message;

@@ -4,7 +4,8 @@
 // who comes into view moves), at every scale; and the full-image search is split into
 // slices (scale bands and image stripes of about equal cost), one slice per frame, so a full
 // search completes every `search_frames_tracking` frames while faces are tracked (every
-// `search_frames_idle` frames while none is) and also finds faces that keep still.
+// `search_frames_idle` frames while none is) and also finds faces that keep still. The first
+// call, with nothing tracked, searches the whole image at once.
 #pragma once
 
 #include <cstdint>
@@ -29,7 +30,10 @@ struct FaceDetectorOptions {
   double search_scale_factor = 1.3;  // pyramid step of the full search (> 1)
   int search_min_neighbors = 3;      // detections that must agree in the full search
   int search_frames_tracking = 90;   // frames one full search is spread over, faces tracked
-  int search_frames_idle = 1;        // frames one full search is spread over, no face tracked
+  int search_frames_idle = 15;       // frames one full search is spread over, no face tracked
+  // Pyramid levels of scale >= 2 run on the image shrunk by a power of two k (INTER_AREA), so
+  // OpenCV steps 2 px there as at the fine levels instead of 1 (about 1/4 of the windows).
+  bool search_downscale = true;
   double track_margin = 0.35;    // search around a known face: box grown by this * size per side
   int track_min_margin_px = 32;  // px; ... and at least this many px (small faces move as fast)
   int track_window_px = 30;      // px; a tracked face is resized to about this width
@@ -98,10 +102,12 @@ class FaceDetector {
 
   // Detects on a CV_8UC1 image (the rectified left frame). `predicted` are where known faces
   // are expected (full resolution px). Deterministic: the slice schedule depends only on the
-  // number of calls and on whether `predicted` is empty. `search_near` (optional, one flag per
-  // predicted box): false skips the cascade near that box (the caller follows the face by
-  // other means); its `tracked` entry is then empty, but the box still counts as a known face
-  // for the motion and full searches.
+  // number of calls and on whether `predicted` is empty; the first call with `predicted` empty
+  // runs the complete full search. The motion search runs whether or not faces are tracked
+  // (a person who walks into an empty scene is found at once). `search_near` (optional, one flag
+  // per predicted box): false skips the cascade near that box (the caller follows the face by other
+  // means); its `tracked` entry is then empty, but the box still counts as a known face for the
+  // motion and full searches.
   DetectionResult Detect(const cv::Mat& gray, const std::vector<cv::Rect2d>& predicted,
                          const std::vector<char>* search_near = nullptr);
   // The same on an image handed out by region (see DetectionImage). What it asks for: near
@@ -118,19 +124,46 @@ class FaceDetector {
   const FaceDetectorOptions& options() const { return options_; }
   // Slices in one full search while faces are tracked.
   int slices() const { return static_cast<int>(tracking_slices_.size()); }
+  // Slices in one full search while no face is tracked.
+  int idle_slices() const { return static_cast<int>(idle_slices_.size()); }
 
  private:
+  // One pyramid level on one stripe of the image: detectMultiScale on the roi shrunk by
+  // `downscale`, with min = max = `window` and a `scale_factor` whose scale loop hits that
+  // window at exactly one level. Shrunk, its hits are candidates, confirmed (neighbours
+  // counted) at full resolution around them (see RunJobs).
   struct Job {
-    cv::Rect roi;                // part of the image
-    int min_px = 0, max_px = 0;  // window sizes (full resolution)
-    double cost = 0.0;           // relative cost (windows evaluated)
+    cv::Rect roi;               // part of the image (full resolution px, multiples of downscale)
+    int downscale = 1;          // the roi is shrunk by this (a power of 2) first, INTER_AREA
+    double scale_factor = 1.3;  // detectMultiScale's scaleFactor
+    cv::Size window;            // px; the level's window on the shrunk roi
+    cv::Size full_window;       // px; the level's window at full resolution
+    double full_factor = 1.0;   // the level's scale at full resolution
+    double cost = 0.0;          // relative cost (windows evaluated and pixels scaled)
   };
   // A slice of the full search: jobs run together in one frame.
   using Slice = std::vector<Job>;
 
+  // One pyramid level of the full search, as run (see PlanLevel).
+  struct Level {
+    int downscale = 1;          // the image is shrunk by this first
+    double scale = 1.0;         // the level's scale on the shrunk image
+    double scale_factor = 1.3;  // detectMultiScale's scaleFactor
+    cv::Size window;            // px; the window on the shrunk image
+    cv::Size full_window;       // px; the window at full resolution
+    cv::Size base;              // px; the shrunk image
+    int step = 2;               // px; OpenCV's step on the image it scales to
+    int positions = 1;          // rows of windows
+    double cost = 0.0;          // relative cost (windows evaluated and pixels scaled)
+  };
+
   FaceDetector() = default;
+  Level PlanLevel(double factor) const;
   std::vector<Slice> PlanSlices(int frames) const;
   std::vector<cv::Rect2d> RunJobs(DetectionImage& image, const Slice& slice);
+  cv::Rect JobRoi(const Job& job, cv::Size size) const;
+  // `gray(roi)` shrunk by `downscale` (by halving, each step INTER_AREA), cached per frame.
+  const cv::Mat& Shrunk(const cv::Mat& gray, const cv::Rect& roi, int downscale);
   std::optional<cv::Rect2d> TrackNear(DetectionImage& image, const cv::Rect2d& predicted);
   // Regions (full resolution) where the image changed, outside `known` faces.
   std::vector<cv::Rect> MotionRegions(DetectionImage& image, const std::vector<cv::Rect2d>& known);
@@ -142,8 +175,20 @@ class FaceDetector {
   cv::Size window_;  // the cascade's training window (24x24 for the default cascade)
   std::vector<Slice> tracking_slices_;
   std::vector<Slice> idle_slices_;
+  Slice complete_;  // the whole full search as one slice (first call, FullSearch)
   int next_tracking_ = 0;
   int next_idle_ = 0;
+  bool searched_ = false;  // a first complete search has run
+  // Shrunk images of this slice (index log2(downscale) - 1): their roi, buffers reused.
+  struct ShrunkImage {
+    bool valid = false;
+    cv::Rect roi;
+    cv::Mat image;
+  };
+  std::vector<ShrunkImage> shrunk_;
+  std::vector<cv::Rect> rects_, hits_, confirm_;   // detectMultiScale's output, reused
+  std::vector<cv::Rect> candidates_;               // where shrunk levels' hits are confirmed
+  std::vector<std::vector<cv::Rect>> level_hits_;  // per job of a slice: its shrunk hits
   cv::Mat small_, previous_small_;  // this and the last frame at 1/4 scale (motion search)
 };
 
