@@ -136,6 +136,7 @@ Result<std::unique_ptr<FaceDetector>> FaceDetector::Create(const FaceDetectorOpt
   d->tracking_slices_ = d->PlanSlices(options.search_frames_tracking);
   d->idle_slices_ = d->PlanSlices(options.search_frames_idle);
   d->complete_ = d->PlanSlices(1).front();
+  d->first_ = d->PlanSlices(1, /*downscale=*/false).front();
   return d;
 }
 
@@ -146,7 +147,7 @@ Result<std::unique_ptr<FaceDetector>> FaceDetector::Create(const FaceDetectorOpt
 // levels. Its scaleFactor is factor / k so that OpenCV's scale loop reaches the level at its
 // first step; where that loop would visit the window twice (factor / k just above 1), k is
 // halved, down to 1 (the level as before).
-FaceDetector::Level FaceDetector::PlanLevel(double factor) const {
+FaceDetector::Level FaceDetector::PlanLevel(double factor, bool downscale) const {
   Level l;
   l.downscale = 1;
   l.scale = factor;
@@ -154,7 +155,7 @@ FaceDetector::Level FaceDetector::PlanLevel(double factor) const {
   l.window = cv::Size(cvRound(window_.width * factor), cvRound(window_.height * factor));
   l.full_window = l.window;
   int k = 1;
-  while (options_.search_downscale && 2.0 * k <= factor * (1 + 1e-9)) k *= 2;
+  while (downscale && 2.0 * k <= factor * (1 + 1e-9)) k *= 2;
   for (; k >= 2; k /= 2) {
     const cv::Size base(image_size_.width / k, image_size_.height / k);
     double s = factor / k;
@@ -188,7 +189,7 @@ FaceDetector::Level FaceDetector::PlanLevel(double factor) const {
 // (the levels detectMultiScale itself would visit), each level cut into horizontal stripes
 // so that no job is much more than one frame's share, packed in order into `frames` slices
 // of about equal cost.
-std::vector<FaceDetector::Slice> FaceDetector::PlanSlices(int frames) const {
+std::vector<FaceDetector::Slice> FaceDetector::PlanSlices(int frames, bool downscale) const {
   std::vector<Level> levels;
   double total = 0.0;
   const double sf = options_.search_scale_factor;
@@ -198,7 +199,7 @@ std::vector<FaceDetector::Slice> FaceDetector::PlanSlices(int frames) const {
     if (win > options_.max_face_px) break;
     if (win_h > image_size_.height || win > image_size_.width) break;
     if (win < options_.min_face_px) continue;
-    levels.push_back(PlanLevel(factor));
+    levels.push_back(PlanLevel(factor, downscale && options_.search_downscale));
     total += levels.back().cost;
   }
   std::vector<Slice> slices(static_cast<size_t>(frames));
@@ -464,9 +465,12 @@ DetectionResult FaceDetector::Detect(DetectionImage& image,
   const bool idle = predicted.empty();
   std::vector<cv::Rect2d> found;
   if (idle && !searched_) {
-    // The first frame: a face in view from the start is found at once.
+    // The first frame: a face in view from the start is found at once, by the search at full
+    // resolution (its box starts the face's track, and the boxes of the 1 px steps measure
+    // better: one-face accuracy test, median error 0.042 % against 0.074 % from the shrunk
+    // levels' first box).
     result.search_slices = 1;
-    found = RunJobs(image, complete_);
+    found = RunJobs(image, first_);
   } else {
     std::vector<Slice>& slices = idle ? idle_slices_ : tracking_slices_;
     int& next = idle ? next_idle_ : next_tracking_;

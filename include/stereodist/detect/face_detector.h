@@ -5,7 +5,7 @@
 // slices (scale bands and image stripes of about equal cost), one slice per frame, so a full
 // search completes every `search_frames_tracking` frames while faces are tracked (every
 // `search_frames_idle` frames while none is) and also finds faces that keep still. The first
-// call, with nothing tracked, searches the whole image at once.
+// call, with nothing tracked, searches the whole image at once, at full resolution.
 #pragma once
 
 #include <cstdint>
@@ -103,7 +103,8 @@ class FaceDetector {
   // Detects on a CV_8UC1 image (the rectified left frame). `predicted` are where known faces
   // are expected (full resolution px). Deterministic: the slice schedule depends only on the
   // number of calls and on whether `predicted` is empty; the first call with `predicted` empty
-  // runs the complete full search. The motion search runs whether or not faces are tracked
+  // runs the complete full search without shrunk levels (as FullSearch with search_downscale
+  // off). The motion search runs whether or not faces are tracked
   // (a person who walks into an empty scene is found at once). `search_near` (optional, one flag
   // per predicted box): false skips the cascade near that box (the caller follows the face by other
   // means); its `tracked` entry is then empty, but the box still counts as a known face for the
@@ -118,7 +119,8 @@ class FaceDetector {
   DetectionResult Detect(DetectionImage& image, const std::vector<cv::Rect2d>& predicted,
                          const std::vector<char>* search_near = nullptr);
 
-  // Runs a complete full search at once (the first frame, tests).
+  // Runs a complete full search at once, with the shrunk levels of the spread searches (tests,
+  // benchmarks).
   std::vector<cv::Rect2d> FullSearch(const cv::Mat& gray);
 
   const FaceDetectorOptions& options() const { return options_; }
@@ -158,8 +160,9 @@ class FaceDetector {
   };
 
   FaceDetector() = default;
-  Level PlanLevel(double factor) const;
-  std::vector<Slice> PlanSlices(int frames) const;
+  Level PlanLevel(double factor, bool downscale) const;
+  // `downscale`: shrunk coarse levels, if options_.search_downscale.
+  std::vector<Slice> PlanSlices(int frames, bool downscale = true) const;
   std::vector<cv::Rect2d> RunJobs(DetectionImage& image, const Slice& slice);
   cv::Rect JobRoi(const Job& job, cv::Size size) const;
   // `gray(roi)` shrunk by `downscale` (by halving, each step INTER_AREA), cached per frame.
@@ -175,7 +178,8 @@ class FaceDetector {
   cv::Size window_;  // the cascade's training window (24x24 for the default cascade)
   std::vector<Slice> tracking_slices_;
   std::vector<Slice> idle_slices_;
-  Slice complete_;  // the whole full search as one slice (first call, FullSearch)
+  Slice complete_;  // the whole full search as one slice (FullSearch)
+  Slice first_;     // the same without shrunk levels (the first call)
   int next_tracking_ = 0;
   int next_idle_ = 0;
   bool searched_ = false;  // a first complete search has run
