@@ -83,6 +83,7 @@ int main(int argc, char** argv) {
   int every = 10, repeat = 3;
   bool scenes = false, quiet = false;
   std::string only;
+  int min_face_px = 32, max_face_px = 320;
   app.add_option("--image", files, "image files (grey)");
   app.add_option("--session", sessions, "recorded session directories: their left frames");
   app.add_option("--every", every, "every n-th left frame of a session");
@@ -90,6 +91,8 @@ int main(int argc, char** argv) {
   app.add_option("--repeat", repeat, "searches timed per image (median)");
   app.add_option("--only", only, "old|new: run only that search, once per image (callgrind)");
   app.add_flag("--quiet", quiet, "totals only");
+  app.add_option("--min-face-px", min_face_px, "detect.min_face_px (the pipeline derives it)");
+  app.add_option("--max-face-px", max_face_px, "detect.max_face_px (at most the image height)");
   CLI11_PARSE(app, argc, argv);
 
   std::vector<Image> images;
@@ -137,6 +140,9 @@ int main(int argc, char** argv) {
       return 1;
     }
     sd::FaceDetectorOptions o_old, o_new;
+    o_old.min_face_px = o_new.min_face_px = min_face_px;
+    o_old.max_face_px = o_new.max_face_px =
+        std::max(min_face_px, std::min({max_face_px, im.gray.cols, im.gray.rows}));
     o_old.search_downscale = false;
     auto d_old = sd::FaceDetector::Create(o_old, im.gray.size());
     auto d_new = sd::FaceDetector::Create(o_new, im.gray.size());
