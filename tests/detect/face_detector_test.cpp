@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -129,6 +130,51 @@ TEST(FaceDetector, FindsRealFacesAtSeveralSizes) {
   // Haar cascades miss some faces at the coarse pyramid step of the full search (tracking
   // then uses a finer one); most must be found.
   EXPECT_GE(found, cases - 2) << found << " of " << cases;
+}
+
+// The coarse pyramid levels on a shrunk image (search_downscale, issue 13) find the faces the
+// search at full resolution finds, with about the same box (IoU >= 0.5): real photos at sizes
+// from the finest to the coarsest levels, in two places each. One of the 54 is missed (the
+// astronaut, 50 px, bottom right).
+TEST(FaceDetector, ShrunkCoarseLevelsFindWhatFullResolutionFinds) {
+  FaceDetectorOptions o = Options();
+  FaceDetectorOptions full = o;
+  full.search_downscale = false;
+  auto shrunk = FaceDetector::Create(o, kSize);
+  auto before = FaceDetector::Create(full, kSize);
+  if (!shrunk && shrunk.error().code == ErrorCode::kNotFound) {
+    GTEST_SKIP() << shrunk.error().message;
+  }
+  ASSERT_TRUE(shrunk.has_value() && before.has_value());
+  int faces = 0, kept = 0;
+  for (const char* photo :
+       {"grace_hopper.jpg", "obama_2012_official_400x500.jpg", "astronaut_eileen_collins.png"}) {
+    for (int face_px : {40, 50, 64, 80, 100, 130, 170, 220, 280}) {
+      for (int place = 0; place < 2; ++place) {
+        const int x = place == 0 ? 20 + face_px / 4 : kSize.width - face_px - 30;
+        const int y = place == 0 ? 30 : kSize.height - face_px * 5 / 4 - 10;
+        cv::Rect2d truth;
+        const cv::Mat scene = Scene(photo, face_px, x, y, &truth, 3 + place);
+        ASSERT_FALSE(scene.empty()) << photo;
+        const std::vector<cv::Rect2d> a = (*before)->FullSearch(scene);
+        const std::vector<cv::Rect2d> b = (*shrunk)->FullSearch(scene);
+        for (const cv::Rect2d& f : a) {
+          if (Iou(f, truth) < 0.4) continue;  // not the face
+          ++faces;
+          double best = 0.0;
+          for (const cv::Rect2d& g : b) best = std::max(best, Iou(f, g));
+          kept += best >= 0.5;
+          if (best < 0.5) {
+            std::printf("missed: %s face %d px at %d,%d\n", photo, face_px, x, y);
+          }
+        }
+        EXPECT_LE(b.size(), 1u) << photo << " face " << face_px << " px: a false face";
+      }
+    }
+  }
+  EXPECT_GE(faces, 50) << "the full resolution search must find most for this to mean much";
+  EXPECT_GE(kept, faces - 1);
+  std::printf("full resolution search found %d faces; the shrunk levels %d of them\n", faces, kept);
 }
 
 // A face the caller follows by other means (search_near false) gets no cascade run near it and
