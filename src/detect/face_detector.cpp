@@ -262,7 +262,8 @@ cv::Rect FaceDetector::JobRoi(const Job& job, cv::Size size) const {
 // level on a shrunk image only finds candidates (every hit, no neighbours asked), and around
 // them (the window grown by half its size per side) the level runs as before, at full
 // resolution and 1 px steps, its neighbours counted over those hits as OpenCV counts them:
-// what it finds is what the search before found there. A face missed by its own level's
+// about what the search before found there (not exactly: the region is resampled on its own,
+// and a face at the threshold can gain or lose a neighbour). A face missed by its own level's
 // 2 px grid is mostly hit at a neighbouring level: the hits of the levels next to it (scale
 // within one pyramid step) in the same slice are its candidates too. Hits are rare (a face, a
 // little clutter), so this costs little.
