@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -129,6 +130,51 @@ TEST(FaceDetector, FindsRealFacesAtSeveralSizes) {
   // Haar cascades miss some faces at the coarse pyramid step of the full search (tracking
   // then uses a finer one); most must be found.
   EXPECT_GE(found, cases - 2) << found << " of " << cases;
+}
+
+// The coarse pyramid levels on a shrunk image (search_downscale, issue 13) find the faces the
+// search at full resolution finds, with about the same box (IoU >= 0.5): real photos at sizes
+// from the finest to the coarsest levels, in two places each. One of the 54 is missed (the
+// astronaut, 50 px, bottom right).
+TEST(FaceDetector, ShrunkCoarseLevelsFindWhatFullResolutionFinds) {
+  FaceDetectorOptions o = Options();
+  FaceDetectorOptions full = o;
+  full.search_downscale = false;
+  auto shrunk = FaceDetector::Create(o, kSize);
+  auto before = FaceDetector::Create(full, kSize);
+  if (!shrunk && shrunk.error().code == ErrorCode::kNotFound) {
+    GTEST_SKIP() << shrunk.error().message;
+  }
+  ASSERT_TRUE(shrunk.has_value() && before.has_value());
+  int faces = 0, kept = 0;
+  for (const char* photo :
+       {"grace_hopper.jpg", "obama_2012_official_400x500.jpg", "astronaut_eileen_collins.png"}) {
+    for (int face_px : {40, 50, 64, 80, 100, 130, 170, 220, 280}) {
+      for (int place = 0; place < 2; ++place) {
+        const int x = place == 0 ? 20 + face_px / 4 : kSize.width - face_px - 30;
+        const int y = place == 0 ? 30 : kSize.height - face_px * 5 / 4 - 10;
+        cv::Rect2d truth;
+        const cv::Mat scene = Scene(photo, face_px, x, y, &truth, 3 + place);
+        ASSERT_FALSE(scene.empty()) << photo;
+        const std::vector<cv::Rect2d> a = (*before)->FullSearch(scene);
+        const std::vector<cv::Rect2d> b = (*shrunk)->FullSearch(scene);
+        for (const cv::Rect2d& f : a) {
+          if (Iou(f, truth) < 0.4) continue;  // not the face
+          ++faces;
+          double best = 0.0;
+          for (const cv::Rect2d& g : b) best = std::max(best, Iou(f, g));
+          kept += best >= 0.5;
+          if (best < 0.5) {
+            std::printf("missed: %s face %d px at %d,%d\n", photo, face_px, x, y);
+          }
+        }
+        EXPECT_LE(b.size(), 1u) << photo << " face " << face_px << " px: a false face";
+      }
+    }
+  }
+  EXPECT_GE(faces, 50) << "the full resolution search must find most for this to mean much";
+  EXPECT_GE(kept, faces - 1);
+  std::printf("full resolution search found %d faces; the shrunk levels %d of them\n", faces, kept);
 }
 
 // A face the caller follows by other means (search_near false) gets no cascade run near it and
@@ -271,6 +317,59 @@ TEST(FaceDetector, ReadsOnlyTheRegionsItAsksFor) {
   EXPECT_GT(faces_found, 0) << "the second face must be found for the comparison to mean much";
   EXPECT_GT(motion_regions, 0) << "the motion search must have looked somewhere";
   EXPECT_GT(partial_frames, 0);
+}
+
+// The detector's first call with nothing tracked (the pipeline's first frame) searches the
+// whole image at once; after it, the idle full search is spread over search_frames_idle
+// frames and still finds a face that keeps still (no motion) within that many frames.
+TEST(FaceDetector, FirstCallSearchesAllThenIdleSearchIsSpread) {
+  FaceDetectorOptions o = Options();
+  o.search_frames_idle = 12;
+  o.motion_search = false;  // only the full search can find a face that keeps still
+  auto d = FaceDetector::Create(o, kSize);
+  if (!d && d.error().code == ErrorCode::kNotFound) GTEST_SKIP() << d.error().message;
+  ASSERT_TRUE(d.has_value());
+  EXPECT_EQ((*d)->idle_slices(), o.search_frames_idle);
+  cv::Rect2d truth;
+  const cv::Mat scene = Scene("grace_hopper.jpg", 90, 300, 150, &truth);
+  ASSERT_FALSE(scene.empty());
+  const DetectionResult first = (*d)->Detect(scene, {});
+  EXPECT_EQ(first.search_slices, 1);
+  ASSERT_EQ(first.found.size(), 1u) << "the first call must find the face at once";
+  EXPECT_GT(Iou(first.found[0], truth), 0.4);
+  int found = 0;
+  for (int frame = 0; frame < o.search_frames_idle; ++frame) {
+    const DetectionResult r = (*d)->Detect(scene, {});
+    EXPECT_EQ(r.search_slices, o.search_frames_idle);
+    EXPECT_EQ(r.search_slice, frame);
+    for (const cv::Rect2d& f : r.found) found += Iou(f, truth) > 0.4;
+  }
+  EXPECT_GE(found, 1) << "the still face must be found within one idle full search";
+  EXPECT_LT(found, o.search_frames_idle) << "the idle search must be spread over frames";
+}
+
+// With nothing tracked, the motion search counts: a face that comes into an empty scene is
+// found in the first frame it is in, whatever slice of the idle full search runs.
+TEST(FaceDetector, AFaceComingIntoAnEmptySceneIsFoundAtOnce) {
+  FaceDetectorOptions o = Options();
+  o.search_frames_idle = 30;
+  auto d = FaceDetector::Create(o, kSize);
+  if (!d && d.error().code == ErrorCode::kNotFound) GTEST_SKIP() << d.error().message;
+  ASSERT_TRUE(d.has_value());
+  cv::Mat empty(kSize, CV_8U);
+  cv::RNG rng(1);  // the clutter of Scene(..., seed 1)
+  rng.fill(empty, cv::RNG::UNIFORM, 60, 200);
+  cv::GaussianBlur(empty, empty, cv::Size(0, 0), 3.0);
+  for (int frame = 0; frame < 3; ++frame) {
+    EXPECT_TRUE((*d)->Detect(empty, {}).found.empty());
+  }
+  cv::Rect2d truth;
+  const cv::Mat scene = Scene("obama_2012_official_400x500.jpg", 80, 400, 160, &truth);
+  ASSERT_FALSE(scene.empty());
+  const DetectionResult r = (*d)->Detect(scene, {});
+  EXPECT_GT(r.motion_regions, 0);
+  ASSERT_EQ(r.found.size(), 1u) << "the face that came in must be found in its first frame";
+  EXPECT_GT(Iou(r.found[0], truth), 0.4);
 }
 
 TEST(FaceDetector, NoFaceInClutter) {
