@@ -164,57 +164,119 @@ void Subtract(const cv::Rect& a, const cv::Rect& b, std::vector<cv::Rect>* out) 
 
 }  // namespace
 
-void FacePipeline::FillRightView(const cv::Mat& raw, const cv::Rect& roi, cv::Mat* buf,
-                                 std::vector<cv::Rect>* valid) const {
+Status FacePipeline::FillRightView(RightFrame* frame, const EncodedImage* image,
+                                   const cv::Rect& roi, cv::Mat* buf,
+                                   std::vector<cv::Rect>* valid) {
   std::vector<cv::Rect> todo{roi}, rest;
   for (const cv::Rect& v : *valid) {
     rest.clear();
     for (const cv::Rect& t : todo) Subtract(t, v, &rest);
     todo.swap(rest);
   }
+  // The raw rows the rectification of what is missing reads, decoded first where they are not.
+  rows_fill_.clear();
+  for (const cv::Rect& t : todo) {
+    if (t.area() <= 0) continue;
+    const cv::Rect src = rectifier_->SourceRect(Side::kRight, t, 1);
+    if (src.area() > 0) rows_fill_.emplace_back(src.y, src.br().y);
+  }
+  uint64_t* passes = frame == &right_frames_[cur_right_] ? &right_decode_counts_.extra_current
+                                                         : &right_decode_counts_.extra_previous;
+  if (Status s = EnsureRightRows(frame, image, &rows_fill_, passes); !s) return s;
   for (const cv::Rect& t : todo) {
     if (t.area() <= 0) continue;
     cv::Mat dst = (*buf)(t);  // RectifyRoi writes into it (same size and type: no reallocation)
-    rectifier_->RectifyRoi(Side::kRight, raw, t, &dst);
+    rectifier_->RectifyRoi(Side::kRight, frame->raw, t, &dst);
     valid->push_back(t);
   }
+  return OkStatus();
 }
 
-bool FacePipeline::MeasureRightMotion(const cv::Mat& raw_right, const cv::Rect2d& box_r,
-                                      const TrackSync& st, double interval_frames,
-                                      cv::Point2d* shift, double* sigma_px) {
+FaceMotionOptions FacePipeline::RightMotionOptions(bool known) const {
   const SyncOptions& so = options_.sync;
   // Matched at the sync's own (coarser) scale; with a motion known the face is searched closer
   // to where it predicts.
-  FaceMotionOptions first = so.motion;
-  first.max_inner_width_px = std::min(first.max_inner_width_px, so.motion_inner_width_px);
-  FaceMotionOptions known = first;
-  known.max_shift_frac = std::min(known.max_shift_frac, so.known_motion_shift_frac);
-  const FaceMotionOptions& mo = st.cur ? known : first;
+  FaceMotionOptions mo = so.motion;
+  mo.max_inner_width_px = std::min(mo.max_inner_width_px, so.motion_inner_width_px);
+  if (known) mo.max_shift_frac = std::min(mo.max_shift_frac, so.known_motion_shift_frac);
+  return mo;
+}
+
+Status FacePipeline::MeasureRightMotion(RightFrame* cur, const EncodedImage* cur_image,
+                                        const cv::Rect2d& box_r, const TrackSync& st,
+                                        double interval_frames, cv::Point2d* shift,
+                                        double* sigma_px, bool* measured) {
+  *measured = false;
+  const FaceMotionOptions mo = RightMotionOptions(st.cur.has_value());
+  const FaceMotionOptions known = RightMotionOptions(true);
   const cv::Point2d guess = st.cur ? *st.cur * interval_frames : cv::Point2d(0, 0);
   const cv::Size size = rectifier_->image_size();
   const cv::Rect image(0, 0, size.width, size.height);
   // Matched backwards (current box into the previous frame), so a face seen for the first time
   // has a motion too. It reads fp.prev of this frame and fp.cur of the previous one; this frame
   // is rectified also where the next pair's match will read it (the face where it is now,
-  // searched with a known motion), so that the next pair finds it rectified.
+  // searched with a known motion), so that the next pair finds it rectified. (MotionRows plans
+  // the same rows before the box is known.)
   const FaceMatchFootprint fp = MatchFootprint(box_r, -guess, mo);
   const cv::Rect ahead = MatchFootprint(box_r, cv::Point2d(0, 0), known).cur;
   const cv::Rect cur_roi = (fp.prev | ahead) & image;
   const cv::Rect prev_roi = fp.cur & image;
-  if (cur_roi.area() <= 0 || prev_roi.area() <= 0) return false;
-  FillRightView(raw_right, cur_roi, &right_cur_buf_, &right_cur_valid_);
-  FillRightView(prev_right_raw_, prev_roi, &right_prev_buf_, &right_prev_valid_);
+  if (cur_roi.area() <= 0 || prev_roi.area() <= 0) return OkStatus();
+  if (Status s = FillRightView(cur, cur_image, cur_roi, &right_cur_buf_, &right_cur_valid_); !s) {
+    return s;
+  }
+  // Rows of the previous frame that cannot be decoded (a frame damaged below the rows its own
+  // pair read) leave this motion unmeasured: that pair was accepted, and skipping this one
+  // would skip every pair after it that reads those rows too.
+  RightFrame& prev = right_frames_[1 - cur_right_];
+  if (!FillRightView(&prev, &prev.encoded, prev_roi, &right_prev_buf_, &right_prev_valid_)) {
+    return OkStatus();
+  }
   const FaceMotion fm =
       MatchFaceBetweenFrames(right_cur_buf_, right_prev_buf_, box_r, -guess, mo, &motion_ws_);
-  if (fm.status != FaceMotionStatus::kOk) return false;
+  if (fm.status != FaceMotionStatus::kOk) return OkStatus();
   *shift = -fm.shift_px;
   *sigma_px = fm.shift_sigma_px;
-  return true;
+  *measured = true;
+  return OkStatus();
 }
 
-bool FacePipeline::AlignRightView(const cv::Mat& raw_right, const Track& track, double tau,
-                                  double* dx_rect_px) {
+cv::Range FacePipeline::MotionRows(const cv::Rect2d& box, const TrackSync* st,
+                                   double interval_frames, bool measured_now) const {
+  const bool have_motion = st && st->cur;
+  const FaceMotionOptions mo = RightMotionOptions(have_motion);
+  // The next pair matches its face back into this frame: the footprint of the face where it
+  // is now, searched as the next pair will (with the motion this pair measures, or as a face
+  // seen for the first time), grown by what the box may still move between the pairs (the
+  // tracker's jitter and a change of size: a few rows). Without these rows that pair would
+  // decode this frame again, entropy data from the top, for a few rows at the edge.
+  const FaceMotionOptions next = RightMotionOptions(measured_now);
+  const int next_margin_px = 8 + static_cast<int>(std::ceil(0.1 * box.height));
+  const cv::Point2d guess = have_motion ? *st->cur * interval_frames : cv::Point2d(0, 0);
+  // MeasureRightMotion's box is the face's moved left by its disparity, which the depth check
+  // keeps inside [min_disparity_px_, max_disparity_px_] (here 1 px more each way for rounding).
+  // The footprint only moves with the box (its rows do not depend on x), so the footprints at
+  // both ends span every one between, but for the rounding of their columns to the matching
+  // scale (at most 2 px of level 5): 64 px more each side covers it.
+  cv::Rect reach;
+  for (const double d : {min_disparity_px_ - 1.0, max_disparity_px_ + 1.0}) {
+    const cv::Rect2d b(box.x - d, box.y, box.width, box.height);
+    cv::Rect r = MatchFootprint(b, cv::Point2d(0, 0), next).cur;
+    r.y -= next_margin_px;
+    r.height += 2 * next_margin_px;
+    if (measured_now) {
+      r |= MatchFootprint(b, -guess, mo).prev | MatchFootprint(b, cv::Point2d(0, 0), next).cur;
+    }
+    reach |= r;
+  }
+  reach.x -= 64;
+  reach.width += 128;
+  const cv::Rect src = rectifier_->SourceRect(Side::kRight, reach, 1);  // clipped to the image
+  return src.area() > 0 ? cv::Range(src.y, src.br().y) : cv::Range();
+}
+
+bool FacePipeline::PlanAlignment(const Track& track, double tau, AlignPlan* a,
+                                 double* dx_rect_px) const {
   const auto it = track_sync_.find(track.id);
   if (it == track_sync_.end() || !it->second.cur || it->second.pair_index + 1 != pair_index_) {
     return false;
@@ -231,7 +293,10 @@ bool FacePipeline::AlignRightView(const cv::Mat& raw_right, const Track& track, 
                         rectifier_->RectifiedFromRaw(Side::kRight, raw_c);
   if (!(e.y > 0.5)) return false;
   const double delta = down_px / e.y;
+  // Set before the checks below (which can still refuse the shift), as it always was: the
+  // disparity gets it either way. Those refusals are for faces that cannot be measured anyway.
   *dx_rect_px = e.x * delta;
+  a->dx_rect_px = *dx_rect_px;
   // The raw pixels the face's disparity region comes from (generously: the box and its whole
   // disparity search range, grown by 0.3 of its height and 16 px), each the linear
   // interpolation of the two pixels delta above it; the rest of the frame as it is.
@@ -247,34 +312,38 @@ bool FacePipeline::AlignRightView(const cv::Mat& raw_right, const Track& track, 
   if (region.area() <= 0) return false;
   const cv::Rect src = rectifier_->SourceRect(Side::kRight, region, 2);
   const int i = static_cast<int>(std::floor(-delta));
-  const double f = -delta - i;
   const int r0 = std::max(src.y, -i), r1 = std::min(src.y + src.height, size.height - i - 1);
   if (r1 <= r0 || src.width <= 0) return false;
   // Only the raw pixels the disparity of this face reads are made (issue 9's speed: a copy of
   // the whole frame per face was most of the alignment's cost): the shifted ones where they
-  // meet `src`, the frame's own elsewhere. The rest of the reused buffer is stale (scrambled
-  // in tests, so that a read outside shows).
+  // meet `src`, the frame's own elsewhere.
   FaceRegionPlan plan;
   FaceDisparity unused;
   if (!PlanFaceRegion(size, box, min_disparity_px_, max_disparity_px_, options_.disparity, &plan,
                       &unused)) {
     return false;  // measured as outside the image: nothing is read
   }
-  const cv::Rect read = rectifier_->SourceRect(
+  a->read = rectifier_->SourceRect(
       Side::kRight, MeasuredRegion(plan, Side::kRight, options_.disparity) & image, 2);
-  if (read.area() <= 0) return false;
-  right_aligned_.create(size, raw_right.type());  // allocated once
+  if (a->read.area() <= 0) return false;
+  a->shifted = cv::Rect(src.x, r0, src.width, r1 - r0) & a->read;
+  a->i = i;
+  a->f = -delta - i;
+  return true;
+}
+
+void FacePipeline::AlignRightView(const cv::Mat& raw_right, const AlignPlan& a) {
+  // The rest of the reused buffer is stale (scrambled in tests, so that a read outside shows).
+  right_aligned_.create(rectifier_->image_size(), raw_right.type());  // allocated once
   if (scramble_undecoded_) right_aligned_.setTo(cv::Scalar((pair_index_ % 2) ? 255 : 0));
-  raw_right(read).copyTo(right_aligned_(read));
-  const cv::Rect shifted = cv::Rect(src.x, r0, src.width, r1 - r0) & read;
-  if (shifted.area() > 0) {
-    const cv::Range cols(shifted.x, shifted.x + shifted.width);
-    const int s0 = shifted.y, s1 = shifted.y + shifted.height;
-    cv::addWeighted(raw_right(cv::Range(s0 + i, s1 + i), cols), 1.0 - f,
-                    raw_right(cv::Range(s0 + i + 1, s1 + i + 1), cols), f, 0.0,
+  raw_right(a.read).copyTo(right_aligned_(a.read));
+  if (a.shifted.area() > 0) {
+    const cv::Range cols(a.shifted.x, a.shifted.x + a.shifted.width);
+    const int s0 = a.shifted.y, s1 = a.shifted.y + a.shifted.height;
+    cv::addWeighted(raw_right(cv::Range(s0 + a.i, s1 + a.i), cols), 1.0 - a.f,
+                    raw_right(cv::Range(s0 + a.i + 1, s1 + a.i + 1), cols), a.f, 0.0,
                     right_aligned_(cv::Range(s0, s1), cols));
   }
-  return true;
 }
 
 void FacePipeline::Finish(FaceMeasurement* m, const Bridge& b, double tau, double skew_sigma_s,
@@ -352,46 +421,130 @@ Status FacePipeline::DecodeDeferredInFull(const EncodedImage& image, cv::Mat* fu
   return DecodeDeferredRows(image, std::span(&all, 1), full);
 }
 
-Status FacePipeline::DecodeRightRows(const EncodedImage& image,
-                                     const std::vector<size_t>& to_measure) {
-  // The rows MeasureFaceDisparity reads of the rectified right view for each face (its
+cv::Range FacePipeline::DisparityRows(const cv::Rect2d& box) const {
+  // The rows MeasureFaceDisparity reads of the rectified right view for the face (its
   // FaceRegionPlan, FetchLevel's padding, the full-resolution refinement's rows), mapped to raw
   // rows through the rectification with its bilinear neighbour. The columns are not cropped:
   // the entropy decoding of a row, which cannot be skipped, is most of its cost.
   const cv::Size size = rectifier_->image_size();
   const RoiDisparityOptions& o = options_.disparity;
-  right_rows_.clear();
-  for (size_t idx : to_measure) {
-    FaceRegionPlan plan;
-    FaceDisparity unused;
-    if (!PlanFaceRegion(size, tracker_->tracks()[idx].box, min_disparity_px_, max_disparity_px_, o,
-                        &plan, &unused)) {
-      continue;  // measured as outside the image: nothing read
-    }
-    const cv::Rect read = MeasuredRegion(plan, Side::kRight, o);
-    const int top = read.y, bottom = read.y + read.height;
-    const int margin = 2;
-    const cv::Rect src = rectifier_->SourceRect(
-        Side::kRight, cv::Rect(0, top - margin, size.width, bottom - top + 2 * margin), 1);
-    if (src.area() > 0) right_rows_.emplace_back(src.y, src.y + src.height);
+  FaceRegionPlan plan;
+  FaceDisparity unused;
+  if (!PlanFaceRegion(size, box, min_disparity_px_, max_disparity_px_, o, &plan, &unused)) {
+    return cv::Range();  // measured as outside the image: nothing read
   }
-  // Sorted and merged: one decoding pass, the gaps skipped.
-  std::sort(right_rows_.begin(), right_rows_.end(),
+  const cv::Rect read = MeasuredRegion(plan, Side::kRight, o);
+  const int margin = 2;
+  const cv::Rect src = rectifier_->SourceRect(
+      Side::kRight, cv::Rect(0, read.y - margin, size.width, read.height + 2 * margin), 1);
+  return src.area() > 0 ? cv::Range(src.y, src.br().y) : cv::Range();
+}
+
+void FacePipeline::PlanRightRows(const std::vector<size_t>& to_measure, double tau,
+                                 double interval_frames, std::vector<cv::Range>* rows) {
+  const bool sync = options_.sync.mode != SyncMode::kOff;
+  // The motion is measured (MeasureRightMotion) only with a previous frame about a period back.
+  const bool motion = sync && have_prev_right_ && interval_frames > 0.5 && interval_frames < 2.5;
+  face_rows_.resize(to_measure.size());
+  for (size_t k = 0; k < to_measure.size(); ++k) {
+    const Track& track = tracker_->tracks()[to_measure[k]];
+    FaceRows& fr = face_rows_[k];
+    fr.align_dx_px = 0.0;
+    fr.align.reset();
+    AlignPlan a;
+    if (sync && PlanAlignment(track, tau, &a, &fr.align_dx_px)) fr.align = a;
+    if (!rows) continue;
+    // An aligned face's disparity reads the shifted copy, made from these rows.
+    fr.disparity = fr.align ? cv::Range() : DisparityRows(track.box);
+    if (!fr.disparity.empty()) rows->push_back(fr.disparity);
+    if (fr.align) {
+      rows->emplace_back(a.read.y, a.read.br().y);
+      if (a.shifted.area() > 0) {
+        rows->emplace_back(a.shifted.y + a.i, a.shifted.br().y + a.i + 1);
+      }
+    }
+    if (!sync) continue;
+    // The motion's state as the loop over the faces will see it (a gap resets it).
+    const auto it = track_sync_.find(track.id);
+    const TrackSync* st =
+        it != track_sync_.end() && it->second.pair_index + 1 == pair_index_ ? &it->second : nullptr;
+    const cv::Range m = MotionRows(track.box, st, interval_frames, motion);
+    if (!m.empty()) rows->push_back(m);
+  }
+}
+
+void FacePipeline::BeginRightFrame(RightFrame* frame) {
+  const cv::Size size = rectifier_->image_size();
+  frame->raw.create(size, CV_8UC1);  // allocated once
+  frame->row_valid.assign(size.height, 0);
+  frame->rows.clear();
+  frame->failed = false;
+  if (scramble_undecoded_) frame->raw.setTo(cv::Scalar((pair_index_ % 2) ? 255 : 0));
+}
+
+Status FacePipeline::EnsureRightRows(RightFrame* frame, const EncodedImage* image,
+                                     std::vector<cv::Range>* want, uint64_t* pass_count) {
+  const int h = static_cast<int>(frame->row_valid.size());
+  std::sort(want->begin(), want->end(),
             [](const cv::Range& a, const cv::Range& b) { return a.start < b.start; });
-  size_t n = 0;
-  for (const cv::Range& r : right_rows_) {
-    if (n > 0 && r.start <= right_rows_[n - 1].end) {
-      right_rows_[n - 1].end = std::max(right_rows_[n - 1].end, r.end);
+  rows_missing_.clear();
+  int covered = 0;  // rows above this were looked at
+  for (const cv::Range& r : *want) {
+    for (int y = std::max(r.start, covered); y < std::min(r.end, h); ++y) {
+      if (frame->row_valid[y]) continue;
+      if (!rows_missing_.empty() && rows_missing_.back().end == y) {
+        ++rows_missing_.back().end;
+      } else {
+        rows_missing_.emplace_back(y, y + 1);
+      }
+    }
+    covered = std::max(covered, r.end);
+  }
+  if (rows_missing_.empty()) return OkStatus();
+  if (!image || image->empty() || frame->failed) {
+    frame->failed = true;
+    return MakeError(ErrorCode::kCorrupt,
+                     "rows " + std::to_string(rows_missing_[0].start) + ".. cannot be decoded");
+  }
+  // One pass for all of them: a JPEG's entropy data is read from the top every pass.
+  ++*pass_count;
+  const int64_t c0 = ThreadCpuNs();
+  const Status s = DecodeDeferredRows(*image, rows_missing_, &frame->raw);
+  right_decode_cpu_ns_ += ThreadCpuNs() - c0;
+  if (!s) {
+    frame->failed = true;
+    return s;
+  }
+  for (const cv::Range& r : rows_missing_) {
+    std::fill(frame->row_valid.begin() + r.start, frame->row_valid.begin() + r.end, 1);
+  }
+  frame->rows.clear();
+  for (int y = 0; y < h; ++y) {
+    if (!frame->row_valid[y]) continue;
+    if (!frame->rows.empty() && frame->rows.back().end == y) {
+      ++frame->rows.back().end;
     } else {
-      right_rows_[n++] = r;
+      frame->rows.emplace_back(y, y + 1);
     }
   }
-  right_rows_.resize(n);
-  if (scramble_undecoded_) {
-    right_decoded_.create(size, CV_8UC1);
-    right_decoded_.setTo(cv::Scalar((pair_index_ % 2) ? 255 : 0));
+  return OkStatus();
+}
+
+void FacePipeline::KeepEncoded(RightFrame* frame, const EncodedImage* image) {
+  EncodedImage& e = frame->encoded;
+  if (!image) {
+    e.kind = EncodedImage::Kind::kNone;
+    e.packed.release();
+    return;
   }
-  return DecodeDeferredRows(image, right_rows_, &right_decoded_);
+  e.kind = image->kind;
+  e.width = image->width;
+  e.height = image->height;
+  e.stride = image->stride;
+  // A JPEG's bytes (tens of kB) are copied into the reused vector; YUYV's packed rows are
+  // shared (cv::Mat counts references; a deferred frame's rows are never written).
+  e.bytes.assign(image->bytes.begin(), image->bytes.end());
+  e.packed = image->packed;
 }
 
 void FacePipeline::set_scramble_unrectified_left(bool scramble) {
@@ -448,10 +601,9 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     }
   }
   // Deferred frames (issue 13): the left one is read across the whole frame (the full search
-  // and the motion search), so decoded in full; the right one only in the rows the face
-  // regions read (below, once the boxes are known), or in full with sync on (its motion is
-  // matched around the faces in this and the previous right frame). A left frame that came
-  // decoded is copied: the next pair's following reads it too.
+  // and the motion search), so decoded in full; the right one only in the rows that are read
+  // (below, once the boxes are known). A left frame that came decoded is copied: the next
+  // pair's following reads it too.
   const int64_t cd0 = ThreadCpuNs();
   LeftView& left = left_views_[cur_left_];
   if (!pair.left.deferred.empty()) {
@@ -462,14 +614,8 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     pair.left.gray.copyTo(left.raw);  // the buffer is reused
   }
   const bool right_deferred = !pair.right.deferred.empty();
-  const bool right_partial = right_deferred && options_.sync.mode == SyncMode::kOff;
-  const cv::Mat* right_raw = right_deferred ? &right_decoded_ : &pair.right.gray;
-  if (right_deferred && !right_partial) {
-    if (Status s = DecodeDeferredInFull(pair.right.deferred, &right_decoded_); !s) {
-      return DecodeFailure(pair.pair_id, "right", s.error());
-    }
-  }
   int64_t decode_cpu_ns = ThreadCpuNs() - cd0;
+  right_decode_cpu_ns_ = 0;
   FrameResult out;
   out.frame = pair.pair_id;
   out.timestamp_ns = pair.timestamp_ns;
@@ -485,6 +631,11 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   const double t_s = out.t_ns * 1e-9;
   double tau = 0.0, skew_sigma_s = 0.0, right_s = t_s, interval_frames = 1.0;
   double offset_used_ms = 0.0;
+  // What a deferred right frame that fails where it is read restores (the pair as if it had
+  // not come): the skew's state, from here on; the tracker's and the track sync states, below.
+  const double period_before_s = period_s_;
+  if (sync && right_deferred) skew_before_ = skew_;  // capacity reused: no allocation
+  sync_before_.clear();
   if (sync) {
     if (pair_index_ > 0) {
       const double dt = (pair.timestamp_ns - prev_left_ns_) * 1e-9;
@@ -497,6 +648,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     }
     skew_.set_period_s(period_s_);
     right_cur_valid_.clear();  // nothing of this pair's right frame is rectified yet
+    if (scramble_undecoded_) right_cur_buf_.setTo(cv::Scalar((pair_index_ % 2) ? 255 : 0));
     double stamp_sigma_ms = 0.0;
     const double skew_ms = skew_.Add(t_s, pair.skew_ms, &stamp_sigma_ms);
     const TimeOffsetEstimate& est = offset_.estimate();
@@ -511,6 +663,28 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     right_s = t_s + out.sync_skew_ms * 1e-3;
     if (have_prev_right_) interval_frames = (right_s - prev_right_s_) / period_s_;
   }
+  // The right frame. A deferred one is decoded below, once the boxes say which rows are read.
+  // With sync on the last pair's frame becomes the previous one (the two buffers change roles,
+  // nothing is copied), and a frame that came decoded is copied (the next pair reads it as its
+  // previous one). The previous frame's rows that were not decoded are scrambled anew in tests.
+  if (sync) cur_right_ = 1 - cur_right_;
+  RightFrame& right = right_frames_[cur_right_];
+  if (right_deferred) {
+    BeginRightFrame(&right);
+  } else if (sync) {
+    pair.right.gray.copyTo(right.raw);  // the buffer is reused
+    right.row_valid.assign(size.height, 1);
+    right.rows.assign(1, cv::Range(0, size.height));
+    right.failed = false;
+  }
+  if (sync && scramble_undecoded_ && have_prev_right_) {
+    RightFrame& prev = right_frames_[1 - cur_right_];
+    for (int y = 0; y < size.height; ++y) {
+      if (!prev.row_valid[y]) prev.raw.row(y).setTo(cv::Scalar((pair_index_ % 2) ? 255 : 0));
+    }
+  }
+  const cv::Mat* right_raw = right_deferred || sync ? &right.raw : &pair.right.gray;
+  const EncodedImage* right_image = right_deferred ? &pair.right.deferred : nullptr;
 
   // The left view is rectified where following, detection and the disparity read it: the same
   // pixels as a whole-frame rectification there, so the same output, for about a third of
@@ -543,31 +717,51 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   const int64_t t2 = MonotonicNowNs();
   const int64_t c2 = ThreadCpuNs();
 
-  if (right_partial) *tracker_before_ = *tracker_;  // capacity reused: no allocation
+  if (right_deferred) *tracker_before_ = *tracker_;  // capacity reused: no allocation
   const std::vector<size_t> to_measure = tracker_->Update(det.tracked, det.found);
   for (size_t idx : to_measure) out.faces_detected += tracker_->tracks()[idx].missed == 0;
   for (size_t i = 0; i < followed.size() && i < tracker_->tracks().size(); ++i) {
     Track& t = tracker_->tracks()[i];
     t.followed = followed[i] ? t.followed + 1 : 0;
   }
-  if (right_partial) {
-    const int64_t cd = ThreadCpuNs();
-    const Status decoded = DecodeRightRows(pair.right.deferred, to_measure);
-    decode_cpu_ns += ThreadCpuNs() - cd;
-    if (!decoded) {
-      std::swap(tracker_, tracker_before_);  // as if the pair had not come
-      return DecodeFailure(pair.pair_id, "right", decoded.error());
+  // A deferred right frame that fails where it is read: the pair is skipped, the state as if it
+  // had not come.
+  auto right_failed = [&](const Status& s) -> Error {
+    std::swap(tracker_, tracker_before_);
+    if (sync) {
+      skew_ = skew_before_;
+      period_s_ = period_before_s;
+      for (const auto& [id, before] : sync_before_) {
+        if (before) {
+          track_sync_[id] = *before;
+        } else {
+          track_sync_.erase(id);
+        }
+      }
+      cur_right_ = 1 - cur_right_;  // the last pair's frame is again the newest
+    }
+    return DecodeFailure(pair.pair_id, "right", s.error());
+  };
+  // The right frame's rows that the faces read, decoded in one pass: the disparity's, and with
+  // sync on the alignment's and the motion's (planned generously: its box depends on the
+  // disparity). A stage that finds rows missing all the same decodes them then.
+  const int64_t cp = ThreadCpuNs();
+  rows_want_.clear();
+  PlanRightRows(to_measure, tau, interval_frames, right_deferred ? &rows_want_ : nullptr);
+  // The plan is mostly the alignment's with sync on, the decode's without.
+  const int64_t plan_cpu_ns = ThreadCpuNs() - cp;
+  if (right_deferred) {
+    if (Status s = EnsureRightRows(&right, right_image, &rows_want_, &right_decode_counts_.planned);
+        !s) {
+      return right_failed(s);
     }
   }
-  have_first_ = true;
-  first_timestamp_ns_ = first_timestamp_ns;
   std::vector<char>& measured = measured_;  // reused: no allocation per pair
   std::vector<double>& raw_depth = raw_depth_;
   measured.assign(tracker_->tracks().size(), 0);
   raw_depth.assign(tracker_->tracks().size(), 0.0);
   const RectifiedPair view(rectifier_.get(), &left.rect, *right_raw);
   const StereoGeometry& g = rectifier_->geometry();
-  int64_t disparity_ns = 0, disparity_cpu_ns = 0, sync_cpu_ns = 0;
   struct Current {
     size_t index;
     Bridge bridge;
@@ -575,17 +769,39 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   };
   std::vector<Current> current;
   Pending next_pending;
-  for (size_t idx : to_measure) {
+  int64_t disparity_ns = 0, disparity_cpu_ns = 0, sync_cpu_ns = sync ? plan_cpu_ns : 0;
+  if (!sync) decode_cpu_ns += plan_cpu_ns;
+  for (size_t k = 0; k < to_measure.size(); ++k) {
+    const size_t idx = to_measure[k];
     Track& track = tracker_->tracks()[idx];
+    const FaceRows& rows = face_rows_[k];
     const int64_t ta = MonotonicNowNs(), ca = ThreadCpuNs();
     // Sync: the disparity model is horizontal, so a face that moves vertically between the two
     // exposures leaves a residual (counted as noise: a sigma several times too large at 16 ms);
-    // the right frame is first brought to the face's height at the left instant.
-    double align_dx_px = 0.0;
+    // the right frame is first brought to the face's height at the left instant (planned in
+    // PlanRightRows). The rows read were decoded there; checked here all the same.
+    const double align_dx_px = rows.align_dx_px;
     std::optional<RectifiedPair> aligned;
     const int64_t align_c0 = ThreadCpuNs();
-    if (sync && AlignRightView(*right_raw, track, tau, &align_dx_px)) {
+    if (rows.align) {
+      const AlignPlan& a = *rows.align;
+      rows_want_.assign({cv::Range(a.read.y, a.read.br().y),
+                         cv::Range(a.shifted.y + a.i, a.shifted.br().y + a.i + 1)});
+      if (a.shifted.area() <= 0) rows_want_.pop_back();
+      if (Status s = EnsureRightRows(&right, right_image, &rows_want_,
+                                     &right_decode_counts_.extra_current);
+          !s) {
+        return right_failed(s);
+      }
+      AlignRightView(*right_raw, a);
       aligned.emplace(rectifier_.get(), &left.rect, right_aligned_);
+    } else if (right_deferred && !rows.disparity.empty()) {
+      rows_want_.assign(1, rows.disparity);
+      if (Status s = EnsureRightRows(&right, right_image, &rows_want_,
+                                     &right_decode_counts_.extra_current);
+          !s) {
+        return right_failed(s);
+      }
     }
     const int64_t align_cpu_ns = ThreadCpuNs() - align_c0;  // sync's, not the disparity's
     FaceDisparity fd = MeasureFaceDisparity(aligned ? *aligned : view, track.box, min_disparity_px_,
@@ -619,6 +835,12 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
       continue;
     }
     const int64_t cs = ThreadCpuNs();
+    if (right_deferred) {  // restored if a later read of the right frame fails
+      const auto before = track_sync_.find(track.id);
+      sync_before_.emplace_back(track.id, before != track_sync_.end()
+                                              ? std::optional<TrackSync>(before->second)
+                                              : std::nullopt);
+    }
     TrackSync& st = track_sync_[track.id];
     if (st.pair_index + 1 != pair_index_) {  // a gap: the old motion no longer applies
       st.prev.reset();
@@ -628,9 +850,14 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     double shift_sigma = 0.0;
     const cv::Rect2d box_r(track.box.x - fd.disparity_px, track.box.y, track.box.width,
                            track.box.height);
-    const bool moved =
-        have_prev_right_ && interval_frames > 0.5 && interval_frames < 2.5 &&
-        MeasureRightMotion(*right_raw, box_r, st, interval_frames, &shift, &shift_sigma);
+    bool moved = false;
+    if (have_prev_right_ && interval_frames > 0.5 && interval_frames < 2.5) {
+      if (Status s = MeasureRightMotion(&right, right_image, box_r, st, interval_frames, &shift,
+                                        &shift_sigma, &moved);
+          !s) {
+        return right_failed(s);
+      }
+    }
     if (moved) {
       st.prev = st.cur;
       st.cur = shift / interval_frames;
@@ -660,6 +887,10 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     out.faces.push_back(m);
     sync_cpu_ns += ThreadCpuNs() - cs;
   }
+  // Nothing below can fail: the pair is accepted.
+  have_first_ = true;
+  first_timestamp_ns_ = first_timestamp_ns;
+  decode_cpu_ns += right_decode_cpu_ns_;
   for (size_t i = 0; i < measured.size(); ++i) {
     tracker_->MarkMeasured(i, measured[i], measured[i] ? raw_depth[i] : 0.0);
   }
@@ -679,8 +910,8 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
       AddOffsetSample(m, c.good_motion, t_s, offset_used_ms);
     }
     out.time_offset = offset_.Update();
-    // State for the next pair.
-    right_raw->copyTo(prev_right_raw_);  // the buffer is reused
+    // State for the next pair: this right frame is its previous one (it stays in its buffer).
+    KeepEncoded(&right, right_image);
     have_prev_right_ = true;
     // This pair's rectified right regions are the next pair's previous ones.
     std::swap(right_cur_buf_, right_prev_buf_);

@@ -128,8 +128,9 @@ class FacePipeline {
   // (kInvalidArgument) if the frames do not match the calibration, and with kCorrupt if a
   // deferred frame (Frame::deferred) cannot be decoded where it is read: a decode failure, the
   // pair skipped (the pipeline's state is as if it had not come). A deferred right frame is
-  // decoded only in the rows the face regions' rectification reads (in full with sync on); a
-  // deferred left frame in full.
+  // decoded only in the rows that are read (the face regions' rectification; with sync on also
+  // the right view's motion and alignment, and later rows of the previous frame); a deferred
+  // left frame in full.
   Result<FrameResult> Process(const StereoFrame& pair);
   // Processes one pair and returns the results that are complete, in pair order: in sync mode
   // interpolate a pair whose right frame is the earlier one waits for the next pair (so zero,
@@ -147,13 +148,26 @@ class FacePipeline {
   // Tests: the left view's pixels that were not rectified are overwritten with a pattern every
   // pair, so that a read of a region that was not rectified changes the result.
   void set_scramble_unrectified_left(bool scramble);
-  // Tests: the rows of a partially decoded right frame that were not decoded, and (sync) the
-  // pixels of the vertically aligned right frame that were not made, are overwritten with a
-  // pattern every pair, so that a read outside what was provided changes the result.
+  // Tests: the rows of a partially decoded right frame that were not decoded (this pair's, and
+  // with sync on the previous pair's, which sync reads too) and (sync) the pixels of the
+  // vertically aligned right frame and of the rectified right views that were not made, are
+  // overwritten with a pattern every pair, so that a read outside what was provided changes
+  // the result.
   void set_scramble_undecoded_rows(bool scramble) { scramble_undecoded_ = scramble; }
   // The last pair's partially decoded right frame (raw px) and its rows that were decoded.
-  const cv::Mat& right_decoded() const { return right_decoded_; }
-  const std::vector<cv::Range>& right_rows_decoded() const { return right_rows_; }
+  const cv::Mat& right_decoded() const { return right_frames_[cur_right_].raw; }
+  const std::vector<cv::Range>& right_rows_decoded() const {
+    return right_frames_[cur_right_].rows;
+  }
+  // Decoding passes over deferred right frames so far: the one per pair planned before the
+  // faces are measured, and the extra ones for rows a later stage found missing (of this
+  // pair's frame; of the previous pair's, which sync's motion reads).
+  struct RightDecodeCounts {
+    uint64_t planned = 0;
+    uint64_t extra_current = 0;
+    uint64_t extra_previous = 0;
+  };
+  const RightDecodeCounts& right_decode_counts() const { return right_decode_counts_; }
   // The rectangles of the last pair's left view that were rectified so far (rectified px;
   // the next pair's following may add some).
   const std::vector<cv::Rect>& left_rectified() const {
@@ -166,6 +180,32 @@ class FacePipeline {
   double max_disparity_px() const { return max_disparity_px_; }
 
  private:
+  // A right frame as it is held: decoded into a reused full-size buffer in the rows read (all
+  // of them if it came decoded) and, once it is the previous frame of sync, a copy of its
+  // encoded form, so that rows the next pair reads can still be decoded.
+  struct RightFrame {
+    cv::Mat raw;                     // CV_8UC1, valid in the rows of row_valid
+    std::vector<uint8_t> row_valid;  // per raw row: 1 if decoded
+    std::vector<cv::Range> rows;     // the same as sorted disjoint ranges
+    EncodedImage encoded;            // the previous frame's bytes; empty: nothing left to decode
+    bool failed = false;             // a later decode of it failed: no rows are added
+  };
+  // Sync's vertical shift of the right view around one face (AlignRightView): the horizontal
+  // shift that comes with it (rectified px), the raw pixels made (`read`), those of them
+  // interpolated from rows i and i + 1 below (`shifted`) with weight f of the lower.
+  struct AlignPlan {
+    double dx_rect_px = 0.0;
+    cv::Rect read, shifted;
+    int i = 0;
+    double f = 0.0;
+  };
+  // Per face to measure: the raw right rows its disparity reads (empty: it reads none), its
+  // alignment if it has one, and the horizontal shift (rectified px) the disparity gets for it.
+  struct FaceRows {
+    cv::Range disparity;
+    std::optional<AlignPlan> align;
+    double align_dx_px = 0.0;
+  };
   // Per track: the right view's per-frame displacement of the face point (px per frame period),
   // and the pair it was last measured in.
   struct TrackSync {
@@ -192,19 +232,35 @@ class FacePipeline {
   FacePipeline() : offset_(SyncOptions{}) {}
   // Processes a pair; complete results go to ready_ (a waiting pair to pending_).
   Status ProcessPair(const StereoFrame& pair, bool may_wait);
-  // Fills the right-view motion of the face measured at `right_px` (rectified right px) with
-  // box width `box_w`; returns false if it could not be measured.
-  bool MeasureRightMotion(const cv::Mat& raw_right, const cv::Rect2d& box_right,
-                          const TrackSync& state, double interval_frames, cv::Point2d* shift,
-                          double* sigma_px);
-  // Rectifies the parts of `roi` (rectified right px, inside the image) of `raw` that `valid`
-  // does not cover yet into `buf`, and adds them to `valid`.
-  void FillRightView(const cv::Mat& raw, const cv::Rect& roi, cv::Mat* buf,
-                     std::vector<cv::Rect>* valid) const;
-  // Sync: shifts the right frame vertically around `track`'s face by its last right-view
-  // motion times `tau` into right_aligned_ (the face's height at the left instant); sets
-  // the horizontal shift (rectified px) that came with it. False: nothing to shift.
-  bool AlignRightView(const cv::Mat& raw_right, const Track& track, double tau, double* dx_rect_px);
+  // Fills the right-view motion of the face in `box_right` (rectified right px) between the
+  // previous right frame and this one (`cur`, whose deferred form is `cur_image`, or null if
+  // it came decoded); *measured is false if it could not be measured. Fails only if rows of
+  // this frame that it reads cannot be decoded (rows of the previous frame that cannot be
+  // decoded leave the motion unmeasured: that pair was already accepted).
+  Status MeasureRightMotion(RightFrame* cur, const EncodedImage* cur_image,
+                            const cv::Rect2d& box_right, const TrackSync& state,
+                            double interval_frames, cv::Point2d* shift, double* sigma_px,
+                            bool* measured);
+  // The options MeasureRightMotion matches with: for a track whose motion is known (searched
+  // closer to where it predicts) or not.
+  FaceMotionOptions RightMotionOptions(bool known) const;
+  // The raw rows of this pair's right frame that MeasureRightMotion may read for the face in
+  // `box` (rectified left px) at any disparity of the search range, if it is `measured_now`,
+  // and those the next pair's will likely read of it (empty if none): planned before the
+  // disparity is known.
+  cv::Range MotionRows(const cv::Rect2d& box, const TrackSync* state, double interval_frames,
+                       bool measured_now) const;
+  // Rectifies the parts of `roi` (rectified right px, inside the image) of `frame` that `valid`
+  // does not cover yet into `buf`, and adds them to `valid`; first decodes the raw rows they
+  // read that are missing from `image` (null: none can be). Fails if those cannot be decoded.
+  Status FillRightView(RightFrame* frame, const EncodedImage* image, const cv::Rect& roi,
+                       cv::Mat* buf, std::vector<cv::Rect>* valid);
+  // Sync: plans the vertical shift of the right frame around `track`'s face by its last
+  // right-view motion times `tau` (the face's height at the left instant). False: nothing to
+  // shift (*dx_rect_px may still have been set: see PlanRightRows).
+  bool PlanAlignment(const Track& track, double tau, AlignPlan* plan, double* dx_rect_px) const;
+  // Makes right_aligned_ from `raw_right` as planned (rows of the plan must be decoded).
+  void AlignRightView(const cv::Mat& raw_right, const AlignPlan& plan);
   // Applies a bridge to a face: corrected disparity, depth, sigma, position.
   void Finish(FaceMeasurement* m, const Bridge& b, double tau, double skew_sigma_s, double period_s,
               int64_t timestamp_ns, bool update_filter);
@@ -212,10 +268,26 @@ class FacePipeline {
   void AddOffsetSample(const FaceMeasurement& m, bool good_motion, double t_s,
                        double offset_used_ms);
   // Deferred frames: the error for a decode failure (kCorrupt, naming the pair and the side);
-  // a whole grey image into *full; the right frame's rows that the faces of `to_measure` read.
+  // a whole grey image into *full.
   static Error DecodeFailure(uint64_t pair_id, const char* side, const Error& error);
   static Status DecodeDeferredInFull(const EncodedImage& image, cv::Mat* full);
-  Status DecodeRightRows(const EncodedImage& image, const std::vector<size_t>& to_measure);
+  // The raw right rows the disparity of a face in `box` reads (empty: none).
+  cv::Range DisparityRows(const cv::Rect2d& box) const;
+  // Plans face_rows_ for the faces of `to_measure` and, if `rows` is not null, appends every
+  // raw right row they read to it (with sync on: generously, for the motion, whose box is not
+  // known before the disparity is).
+  void PlanRightRows(const std::vector<size_t>& to_measure, double tau, double interval_frames,
+                     std::vector<cv::Range>* rows);
+  // Starts `frame` as this pair's right frame: nothing decoded (scrambled in tests).
+  void BeginRightFrame(RightFrame* frame);
+  // Decodes the rows of `want` (any order, may overlap; sorted here) that `frame` does not hold
+  // yet from `image` (null: the frame came decoded), in one pass counted in *pass_count.
+  // Fails (and marks the frame failed) if they cannot be decoded.
+  Status EnsureRightRows(RightFrame* frame, const EncodedImage* image, std::vector<cv::Range>* want,
+                         uint64_t* pass_count);
+  // Keeps what the next pair needs of this pair's right frame `frame` to read it as its
+  // previous one: the encoded form `image` (null: it came decoded, every row is valid).
+  static void KeepEncoded(RightFrame* frame, const EncodedImage* image);
   // Follows each face seen in the last frame from the previous left view to the current one
   // by whole-face matching (rectifying the regions each match reads in both); per track the
   // box in rectified px, or none where Haar must look (a weak match, or due for re-anchoring).
@@ -229,12 +301,21 @@ class FacePipeline {
   bool have_first_ = false;
   int64_t first_timestamp_ns_ = 0;
   bool keep_rectified_ = false;
-  // Deferred frames: the right one decoded into this reused full-size buffer (only in the
-  // rows read); the tracker as it was before this pair, restored if the right frame fails.
-  cv::Mat right_decoded_;
-  std::vector<cv::Range> right_rows_;
+  // This pair's right frame (right_frames_[cur_right_], decoded into its reused buffer only in
+  // the rows read) and, with sync on, the previous pair's (the other one; the two are swapped
+  // every sync pair, no copy). The state a failing right frame restores: the tracker and the
+  // skew's as they were before this pair, the track sync states it changed.
+  RightFrame right_frames_[2];
+  int cur_right_ = 0;
   std::unique_ptr<FaceTracker> tracker_before_;
+  SkewSmoother skew_before_;
+  std::vector<std::pair<int, std::optional<TrackSync>>> sync_before_;
   bool scramble_undecoded_ = false;
+  RightDecodeCounts right_decode_counts_;
+  int64_t right_decode_cpu_ns_ = 0;  // this pair's, in EnsureRightRows
+  // Scratch reused pair to pair: per face to measure its rows and alignment; row ranges.
+  std::vector<FaceRows> face_rows_;
+  std::vector<cv::Range> rows_want_, rows_fill_, rows_missing_;
   // Per-pair scratch, reused: per predicted box whether Haar looks near it; per track whether
   // it was measured and its raw depth.
   std::vector<char> search_near_, measured_;
@@ -258,9 +339,8 @@ class FacePipeline {
   SkewSmoother skew_;
   TimeOffsetEstimator offset_;
   std::map<int, TrackSync> track_sync_;
-  cv::Mat prev_right_raw_;  // the previous pair's right frame
-  bool have_prev_right_ = false;
-  uint64_t pair_index_ = 0;  // pairs processed
+  bool have_prev_right_ = false;  // right_frames_[1 - cur_right_] holds the previous frame
+  uint64_t pair_index_ = 0;       // pairs processed
   int64_t prev_left_ns_ = 0;
   double prev_right_s_ = 0.0;   // previous right frame's time (left clock, smoothed skew), s
   double period_s_ = 1.0 / 30;  // left frame period, s (from the timestamps)
