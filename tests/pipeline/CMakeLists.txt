@@ -27,15 +27,6 @@ if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
     STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   gtest_discover_tests(pipeline_accuracy_test DISCOVERY_TIMEOUT 60
     PROPERTIES LABELS accuracy TIMEOUT 600 FIXTURES_REQUIRED synth_faces)
-
-  # Issue 13: partially decoded right frames measure as whole ones (same JSONL).
-  add_executable(pipeline_partial_decode_test partial_decode_test.cpp)
-  target_link_libraries(pipeline_partial_decode_test PRIVATE stereodist_pipeline
-    GTest::gtest GTest::gtest_main)
-  target_compile_definitions(pipeline_partial_decode_test PRIVATE
-    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}")
-  gtest_discover_tests(pipeline_partial_decode_test DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS accuracy TIMEOUT 300 FIXTURES_REQUIRED synth_faces)
 endif()
 
 # `stereodist run` end to end (the binary on the rendered session).
@@ -73,6 +64,18 @@ if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   target_compile_definitions(pipeline_partial_rectify_test PRIVATE
     STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}")
   gtest_discover_tests(pipeline_partial_rectify_test DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS accuracy TIMEOUT 300 FIXTURES_REQUIRED synth_all)
+endif()
+
+# Issue 13: partially decoded right frames measure as whole ones (same JSONL), with sync on too
+# (the face and the sync sessions: synth_all, as above).
+if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
+  add_executable(pipeline_partial_decode_test partial_decode_test.cpp)
+  target_link_libraries(pipeline_partial_decode_test PRIVATE stereodist_pipeline
+    GTest::gtest GTest::gtest_main)
+  target_compile_definitions(pipeline_partial_decode_test PRIVATE
+    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  gtest_discover_tests(pipeline_partial_decode_test DISCOVERY_TIMEOUT 60
     PROPERTIES LABELS accuracy TIMEOUT 300 FIXTURES_REQUIRED synth_all)
 endif()
 
