@@ -249,9 +249,11 @@ cv::Range FacePipeline::MotionRows(const cv::Rect2d& box, const TrackSync* st,
   // is now, searched as the next pair will (with the motion this pair measures, or as a face
   // seen for the first time), grown by what the box may still move between the pairs (the
   // tracker's jitter and a change of size: a few rows). Without these rows that pair would
-  // decode this frame again, entropy data from the top, for a few rows at the edge.
+  // decode this frame again, entropy data from the top, for a few rows at the edge. (Callgrind,
+  // interpolate, per pair at 640x480 / 1280x720: without them 40.71 / - M instructions, with
+  // 0 px 40.70, 4 px + 5 % of the box 40.35 / 81.69, 8 px + 10 % 40.48 / 82.01.)
   const FaceMotionOptions next = RightMotionOptions(measured_now);
-  const int next_margin_px = 8 + static_cast<int>(std::ceil(0.1 * box.height));
+  const int next_margin_px = 4 + static_cast<int>(std::ceil(0.05 * box.height));
   const cv::Point2d guess = have_motion ? *st->cur * interval_frames : cv::Point2d(0, 0);
   // MeasureRightMotion's box is the face's moved left by its disparity, which the depth check
   // keeps inside [min_disparity_px_, max_disparity_px_] (here 1 px more each way for rounding).
