@@ -1,5 +1,6 @@
 // Pipeline benchmark: median time per pair of the face pipeline on replayed frames (decoded
-// up front, so only the pipeline is timed), per stage, beside the naive approach on the same
+// up front, so only the pipeline is timed; with --defer handed on undecoded as `run` does, so
+// the pipeline's own decoding is timed too), per stage, beside the naive approach on the same
 // frames (full-resolution detectMultiScale with scale 1.1 + full-frame StereoSGBM + median
 // disparity in the face box). Prints numbers; asserts nothing.
 #include <CLI/CLI.hpp>
@@ -96,7 +97,7 @@ int main(int argc, char** argv) {
   CLI::App app{"stereodist pipeline benchmark"};
   std::string replay, calib_path;
   int threads = 1, repeat = 1;
-  bool skip_naive = false;
+  bool skip_naive = false, defer = false;
   sd::PipelineOptions po;
   po.detect.min_face_px = 0;  // from the depth range, as `stereodist run` does
   po.detect.max_face_px = 0;
@@ -106,6 +107,9 @@ int main(int argc, char** argv) {
   app.add_option("--threads", threads, "cv::setNumThreads (1 = one core)");
   app.add_option("--repeat", repeat, "Passes over the sequence for the pipeline");
   app.add_flag("--skip-naive", skip_naive, "Do not time the naive approach");
+  app.add_flag("--defer", defer,
+               "Frames handed on undecoded, as `run` does: the pipeline decodes the left one in "
+               "full, the right one where it reads it (implies --skip-naive)");
   app.add_option("--cascade", po.detect.cascade_path, "Haar cascade file");
   app.add_option("--search-frames", po.detect.search_frames_tracking,
                  "Frames one full search is spread over while tracking");
@@ -139,6 +143,13 @@ int main(int argc, char** argv) {
     return 2;
   }
   auto source = sd::OpenSessionReplay(replay, sd::ReplayOptions{});
+  if (source && defer) {
+    skip_naive = true;  // it reads the decoded frames
+    if (!(*source)->DeferRightDecoding() || !(*source)->DeferLeftDecoding()) {
+      std::fprintf(stderr, "%s: the replay cannot defer decoding\n", replay.c_str());
+      return 2;
+    }
+  }
   if (!source || !(*source)->Start()) {
     std::fprintf(stderr, "cannot replay %s\n", replay.c_str());
     return 2;
@@ -149,8 +160,9 @@ int main(int argc, char** argv) {
     if (!p) break;
     pairs.push_back(std::move(*p));
   }
-  std::printf("%zu pairs of %dx%d from %s, %d OpenCV thread(s)\n", pairs.size(),
-              calib->image_size.width, calib->image_size.height, replay.c_str(), threads);
+  std::printf("%zu pairs of %dx%d from %s, %d OpenCV thread(s)%s\n", pairs.size(),
+              calib->image_size.width, calib->image_size.height, replay.c_str(), threads,
+              defer ? ", frames decoded by the pipeline" : "");
 
   // --- The pipeline.
   std::vector<double> total, cpu, rect, det, disp, other, rect_cpu, det_cpu, disp_cpu;
