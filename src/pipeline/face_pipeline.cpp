@@ -727,7 +727,8 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     t.followed = followed[i] ? t.followed + 1 : 0;
   }
   // A deferred right frame that fails where it is read: the pair is skipped, the state as if it
-  // had not come.
+  // had not come. (Only a deferred frame can fail: a decoded one has every row; what this
+  // restores is saved for deferred frames only.)
   auto right_failed = [&](const Status& s) -> Error {
     std::swap(tracker_, tracker_before_);
     if (sync) {
