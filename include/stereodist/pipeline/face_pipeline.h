@@ -84,8 +84,10 @@ struct StageTimes {
   int64_t rectify_cpu_ns = 0;
   int64_t detect_cpu_ns = 0;
   int64_t disparity_cpu_ns = 0;
-  int64_t sync_cpu_ns = 0;    // right-view motion and compensation (sync.mode not off)
-  int64_t decode_cpu_ns = 0;  // deferred frames decoded here (the right view's face rows)
+  int64_t sync_cpu_ns = 0;  // right-view motion and compensation (sync.mode not off)
+  // Deferred frames decoded here: the left one, the right one's rows read (a late pass for
+  // rows a stage found missing counts in that stage's CPU time too).
+  int64_t decode_cpu_ns = 0;
   int64_t total_cpu_ns = 0;
   // Parts of detect_cpu_ns: faces followed by matching, the cascade near tracked faces, the
   // slice of the full search, the motion search.
