@@ -17,7 +17,7 @@ detect:
   search_min_neighbors: 3  # count; overlapping detections a new face needs
   search_frames_tracking: 90  # frames; one full search for new faces is spread over this many while faces are tracked
   search_frames_idle: 15   # frames; the same while no face is tracked (the first frame has a whole one; motion is searched at once)
-  search_downscale: true   # pyramid levels of scale >= 2 on the image shrunk by 2, 4, ...: OpenCV steps 2 px there, not 1 (1/4 the windows)
+  search_downscale: true   # pyramid levels of scale >= 2 first on the image shrunk by 2, 4, ... (OpenCV steps 1 px above scale 2: 1/4 the windows), confirmed at full resolution around what they find
   track_margin: 0.35       # fraction of the face size; search area around a known face, per side
   track_min_margin_px: 32  # px; and at least this many pixels (small far faces move as many pixels as near ones)
   track_window_px: 30      # px; a known face is downscaled to about this width before searching

@@ -941,7 +941,7 @@ std::vector<RunLine> ParseRunLines(const std::string& out) {
   while (std::getline(in, line)) {
     if (line.empty() || line[0] != '{') continue;
     json j = json::parse(line, nullptr, false);
-    if (j.is_discarded()) continue;
+    if (j.is_discarded() || j.contains("event")) continue;  // sync's status lines are not pairs
     RunLine r;
     r.skew_ms = j.value("skew_ms", 0.0);
     for (const auto& f : j["faces"]) r.depths_m.push_back(f["depth_m"].get<double>());
