@@ -309,7 +309,8 @@ int main(int argc, char** argv) {
   po_today.detect.max_face_px = 0;
   po_today.tracker.follow_frames = 0;
   po_today.detect.search_frames_tracking = 45;
-  po_today.sync.mode = sd::SyncMode::kOff;  // before issue 9
+  po_today.sync.mode = sd::SyncMode::kOff;   // before issue 9
+  po_today.detect.search_downscale = false;  // every level at full resolution
   auto run_today = [&](bool first_pass) -> bool {
     auto pipeline = sd::FacePipeline::Create(*calib, po_today);
     if (!pipeline) {
