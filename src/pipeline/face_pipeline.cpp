@@ -479,7 +479,6 @@ void FacePipeline::BeginRightFrame(RightFrame* frame) {
   const cv::Size size = rectifier_->image_size();
   frame->raw.create(size, CV_8UC1);  // allocated once
   frame->row_valid.assign(size.height, 0);
-  frame->rows.clear();
   frame->failed = false;
   if (scramble_undecoded_) frame->raw.setTo(cv::Scalar((pair_index_ % 2) ? 255 : 0));
 }
@@ -520,16 +519,21 @@ Status FacePipeline::EnsureRightRows(RightFrame* frame, const EncodedImage* imag
   for (const cv::Range& r : rows_missing_) {
     std::fill(frame->row_valid.begin() + r.start, frame->row_valid.begin() + r.end, 1);
   }
-  frame->rows.clear();
-  for (int y = 0; y < h; ++y) {
-    if (!frame->row_valid[y]) continue;
-    if (!frame->rows.empty() && frame->rows.back().end == y) {
-      ++frame->rows.back().end;
+  return OkStatus();
+}
+
+std::vector<cv::Range> FacePipeline::right_rows_decoded() const {
+  const std::vector<uint8_t>& valid = right_frames_[cur_right_].row_valid;
+  std::vector<cv::Range> rows;
+  for (int y = 0; y < static_cast<int>(valid.size()); ++y) {
+    if (!valid[y]) continue;
+    if (!rows.empty() && rows.back().end == y) {
+      ++rows.back().end;
     } else {
-      frame->rows.emplace_back(y, y + 1);
+      rows.emplace_back(y, y + 1);
     }
   }
-  return OkStatus();
+  return rows;
 }
 
 void FacePipeline::KeepEncoded(RightFrame* frame, const EncodedImage* image) {
@@ -676,7 +680,6 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   } else if (sync) {
     pair.right.gray.copyTo(right.raw);  // the buffer is reused
     right.row_valid.assign(size.height, 1);
-    right.rows.assign(1, cv::Range(0, size.height));
     right.failed = false;
   }
   if (sync && scramble_undecoded_ && have_prev_right_) {

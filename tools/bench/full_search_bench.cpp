@@ -8,7 +8,6 @@
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <cstdio>
-#include <ctime>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -16,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "stereodist/base/files.h"
 #include "stereodist/detect/face_detector.h"
 
 namespace sd = stereodist;
@@ -23,11 +23,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-double ThreadCpuMs() {
-  timespec t;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return t.tv_sec * 1e3 + t.tv_nsec * 1e-6;
-}
+double ThreadCpuMs() { return sd::ThreadCpuNs() * 1e-6; }
 
 double Iou(const cv::Rect2d& a, const cv::Rect2d& b) {
   const double i = (a & b).area();

@@ -158,9 +158,7 @@ class FacePipeline {
   void set_scramble_undecoded_rows(bool scramble) { scramble_undecoded_ = scramble; }
   // The last pair's partially decoded right frame (raw px) and its rows that were decoded.
   const cv::Mat& right_decoded() const { return right_frames_[cur_right_].raw; }
-  const std::vector<cv::Range>& right_rows_decoded() const {
-    return right_frames_[cur_right_].rows;
-  }
+  std::vector<cv::Range> right_rows_decoded() const;
   // Decoding passes over deferred right frames so far: the one per pair planned before the
   // faces are measured, and the extra ones for rows a later stage found missing (of this
   // pair's frame; of the previous pair's, which sync's motion reads).
@@ -188,7 +186,6 @@ class FacePipeline {
   struct RightFrame {
     cv::Mat raw;                     // CV_8UC1, valid in the rows of row_valid
     std::vector<uint8_t> row_valid;  // per raw row: 1 if decoded
-    std::vector<cv::Range> rows;     // the same as sorted disjoint ranges
     EncodedImage encoded;            // the previous frame's bytes; empty: nothing left to decode
     bool failed = false;             // a later decode of it failed: no rows are added
   };
