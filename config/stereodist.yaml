@@ -18,6 +18,8 @@ detect:
   search_frames_tracking: 90  # frames; one full search for new faces is spread over this many while faces are tracked
   search_frames_idle: 15   # frames; the same while no face is tracked (the first frame has a whole one; motion is searched at once)
   search_downscale: true   # pyramid levels of scale >= 2 first on the image shrunk by 2, 4, ... (OpenCV steps 1 px above scale 2: 1/4 the windows), confirmed at full resolution around what they find
+  search_skip_unchanged: true   # a part of the full search that found nothing is skipped while its part of the image is unchanged since (tracked faces aside)
+  unchanged_threshold_grey: 6   # grey levels (1/4 scale image); a change larger than this anywhere in the part runs it again
   track_margin: 0.35       # fraction of the face size; search area around a known face, per side
   track_min_margin_px: 32  # px; and at least this many pixels (small far faces move as many pixels as near ones)
   track_window_px: 30      # px; a known face is downscaled to about this width before searching

@@ -130,6 +130,8 @@ const std::vector<Key>& Keys() {
       SD_KEY("detect.search_frames_tracking", pipeline.detect.search_frames_tracking),
       SD_KEY("detect.search_frames_idle", pipeline.detect.search_frames_idle),
       SD_KEY("detect.search_downscale", pipeline.detect.search_downscale),
+      SD_KEY("detect.search_skip_unchanged", pipeline.detect.search_skip_unchanged),
+      SD_KEY("detect.unchanged_threshold_grey", pipeline.detect.unchanged_threshold_grey),
       SD_KEY("detect.track_margin", pipeline.detect.track_margin),
       SD_KEY("detect.track_min_margin_px", pipeline.detect.track_min_margin_px),
       SD_KEY("detect.track_window_px", pipeline.detect.track_window_px),

@@ -100,6 +100,9 @@ bool FaceDetectorOptions::IsValid(std::string* error) const {
   if (!(track_scale_factor > 1.01 && track_scale_factor <= 1.5)) {
     return fail("track_scale_factor must be in (1.01, 1.5]");
   }
+  if (!(unchanged_threshold_grey >= 1 && unchanged_threshold_grey <= 255)) {
+    return fail("unchanged_threshold_grey must be in [1, 255]");
+  }
   if (track_min_neighbors < 0) return fail("track_min_neighbors must be >= 0");
   if (!(track_min_scale > 0.2 && track_min_scale < 1.0))
     return fail("track_min_scale must be in (0.2, 1)");
@@ -135,6 +138,8 @@ Result<std::unique_ptr<FaceDetector>> FaceDetector::Create(const FaceDetectorOpt
   if (d->window_.width <= 0) d->window_ = cv::Size(24, 24);
   d->tracking_slices_ = d->PlanSlices(options.search_frames_tracking);
   d->idle_slices_ = d->PlanSlices(options.search_frames_idle);
+  for (const Slice& s : d->tracking_slices_) d->tracking_memo_.emplace_back(s.size());
+  for (const Slice& s : d->idle_slices_) d->idle_memo_.emplace_back(s.size());
   d->complete_ = d->PlanSlices(1).front();
   d->first_ = d->PlanSlices(1, /*downscale=*/false).front();
   return d;
@@ -267,22 +272,46 @@ cv::Rect FaceDetector::JobRoi(const Job& job, cv::Size size) const {
 // 2 px grid is mostly hit at a neighbouring level: the hits of the levels next to it (scale
 // within one pyramid step) in the same slice are its candidates too. Hits are rare (a face, a
 // little clutter), so this costs little.
-std::vector<cv::Rect2d> FaceDetector::RunJobs(DetectionImage& image, const Slice& slice) {
+std::vector<cv::Rect2d> FaceDetector::RunJobs(DetectionImage& image, const Slice& slice,
+                                              SliceMemo* memo, const std::vector<cv::Rect2d>& known,
+                                              int* skipped) {
   std::vector<cv::Rect2d> out;
   for (ShrunkImage& s : shrunk_) s.valid = false;  // a new frame
   const cv::Size size = image.size();
   if (level_hits_.size() < slice.size()) level_hits_.resize(slice.size());
+  // The quarter image covers size / 4 rounded down; a job's roi there, rounded outwards.
+  const cv::Rect quarter_image(0, 0, small_.cols, small_.rows);
   for (size_t j = 0; j < slice.size(); ++j) {
     const Job& job = slice[j];
     const int k = job.downscale;
     level_hits_[j].clear();
     const cv::Rect roi = JobRoi(job, size);
     if (roi.empty()) continue;
+    JobMemo* m = memo != nullptr ? &(*memo)[j] : nullptr;
+    if (m != nullptr && m->valid && Unchanged(*m, known)) {
+      if (skipped != nullptr) ++*skipped;
+      continue;  // its hits are none, as last time (its neighbours' are still confirmed at it)
+    }
     const cv::Mat& gray = image.Ensure(roi);
     cascade_.detectMultiScale(k == 1 ? gray(roi) : Shrunk(gray, roi, k), hits_, job.scale_factor, 0,
                               0, job.window, job.window);
     for (const cv::Rect& h : hits_) {
       level_hits_[j].emplace_back(roi.x + k * h.x, roi.y + k * h.y, k * h.width, k * h.height);
+    }
+    if (m != nullptr) {
+      // Only a job that found nothing at all may be skipped later: one with a hit (a face, or
+      // clutter near the threshold) runs every time.
+      m->valid = false;
+      if (hits_.empty() && !small_.empty()) {
+        const cv::Rect q = cv::Rect(roi.x / 4, roi.y / 4, (roi.x + roi.width + 3) / 4 - roi.x / 4,
+                                    (roi.y + roi.height + 3) / 4 - roi.y / 4) &
+                           quarter_image;
+        if (!q.empty()) {
+          m->quarter_roi = q;
+          small_(q).copyTo(m->reference);  // same size each time: the buffer is reused
+          m->valid = true;
+        }
+      }
     }
   }
   const double neighbour = options_.search_scale_factor * 1.01;
@@ -361,11 +390,26 @@ cv::Rect FaceDetector::Grown(const cv::Rect2d& box) const {
          cv::Rect(0, 0, image_size_.width, image_size_.height);
 }
 
-std::vector<cv::Rect> FaceDetector::MotionRegions(DetectionImage& image,
-                                                  const std::vector<cv::Rect2d>& known) {
+bool FaceDetector::Unchanged(const JobMemo& memo, const std::vector<cv::Rect2d>& known) {
+  const cv::Rect& q = memo.quarter_roi;
+  if (small_.empty() || (q & cv::Rect(0, 0, small_.cols, small_.rows)) != q) return false;
+  cv::absdiff(small_(q), memo.reference, diff_);
+  // A tracked face moves: that change is no new face (the full search leaves out what it
+  // finds there too). Its box grown as near a tracked face, in whole quarter pixels.
+  for (const cv::Rect2d& k : known) {
+    const cv::Rect g = Grown(k);
+    const cv::Rect gq = cv::Rect(g.x / 4 - q.x, g.y / 4 - q.y, g.width / 4 + 2, g.height / 4 + 2) &
+                        cv::Rect(0, 0, q.width, q.height);
+    if (!gq.empty()) diff_(gq).setTo(0);
+  }
+  double max_diff = 0.0;
+  cv::minMaxLoc(diff_, nullptr, &max_diff);
+  return max_diff <= options_.unchanged_threshold_grey;
+}
+
+std::vector<cv::Rect> FaceDetector::MotionRegions(const std::vector<cv::Rect2d>& known) {
   constexpr int kScale = 4;
-  const cv::Size size = image.size();
-  image.Quarter(&small_);
+  const cv::Size size = image_size_;
   std::vector<cv::Rect> regions;
   if (previous_small_.size() == small_.size()) {
     cv::Mat mask;
@@ -403,7 +447,6 @@ std::vector<cv::Rect> FaceDetector::MotionRegions(DetectionImage& image,
       }
     }
   }
-  std::swap(small_, previous_small_);  // buffers reused
   return regions;
 }
 
@@ -464,6 +507,14 @@ DetectionResult FaceDetector::Detect(DetectionImage& image,
   const int64_t c1 = ThreadCpuNs();
   result.track_cpu_ns = c1 - c0;
   const bool idle = predicted.empty();
+  // The frame at 1/4 scale: what the motion search compares with the last frame, and the
+  // skipped search jobs with what they saw.
+  const bool quarter = options_.motion_search || options_.search_skip_unchanged;
+  if (quarter) image.Quarter(&small_);
+  std::vector<cv::Rect2d> known = predicted;
+  for (const auto& t : result.tracked) {
+    if (t) known.push_back(*t);
+  }
   std::vector<cv::Rect2d> found;
   if (idle && !searched_) {
     // The first frame: a face in view from the start is found at once, by the search at full
@@ -477,20 +528,20 @@ DetectionResult FaceDetector::Detect(DetectionImage& image,
     int& next = idle ? next_idle_ : next_tracking_;
     result.search_slices = static_cast<int>(slices.size());
     result.search_slice = next;
-    found = RunJobs(image, slices[static_cast<size_t>(next)]);
+    const size_t n = static_cast<size_t>(next);
+    std::vector<SliceMemo>& memo = idle ? idle_memo_ : tracking_memo_;
+    result.search_jobs = static_cast<int>(slices[n].size());
+    found = RunJobs(image, slices[n], options_.search_skip_unchanged ? &memo[n] : nullptr, known,
+                    &result.search_skipped);
     next = (next + 1) % static_cast<int>(slices.size());
   }
   searched_ = true;
   const int64_t c2 = ThreadCpuNs();
   result.search_cpu_ns = c2 - c1;
   if (options_.motion_search) {
-    std::vector<cv::Rect2d> known = predicted;
-    for (const auto& t : result.tracked) {
-      if (t) known.push_back(*t);
-    }
     // Also while nothing is tracked: the idle full search is spread over frames too, and a
     // person who walks in is found in the next frame.
-    const std::vector<cv::Rect> regions = MotionRegions(image, known);
+    const std::vector<cv::Rect> regions = MotionRegions(known);
     result.motion_regions = static_cast<int>(regions.size());
     for (const cv::Rect& r : regions) {
       const int max_px = std::min({options_.max_face_px, r.width, r.height});
@@ -502,6 +553,7 @@ DetectionResult FaceDetector::Detect(DetectionImage& image,
     }
     found = MergeOverlapping(found);
   }
+  if (quarter) std::swap(small_, previous_small_);  // buffers reused
   result.motion_cpu_ns = ThreadCpuNs() - c2;
   for (const cv::Rect2d& f : found) {
     bool known = false;

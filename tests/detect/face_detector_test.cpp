@@ -243,6 +243,75 @@ TEST(FaceDetector, NewFaceIsFoundWithinOneStaggeredSearch) {
   EXPECT_GE(found_at, 0) << "the second face was not found in one full search";
 }
 
+// A part of the spread full search that found nothing is skipped while its part of the image
+// is unchanged (search_skip_unchanged): with sensor noise on a still scene most parts are
+// skipped from the second full search on, yet a face that appears without moving (the
+// motion search off, so only the full search can find it) is found within one full search,
+// while the tracked face's own change does not make its stripes run.
+TEST(FaceDetector, UnchangedPartsAreSkippedYetANewStillFaceIsFound) {
+  FaceDetectorOptions o = Options();
+  o.search_frames_tracking = 30;  // the pyramid levels cut into stripes of the image
+  o.motion_search = false;
+  auto d = FaceDetector::Create(o, kSize);
+  if (!d && d.error().code == ErrorCode::kNotFound) GTEST_SKIP() << d.error().message;
+  ASSERT_TRUE(d.has_value());
+  cv::Rect2d tracked, second;
+  // The new face at another size and height than the tracked one, so that no part of the
+  // search that finds the tracked face (and so always runs) finds it too.
+  const cv::Mat still = Scene("grace_hopper.jpg", 40, 80, 60, &tracked);
+  cv::Mat with_second = still.clone();
+  const cv::Mat other = Scene("obama_2012_official_400x500.jpg", 150, 420, 250, &second, 2);
+  ASSERT_FALSE(still.empty() || other.empty());
+  const cv::Rect pasted(300, 150, 340, 330);
+  other(pasted).copyTo(with_second(pasted));
+  cv::Mat noise(kSize, CV_16S);
+  cv::RNG rng(7);
+  int frame = 0;
+  // The scene with fresh sensor noise (sigma 2 grey levels) and the tracked face moved by up
+  // to 3 px, as a face in front of a camera is never quite still.
+  auto frame_of = [&](const cv::Mat& scene) {
+    rng.fill(noise, cv::RNG::NORMAL, 0, 2);
+    cv::Mat shaken = scene.clone();
+    const int dx = frame % 4 - 1;
+    const cv::Rect face(66, 44, 68, 76);
+    scene(face).copyTo(shaken(face + cv::Point(dx, 0)));
+    cv::Mat out;
+    cv::add(shaken, noise, out, cv::noArray(), CV_8U);
+    ++frame;
+    return out;
+  };
+  int jobs[2] = {0, 0}, skipped[2] = {0, 0};
+  for (int cycle = 0; cycle < 2; ++cycle) {
+    for (int i = 0; i < o.search_frames_tracking; ++i) {
+      const DetectionResult r = (*d)->Detect(frame_of(still), {tracked});
+      EXPECT_TRUE(r.found.empty()) << "cycle " << cycle << " slice " << i;
+      jobs[cycle] += r.search_jobs;
+      skipped[cycle] += r.search_skipped;
+    }
+  }
+  EXPECT_EQ(skipped[0], 0) << "nothing is skipped before it has been searched once";
+  EXPECT_GT(jobs[1], 0);
+  EXPECT_GT(skipped[1], jobs[1] / 2) << "most of a still, noisy scene must be skipped";
+  int found_at = -1;
+  for (int i = 0; i < o.search_frames_tracking && found_at < 0; ++i) {
+    const DetectionResult r = (*d)->Detect(frame_of(with_second), {tracked});
+    for (const cv::Rect2d& f : r.found) {
+      if (Iou(f, second) > 0.4) found_at = i;
+    }
+  }
+  EXPECT_GE(found_at, 0) << "a face that appeared without moving must be found in one full search";
+
+  // Switched off, nothing is skipped.
+  o.search_skip_unchanged = false;
+  auto plain = FaceDetector::Create(o, kSize);
+  ASSERT_TRUE(plain.has_value());
+  int plain_skipped = 0;
+  for (int i = 0; i < 2 * o.search_frames_tracking; ++i) {
+    plain_skipped += (*plain)->Detect(frame_of(still), {tracked}).search_skipped;
+  }
+  EXPECT_EQ(plain_skipped, 0);
+}
+
 // An image that holds only what Detect asked for: the scene copied in where ensured, noise
 // that changes every frame elsewhere. It counts the pixels asked for.
 class OnlyEnsured final : public DetectionImage {

@@ -311,6 +311,7 @@ int main(int argc, char** argv) {
   po_today.detect.search_frames_tracking = 45;
   po_today.sync.mode = sd::SyncMode::kOff;   // before issue 9
   po_today.detect.search_downscale = false;  // every level at full resolution
+  po_today.detect.search_skip_unchanged = false;
   auto run_today = [&](bool first_pass) -> bool {
     auto pipeline = sd::FacePipeline::Create(*calib, po_today);
     if (!pipeline) {

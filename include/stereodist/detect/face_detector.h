@@ -34,6 +34,12 @@ struct FaceDetectorOptions {
   // Pyramid levels of scale >= 2 run on the image shrunk by a power of two k (INTER_AREA), so
   // OpenCV steps 2 px there as at the fine levels instead of 1 (about 1/4 of the windows).
   bool search_downscale = true;
+  // A part of the full search (one pyramid level on one stripe) that found nothing last time
+  // is skipped while its part of the image has not changed since (at 1/4 scale, no pixel by
+  // more than unchanged_threshold_grey, tracked faces' boxes aside): the cascade would find
+  // nothing there again. A still face that was not there then changes the image.
+  bool search_skip_unchanged = true;
+  double unchanged_threshold_grey = 6;  // grey levels at 1/4 scale
   double track_margin = 0.35;    // search around a known face: box grown by this * size per side
   int track_min_margin_px = 32;  // px; ... and at least this many px (small faces move as fast)
   int track_window_px = 30;      // px; a tracked face is resized to about this width
@@ -57,6 +63,8 @@ struct DetectionResult {
   int motion_regions = 0;  // changed regions searched
   int search_slice = 0;    // which slice ran (0-based)
   int search_slices = 0;   // slices in one full search
+  int search_jobs = 0;     // parts (a pyramid level on a stripe) of this frame's slice
+  int search_skipped = 0;  // ... of them skipped: nothing found there, and unchanged since
   // Thread CPU time (ns) of the parts: the cascade near known faces, this frame's slice of
   // the full search, the motion search (change mask and the cascade where it changed).
   int64_t track_cpu_ns = 0;
@@ -145,6 +153,14 @@ class FaceDetector {
   };
   // A slice of the full search: jobs run together in one frame.
   using Slice = std::vector<Job>;
+  // What a job of a spread search saw when it last ran and found nothing (not even a raw
+  // hit): its part of the image at 1/4 scale (search_skip_unchanged).
+  struct JobMemo {
+    bool valid = false;
+    cv::Rect quarter_roi;  // the job's roi at 1/4 scale, clipped to the quarter image
+    cv::Mat reference;     // the quarter image there
+  };
+  using SliceMemo = std::vector<JobMemo>;
 
   // One pyramid level of the full search, as run (see PlanLevel).
   struct Level {
@@ -163,13 +179,23 @@ class FaceDetector {
   Level PlanLevel(double factor, bool downscale) const;
   // `downscale`: shrunk coarse levels, if options_.search_downscale.
   std::vector<Slice> PlanSlices(int frames, bool downscale = true) const;
-  std::vector<cv::Rect2d> RunJobs(DetectionImage& image, const Slice& slice);
+  // `memo` (optional, one per job): skip the jobs whose memo says nothing can be found, and
+  // keep one for each job run; `known` faces' boxes are left out of that comparison.
+  // `skipped` counts the jobs skipped.
+  std::vector<cv::Rect2d> RunJobs(DetectionImage& image, const Slice& slice,
+                                  SliceMemo* memo = nullptr,
+                                  const std::vector<cv::Rect2d>& known = {},
+                                  int* skipped = nullptr);
+  // Whether the job's part of the image (small_, the frame at 1/4 scale) is within the
+  // threshold of its memo's, outside the `known` boxes (grown as near a tracked face).
+  bool Unchanged(const JobMemo& memo, const std::vector<cv::Rect2d>& known);
   cv::Rect JobRoi(const Job& job, cv::Size size) const;
   // `gray(roi)` shrunk by `downscale` (by halving, each step INTER_AREA), cached per frame.
   const cv::Mat& Shrunk(const cv::Mat& gray, const cv::Rect& roi, int downscale);
   std::optional<cv::Rect2d> TrackNear(DetectionImage& image, const cv::Rect2d& predicted);
-  // Regions (full resolution) where the image changed, outside `known` faces.
-  std::vector<cv::Rect> MotionRegions(DetectionImage& image, const std::vector<cv::Rect2d>& known);
+  // Regions (full resolution) where the image changed since the last frame, outside `known`
+  // faces; small_ is this frame at 1/4 scale.
+  std::vector<cv::Rect> MotionRegions(const std::vector<cv::Rect2d>& known);
   cv::Rect Grown(const cv::Rect2d& box) const;
 
   FaceDetectorOptions options_;
@@ -178,6 +204,8 @@ class FaceDetector {
   cv::Size window_;  // the cascade's training window (24x24 for the default cascade)
   std::vector<Slice> tracking_slices_;
   std::vector<Slice> idle_slices_;
+  std::vector<SliceMemo> tracking_memo_;  // per slice, per job (search_skip_unchanged)
+  std::vector<SliceMemo> idle_memo_;
   Slice complete_;  // the whole full search as one slice (FullSearch)
   Slice first_;     // the same without shrunk levels (the first call)
   int next_tracking_ = 0;
@@ -194,6 +222,7 @@ class FaceDetector {
   std::vector<cv::Rect> candidates_;               // where shrunk levels' hits are confirmed
   std::vector<std::vector<cv::Rect>> level_hits_;  // per job of a slice: its shrunk hits
   cv::Mat small_, previous_small_;  // this and the last frame at 1/4 scale (motion search)
+  cv::Mat diff_;                    // scratch of Unchanged
 };
 
 }  // namespace stereodist
