@@ -85,7 +85,10 @@ function(stereodist_add_test name)
     set(ARG_LABELS unit)
   endif()
   add_executable(${name} ${ARG_SRCS})
-  target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gmock GTest::gtest_main)
+  # Tests read and write images with OpenCV's imgcodecs to check what the program wrote (the
+  # program itself has its own codecs: capture/image_codec.h).
+  target_link_libraries(${name} PRIVATE ${ARG_DEPS} opencv_imgcodecs GTest::gtest GTest::gmock
+                                        GTest::gtest_main)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests)
   target_compile_definitions(${name} PRIVATE
     STEREODIST_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"

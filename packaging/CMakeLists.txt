@@ -65,7 +65,9 @@ set(CPACK_DEBIAN_FILE_NAME "DEB-DEFAULT")  # stereodist_<version>_<arch>.deb
 set(CPACK_DEBIAN_PACKAGE_SECTION "video")
 set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
 set(CPACK_DEBIAN_PACKAGE_DEPENDS "adduser, opencv-data")
-set(CPACK_DEBIAN_PACKAGE_SUGGESTS "mosquitto-clients")
+# depthmap --wls loads opencv-contrib's ximgproc by name when asked for (not linked: it brings
+# GDAL and ~120 libraries into every run).
+set(CPACK_DEBIAN_PACKAGE_SUGGESTS "mosquitto-clients, libopencv-contrib406")
 set(CPACK_DEBIAN_PACKAGE_CONTROL_EXTRA
     "${CMAKE_CURRENT_SOURCE_DIR}/postinst;${CMAKE_CURRENT_SOURCE_DIR}/prerm;${CMAKE_CURRENT_SOURCE_DIR}/postrm;${CMAKE_CURRENT_SOURCE_DIR}/conffiles")
 # conffiles: the config in /etc is the user's once installed (upgrades keep their edits).

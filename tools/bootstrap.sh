@@ -10,7 +10,7 @@ PACKAGES=(
   libv4l-dev v4l-utils
   libeigen3-dev libgtest-dev libgmock-dev
   libcli11-dev libspdlog-dev nlohmann-json3-dev libyaml-cpp-dev
-  libjpeg62-turbo-dev libsystemd-dev libmosquitto-dev libcpp-httplib-dev
+  libjpeg62-turbo-dev libpng-dev libsystemd-dev libmosquitto-dev libcpp-httplib-dev
   ccache
   # The real-driver tests: Debian's own kernel with vivid, booted under qemu.
   qemu-system-x86 busybox-static cpio kmod xz-utils

@@ -4,7 +4,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <limits>
-#include <opencv2/imgcodecs.hpp>
 #include <string>
 #include <utility>
 #include <vector>
@@ -20,6 +19,7 @@
 #include "stereodist/calib/collect.h"
 #include "stereodist/calib/report.h"
 #include "stereodist/calib/stereo_calibrator.h"
+#include "stereodist/capture/image_codec.h"
 #include "stereodist/io/calibration.h"
 #include "stereodist/io/session.h"
 
@@ -292,7 +292,7 @@ void RunCalibrate(CalibrateArgs a, int* exit_code) {
     }
     cv::Mat pic = RenderCalibrationPicture(calib, used, *board, got.first_left, got.first_right);
     std::vector<uint8_t> png;
-    if (!cv::imencode(".png", pic, png)) {
+    if (!EncodePng(pic, &png, 3)) {
       return Fail(exit_code, MakeError(ErrorCode::kInternal, "cannot encode the report"));
     }
     if (Status s = WriteFileAtomic(

@@ -7,7 +7,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <memory>
-#include <opencv2/imgcodecs.hpp>
 #include <string>
 #include <utility>
 #include <vector>
@@ -15,6 +14,7 @@
 #include "stereodist/app/commands.h"
 #include "stereodist/base/files.h"
 #include "stereodist/base/output.h"
+#include "stereodist/capture/image_codec.h"
 #include "stereodist/depthmap/depthmap.h"
 #include "stereodist/depthmap/middlebury.h"
 #include "stereodist/depthmap/outputs.h"
@@ -51,15 +51,7 @@ Result<cv::Mat> ReadImage(const fs::path& path, const char* which) {
   if (!fs::exists(path, ec)) {
     return MakeError(ErrorCode::kNotFound, path.string() + ": no such " + which + " image");
   }
-  cv::Mat img;
-  try {
-    img = cv::imread(path.string(), cv::IMREAD_COLOR);
-  } catch (const cv::Exception&) {
-  }
-  if (img.empty()) {
-    return MakeError(ErrorCode::kCorrupt, path.string() + ": cannot be decoded as an image");
-  }
-  return img;
+  return ReadImage(path, ImageRead::kColor);
 }
 
 // The median and the 5th/95th percentile of the finite values.
@@ -288,9 +280,11 @@ void RegisterDepthmapCommand(CLI::App& app, int* exit_code) {
       ->capture_default_str();
   cmd->add_flag("--no-refine", flags->no_refine,
                 "skip the sub-pixel refinement (SGBM's own sub-pixel values, pixel-locked)");
+  // The help does not ask DepthMapHasWls(): that loads ximgproc (and GDAL behind it) on every
+  // start of the program.
   cmd->add_option("--wls", flags->wls,
-                  std::string("WLS filter: off, on or auto") +
-                      (DepthMapHasWls() ? "" : " (not in this build)"))
+                  "WLS filter: off, on or auto (needs opencv-contrib's ximgproc, "
+                  "Debian libopencv-contrib406)")
       ->capture_default_str();
   cmd->callback([cmd, flags, exit_code] { *exit_code = RunDepthmap(*cmd, *flags); });
 }

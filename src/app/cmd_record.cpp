@@ -9,7 +9,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <nlohmann/json.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <optional>
 #include <string>
 #include <thread>
@@ -25,6 +24,7 @@
 #include "stereodist/calib/board.h"
 #include "stereodist/calib/coverage.h"
 #include "stereodist/calib/view_selector.h"
+#include "stereodist/capture/image_codec.h"
 #include "stereodist/io/session.h"
 #include "stereodist/web/calib_assistant.h"
 
@@ -70,7 +70,7 @@ bool StoredBytes(const Frame& f, std::vector<uint8_t>* buf, const std::vector<ui
     *ext = f.stored_ext.empty() ? "jpg" : f.stored_ext;
     return true;
   }
-  if (!cv::imencode(".png", f.gray, *buf, {cv::IMWRITE_PNG_COMPRESSION, 1})) return false;
+  if (!EncodePng(f.gray, buf, 1)) return false;
   *bytes = buf;
   *ext = "png";
   return true;

@@ -1,9 +1,9 @@
 #include "stereodist/capture/frame_decoder.h"
 
 #include <cstring>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "stereodist/capture/image_codec.h"
 #include "stereodist/capture/jpeg_decoder.h"
 
 namespace stereodist {
@@ -45,14 +45,9 @@ bool IsWrongSize(const Error& error) { return error.code == ErrorCode::kUnsuppor
 
 Status EncodeStoredPng(Frame* frame) {
   // Fast compression: recording must keep up with two cameras on one core each.
-  std::vector<int> params = {cv::IMWRITE_PNG_COMPRESSION, 1};
   std::vector<uint8_t> png;
-  try {
-    if (!cv::imencode(".png", frame->gray, png, params)) {
-      return MakeError(ErrorCode::kInternal, "PNG encoding failed");
-    }
-  } catch (const cv::Exception& e) {
-    return MakeError(ErrorCode::kInternal, std::string("PNG encoding failed: ") + e.what());
+  if (Status s = EncodePng(frame->gray, &png, 1); !s) {
+    return MakeError(ErrorCode::kInternal, "PNG encoding failed: " + s.error().message);
   }
   frame->stored = std::move(png);
   frame->stored_ext = "png";
@@ -84,16 +79,13 @@ Status DecodeJpegInPlace(Frame* frame, const DecodeOptions& options) {
 
 Status DecodeStoredInPlace(Frame* frame, const DecodeOptions& options) {
   if (LooksLikeJpeg(frame->stored)) return DecodeJpegInPlace(frame, options);
-  try {
-    frame->gray = cv::imdecode(frame->stored, cv::IMREAD_GRAYSCALE);
-    if (!frame->gray.empty() && options.want_color) {
-      frame->color = cv::imdecode(frame->stored, cv::IMREAD_COLOR);
-    }
-  } catch (const cv::Exception& e) {
-    frame->gray.release();
-  }
-  if (frame->gray.empty() || (options.want_color && frame->color.empty())) {
-    return MakeError(ErrorCode::kCorrupt, "cannot be decoded as an image");
+  auto gray = DecodeImage(frame->stored, ImageRead::kGray);
+  if (!gray) return MakeError(ErrorCode::kCorrupt, "cannot be decoded as an image");
+  frame->gray = std::move(*gray);
+  if (options.want_color) {
+    auto color = DecodeImage(frame->stored, ImageRead::kColor);
+    if (!color) return MakeError(ErrorCode::kCorrupt, "cannot be decoded as an image");
+    frame->color = std::move(*color);
   }
   if (Status s = CheckSize(frame->gray.cols, frame->gray.rows, options); !s) return s;
   DropStored(frame, options);

@@ -4,12 +4,12 @@
 #include <atomic>
 #include <cmath>
 #include <mutex>
-#include <opencv2/imgcodecs.hpp>
 
 #include "stereodist/base/event.h"
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
 #include "stereodist/capture/frame_decoder.h"
+#include "stereodist/capture/image_codec.h"
 
 namespace stereodist {
 
@@ -223,15 +223,9 @@ Result<std::array<CameraInfo, 2>> ProbeImages(const fs::path& left, const fs::pa
   const fs::path* paths[2] = {&left, &right};
   const std::string* devs[2] = {&device_left, &device_right};
   for (int i = 0; i < 2; ++i) {
-    cv::Mat img;
-    try {
-      img = cv::imread(paths[i]->string(), cv::IMREAD_GRAYSCALE);
-    } catch (const cv::Exception&) {
-    }
-    if (img.empty()) {
-      return MakeError(ErrorCode::kInvalidArgument,
-                       paths[i]->string() + ": cannot be read as an image");
-    }
+    auto read = ReadImage(*paths[i], ImageRead::kGray);
+    if (!read) return MakeError(ErrorCode::kInvalidArgument, read.error().message);
+    const cv::Mat& img = *read;
     cams[i].name = "image files";
     cams[i].device = *devs[i];
     cams[i].pixel_format = ExtOf(*paths[i]) == "jpg" ? "MJPG" : "GREY";

@@ -9,6 +9,8 @@
 #include <opencv2/imgproc.hpp>
 
 #ifdef STEREODIST_HAVE_XIMGPROC
+#include <dlfcn.h>
+
 #include <opencv2/ximgproc/disparity_filter.hpp>
 #endif
 
@@ -223,6 +225,23 @@ bool RefinePixel(const cv::Mat& lf, const cv::Mat& rf, const cv::Mat& gf, int x,
 }
 
 #ifdef STEREODIST_HAVE_XIMGPROC
+// ximgproc is loaded the first time WLS is asked for, not linked: it needs OpenCV's imgcodecs,
+// and with it GDAL and about 120 more libraries, which would otherwise load with every run of
+// stereodist (0.15 s of CPU and 41 MB resident, issue 13). Only its factory is looked up; the
+// filter's methods are virtual, called through the object.
+using WlsFactory = cv::Ptr<cv::ximgproc::DisparityWLSFilter> (*)(bool);
+
+WlsFactory LoadWls() {
+  static const WlsFactory factory = []() -> WlsFactory {
+    void* lib = dlopen(STEREODIST_XIMGPROC_SONAME, RTLD_NOW | RTLD_LOCAL);
+    if (lib == nullptr) return nullptr;
+    // cv::ximgproc::createDisparityWLSFilterGeneric(bool)
+    return reinterpret_cast<WlsFactory>(
+        dlsym(lib, "_ZN2cv8ximgproc31createDisparityWLSFilterGenericEb"));
+  }();
+  return factory;
+}
+
 // WLS filtering with left-right confidence, used only to fill: the filter output is kept in
 // invalid blobs of at most wls_fill_max_px pixels (holes in textured surfaces), never in
 // large invalid areas (occlusions, no texture, out of range). Valid pixels keep their
@@ -242,8 +261,7 @@ cv::Mat ApplyWls(const cv::Mat& guide, const cv::Mat& left_px, const cv::Mat& ri
       ro[x] = std::isfinite(r[x]) ? -16.0f * r[x] : 1.0e6f;
     }
   }
-  cv::Ptr<cv::ximgproc::DisparityWLSFilter> wls =
-      cv::ximgproc::createDisparityWLSFilterGeneric(true);
+  cv::Ptr<cv::ximgproc::DisparityWLSFilter> wls = LoadWls()(true);
   wls->setLambda(o.wls_lambda);
   wls->setSigmaColor(o.wls_sigma_color);
   wls->setDepthDiscontinuityRadius(std::max(1, (o.block_size_px + 1) / 2));
@@ -376,7 +394,7 @@ cv::Mat FillHoles(const cv::Mat& valid_area, double max_step_px, cv::Mat* dispar
 
 bool DepthMapHasWls() {
 #ifdef STEREODIST_HAVE_XIMGPROC
-  return true;
+  return LoadWls() != nullptr;
 #else
   return false;
 #endif

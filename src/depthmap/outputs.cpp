@@ -6,11 +6,11 @@
 #include <cstdio>
 #include <cstring>
 #include <limits>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
 #include "stereodist/base/files.h"
+#include "stereodist/capture/image_codec.h"
 
 namespace stereodist {
 
@@ -35,15 +35,11 @@ bool NextToken(const std::string& s, size_t* pos, std::string* tok) {
   return !tok->empty();
 }
 
-Result<std::string> EncodePng(const cv::Mat& img, const char* what) {
-  std::vector<uchar> bytes;
-  try {
-    if (!cv::imencode(".png", img, bytes)) {
-      return MakeError(ErrorCode::kInternal, std::string("PNG encoding failed: ") + what);
-    }
-  } catch (const cv::Exception& e) {
+Result<std::string> PngBytes(const cv::Mat& img, const char* what) {
+  std::vector<uint8_t> bytes;
+  if (Status s = EncodePng(img, &bytes, 3); !s) {
     return MakeError(ErrorCode::kInternal,
-                     std::string("PNG encoding failed: ") + what + ": " + e.what());
+                     std::string("PNG encoding failed: ") + what + ": " + s.error().message);
   }
   return std::string(bytes.begin(), bytes.end());
 }
@@ -153,7 +149,7 @@ Result<std::string> EncodeDepthPng16(const cv::Mat& depth_m) {
       o[x] = std::isfinite(z[x]) && z[x] > 0 && v >= 1 && v <= 65535 ? static_cast<uint16_t>(v) : 0;
     }
   }
-  return EncodePng(mm, "depth");
+  return PngBytes(mm, "depth");
 }
 
 cv::Mat ColorizeDepth(const cv::Mat& depth_m, double near_m, double far_m) {
@@ -526,7 +522,7 @@ Status WriteDepthMapOutputs(const DepthMap& map, const DepthMapOutputPaths& path
   Result<std::string> depth = EncodeDepthPng16(map.depth_m);
   if (!depth) return depth.error();
   if (Status s = WriteFileAtomic(paths.depth_png, *depth, force); !s) return s;
-  Result<std::string> color = EncodePng(ColorizeDepth(map.depth_m), "colour depth");
+  Result<std::string> color = PngBytes(ColorizeDepth(map.depth_m), "colour depth");
   if (!color) return color.error();
   if (Status s = WriteFileAtomic(paths.color_png, *color, force); !s) return s;
   if (write_ply) {

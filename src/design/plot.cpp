@@ -4,12 +4,12 @@
 #include <cmath>
 #include <cstdio>
 #include <memory>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 #include <vector>
 
 #include "stereodist/base/files.h"
+#include "stereodist/capture/image_codec.h"
 
 namespace stereodist {
 
@@ -371,14 +371,9 @@ Result<std::string> RenderPlotPng(const DesignResult& r, const PlotOptions& o) {
   if (!l) return l.error();
   MatCanvas c(o.width_px, o.height_px);
   DrawFigure(r, *l, o.width_px, o.height_px, &c);
-  std::vector<uchar> bytes;
-  try {
-    if (!cv::imencode(".png", c.image(), bytes)) {
-      return MakeError(ErrorCode::kInternal, "PNG encoding of the plot failed");
-    }
-  } catch (const cv::Exception& e) {
-    return MakeError(ErrorCode::kInternal,
-                     std::string("PNG encoding of the plot failed: ") + e.what());
+  std::vector<uint8_t> bytes;
+  if (Status s = EncodePng(c.image(), &bytes, 3); !s) {
+    return MakeError(ErrorCode::kInternal, "PNG encoding of the plot failed: " + s.error().message);
   }
   return std::string(bytes.begin(), bytes.end());
 }

@@ -2,4 +2,4 @@
 stereodist_add_library(pipeline
   SRCS face_pipeline.cpp tracker.cpp output.cpp runner.cpp annotate.cpp sync.cpp health.cpp
   DEPS stereodist_stereo stereodist_detect stereodist_capture stereodist_io stereodist_base
-       opencv_core opencv_imgproc opencv_imgcodecs)
+       opencv_core opencv_imgproc)

@@ -1,12 +1,12 @@
 #include "stereodist/pipeline/annotate.h"
 
 #include <cstdio>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <string_view>
 #include <vector>
 
 #include "stereodist/base/files.h"
+#include "stereodist/capture/image_codec.h"
 
 namespace stereodist {
 
@@ -58,7 +58,7 @@ Status WriteAnnotation(const std::filesystem::path& dir, const FrameResult& resu
                                                ": no rectified frame kept for annotation");
   }
   std::vector<uint8_t> png;
-  if (!cv::imencode(".png", img, png)) {
+  if (!EncodePng(img, &png)) {
     return MakeError(ErrorCode::kInternal, "cannot encode the annotation as PNG");
   }
   return WriteFileAtomic(dir / AnnotationFileName(result.frame),

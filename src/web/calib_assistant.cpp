@@ -4,13 +4,13 @@
 
 #include <algorithm>
 #include <opencv2/calib3d.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
 #include "stereodist/calib/collect.h"
 #include "stereodist/calib/report.h"
+#include "stereodist/capture/image_codec.h"
 
 namespace stereodist::web {
 
@@ -276,8 +276,8 @@ ActionReply CalibrationAssistant::Calibrate(const nlohmann::json&) {
   j["text"] = FormatCalibrationReport(out->report);
   cv::Mat pic = RenderCalibrationPicture(calib, collected->views, board_, collected->first_left,
                                          collected->first_right);
-  std::vector<uchar> jpeg;
-  if (!pic.empty() && cv::imencode(".jpg", pic, jpeg, {cv::IMWRITE_JPEG_QUALITY, 85})) {
+  std::vector<uint8_t> jpeg;
+  if (!pic.empty() && EncodeJpeg(pic, 85, &jpeg)) {
     j["picture"] = "data:image/jpeg;base64," + Base64(jpeg);
   }
   j["save_path"] = save_path_.string();

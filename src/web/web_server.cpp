@@ -8,13 +8,13 @@
 #include <deque>
 #include <fstream>
 #include <mutex>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <thread>
 #include <tuple>
 #include <vector>
 
 #include "stereodist/base/logging.h"
+#include "stereodist/capture/image_codec.h"
 #include "stereodist/service/http_server.h"
 #include "stereodist_web_assets.h"  // generated from src/web/assets at build time
 
@@ -130,7 +130,7 @@ struct WebServer::JpegCache {
       img = small;
     }
     auto jpeg = std::make_shared<std::vector<uchar>>();
-    if (!cv::imencode(".jpg", img, *jpeg, {cv::IMWRITE_JPEG_QUALITY, quality})) return nullptr;
+    if (!EncodeJpeg(img, quality, jpeg.get())) return nullptr;
     entries.emplace_back(key, jpeg);
     while (entries.size() > 6) entries.pop_front();
     return jpeg;

@@ -5,6 +5,7 @@ stereodist_add_test(pairer_test SRCS pairer_test.cpp DEPS stereodist_capture)
 stereodist_add_test(v4l2_format_test SRCS v4l2_format_test.cpp DEPS stereodist_capture)
 stereodist_add_test(frame_decoder_test SRCS frame_decoder_test.cpp DEPS stereodist_capture)
 stereodist_add_test(frame_pool_test SRCS frame_pool_test.cpp DEPS stereodist_capture)
+stereodist_add_test(image_codec_test SRCS image_codec_test.cpp DEPS stereodist_capture)
 find_package(JPEG REQUIRED)  # the test encodes with chosen subsampling through libjpeg
 stereodist_add_test(jpeg_decoder_test SRCS jpeg_decoder_test.cpp
   DEPS stereodist_capture opencv_imgcodecs opencv_imgproc JPEG::JPEG)

@@ -48,7 +48,7 @@ Result<Frame> DecodeFrame(const V4l2DeviceFormat& format, const uint8_t* data, s
 Status DecodeJpegInPlace(Frame* frame, const DecodeOptions& options);
 
 // A stored image file's bytes in `frame.stored` (replay): JPEG (by its SOI marker) as
-// DecodeJpegInPlace, anything else (PNG) with cv::imdecode; then the same size check.
+// DecodeJpegInPlace, anything else (PNG) with DecodeImage; then the same size check.
 Status DecodeStoredInPlace(Frame* frame, const DecodeOptions& options);
 
 // --- Deferred decoding: the source keeps the bytes (Frame::deferred), the consumer decodes

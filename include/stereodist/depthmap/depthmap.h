@@ -14,7 +14,8 @@
 
 namespace stereodist {
 
-// Whether this build has opencv-contrib's ximgproc (the WLS filter).
+// Whether WLS can be used: this build has opencv-contrib's ximgproc headers and its library
+// loads (the first call loads it, with GDAL behind it: call it only when WLS may be used).
 bool DepthMapHasWls();
 
 enum class WlsMode {
