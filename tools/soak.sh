@@ -60,7 +60,8 @@ samples="$out/samples.csv"
 hz=$(getconf CLK_TCK)
 page_kb=$(( $(getconf PAGESIZE) / 1024 ))
 
-# Output lines are counted, not kept (the pace is as fast as the machine goes).
+# Output lines (one per frame pair; the {"event": ...} status lines are not counted) are
+# counted, not kept (the pace is as fast as the machine goes).
 lines_file="$out/output_lines"
 rm -f "$lines_file"
 if [ "$mode" = guest ]; then
@@ -69,7 +70,7 @@ else
   source_args=(--replay config/demo --loop --pace fast)
 fi
 ("$bin" run "${source_args[@]}" --format jsonl "$@" 2> "$out/stderr.log" |
-   wc -l > "$lines_file") &
+   grep -vc '^{"event"' > "$lines_file") &
 pipeline=$!
 pid=""
 for _ in $(seq 50); do
