@@ -215,25 +215,40 @@ Status FacePipeline::MeasureRightMotion(RightFrame* cur, const EncodedImage* cur
   // Matched backwards (current box into the previous frame), so a face seen for the first time
   // has a motion too. It reads fp.prev of this frame and fp.cur of the previous one; this frame
   // is rectified also where the next pair's match will read it (the face where it is now,
-  // searched with a known motion), so that the next pair finds it rectified. (MotionRows plans
-  // the same rows before the box is known.)
-  const FaceMatchFootprint fp = MatchFootprint(box_r, -guess, mo);
-  const cv::Rect ahead = MatchFootprint(box_r, cv::Point2d(0, 0), known).cur;
-  const cv::Rect cur_roi = (fp.prev | ahead) & image;
-  const cv::Rect prev_roi = fp.cur & image;
-  if (cur_roi.area() <= 0 || prev_roi.area() <= 0) return OkStatus();
-  if (Status s = FillRightView(cur, cur_image, cur_roi, &right_cur_buf_, &right_cur_valid_); !s) {
-    return s;
-  }
+  // refined from a known motion), so that the next pair finds it rectified. (MotionRows plans
+  // the rows of the search, a superset, before the box is known.) A face whose motion is known
+  // is refined from it first: that reads far less than the search, which is the fallback.
+  const cv::Rect ahead = RefineFootprint(box_r, cv::Point2d(0, 0), known).cur;
+  RightFrame& prev = right_frames_[1 - cur_right_];
   // Rows of the previous frame that cannot be decoded (a frame damaged below the rows its own
   // pair read) leave this motion unmeasured: that pair was accepted, and skipping this one
   // would skip every pair after it that reads those rows too.
-  RightFrame& prev = right_frames_[1 - cur_right_];
-  if (!FillRightView(&prev, &prev.encoded, prev_roi, &right_prev_buf_, &right_prev_valid_)) {
+  bool unmeasured = false;
+  auto fill = [&](const FaceMatchFootprint& fp) -> Status {
+    const cv::Rect cur_roi = (fp.prev | ahead) & image;
+    const cv::Rect prev_roi = fp.cur & image;
+    if (cur_roi.area() <= 0 || prev_roi.area() <= 0) {
+      unmeasured = true;  // nothing to match
+      return OkStatus();
+    }
+    if (Status s = FillRightView(cur, cur_image, cur_roi, &right_cur_buf_, &right_cur_valid_); !s) {
+      return s;
+    }
+    unmeasured =
+        !FillRightView(&prev, &prev.encoded, prev_roi, &right_prev_buf_, &right_prev_valid_);
     return OkStatus();
+  };
+  FaceMotion fm;
+  if (st.cur) {
+    if (Status s = fill(RefineFootprint(box_r, -guess, mo)); !s) return s;
+    if (unmeasured) return OkStatus();
+    fm = RefineFaceMotion(right_cur_buf_, right_prev_buf_, box_r, -guess, mo, &motion_ws_);
   }
-  const FaceMotion fm =
-      MatchFaceBetweenFrames(right_cur_buf_, right_prev_buf_, box_r, -guess, mo, &motion_ws_);
+  if (fm.status != FaceMotionStatus::kOk) {
+    if (Status s = fill(MatchFootprint(box_r, -guess, mo)); !s) return s;
+    if (unmeasured) return OkStatus();
+    fm = MatchFaceBetweenFrames(right_cur_buf_, right_prev_buf_, box_r, -guess, mo, &motion_ws_);
+  }
   if (fm.status != FaceMotionStatus::kOk) return OkStatus();
   *shift = -fm.shift_px;
   *sigma_px = fm.shift_sigma_px;
@@ -573,12 +588,20 @@ std::vector<std::optional<cv::Rect2d>> FacePipeline::FollowFaces() {
     const Track& t = tracks[i];
     if (t.missed != 0 || t.followed >= to.follow_frames) continue;
     const cv::Rect2d& box = t.box;
-    // The last pair's view was rectified where that pair read it; the match may read more.
-    const FaceMatchFootprint fp = MatchFootprint(box, t.velocity_px, mo);
-    prev.Ensure(fp.prev);
-    cur.Ensure(fp.cur);
-    const FaceMotion fm =
-        MatchFaceBetweenFrames(prev.image(), cur.image(), box, t.velocity_px, mo, &motion_ws_);
+    // Refined from the track's velocity first: it reads (and needs rectified) far less than the
+    // search, which is the fallback. The last pair's view was rectified where that pair read
+    // it; the match may read more.
+    const FaceMatchFootprint rf = RefineFootprint(box, t.velocity_px, mo);
+    prev.Ensure(rf.prev);
+    cur.Ensure(rf.cur);
+    FaceMotion fm =
+        RefineFaceMotion(prev.image(), cur.image(), box, t.velocity_px, mo, &motion_ws_);
+    if (fm.status != FaceMotionStatus::kOk || fm.zncc < to.follow_min_zncc) {
+      const FaceMatchFootprint fp = MatchFootprint(box, t.velocity_px, mo);
+      prev.Ensure(fp.prev);
+      cur.Ensure(fp.cur);
+      fm = MatchFaceBetweenFrames(prev.image(), cur.image(), box, t.velocity_px, mo, &motion_ws_);
+    }
     if (fm.status != FaceMotionStatus::kOk || fm.zncc < to.follow_min_zncc) continue;
     // The box through the matched similarity: x' = c + s (x - c) + t.
     const double s = fm.scale;

@@ -9,6 +9,10 @@
 
 #include "image_buffer.h"
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 namespace stereodist {
 
 namespace {
@@ -21,23 +25,51 @@ struct Level {
   bool Inside(double x, double y) const {
     return x >= x0 && y >= y0 && x <= x0 + img.cols - 1.001 && y <= y0 + img.rows - 1.001;
   }
-  // Bilinear samples at level coordinates (must be Inside) of img and of two images of its size
-  // (its gradients), the weights computed once.
-  void At3(const cv::Mat& gx, const cv::Mat& gy, double x, double y, float* v, float* vx,
-           float* vy) const {
+  // Bilinear samples at level coordinates (must be Inside) of img and of its two gradients,
+  // from `vxy`: the three interleaved per pixel (CV_32FC4: value, d/dx, d/dy, 0; Interleave),
+  // so that one 4-lane interpolation does all three with the arithmetic of one.
+  void At3(const cv::Mat& vxy, double x, double y, float* v, float* vx, float* vy) const {
     const double fx = x - x0, fy = y - y0;
     const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
     const float ax = static_cast<float>(fx - ix), ay = static_cast<float>(fy - iy);
-    auto at = [&](const cv::Mat& m) {
-      const float* r0 = m.ptr<float>(iy) + ix;
-      const float* r1 = m.ptr<float>(iy + 1) + ix;
-      return (1 - ay) * ((1 - ax) * r0[0] + ax * r0[1]) + ay * ((1 - ax) * r1[0] + ax * r1[1]);
-    };
-    *v = at(img);
-    *vx = at(gx);
-    *vy = at(gy);
+    const float* r0 = vxy.ptr<float>(iy) + 4 * ix;
+    const float* r1 = vxy.ptr<float>(iy + 1) + 4 * ix;
+#if defined(__SSE2__)
+    const __m128 wx0 = _mm_set1_ps(1 - ax), wx1 = _mm_set1_ps(ax);
+    const __m128 top =
+        _mm_add_ps(_mm_mul_ps(wx0, _mm_loadu_ps(r0)), _mm_mul_ps(wx1, _mm_loadu_ps(r0 + 4)));
+    const __m128 bottom =
+        _mm_add_ps(_mm_mul_ps(wx0, _mm_loadu_ps(r1)), _mm_mul_ps(wx1, _mm_loadu_ps(r1 + 4)));
+    alignas(16) float o[4];
+    _mm_store_ps(
+        o, _mm_add_ps(_mm_mul_ps(_mm_set1_ps(1 - ay), top), _mm_mul_ps(_mm_set1_ps(ay), bottom)));
+#else
+    float o[3];
+    for (int c = 0; c < 3; ++c) {
+      o[c] =
+          (1 - ay) * ((1 - ax) * r0[c] + ax * r0[4 + c]) + ay * ((1 - ax) * r1[c] + ax * r1[4 + c]);
+    }
+#endif
+    *v = o[0];
+    *vx = o[1];
+    *vy = o[2];
   }
 };
+
+// `img` and its gradients gx, gy (CV_32F, one size) interleaved into `out` (CV_32FC4) for
+// Level::At3.
+void Interleave(const cv::Mat& img, const cv::Mat& gx, const cv::Mat& gy, cv::Mat* out) {
+  for (int y = 0; y < img.rows; ++y) {
+    const float *a = img.ptr<float>(y), *b = gx.ptr<float>(y), *c = gy.ptr<float>(y);
+    float* o = out->ptr<float>(y);
+    for (int x = 0; x < img.cols; ++x, o += 4) {
+      o[0] = a[x];
+      o[1] = b[x];
+      o[2] = c[x];
+      o[3] = 0.0f;
+    }
+  }
+}
 
 // Level `level` image of the level-coordinate rectangle `lroi` of `src`; parts outside the
 // source replicate its border. `sigma` (level px) smooths after the reduction.
@@ -214,7 +246,7 @@ struct FaceMotionWorkspace::Buffers {
   ImageBuffer prev_down, cur_down;      // one level further down, for the coarse step
   CutBuffers cut;                       // shared by every Cut
   ImageBuffer tpl, win, patch, target;  // the cut level images
-  ImageBuffer zncc, gx, gy;
+  ImageBuffer zncc, gx, gy, vxy;
   std::vector<MatchPixel> px;
   std::vector<double> r, w, absr;
   std::vector<Vec5> jac, block_grad;
@@ -262,36 +294,273 @@ bool FaceMotionOptions::IsValid(std::string* error) const {
   return true;
 }
 
+namespace {
+
+// Steps (2) and (3) from the shift (tx, ty) (full resolution px) on the reductions of `prev`
+// and `cur`, into *out (its centre and level set). `strict`: a match that did not converge, or
+// that left part of the patch outside the region of `cur` it read, is no match.
+void Refine(const Regions& g, const Reduced& prev_r, const Reduced& cur_r, double tx, double ty,
+            const FaceMotionOptions& o, bool strict, FaceMotionWorkspace::Buffers& ws,
+            FaceMotion* result) {
+  FaceMotion& out = *result;
+  const int s = 1 << g.level;
+  const double search = g.search;
+  const double sigma = o.presmooth_sigma_px;
+  // (2) Gauss-Newton at `level` on the whole inner patch.
+  const Level P = Cut(prev_r, g.p_r, sigma, &ws.cut, &ws.patch);
+  if (strict) {  // the search's texture check was on its template; this one on the patch
+    cv::Scalar mean, stddev;
+    cv::meanStdDev(P.img, mean, stddev);
+    if (stddev[0] < 1.5) {
+      out.status = FaceMotionStatus::kNoTexture;
+      return;
+    }
+  }
+  const Level C = Cut(cur_r, FineCurRect(g, tx, ty), sigma, &ws.cut, &ws.target);
+  cv::Mat gx = ws.gx.Take(C.img.size(), CV_32F), gy = ws.gy.Take(C.img.size(), CV_32F);
+  cv::Sobel(C.img, gx, CV_32F, 1, 0, 3, 1.0 / 8.0);
+  cv::Sobel(C.img, gy, CV_32F, 0, 1, 3, 1.0 / 8.0);
+  cv::Mat vxy = ws.vxy.Take(C.img.rows, C.img.cols, CV_32FC4);
+  Interleave(C.img, gx, gy, &vxy);
+  const double cxl = out.center_px.x / s, cyl = out.center_px.y / s;
+  std::vector<MatchPixel>& px = ws.px;
+  px.clear();
+  px.reserve(static_cast<size_t>(P.img.total()));
+  const int bcols = (P.img.cols + 3) / 4;
+  for (int y = 0; y < P.img.rows; ++y) {
+    for (int x = 0; x < P.img.cols; ++x) {
+      px.push_back(
+          {P.x0 + x - cxl, P.y0 + y - cyl, P.img.at<float>(y, x), (y / 4) * bcols + x / 4});
+    }
+  }
+  const int n = static_cast<int>(px.size());
+  // Parameters: t (level px, 2), log scale, gain, offset.
+  Eigen::Matrix<double, 5, 1> q;
+  q << tx / s, ty / s, 0.0, 1.0, 0.0;
+  std::vector<double>& r = ws.r;
+  std::vector<double>& w = ws.w;
+  std::vector<Vec5>& J = ws.jac;
+  r.assign(n, 0.0);
+  w.assign(n, 1.0);
+  // The gain's and offset's terms are the same every iteration; those of t and the scale are
+  // set before they are read.
+  J.resize(n);
+  for (int i = 0; i < n; ++i) J[i].tail<2>() << -px[i].p, -1.0;
+  Eigen::Matrix<double, 5, 5> H;
+  double res_scale = 1.0;
+  int used = 0;
+  bool converged = false;
+  for (int it = 0; it < o.iterations; ++it) {
+    out.iterations = it + 1;
+    const double sc_ = std::exp(q(2));
+    Eigen::Matrix<double, 5, 1> g = Eigen::Matrix<double, 5, 1>::Zero();
+    std::vector<double>& absr = ws.absr;
+    absr.resize(n);  // the first `used` entries
+    used = 0;
+    // X and Y grow with dx and dy (also as rounded), which are smallest at the patch's first
+    // pixel and largest at its last: if those two are inside, every pixel is.
+    const bool all_inside =
+        C.Inside(cxl + sc_ * px[0].dx + q(0), cyl + sc_ * px[0].dy + q(1)) &&
+        C.Inside(cxl + sc_ * px[n - 1].dx + q(0), cyl + sc_ * px[n - 1].dy + q(1));
+    for (int i = 0; i < n; ++i) {
+      const double X = cxl + sc_ * px[i].dx + q(0), Y = cyl + sc_ * px[i].dy + q(1);
+      if (!all_inside && !C.Inside(X, Y)) {
+        w[i] = 0.0;
+        continue;
+      }
+      float I, Ix, Iy;
+      C.At3(vxy, X, Y, &I, &Ix, &Iy);
+      r[i] = I - (q(3) * px[i].p + q(4));
+      J[i].head<3>() << Ix, Iy, sc_ * (Ix * px[i].dx + Iy * px[i].dy);
+      w[i] = 1.0;  // inside; the Huber weight below
+      absr[used++] = std::abs(r[i]);
+    }
+    if (used < std::max(30, n / 2)) {
+      out.status = FaceMotionStatus::kOutsideImage;
+      return;
+    }
+    absr.resize(used);
+    res_scale = std::max(1.4826 * MedianInPlace(&absr), 0.3);
+    const double k = 1.345 * res_scale;  // Huber
+    // The normal equations accumulated term by term (J(4) is -1): a 5x5 outer product per pixel
+    // is most of the matcher's cost.
+    double h00 = 0, h01 = 0, h02 = 0, h03 = 0, h04 = 0, h11 = 0, h12 = 0, h13 = 0, h14 = 0;
+    double h22 = 0, h23 = 0, h24 = 0, h33 = 0, h34 = 0, h44 = 0;
+#if defined(__SSE2__)
+    // Two sums per register, each summing the same products in the same order as one at a time
+    // (the results are the same to the bit): the 20 sums no longer spill out of the registers.
+    __m128d a00_01 = _mm_setzero_pd(), a02_03 = _mm_setzero_pd(), a11_12 = _mm_setzero_pd();
+    __m128d a13_23 = _mm_setzero_pd(), a22_33 = _mm_setzero_pd(), a04_14 = _mm_setzero_pd();
+    __m128d a24_34 = _mm_setzero_pd(), g01 = _mm_setzero_pd(), g23 = _mm_setzero_pd();
+    double g4 = 0;
+    for (int i = 0; i < n; ++i) {
+      if (w[i] <= 0) continue;
+      const double wi = std::abs(r[i]) <= k ? 1.0 : k / std::abs(r[i]);
+      w[i] = wi;
+      const double* j = J[i].data();
+      const __m128d j01 = _mm_loadu_pd(j), j23 = _mm_loadu_pd(j + 2), j12 = _mm_loadu_pd(j + 1);
+      const __m128d wv = _mm_set1_pd(wi);
+      const __m128d w01 = _mm_mul_pd(wv, j01), w23 = _mm_mul_pd(wv, j23);  // (w0, w1), (w2, w3)
+      const __m128d w00 = _mm_unpacklo_pd(w01, w01), w11 = _mm_unpackhi_pd(w01, w01);
+      const __m128d w12 = _mm_shuffle_pd(w01, w23, 1);  // (w1, w2)
+      a00_01 = _mm_add_pd(a00_01, _mm_mul_pd(w00, j01));
+      a02_03 = _mm_add_pd(a02_03, _mm_mul_pd(w00, j23));
+      a11_12 = _mm_add_pd(a11_12, _mm_mul_pd(w11, j12));
+      a13_23 = _mm_add_pd(a13_23, _mm_mul_pd(w12, _mm_unpackhi_pd(j23, j23)));
+      a22_33 = _mm_add_pd(a22_33, _mm_mul_pd(w23, j23));
+      a04_14 = _mm_sub_pd(a04_14, w01);
+      a24_34 = _mm_sub_pd(a24_34, w23);
+      h44 += wi;
+      const double ri = r[i];
+      const __m128d rv = _mm_set1_pd(ri);
+      g01 = _mm_add_pd(g01, _mm_mul_pd(w01, rv));
+      g23 = _mm_add_pd(g23, _mm_mul_pd(w23, rv));
+      g4 -= wi * ri;
+    }
+    auto lo = [](__m128d v) { return _mm_cvtsd_f64(v); };
+    auto hi = [](__m128d v) { return _mm_cvtsd_f64(_mm_unpackhi_pd(v, v)); };
+    h00 = lo(a00_01), h01 = hi(a00_01), h02 = lo(a02_03), h03 = hi(a02_03);
+    h11 = lo(a11_12), h12 = hi(a11_12), h13 = lo(a13_23), h23 = hi(a13_23);
+    h22 = lo(a22_33), h33 = hi(a22_33), h04 = lo(a04_14), h14 = hi(a04_14);
+    h24 = lo(a24_34), h34 = hi(a24_34);
+    g << lo(g01), hi(g01), lo(g23), hi(g23), g4;
+#else
+    for (int i = 0; i < n; ++i) {
+      if (w[i] <= 0) continue;
+      const double wi = std::abs(r[i]) <= k ? 1.0 : k / std::abs(r[i]);
+      w[i] = wi;
+      const double j0 = J[i](0), j1 = J[i](1), j2 = J[i](2), j3 = J[i](3);
+      const double w0 = wi * j0, w1 = wi * j1, w2 = wi * j2, w3 = wi * j3;
+      h00 += w0 * j0;
+      h01 += w0 * j1;
+      h02 += w0 * j2;
+      h03 += w0 * j3;
+      h04 -= w0;
+      h11 += w1 * j1;
+      h12 += w1 * j2;
+      h13 += w1 * j3;
+      h14 -= w1;
+      h22 += w2 * j2;
+      h23 += w2 * j3;
+      h24 -= w2;
+      h33 += w3 * j3;
+      h34 -= w3;
+      h44 += wi;
+      const double ri = r[i];
+      g(0) += w0 * ri;
+      g(1) += w1 * ri;
+      g(2) += w2 * ri;
+      g(3) += w3 * ri;
+      g(4) -= wi * ri;
+    }
+#endif
+    H << h00, h01, h02, h03, h04, h01, h11, h12, h13, h14, h02, h12, h22, h23, h24, h03, h13, h23,
+        h33, h34, h04, h14, h24, h34, h44;
+    H.diagonal().array() += 1e-6;
+    const Eigen::Matrix<double, 5, 1> step = -H.ldlt().solve(g);
+    q += step;
+    if (!(std::abs(q(2)) < std::log1p(o.max_scale_change)) ||
+        std::hypot(q(0) * s - tx, q(1) * s - ty) > search + 2.0 * s) {
+      out.status = FaceMotionStatus::kNoMatch;
+      return;
+    }
+    if (std::abs(step(0)) < 1e-4 && std::abs(step(1)) < 1e-4 && std::abs(step(2)) < 1e-5) {
+      converged = true;
+      break;
+    }
+  }
+  // A slow last step still gives a usable estimate (sigma says how good), but not where the
+  // search was skipped: there the caller searches instead.
+  if (strict && (!converged || used < n)) {
+    out.status = FaceMotionStatus::kNoMatch;
+    return;
+  }
+
+  // (3) Cluster-robust covariance over 4x4 level-pixel blocks, and the final correlation.
+  const int nblocks = bcols * ((P.img.rows + 3) / 4);
+  std::vector<Vec5>& gb = ws.block_grad;
+  gb.assign(nblocks, Vec5::Zero());
+  double sp = 0, sc2 = 0, spp = 0, scc = 0, spc = 0;
+  int m = 0;
+  for (int i = 0; i < n; ++i) {
+    if (w[i] <= 0) continue;
+    gb[px[i].block] += w[i] * J[i] * r[i];
+    const double I = r[i] + q(3) * px[i].p + q(4);
+    sp += px[i].p;
+    sc2 += I;
+    spp += px[i].p * px[i].p;
+    scc += I * I;
+    spc += px[i].p * I;
+    ++m;
+  }
+  Eigen::Matrix<double, 5, 5> meat = Eigen::Matrix<double, 5, 5>::Zero();
+  int nb_used = 0;
+  for (const auto& b : gb) {
+    if (b.isZero()) continue;
+    meat += b * b.transpose();
+    ++nb_used;
+  }
+  const Eigen::Matrix<double, 5, 5> Hinv = H.inverse();
+  Eigen::Matrix<double, 5, 5> cov = Hinv * meat * Hinv;
+  if (nb_used > 6) cov *= static_cast<double>(nb_used) / (nb_used - 5);
+  const double vp = spp - sp * sp / m, vc = scc - sc2 * sc2 / m;
+  out.zncc = vp > 0 && vc > 0 ? (spc - sp * sc2 / m) / std::sqrt(vp * vc) : 0.0;
+  if (!(out.zncc >= o.min_zncc)) {
+    out.status = FaceMotionStatus::kNoMatch;
+    return;
+  }
+  out.shift_px = cv::Point2d(q(0) * s, q(1) * s);
+  out.scale = std::exp(q(2));
+  out.shift_sigma_px = s * std::sqrt(std::max(0.5 * (cov(0, 0) + cov(1, 1)), 0.0));
+  out.scale_sigma = out.scale * std::sqrt(std::max(cov(2, 2), 0.0));
+  out.status = FaceMotionStatus::kOk;
+}
+
+// The full resolution pixels a Reduce at `level` of the level rectangle `need` reads.
+cv::Rect FullOf(const cv::Rect& need, int level) {
+  const int s = 1 << level;
+  const cv::Rect even(need.x - (((need.x % 2) + 2) % 2), need.y - (((need.y % 2) + 2) % 2), 0, 0);
+  return cv::Rect(even.x * s, even.y * s, (need.x + need.width - even.x) * s,
+                  (need.y + need.height - even.y) * s);
+}
+
+// The checks both matchers start with, and the centre and level of *out: false (its status
+// set) if there is nothing to match.
+bool CanMatch(const cv::Mat& prev, const cv::Mat& cur, const cv::Rect2d& box, const Regions& g,
+              const cv::Point2d& guess, FaceMotion* out) {
+  out->center_px = cv::Point2d(box.x + 0.5 * box.width - 0.5, box.y + 0.5 * box.height - 0.5);
+  if (prev.empty() || cur.empty() || prev.type() != CV_8UC1 || cur.type() != CV_8UC1 ||
+      box.width < 8 || box.height < 8) {
+    out->status = FaceMotionStatus::kNoMatch;
+    return false;
+  }
+  // The face must be mostly inside both images.
+  const cv::Rect2d& inner = g.inner;
+  const cv::Rect2d img(0, 0, prev.cols, prev.rows);
+  const cv::Rect2d moved(inner.x + guess.x, inner.y + guess.y, g.iw, g.ih);
+  if ((inner & img).area() < 0.8 * inner.area() || (moved & img).area() < 0.5 * inner.area()) {
+    out->status = FaceMotionStatus::kOutsideImage;
+    return false;
+  }
+  out->level = g.level;
+  return true;
+}
+
+}  // namespace
+
 FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const cv::Rect2d& box,
                                   const cv::Point2d& guess, const FaceMotionOptions& o,
                                   FaceMotionWorkspace* workspace) {
   FaceMotion out;
-  out.center_px = cv::Point2d(box.x + 0.5 * box.width - 0.5, box.y + 0.5 * box.height - 0.5);
-  if (prev.empty() || cur.empty() || prev.type() != CV_8UC1 || cur.type() != CV_8UC1 ||
-      box.width < 8 || box.height < 8) {
-    out.status = FaceMotionStatus::kNoMatch;
-    return out;
-  }
   const Regions g = MatchRegions(box, guess, o);
-  const double iw = g.iw, ih = g.ih;
-  const cv::Rect2d& inner = g.inner;
-  // The face must be mostly inside both images.
-  const cv::Rect2d img(0, 0, prev.cols, prev.rows);
-  const cv::Rect2d moved(inner.x + guess.x, inner.y + guess.y, iw, ih);
-  if ((inner & img).area() < 0.8 * inner.area() || (moved & img).area() < 0.5 * inner.area()) {
-    out.status = FaceMotionStatus::kOutsideImage;
-    return out;
-  }
+  if (!CanMatch(prev, cur, box, g, guess, &out)) return out;
   const int level = g.level;
-  out.level = level;
-  const int s = 1 << level;
   std::unique_ptr<FaceMotionWorkspace> temporary;
   if (workspace == nullptr) workspace = (temporary = std::make_unique<FaceMotionWorkspace>()).get();
   FaceMotionWorkspace::Buffers& ws = workspace->buffers();
 
   // (1) Coarse: ZNCC template matching one level down, around the guess.
   const int lc = g.lc, sc = 1 << lc;
-  const double search = g.search;
   const double sigma = o.presmooth_sigma_px;
   const Reduced prev_r = Reduce(
       prev, level, CutNeed(g.p_r, sigma, false) | CutNeed(g.tpl_r, sigma, true), &ws.prev_reduced);
@@ -329,153 +598,25 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const
   // Shift in full resolution px from the template's position in the window.
   double tx = ((win.x0 + at.x + sub(at.x, at.y, true)) - tpl.x0) * sc;
   double ty = ((win.y0 + at.y + sub(at.x, at.y, false)) - tpl.y0) * sc;
+  Refine(g, prev_r, cur_r, tx, ty, o, false, ws, &out);
+  return out;
+}
 
-  // (2) Gauss-Newton at `level` on the whole inner patch.
-  const Level P = Cut(prev_r, g.p_r, sigma, &ws.cut, &ws.patch);
-  const Level C = Cut(cur_r, FineCurRect(g, tx, ty), sigma, &ws.cut, &ws.target);
-  cv::Mat gx = ws.gx.Take(C.img.size(), CV_32F), gy = ws.gy.Take(C.img.size(), CV_32F);
-  cv::Sobel(C.img, gx, CV_32F, 1, 0, 3, 1.0 / 8.0);
-  cv::Sobel(C.img, gy, CV_32F, 0, 1, 3, 1.0 / 8.0);
-  const double cxl = out.center_px.x / s, cyl = out.center_px.y / s;
-  std::vector<MatchPixel>& px = ws.px;
-  px.clear();
-  px.reserve(static_cast<size_t>(P.img.total()));
-  const int bcols = (P.img.cols + 3) / 4;
-  for (int y = 0; y < P.img.rows; ++y) {
-    for (int x = 0; x < P.img.cols; ++x) {
-      px.push_back(
-          {P.x0 + x - cxl, P.y0 + y - cyl, P.img.at<float>(y, x), (y / 4) * bcols + x / 4});
-    }
-  }
-  const int n = static_cast<int>(px.size());
-  // Parameters: t (level px, 2), log scale, gain, offset.
-  Eigen::Matrix<double, 5, 1> q;
-  q << tx / s, ty / s, 0.0, 1.0, 0.0;
-  std::vector<double>& r = ws.r;
-  std::vector<double>& w = ws.w;
-  std::vector<Vec5>& J = ws.jac;
-  r.assign(n, 0.0);
-  w.assign(n, 1.0);
-  J.resize(n);  // each entry is set before it is read
-  Eigen::Matrix<double, 5, 5> H;
-  double res_scale = 1.0;
-  int used = 0;
-  bool converged = false;
-  for (int it = 0; it < o.iterations; ++it) {
-    out.iterations = it + 1;
-    const double sc_ = std::exp(q(2));
-    Eigen::Matrix<double, 5, 1> g = Eigen::Matrix<double, 5, 1>::Zero();
-    std::vector<double>& absr = ws.absr;
-    absr.clear();
-    absr.reserve(n);
-    used = 0;
-    for (int i = 0; i < n; ++i) {
-      const double X = cxl + sc_ * px[i].dx + q(0), Y = cyl + sc_ * px[i].dy + q(1);
-      if (!C.Inside(X, Y)) {
-        w[i] = 0.0;
-        continue;
-      }
-      float I, Ix, Iy;
-      C.At3(gx, gy, X, Y, &I, &Ix, &Iy);
-      r[i] = I - (q(3) * px[i].p + q(4));
-      J[i] << Ix, Iy, sc_ * (Ix * px[i].dx + Iy * px[i].dy), -px[i].p, -1.0;
-      w[i] = 1.0;  // inside; the Huber weight below
-      absr.push_back(std::abs(r[i]));
-      ++used;
-    }
-    if (used < std::max(30, n / 2)) {
-      out.status = FaceMotionStatus::kOutsideImage;
-      return out;
-    }
-    res_scale = std::max(1.4826 * MedianInPlace(&absr), 0.3);
-    const double k = 1.345 * res_scale;  // Huber
-    // The normal equations accumulated term by term (J(4) is -1): a 5x5 outer product per pixel
-    // is most of the matcher's cost.
-    double h00 = 0, h01 = 0, h02 = 0, h03 = 0, h04 = 0, h11 = 0, h12 = 0, h13 = 0, h14 = 0;
-    double h22 = 0, h23 = 0, h24 = 0, h33 = 0, h34 = 0, h44 = 0;
-    for (int i = 0; i < n; ++i) {
-      if (w[i] <= 0) continue;
-      const double wi = std::abs(r[i]) <= k ? 1.0 : k / std::abs(r[i]);
-      w[i] = wi;
-      const double j0 = J[i](0), j1 = J[i](1), j2 = J[i](2), j3 = J[i](3);
-      const double w0 = wi * j0, w1 = wi * j1, w2 = wi * j2, w3 = wi * j3;
-      h00 += w0 * j0;
-      h01 += w0 * j1;
-      h02 += w0 * j2;
-      h03 += w0 * j3;
-      h04 -= w0;
-      h11 += w1 * j1;
-      h12 += w1 * j2;
-      h13 += w1 * j3;
-      h14 -= w1;
-      h22 += w2 * j2;
-      h23 += w2 * j3;
-      h24 -= w2;
-      h33 += w3 * j3;
-      h34 -= w3;
-      h44 += wi;
-      const double ri = r[i];
-      g(0) += w0 * ri;
-      g(1) += w1 * ri;
-      g(2) += w2 * ri;
-      g(3) += w3 * ri;
-      g(4) -= wi * ri;
-    }
-    H << h00, h01, h02, h03, h04, h01, h11, h12, h13, h14, h02, h12, h22, h23, h24, h03, h13, h23,
-        h33, h34, h04, h14, h24, h34, h44;
-    H.diagonal().array() += 1e-6;
-    const Eigen::Matrix<double, 5, 1> step = -H.ldlt().solve(g);
-    q += step;
-    if (!(std::abs(q(2)) < std::log1p(o.max_scale_change)) ||
-        std::hypot(q(0) * s - tx, q(1) * s - ty) > search + 2.0 * s) {
-      out.status = FaceMotionStatus::kNoMatch;
-      return out;
-    }
-    if (std::abs(step(0)) < 1e-4 && std::abs(step(1)) < 1e-4 && std::abs(step(2)) < 1e-5) {
-      converged = true;
-      break;
-    }
-  }
-  (void)converged;  // a slow last step still gives a usable estimate; sigma says how good
-
-  // (3) Cluster-robust covariance over 4x4 level-pixel blocks, and the final correlation.
-  const int nblocks = bcols * ((P.img.rows + 3) / 4);
-  std::vector<Vec5>& gb = ws.block_grad;
-  gb.assign(nblocks, Vec5::Zero());
-  double sp = 0, sc2 = 0, spp = 0, scc = 0, spc = 0;
-  int m = 0;
-  for (int i = 0; i < n; ++i) {
-    if (w[i] <= 0) continue;
-    gb[px[i].block] += w[i] * J[i] * r[i];
-    const double I = r[i] + q(3) * px[i].p + q(4);
-    sp += px[i].p;
-    sc2 += I;
-    spp += px[i].p * px[i].p;
-    scc += I * I;
-    spc += px[i].p * I;
-    ++m;
-  }
-  Eigen::Matrix<double, 5, 5> meat = Eigen::Matrix<double, 5, 5>::Zero();
-  int nb_used = 0;
-  for (const auto& b : gb) {
-    if (b.isZero()) continue;
-    meat += b * b.transpose();
-    ++nb_used;
-  }
-  const Eigen::Matrix<double, 5, 5> Hinv = H.inverse();
-  Eigen::Matrix<double, 5, 5> cov = Hinv * meat * Hinv;
-  if (nb_used > 6) cov *= static_cast<double>(nb_used) / (nb_used - 5);
-  const double vp = spp - sp * sp / m, vc = scc - sc2 * sc2 / m;
-  out.zncc = vp > 0 && vc > 0 ? (spc - sp * sc2 / m) / std::sqrt(vp * vc) : 0.0;
-  if (!(out.zncc >= o.min_zncc)) {
-    out.status = FaceMotionStatus::kNoMatch;
-    return out;
-  }
-  out.shift_px = cv::Point2d(q(0) * s, q(1) * s);
-  out.scale = std::exp(q(2));
-  out.shift_sigma_px = s * std::sqrt(std::max(0.5 * (cov(0, 0) + cov(1, 1)), 0.0));
-  out.scale_sigma = out.scale * std::sqrt(std::max(cov(2, 2), 0.0));
-  out.status = FaceMotionStatus::kOk;
+FaceMotion RefineFaceMotion(const cv::Mat& prev, const cv::Mat& cur, const cv::Rect2d& box,
+                            const cv::Point2d& guess, const FaceMotionOptions& o,
+                            FaceMotionWorkspace* workspace) {
+  FaceMotion out;
+  const Regions g = MatchRegions(box, guess, o);
+  if (!CanMatch(prev, cur, box, g, guess, &out)) return out;
+  std::unique_ptr<FaceMotionWorkspace> temporary;
+  if (workspace == nullptr) workspace = (temporary = std::make_unique<FaceMotionWorkspace>()).get();
+  FaceMotionWorkspace::Buffers& ws = workspace->buffers();
+  const double sigma = o.presmooth_sigma_px;
+  // Only what the fine step reads: the patch, and the target around the guess.
+  const Reduced prev_r = Reduce(prev, g.level, CutNeed(g.p_r, sigma, false), &ws.prev_reduced);
+  const Reduced cur_r = Reduce(
+      cur, g.level, CutNeed(FineCurRect(g, guess.x, guess.y), sigma, false), &ws.cur_reduced);
+  Refine(g, prev_r, cur_r, guess.x, guess.y, o, true, ws, &out);
   return out;
 }
 
@@ -483,15 +624,19 @@ FaceMatchFootprint MatchFootprint(const cv::Rect2d& box, const cv::Point2d& gues
                                   const FaceMotionOptions& o) {
   const Regions g = MatchRegions(box, guess, o);
   const double sigma = o.presmooth_sigma_px;
-  const int s = 1 << g.level;
-  auto full = [&](const cv::Rect& lr) {
-    const cv::Rect even(lr.x - (((lr.x % 2) + 2) % 2), lr.y - (((lr.y % 2) + 2) % 2), 0, 0);
-    return cv::Rect(even.x * s, even.y * s, (lr.x + lr.width - even.x) * s,
-                    (lr.y + lr.height - even.y) * s);
-  };
   FaceMatchFootprint f;
-  f.prev = full(CutNeed(g.p_r, sigma, false) | CutNeed(g.tpl_r, sigma, true));
-  f.cur = full(CutNeed(FineCurBound(g), sigma, false) | CutNeed(g.win_r, sigma, true));
+  f.prev = FullOf(CutNeed(g.p_r, sigma, false) | CutNeed(g.tpl_r, sigma, true), g.level);
+  f.cur = FullOf(CutNeed(FineCurBound(g), sigma, false) | CutNeed(g.win_r, sigma, true), g.level);
+  return f;
+}
+
+FaceMatchFootprint RefineFootprint(const cv::Rect2d& box, const cv::Point2d& guess,
+                                   const FaceMotionOptions& o) {
+  const Regions g = MatchRegions(box, guess, o);
+  const double sigma = o.presmooth_sigma_px;
+  FaceMatchFootprint f;
+  f.prev = FullOf(CutNeed(g.p_r, sigma, false), g.level);
+  f.cur = FullOf(CutNeed(FineCurRect(g, guess.x, guess.y), sigma, false), g.level);
   return f;
 }
 

@@ -221,6 +221,96 @@ TEST(FaceMotion, ReadsOnlyItsFootprint) {
   }
 }
 
+// Refined from a guess a pixel or two off (a predicted motion), the match without its search
+// finds what the search finds, to its convergence test; from a guess far off it finds the
+// true motion or reports no match (then the caller searches), never a wrong motion.
+TEST(FaceMotion, RefineFromAGoodGuessAgreesWithTheSearch) {
+  cv::RNG rng(9);
+  cv::Mat noise(120, 160, CV_32F), big;
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
+  cv::resize(noise, big, cv::Size(640, 480), 0, 0, cv::INTER_CUBIC);
+  cv::GaussianBlur(big, big, cv::Size(0, 0), 1.5);
+  cv::Mat tex;
+  big.convertTo(tex, CV_8U);
+  const cv::Rect2d box(250, 170, 120, 130);
+  const cv::Point2d c(box.x + box.width / 2 - 0.5, box.y + box.height / 2 - 0.5);
+  int refused = 0;
+  for (const auto& [tx, ty, s] :
+       {std::tuple{3.37, -1.21, 1.0}, std::tuple{-9.6, 2.45, 1.03}, std::tuple{0.0, 0.0, 0.97}}) {
+    const cv::Mat m =
+        (cv::Mat_<double>(2, 3) << 1 / s, 0, c.x - (c.x + tx) / s, 0, 1 / s, c.y - (c.y + ty) / s);
+    cv::Mat cur;
+    cv::warpAffine(tex, cur, m, tex.size(), cv::INTER_CUBIC | cv::WARP_INVERSE_MAP,
+                   cv::BORDER_REPLICATE);
+    const FaceMotionOptions o;
+    const FaceMotion searched = MatchFaceBetweenFrames(tex, cur, box, {tx, ty}, o);
+    ASSERT_EQ(searched.status, FaceMotionStatus::kOk);
+    for (const cv::Point2d off :
+         {cv::Point2d(0, 0), cv::Point2d(1.3, -0.8), cv::Point2d(-2, 1.5)}) {
+      const cv::Point2d guess(tx + off.x, ty + off.y);
+      const FaceMotion fm = RefineFaceMotion(tex, cur, box, guess, o);
+      ASSERT_EQ(fm.status, FaceMotionStatus::kOk) << guess;
+      EXPECT_NEAR(fm.shift_px.x, searched.shift_px.x, 2e-3) << guess;
+      EXPECT_NEAR(fm.shift_px.y, searched.shift_px.y, 2e-3) << guess;
+      EXPECT_NEAR(fm.scale, searched.scale, 1e-4) << guess;
+      EXPECT_NEAR(fm.shift_sigma_px, searched.shift_sigma_px, 0.1 * searched.shift_sigma_px);
+    }
+    for (const cv::Point2d off : {cv::Point2d(12, 0), cv::Point2d(0, -15), cv::Point2d(20, 20)}) {
+      const FaceMotion fm = RefineFaceMotion(tex, cur, box, {tx + off.x, ty + off.y}, o);
+      if (fm.status != FaceMotionStatus::kOk) {
+        ++refused;
+        continue;
+      }
+      EXPECT_NEAR(fm.shift_px.x, tx, 0.05) << off;
+      EXPECT_NEAR(fm.shift_px.y, ty, 0.05) << off;
+    }
+  }
+  EXPECT_GT(refused, 0);  // the search is not redundant
+  // Flat: nothing to refine either.
+  const cv::Mat flat(480, 640, CV_8UC1, cv::Scalar(128));
+  EXPECT_EQ(RefineFaceMotion(flat, flat, box, {0, 0}, FaceMotionOptions{}).status,
+            FaceMotionStatus::kNoTexture);
+}
+
+// RefineFaceMotion reads only RefineFootprint, which lies inside the search's footprint.
+TEST(FaceMotion, RefineReadsOnlyItsFootprint) {
+  cv::RNG rng(9);
+  cv::Mat noise(120, 160, CV_32F), big;
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
+  cv::resize(noise, big, cv::Size(640, 480), 0, 0, cv::INTER_CUBIC);
+  cv::GaussianBlur(big, big, cv::Size(0, 0), 1.5);
+  cv::Mat prev, cur;
+  big.convertTo(prev, CV_8U);
+  const cv::Mat shift = (cv::Mat_<double>(2, 3) << 1, 0, -4.3, 0, 1, 1.7);
+  cv::warpAffine(prev, cur, shift, prev.size(), cv::INTER_CUBIC | cv::WARP_INVERSE_MAP,
+                 cv::BORDER_REPLICATE);
+  const cv::Rect image(0, 0, 640, 480);
+  for (const cv::Rect2d& box : {cv::Rect2d(250, 170, 120, 130), cv::Rect2d(10, 300, 90, 100),
+                                cv::Rect2d(400, 60, 200, 210)}) {
+    for (const cv::Point2d guess : {cv::Point2d(4, -1), cv::Point2d(5, -2.5)}) {
+      FaceMotionOptions o;
+      const FaceMotion full = RefineFaceMotion(prev, cur, box, guess, o);
+      const FaceMatchFootprint fp = RefineFootprint(box, guess, o);
+      const FaceMatchFootprint search = MatchFootprint(box, guess, o);
+      EXPECT_EQ(fp.prev & search.prev, fp.prev) << box;
+      EXPECT_EQ(fp.cur & search.cur, fp.cur) << box;
+      cv::Mat p2(prev.size(), CV_8UC1), c2(prev.size(), CV_8UC1);
+      rng.fill(p2, cv::RNG::UNIFORM, 0, 255);
+      rng.fill(c2, cv::RNG::UNIFORM, 0, 255);
+      prev(fp.prev & image).copyTo(p2(fp.prev & image));
+      cur(fp.cur & image).copyTo(c2(fp.cur & image));
+      const FaceMotion part = RefineFaceMotion(p2, c2, box, guess, o);
+      ASSERT_EQ(full.status, part.status) << box;
+      if (full.status != FaceMotionStatus::kOk) continue;
+      EXPECT_EQ(full.shift_px, part.shift_px) << box;
+      EXPECT_EQ(full.scale, part.scale) << box;
+      EXPECT_EQ(full.shift_sigma_px, part.shift_sigma_px) << box;
+      EXPECT_NEAR(full.shift_px.x, 4.3, 0.15) << box;
+      EXPECT_NEAR(full.shift_px.y, -1.7, 0.15) << box;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace stereodist
 

@@ -88,6 +88,16 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur,
                                   const FaceMotionOptions& options,
                                   FaceMotionWorkspace* workspace = nullptr);
 
+// MatchFaceBetweenFrames without its coarse search: Gauss-Newton from `shift_guess_px`, for a
+// guess good to about a pixel at the matching scale (a motion predicted from the last frames).
+// It reads far less (RefineFootprint). kOk only if it converged with the whole patch inside what
+// it read, at least min_zncc; otherwise the caller searches with MatchFaceBetweenFrames. Where
+// both converge they agree to about 1e-3 px (their stopping test, from different starts; 2e-5
+// px typical on the bench sessions). Thread-safety as above.
+FaceMotion RefineFaceMotion(const cv::Mat& prev, const cv::Mat& cur, const cv::Rect2d& box_prev,
+                            const cv::Point2d& shift_guess_px, const FaceMotionOptions& options,
+                            FaceMotionWorkspace* workspace = nullptr);
+
 // The full resolution pixels of `prev` and of `cur` that MatchFaceBetweenFrames reads for these
 // arguments (before clipping to the image; outside it the border is replicated): a caller that
 // fills only the region around a face fills these.
@@ -96,5 +106,8 @@ struct FaceMatchFootprint {
 };
 FaceMatchFootprint MatchFootprint(const cv::Rect2d& box_prev, const cv::Point2d& shift_guess_px,
                                   const FaceMotionOptions& options);
+// The same for RefineFaceMotion (inside MatchFootprint's).
+FaceMatchFootprint RefineFootprint(const cv::Rect2d& box_prev, const cv::Point2d& shift_guess_px,
+                                   const FaceMotionOptions& options);
 
 }  // namespace stereodist
