@@ -135,9 +135,13 @@ struct RefinePixel {
   float l;
 };
 
-// One level image's buffers: the rectified region, the float image and its reductions.
+// One level image's buffers: the rectified region, the float image and its reductions; `grey`
+// is the rectified grey region (full-resolution px `grey_rect`) of the last fetch, over
+// `region` (or memory of its own for colour frames), empty when that fetch cut it from another.
 struct FetchBuffers {
   ImageBuffer region, a, b;
+  cv::Mat grey;
+  cv::Rect grey_rect;
 };
 
 }  // namespace
@@ -145,7 +149,7 @@ struct FetchBuffers {
 struct RoiDisparityWorkspace::Buffers {
   FetchBuffers fetch[4];  // left and right at the plan's level, then at full resolution
   ImageBuffer coarse;     // whole-patch ZNCC along the epipolar line
-  ImageBuffer lz, rz, sq, sl, sll, sr, srr, prod, slr, vol;  // dense stage
+  ImageBuffer lz, rz, sq, sl, sll, sr, srr, prod, slr, vol, lvar, rvar;  // dense stage
   BoxScratch box;
   std::vector<DenseSample> samples;
   std::vector<char> inlier;
@@ -192,6 +196,47 @@ inline void Basis(double xn, double yn, double* phi) {
 template <int NB>
 void NormalEquations(const double* phis, const double* w, const std::vector<DenseSample>& samples,
                      int n, int nb, double (*lower)[kMaxBasis], double* right) {
+#if defined(__SSE2__)
+  if constexpr (NB > 0) {
+    // Two columns of a row at a time (b = 2p, 2p + 1; the one right of the diagonal of an even
+    // row is formed and dropped): the same products, each sum formed from 0 in sample order.
+    constexpr int kPairs = (NB + 1) / 2;
+    __m128d acc[NB][kPairs], rhs[kPairs];
+    for (int a = 0; a < NB; ++a) {
+      for (int q = 0; q < kPairs; ++q) acc[a][q] = _mm_setzero_pd();
+    }
+    for (int q = 0; q < kPairs; ++q) rhs[q] = _mm_setzero_pd();
+    for (int i = 0; i < n; ++i) {
+      const double wi = w[i];
+      if (wi <= 0.0) continue;
+      const double* phi = phis + static_cast<ptrdiff_t>(i) * kMaxBasis;
+      const __m128d wv = _mm_set1_pd(wi);
+      const __m128d dv = _mm_set1_pd(samples[static_cast<size_t>(i)].d);
+      __m128d ph[kPairs], wa[kPairs];
+      STEREODIST_UNROLL
+      for (int q = 0; q < kPairs; ++q) {
+        ph[q] = _mm_loadu_pd(phi + 2 * q);  // kMaxBasis doubles a sample: 2q + 1 is inside
+        wa[q] = _mm_mul_pd(wv, ph[q]);
+        rhs[q] = _mm_add_pd(rhs[q], _mm_mul_pd(wa[q], dv));
+      }
+      STEREODIST_UNROLL
+      for (int a = 0; a < NB; ++a) {
+        const __m128d wa_a =
+            (a & 1) ? _mm_unpackhi_pd(wa[a / 2], wa[a / 2]) : _mm_unpacklo_pd(wa[a / 2], wa[a / 2]);
+        STEREODIST_UNROLL
+        for (int q = 0; q <= a / 2; ++q) acc[a][q] = _mm_add_pd(acc[a][q], _mm_mul_pd(wa_a, ph[q]));
+      }
+    }
+    for (int a = 0; a < NB; ++a) {
+      double row[2 * kPairs], r2[2 * kPairs];
+      for (int q = 0; q < kPairs; ++q) _mm_storeu_pd(row + 2 * q, acc[a][q]);
+      for (int q = 0; q < kPairs; ++q) _mm_storeu_pd(r2 + 2 * q, rhs[q]);
+      right[a] = r2[a];
+      for (int b = 0; b <= a; ++b) lower[a][b] = row[b];
+    }
+    return;
+  }
+#endif
   const int count = NB > 0 ? NB : nb;
   // Sums of their own (the outputs may alias the inputs as far as the compiler knows), each
   // formed from 0 in sample order.
@@ -216,19 +261,51 @@ void NormalEquations(const double* phis, const double* w, const std::vector<Dens
   }
 }
 
-// The lower triangle of the column-major np x np matrix `h` += w v v^T, formed as Eigen's
-// rankUpdate forms it (column a: (w v(a)) v(b) added for b >= a), so the sums are the same,
-// without its set-up per call. NP as a constant unrolls the loops; 0: `np`.
+// The lower triangle of `h` += w v v^T, h column-major with kMaxParams rows a column, formed as
+// Eigen's rankUpdate forms it (column a: (w v(a)) v(b) added for b >= a), so the sums are the
+// same, without its set-up per call. NP as a constant unrolls the loops; 0: `np`. With SSE2 two
+// rows at a time from the even row at or above the diagonal: the element above it of an odd
+// column is formed too and never read; `v` must hold kMaxParams values.
 template <int NP>
 void AddLowerOuter(double w, const double* v, int np, double* h) {
   const int n = NP > 0 ? NP : np;
   STEREODIST_UNROLL
   for (int a = 0; a < n; ++a) {
     const double t = w * v[a];
-    double* col = h + static_cast<ptrdiff_t>(a) * n;
+    double* col = h + static_cast<ptrdiff_t>(a) * kMaxParams;
+#if defined(__SSE2__)
+    if constexpr (NP > 0) {
+      const __m128d tv = _mm_set1_pd(t);
+      STEREODIST_UNROLL
+      for (int b = a & ~1; b < NP; b += 2) {
+        _mm_storeu_pd(col + b,
+                      _mm_add_pd(_mm_loadu_pd(col + b), _mm_mul_pd(tv, _mm_loadu_pd(v + b))));
+      }
+      continue;
+    }
+#endif
     STEREODIST_UNROLL
     for (int b = a; b < n; ++b) col[b] += t * v[b];
   }
+}
+
+// Sum of c[a] phi[a] over the NB (0: `nb`) basis functions, term by term from 0; a constant NB
+// unrolls the loop.
+template <int NB>
+inline double SurfaceAt(const double* c, const double* phi, int nb) {
+  const int count = NB > 0 ? NB : nb;
+  double d = 0.0;
+  STEREODIST_UNROLL
+  for (int a = 0; a < count; ++a) d += c[a] * phi[a];
+  return d;
+}
+
+// out[a] = k phi[a] for the NB (0: `nb`) basis functions.
+template <int NB>
+inline void ScaledBasis(double k, const double* phi, int nb, double* out) {
+  const int count = NB > 0 ? NB : nb;
+  STEREODIST_UNROLL
+  for (int a = 0; a < count; ++a) out[a] = k * phi[a];
 }
 
 // Tukey-IRLS fit of the surface to dense disparities. Returns the coefficients; `scale` gets
@@ -268,7 +345,23 @@ SurfaceVec RobustSurfaceFitEigen(const std::vector<DenseSample>& samples, int nb
     c = A.ldlt().solve(rhs);
     double ca[kMaxBasis] = {};
     for (int a = 0; a < nb; ++a) ca[a] = c(a);
-    for (int i = 0; i < n; ++i) {
+    int i = 0;
+#if defined(__SSE2__)
+    // Two samples at a time: the same sums of products, term by term in the same order.
+    const __m128d sign = _mm_set1_pd(-0.0);
+    for (; i + 2 <= n; i += 2) {
+      const double* phi0 = &phis[static_cast<size_t>(i) * kMaxBasis];
+      const double* phi1 = phi0 + kMaxBasis;
+      __m128d pred = _mm_setzero_pd();
+      for (int a = 0; a < nb; ++a) {
+        const __m128d ph = _mm_loadh_pd(_mm_load_sd(phi0 + a), phi1 + a);
+        pred = _mm_add_pd(pred, _mm_mul_pd(_mm_set1_pd(ca[a]), ph));
+      }
+      const __m128d d = _mm_set_pd(samples[static_cast<size_t>(i) + 1].d, samples[i].d);
+      _mm_storeu_pd(&abs_res[i], _mm_andnot_pd(sign, _mm_sub_pd(d, pred)));
+    }
+#endif
+    for (; i < n; ++i) {
       const double* phi = &phis[i * kMaxBasis];
       double pred = 0.0;
       for (int a = 0; a < nb; ++a) pred += ca[a] * phi[a];
@@ -365,16 +458,27 @@ cv::Rect Grown(const cv::Rect& r, int pad) {
   return cv::Rect(r.x - pad, r.y - pad, r.width + 2 * pad, r.height + 2 * pad);
 }
 
-// FetchLevel into `fb`: the image is a part of fb's memory, valid until fb is used again.
+// FetchLevel into `fb`: the image is a part of fb's memory, valid until fb is used again. With
+// `from` (an earlier fetch of the same side and pair) the rectified pixels are cut from its grey
+// region when that holds them: Region gives every pixel the same value whatever rectangle it is
+// asked for (the image border replicated), so this rectifies nothing twice and changes no bit.
 LevelImage FetchLevelInto(const RectifiedPair& pair, Side side, int level, const cv::Rect& lroi,
-                          double sigma, FetchBuffers* fb) {
+                          double sigma, FetchBuffers* fb, const FetchBuffers* from = nullptr) {
   const int s = 1 << level;
   const int pad = FetchPad(level, sigma);
   const cv::Rect padded(lroi.x - pad, lroi.y - pad, lroi.width + 2 * pad, lroi.height + 2 * pad);
   const cv::Rect full(padded.x * s, padded.y * s, padded.width * s, padded.height * s);
-  cv::Mat img = fb->region.Take(full.size(), CV_8UC1);  // colour frames get their own
-  pair.Region(side, full, &img);
-  if (img.channels() == 3) cv::cvtColor(img, img, cv::COLOR_BGR2GRAY);
+  cv::Mat img;
+  if (from != nullptr && !from->grey.empty() && (from->grey_rect & full) == full) {
+    img = from->grey(cv::Rect(full.tl() - from->grey_rect.tl(), full.size()));
+    fb->grey = cv::Mat();
+  } else {
+    img = fb->region.Take(full.size(), CV_8UC1);  // colour frames get their own
+    pair.Region(side, full, &img);
+    if (img.channels() == 3) cv::cvtColor(img, img, cv::COLOR_BGR2GRAY);
+    fb->grey = img;
+    fb->grey_rect = full;
+  }
   ImageBuffer* cur = &fb->a;
   ImageBuffer* next = &fb->b;
   cv::Mat f = cur->Take(img.size(), CV_32F);
@@ -576,6 +680,22 @@ bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const 
   auto cost = [&](int k, int y, int x) {
     return vol[k * plane + static_cast<size_t>(y * vcols + x)];
   };
+  // The windows' variances, once: every plane reads the same left ones, and the right ones
+  // shifted (right columns vx0 - dhi on).
+  const int dhi = dlo + nd - 1, rvcols = vcols + nd - 1;
+  float* const lvar = ws.lvar.Take(nrow, vcols, CV_32F).ptr<float>();
+  float* const rvar = ws.rvar.Take(nrow, rvcols, CV_32F).ptr<float>();
+  for (int y = 0; y < nrow; ++y) {
+    const int ly = y + y0 - lim.y0, ry = y + y0 - rim.y0;
+    const float* psl = sl.ptr<float>(ly) + (vx0 - lim.x0);
+    const float* psll = sll.ptr<float>(ly) + (vx0 - lim.x0);
+    float* pl = lvar + static_cast<size_t>(y) * vcols;
+    for (int x = 0; x < vcols; ++x) pl[x] = psll[x] - psl[x] * psl[x] / n_win;
+    const float* psr = sr.ptr<float>(ry) + (vx0 - dhi - rim.x0);
+    const float* psrr = srr.ptr<float>(ry) + (vx0 - dhi - rim.x0);
+    float* pr = rvar + static_cast<size_t>(y) * rvcols;
+    for (int x = 0; x < rvcols; ++x) pr[x] = psrr[x] - psr[x] * psr[x] / n_win;
+  }
   for (int k = 0; k < nd; ++k) {
     const int d = dlo + k;
     const cv::Rect lr(vx0 - r - lim.x0, y0 - r - lim.y0, vcols + 2 * r, nrow + 2 * r);
@@ -588,13 +708,12 @@ bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const 
       const int ly = y + y0 - lim.y0, ry = y + y0 - rim.y0;
       const float* pslr = slr.ptr<float>(y + r) + r;
       const float* psl = sl.ptr<float>(ly) + (vx0 - lim.x0);
-      const float* psll = sll.ptr<float>(ly) + (vx0 - lim.x0);
       const float* psr = sr.ptr<float>(ry) + (vx0 - d - rim.x0);
-      const float* psrr = srr.ptr<float>(ry) + (vx0 - d - rim.x0);
+      const float* pvl = lvar + static_cast<size_t>(y) * vcols;
+      const float* pvr = rvar + static_cast<size_t>(y) * rvcols + (dhi - d);
       float* pc = vol + k * plane + static_cast<size_t>(y * vcols);
       for (int x = 0; x < vcols; ++x) {
-        const float vl = psll[x] - psl[x] * psl[x] / n_win;
-        const float vr = psrr[x] - psr[x] * psr[x] / n_win;
+        const float vl = pvl[x], vr = pvr[x];
         const int xr = vx0 + x - d;  // right column, level coordinates
         if (vl < min_var || vr < min_var || xr < r || xr > wl - 1 - r) {
           pc[x] = -2.f;
@@ -652,12 +771,16 @@ bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const 
   return true;
 }
 
-bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPlan& p,
-                         const LevelImage& lim, const LevelImage& rim,
-                         const std::vector<DenseSample>& samples, const std::vector<char>& inlier,
-                         const std::vector<double>& coef, int nb, int rel, double dc,
-                         double dense_scale, const RoiDisparityOptions& o, FaceDisparity* out,
-                         RoiDisparityWorkspace* workspace) {
+namespace {
+
+// RefineFaceDisparity; `levels_fetched`: lim and rim were fetched into the workspace's
+// fetch[0] and fetch[1] (by MeasureFaceDisparity, for this pair), whose rectified regions the
+// full-resolution fetches then cut from.
+bool Refine(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPlan& p,
+            const LevelImage& lim, const LevelImage& rim, const std::vector<DenseSample>& samples,
+            const std::vector<char>& inlier, const std::vector<double>& coef, int nb, int rel,
+            double dc, double dense_scale, const RoiDisparityOptions& o, FaceDisparity* out,
+            RoiDisparityWorkspace* workspace, bool levels_fetched) {
   std::unique_ptr<RoiDisparityWorkspace> temporary;
   if (workspace == nullptr)
     workspace = (temporary = std::make_unique<RoiDisparityWorkspace>()).get();
@@ -673,9 +796,12 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
   LevelImage lfull = lim, rfull = rim;
   if (s > 1) {
     const double sigma_full = o.presmooth_sigma_px * s;
-    lfull = FetchLevelInto(pair, Side::kLeft, 0, RefineLeftRect(p), sigma_full, &ws.fetch[2]);
+    // Cut from the rectified regions the level images were made of (they hold these: their
+    // padding at the level is the wider, as MeasuredRegion shows), rectified once.
+    lfull = FetchLevelInto(pair, Side::kLeft, 0, RefineLeftRect(p), sigma_full, &ws.fetch[2],
+                           levels_fetched ? &ws.fetch[0] : nullptr);
     rfull = FetchLevelInto(pair, Side::kRight, 0, RefineRightRect(p, dci, rel), sigma_full,
-                           &ws.fetch[3]);
+                           &ws.fetch[3], levels_fetched ? &ws.fetch[1] : nullptr);
   }
   using Pixel = RefinePixel;
   std::vector<Pixel>& pix = ws.pix;
@@ -702,11 +828,15 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
   // interpolation would blur by an amount that depends on the fractional disparity (t(1-t)),
   // which biases the estimate by a few hundredths of a pixel.
   auto sample_right = [&](const Pixel& p, const ParamVec& prm, double* rv, double* gv) {
-    double d = 0.0;
-    for (int a = 0; a < nb; ++a) d += prm(a) * p.phi[a];
+    const double* c = prm.data();
+    const double d = nb == 6   ? SurfaceAt<6>(c, p.phi, nb)
+                     : nb == 3 ? SurfaceAt<3>(c, p.phi, nb)
+                               : SurfaceAt<0>(c, p.phi, nb);
     const double xr = p.x - d - rfull.x0;
-    const int i1 = static_cast<int>(std::floor(xr));
-    if (i1 < 1 || i1 + 2 >= rcols) return false;
+    // floor(xr) in [1, rcols - 3], tested on xr itself (NaN fails), then truncated: the same
+    // pixels as std::floor, without its libm call (x86-64's baseline has no rounding insn).
+    if (!(xr >= 1.0 && xr < rcols - 2)) return false;
+    const int i1 = static_cast<int>(xr);
     const double t = xr - i1;
     const float* q = rfull.img.ptr<float>(p.y - rfull.y0) + i1;
     const double p0 = q[-1], p1 = q[0], p2 = q[1], p3 = q[2];
@@ -757,12 +887,9 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
   rvs.assign(pix.size(), 0.0);
   gvs.assign(pix.size(), 0.0);
   auto accumulate = [&](const ParamVec& prm, ParamMat* h, ParamVec* g) {
-    h->setZero(np, np);
-    g->setZero(np);
     std::vector<double>& absr = ws.scratch;
     absr.clear();
     absr.reserve(pix.size());
-    ParamVec jac(np);
     for (size_t i = 0; i < pix.size(); ++i) {
       used[i] = sample_right(pix[i], prm, &rvs[i], &gvs[i]);
       if (!used[i]) continue;
@@ -771,23 +898,43 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
     }
     res_scale = std::max(1.4826 * MedianInPlace(&absr), 0.05);
     const double k = 2.0 * res_scale;  // Huber
-    double* hd = h->data();            // column-major, np x np
+    // Sums of their own, from 0 in pixel order (Eigen's h and g may alias anything as far as the
+    // compiler knows); h's rows padded to kMaxParams, the Jacobian's unused tail 0.
+    alignas(16) double hl[kMaxParams * kMaxParams] = {};
+    alignas(16) double gl[kMaxParams] = {};
+    alignas(16) double jac[kMaxParams] = {};
+    const double neg_gain = -prm(nb);
     for (size_t i = 0; i < pix.size(); ++i) {
       if (!used[i]) continue;
       const double rv = rvs[i], gv = gvs[i];
       const double ar = std::abs(res[i]);
       wts[i] = ar <= k ? 1.0 : k / ar;
-      for (int a = 0; a < nb; ++a) jac(a) = -prm(nb) * gv * pix[i].phi[a];
-      jac(nb) = rv;
-      jac(nb + 1) = 1.0;
-      if (np == 8) {
-        AddLowerOuter<8>(wts[i], jac.data(), np, hd);
-      } else if (np == 5) {
-        AddLowerOuter<5>(wts[i], jac.data(), np, hd);
+      const double dj = neg_gain * gv;  // -a R'(x - d): the model's slope in d
+      if (nb == 6) {
+        ScaledBasis<6>(dj, pix[i].phi, nb, jac);
+      } else if (nb == 3) {
+        ScaledBasis<3>(dj, pix[i].phi, nb, jac);
       } else {
-        AddLowerOuter<0>(wts[i], jac.data(), np, hd);
+        ScaledBasis<0>(dj, pix[i].phi, nb, jac);
       }
-      *g += wts[i] * res[i] * jac;
+      jac[nb] = rv;
+      jac[nb + 1] = 1.0;
+      if (np == 8) {
+        AddLowerOuter<8>(wts[i], jac, np, hl);
+      } else if (np == 5) {
+        AddLowerOuter<5>(wts[i], jac, np, hl);
+      } else {
+        AddLowerOuter<0>(wts[i], jac, np, hl);
+      }
+      const double wr = wts[i] * res[i];
+      STEREODIST_UNROLL
+      for (int a = 0; a < kMaxParams; ++a) gl[a] += wr * jac[a];
+    }
+    h->resize(np, np);
+    g->resize(np);
+    for (int a = 0; a < np; ++a) {
+      (*g)(a) = gl[a];
+      for (int b = 0; b < np; ++b) (*h)(b, a) = b >= a ? hl[a * kMaxParams + b] : 0.0;
     }
     const ParamMat full = h->selfadjointView<Eigen::Lower>();
     *h = full;
@@ -880,6 +1027,18 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
   return true;
 }
 
+}  // namespace
+
+bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPlan& p,
+                         const LevelImage& lim, const LevelImage& rim,
+                         const std::vector<DenseSample>& samples, const std::vector<char>& inlier,
+                         const std::vector<double>& coef, int nb, int rel, double dc,
+                         double dense_scale, const RoiDisparityOptions& o, FaceDisparity* out,
+                         RoiDisparityWorkspace* workspace) {
+  return Refine(pair, box, p, lim, rim, samples, inlier, coef, nb, rel, dc, dense_scale, o, out,
+                workspace, false);
+}
+
 FaceDisparity MeasureFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box,
                                    double min_disparity_px, double max_disparity_px,
                                    const RoiDisparityOptions& o, RoiDisparityWorkspace* workspace) {
@@ -906,8 +1065,8 @@ FaceDisparity MeasureFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& 
   const SurfaceVec c = RobustSurfaceFitEigen(samples, nb, &dense_scale, &ws.inlier, ws);
   ws.coef.assign(c.data(), c.data() + c.size());
   out.spread_px = dense_scale * plan.scale;
-  RefineFaceDisparity(pair, box, plan, lim, rim, samples, ws.inlier, ws.coef, nb, rel, dc,
-                      dense_scale, o, &out, workspace);
+  Refine(pair, box, plan, lim, rim, samples, ws.inlier, ws.coef, nb, rel, dc, dense_scale, o, &out,
+         workspace, true);
   return out;
 }
 
