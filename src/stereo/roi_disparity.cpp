@@ -660,9 +660,21 @@ bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const 
   const int vx0 = x0 - 2 * rel, vcols = ncol + 4 * rel;  // volume columns (left image)
   const float n_win = static_cast<float>((2 * r + 1) * (2 * r + 1));
   const double mean_l = cv::mean(lim.img)[0], mean_r = cv::mean(rim.img)[0];
-  const cv::Mat lz = ws.lz.Take(lim.img.size(), CV_32F), rz = ws.rz.Take(rim.img.size(), CV_32F);
-  lim.img.convertTo(lz, CV_32F, 1.0, -mean_l);
-  rim.img.convertTo(rz, CV_32F, 1.0, -mean_r);
+  // Only the columns the volume reads: its windows for the relief searched, far less than the
+  // plan's (made for any disparity in the range). A window's box sum does not depend on the
+  // columns around it that are summed too (in double the running sums of these floats are
+  // exact), so this gives the same volume.
+  const int dhi = dlo + nd - 1, rvcols = vcols + nd - 1;
+  LevelImage lv, rv;
+  lv.img = lim.img(cv::Rect(vx0 - r - lim.x0, 0, vcols + 2 * r, lim.img.rows));
+  lv.x0 = vx0 - r;
+  lv.y0 = lim.y0;
+  rv.img = rim.img(cv::Rect(vx0 - dhi - r - rim.x0, 0, rvcols + 2 * r, rim.img.rows));
+  rv.x0 = vx0 - dhi - r;
+  rv.y0 = rim.y0;
+  const cv::Mat lz = ws.lz.Take(lv.img.size(), CV_32F), rz = ws.rz.Take(rv.img.size(), CV_32F);
+  lv.img.convertTo(lz, CV_32F, 1.0, -mean_l);
+  rv.img.convertTo(rz, CV_32F, 1.0, -mean_r);
   const cv::Mat sl = ws.sl.Take(lz.size(), CV_32F), sll = ws.sll.Take(lz.size(), CV_32F);
   const cv::Mat sr = ws.sr.Take(rz.size(), CV_32F), srr = ws.srr.Take(rz.size(), CV_32F);
   BoxSums(lz, r, sl, &ws.box);
@@ -682,33 +694,32 @@ bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const 
   };
   // The windows' variances, once: every plane reads the same left ones, and the right ones
   // shifted (right columns vx0 - dhi on).
-  const int dhi = dlo + nd - 1, rvcols = vcols + nd - 1;
   float* const lvar = ws.lvar.Take(nrow, vcols, CV_32F).ptr<float>();
   float* const rvar = ws.rvar.Take(nrow, rvcols, CV_32F).ptr<float>();
   for (int y = 0; y < nrow; ++y) {
-    const int ly = y + y0 - lim.y0, ry = y + y0 - rim.y0;
-    const float* psl = sl.ptr<float>(ly) + (vx0 - lim.x0);
-    const float* psll = sll.ptr<float>(ly) + (vx0 - lim.x0);
+    const int ly = y + y0 - lv.y0, ry = y + y0 - rv.y0;
+    const float* psl = sl.ptr<float>(ly) + (vx0 - lv.x0);
+    const float* psll = sll.ptr<float>(ly) + (vx0 - lv.x0);
     float* pl = lvar + static_cast<size_t>(y) * vcols;
     for (int x = 0; x < vcols; ++x) pl[x] = psll[x] - psl[x] * psl[x] / n_win;
-    const float* psr = sr.ptr<float>(ry) + (vx0 - dhi - rim.x0);
-    const float* psrr = srr.ptr<float>(ry) + (vx0 - dhi - rim.x0);
+    const float* psr = sr.ptr<float>(ry) + (vx0 - dhi - rv.x0);
+    const float* psrr = srr.ptr<float>(ry) + (vx0 - dhi - rv.x0);
     float* pr = rvar + static_cast<size_t>(y) * rvcols;
     for (int x = 0; x < rvcols; ++x) pr[x] = psrr[x] - psr[x] * psr[x] / n_win;
   }
   for (int k = 0; k < nd; ++k) {
     const int d = dlo + k;
-    const cv::Rect lr(vx0 - r - lim.x0, y0 - r - lim.y0, vcols + 2 * r, nrow + 2 * r);
-    const cv::Rect rr(vx0 - d - r - rim.x0, y0 - r - rim.y0, vcols + 2 * r, nrow + 2 * r);
+    const cv::Rect lr(vx0 - r - lv.x0, y0 - r - lv.y0, vcols + 2 * r, nrow + 2 * r);
+    const cv::Rect rr(vx0 - d - r - rv.x0, y0 - r - rv.y0, vcols + 2 * r, nrow + 2 * r);
     const cv::Mat prod = ws.prod.Take(lr.size(), CV_32F);
     cv::multiply(lz(lr), rz(rr), prod);
     const cv::Mat slr = ws.slr.Take(lr.size(), CV_32F);
     BoxSums(prod, r, slr, &ws.box);
     for (int y = 0; y < nrow; ++y) {
-      const int ly = y + y0 - lim.y0, ry = y + y0 - rim.y0;
+      const int ly = y + y0 - lv.y0, ry = y + y0 - rv.y0;
       const float* pslr = slr.ptr<float>(y + r) + r;
-      const float* psl = sl.ptr<float>(ly) + (vx0 - lim.x0);
-      const float* psr = sr.ptr<float>(ry) + (vx0 - d - rim.x0);
+      const float* psl = sl.ptr<float>(ly) + (vx0 - lv.x0);
+      const float* psr = sr.ptr<float>(ry) + (vx0 - d - rv.x0);
       const float* pvl = lvar + static_cast<size_t>(y) * vcols;
       const float* pvr = rvar + static_cast<size_t>(y) * rvcols + (dhi - d);
       float* pc = vol + k * plane + static_cast<size_t>(y * vcols);
