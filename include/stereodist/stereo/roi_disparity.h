@@ -82,8 +82,8 @@ struct FaceDisparity {
 // The buffers the measurement reuses from face to face and pair to pair: the level images, the
 // cost volume, the dense samples and the fits' scratch (its matrices are fixed-size, on the
 // stack). They grow to the largest face seen and stay, so that in steady state the measurement
-// allocates nothing itself (the OpenCV filters it calls, GaussianBlur, boxFilter, matchTemplate,
-// still allocate their own scratch). Results never depend on it. Thread-bound: one per thread
+// allocates nothing itself (the OpenCV filters it calls, GaussianBlur and pyrDown, still allocate
+// their own scratch). Results never depend on it. Thread-bound: one per thread
 // (the pipeline owns one); it must not be used by two calls at once.
 class RoiDisparityWorkspace {
  public:
