@@ -840,7 +840,28 @@ bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const 
       const float* pvl = lvar + static_cast<size_t>(y) * vcols;
       const float* pvr = rvar + static_cast<size_t>(y) * rvcols + (dhi - d);
       float* pc = vol + k * plane + static_cast<size_t>(y * vcols);
-      for (int x = 0; x < vcols; ++x) {
+      int x = 0;
+#if defined(__SSE2__)
+      // Four columns at a time: the same IEEE float operations (division and square root are
+      // correctly rounded in both), the rejected ones replaced by -2 after.
+      const __m128 nw = _mm_set1_ps(n_win), mv = _mm_set1_ps(min_var), reject = _mm_set1_ps(-2.f);
+      const __m128i lane = _mm_set_epi32(3, 2, 1, 0);
+      const __m128i xr_lo = _mm_set1_epi32(r), xr_hi = _mm_set1_epi32(wl - 1 - r);
+      for (; x + 4 <= vcols; x += 4) {
+        const __m128 vl = _mm_loadu_ps(pvl + x), vr = _mm_loadu_ps(pvr + x);
+        const __m128 num =
+            _mm_sub_ps(_mm_loadu_ps(pslr + x),
+                       _mm_div_ps(_mm_mul_ps(_mm_loadu_ps(psl + x), _mm_loadu_ps(psr + x)), nw));
+        const __m128 zncc = _mm_div_ps(num, _mm_sqrt_ps(_mm_mul_ps(vl, vr)));
+        const __m128i xr = _mm_add_epi32(_mm_set1_epi32(vx0 + x - d), lane);
+        const __m128i outside =
+            _mm_or_si128(_mm_cmpgt_epi32(xr_lo, xr), _mm_cmpgt_epi32(xr, xr_hi));
+        const __m128 bad = _mm_or_ps(_mm_or_ps(_mm_cmplt_ps(vl, mv), _mm_cmplt_ps(vr, mv)),
+                                     _mm_castsi128_ps(outside));
+        _mm_storeu_ps(pc + x, _mm_or_ps(_mm_and_ps(bad, reject), _mm_andnot_ps(bad, zncc)));
+      }
+#endif
+      for (; x < vcols; ++x) {
         const float vl = pvl[x], vr = pvr[x];
         const int xr = vx0 + x - d;  // right column, level coordinates
         if (vl < min_var || vr < min_var || xr < r || xr > wl - 1 - r) {
