@@ -2,6 +2,7 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <cfloat>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 #include <utility>
@@ -135,9 +136,13 @@ struct RefinePixel {
   float l;
 };
 
-// One level image's buffers: the rectified region, the float image and its reductions.
+// One level image's buffers: the rectified region, the float image and its reductions; `grey`
+// is the rectified grey region (full-resolution px `grey_rect`) of the last fetch, over
+// `region` (or memory of its own for colour frames), empty when that fetch cut it from another.
 struct FetchBuffers {
   ImageBuffer region, a, b;
+  cv::Mat grey;
+  cv::Rect grey_rect;
 };
 
 }  // namespace
@@ -145,7 +150,9 @@ struct FetchBuffers {
 struct RoiDisparityWorkspace::Buffers {
   FetchBuffers fetch[4];  // left and right at the plan's level, then at full resolution
   ImageBuffer coarse;     // whole-patch ZNCC along the epipolar line
-  ImageBuffer lz, rz, sq, sl, sll, sr, srr, prod, slr, vol;  // dense stage
+  std::vector<float> coarse_tmpl, coarse_row;  // its zero-mean template, a strip row
+  std::vector<double> coarse_sums;             // its window sums (three per shift)
+  ImageBuffer lz, rz, sq, sl, sll, sr, srr, prod, slr, vol, lvar, rvar;  // dense stage
   BoxScratch box;
   std::vector<DenseSample> samples;
   std::vector<char> inlier;
@@ -192,6 +199,47 @@ inline void Basis(double xn, double yn, double* phi) {
 template <int NB>
 void NormalEquations(const double* phis, const double* w, const std::vector<DenseSample>& samples,
                      int n, int nb, double (*lower)[kMaxBasis], double* right) {
+#if defined(__SSE2__)
+  if constexpr (NB > 0) {
+    // Two columns of a row at a time (b = 2p, 2p + 1; the one right of the diagonal of an even
+    // row is formed and dropped): the same products, each sum formed from 0 in sample order.
+    constexpr int kPairs = (NB + 1) / 2;
+    __m128d acc[NB][kPairs], rhs[kPairs];
+    for (int a = 0; a < NB; ++a) {
+      for (int q = 0; q < kPairs; ++q) acc[a][q] = _mm_setzero_pd();
+    }
+    for (int q = 0; q < kPairs; ++q) rhs[q] = _mm_setzero_pd();
+    for (int i = 0; i < n; ++i) {
+      const double wi = w[i];
+      if (wi <= 0.0) continue;
+      const double* phi = phis + static_cast<ptrdiff_t>(i) * kMaxBasis;
+      const __m128d wv = _mm_set1_pd(wi);
+      const __m128d dv = _mm_set1_pd(samples[static_cast<size_t>(i)].d);
+      __m128d ph[kPairs], wa[kPairs];
+      STEREODIST_UNROLL
+      for (int q = 0; q < kPairs; ++q) {
+        ph[q] = _mm_loadu_pd(phi + 2 * q);  // kMaxBasis doubles a sample: 2q + 1 is inside
+        wa[q] = _mm_mul_pd(wv, ph[q]);
+        rhs[q] = _mm_add_pd(rhs[q], _mm_mul_pd(wa[q], dv));
+      }
+      STEREODIST_UNROLL
+      for (int a = 0; a < NB; ++a) {
+        const __m128d wa_a =
+            (a & 1) ? _mm_unpackhi_pd(wa[a / 2], wa[a / 2]) : _mm_unpacklo_pd(wa[a / 2], wa[a / 2]);
+        STEREODIST_UNROLL
+        for (int q = 0; q <= a / 2; ++q) acc[a][q] = _mm_add_pd(acc[a][q], _mm_mul_pd(wa_a, ph[q]));
+      }
+    }
+    for (int a = 0; a < NB; ++a) {
+      double row[2 * kPairs], r2[2 * kPairs];
+      for (int q = 0; q < kPairs; ++q) _mm_storeu_pd(row + 2 * q, acc[a][q]);
+      for (int q = 0; q < kPairs; ++q) _mm_storeu_pd(r2 + 2 * q, rhs[q]);
+      right[a] = r2[a];
+      for (int b = 0; b <= a; ++b) lower[a][b] = row[b];
+    }
+    return;
+  }
+#endif
   const int count = NB > 0 ? NB : nb;
   // Sums of their own (the outputs may alias the inputs as far as the compiler knows), each
   // formed from 0 in sample order.
@@ -216,19 +264,51 @@ void NormalEquations(const double* phis, const double* w, const std::vector<Dens
   }
 }
 
-// The lower triangle of the column-major np x np matrix `h` += w v v^T, formed as Eigen's
-// rankUpdate forms it (column a: (w v(a)) v(b) added for b >= a), so the sums are the same,
-// without its set-up per call. NP as a constant unrolls the loops; 0: `np`.
+// The lower triangle of `h` += w v v^T, h column-major with kMaxParams rows a column, formed as
+// Eigen's rankUpdate forms it (column a: (w v(a)) v(b) added for b >= a), so the sums are the
+// same, without its set-up per call. NP as a constant unrolls the loops; 0: `np`. With SSE2 two
+// rows at a time from the even row at or above the diagonal: the element above it of an odd
+// column is formed too and never read; `v` must hold kMaxParams values.
 template <int NP>
 void AddLowerOuter(double w, const double* v, int np, double* h) {
   const int n = NP > 0 ? NP : np;
   STEREODIST_UNROLL
   for (int a = 0; a < n; ++a) {
     const double t = w * v[a];
-    double* col = h + static_cast<ptrdiff_t>(a) * n;
+    double* col = h + static_cast<ptrdiff_t>(a) * kMaxParams;
+#if defined(__SSE2__)
+    if constexpr (NP > 0) {
+      const __m128d tv = _mm_set1_pd(t);
+      STEREODIST_UNROLL
+      for (int b = a & ~1; b < NP; b += 2) {
+        _mm_storeu_pd(col + b,
+                      _mm_add_pd(_mm_loadu_pd(col + b), _mm_mul_pd(tv, _mm_loadu_pd(v + b))));
+      }
+      continue;
+    }
+#endif
     STEREODIST_UNROLL
     for (int b = a; b < n; ++b) col[b] += t * v[b];
   }
+}
+
+// Sum of c[a] phi[a] over the NB (0: `nb`) basis functions, term by term from 0; a constant NB
+// unrolls the loop.
+template <int NB>
+inline double SurfaceAt(const double* c, const double* phi, int nb) {
+  const int count = NB > 0 ? NB : nb;
+  double d = 0.0;
+  STEREODIST_UNROLL
+  for (int a = 0; a < count; ++a) d += c[a] * phi[a];
+  return d;
+}
+
+// out[a] = k phi[a] for the NB (0: `nb`) basis functions.
+template <int NB>
+inline void ScaledBasis(double k, const double* phi, int nb, double* out) {
+  const int count = NB > 0 ? NB : nb;
+  STEREODIST_UNROLL
+  for (int a = 0; a < count; ++a) out[a] = k * phi[a];
 }
 
 // Tukey-IRLS fit of the surface to dense disparities. Returns the coefficients; `scale` gets
@@ -268,7 +348,23 @@ SurfaceVec RobustSurfaceFitEigen(const std::vector<DenseSample>& samples, int nb
     c = A.ldlt().solve(rhs);
     double ca[kMaxBasis] = {};
     for (int a = 0; a < nb; ++a) ca[a] = c(a);
-    for (int i = 0; i < n; ++i) {
+    int i = 0;
+#if defined(__SSE2__)
+    // Two samples at a time: the same sums of products, term by term in the same order.
+    const __m128d sign = _mm_set1_pd(-0.0);
+    for (; i + 2 <= n; i += 2) {
+      const double* phi0 = &phis[static_cast<size_t>(i) * kMaxBasis];
+      const double* phi1 = phi0 + kMaxBasis;
+      __m128d pred = _mm_setzero_pd();
+      for (int a = 0; a < nb; ++a) {
+        const __m128d ph = _mm_loadh_pd(_mm_load_sd(phi0 + a), phi1 + a);
+        pred = _mm_add_pd(pred, _mm_mul_pd(_mm_set1_pd(ca[a]), ph));
+      }
+      const __m128d d = _mm_set_pd(samples[static_cast<size_t>(i) + 1].d, samples[i].d);
+      _mm_storeu_pd(&abs_res[i], _mm_andnot_pd(sign, _mm_sub_pd(d, pred)));
+    }
+#endif
+    for (; i < n; ++i) {
       const double* phi = &phis[i * kMaxBasis];
       double pred = 0.0;
       for (int a = 0; a < nb; ++a) pred += ca[a] * phi[a];
@@ -365,16 +461,27 @@ cv::Rect Grown(const cv::Rect& r, int pad) {
   return cv::Rect(r.x - pad, r.y - pad, r.width + 2 * pad, r.height + 2 * pad);
 }
 
-// FetchLevel into `fb`: the image is a part of fb's memory, valid until fb is used again.
+// FetchLevel into `fb`: the image is a part of fb's memory, valid until fb is used again. With
+// `from` (an earlier fetch of the same side and pair) the rectified pixels are cut from its grey
+// region when that holds them: Region gives every pixel the same value whatever rectangle it is
+// asked for (the image border replicated), so this rectifies nothing twice and changes no bit.
 LevelImage FetchLevelInto(const RectifiedPair& pair, Side side, int level, const cv::Rect& lroi,
-                          double sigma, FetchBuffers* fb) {
+                          double sigma, FetchBuffers* fb, const FetchBuffers* from = nullptr) {
   const int s = 1 << level;
   const int pad = FetchPad(level, sigma);
   const cv::Rect padded(lroi.x - pad, lroi.y - pad, lroi.width + 2 * pad, lroi.height + 2 * pad);
   const cv::Rect full(padded.x * s, padded.y * s, padded.width * s, padded.height * s);
-  cv::Mat img = fb->region.Take(full.size(), CV_8UC1);  // colour frames get their own
-  pair.Region(side, full, &img);
-  if (img.channels() == 3) cv::cvtColor(img, img, cv::COLOR_BGR2GRAY);
+  cv::Mat img;
+  if (from != nullptr && !from->grey.empty() && (from->grey_rect & full) == full) {
+    img = from->grey(cv::Rect(full.tl() - from->grey_rect.tl(), full.size()));
+    fb->grey = cv::Mat();
+  } else {
+    img = fb->region.Take(full.size(), CV_8UC1);  // colour frames get their own
+    pair.Region(side, full, &img);
+    if (img.channels() == 3) cv::cvtColor(img, img, cv::COLOR_BGR2GRAY);
+    fb->grey = img;
+    fb->grey_rect = full;
+  }
   ImageBuffer* cur = &fb->a;
   ImageBuffer* next = &fb->b;
   cv::Mat f = cur->Take(img.size(), CV_32F);
@@ -501,6 +608,120 @@ bool PlanFaceRegion(cv::Size size, const cv::Rect2d& box, double min_disparity_p
   return true;
 }
 
+namespace {
+
+// cv::matchTemplate(strip, tmpl, TM_CCOEFF_NORMED) into `res` (nshift = strip.cols - tmpl.cols + 1
+// values; tmpl and strip CV_32F of the same rows), with OpenCV 4.6's rules where a window or the
+// template has no variance, computed directly instead of through its DFT: the strips here are a
+// few template widths long, where that is several times cheaper. The products of the zero-mean
+// template and the strip less its mean are summed in float along a row (small terms), the rows
+// and the window sums in double: the values agree with matchTemplate's to about 1e-6.
+void PatchZncc(const cv::Mat& tmpl, const cv::Mat& strip, float* res,
+               RoiDisparityWorkspace::Buffers& ws) {
+  const int nrow = tmpl.rows, ncol = tmpl.cols, width = strip.cols;
+  const int nshift = width - ncol + 1;
+  constexpr int kBlock = 16;  // shifts a pass keeps in four SSE accumulators
+  const int nshift_pad = (nshift + kBlock - 1) / kBlock * kBlock;
+  const double area = static_cast<double>(nrow) * ncol;
+  double tsum = 0.0, ssum = 0.0;
+  for (int y = 0; y < nrow; ++y) {
+    const float* t = tmpl.ptr<float>(y);
+    for (int x = 0; x < ncol; ++x) tsum += t[x];
+    const float* in = strip.ptr<float>(y);
+    for (int x = 0; x < width; ++x) ssum += in[x];
+  }
+  const double tmean = tsum / area, c = ssum / (static_cast<double>(nrow) * width);
+  std::vector<float>& tz = ws.coarse_tmpl;
+  tz.resize(static_cast<size_t>(nrow) * ncol);
+  double tnorm2 = 0.0, tzsum = 0.0;  // tzsum: what rounding left of the zero mean
+  for (int y = 0; y < nrow; ++y) {
+    const float* t = tmpl.ptr<float>(y);
+    float* z = &tz[static_cast<size_t>(y) * ncol];
+    for (int x = 0; x < ncol; ++x) {
+      z[x] = static_cast<float>(t[x] - tmean);
+      tnorm2 += static_cast<double>(z[x]) * z[x];
+      tzsum += z[x];
+    }
+  }
+  const double tnorm = std::sqrt(tnorm2);
+  if (tnorm < DBL_EPSILON) {  // matchTemplate's answer for a flat template
+    std::fill(res, res + nshift, 1.f);
+    return;
+  }
+  // Per shift: the products, and the window's sum and sum of squares of the strip less c.
+  std::vector<double>& sums = ws.coarse_sums;
+  sums.assign(static_cast<size_t>(3) * nshift_pad, 0.0);
+  double* const num = sums.data();
+  double* const wsum = num + nshift_pad;
+  double* const wsq = wsum + nshift_pad;
+  std::vector<float>& row = ws.coarse_row;
+  row.assign(static_cast<size_t>(ncol + nshift_pad + 4), 0.f);  // zeros past the strip
+  for (int y = 0; y < nrow; ++y) {
+    const float* in = strip.ptr<float>(y);
+    for (int x = 0; x < width; ++x) row[static_cast<size_t>(x)] = static_cast<float>(in[x] - c);
+    double s1 = 0.0, s2 = 0.0;  // the window's sums along the row, running
+    for (int x = 0; x < ncol; ++x) {
+      const double v = row[static_cast<size_t>(x)];
+      s1 += v;
+      s2 += v * v;
+    }
+    for (int k = 0;; ++k) {
+      wsum[k] += s1;
+      wsq[k] += s2;
+      if (k + 1 == nshift) break;
+      const double a = row[static_cast<size_t>(k + ncol)], b = row[static_cast<size_t>(k)];
+      s1 += a - b;
+      s2 += a * a - b * b;
+    }
+    // The row's products, kBlock shifts at a time.
+    const float* z = &tz[static_cast<size_t>(y) * ncol];
+    for (int k0 = 0; k0 < nshift_pad; k0 += kBlock) {
+      float acc[kBlock];
+#if defined(__SSE2__)
+      __m128 a0 = _mm_setzero_ps(), a1 = a0, a2 = a0, a3 = a0;
+      const float* base = row.data() + k0;
+      for (int x = 0; x < ncol; ++x) {
+        const __m128 t = _mm_set1_ps(z[x]);
+        const float* q = base + x;
+        a0 = _mm_add_ps(a0, _mm_mul_ps(t, _mm_loadu_ps(q)));
+        a1 = _mm_add_ps(a1, _mm_mul_ps(t, _mm_loadu_ps(q + 4)));
+        a2 = _mm_add_ps(a2, _mm_mul_ps(t, _mm_loadu_ps(q + 8)));
+        a3 = _mm_add_ps(a3, _mm_mul_ps(t, _mm_loadu_ps(q + 12)));
+      }
+      _mm_storeu_ps(acc, a0);
+      _mm_storeu_ps(acc + 4, a1);
+      _mm_storeu_ps(acc + 8, a2);
+      _mm_storeu_ps(acc + 12, a3);
+#else
+      std::fill(acc, acc + kBlock, 0.f);
+      for (int x = 0; x < ncol; ++x) {
+        for (int j = 0; j < kBlock; ++j) acc[j] += z[x] * row[static_cast<size_t>(k0 + x + j)];
+      }
+#endif
+      for (int j = 0; j < kBlock; ++j) num[k0 + j] += acc[j];
+    }
+  }
+  for (int k = 0; k < nshift; ++k) {
+    // sum z (s - mean of the window), with the template's rounding residue tzsum.
+    const double cov = num[k] - wsum[k] / area * tzsum;
+    const double diff2 = std::max(wsq[k] - wsum[k] * wsum[k] / area, 0.0);
+    const double raw2 = wsq[k] + 2.0 * c * wsum[k] + area * c * c;  // sum of the window's s^2
+    double t = 0.0;
+    if (!(diff2 <= std::min(0.5, 10 * FLT_EPSILON * raw2))) t = std::sqrt(diff2) * tnorm;
+    double r = cov;
+    if (std::abs(r) < t) {
+      r /= t;
+    } else if (std::abs(r) < t * 1.125) {
+      r = r > 0 ? 1 : -1;
+    } else {
+      r = 0;
+    }
+    res[k] = static_cast<float>(r);
+  }
+}
+
+}  // namespace
+
 bool CoarseFaceMatch(const FaceRegionPlan& p, const LevelImage& lim, const LevelImage& rim,
                      const RoiDisparityOptions& o, double* dc, FaceDisparity* out,
                      RoiDisparityWorkspace* workspace) {
@@ -514,7 +735,7 @@ bool CoarseFaceMatch(const FaceRegionPlan& p, const LevelImage& lim, const Level
       rim.img(cv::Rect(x0 - dhi_c - rim.x0, y0 - rim.y0, ncol + dhi_c - dlo_c, nrow));
   cv::Mat res = workspace->buffers().coarse.Take(strip.rows - tmpl.rows + 1,
                                                  strip.cols - tmpl.cols + 1, CV_32F);
-  cv::matchTemplate(strip, tmpl, res, cv::TM_CCOEFF_NORMED);
+  PatchZncc(tmpl, strip, res.ptr<float>(0), workspace->buffers());
   const float* rp = res.ptr<float>(0);
   int best = -1;
   for (int k = 0; k < res.cols; ++k) {
@@ -556,9 +777,21 @@ bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const 
   const int vx0 = x0 - 2 * rel, vcols = ncol + 4 * rel;  // volume columns (left image)
   const float n_win = static_cast<float>((2 * r + 1) * (2 * r + 1));
   const double mean_l = cv::mean(lim.img)[0], mean_r = cv::mean(rim.img)[0];
-  const cv::Mat lz = ws.lz.Take(lim.img.size(), CV_32F), rz = ws.rz.Take(rim.img.size(), CV_32F);
-  lim.img.convertTo(lz, CV_32F, 1.0, -mean_l);
-  rim.img.convertTo(rz, CV_32F, 1.0, -mean_r);
+  // Only the columns the volume reads: its windows for the relief searched, far less than the
+  // plan's (made for any disparity in the range). A window's box sum does not depend on the
+  // columns around it that are summed too (in double the running sums of these floats are
+  // exact), so this gives the same volume.
+  const int dhi = dlo + nd - 1, rvcols = vcols + nd - 1;
+  LevelImage lv, rv;
+  lv.img = lim.img(cv::Rect(vx0 - r - lim.x0, 0, vcols + 2 * r, lim.img.rows));
+  lv.x0 = vx0 - r;
+  lv.y0 = lim.y0;
+  rv.img = rim.img(cv::Rect(vx0 - dhi - r - rim.x0, 0, rvcols + 2 * r, rim.img.rows));
+  rv.x0 = vx0 - dhi - r;
+  rv.y0 = rim.y0;
+  const cv::Mat lz = ws.lz.Take(lv.img.size(), CV_32F), rz = ws.rz.Take(rv.img.size(), CV_32F);
+  lv.img.convertTo(lz, CV_32F, 1.0, -mean_l);
+  rv.img.convertTo(rz, CV_32F, 1.0, -mean_r);
   const cv::Mat sl = ws.sl.Take(lz.size(), CV_32F), sll = ws.sll.Take(lz.size(), CV_32F);
   const cv::Mat sr = ws.sr.Take(rz.size(), CV_32F), srr = ws.srr.Take(rz.size(), CV_32F);
   BoxSums(lz, r, sl, &ws.box);
@@ -576,25 +809,60 @@ bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const 
   auto cost = [&](int k, int y, int x) {
     return vol[k * plane + static_cast<size_t>(y * vcols + x)];
   };
+  // The windows' variances, once: every plane reads the same left ones, and the right ones
+  // shifted (right columns vx0 - dhi on).
+  float* const lvar = ws.lvar.Take(nrow, vcols, CV_32F).ptr<float>();
+  float* const rvar = ws.rvar.Take(nrow, rvcols, CV_32F).ptr<float>();
+  for (int y = 0; y < nrow; ++y) {
+    const int ly = y + y0 - lv.y0, ry = y + y0 - rv.y0;
+    const float* psl = sl.ptr<float>(ly) + (vx0 - lv.x0);
+    const float* psll = sll.ptr<float>(ly) + (vx0 - lv.x0);
+    float* pl = lvar + static_cast<size_t>(y) * vcols;
+    for (int x = 0; x < vcols; ++x) pl[x] = psll[x] - psl[x] * psl[x] / n_win;
+    const float* psr = sr.ptr<float>(ry) + (vx0 - dhi - rv.x0);
+    const float* psrr = srr.ptr<float>(ry) + (vx0 - dhi - rv.x0);
+    float* pr = rvar + static_cast<size_t>(y) * rvcols;
+    for (int x = 0; x < rvcols; ++x) pr[x] = psrr[x] - psr[x] * psr[x] / n_win;
+  }
   for (int k = 0; k < nd; ++k) {
     const int d = dlo + k;
-    const cv::Rect lr(vx0 - r - lim.x0, y0 - r - lim.y0, vcols + 2 * r, nrow + 2 * r);
-    const cv::Rect rr(vx0 - d - r - rim.x0, y0 - r - rim.y0, vcols + 2 * r, nrow + 2 * r);
+    const cv::Rect lr(vx0 - r - lv.x0, y0 - r - lv.y0, vcols + 2 * r, nrow + 2 * r);
+    const cv::Rect rr(vx0 - d - r - rv.x0, y0 - r - rv.y0, vcols + 2 * r, nrow + 2 * r);
     const cv::Mat prod = ws.prod.Take(lr.size(), CV_32F);
     cv::multiply(lz(lr), rz(rr), prod);
     const cv::Mat slr = ws.slr.Take(lr.size(), CV_32F);
     BoxSums(prod, r, slr, &ws.box);
     for (int y = 0; y < nrow; ++y) {
-      const int ly = y + y0 - lim.y0, ry = y + y0 - rim.y0;
+      const int ly = y + y0 - lv.y0, ry = y + y0 - rv.y0;
       const float* pslr = slr.ptr<float>(y + r) + r;
-      const float* psl = sl.ptr<float>(ly) + (vx0 - lim.x0);
-      const float* psll = sll.ptr<float>(ly) + (vx0 - lim.x0);
-      const float* psr = sr.ptr<float>(ry) + (vx0 - d - rim.x0);
-      const float* psrr = srr.ptr<float>(ry) + (vx0 - d - rim.x0);
+      const float* psl = sl.ptr<float>(ly) + (vx0 - lv.x0);
+      const float* psr = sr.ptr<float>(ry) + (vx0 - d - rv.x0);
+      const float* pvl = lvar + static_cast<size_t>(y) * vcols;
+      const float* pvr = rvar + static_cast<size_t>(y) * rvcols + (dhi - d);
       float* pc = vol + k * plane + static_cast<size_t>(y * vcols);
-      for (int x = 0; x < vcols; ++x) {
-        const float vl = psll[x] - psl[x] * psl[x] / n_win;
-        const float vr = psrr[x] - psr[x] * psr[x] / n_win;
+      int x = 0;
+#if defined(__SSE2__)
+      // Four columns at a time: the same IEEE float operations (division and square root are
+      // correctly rounded in both), the rejected ones replaced by -2 after.
+      const __m128 nw = _mm_set1_ps(n_win), mv = _mm_set1_ps(min_var), reject = _mm_set1_ps(-2.f);
+      const __m128i lane = _mm_set_epi32(3, 2, 1, 0);
+      const __m128i xr_lo = _mm_set1_epi32(r), xr_hi = _mm_set1_epi32(wl - 1 - r);
+      for (; x + 4 <= vcols; x += 4) {
+        const __m128 vl = _mm_loadu_ps(pvl + x), vr = _mm_loadu_ps(pvr + x);
+        const __m128 num =
+            _mm_sub_ps(_mm_loadu_ps(pslr + x),
+                       _mm_div_ps(_mm_mul_ps(_mm_loadu_ps(psl + x), _mm_loadu_ps(psr + x)), nw));
+        const __m128 zncc = _mm_div_ps(num, _mm_sqrt_ps(_mm_mul_ps(vl, vr)));
+        const __m128i xr = _mm_add_epi32(_mm_set1_epi32(vx0 + x - d), lane);
+        const __m128i outside =
+            _mm_or_si128(_mm_cmpgt_epi32(xr_lo, xr), _mm_cmpgt_epi32(xr, xr_hi));
+        const __m128 bad = _mm_or_ps(_mm_or_ps(_mm_cmplt_ps(vl, mv), _mm_cmplt_ps(vr, mv)),
+                                     _mm_castsi128_ps(outside));
+        _mm_storeu_ps(pc + x, _mm_or_ps(_mm_and_ps(bad, reject), _mm_andnot_ps(bad, zncc)));
+      }
+#endif
+      for (; x < vcols; ++x) {
+        const float vl = pvl[x], vr = pvr[x];
         const int xr = vx0 + x - d;  // right column, level coordinates
         if (vl < min_var || vr < min_var || xr < r || xr > wl - 1 - r) {
           pc[x] = -2.f;
@@ -652,12 +920,16 @@ bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const 
   return true;
 }
 
-bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPlan& p,
-                         const LevelImage& lim, const LevelImage& rim,
-                         const std::vector<DenseSample>& samples, const std::vector<char>& inlier,
-                         const std::vector<double>& coef, int nb, int rel, double dc,
-                         double dense_scale, const RoiDisparityOptions& o, FaceDisparity* out,
-                         RoiDisparityWorkspace* workspace) {
+namespace {
+
+// RefineFaceDisparity; `levels_fetched`: lim and rim were fetched into the workspace's
+// fetch[0] and fetch[1] (by MeasureFaceDisparity, for this pair), whose rectified regions the
+// full-resolution fetches then cut from.
+bool Refine(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPlan& p,
+            const LevelImage& lim, const LevelImage& rim, const std::vector<DenseSample>& samples,
+            const std::vector<char>& inlier, const std::vector<double>& coef, int nb, int rel,
+            double dc, double dense_scale, const RoiDisparityOptions& o, FaceDisparity* out,
+            RoiDisparityWorkspace* workspace, bool levels_fetched) {
   std::unique_ptr<RoiDisparityWorkspace> temporary;
   if (workspace == nullptr)
     workspace = (temporary = std::make_unique<RoiDisparityWorkspace>()).get();
@@ -673,9 +945,12 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
   LevelImage lfull = lim, rfull = rim;
   if (s > 1) {
     const double sigma_full = o.presmooth_sigma_px * s;
-    lfull = FetchLevelInto(pair, Side::kLeft, 0, RefineLeftRect(p), sigma_full, &ws.fetch[2]);
+    // Cut from the rectified regions the level images were made of (they hold these: their
+    // padding at the level is the wider, as MeasuredRegion shows), rectified once.
+    lfull = FetchLevelInto(pair, Side::kLeft, 0, RefineLeftRect(p), sigma_full, &ws.fetch[2],
+                           levels_fetched ? &ws.fetch[0] : nullptr);
     rfull = FetchLevelInto(pair, Side::kRight, 0, RefineRightRect(p, dci, rel), sigma_full,
-                           &ws.fetch[3]);
+                           &ws.fetch[3], levels_fetched ? &ws.fetch[1] : nullptr);
   }
   using Pixel = RefinePixel;
   std::vector<Pixel>& pix = ws.pix;
@@ -702,11 +977,15 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
   // interpolation would blur by an amount that depends on the fractional disparity (t(1-t)),
   // which biases the estimate by a few hundredths of a pixel.
   auto sample_right = [&](const Pixel& p, const ParamVec& prm, double* rv, double* gv) {
-    double d = 0.0;
-    for (int a = 0; a < nb; ++a) d += prm(a) * p.phi[a];
+    const double* c = prm.data();
+    const double d = nb == 6   ? SurfaceAt<6>(c, p.phi, nb)
+                     : nb == 3 ? SurfaceAt<3>(c, p.phi, nb)
+                               : SurfaceAt<0>(c, p.phi, nb);
     const double xr = p.x - d - rfull.x0;
-    const int i1 = static_cast<int>(std::floor(xr));
-    if (i1 < 1 || i1 + 2 >= rcols) return false;
+    // floor(xr) in [1, rcols - 3], tested on xr itself (NaN fails), then truncated: the same
+    // pixels as std::floor, without its libm call (x86-64's baseline has no rounding insn).
+    if (!(xr >= 1.0 && xr < rcols - 2)) return false;
+    const int i1 = static_cast<int>(xr);
     const double t = xr - i1;
     const float* q = rfull.img.ptr<float>(p.y - rfull.y0) + i1;
     const double p0 = q[-1], p1 = q[0], p2 = q[1], p3 = q[2];
@@ -757,12 +1036,9 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
   rvs.assign(pix.size(), 0.0);
   gvs.assign(pix.size(), 0.0);
   auto accumulate = [&](const ParamVec& prm, ParamMat* h, ParamVec* g) {
-    h->setZero(np, np);
-    g->setZero(np);
     std::vector<double>& absr = ws.scratch;
     absr.clear();
     absr.reserve(pix.size());
-    ParamVec jac(np);
     for (size_t i = 0; i < pix.size(); ++i) {
       used[i] = sample_right(pix[i], prm, &rvs[i], &gvs[i]);
       if (!used[i]) continue;
@@ -771,23 +1047,43 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
     }
     res_scale = std::max(1.4826 * MedianInPlace(&absr), 0.05);
     const double k = 2.0 * res_scale;  // Huber
-    double* hd = h->data();            // column-major, np x np
+    // Sums of their own, from 0 in pixel order (Eigen's h and g may alias anything as far as the
+    // compiler knows); h's rows padded to kMaxParams, the Jacobian's unused tail 0.
+    alignas(16) double hl[kMaxParams * kMaxParams] = {};
+    alignas(16) double gl[kMaxParams] = {};
+    alignas(16) double jac[kMaxParams] = {};
+    const double neg_gain = -prm(nb);
     for (size_t i = 0; i < pix.size(); ++i) {
       if (!used[i]) continue;
       const double rv = rvs[i], gv = gvs[i];
       const double ar = std::abs(res[i]);
       wts[i] = ar <= k ? 1.0 : k / ar;
-      for (int a = 0; a < nb; ++a) jac(a) = -prm(nb) * gv * pix[i].phi[a];
-      jac(nb) = rv;
-      jac(nb + 1) = 1.0;
-      if (np == 8) {
-        AddLowerOuter<8>(wts[i], jac.data(), np, hd);
-      } else if (np == 5) {
-        AddLowerOuter<5>(wts[i], jac.data(), np, hd);
+      const double dj = neg_gain * gv;  // -a R'(x - d): the model's slope in d
+      if (nb == 6) {
+        ScaledBasis<6>(dj, pix[i].phi, nb, jac);
+      } else if (nb == 3) {
+        ScaledBasis<3>(dj, pix[i].phi, nb, jac);
       } else {
-        AddLowerOuter<0>(wts[i], jac.data(), np, hd);
+        ScaledBasis<0>(dj, pix[i].phi, nb, jac);
       }
-      *g += wts[i] * res[i] * jac;
+      jac[nb] = rv;
+      jac[nb + 1] = 1.0;
+      if (np == 8) {
+        AddLowerOuter<8>(wts[i], jac, np, hl);
+      } else if (np == 5) {
+        AddLowerOuter<5>(wts[i], jac, np, hl);
+      } else {
+        AddLowerOuter<0>(wts[i], jac, np, hl);
+      }
+      const double wr = wts[i] * res[i];
+      STEREODIST_UNROLL
+      for (int a = 0; a < kMaxParams; ++a) gl[a] += wr * jac[a];
+    }
+    h->resize(np, np);
+    g->resize(np);
+    for (int a = 0; a < np; ++a) {
+      (*g)(a) = gl[a];
+      for (int b = 0; b < np; ++b) (*h)(b, a) = b >= a ? hl[a * kMaxParams + b] : 0.0;
     }
     const ParamMat full = h->selfadjointView<Eigen::Lower>();
     *h = full;
@@ -880,6 +1176,18 @@ bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const
   return true;
 }
 
+}  // namespace
+
+bool RefineFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPlan& p,
+                         const LevelImage& lim, const LevelImage& rim,
+                         const std::vector<DenseSample>& samples, const std::vector<char>& inlier,
+                         const std::vector<double>& coef, int nb, int rel, double dc,
+                         double dense_scale, const RoiDisparityOptions& o, FaceDisparity* out,
+                         RoiDisparityWorkspace* workspace) {
+  return Refine(pair, box, p, lim, rim, samples, inlier, coef, nb, rel, dc, dense_scale, o, out,
+                workspace, false);
+}
+
 FaceDisparity MeasureFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& box,
                                    double min_disparity_px, double max_disparity_px,
                                    const RoiDisparityOptions& o, RoiDisparityWorkspace* workspace) {
@@ -906,8 +1214,8 @@ FaceDisparity MeasureFaceDisparity(const RectifiedPair& pair, const cv::Rect2d& 
   const SurfaceVec c = RobustSurfaceFitEigen(samples, nb, &dense_scale, &ws.inlier, ws);
   ws.coef.assign(c.data(), c.data() + c.size());
   out.spread_px = dense_scale * plan.scale;
-  RefineFaceDisparity(pair, box, plan, lim, rim, samples, ws.inlier, ws.coef, nb, rel, dc,
-                      dense_scale, o, &out, workspace);
+  Refine(pair, box, plan, lim, rim, samples, ws.inlier, ws.coef, nb, rel, dc, dense_scale, o, &out,
+         workspace, true);
   return out;
 }
 
