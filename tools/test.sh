@@ -83,7 +83,11 @@ rm -rf "$logs" && mkdir -p "$logs"
 supp="$PWD/tests/sanitizers"
 # exitcode 86: a report is never mistaken for the exit code 1 or 2 a CLI test expects.
 common="exitcode=86:log_path=$logs/report:print_summary=1"
-export ASAN_OPTIONS="$common:detect_leaks=1:strict_string_checks=1:detect_stack_use_after_return=1:check_initialization_order=1:strict_init_order=1"
+# intercept_tls_get_addr=0: gcc 12's LeakSanitizer takes some dynamic TLS blocks of glibc >= 2.25
+# for a glibc 2.19 header, by their address, and its check at exit then crashes scanning them
+# ("Tracer caught signal 11", google/sanitizers#1322): `calibrate` did so in 1 of 2 runs once the
+# program no longer loaded GDAL (a different memory layout). Static TLS is still scanned.
+export ASAN_OPTIONS="$common:detect_leaks=1:strict_string_checks=1:detect_stack_use_after_return=1:check_initialization_order=1:strict_init_order=1:intercept_tls_get_addr=0"
 export LSAN_OPTIONS="$common:suppressions=$supp/lsan.supp:print_suppressions=0"
 export UBSAN_OPTIONS="$common:print_stacktrace=1:halt_on_error=1"
 export TSAN_OPTIONS="$common:halt_on_error=1:second_deadlock_stack=1:suppressions=$supp/tsan.supp"
