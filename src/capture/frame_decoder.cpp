@@ -35,10 +35,6 @@ void DropStored(Frame* frame, const DecodeOptions& options) {
   }
 }
 
-bool LooksLikeJpeg(const std::vector<uint8_t>& b) {
-  return b.size() >= 2 && b[0] == 0xFF && b[1] == 0xD8;
-}
-
 }  // namespace
 
 bool IsWrongSize(const Error& error) { return error.code == ErrorCode::kUnsupported; }

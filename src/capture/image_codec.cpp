@@ -25,8 +25,6 @@ bool IsPng(std::span<const uint8_t> b) {
   return b.size() >= 8 && std::memcmp(b.data(), kPngSignature, 8) == 0;
 }
 
-bool IsJpeg(std::span<const uint8_t> b) { return b.size() >= 3 && b[0] == 0xFF && b[1] == 0xD8; }
-
 // libpng reports through these: an error longjmps back to the setjmp in the caller, with the
 // message kept; warnings (an ancillary chunk it did not like) are not failures, as in OpenCV.
 struct PngErrors {
@@ -166,9 +164,13 @@ void JpegErrorExit(j_common_ptr cinfo) {
 
 }  // namespace
 
+bool LooksLikeJpeg(std::span<const uint8_t> b) {
+  return b.size() >= 2 && b[0] == 0xFF && b[1] == 0xD8;
+}
+
 Result<cv::Mat> DecodeImage(std::span<const uint8_t> bytes, ImageRead mode) {
   if (IsPng(bytes)) return DecodePng(bytes, mode);
-  if (IsJpeg(bytes)) return DecodeJpeg(bytes, mode);
+  if (LooksLikeJpeg(bytes)) return DecodeJpeg(bytes, mode);
   return MakeError(ErrorCode::kCorrupt, "neither PNG nor JPEG (the image formats read)");
 }
 

@@ -65,41 +65,26 @@ if(STEREODIST_BUILD_TESTS)
   gtest_discover_tests(run_stdout_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS cli TIMEOUT 120)
 endif()
 
-# Issue 13: the left frame rectified only where read measures as the whole frame (same JSONL).
-# It reads the face and the sync sessions: one fixture name for both (synth_all), since
-# gtest_discover_tests passes a property's value as one word.
-if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
-  add_executable(pipeline_partial_rectify_test partial_rectify_test.cpp)
-  target_link_libraries(pipeline_partial_rectify_test PRIVATE stereodist_pipeline
-    GTest::gtest GTest::gtest_main)
-  target_compile_definitions(pipeline_partial_rectify_test PRIVATE
-    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}")
-  gtest_discover_tests(pipeline_partial_rectify_test DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS accuracy TIMEOUT 300 FIXTURES_REQUIRED synth_all)
-endif()
-
-# Issue 13: partially decoded right frames measure as whole ones (same JSONL), with sync on too
-# (the face and the sync sessions: synth_all, as above).
-if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
-  add_executable(pipeline_partial_decode_test partial_decode_test.cpp)
-  target_link_libraries(pipeline_partial_decode_test PRIVATE stereodist_pipeline
-    GTest::gtest GTest::gtest_main)
-  target_compile_definitions(pipeline_partial_decode_test PRIVATE
-    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}")
-  gtest_discover_tests(pipeline_partial_decode_test DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS accuracy TIMEOUT 300 FIXTURES_REQUIRED synth_all)
-endif()
-
-# Issue 13: allocations per pair in steady state (a counting allocator: its own executable).
-if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
-  add_executable(pipeline_allocation_test allocation_test.cpp)
-  target_link_libraries(pipeline_allocation_test PRIVATE stereodist_pipeline
-    GTest::gtest GTest::gtest_main)
-  target_compile_definitions(pipeline_allocation_test PRIVATE
-    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}")
-  gtest_discover_tests(pipeline_allocation_test DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS unit TIMEOUT 300 FIXTURES_REQUIRED synth_faces)
-endif()
+# Issue 13's pipeline tests that read the rendered sessions, each its own executable (the
+# allocation test replaces the allocator): name, source, label, the fixture it needs. The
+# partial rectify and decode tests read the face and the sync sessions: one fixture name for
+# both (synth_all), since gtest_discover_tests passes a property's value as one word.
+function(stereodist_add_session_test name src label fixture)
+  if(NOT (STEREODIST_BUILD_TESTS AND TARGET stereodist-synth))
+    return()
+  endif()
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE stereodist_pipeline GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS ${label} TIMEOUT 300 FIXTURES_REQUIRED ${fixture})
+endfunction()
+# The left frame rectified only where read measures as the whole frame (same JSONL).
+stereodist_add_session_test(pipeline_partial_rectify_test partial_rectify_test.cpp accuracy synth_all)
+# Partially decoded right frames measure as whole ones (same JSONL), with sync on too.
+stereodist_add_session_test(pipeline_partial_decode_test partial_decode_test.cpp accuracy synth_all)
+# Allocations per pair in steady state (a counting allocator: its own executable).
+stereodist_add_session_test(pipeline_allocation_test allocation_test.cpp unit synth_faces)
 
 # Issue 9 acceptance: free-running cameras (each view rendered at its own capture instant).
 if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)

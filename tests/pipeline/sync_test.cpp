@@ -142,17 +142,50 @@ TEST(TimeOffsetEstimator, DoesNotUseAnOffsetThatIsNotThere) {
               e.sigma_ms);
 }
 
+// A smooth random texture, 640x480, to the matcher what a face's skin and features are.
+cv::Mat Texture(cv::RNG& rng) {
+  cv::Mat noise(120, 160, CV_32F), big, tex;
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
+  cv::resize(noise, big, cv::Size(640, 480), 0, 0, cv::INTER_CUBIC);
+  cv::GaussianBlur(big, big, cv::Size(0, 0), 1.5);
+  big.convertTo(tex, CV_8U);
+  return tex;
+}
+
+// The footprint tests' pair: Texture and the same shifted by (4.3, -1.7) px.
+void ShiftedTexturePair(cv::RNG& rng, cv::Mat* prev, cv::Mat* cur) {
+  *prev = Texture(rng);
+  const cv::Mat shift = (cv::Mat_<double>(2, 3) << 1, 0, -4.3, 0, 1, 1.7);
+  cv::warpAffine(*prev, *cur, shift, prev->size(), cv::INTER_CUBIC | cv::WARP_INVERSE_MAP,
+                 cv::BORDER_REPLICATE);
+}
+
+// `img` inside `keep` and fresh noise elsewhere: a buffer filled only around a face.
+cv::Mat OnlyInside(const cv::Mat& img, const cv::Rect& keep, cv::RNG& rng) {
+  cv::Mat out(img.size(), CV_8UC1);
+  rng.fill(out, cv::RNG::UNIFORM, 0, 255);
+  const cv::Rect r = keep & cv::Rect(0, 0, img.cols, img.rows);
+  img(r).copyTo(out(r));
+  return out;
+}
+
+// The match from the buffers filled only on its footprint is the match from the whole images,
+// to the bit, and it found the pair's shift (to MatchesKnownShiftAndScale's precision).
+void ExpectSameMotion(const FaceMotion& full, const FaceMotion& part, const cv::Rect2d& box) {
+  ASSERT_EQ(full.status, part.status) << box;
+  if (full.status != FaceMotionStatus::kOk) return;
+  EXPECT_EQ(full.shift_px, part.shift_px) << box;
+  EXPECT_EQ(full.scale, part.scale) << box;
+  EXPECT_EQ(full.shift_sigma_px, part.shift_sigma_px) << box;
+  EXPECT_NEAR(full.shift_px.x, 4.3, 0.15) << box;
+  EXPECT_NEAR(full.shift_px.y, -1.7, 0.15) << box;
+}
+
 // A textured "face" shifted and scaled by known amounts is matched to a few hundredths of a
 // pixel, and its sigma is of the size of the error.
 TEST(FaceMotion, MatchesKnownShiftAndScale) {
-  cv::Mat tex(480, 640, CV_8UC1);
   cv::RNG rng(9);
-  cv::Mat noise(120, 160, CV_32F);
-  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
-  cv::Mat big;
-  cv::resize(noise, big, tex.size(), 0, 0, cv::INTER_CUBIC);
-  cv::GaussianBlur(big, big, cv::Size(0, 0), 1.5);
-  big.convertTo(tex, CV_8U);
+  const cv::Mat tex = Texture(rng);
   const cv::Rect2d box(250, 170, 120, 130);
   const cv::Point2d c(box.x + box.width / 2 - 0.5, box.y + box.height / 2 - 0.5);
   for (const auto& [tx, ty, s] :
@@ -187,36 +220,17 @@ TEST(FaceMotion, MatchesKnownShiftAndScale) {
 // buffer where only the region around a face is rectified) give bit-identical results.
 TEST(FaceMotion, ReadsOnlyItsFootprint) {
   cv::RNG rng(9);
-  cv::Mat noise(120, 160, CV_32F), big;
-  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
-  cv::resize(noise, big, cv::Size(640, 480), 0, 0, cv::INTER_CUBIC);
-  cv::GaussianBlur(big, big, cv::Size(0, 0), 1.5);
   cv::Mat prev, cur;
-  big.convertTo(prev, CV_8U);
-  const cv::Mat shift = (cv::Mat_<double>(2, 3) << 1, 0, -4.3, 0, 1, 1.7);
-  cv::warpAffine(prev, cur, shift, prev.size(), cv::INTER_CUBIC | cv::WARP_INVERSE_MAP,
-                 cv::BORDER_REPLICATE);
-  const cv::Rect image(0, 0, 640, 480);
+  ShiftedTexturePair(rng, &prev, &cur);
   for (const cv::Rect2d& box : {cv::Rect2d(250, 170, 120, 130), cv::Rect2d(10, 300, 90, 100),
                                 cv::Rect2d(400, 60, 200, 210)}) {
     for (const cv::Point2d guess : {cv::Point2d(0, 0), cv::Point2d(4, -1)}) {
       FaceMotionOptions o;
       const FaceMotion full = MatchFaceBetweenFrames(prev, cur, box, guess, o);
       const FaceMatchFootprint fp = MatchFootprint(box, guess, o);
-      cv::Mat p2(prev.size(), CV_8UC1), c2(prev.size(), CV_8UC1);
-      rng.fill(p2, cv::RNG::UNIFORM, 0, 255);
-      rng.fill(c2, cv::RNG::UNIFORM, 0, 255);
-      prev(fp.prev & image).copyTo(p2(fp.prev & image));
-      cur(fp.cur & image).copyTo(c2(fp.cur & image));
-      const FaceMotion part = MatchFaceBetweenFrames(p2, c2, box, guess, o);
-      ASSERT_EQ(full.status, part.status) << box;
-      if (full.status != FaceMotionStatus::kOk) continue;
-      EXPECT_EQ(full.shift_px, part.shift_px) << box;
-      EXPECT_EQ(full.scale, part.scale) << box;
-      EXPECT_EQ(full.shift_sigma_px, part.shift_sigma_px) << box;
-      // It matched the shift (its precision is MatchesKnownShiftAndScale's).
-      EXPECT_NEAR(full.shift_px.x, 4.3, 0.15) << box;
-      EXPECT_NEAR(full.shift_px.y, -1.7, 0.15) << box;
+      const cv::Mat p2 = OnlyInside(prev, fp.prev, rng);
+      const cv::Mat c2 = OnlyInside(cur, fp.cur, rng);
+      ExpectSameMotion(full, MatchFaceBetweenFrames(p2, c2, box, guess, o), box);
     }
   }
 }
@@ -226,12 +240,7 @@ TEST(FaceMotion, ReadsOnlyItsFootprint) {
 // true motion or reports no match (then the caller searches), never a wrong motion.
 TEST(FaceMotion, RefineFromAGoodGuessAgreesWithTheSearch) {
   cv::RNG rng(9);
-  cv::Mat noise(120, 160, CV_32F), big;
-  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
-  cv::resize(noise, big, cv::Size(640, 480), 0, 0, cv::INTER_CUBIC);
-  cv::GaussianBlur(big, big, cv::Size(0, 0), 1.5);
-  cv::Mat tex;
-  big.convertTo(tex, CV_8U);
+  const cv::Mat tex = Texture(rng);
   const cv::Rect2d box(250, 170, 120, 130);
   const cv::Point2d c(box.x + box.width / 2 - 0.5, box.y + box.height / 2 - 0.5);
   int refused = 0;
@@ -275,16 +284,8 @@ TEST(FaceMotion, RefineFromAGoodGuessAgreesWithTheSearch) {
 // RefineFaceMotion reads only RefineFootprint, which lies inside the search's footprint.
 TEST(FaceMotion, RefineReadsOnlyItsFootprint) {
   cv::RNG rng(9);
-  cv::Mat noise(120, 160, CV_32F), big;
-  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
-  cv::resize(noise, big, cv::Size(640, 480), 0, 0, cv::INTER_CUBIC);
-  cv::GaussianBlur(big, big, cv::Size(0, 0), 1.5);
   cv::Mat prev, cur;
-  big.convertTo(prev, CV_8U);
-  const cv::Mat shift = (cv::Mat_<double>(2, 3) << 1, 0, -4.3, 0, 1, 1.7);
-  cv::warpAffine(prev, cur, shift, prev.size(), cv::INTER_CUBIC | cv::WARP_INVERSE_MAP,
-                 cv::BORDER_REPLICATE);
-  const cv::Rect image(0, 0, 640, 480);
+  ShiftedTexturePair(rng, &prev, &cur);
   for (const cv::Rect2d& box : {cv::Rect2d(250, 170, 120, 130), cv::Rect2d(10, 300, 90, 100),
                                 cv::Rect2d(400, 60, 200, 210)}) {
     for (const cv::Point2d guess : {cv::Point2d(4, -1), cv::Point2d(5, -2.5)}) {
@@ -294,19 +295,9 @@ TEST(FaceMotion, RefineReadsOnlyItsFootprint) {
       const FaceMatchFootprint search = MatchFootprint(box, guess, o);
       EXPECT_EQ(fp.prev & search.prev, fp.prev) << box;
       EXPECT_EQ(fp.cur & search.cur, fp.cur) << box;
-      cv::Mat p2(prev.size(), CV_8UC1), c2(prev.size(), CV_8UC1);
-      rng.fill(p2, cv::RNG::UNIFORM, 0, 255);
-      rng.fill(c2, cv::RNG::UNIFORM, 0, 255);
-      prev(fp.prev & image).copyTo(p2(fp.prev & image));
-      cur(fp.cur & image).copyTo(c2(fp.cur & image));
-      const FaceMotion part = RefineFaceMotion(p2, c2, box, guess, o);
-      ASSERT_EQ(full.status, part.status) << box;
-      if (full.status != FaceMotionStatus::kOk) continue;
-      EXPECT_EQ(full.shift_px, part.shift_px) << box;
-      EXPECT_EQ(full.scale, part.scale) << box;
-      EXPECT_EQ(full.shift_sigma_px, part.shift_sigma_px) << box;
-      EXPECT_NEAR(full.shift_px.x, 4.3, 0.15) << box;
-      EXPECT_NEAR(full.shift_px.y, -1.7, 0.15) << box;
+      const cv::Mat p2 = OnlyInside(prev, fp.prev, rng);
+      const cv::Mat c2 = OnlyInside(cur, fp.cur, rng);
+      ExpectSameMotion(full, RefineFaceMotion(p2, c2, box, guess, o), box);
     }
   }
 }

@@ -23,6 +23,9 @@ enum class ImageRead {
   kUnchanged,  // as stored: 1, 3 (BGR) or 4 (BGRA) channels, 8 or 16 bit (PNG), 8 bit (JPEG)
 };
 
+// Whether `bytes` start as a JPEG does (the SOI marker).
+bool LooksLikeJpeg(std::span<const uint8_t> bytes);
+
 // Decodes a PNG or JPEG image (told apart by their signatures). kCorrupt for anything else,
 // or for data the library rejects or warns about (a truncated file is an error, never a
 // partly grey image).
