@@ -281,9 +281,7 @@ cv::Range FacePipeline::MotionRows(const cv::Rect2d& box, const TrackSync* st,
     cv::Rect r = MatchFootprint(b, cv::Point2d(0, 0), next).cur;
     r.y -= next_margin_px;
     r.height += 2 * next_margin_px;
-    if (measured_now) {
-      r |= MatchFootprint(b, -guess, mo).prev | MatchFootprint(b, cv::Point2d(0, 0), next).cur;
-    }
+    if (measured_now) r |= MatchFootprint(b, -guess, mo).prev;
     reach |= r;
   }
   reach.x -= 64;
