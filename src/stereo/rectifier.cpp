@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "stereodist/base/files.h"
+#include "stereodist/stereo/remap.h"
 
 namespace stereodist {
 
@@ -238,7 +239,7 @@ void Rectifier::RectifyPair(const cv::Mat& raw_left, const cv::Mat& raw_right, c
 
 void Rectifier::Rectify(Side side, const cv::Mat& raw, cv::Mat* rectified) const {
   const int s = static_cast<int>(side);
-  cv::remap(raw, *rectified, map1_[s], map2_[s], cv::INTER_LINEAR, options_.border_mode);
+  RemapBilinear(raw, map1_[s], map2_[s], options_.border_mode, rectified);
 }
 
 void Rectifier::RectifyRoi(Side side, const cv::Mat& raw, const cv::Rect& roi, cv::Mat* out) const {
@@ -253,12 +254,11 @@ void Rectifier::RectifyRoi(Side side, const cv::Mat& raw, const cv::Rect& roi, c
   // The maps hold absolute source coordinates, so remapping a sub-rectangle of the maps
   // rectifies exactly that part of the image.
   if (inside == roi) {  // straight into `out` (remap keeps a destination of the right size)
-    cv::remap(raw, *out, map1_[s](inside), map2_[s](inside), cv::INTER_LINEAR,
-              options_.border_mode);
+    RemapBilinear(raw, map1_[s](inside), map2_[s](inside), options_.border_mode, out);
     return;
   }
   cv::Mat part;
-  cv::remap(raw, part, map1_[s](inside), map2_[s](inside), cv::INTER_LINEAR, options_.border_mode);
+  RemapBilinear(raw, map1_[s](inside), map2_[s](inside), options_.border_mode, &part);
   const int top = inside.y - roi.y, left = inside.x - roi.x;
   cv::copyMakeBorder(part, *out, top, roi.height - inside.height - top, left,
                      roi.width - inside.width - left, cv::BORDER_REPLICATE);
@@ -272,8 +272,7 @@ void Rectifier::RectifyQuarter(Side side, const cv::Mat& raw, cv::Mat* small,
   // as wide).
   const cv::Size half(image_size_.width / 2, image_size_.height / 2);
   cv::resize(raw, *scratch, half, 0, 0, cv::INTER_AREA);
-  cv::remap(*scratch, *small, quarter_map1_[s], quarter_map2_[s], cv::INTER_LINEAR,
-            options_.border_mode);
+  RemapBilinear(*scratch, quarter_map1_[s], quarter_map2_[s], options_.border_mode, small);
 }
 
 namespace {
