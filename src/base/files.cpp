@@ -235,6 +235,18 @@ int64_t ThreadCpuNs() {
   return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
 }
 
+namespace {
+thread_local bool stage_cpu_timing = false;
+}  // namespace
+
+int64_t StageCpuNs() { return stage_cpu_timing ? ThreadCpuNs() : 0; }
+
+bool SetStageCpuTiming(bool on) {
+  const bool old = stage_cpu_timing;
+  stage_cpu_timing = on;
+  return old;
+}
+
 std::string UtcNowIso8601() {
   std::time_t t = std::time(nullptr);
   std::tm tm{};

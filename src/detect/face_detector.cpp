@@ -499,12 +499,12 @@ DetectionResult FaceDetector::Detect(DetectionImage& image,
                                      const std::vector<cv::Rect2d>& predicted,
                                      const std::vector<char>* search_near) {
   DetectionResult result;
-  const int64_t c0 = ThreadCpuNs();
+  const int64_t c0 = StageCpuNs();
   for (size_t i = 0; i < predicted.size(); ++i) {
     const bool near = search_near == nullptr || i >= search_near->size() || (*search_near)[i];
     result.tracked.push_back(near ? TrackNear(image, predicted[i]) : std::nullopt);
   }
-  const int64_t c1 = ThreadCpuNs();
+  const int64_t c1 = StageCpuNs();
   result.track_cpu_ns = c1 - c0;
   const bool idle = predicted.empty();
   // The frame at 1/4 scale: what the motion search compares with the last frame, and the
@@ -536,7 +536,7 @@ DetectionResult FaceDetector::Detect(DetectionImage& image,
     next = (next + 1) % static_cast<int>(slices.size());
   }
   searched_ = true;
-  const int64_t c2 = ThreadCpuNs();
+  const int64_t c2 = StageCpuNs();
   result.search_cpu_ns = c2 - c1;
   if (options_.motion_search) {
     // Also while nothing is tracked: the idle full search is spread over frames too, and a
@@ -554,7 +554,7 @@ DetectionResult FaceDetector::Detect(DetectionImage& image,
     found = MergeOverlapping(found);
   }
   if (quarter) std::swap(small_, previous_small_);  // buffers reused
-  result.motion_cpu_ns = ThreadCpuNs() - c2;
+  result.motion_cpu_ns = StageCpuNs() - c2;
   for (const cv::Rect2d& f : found) {
     bool known = false;
     for (size_t i = 0; i < predicted.size(); ++i) {

@@ -136,9 +136,9 @@ class LeftDetectionImage final : public DetectionImage {
     return view_->image();
   }
   void Quarter(cv::Mat* small) override {
-    const int64_t c0 = ThreadCpuNs();
+    const int64_t c0 = StageCpuNs();
     rectifier_->RectifyQuarter(Side::kLeft, *view_->raw(), small, scratch_);
-    quarter_cpu_ns_ += ThreadCpuNs() - c0;
+    quarter_cpu_ns_ += StageCpuNs() - c0;
   }
   int64_t quarter_cpu_ns() const { return quarter_cpu_ns_; }
 
@@ -522,9 +522,9 @@ Status FacePipeline::EnsureRightRows(RightFrame* frame, const EncodedImage* imag
   }
   // One pass for all of them: a JPEG's entropy data is read from the top every pass.
   ++*pass_count;
-  const int64_t c0 = ThreadCpuNs();
+  const int64_t c0 = StageCpuNs();
   const Status s = DecodeDeferredRows(*image, rows_missing_, &frame->raw);
-  right_decode_cpu_ns_ += ThreadCpuNs() - c0;
+  right_decode_cpu_ns_ += StageCpuNs() - c0;
   if (!s) {
     frame->failed = true;
     return s;
@@ -613,6 +613,10 @@ std::vector<std::optional<cv::Rect2d>> FacePipeline::FollowFaces() {
 Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   const int64_t t0 = MonotonicNowNs();
   const int64_t c0 = ThreadCpuNs();
+  struct StageTiming {  // the thread's setting as it was, on every return
+    bool old;
+    ~StageTiming() { SetStageCpuTiming(old); }
+  } stage_timing{SetStageCpuTiming(stage_cpu_times_)};
   const cv::Size size = rectifier_->image_size();
   for (const Frame* f : {&pair.left, &pair.right}) {
     if (!f->has_image() || (f->deferred.empty() && f->gray.type() != CV_8UC1)) {
@@ -631,7 +635,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   // and the motion search), so decoded in full; the right one only in the rows that are read
   // (below, once the boxes are known). A left frame that came decoded is copied: the next
   // pair's following reads it too.
-  const int64_t cd0 = ThreadCpuNs();
+  const int64_t cd0 = StageCpuNs();
   LeftView& left = left_views_[cur_left_];
   if (!pair.left.deferred.empty()) {
     if (Status s = DecodeDeferredInFull(pair.left.deferred, &left.raw); !s) {
@@ -641,7 +645,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     pair.left.gray.copyTo(left.raw);  // the buffer is reused
   }
   const bool right_deferred = !pair.right.deferred.empty();
-  int64_t decode_cpu_ns = ThreadCpuNs() - cd0;
+  int64_t decode_cpu_ns = StageCpuNs() - cd0;
   right_decode_cpu_ns_ = 0;
   FrameResult out;
   out.frame = pair.pair_id;
@@ -723,13 +727,13 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   const int64_t prev_rect_cpu0 = have_prev_left_ ? prev_left.rectify_cpu_ns() : 0;
   const int64_t prev_rect_px0 = have_prev_left_ ? prev_left.pixels_rectified() : 0;
   const int64_t t1 = MonotonicNowNs();
-  const int64_t c1 = ThreadCpuNs();
+  const int64_t c1 = StageCpuNs();
 
   const std::vector<cv::Rect2d> predicted = tracker_->Predict();
   // Faces seen in the last frame are followed by matching; Haar looks only where that failed
   // or a face is due for re-anchoring.
   const std::vector<std::optional<cv::Rect2d>> followed = FollowFaces();
-  const int64_t c1f = ThreadCpuNs();
+  const int64_t c1f = StageCpuNs();
   std::vector<char>& search_near = search_near_;  // reused: no allocation per pair
   search_near.assign(predicted.size(), 1);
   for (size_t i = 0; i < followed.size() && i < search_near.size(); ++i) {
@@ -741,7 +745,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     if (followed[i]) det.tracked[i] = followed[i];
   }
   const int64_t t2 = MonotonicNowNs();
-  const int64_t c2 = ThreadCpuNs();
+  const int64_t c2 = StageCpuNs();
 
   if (right_deferred) *tracker_before_ = *tracker_;  // capacity reused: no allocation
   const std::vector<size_t> to_measure = tracker_->Update(det.tracked, det.found);
@@ -772,11 +776,11 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   // The right frame's rows that the faces read, decoded in one pass: the disparity's, and with
   // sync on the alignment's and the motion's (planned generously: its box depends on the
   // disparity). A stage that finds rows missing all the same decodes them then.
-  const int64_t cp = ThreadCpuNs();
+  const int64_t cp = StageCpuNs();
   rows_want_.clear();
   PlanRightRows(to_measure, tau, interval_frames, right_deferred ? &rows_want_ : nullptr);
   // The plan is mostly the alignment's with sync on, the decode's without.
-  const int64_t plan_cpu_ns = ThreadCpuNs() - cp;
+  const int64_t plan_cpu_ns = StageCpuNs() - cp;
   if (right_deferred) {
     if (Status s = EnsureRightRows(&right, right_image, &rows_want_, &right_decode_counts_.planned);
         !s) {
@@ -802,14 +806,14 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     const size_t idx = to_measure[k];
     Track& track = tracker_->tracks()[idx];
     const FaceRows& rows = face_rows_[k];
-    const int64_t ta = MonotonicNowNs(), ca = ThreadCpuNs();
+    const int64_t ta = MonotonicNowNs(), ca = StageCpuNs();
     // Sync: the disparity model is horizontal, so a face that moves vertically between the two
     // exposures leaves a residual (counted as noise: a sigma several times too large at 16 ms);
     // the right frame is first brought to the face's height at the left instant (planned in
     // PlanRightRows). The rows read were decoded there; checked here all the same.
     const double align_dx_px = rows.align_dx_px;
     std::optional<RectifiedPair> aligned;
-    const int64_t align_c0 = ThreadCpuNs();
+    const int64_t align_c0 = StageCpuNs();
     if (rows.align) {
       const AlignPlan& a = *rows.align;
       rows_want_.assign({cv::Range(a.read.y, a.read.br().y),
@@ -830,12 +834,12 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
         return right_failed(s);
       }
     }
-    const int64_t align_cpu_ns = ThreadCpuNs() - align_c0;  // sync's, not the disparity's
+    const int64_t align_cpu_ns = StageCpuNs() - align_c0;  // sync's, not the disparity's
     FaceDisparity fd = MeasureFaceDisparity(aligned ? *aligned : view, track.box, min_disparity_px_,
                                             max_disparity_px_, options_.disparity, &disparity_ws_);
     fd.disparity_px += align_dx_px;  // the shift moved the right view sideways by this too
     disparity_ns += MonotonicNowNs() - ta;
-    disparity_cpu_ns += ThreadCpuNs() - ca - align_cpu_ns;
+    disparity_cpu_ns += StageCpuNs() - ca - align_cpu_ns;
     sync_cpu_ns += align_cpu_ns;
     if (fd.status != DisparityStatus::kOk) continue;
     const double z = g.DepthFromDisparity(fd.disparity_px);
@@ -861,7 +865,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
       out.faces.push_back(m);
       continue;
     }
-    const int64_t cs = ThreadCpuNs();
+    const int64_t cs = StageCpuNs();
     if (right_deferred) {  // restored if a later read of the right frame fails
       const auto before = track_sync_.find(track.id);
       sync_before_.emplace_back(track.id, before != track_sync_.end()
@@ -912,7 +916,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
            st.prev.has_value()});
     }
     out.faces.push_back(m);
-    sync_cpu_ns += ThreadCpuNs() - cs;
+    sync_cpu_ns += StageCpuNs() - cs;
   }
   // Nothing below can fail: the pair is accepted.
   have_first_ = true;
@@ -923,7 +927,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   }
   tracker_->Prune();
   if (sync) {
-    const int64_t cs = ThreadCpuNs();
+    const int64_t cs = StageCpuNs();
     // The pair that waited for this right frame is complete now; then this pair's faces.
     if (pending_) {
       Pending p = std::move(*pending_);
@@ -950,7 +954,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
                                      [&](const Track& t) { return t.id == it->first; });
       it = alive ? std::next(it) : track_sync_.erase(it);
     }
-    sync_cpu_ns += ThreadCpuNs() - cs;
+    sync_cpu_ns += StageCpuNs() - cs;
   }
   prev_left_ns_ = pair.timestamp_ns;
   ++pair_index_;

@@ -455,9 +455,9 @@ void PartialRectification::Reset(const Rectifier* rectifier, Side side, const cv
 
 void PartialRectification::EnsureAll() {
   if (whole_) return;
-  const int64_t c0 = ThreadCpuNs();
+  const int64_t c0 = StageCpuNs();
   rectifier_->Rectify(side_, *raw_, &buffer_);
-  cpu_ns_ += ThreadCpuNs() - c0;
+  cpu_ns_ += StageCpuNs() - c0;
   const cv::Size size = rectifier_->image_size();
   pixels_ = static_cast<int64_t>(size.area());
   rects_.assign(1, cv::Rect(0, 0, size.width, size.height));
@@ -475,7 +475,7 @@ void PartialRectification::Ensure(const cv::Rect& roi) {
     todo_.swap(rest_);
     if (todo_.empty()) return;
   }
-  const int64_t c0 = ThreadCpuNs();
+  const int64_t c0 = StageCpuNs();
   for (const cv::Rect& t : todo_) {
     if (t.area() <= 0) continue;
     cv::Mat dst = buffer_(t);  // written in place (same size and type: no reallocation)
@@ -483,7 +483,7 @@ void PartialRectification::Ensure(const cv::Rect& roi) {
     rects_.push_back(t);
     pixels_ += t.area();
   }
-  cpu_ns_ += ThreadCpuNs() - c0;
+  cpu_ns_ += StageCpuNs() - c0;
 }
 
 void PartialRectification::Region(const cv::Rect& roi, cv::Mat* out) {

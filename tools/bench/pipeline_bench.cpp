@@ -175,6 +175,8 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "%s\n", pipeline.error().message.c_str());
       return 2;
     }
+    // Each stage's CPU time (its clock is a system call: about 30 a pair, counted in `cpu`).
+    (*pipeline)->set_stage_cpu_times(true);
     for (const auto& p : pairs) {
       const double c0 = ThreadCpuMs();
       auto r = (*pipeline)->Process(p);

@@ -44,6 +44,13 @@ int64_t MonotonicNowNs();
 // not counting the time it waited for a core.
 int64_t ThreadCpuNs();
 
+// ThreadCpuNs() while the calling thread has stage timing on (SetStageCpuTiming), else 0
+// without a system call. For breakdowns by stage: CLOCK_THREAD_CPUTIME_ID is a real system
+// call (about 2 us on a VM, no vDSO), and a pair's breakdown takes about 30.
+int64_t StageCpuNs();
+// Turns the calling thread's StageCpuNs() on or off (off at start); returns the old setting.
+bool SetStageCpuTiming(bool on);
+
 // Current UTC time as ISO 8601, e.g. "2026-12-12T10:48:44Z".
 std::string UtcNowIso8601();
 

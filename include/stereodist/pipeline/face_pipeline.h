@@ -147,6 +147,10 @@ class FacePipeline {
   // the web view). The whole frame is then rectified at once; otherwise only the regions that
   // following, detection and the disparity read (the output is the same either way).
   void set_keep_rectified(bool keep) { keep_rectified_ = keep; }
+  // Measures each stage's CPU time (StageTimes' *_cpu_ns but total_cpu_ns, which is always
+  // measured). Off by default: the thread CPU clock is a system call, about 30 a pair for the
+  // breakdown (0.05 ms on a VM); the benchmarks turn it on.
+  void set_stage_cpu_times(bool on) { stage_cpu_times_ = on; }
   // Tests: the left view's pixels that were not rectified are overwritten with a pattern every
   // pair, so that a read of a region that was not rectified changes the result.
   void set_scramble_unrectified_left(bool scramble);
@@ -300,6 +304,7 @@ class FacePipeline {
   bool have_first_ = false;
   int64_t first_timestamp_ns_ = 0;
   bool keep_rectified_ = false;
+  bool stage_cpu_times_ = false;
   // This pair's right frame (right_frames_[cur_right_], decoded into its reused buffer only in
   // the rows read) and, with sync on, the previous pair's (the other one; the two are swapped
   // every sync pair, no copy). The state a failing right frame restores: the tracker and the
