@@ -21,6 +21,7 @@
 #include "stereodist/base/event.h"
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
+#include "stereodist/base/thread_name.h"
 #include "stereodist/capture/device_list.h"
 #include "stereodist/capture/frame_decoder.h"
 #include "stereodist/capture/pairer.h"
@@ -274,6 +275,7 @@ class LiveSource final : public FrameSource {
   // (cv::Exception, std::bad_alloc) stops the source; Next() then returns it as the run's
   // error, naming the camera and the frame.
   void CaptureLoop(int side) {
+    SetThreadName(side == 0 ? "sd-cap-left" : "sd-cap-right");
     try {
       CaptureLoopBody(side);
       return;

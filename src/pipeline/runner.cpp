@@ -16,6 +16,7 @@
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
 #include "stereodist/base/quantiles.h"
+#include "stereodist/base/thread_name.h"
 
 namespace stereodist {
 
@@ -73,6 +74,7 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
   const auto timeout = std::chrono::milliseconds(options.poll_timeout_ms);
 
   std::thread reader([&] {
+    SetThreadName("sd-reader");
     // No exception leaves this thread (it would call std::terminate): it becomes the run's
     // error, and the pipeline thread ends with the pairs already queued.
     uint64_t last_pair = 0;
@@ -109,6 +111,7 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
   double cpu_ms_sum = 0.0;
   StageTimes sums;
   std::thread worker([&] {
+    SetThreadName("sd-pipeline");
     // As the reader: an exception here (OpenCV, bad_alloc, the sink) is the run's error, named
     // with the pair it happened on; the summary is still printed.
     uint64_t current_pair = 0;

@@ -14,6 +14,7 @@
 #include <cstring>
 
 #include "stereodist/base/logging.h"
+#include "stereodist/base/thread_name.h"
 
 namespace stereodist::service {
 namespace {
@@ -177,6 +178,7 @@ void HttpServer::Start() {
   if (started_ || stopping_) return;
   started_ = true;
   thread_ = std::thread([this] {
+    SetThreadName("sd-http");
     if (!server_->listen_after_bind() && !stopping_) {
       spdlog::error("{} {}: HTTP server stopped unexpectedly", options_.flag, options_.listen);
     }

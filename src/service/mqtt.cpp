@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "stereodist/base/logging.h"
+#include "stereodist/base/thread_name.h"
 
 namespace stereodist::service {
 namespace {
@@ -203,7 +204,10 @@ void MqttPublisher::Start() {
   // libmosquitto's loop retries only after a first connect attempt got a socket; after an
   // immediate failure (ECONNREFUSED on loopback) the loop thread reconnects on its own too
   // (mosquitto_loop_forever), with the backoff set in Create().
-  drain_ = std::thread([this] { Drain(); });
+  drain_ = std::thread([this] {
+    SetThreadName("sd-mqtt");
+    Drain();
+  });
 }
 
 void MqttPublisher::Stop() {

@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "stereodist/base/logging.h"
+#include "stereodist/base/thread_name.h"
 #include "stereodist/capture/live_source.h"
 
 namespace stereodist::service {
@@ -97,7 +98,10 @@ void Service::Start(const FrameSource* source, int stop_fd) {
     http_->Start();
     spdlog::info("metrics: serving {}/metrics", http_->BaseUrl());
   }
-  status_ = std::thread([this] { StatusLoop(); });
+  status_ = std::thread([this] {
+    SetThreadName("sd-status");
+    StatusLoop();
+  });
 }
 
 void Service::Ready() {
