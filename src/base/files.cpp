@@ -176,6 +176,35 @@ Result<std::vector<uint8_t>> ReadFileBytes(const fs::path& path) {
   return out;
 }
 
+Status ReadFileInto(int dir_fd, const char* path, std::vector<uint8_t>* out) {
+  UniqueFd fd(::openat(dir_fd, path, O_RDONLY | O_CLOEXEC));
+  if (!fd.valid()) {
+    if (errno == ENOENT || errno == ENOTDIR) {
+      return MakeError(ErrorCode::kNotFound, std::string(path) + ": no such file");
+    }
+    return MakeError(ErrorCode::kIo, std::string(path) + ": cannot open for reading");
+  }
+  // Growing a vector zero-fills the new part: a reused buffer keeps its size up to its
+  // capacity, so only what it gained since its last file is filled.
+  constexpr size_t kMinBytes = 64 * 1024;
+  out->resize(std::max({out->size(), out->capacity(), kMinBytes}));
+  size_t done = 0;
+  for (;;) {
+    const ssize_t n = ::read(fd.get(), out->data() + done, out->size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0 && errno == EISDIR) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       std::string(path) + ": is a directory, not a file");
+    }
+    if (n < 0) return MakeError(ErrorCode::kIo, std::string(path) + ": read failed");
+    done += static_cast<size_t>(n);
+    if (done < out->size()) break;  // a short read (or 0): the end of the file
+    out->resize(out->size() * 2);
+  }
+  out->resize(done);
+  return OkStatus();
+}
+
 bool NaturalLess(std::string_view a, std::string_view b) {
   size_t i = 0, j = 0;
   while (i < a.size() && j < b.size()) {

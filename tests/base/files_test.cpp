@@ -1,10 +1,12 @@
 #include "stereodist/base/files.h"
 
+#include <fcntl.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <fstream>
 
+#include "stereodist/base/unique_fd.h"
 #include "test_util.h"
 
 namespace stereodist {
@@ -53,6 +55,43 @@ TEST(ReadFile, NamesTheMissingFile) {
   ASSERT_FALSE(r);
   EXPECT_EQ(r.error().code, ErrorCode::kNotFound);
   EXPECT_NE(r.error().message.find("/nonexistent/stereodist.yaml"), std::string::npos);
+}
+
+// Issue 13: a replay reads each frame file into a buffer of an earlier frame's, in one read(2)
+// when it fits. Every byte, whatever the buffer held or its size: grown for a larger file (in
+// several reads), shrunk to a smaller one, an empty file; relative to a folder's descriptor;
+// missing files and folders refused by name.
+TEST(ReadFileInto, ReadsEveryByteIntoAReusedBuffer) {
+  const fs::path d = TempDir("read_file_into");
+  std::string big(300000, '\0'), small(1000, 'x');
+  for (size_t i = 0; i < big.size(); ++i) big[i] = static_cast<char>((i * 7919) % 251);
+  std::ofstream(d / "big.jpg", std::ios::binary) << big;
+  std::ofstream(d / "small.jpg", std::ios::binary) << small;
+  std::ofstream(d / "empty.jpg").close();
+  std::vector<uint8_t> buf;
+  ASSERT_TRUE(ReadFileInto(AT_FDCWD, (d / "small.jpg").c_str(), &buf));
+  EXPECT_EQ(buf, std::vector<uint8_t>(small.begin(), small.end()));
+  ASSERT_TRUE(ReadFileInto(AT_FDCWD, (d / "big.jpg").c_str(), &buf));
+  EXPECT_EQ(buf, std::vector<uint8_t>(big.begin(), big.end()));
+  const uint8_t* memory = buf.data();
+  ASSERT_TRUE(ReadFileInto(AT_FDCWD, (d / "small.jpg").c_str(), &buf));
+  EXPECT_EQ(buf, std::vector<uint8_t>(small.begin(), small.end()));
+  EXPECT_EQ(buf.data(), memory) << "the buffer is reused, not reallocated";
+  ASSERT_TRUE(ReadFileInto(AT_FDCWD, (d / "empty.jpg").c_str(), &buf));
+  EXPECT_TRUE(buf.empty());
+
+  UniqueFd folder(::open(d.c_str(), O_PATH | O_DIRECTORY | O_CLOEXEC));
+  ASSERT_TRUE(folder.valid());
+  ASSERT_TRUE(ReadFileInto(folder.get(), "big.jpg", &buf));
+  EXPECT_EQ(buf, std::vector<uint8_t>(big.begin(), big.end()));
+  Status missing = ReadFileInto(folder.get(), "gone.jpg", &buf);
+  ASSERT_FALSE(missing);
+  EXPECT_EQ(missing.error().code, ErrorCode::kNotFound);
+  EXPECT_NE(missing.error().message.find("gone.jpg"), std::string::npos);
+  Status dir = ReadFileInto(AT_FDCWD, d.c_str(), &buf);
+  ASSERT_FALSE(dir);
+  EXPECT_EQ(dir.error().code, ErrorCode::kInvalidArgument);
+  EXPECT_NE(dir.error().message.find("is a directory"), std::string::npos);
 }
 
 // Issue 10 item 1: an output is never the input, inside it, or around it, however spelt.

@@ -30,6 +30,15 @@ bool IsSameOrInside(const std::filesystem::path& path, const std::filesystem::pa
 Result<std::string> ReadFile(const std::filesystem::path& path);
 Result<std::vector<uint8_t>> ReadFileBytes(const std::filesystem::path& path);
 
+// Reads the whole of the file `path` into *out (resized to the file's length), reusing its
+// memory: a file that fits in out's capacity (64 kB at least, which it is grown to first)
+// costs openat(2), one read(2) and close(2), and no allocation. A relative `path` is opened in
+// the folder `dir_fd` (AT_FDCWD: the working directory). For files on a disk (a recording's
+// frames): a read(2) of one that returns less than it was asked for has reached its end, and
+// is taken as it (no fstat(2) for the size, no read(2) to see EOF). Not for pipes, devices or
+// procfs, whose reads may return less at any time (ReadFileBytes reads those).
+Status ReadFileInto(int dir_fd, const char* path, std::vector<uint8_t>* out);
+
 // "frame2" < "frame10": digit runs compare by value.
 bool NaturalLess(std::string_view a, std::string_view b);
 
