@@ -1,13 +1,17 @@
 #include "stereodist/capture/replay_source.h"
 
+#include <fcntl.h>
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <mutex>
+#include <string_view>
 
 #include "stereodist/base/event.h"
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
+#include "stereodist/base/unique_fd.h"
 #include "stereodist/capture/frame_decoder.h"
 #include "stereodist/capture/image_codec.h"
 
@@ -32,26 +36,47 @@ namespace {
 // One pair to replay: two files and their recorded metadata.
 struct ReplayItem {
   uint64_t pair_id = 0;
-  std::array<fs::path, 2> files;
+  std::array<std::string, 2> files;  // relative to the source's folder (ReplayFolder)
   std::array<uint64_t, 2> sequence{};
   std::array<int64_t, 2> timestamp_ns{};
 };
 
-std::string ExtOf(const fs::path& p) {
-  std::string e = p.extension().string();
-  if (!e.empty() && e[0] == '.') e.erase(0, 1);
+// Where a replay's files are: a session's folder, opened once so that each frame's open(2)
+// looks up one name, not the whole path again; or, for image files named on their own, the
+// working directory (AT_FDCWD, the names as given).
+struct ReplayFolder {
+  fs::path path;  // empty: the working directory
+  UniqueFd fd;    // of `path` (invalid: AT_FDCWD)
+
+  int Fd() const { return fd.valid() ? fd.get() : AT_FDCWD; }
+  // `file` named as in messages (the folder and the name).
+  std::string Name(const std::string& file) const {
+    return path.empty() ? file : (path / file).string();
+  }
+};
+
+// The lower-case extension of a file name without its dot, "jpeg" as "jpg" (as
+// std::filesystem::path::extension(): none for ".name").
+std::string ExtOf(std::string_view name) {
+  const size_t slash = name.rfind('/');
+  if (slash != std::string_view::npos) name.remove_prefix(slash + 1);
+  const size_t dot = name.rfind('.');
+  if (dot == std::string_view::npos || dot == 0 || name == "..") return std::string();
+  std::string e(name.substr(dot + 1));
   for (char& c : e) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   if (e == "jpeg") e = "jpg";
   return e;
 }
 
-// Replays a list of file pairs. Thread-bound to its consumer except Stop() and Stats().
+// Replays a list of file pairs. Thread-bound to its consumer except Stop(), Stats(),
+// AddDecodeFailure() and Recycle().
 class ReplaySource final : public FrameSource {
  public:
-  ReplaySource(std::vector<ReplayItem> items, std::array<CameraInfo, 2> cameras,
-               std::string timestamp_source, std::string description, ReplayOptions options,
-               std::optional<Session> session)
-      : items_(std::move(items)),
+  ReplaySource(ReplayFolder folder, std::vector<ReplayItem> items,
+               std::array<CameraInfo, 2> cameras, std::string timestamp_source,
+               std::string description, ReplayOptions options, std::optional<Session> session)
+      : folder_(std::move(folder)),
+        items_(std::move(items)),
         cameras_(std::move(cameras)),
         timestamp_source_(std::move(timestamp_source)),
         description_(std::move(description)),
@@ -92,13 +117,13 @@ class ReplaySource final : public FrameSource {
         f.sequence = item.sequence[i] + static_cast<uint64_t>(loops_) * items_.size();
         f.timestamp_ns = item.timestamp_ns[i] + offset;
         f.pixel_format = cameras_[i].pixel_format;
-        auto bytes = ReadFileBytes(item.files[i]);
-        if (!bytes || bytes->empty()) {
-          spdlog::warn("{}: cannot read frame; skipped", item.files[i].string());
+        f.stored = TakeBuffer();
+        if (Status read = ReadFileInto(folder_.Fd(), item.files[i].c_str(), &f.stored);
+            !read || f.stored.empty()) {
+          spdlog::warn("{}: cannot read frame; skipped", folder_.Name(item.files[i]));
           ok = false;
           break;
         }
-        f.stored = std::move(*bytes);
         f.stored_ext = ExtOf(item.files[i]);
         DecodeOptions d;
         d.want_color = options_.want_color;
@@ -111,15 +136,15 @@ class ReplaySource final : public FrameSource {
         const Status decoded = defer ? DeferStoredInPlace(&f, d) : DecodeStoredInPlace(&f, d);
         if (Status s = decoded; !s) {
           wrong_size = IsWrongSize(s.error());
-          spdlog::warn("{}: {}; skipped", item.files[i].string(), s.error().message);
+          spdlog::warn("{}: {}; skipped", folder_.Name(item.files[i]), s.error().message);
           ok = false;
           break;
         }
         if (first_size_[i].empty()) first_size_[i] = f.size();
       }
       if (ok && pair.left.size() != pair.right.size()) {
-        spdlog::warn("{}: is {}x{} but {} is {}x{}; pair skipped", item.files[1].string(),
-                     pair.right.size().width, pair.right.size().height, item.files[0].string(),
+        spdlog::warn("{}: is {}x{} but {} is {}x{}; pair skipped", folder_.Name(item.files[1]),
+                     pair.right.size().width, pair.right.size().height, folder_.Name(item.files[0]),
                      pair.left.size().width, pair.left.size().height);
         ok = false;
         wrong_size = true;
@@ -177,6 +202,16 @@ class ReplaySource final : public FrameSource {
     ++stats_.decode_failures;
     return true;
   }
+  void Recycle(StereoFrame pair) override {
+    std::lock_guard lock(spare_mutex_);
+    for (Frame* f : {&pair.left, &pair.right}) {
+      for (std::vector<uint8_t>* bytes : {&f->deferred.bytes, &f->stored}) {
+        if (bytes->capacity() > 0 && spare_.size() < kMaxSpare) {
+          spare_.push_back(std::move(*bytes));
+        }
+      }
+    }
+  }
   std::array<CameraInfo, 2> Cameras() const override { return cameras_; }
   std::string TimestampSource() const override { return timestamp_source_; }
   SourceStats Stats() const override {
@@ -188,6 +223,20 @@ class ReplaySource final : public FrameSource {
   const Session* session() const { return session_ ? &*session_ : nullptr; }
 
  private:
+  // Byte buffers kept for reuse: the files of the pairs in flight (a queue of a few pairs, the
+  // one being processed, the one being read), two each.
+  static constexpr size_t kMaxSpare = 8;
+
+  // A recycled byte buffer (its size kept, see ReadFileInto), or an empty one.
+  std::vector<uint8_t> TakeBuffer() {
+    std::lock_guard lock(spare_mutex_);
+    if (spare_.empty()) return {};
+    std::vector<uint8_t> bytes = std::move(spare_.back());
+    spare_.pop_back();
+    return bytes;
+  }
+
+  ReplayFolder folder_;
   std::vector<ReplayItem> items_;
   std::array<CameraInfo, 2> cameras_;
   std::string timestamp_source_;
@@ -207,6 +256,8 @@ class ReplaySource final : public FrameSource {
   std::array<cv::Size, 2> first_size_;  // of each side's first decoded frame
   mutable std::mutex stats_mutex_;
   SourceStats stats_;
+  std::mutex spare_mutex_;                   // guards spare_
+  std::vector<std::vector<uint8_t>> spare_;  // from Recycle(), for TakeBuffer()
 };
 
 Status CheckOptions(const ReplayOptions& options) {
@@ -228,7 +279,7 @@ Result<std::array<CameraInfo, 2>> ProbeImages(const fs::path& left, const fs::pa
     const cv::Mat& img = *read;
     cams[i].name = "image files";
     cams[i].device = *devs[i];
-    cams[i].pixel_format = ExtOf(*paths[i]) == "jpg" ? "MJPG" : "GREY";
+    cams[i].pixel_format = ExtOf(paths[i]->string()) == "jpg" ? "MJPG" : "GREY";
     cams[i].width = img.cols;
     cams[i].height = img.rows;
     cams[i].fps = fps;
@@ -249,7 +300,7 @@ std::vector<ReplayItem> ItemsFromPairs(const std::vector<fs::path>& left,
   for (size_t i = 0; i < n; ++i) {
     ReplayItem it;
     it.pair_id = i;
-    it.files = {left[i], right[i]};
+    it.files = {left[i].string(), right[i].string()};
     it.sequence = {i, i};
     const int64_t t = static_cast<int64_t>(std::llround(static_cast<double>(i) * 1e9 / fps));
     it.timestamp_ns = {t, t};
@@ -270,13 +321,17 @@ Result<std::unique_ptr<FrameSource>> OpenSessionReplay(const fs::path& dir,
     return MakeError(ErrorCode::kInvalidArgument,
                      dir.string() + ": session has no complete frames");
   }
+  // O_PATH: a folder whose files can be read can be opened so, whatever its own permissions.
+  ReplayFolder folder;
+  folder.fd.Reset(::open(dir.c_str(), O_PATH | O_DIRECTORY | O_CLOEXEC));
+  if (folder.fd.valid()) folder.path = dir;  // else the files are named with their folder
   std::vector<ReplayItem> items;
   items.reserve(session->entries.size());
   for (const IndexEntry& e : session->entries) {
     ReplayItem it;
     it.pair_id = e.pair_id;
     for (int i = 0; i < 2; ++i) {
-      it.files[i] = dir / e.cams[i].file;
+      it.files[i] = folder.fd.valid() ? e.cams[i].file : (dir / e.cams[i].file).string();
       it.sequence[i] = e.cams[i].sequence;
       it.timestamp_ns[i] = e.cams[i].timestamp_ns;
     }
@@ -284,8 +339,9 @@ Result<std::unique_ptr<FrameSource>> OpenSessionReplay(const fs::path& dir,
   }
   std::array<CameraInfo, 2> cams = session->manifest.cameras;
   std::string ts_source = session->manifest.timestamp_source;
-  std::unique_ptr<FrameSource> src = std::make_unique<ReplaySource>(
-      std::move(items), cams, ts_source, "replay of " + dir.string(), options, std::move(*session));
+  std::unique_ptr<FrameSource> src =
+      std::make_unique<ReplaySource>(std::move(folder), std::move(items), cams, ts_source,
+                                     "replay of " + dir.string(), options, std::move(*session));
   return src;
 }
 
@@ -306,7 +362,7 @@ Result<std::unique_ptr<FrameSource>> OpenImageSequenceReplay(const std::string& 
   auto cams = ProbeImages(l[0], r[0], left_glob, right_glob, options.fps);
   if (!cams) return cams.error();
   std::unique_ptr<FrameSource> src = std::make_unique<ReplaySource>(
-      ItemsFromPairs(l, r, options.fps), *cams, "synthetic",
+      ReplayFolder(), ItemsFromPairs(l, r, options.fps), *cams, "synthetic",
       "images " + left_glob + " + " + right_glob, options, std::nullopt);
   return src;
 }
@@ -355,9 +411,9 @@ Result<std::unique_ptr<FrameSource>> OpenImageListReplay(const fs::path& list,
   }
   auto cams = ProbeImages(l[0], r[0], list.string(), list.string(), options.fps);
   if (!cams) return cams.error();
-  std::unique_ptr<FrameSource> src =
-      std::make_unique<ReplaySource>(ItemsFromPairs(l, r, options.fps), *cams, "synthetic",
-                                     "image list " + list.string(), options, std::nullopt);
+  std::unique_ptr<FrameSource> src = std::make_unique<ReplaySource>(
+      ReplayFolder(), ItemsFromPairs(l, r, options.fps), *cams, "synthetic",
+      "image list " + list.string(), options, std::nullopt);
   return src;
 }
 

@@ -176,6 +176,8 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
           // as if captured now) to the line handed to the sink.
           latency_ms.Add(static_cast<double>(MonotonicNowNs() - pair->captured_ns) * 1e-6);
         }
+        // Nothing of the pair is held past Push(): its byte buffers can serve the next pairs.
+        source->Recycle(std::move(*pair));
         if (options.max_frames > 0 && static_cast<int64_t>(summary.frames) >= options.max_frames) {
           break;
         }

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
+#include <set>
 #include <thread>
 #include <type_traits>
 
@@ -322,6 +323,71 @@ TEST(ReplaySource, DeferredLeftFramesCarryTheFileBytes) {
     ASSERT_TRUE(DecodeDeferredInPlace(&left));
     EXPECT_EQ(cv::norm(left.gray, a[i].left.gray, cv::NORM_INF), 0.0);
   }
+}
+
+// Issue 13: a pair given back with Recycle() lends its byte buffers to the next pairs read
+// (no allocation per frame): each still holds exactly its own file's bytes, whether the file
+// is larger or smaller than the one the buffer held.
+TEST(ReplaySource, RecycledBuffersHoldTheNextFilesBytes) {
+  fs::path dir = TempDir("replay_recycled");
+  for (int i = 1; i <= 4; ++i) {
+    fs::copy_file(kCalibData / cv::format("left0%d.jpg", i), dir / cv::format("left%d.jpg", i));
+    fs::copy_file(kCalibData / cv::format("right0%d.jpg", i), dir / cv::format("right%d.jpg", i));
+  }
+  auto src =
+      OpenImageSequenceReplay((dir / "left*.jpg").string(), (dir / "right*.jpg").string(), {});
+  ASSERT_TRUE(src);
+  ASSERT_TRUE((*src)->DeferLeftDecoding() && (*src)->DeferRightDecoding());
+  ASSERT_TRUE((*src)->Start());
+  std::set<const uint8_t*> recycled;
+  for (int i = 1; i <= 4; ++i) {
+    auto pair = (*src)->Next(1000);
+    ASSERT_TRUE(pair) << pair.error().message;
+    EXPECT_EQ(pair->left.deferred.bytes, *ReadFileBytes(dir / cv::format("left%d.jpg", i)));
+    EXPECT_EQ(pair->right.deferred.bytes, *ReadFileBytes(dir / cv::format("right%d.jpg", i)));
+    if (i > 1) {
+      EXPECT_TRUE(recycled.count(pair->left.deferred.bytes.data()) &&
+                  recycled.count(pair->right.deferred.bytes.data()))
+          << "pair " << i << " was read into the buffers of pair " << i - 1;
+    }
+    recycled = {pair->left.deferred.bytes.data(), pair->right.deferred.bytes.data()};
+    (*src)->Recycle(std::move(*pair));
+  }
+  EXPECT_EQ((*src)->Next(1000).error().code, ErrorCode::kEndOfStream);
+}
+
+// A frame file missing from the middle of a session (deleted, a disk error) is skipped with
+// a warning and counted; the frames after it are replayed. (Only the index's last line is
+// checked for its files up front: a recorder cut off may have left it without them.)
+TEST(ReplaySource, SessionFrameFileMissingIsSkippedAndCounted) {
+  fs::path dir = TempDir("replay_missing");
+  Manifest m;
+  for (auto& c : m.cameras) {
+    c.pixel_format = "MJPG";
+    c.width = 640;
+    c.height = 480;
+    c.fps = 30;
+  }
+  {
+    auto w = SessionWriter::Create(dir, m, false);
+    ASSERT_TRUE(w);
+    for (uint64_t i = 0; i < 4; ++i) {
+      auto l = ReadFileBytes(kCalibData / cv::format("left0%d.jpg", static_cast<int>(i) + 1));
+      auto r = ReadFileBytes(kCalibData / cv::format("right0%d.jpg", static_cast<int>(i) + 1));
+      IndexCamera lm{i, static_cast<int64_t>(i) * 33000000, ""};
+      IndexCamera rm{i, static_cast<int64_t>(i) * 33000000 + 2000000, ""};
+      ASSERT_TRUE((*w)->Append(i, lm, *l, "jpg", rm, *r, "jpg"));
+    }
+  }
+  fs::remove(dir / "right_000001.jpg");
+  auto src = OpenSessionReplay(dir, {});
+  ASSERT_TRUE(src) << src.error().message;
+  ASSERT_TRUE((*src)->Start());
+  auto frames = Drain(**src);
+  ASSERT_EQ(frames.size(), 3u);
+  EXPECT_EQ(frames[1].pair_id, 2u);
+  EXPECT_EQ((*src)->Stats().decode_failures, 1u);
+  EXPECT_FALSE(frames[2].right.gray.empty());
 }
 
 // Issue 10 item 4: a frame of another size in a replay ended the run; it is skipped with a

@@ -64,6 +64,12 @@ class FrameSource {
   // MQTT), count it as one of its own decode failures. Thread-safe. False if this source
   // keeps no such counter (it defers nothing): the caller counts it itself.
   virtual bool AddDecodeFailure(int /*side*/) { return false; }
+
+  // Gives back a pair that Next() returned and the consumer is done with, for the source to
+  // reuse its memory in the pairs to come (a replay reads each file into the byte buffer of an
+  // earlier one: no allocation per frame). Optional: a pair that is only dropped is freed.
+  // Thread-safe. The default frees it.
+  virtual void Recycle(StereoFrame /*pair*/) {}
 };
 
 }  // namespace stereodist

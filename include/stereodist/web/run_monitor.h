@@ -38,6 +38,8 @@ class FrameTap : public FrameSource {
   SourceStats Stats() const override { return inner_->Stats(); }
   std::string Describe() const override { return inner_->Describe(); }
   bool IsLive() const override { return inner_->IsLive(); }
+  // The byte buffers are not remembered (only the grey images, shared): passed on.
+  void Recycle(StereoFrame pair) override { inner_->Recycle(std::move(pair)); }
 
   // The raw gray images of pair `pair_id` if still remembered.
   bool Find(uint64_t pair_id, cv::Mat* left, cv::Mat* right) const;
