@@ -25,16 +25,20 @@ class BoundedQueue {
 
   // Adds an item. Returns false if the queue is stopped. With kDropOldest, never blocks.
   bool Push(T item) {
-    std::unique_lock lock(mutex_);
-    if (policy_ == QueueFullPolicy::kBlock) {
-      not_full_.wait(lock, [&] { return stopped_ || items_.size() < capacity_; });
+    {
+      std::unique_lock lock(mutex_);
+      if (policy_ == QueueFullPolicy::kBlock) {
+        not_full_.wait(lock, [&] { return stopped_ || items_.size() < capacity_; });
+      }
+      if (stopped_) return false;
+      while (items_.size() >= capacity_) {
+        items_.pop_front();
+        ++dropped_;
+      }
+      items_.push_back(std::move(item));
     }
-    if (stopped_) return false;
-    while (items_.size() >= capacity_) {
-      items_.pop_front();
-      ++dropped_;
-    }
-    items_.push_back(std::move(item));
+    // Woken after the unlock, the consumer does not find the lock still held and sleep on it
+    // again (a second futex wait and wake per item).
     not_empty_.notify_one();
     return true;
   }
@@ -49,6 +53,7 @@ class BoundedQueue {
     if (items_.empty()) return std::nullopt;
     T item = std::move(items_.front());
     items_.pop_front();
+    lock.unlock();
     not_full_.notify_one();
     return item;
   }
