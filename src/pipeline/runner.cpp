@@ -193,10 +193,14 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
     finished.Signal();
   });
 
-  // Wait for the pipeline to finish or for a stop request, whichever comes first.
+  // Wait for the pipeline to finish or for a stop request, whichever comes first. Both wake
+  // the poll (eventfds): its timeout is only a bound, short only where an eventfd could not
+  // be made (then the flags are looked at every poll_timeout_ms).
+  const bool fds_wake = finished.has_fd() && (!stop || stop->has_fd());
+  const int wait_ms = fds_wake ? std::max(options.poll_timeout_ms, 1000) : options.poll_timeout_ms;
   while (!finished.IsSignalled()) {
     pollfd fds[2] = {{finished.fd(), POLLIN, 0}, {stop ? stop->fd() : -1, POLLIN, 0}};
-    poll(fds, stop ? 2 : 1, options.poll_timeout_ms);
+    poll(fds, stop ? 2 : 1, wait_ms);
     if (stop && stop->IsSignalled()) {
       summary.interrupted = true;
       break;
