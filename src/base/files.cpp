@@ -184,8 +184,8 @@ Status ReadFileInto(int dir_fd, const char* path, std::vector<uint8_t>* out) {
     }
     return MakeError(ErrorCode::kIo, std::string(path) + ": cannot open for reading");
   }
-  // Growing a vector zero-fills the new part: a reused buffer keeps its size up to its
-  // capacity, so only what it gained since its last file is filled.
+  // Grown to the capacity it has (no allocation); the zero-fill that comes with growing a
+  // vector covers only the bytes past its last file's length.
   constexpr size_t kMinBytes = 64 * 1024;
   out->resize(std::max({out->size(), out->capacity(), kMinBytes}));
   size_t done = 0;
