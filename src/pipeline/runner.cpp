@@ -16,6 +16,7 @@
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
 #include "stereodist/base/quantiles.h"
+#include "stereodist/base/thread_name.h"
 
 namespace stereodist {
 
@@ -73,6 +74,7 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
   const auto timeout = std::chrono::milliseconds(options.poll_timeout_ms);
 
   std::thread reader([&] {
+    SetThreadName("sd-reader");
     // No exception leaves this thread (it would call std::terminate): it becomes the run's
     // error, and the pipeline thread ends with the pairs already queued.
     uint64_t last_pair = 0;
@@ -109,6 +111,7 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
   double cpu_ms_sum = 0.0;
   StageTimes sums;
   std::thread worker([&] {
+    SetThreadName("sd-pipeline");
     // As the reader: an exception here (OpenCV, bad_alloc, the sink) is the run's error, named
     // with the pair it happened on; the summary is still printed.
     uint64_t current_pair = 0;
@@ -173,6 +176,8 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
           // as if captured now) to the line handed to the sink.
           latency_ms.Add(static_cast<double>(MonotonicNowNs() - pair->captured_ns) * 1e-6);
         }
+        // Nothing of the pair is held past Push(): its byte buffers can serve the next pairs.
+        source->Recycle(std::move(*pair));
         if (options.max_frames > 0 && static_cast<int64_t>(summary.frames) >= options.max_frames) {
           break;
         }
@@ -188,10 +193,14 @@ Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
     finished.Signal();
   });
 
-  // Wait for the pipeline to finish or for a stop request, whichever comes first.
+  // Wait for the pipeline to finish or for a stop request, whichever comes first. Both wake
+  // the poll (eventfds): its timeout is only a bound, short only where an eventfd could not
+  // be made (then the flags are looked at every poll_timeout_ms).
+  const bool fds_wake = finished.has_fd() && (!stop || stop->has_fd());
+  const int wait_ms = fds_wake ? std::max(options.poll_timeout_ms, 1000) : options.poll_timeout_ms;
   while (!finished.IsSignalled()) {
     pollfd fds[2] = {{finished.fd(), POLLIN, 0}, {stop ? stop->fd() : -1, POLLIN, 0}};
-    poll(fds, stop ? 2 : 1, options.poll_timeout_ms);
+    poll(fds, stop ? 2 : 1, wait_ms);
     if (stop && stop->IsSignalled()) {
       summary.interrupted = true;
       break;
