@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "image_buffer.h"
+#include "stereodist/stereo/order_statistic.h"
 
 #if defined(__SSE2__)
 #include <emmintrin.h>
@@ -222,14 +223,6 @@ cv::Rect FineCurBound(const Regions& g) {
   return FineCurRect(g, tx0, ty0) | FineCurRect(g, tx1, ty1);
 }
 
-// The median of `v`, which it reorders.
-double MedianInPlace(std::vector<double>* v) {
-  if (v->empty()) return 0.0;
-  const size_t mid = v->size() / 2;
-  std::nth_element(v->begin(), v->begin() + static_cast<long>(mid), v->end());
-  return (*v)[mid];
-}
-
 using Vec5 = Eigen::Matrix<double, 5, 1>;
 
 // A fine-stage pixel: level offsets from the centre, its `prev` value, its covariance block.
@@ -249,6 +242,7 @@ struct FaceMotionWorkspace::Buffers {
   ImageBuffer zncc, gx, gy, vxy;
   std::vector<MatchPixel> px;
   std::vector<double> r, w, absr;
+  std::vector<double> select;  // the median's working memory
   std::vector<Vec5> jac, block_grad;
 };
 
@@ -355,7 +349,7 @@ void Refine(const Regions& g, const Reduced& prev_r, const Reduced& cur_r, doubl
     const double sc_ = std::exp(q(2));
     Eigen::Matrix<double, 5, 1> g = Eigen::Matrix<double, 5, 1>::Zero();
     std::vector<double>& absr = ws.absr;
-    absr.resize(n);  // the first `used` entries
+    absr.resize(n);  // the first `used` entries are the inside pixels' absolute residuals
     used = 0;
     // X and Y grow with dx and dy (also as rounded), which are smallest at the patch's first
     // pixel and largest at its last: if those two are inside, every pixel is.
@@ -379,8 +373,7 @@ void Refine(const Regions& g, const Reduced& prev_r, const Reduced& cur_r, doubl
       out.status = FaceMotionStatus::kOutsideImage;
       return;
     }
-    absr.resize(used);
-    res_scale = std::max(1.4826 * MedianInPlace(&absr), 0.3);
+    res_scale = std::max(1.4826 * Median(absr.data(), static_cast<size_t>(used), &ws.select), 0.3);
     const double k = 1.345 * res_scale;  // Huber
     // The normal equations accumulated term by term (J(4) is -1): a 5x5 outer product per pixel
     // is most of the matcher's cost.

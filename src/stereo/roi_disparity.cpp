@@ -12,6 +12,7 @@
 #endif
 
 #include "image_buffer.h"
+#include "stereodist/stereo/order_statistic.h"
 
 namespace stereodist {
 
@@ -112,14 +113,6 @@ double ParabolaPeak(double a, double b, double c) {
   return std::clamp(0.5 * (a - c) / denom, -0.5, 0.5);
 }
 
-// The median of `v`, which it reorders.
-double MedianInPlace(std::vector<double>* v) {
-  if (v->empty()) return 0.0;
-  const size_t mid = v->size() / 2;
-  std::nth_element(v->begin(), v->begin() + static_cast<long>(mid), v->end());
-  return (*v)[mid];
-}
-
 constexpr int kMaxBasis = 6;
 constexpr int kMaxParams = kMaxBasis + 2;  // the surface, gain and offset
 
@@ -156,8 +149,10 @@ struct RoiDisparityWorkspace::Buffers {
   BoxScratch box;
   std::vector<DenseSample> samples;
   std::vector<char> inlier;
-  std::vector<double> coef, weights, abs_res, scratch;  // surface fit (scratch: medians)
-  std::vector<double> phis;                             // surface fit: each sample's basis
+  std::vector<double> coef, weights, abs_res;  // surface fit
+  std::vector<double> abs_photo;               // refinement: the absolute photometric residuals
+  std::vector<double> select;                  // the medians' working memory
+  std::vector<double> phis;                    // surface fit: each sample's basis
   std::vector<RefinePixel> pix;
   std::vector<double> res, wts;
   std::vector<double> rvs, gvs;  // refinement: the right image and its slope at each pixel
@@ -372,8 +367,7 @@ SurfaceVec RobustSurfaceFitEigen(const std::vector<DenseSample>& samples, int nb
     }
     // 1.4826 * MAD is the normal-consistent scale; the floor keeps a perfect fit from
     // rejecting everything.
-    ws.scratch.assign(abs_res.begin(), abs_res.end());
-    sc = std::max(1.4826 * MedianInPlace(&ws.scratch), 0.02);
+    sc = std::max(1.4826 * Median(abs_res.data(), abs_res.size(), &ws.select), 0.02);
     const double k = 4.685 * sc;
     for (int i = 0; i < n; ++i) {
       const double u = abs_res[i] / k;
@@ -1036,7 +1030,7 @@ bool Refine(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPl
   rvs.assign(pix.size(), 0.0);
   gvs.assign(pix.size(), 0.0);
   auto accumulate = [&](const ParamVec& prm, ParamMat* h, ParamVec* g) {
-    std::vector<double>& absr = ws.scratch;
+    std::vector<double>& absr = ws.abs_photo;
     absr.clear();
     absr.reserve(pix.size());
     for (size_t i = 0; i < pix.size(); ++i) {
@@ -1045,7 +1039,7 @@ bool Refine(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPl
       res[i] = prm(nb) * rvs[i] + prm(nb + 1) - pix[i].l;
       absr.push_back(std::abs(res[i]));
     }
-    res_scale = std::max(1.4826 * MedianInPlace(&absr), 0.05);
+    res_scale = std::max(1.4826 * Median(absr.data(), absr.size(), &ws.select), 0.05);
     const double k = 2.0 * res_scale;  // Huber
     // Sums of their own, from 0 in pixel order (Eigen's h and g may alias anything as far as the
     // compiler knows); h's rows padded to kMaxParams, the Jacobian's unused tail 0.

@@ -1,4 +1,4 @@
 # Tests of module stereo.
 stereodist_add_test(stereo_test
-  SRCS rectifier_test.cpp roi_disparity_test.cpp depth_test.cpp
+  SRCS rectifier_test.cpp roi_disparity_test.cpp depth_test.cpp order_statistic_test.cpp
   DEPS stereodist_stereo stereodist_capture opencv_imgcodecs)

@@ -1,0 +1,156 @@
+#include "stereodist/stereo/order_statistic.h"
+
+#include <algorithm>
+#include <bit>
+#include <cstdint>
+#include <cstring>
+#include <limits>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
+namespace stereodist {
+
+namespace {
+
+// Below this many values nth_element is as cheap.
+constexpr size_t kMinRadix = 32;
+// Candidates left for nth_element after the radix passes.
+constexpr size_t kFewCandidates = 16;
+constexpr int kDigitBits = 8;
+constexpr size_t kBins = size_t{1} << kDigitBits;
+
+constexpr uint64_t kSignBit = 0x8000000000000000ull;
+
+// The bits of `x` as an unsigned integer in the order of the values: negative ones flipped,
+// positive ones with the sign bit set (so -0.0 sorts just below 0.0, NaN outside +-inf).
+inline uint64_t Key(double x) {
+  uint64_t bits;
+  std::memcpy(&bits, &x, sizeof bits);
+  const uint64_t negative = static_cast<uint64_t>(static_cast<int64_t>(bits) >> 63);
+  return bits ^ (negative | kSignBit);
+}
+
+inline double FromKey(uint64_t key) {
+  const uint64_t negative = (key >> 63) - 1;
+  const uint64_t bits = key ^ (negative | kSignBit);
+  double x;
+  std::memcpy(&x, &bits, sizeof x);
+  return x;
+}
+
+// What the callers did before: nth_element on a copy in the same order, so the same
+// comparisons and the same element (NaN and -0.0 included, whose placement only the
+// algorithm's order of comparisons decides).
+double SelectByNthElement(const double* v, size_t n, size_t k, std::vector<double>* scratch) {
+  scratch->assign(v, v + n);
+  std::nth_element(scratch->begin(), scratch->begin() + static_cast<long>(k), scratch->end());
+  return (*scratch)[k];
+}
+
+bool IsNegativeZero(double x) { return Key(x) == kSignBit - 1; }
+
+// The smallest and largest key of v[0, n) (n >= 2); false if there is a NaN among them.
+bool KeyRange(const double* v, size_t n, uint64_t* lo, uint64_t* hi) {
+#if defined(__SSE2__)
+  // Two lanes of double min and max: the smallest and largest key too, unless one of them is a
+  // zero (0.0 and -0.0 compare equal, their keys do not).
+  __m128d mn = _mm_loadu_pd(v), mx = mn, unordered = _mm_cmpunord_pd(mn, mn);
+  size_t i = 2;
+  for (; i + 2 <= n; i += 2) {
+    const __m128d x = _mm_loadu_pd(v + i);
+    mn = _mm_min_pd(mn, x);
+    mx = _mm_max_pd(mx, x);
+    unordered = _mm_or_pd(unordered, _mm_cmpunord_pd(x, x));
+  }
+  if (i < n) {
+    const __m128d x = _mm_set1_pd(v[i]);
+    mn = _mm_min_pd(mn, x);
+    mx = _mm_max_pd(mx, x);
+    unordered = _mm_or_pd(unordered, _mm_cmpunord_pd(x, x));
+  }
+  if (_mm_movemask_pd(unordered) != 0) return false;
+  const double min_value = std::min(_mm_cvtsd_f64(mn), _mm_cvtsd_f64(_mm_unpackhi_pd(mn, mn)));
+  const double max_value = std::max(_mm_cvtsd_f64(mx), _mm_cvtsd_f64(_mm_unpackhi_pd(mx, mx)));
+  if (min_value != 0.0 && max_value != 0.0) {
+    *lo = Key(min_value);
+    *hi = Key(max_value);
+    return true;
+  }
+#endif
+  uint64_t l = ~uint64_t{0}, h = 0;
+  for (size_t j = 0; j < n; ++j) {
+    const uint64_t key = Key(v[j]);
+    l = std::min(l, key);
+    h = std::max(h, key);
+  }
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  if (l < Key(-kInf) || h > Key(kInf)) return false;
+  *lo = l;
+  *hi = h;
+  return true;
+}
+
+}  // namespace
+
+// Without NaN, every element std::nth_element can leave at v[k] has the value of rank k, and
+// only 0.0 and -0.0 compare equal with different bits. That value is found by radix selection
+// on the keys: a histogram of kDigitBits of them (below their common range), the bin holding
+// rank k, its elements kept for the next digit, without a data-dependent branch. A NaN, or a
+// zero result with a -0.0 among the values, falls back to nth_element on all of them.
+double SelectRank(const double* v, size_t n, size_t k, std::vector<double>* scratch) {
+  if (n < kMinRadix) return SelectByNthElement(v, n, k, scratch);
+  uint64_t lo = 0, hi = 0;
+  if (!KeyRange(v, n, &lo, &hi)) return SelectByNthElement(v, n, k, scratch);
+  // Every element's key is in [base, base + range].
+  uint64_t base = lo, range = hi - lo;
+  scratch->resize(n);
+  double* kept = scratch->data();
+  const double* from = v;
+  size_t count = n;
+  size_t rank = k;  // among those kept
+  double x = 0.0;
+  for (;;) {
+    if (range == 0) {
+      x = FromKey(base);
+      break;
+    }
+    if (count <= kFewCandidates) {
+      std::nth_element(kept, kept + rank, kept + count);
+      x = kept[rank];
+      break;
+    }
+    const int shift = std::max(0, static_cast<int>(std::bit_width(range)) - kDigitBits);
+    uint32_t hist[kBins] = {};
+    for (size_t i = 0; i < count; ++i) ++hist[(Key(from[i]) - base) >> shift];
+    size_t bin = 0;
+    while (rank >= hist[bin]) rank -= hist[bin++];
+    if (shift == 0) {
+      x = FromKey(base + bin);
+      break;
+    }
+    // A bin of few elements is kept with a branch (mispredicted once per element kept), a
+    // bin of many without.
+    size_t m = 0;
+    if (hist[bin] * 8 < count) {
+      for (size_t i = 0; i < count; ++i) {
+        if (((Key(from[i]) - base) >> shift) == bin) kept[m++] = from[i];
+      }
+    } else {
+      for (size_t i = 0; i < count; ++i) {
+        const double y = from[i];
+        kept[m] = y;
+        m += static_cast<size_t>(((Key(y) - base) >> shift) == bin);
+      }
+    }
+    base += static_cast<uint64_t>(bin) << shift;
+    range = std::min(range - (static_cast<uint64_t>(bin) << shift), (uint64_t{1} << shift) - 1);
+    from = kept;
+    count = m;
+  }
+  if (x == 0.0 && std::any_of(v, v + n, IsNegativeZero))
+    return SelectByNthElement(v, n, k, scratch);
+  return x;
+}
+
+}  // namespace stereodist
