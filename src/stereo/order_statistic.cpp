@@ -55,20 +55,25 @@ bool KeyRange(const double* v, size_t n, uint64_t* lo, uint64_t* hi) {
 #if defined(__SSE2__)
   // Two lanes of double min and max: the smallest and largest key too, unless one of them is a
   // zero (0.0 and -0.0 compare equal, their keys do not).
-  __m128d mn = _mm_loadu_pd(v), mx = mn, unordered = _mm_cmpunord_pd(mn, mn);
+  // Two accumulators of each (the loop would wait on min_pd's latency), joined below.
+  __m128d mn0 = _mm_loadu_pd(v), mx0 = mn0, mn1 = mn0, mx1 = mn0;
+  __m128d unordered = _mm_cmpunord_pd(mn0, mn0);
   size_t i = 2;
-  for (; i + 2 <= n; i += 2) {
-    const __m128d x = _mm_loadu_pd(v + i);
-    mn = _mm_min_pd(mn, x);
-    mx = _mm_max_pd(mx, x);
-    unordered = _mm_or_pd(unordered, _mm_cmpunord_pd(x, x));
+  for (; i + 4 <= n; i += 4) {
+    const __m128d x0 = _mm_loadu_pd(v + i), x1 = _mm_loadu_pd(v + i + 2);
+    mn0 = _mm_min_pd(mn0, x0);
+    mx0 = _mm_max_pd(mx0, x0);
+    mn1 = _mm_min_pd(mn1, x1);
+    mx1 = _mm_max_pd(mx1, x1);
+    unordered = _mm_or_pd(unordered, _mm_cmpunord_pd(x0, x1));
   }
-  if (i < n) {
+  for (; i < n; ++i) {
     const __m128d x = _mm_set1_pd(v[i]);
-    mn = _mm_min_pd(mn, x);
-    mx = _mm_max_pd(mx, x);
+    mn0 = _mm_min_pd(mn0, x);
+    mx0 = _mm_max_pd(mx0, x);
     unordered = _mm_or_pd(unordered, _mm_cmpunord_pd(x, x));
   }
+  const __m128d mn = _mm_min_pd(mn0, mn1), mx = _mm_max_pd(mx0, mx1);
   if (_mm_movemask_pd(unordered) != 0) return false;
   const double min_value = std::min(_mm_cvtsd_f64(mn), _mm_cvtsd_f64(_mm_unpackhi_pd(mn, mn)));
   const double max_value = std::max(_mm_cvtsd_f64(mx), _mm_cvtsd_f64(_mm_unpackhi_pd(mx, mx)));
@@ -91,24 +96,51 @@ bool KeyRange(const double* v, size_t n, uint64_t* lo, uint64_t* hi) {
   return true;
 }
 
+// Copies into `kept` the from[i] whose digits[i] is `digit` (in their order), returns how many;
+// `kept` may be `from` (an element is only written at or below its own place).
+size_t KeepDigit(const double* from, const uint8_t* digits, size_t count, uint8_t digit,
+                 double* kept) {
+  size_t m = 0, i = 0;
+#if defined(__SSE2__)
+  // Sixteen digits compared at a time: a branch per sixteen and one per element kept, where a
+  // branch per element mispredicts once per element kept anyway.
+  const __m128i target = _mm_set1_epi8(static_cast<char>(digit));
+  for (; i + 16 <= count; i += 16) {
+    const __m128i d = _mm_loadu_si128(reinterpret_cast<const __m128i*>(digits + i));
+    unsigned mask = static_cast<unsigned>(_mm_movemask_epi8(_mm_cmpeq_epi8(d, target)));
+    while (mask != 0) {
+      kept[m++] = from[i + static_cast<size_t>(std::countr_zero(mask))];
+      mask &= mask - 1;
+    }
+  }
+#endif
+  for (; i < count; ++i) {
+    if (digits[i] == digit) kept[m++] = from[i];
+  }
+  return m;
+}
+
 }  // namespace
 
 // Without NaN, every element std::nth_element can leave at v[k] has the value of rank k, and
 // only 0.0 and -0.0 compare equal with different bits. That value is found by radix selection
-// on the keys: a histogram of kDigitBits of them (below their common range), the bin holding
-// rank k, its elements kept for the next digit, without a data-dependent branch. A NaN, or a
-// zero result with a -0.0 among the values, falls back to nth_element on all of them.
+// on the keys: a histogram of the kDigitBits below the keys' common range, the bin holding
+// rank k, its elements kept for the next digit; no branch depends on the values but those
+// that keep an element. A NaN, or a zero result with a -0.0 among the values, falls back to
+// nth_element on all of them.
 double SelectRank(const double* v, size_t n, size_t k, std::vector<double>* scratch) {
   if (n < kMinRadix) return SelectByNthElement(v, n, k, scratch);
   uint64_t lo = 0, hi = 0;
   if (!KeyRange(v, n, &lo, &hi)) return SelectByNthElement(v, n, k, scratch);
-  // Every element's key is in [base, base + range].
-  uint64_t base = lo, range = hi - lo;
-  scratch->resize(n);
+  // The elements kept, then their digits (a byte each).
+  scratch->resize(n + n / sizeof(double) + 1);
   double* kept = scratch->data();
+  uint8_t* digits = reinterpret_cast<uint8_t*>(kept + n);
   const double* from = v;
   size_t count = n;
   size_t rank = k;  // among those kept
+  // Every kept element's key is in [base, base + range].
+  uint64_t base = lo, range = hi - lo;
   double x = 0.0;
   for (;;) {
     if (range == 0) {
@@ -121,32 +153,37 @@ double SelectRank(const double* v, size_t n, size_t k, std::vector<double>* scra
       break;
     }
     const int shift = std::max(0, static_cast<int>(std::bit_width(range)) - kDigitBits);
-    uint32_t hist[kBins] = {};
-    for (size_t i = 0; i < count; ++i) ++hist[(Key(from[i]) - base) >> shift];
+    // Two histograms, of the even and the odd elements: neighbours often share a digit, and
+    // one counter would wait on its own increment.
+    uint32_t hist[2][kBins] = {};
+    size_t i = 0;
+    for (; i + 2 <= count; i += 2) {
+      const auto d0 = static_cast<uint8_t>((Key(from[i]) - base) >> shift);
+      const auto d1 = static_cast<uint8_t>((Key(from[i + 1]) - base) >> shift);
+      digits[i] = d0;
+      digits[i + 1] = d1;
+      ++hist[0][d0];
+      ++hist[1][d1];
+    }
+    if (i < count) {
+      const auto d0 = static_cast<uint8_t>((Key(from[i]) - base) >> shift);
+      digits[i] = d0;
+      ++hist[0][d0];
+    }
     size_t bin = 0;
-    while (rank >= hist[bin]) rank -= hist[bin++];
+    for (;; ++bin) {
+      const size_t in_bin = hist[0][bin] + hist[1][bin];
+      if (rank < in_bin) break;
+      rank -= in_bin;
+    }
     if (shift == 0) {
       x = FromKey(base + bin);
       break;
     }
-    // A bin of few elements is kept with a branch (mispredicted once per element kept), a
-    // bin of many without.
-    size_t m = 0;
-    if (hist[bin] * 8 < count) {
-      for (size_t i = 0; i < count; ++i) {
-        if (((Key(from[i]) - base) >> shift) == bin) kept[m++] = from[i];
-      }
-    } else {
-      for (size_t i = 0; i < count; ++i) {
-        const double y = from[i];
-        kept[m] = y;
-        m += static_cast<size_t>(((Key(y) - base) >> shift) == bin);
-      }
-    }
+    count = KeepDigit(from, digits, count, static_cast<uint8_t>(bin), kept);
+    from = kept;
     base += static_cast<uint64_t>(bin) << shift;
     range = std::min(range - (static_cast<uint64_t>(bin) << shift), (uint64_t{1} << shift) - 1);
-    from = kept;
-    count = m;
   }
   if (x == 0.0 && std::any_of(v, v + n, IsNegativeZero))
     return SelectByNthElement(v, n, k, scratch);
