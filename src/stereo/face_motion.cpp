@@ -7,6 +7,7 @@
 #include <utility>
 #include <vector>
 
+#include "huber_weight.h"
 #include "image_buffer.h"
 #include "stereodist/stereo/order_statistic.h"
 
@@ -388,7 +389,7 @@ void Refine(const Regions& g, const Reduced& prev_r, const Reduced& cur_r, doubl
     double g4 = 0;
     for (int i = 0; i < n; ++i) {
       if (w[i] <= 0) continue;
-      const double wi = std::abs(r[i]) <= k ? 1.0 : k / std::abs(r[i]);
+      const double wi = HuberWeight(std::abs(r[i]), k);
       w[i] = wi;
       const double* j = J[i].data();
       const __m128d j01 = _mm_loadu_pd(j), j23 = _mm_loadu_pd(j + 2), j12 = _mm_loadu_pd(j + 1);
@@ -420,7 +421,7 @@ void Refine(const Regions& g, const Reduced& prev_r, const Reduced& cur_r, doubl
 #else
     for (int i = 0; i < n; ++i) {
       if (w[i] <= 0) continue;
-      const double wi = std::abs(r[i]) <= k ? 1.0 : k / std::abs(r[i]);
+      const double wi = HuberWeight(std::abs(r[i]), k);
       w[i] = wi;
       const double j0 = J[i](0), j1 = J[i](1), j2 = J[i](2), j3 = J[i](3);
       const double w0 = wi * j0, w1 = wi * j1, w2 = wi * j2, w3 = wi * j3;

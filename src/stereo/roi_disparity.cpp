@@ -11,6 +11,7 @@
 #include <emmintrin.h>
 #endif
 
+#include "huber_weight.h"
 #include "image_buffer.h"
 #include "stereodist/stereo/order_statistic.h"
 
@@ -369,7 +370,18 @@ SurfaceVec RobustSurfaceFitEigen(const std::vector<DenseSample>& samples, int nb
     // rejecting everything.
     sc = std::max(1.4826 * Median(abs_res.data(), abs_res.size(), &ws.select), 0.02);
     const double k = 4.685 * sc;
-    for (int i = 0; i < n; ++i) {
+    i = 0;
+#if defined(__SSE2__)
+    // Two at a time and without a branch (outliers come at random): the same quotients and
+    // products, 0.0 where u >= 1 (or NaN).
+    const __m128d kv = _mm_set1_pd(k), one = _mm_set1_pd(1.0);
+    for (; i + 2 <= n; i += 2) {
+      const __m128d u = _mm_div_pd(_mm_loadu_pd(&abs_res[i]), kv);
+      const __m128d t = _mm_sub_pd(one, _mm_mul_pd(u, u));
+      _mm_storeu_pd(&w[i], _mm_and_pd(_mm_cmplt_pd(u, one), _mm_mul_pd(t, t)));
+    }
+#endif
+    for (; i < n; ++i) {
       const double u = abs_res[i] / k;
       w[i] = u < 1.0 ? (1.0 - u * u) * (1.0 - u * u) : 0.0;
     }
@@ -1050,18 +1062,35 @@ bool Refine(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPl
     for (size_t i = 0; i < pix.size(); ++i) {
       if (!used[i]) continue;
       const double rv = rvs[i], gv = gvs[i];
-      const double ar = std::abs(res[i]);
-      wts[i] = ar <= k ? 1.0 : k / ar;
+      wts[i] = HuberWeight(std::abs(res[i]), k);
       const double dj = neg_gain * gv;  // -a R'(x - d): the model's slope in d
-      if (nb == 6) {
-        ScaledBasis<6>(dj, pix[i].phi, nb, jac);
-      } else if (nb == 3) {
-        ScaledBasis<3>(dj, pix[i].phi, nb, jac);
-      } else {
-        ScaledBasis<0>(dj, pix[i].phi, nb, jac);
+#if defined(__SSE2__)
+      // Stored by pairs, as AddLowerOuter loads it: a pair loaded from two separate stores
+      // waits for them to retire (no store forwarding). The same products.
+      if (nb == 6 || nb == 3) {
+        const __m128d djv = _mm_set1_pd(dj);
+        _mm_store_pd(jac, _mm_mul_pd(djv, _mm_loadu_pd(pix[i].phi)));
+        if (nb == 6) {
+          _mm_store_pd(jac + 2, _mm_mul_pd(djv, _mm_loadu_pd(pix[i].phi + 2)));
+          _mm_store_pd(jac + 4, _mm_mul_pd(djv, _mm_loadu_pd(pix[i].phi + 4)));
+          _mm_store_pd(jac + 6, _mm_set_pd(1.0, rv));
+        } else {
+          _mm_store_pd(jac + 2, _mm_set_pd(rv, dj * pix[i].phi[2]));
+          _mm_store_pd(jac + 4, _mm_set_pd(0.0, 1.0));
+        }
+      } else
+#endif
+      {
+        if (nb == 6) {
+          ScaledBasis<6>(dj, pix[i].phi, nb, jac);
+        } else if (nb == 3) {
+          ScaledBasis<3>(dj, pix[i].phi, nb, jac);
+        } else {
+          ScaledBasis<0>(dj, pix[i].phi, nb, jac);
+        }
+        jac[nb] = rv;
+        jac[nb + 1] = 1.0;
       }
-      jac[nb] = rv;
-      jac[nb + 1] = 1.0;
       if (np == 8) {
         AddLowerOuter<8>(wts[i], jac, np, hl);
       } else if (np == 5) {
