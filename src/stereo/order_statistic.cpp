@@ -53,9 +53,9 @@ bool IsNegativeZero(double x) { return Key(x) == kSignBit - 1; }
 // The smallest and largest key of v[0, n) (n >= 2); false if there is a NaN among them.
 bool KeyRange(const double* v, size_t n, uint64_t* lo, uint64_t* hi) {
 #if defined(__SSE2__)
-  // Two lanes of double min and max: the smallest and largest key too, unless one of them is a
-  // zero (0.0 and -0.0 compare equal, their keys do not).
-  // Two accumulators of each (the loop would wait on min_pd's latency), joined below.
+  // Double min and max, two accumulators of each (one would wait on its own latency): the
+  // smallest and largest key too, unless one of them is a zero (0.0 and -0.0 compare equal,
+  // their keys do not).
   __m128d mn0 = _mm_loadu_pd(v), mx0 = mn0, mn1 = mn0, mx1 = mn0;
   __m128d unordered = _mm_cmpunord_pd(mn0, mn0);
   size_t i = 2;
@@ -124,10 +124,10 @@ size_t KeepDigit(const double* from, const uint8_t* digits, size_t count, uint8_
 
 // Without NaN, every element std::nth_element can leave at v[k] has the value of rank k, and
 // only 0.0 and -0.0 compare equal with different bits. That value is found by radix selection
-// on the keys: a histogram of the kDigitBits below the keys' common range, the bin holding
-// rank k, its elements kept for the next digit; no branch depends on the values but those
-// that keep an element. A NaN, or a zero result with a -0.0 among the values, falls back to
-// nth_element on all of them.
+// on the keys: a histogram of the top kDigitBits of (key - smallest key), the bin holding
+// rank k, its elements kept for the next kDigitBits; the only branches on the values are the
+// bin search's end and one per element kept. A NaN, or a zero result with a -0.0 among the
+// values, falls back to nth_element on all of them.
 double SelectRank(const double* v, size_t n, size_t k, std::vector<double>* scratch) {
   if (n < kMinRadix) return SelectByNthElement(v, n, k, scratch);
   uint64_t lo = 0, hi = 0;

@@ -1,5 +1,5 @@
-// Exact order statistics of doubles (the fits' robust residual
-// scales), cheaper than std::nth_element and equal to what it gives, to the bit.
+// Exact order statistics of doubles (the fits' robust residual scales): cheaper than
+// std::nth_element, and what it gives, to the bit.
 #pragma once
 
 #include <cstddef>
