@@ -147,6 +147,8 @@ struct RoiDisparityWorkspace::Buffers {
   std::vector<float> coarse_tmpl, coarse_row;  // its zero-mean template, a strip row
   std::vector<double> coarse_sums;             // its window sums (three per shift)
   ImageBuffer lz, rz, sq, sl, sll, sr, srr, prod, slr, vol, lvar, rvar;  // dense stage
+  std::vector<int> row_best;  // dense stage: a row's best disparities
+  std::vector<float> row_bv;  // and their ZNCC
   BoxScratch box;
   std::vector<DenseSample> samples;
   std::vector<char> inlier;
@@ -882,17 +884,46 @@ bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const 
   samples.clear();
   samples.reserve(static_cast<size_t>(nrow * ncol));
   const int lr_tol = static_cast<int>(std::floor(o.lr_tolerance_px));
+  // Each column's best disparity (the first of the highest ZNCC) and its ZNCC, a row at a time.
+  std::vector<int>& row_best = ws.row_best;
+  std::vector<float>& row_bv = ws.row_bv;
+  row_best.resize(static_cast<size_t>(ncol));
+  row_bv.resize(static_cast<size_t>(ncol));
   for (int y = 0; y < nrow; ++y) {
-    for (int x = 2 * rel; x < 2 * rel + ncol; ++x) {
-      int best = 0;
-      float bv = cost(0, y, x);
+    const float* c0 = vol + static_cast<size_t>(y * vcols + 2 * rel);
+    int j = 0;
+#if defined(__SSE2__)
+    // Four columns at a time, the planes read along the row instead of one column down them:
+    // the same comparisons (max_ps(v, bv) is v > bv ? v : bv), the best index selected.
+    for (; j + 4 <= ncol; j += 4) {
+      __m128 bv = _mm_loadu_ps(c0 + j);
+      __m128i best = _mm_setzero_si128();
       for (int k = 1; k < nd; ++k) {
-        const float v = cost(k, y, x);
+        const __m128 v = _mm_loadu_ps(c0 + k * plane + j);
+        const __m128i gt = _mm_castps_si128(_mm_cmpgt_ps(v, bv));
+        bv = _mm_max_ps(v, bv);
+        best = _mm_or_si128(_mm_and_si128(gt, _mm_set1_epi32(k)), _mm_andnot_si128(gt, best));
+      }
+      _mm_storeu_ps(&row_bv[static_cast<size_t>(j)], bv);
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(&row_best[static_cast<size_t>(j)]), best);
+    }
+#endif
+    for (; j < ncol; ++j) {
+      int best = 0;
+      float bv = c0[j];
+      for (int k = 1; k < nd; ++k) {
+        const float v = c0[k * plane + j];
         if (v > bv) {
           bv = v;
           best = k;
         }
       }
+      row_best[static_cast<size_t>(j)] = best;
+      row_bv[static_cast<size_t>(j)] = bv;
+    }
+    for (int x = 2 * rel; x < 2 * rel + ncol; ++x) {
+      const int best = row_best[static_cast<size_t>(x - 2 * rel)];
+      const float bv = row_bv[static_cast<size_t>(x - 2 * rel)];
       if (bv < o.min_zncc || best == 0 || best == nd - 1) continue;
       // Right-to-left: the right pixel x - d* picks its own best disparity.
       int rbest = 0;
