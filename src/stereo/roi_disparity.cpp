@@ -11,7 +11,9 @@
 #include <emmintrin.h>
 #endif
 
+#include "huber_weight.h"
 #include "image_buffer.h"
+#include "stereodist/stereo/order_statistic.h"
 
 namespace stereodist {
 
@@ -112,14 +114,6 @@ double ParabolaPeak(double a, double b, double c) {
   return std::clamp(0.5 * (a - c) / denom, -0.5, 0.5);
 }
 
-// The median of `v`, which it reorders.
-double MedianInPlace(std::vector<double>* v) {
-  if (v->empty()) return 0.0;
-  const size_t mid = v->size() / 2;
-  std::nth_element(v->begin(), v->begin() + static_cast<long>(mid), v->end());
-  return (*v)[mid];
-}
-
 constexpr int kMaxBasis = 6;
 constexpr int kMaxParams = kMaxBasis + 2;  // the surface, gain and offset
 
@@ -153,11 +147,15 @@ struct RoiDisparityWorkspace::Buffers {
   std::vector<float> coarse_tmpl, coarse_row;  // its zero-mean template, a strip row
   std::vector<double> coarse_sums;             // its window sums (three per shift)
   ImageBuffer lz, rz, sq, sl, sll, sr, srr, prod, slr, vol, lvar, rvar;  // dense stage
+  std::vector<int> row_best;  // dense stage: a row's best disparities
+  std::vector<float> row_bv;  // and their ZNCC
   BoxScratch box;
   std::vector<DenseSample> samples;
   std::vector<char> inlier;
-  std::vector<double> coef, weights, abs_res, scratch;  // surface fit (scratch: medians)
-  std::vector<double> phis;                             // surface fit: each sample's basis
+  std::vector<double> coef, weights, abs_res;  // surface fit
+  std::vector<double> abs_photo;               // refinement: the absolute photometric residuals
+  std::vector<double> select;                  // the medians' working memory
+  std::vector<double> phis;                    // surface fit: each sample's basis
   std::vector<RefinePixel> pix;
   std::vector<double> res, wts;
   std::vector<double> rvs, gvs;  // refinement: the right image and its slope at each pixel
@@ -372,10 +370,20 @@ SurfaceVec RobustSurfaceFitEigen(const std::vector<DenseSample>& samples, int nb
     }
     // 1.4826 * MAD is the normal-consistent scale; the floor keeps a perfect fit from
     // rejecting everything.
-    ws.scratch.assign(abs_res.begin(), abs_res.end());
-    sc = std::max(1.4826 * MedianInPlace(&ws.scratch), 0.02);
+    sc = std::max(1.4826 * Median(abs_res.data(), abs_res.size(), &ws.select), 0.02);
     const double k = 4.685 * sc;
-    for (int i = 0; i < n; ++i) {
+    i = 0;
+#if defined(__SSE2__)
+    // Two at a time and without a branch (outliers come at random): the same quotients and
+    // products, 0.0 where u >= 1 (or NaN).
+    const __m128d kv = _mm_set1_pd(k), one = _mm_set1_pd(1.0);
+    for (; i + 2 <= n; i += 2) {
+      const __m128d u = _mm_div_pd(_mm_loadu_pd(&abs_res[i]), kv);
+      const __m128d t = _mm_sub_pd(one, _mm_mul_pd(u, u));
+      _mm_storeu_pd(&w[i], _mm_and_pd(_mm_cmplt_pd(u, one), _mm_mul_pd(t, t)));
+    }
+#endif
+    for (; i < n; ++i) {
       const double u = abs_res[i] / k;
       w[i] = u < 1.0 ? (1.0 - u * u) * (1.0 - u * u) : 0.0;
     }
@@ -876,17 +884,46 @@ bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const 
   samples.clear();
   samples.reserve(static_cast<size_t>(nrow * ncol));
   const int lr_tol = static_cast<int>(std::floor(o.lr_tolerance_px));
+  // Each column's best disparity (the first of the highest ZNCC) and its ZNCC, a row at a time.
+  std::vector<int>& row_best = ws.row_best;
+  std::vector<float>& row_bv = ws.row_bv;
+  row_best.resize(static_cast<size_t>(ncol));
+  row_bv.resize(static_cast<size_t>(ncol));
   for (int y = 0; y < nrow; ++y) {
-    for (int x = 2 * rel; x < 2 * rel + ncol; ++x) {
-      int best = 0;
-      float bv = cost(0, y, x);
+    const float* c0 = vol + static_cast<size_t>(y * vcols + 2 * rel);
+    int j = 0;
+#if defined(__SSE2__)
+    // Four columns at a time, the planes read along the row instead of one column down them:
+    // the same comparisons (max_ps(v, bv) is v > bv ? v : bv), the best index selected.
+    for (; j + 4 <= ncol; j += 4) {
+      __m128 bv = _mm_loadu_ps(c0 + j);
+      __m128i best = _mm_setzero_si128();
       for (int k = 1; k < nd; ++k) {
-        const float v = cost(k, y, x);
+        const __m128 v = _mm_loadu_ps(c0 + k * plane + j);
+        const __m128i gt = _mm_castps_si128(_mm_cmpgt_ps(v, bv));
+        bv = _mm_max_ps(v, bv);
+        best = _mm_or_si128(_mm_and_si128(gt, _mm_set1_epi32(k)), _mm_andnot_si128(gt, best));
+      }
+      _mm_storeu_ps(&row_bv[static_cast<size_t>(j)], bv);
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(&row_best[static_cast<size_t>(j)]), best);
+    }
+#endif
+    for (; j < ncol; ++j) {
+      int best = 0;
+      float bv = c0[j];
+      for (int k = 1; k < nd; ++k) {
+        const float v = c0[k * plane + j];
         if (v > bv) {
           bv = v;
           best = k;
         }
       }
+      row_best[static_cast<size_t>(j)] = best;
+      row_bv[static_cast<size_t>(j)] = bv;
+    }
+    for (int x = 2 * rel; x < 2 * rel + ncol; ++x) {
+      const int best = row_best[static_cast<size_t>(x - 2 * rel)];
+      const float bv = row_bv[static_cast<size_t>(x - 2 * rel)];
       if (bv < o.min_zncc || best == 0 || best == nd - 1) continue;
       // Right-to-left: the right pixel x - d* picks its own best disparity.
       int rbest = 0;
@@ -1036,7 +1073,7 @@ bool Refine(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPl
   rvs.assign(pix.size(), 0.0);
   gvs.assign(pix.size(), 0.0);
   auto accumulate = [&](const ParamVec& prm, ParamMat* h, ParamVec* g) {
-    std::vector<double>& absr = ws.scratch;
+    std::vector<double>& absr = ws.abs_photo;
     absr.clear();
     absr.reserve(pix.size());
     for (size_t i = 0; i < pix.size(); ++i) {
@@ -1045,7 +1082,7 @@ bool Refine(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPl
       res[i] = prm(nb) * rvs[i] + prm(nb + 1) - pix[i].l;
       absr.push_back(std::abs(res[i]));
     }
-    res_scale = std::max(1.4826 * MedianInPlace(&absr), 0.05);
+    res_scale = std::max(1.4826 * Median(absr.data(), absr.size(), &ws.select), 0.05);
     const double k = 2.0 * res_scale;  // Huber
     // Sums of their own, from 0 in pixel order (Eigen's h and g may alias anything as far as the
     // compiler knows); h's rows padded to kMaxParams, the Jacobian's unused tail 0.
@@ -1056,18 +1093,35 @@ bool Refine(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPl
     for (size_t i = 0; i < pix.size(); ++i) {
       if (!used[i]) continue;
       const double rv = rvs[i], gv = gvs[i];
-      const double ar = std::abs(res[i]);
-      wts[i] = ar <= k ? 1.0 : k / ar;
+      wts[i] = HuberWeight(std::abs(res[i]), k);
       const double dj = neg_gain * gv;  // -a R'(x - d): the model's slope in d
-      if (nb == 6) {
-        ScaledBasis<6>(dj, pix[i].phi, nb, jac);
-      } else if (nb == 3) {
-        ScaledBasis<3>(dj, pix[i].phi, nb, jac);
-      } else {
-        ScaledBasis<0>(dj, pix[i].phi, nb, jac);
+#if defined(__SSE2__)
+      // Stored by pairs, as AddLowerOuter loads it: a pair loaded from two separate stores
+      // waits for them to retire (no store forwarding). The same products.
+      if (nb == 6 || nb == 3) {
+        const __m128d djv = _mm_set1_pd(dj);
+        _mm_store_pd(jac, _mm_mul_pd(djv, _mm_loadu_pd(pix[i].phi)));
+        if (nb == 6) {
+          _mm_store_pd(jac + 2, _mm_mul_pd(djv, _mm_loadu_pd(pix[i].phi + 2)));
+          _mm_store_pd(jac + 4, _mm_mul_pd(djv, _mm_loadu_pd(pix[i].phi + 4)));
+          _mm_store_pd(jac + 6, _mm_set_pd(1.0, rv));
+        } else {
+          _mm_store_pd(jac + 2, _mm_set_pd(rv, dj * pix[i].phi[2]));
+          _mm_store_pd(jac + 4, _mm_set_pd(0.0, 1.0));
+        }
+      } else
+#endif
+      {
+        if (nb == 6) {
+          ScaledBasis<6>(dj, pix[i].phi, nb, jac);
+        } else if (nb == 3) {
+          ScaledBasis<3>(dj, pix[i].phi, nb, jac);
+        } else {
+          ScaledBasis<0>(dj, pix[i].phi, nb, jac);
+        }
+        jac[nb] = rv;
+        jac[nb + 1] = 1.0;
       }
-      jac[nb] = rv;
-      jac[nb + 1] = 1.0;
       if (np == 8) {
         AddLowerOuter<8>(wts[i], jac, np, hl);
       } else if (np == 5) {
