@@ -25,6 +25,26 @@ const fs::path kCalibData = fs::path(STEREODIST_TEST_DATA_DIR) / "opencv-stereo-
 static_assert(!std::is_copy_constructible_v<SessionWriter> &&
               !std::is_copy_assignable_v<SessionWriter>);
 
+// A recorded MJPEG session of four pairs (OpenCV's calibration photos) in `dir`, closed.
+void WriteFourPairSession(const fs::path& dir) {
+  Manifest m;
+  for (auto& c : m.cameras) {
+    c.pixel_format = "MJPG";
+    c.width = 640;
+    c.height = 480;
+    c.fps = 30;
+  }
+  auto w = SessionWriter::Create(dir, m, false);
+  ASSERT_TRUE(w);
+  for (uint64_t i = 0; i < 4; ++i) {
+    auto l = ReadFileBytes(kCalibData / cv::format("left0%d.jpg", static_cast<int>(i) + 1));
+    auto r = ReadFileBytes(kCalibData / cv::format("right0%d.jpg", static_cast<int>(i) + 1));
+    IndexCamera lm{i, static_cast<int64_t>(i) * 33000000, ""};
+    IndexCamera rm{i, static_cast<int64_t>(i) * 33000000 + 2000000, ""};
+    ASSERT_TRUE((*w)->Append(i, lm, *l, "jpg", rm, *r, "jpg"));
+  }
+}
+
 std::vector<StereoFrame> Drain(FrameSource& src) {
   std::vector<StereoFrame> out;
   for (;;) {
@@ -138,24 +158,7 @@ TEST(ReplaySource, RealtimePacingHonoursTimestampsAndStops) {
 
 TEST(ReplaySource, SessionCutOffMidWriteReplaysCompleteFrames) {
   fs::path dir = TempDir("replay_cut");
-  Manifest m;
-  for (auto& c : m.cameras) {
-    c.pixel_format = "MJPG";
-    c.width = 640;
-    c.height = 480;
-    c.fps = 30;
-  }
-  {
-    auto w = SessionWriter::Create(dir, m, false);
-    ASSERT_TRUE(w);
-    for (uint64_t i = 0; i < 4; ++i) {
-      auto l = ReadFileBytes(kCalibData / cv::format("left0%d.jpg", static_cast<int>(i) + 1));
-      auto r = ReadFileBytes(kCalibData / cv::format("right0%d.jpg", static_cast<int>(i) + 1));
-      IndexCamera lm{i, static_cast<int64_t>(i) * 33000000, ""};
-      IndexCamera rm{i, static_cast<int64_t>(i) * 33000000 + 2000000, ""};
-      ASSERT_TRUE((*w)->Append(i, lm, *l, "jpg", rm, *r, "jpg"));
-    }
-  }
+  ASSERT_NO_FATAL_FAILURE(WriteFourPairSession(dir));
   // What a SIGKILL between the frame files and the end of the index line leaves behind.
   std::ofstream(dir / kIndexFile, std::ios::app) << "4,4,132000000,left_000004.jpg,4,13";
   ReplayOptions opt;
@@ -361,24 +364,7 @@ TEST(ReplaySource, RecycledBuffersHoldTheNextFilesBytes) {
 // checked for its files up front: a recorder cut off may have left it without them.)
 TEST(ReplaySource, SessionFrameFileMissingIsSkippedAndCounted) {
   fs::path dir = TempDir("replay_missing");
-  Manifest m;
-  for (auto& c : m.cameras) {
-    c.pixel_format = "MJPG";
-    c.width = 640;
-    c.height = 480;
-    c.fps = 30;
-  }
-  {
-    auto w = SessionWriter::Create(dir, m, false);
-    ASSERT_TRUE(w);
-    for (uint64_t i = 0; i < 4; ++i) {
-      auto l = ReadFileBytes(kCalibData / cv::format("left0%d.jpg", static_cast<int>(i) + 1));
-      auto r = ReadFileBytes(kCalibData / cv::format("right0%d.jpg", static_cast<int>(i) + 1));
-      IndexCamera lm{i, static_cast<int64_t>(i) * 33000000, ""};
-      IndexCamera rm{i, static_cast<int64_t>(i) * 33000000 + 2000000, ""};
-      ASSERT_TRUE((*w)->Append(i, lm, *l, "jpg", rm, *r, "jpg"));
-    }
-  }
+  ASSERT_NO_FATAL_FAILURE(WriteFourPairSession(dir));
   fs::remove(dir / "right_000001.jpg");
   auto src = OpenSessionReplay(dir, {});
   ASSERT_TRUE(src) << src.error().message;
