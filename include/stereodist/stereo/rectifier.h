@@ -1,6 +1,6 @@
 // Rectification of a calibrated pair with maps computed once (fixed-point; RemapBilinear, bit
-// for bit cv::remap), for whole frames or only the regions the pipeline measures in. The one rectifier of the
-// project: the pipeline, `depthmap` and the calibration checks all use it.
+// for bit cv::remap), for whole frames or only the regions the pipeline measures in. The one
+// rectifier of the project: the pipeline, `depthmap` and the calibration checks all use it.
 #pragma once
 
 #include <cstdint>
