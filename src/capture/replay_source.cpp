@@ -6,7 +6,6 @@
 #include <atomic>
 #include <cmath>
 #include <mutex>
-#include <string_view>
 
 #include "stereodist/base/event.h"
 #include "stereodist/base/files.h"
@@ -55,14 +54,10 @@ struct ReplayFolder {
   }
 };
 
-// The lower-case extension of a file name without its dot, "jpeg" as "jpg" (as
-// std::filesystem::path::extension(): none for ".name").
-std::string ExtOf(std::string_view name) {
-  const size_t slash = name.rfind('/');
-  if (slash != std::string_view::npos) name.remove_prefix(slash + 1);
-  const size_t dot = name.rfind('.');
-  if (dot == std::string_view::npos || dot == 0 || name == "..") return std::string();
-  std::string e(name.substr(dot + 1));
+// The lower-case extension of a file name without its dot, "jpeg" as "jpg".
+std::string ExtOf(const fs::path& p) {
+  std::string e = p.extension().string();
+  if (!e.empty() && e[0] == '.') e.erase(0, 1);
   for (char& c : e) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   if (e == "jpeg") e = "jpg";
   return e;
@@ -279,7 +274,7 @@ Result<std::array<CameraInfo, 2>> ProbeImages(const fs::path& left, const fs::pa
     const cv::Mat& img = *read;
     cams[i].name = "image files";
     cams[i].device = *devs[i];
-    cams[i].pixel_format = ExtOf(paths[i]->string()) == "jpg" ? "MJPG" : "GREY";
+    cams[i].pixel_format = ExtOf(*paths[i]) == "jpg" ? "MJPG" : "GREY";
     cams[i].width = img.cols;
     cams[i].height = img.rows;
     cams[i].fps = fps;

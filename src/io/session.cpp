@@ -660,10 +660,8 @@ Result<Session> ReadSession(const fs::path& dir) {
     // Only the last line can be torn by a cut-off recorder; a missing file elsewhere is the
     // replay's to skip and count. So only its files are looked for (not 2 stats per pair: a
     // 1800-pair session's start-up made 3600).
-    auto files_ok = [&] {
-      return fs::exists(dir / e->cams[0].file, ec) && fs::exists(dir / e->cams[1].file, ec);
-    };
-    if (last && (!complete || !e || !files_ok())) {
+    if (last && (!complete || !e || !fs::exists(dir / e->cams[0].file, ec) ||
+                 !fs::exists(dir / e->cams[1].file, ec))) {
       session.warnings.push_back(where + ": torn last line ignored (recording was cut off)");
       break;
     }

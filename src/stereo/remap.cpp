@@ -91,6 +91,17 @@ void RemapBilinear(const cv::Mat& src, const cv::Mat& map1, const cv::Mat& map2,
   const uint8_t* const s0 = src.data;
   const ptrdiff_t step = static_cast<ptrdiff_t>(src.step);
   const int rows = map1.rows, cols = map1.cols;
+  // Pixel x of a map row, one at a time (the row's end; four whose neighbourhoods are not all
+  // inside).
+  auto one = [&](const int16_t* xy, const uint16_t* fxy, int x) {
+    const int sx = xy[2 * x], sy = xy[2 * x + 1];
+    const int16_t* w = tab[fxy[x] & (kTabSize * kTabSize - 1)].data();
+    if (static_cast<unsigned>(sx) < width1 && static_cast<unsigned>(sy) < height1) [[likely]] {
+      const uint8_t* p = s0 + sy * step + sx;
+      return Cast(p[0] * w[0] + p[1] * w[1] + p[step] * w[2] + p[step + 1] * w[3]);
+    }
+    return Border(src, sx, sy, w, replicate);
+  };
 #if defined(__SSE2__)
   // Four pixels at a time where all four 2x2 neighbourhoods are inside: source offsets
   // x + y * step by one multiply-add of the map's (x, y) pairs, the two 2-pixel rows of each
@@ -114,16 +125,7 @@ void RemapBilinear(const cv::Mat& src, const cv::Mat& map1, const cv::Mat& map2,
       const __m128i pts = _mm_loadu_si128(reinterpret_cast<const __m128i*>(xy + 2 * x));
       const __m128i in = _mm_and_si128(_mm_cmpgt_epi16(pts, low), _mm_cmplt_epi16(pts, high));
       if (_mm_movemask_epi8(in) != 0xffff) [[unlikely]] {
-        for (int k = x; k < x + 4; ++k) {
-          const int sx = xy[2 * k], sy = xy[2 * k + 1];
-          const int16_t* w = tab[fxy[k] & (kTabSize * kTabSize - 1)].data();
-          if (static_cast<unsigned>(sx) < width1 && static_cast<unsigned>(sy) < height1) {
-            const uint8_t* p = s0 + sy * step + sx;
-            d[k] = Cast(p[0] * w[0] + p[1] * w[1] + p[step] * w[2] + p[step + 1] * w[3]);
-          } else {
-            d[k] = Border(src, sx, sy, w, replicate);
-          }
-        }
+        for (int k = x; k < x + 4; ++k) d[k] = one(xy, fxy, k);
         continue;
       }
       const __m128i offsets = _mm_madd_epi16(pts, madd_offset);
@@ -164,16 +166,7 @@ void RemapBilinear(const cv::Mat& src, const cv::Mat& map1, const cv::Mat& map2,
       std::memcpy(d + x, &four, 4);
     }
 #endif
-    for (; x < cols; ++x) {
-      const int sx = xy[2 * x], sy = xy[2 * x + 1];
-      const int16_t* w = tab[fxy[x] & (kTabSize * kTabSize - 1)].data();
-      if (static_cast<unsigned>(sx) < width1 && static_cast<unsigned>(sy) < height1) [[likely]] {
-        const uint8_t* p = s0 + sy * step + sx;
-        d[x] = Cast(p[0] * w[0] + p[1] * w[1] + p[step] * w[2] + p[step + 1] * w[3]);
-      } else {
-        d[x] = Border(src, sx, sy, w, replicate);
-      }
-    }
+    for (; x < cols; ++x) d[x] = one(xy, fxy, x);
   }
 }
 

@@ -315,8 +315,8 @@ int main(int argc, char** argv) {
   // The first pass measures each stage's CPU time (the decode column, the breakdown), the
   // others the CPU per pair and the allocations without the ~30 thread-clock system calls a
   // pair the breakdown costs (0.05 ms on a VM), as `run` has it. With one pass, both at once.
-  auto BreakdownPass = [&](bool first_pass) { return first_pass || repeat == 1; };
-  auto TimedPass = [&](bool first_pass) { return !first_pass || repeat == 1; };
+  auto breakdown_pass = [&](bool first_pass) { return first_pass || repeat == 1; };
+  auto timed_pass = [&](bool first_pass) { return !first_pass || repeat == 1; };
   auto run_today = [&](bool first_pass) -> bool {
     auto pipeline = sd::FacePipeline::Create(*calib, po_today);
     if (!pipeline) {
@@ -326,7 +326,7 @@ int main(int argc, char** argv) {
     // Keeping the rectified left frame is the pipeline's whole-frame path: the whole left
     // frame rectified and faces found on it (plus one copy of it, about 0.05 ms).
     (*pipeline)->set_keep_rectified(true);
-    (*pipeline)->set_stage_cpu_times(BreakdownPass(first_pass));
+    (*pipeline)->set_stage_cpu_times(breakdown_pass(first_pass));
     for (const Encoded& e : frames) {
       const uint64_t a0 = g_allocations.load();
       const double c0 = ThreadCpuMs();
@@ -340,11 +340,11 @@ int main(int argc, char** argv) {
         return false;
       }
       line_bytes += sd::FormatJsonl(*r).size();
-      if (TimedPass(first_pass)) {
+      if (timed_pass(first_pass)) {
         today.cpu_ms.push_back(ThreadCpuMs() - c0);
         today.allocations.push_back(static_cast<double>(g_allocations.load() - a0));
       }
-      if (BreakdownPass(first_pass)) {
+      if (breakdown_pass(first_pass)) {
         today.decode_ms.push_back(c1 - c0);
         today.AddTimes(r->times);
       }
@@ -369,7 +369,7 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "%s\n", pipeline.error().message.c_str());
       return false;
     }
-    (*pipeline)->set_stage_cpu_times(BreakdownPass(first_pass));
+    (*pipeline)->set_stage_cpu_times(breakdown_pass(first_pass));
     for (Encoded& e : frames) {
       const uint64_t a0 = g_allocations.load();
       const double c0 = ThreadCpuMs();
@@ -399,11 +399,11 @@ int main(int argc, char** argv) {
       }
       double decode_ms = c1 - c0;
       for (const sd::FrameResult& r : *results) line_bytes += sd::FormatJsonl(r).size();
-      if (TimedPass(first_pass)) {
+      if (timed_pass(first_pass)) {
         ours.cpu_ms.push_back(ThreadCpuMs() - c0);
         ours.allocations.push_back(static_cast<double>(g_allocations.load() - a0));
       }
-      if (BreakdownPass(first_pass)) {
+      if (breakdown_pass(first_pass)) {
         for (const sd::FrameResult& r : *results) {
           decode_ms += r.times.decode_cpu_ns * 1e-6;
           ours.AddTimes(r.times);
