@@ -54,15 +54,27 @@ void StreamQuantiles::AddToHistogram(double value) {
   }
 }
 
+namespace {
+
+// The rank of quantile q among `count` sorted values: floor(q * count), the last for q = 1.
+uint64_t QuantileRank(uint64_t count, double q) {
+  return std::min<uint64_t>(
+      count - 1, static_cast<uint64_t>(std::clamp(q, 0.0, 1.0) * static_cast<double>(count)));
+}
+
+}  // namespace
+
+double Quantile(std::vector<double> values, double q) {
+  if (values.empty()) return 0.0;
+  const uint64_t rank = QuantileRank(values.size(), q);
+  std::nth_element(values.begin(), values.begin() + static_cast<long>(rank), values.end());
+  return values[rank];
+}
+
 double StreamQuantiles::Quantile(double q) const {
   if (count_ == 0) return 0.0;
-  const uint64_t rank = std::min<uint64_t>(
-      count_ - 1, static_cast<uint64_t>(std::clamp(q, 0.0, 1.0) * static_cast<double>(count_)));
-  if (pos_.empty()) {
-    std::vector<double> v = exact_;
-    std::nth_element(v.begin(), v.begin() + static_cast<long>(rank), v.end());
-    return v[rank];
-  }
+  if (pos_.empty()) return stereodist::Quantile(exact_, q);
+  const uint64_t rank = QuantileRank(count_, q);
   // Ascending: negative values from the largest magnitude down, then ~0, then positive ones.
   uint64_t seen = 0;
   for (int b = kBins - 1; b >= 0; --b) {

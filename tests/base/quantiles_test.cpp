@@ -16,6 +16,22 @@ double SortedAt(std::vector<double> v, double q) {
   return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())))];
 }
 
+// The one quantile of a vector that benchmarks, tests and the summary use.
+TEST(Quantile, IsTheSortedElementAtFloorQTimesN) {
+  EXPECT_EQ(Quantile({}, 0.5), 0.0);
+  EXPECT_EQ(Quantile({4.0, 1.0, 3.0, 2.0}, 0.5), 3.0);  // the upper median
+  EXPECT_EQ(Quantile({4.0, 1.0, 3.0}, 0.5), 3.0);
+  EXPECT_EQ(Quantile({4.0, 1.0, 3.0}, 1.0), 4.0);
+  EXPECT_EQ(Quantile({4.0, 1.0, 3.0}, 0.0), 1.0);
+  std::mt19937 rng(3);
+  std::normal_distribution<double> value(5.0, 2.0);
+  for (size_t n : {1, 2, 7, 100, 1001}) {
+    std::vector<double> v(n);
+    for (double& x : v) x = value(rng);
+    for (double q : {0.0, 0.05, 0.5, 0.95, 1.0}) EXPECT_EQ(Quantile(v, q), SortedAt(v, q)) << n;
+  }
+}
+
 TEST(StreamQuantiles, ExactWhileShort) {
   StreamQuantiles s;
   EXPECT_EQ(s.Quantile(0.5), 0.0);

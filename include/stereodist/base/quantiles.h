@@ -12,6 +12,10 @@
 
 namespace stereodist {
 
+// The value at quantile q in [0, 1] of `values`: the sorted values' element floor(q * n) (the
+// last for q = 1; Quantile(v, 0.5) is the upper median). 0 when empty.
+double Quantile(std::vector<double> values, double q);
+
 class StreamQuantiles {
  public:
   static constexpr size_t kExactSamples = 4096;
