@@ -15,6 +15,7 @@
 #include "output.h"
 #include "stereodist/base/files.h"
 #include "stereodist/capture/pairer.h"
+#include "stereodist/io/pfm.h"
 #include "stereodist/synth/textures.h"
 
 namespace stereodist::synth {
@@ -1182,55 +1183,6 @@ Result<GenerateSummary> GeneratePlanes(const PlanesOptions& o) {
   summary.sensor_encode_ms_per_camera = (sensor_ms + (*out)->encode_ms()) / 2.0;
   summary.total_s = MsSince(t_start) / 1000.0;
   return summary;
-}
-
-Status WritePfm(const fs::path& path, const cv::Mat& f32, bool overwrite) {
-  if (f32.type() != CV_32FC1) return MakeError(ErrorCode::kInternal, "WritePfm: needs CV_32FC1");
-  std::string data =
-      "Pf\n" + std::to_string(f32.cols) + " " + std::to_string(f32.rows) + "\n-1.0\n";
-  const size_t header = data.size();
-  data.resize(header + f32.total() * sizeof(float));
-  char* dst = data.data() + header;
-  for (int y = f32.rows - 1; y >= 0; --y) {  // PFM stores the bottom row first
-    std::memcpy(dst, f32.ptr<float>(y), f32.cols * sizeof(float));
-    dst += f32.cols * sizeof(float);
-  }
-  return WriteFileAtomic(path, data, overwrite);
-}
-
-Result<cv::Mat> ReadPfm(const fs::path& path) {
-  auto bytes = ReadFile(path);
-  if (!bytes) return bytes.error();
-  const std::string& s = *bytes;
-  size_t pos = 0;
-  auto token = [&]() {
-    while (pos < s.size() && std::isspace(static_cast<unsigned char>(s[pos]))) ++pos;
-    size_t start = pos;
-    while (pos < s.size() && !std::isspace(static_cast<unsigned char>(s[pos]))) ++pos;
-    return s.substr(start, pos - start);
-  };
-  std::string magic = token(), ws = token(), hs = token(), scale = token();
-  ++pos;  // the single whitespace character after the scale
-  int w = 0, h = 0;
-  try {
-    w = std::stoi(ws);
-    h = std::stoi(hs);
-  } catch (...) {
-    return MakeError(ErrorCode::kCorrupt, path.string() + ": bad PFM header");
-  }
-  if (magic != "Pf" || w <= 0 || h <= 0 || scale.empty() || scale[0] != '-') {
-    return MakeError(ErrorCode::kCorrupt, path.string() + ": not a little-endian greyscale PFM");
-  }
-  if (s.size() < pos + static_cast<size_t>(w) * h * sizeof(float)) {
-    return MakeError(ErrorCode::kCorrupt, path.string() + ": PFM data truncated");
-  }
-  cv::Mat m(h, w, CV_32F);
-  const char* src = s.data() + pos;
-  for (int y = h - 1; y >= 0; --y) {
-    std::memcpy(m.ptr<float>(y), src, w * sizeof(float));
-    src += w * sizeof(float);
-  }
-  return m;
 }
 
 }  // namespace stereodist::synth

@@ -11,8 +11,8 @@
 #include <string>
 
 #include "stereodist/depthmap/depthmap.h"
-#include "stereodist/depthmap/outputs.h"
 #include "stereodist/depthmap/score.h"
+#include "stereodist/io/pfm.h"
 
 namespace stereodist {
 namespace {

@@ -9,8 +9,9 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "depthmap/planes_scene.h"
-#include "design/cli_runner.h"
 #include "stereodist/base/files.h"
+#include "stereodist/io/pfm.h"
+#include "test_util.h"
 
 namespace stereodist {
 namespace {
@@ -210,7 +211,7 @@ TEST(Outputs, WritesEverythingAndRefusesToOverwrite) {
   m.disparity_px.at<float>(0, 0) = kInf;
   m.depth_m = DisparityToDepth(m.disparity_px, 100, 0.1, 0.0);
   m.left_rect = cv::Mat(3, 4, CV_8UC3, cv::Scalar(10, 20, 30));
-  fs::path dir = design_test::ScratchDir("depthmap_outputs") / "sub";
+  fs::path dir = testing::TempDir("depthmap_outputs") / "sub";
   DepthMapOutputPaths paths = OutputPathsFor((dir / "scene").string());
   EXPECT_EQ(paths.disparity_pfm.filename(), "scene_disparity.pfm");
   EXPECT_EQ(paths.ply.filename(), "scene.ply");

@@ -5,7 +5,7 @@
 #include <string>
 
 #include "fuzz_util.h"
-#include "stereodist/depthmap/outputs.h"
+#include "stereodist/io/pfm.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string bytes(reinterpret_cast<const char*>(data), size);

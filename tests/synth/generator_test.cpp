@@ -8,6 +8,7 @@
 
 #include "stereodist/base/files.h"
 #include "stereodist/io/calibration.h"
+#include "stereodist/io/pfm.h"
 #include "stereodist/io/session.h"
 #include "stereodist/synth/generate.h"
 #include "test_util.h"

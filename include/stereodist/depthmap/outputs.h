@@ -1,5 +1,5 @@
-// The files `stereodist depthmap` writes, and readers for the tests: PFM disparity, 16-bit
-// depth PNG, colourised depth with a scale bar, PLY point cloud.
+// The files `stereodist depthmap` writes, and readers for the tests: 16-bit depth PNG,
+// colourised depth with a scale bar, PLY point cloud (the PFM disparity: io/pfm.h).
 #pragma once
 
 #include <filesystem>
@@ -11,15 +11,6 @@
 #include "stereodist/depthmap/depthmap.h"
 
 namespace stereodist {
-
-// PFM (Portable Float Map): "Pf" (1 channel) or "PF" (3 channels), width and height, a scale
-// whose sign gives the byte order (negative: little-endian), then rows bottom to top.
-// Encode writes CV_32FC1 as "Pf" or CV_32FC3 as "PF", little-endian, scale -1.
-Result<std::string> EncodePfm(const cv::Mat& image);
-// Decodes either byte order; the image comes back top row first (CV_32FC1 or CV_32FC3).
-// Errors name `where`.
-Result<cv::Mat> DecodePfm(const std::string& bytes, const std::string& where);
-Result<cv::Mat> ReadPfm(const std::filesystem::path& path);
 
 // Depth in millimetres as 16-bit PNG: round(Z * 1000); 0 where invalid or beyond 65.535 m.
 Result<std::string> EncodeDepthPng16(const cv::Mat& depth_m);

@@ -228,8 +228,4 @@ Result<GenerateSummary> GeneratePlanes(const PlanesOptions& options);
 inline constexpr const char* kSynthCalibrationFile = "calibration.yaml";
 inline constexpr const char* kDepthTruthFile = "depth_truth.pfm";
 
-// PFM (Portable Float Map, "Pf" greyscale, little-endian, rows stored bottom to top).
-Status WritePfm(const std::filesystem::path& path, const cv::Mat& f32, bool overwrite);
-Result<cv::Mat> ReadPfm(const std::filesystem::path& path);
-
 }  // namespace stereodist::synth
