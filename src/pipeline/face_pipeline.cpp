@@ -150,19 +150,6 @@ class LeftDetectionImage final : public DetectionImage {
   int64_t quarter_cpu_ns_ = 0;
 };
 
-// a minus b, as up to four rectangles appended to `out`.
-void Subtract(const cv::Rect& a, const cv::Rect& b, std::vector<cv::Rect>* out) {
-  const cv::Rect i = a & b;
-  if (i.area() <= 0) {
-    out->push_back(a);
-    return;
-  }
-  if (i.y > a.y) out->emplace_back(a.x, a.y, a.width, i.y - a.y);
-  if (i.br().y < a.br().y) out->emplace_back(a.x, i.br().y, a.width, a.br().y - i.br().y);
-  if (i.x > a.x) out->emplace_back(a.x, i.y, i.x - a.x, i.height);
-  if (i.br().x < a.br().x) out->emplace_back(i.br().x, i.y, a.br().x - i.br().x, i.height);
-}
-
 }  // namespace
 
 Status FacePipeline::FillRightView(RightFrame* frame, const EncodedImage* image,
@@ -171,7 +158,7 @@ Status FacePipeline::FillRightView(RightFrame* frame, const EncodedImage* image,
   std::vector<cv::Rect> todo{roi}, rest;
   for (const cv::Rect& v : *valid) {
     rest.clear();
-    for (const cv::Rect& t : todo) Subtract(t, v, &rest);
+    for (const cv::Rect& t : todo) SubtractRect(t, v, &rest);
     todo.swap(rest);
   }
   // The raw rows the rectification of what is missing reads, decoded first where they are not.

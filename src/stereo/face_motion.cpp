@@ -200,7 +200,7 @@ Regions MatchRegions(const cv::Rect2d& box, const cv::Point2d& guess, const Face
   const double icx = box.x + 0.5 * box.width - 0.5;
   const double icy = box.y + o.inner_center_y_frac * box.height - 0.5;
   g.inner = cv::Rect2d(icx - g.iw / 2, icy - g.ih / 2, g.iw, g.ih);
-  while (g.iw / (1 << g.level) > o.max_inner_width_px && g.level < 5) ++g.level;
+  g.level = o.Level(box.width, 5);
   g.lc = g.level + 1;
   const int s = 1 << g.level, sc = 1 << g.lc;
   g.search = o.max_shift_frac * box.width;
@@ -278,14 +278,7 @@ bool FaceMotionOptions::IsValid(std::string* error) const {
     if (error) *error = what;
     return false;
   };
-  if (!(inner_width_frac > 0 && inner_width_frac <= 1))
-    return fail("inner_width_frac must be in (0, 1]");
-  if (!(inner_height_frac > 0 && inner_height_frac <= 1))
-    return fail("inner_height_frac must be in (0, 1]");
-  if (!(inner_center_y_frac >= 0 && inner_center_y_frac <= 1))
-    return fail("inner_center_y_frac must be in [0, 1]");
-  if (max_inner_width_px < 16 || max_inner_width_px > 256)
-    return fail("max_inner_width_px must be in [16, 256]");
+  if (!InnerPatchOptions::IsValid(256, error)) return false;
   if (!(max_shift_frac > 0 && max_shift_frac <= 1)) return fail("max_shift_frac must be in (0, 1]");
   if (iterations < 1 || iterations > 100) return fail("iterations must be in [1, 100]");
   if (!(presmooth_sigma_px >= 0 && presmooth_sigma_px <= 5))

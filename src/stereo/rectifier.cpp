@@ -394,10 +394,7 @@ void RectifiedPair::Region(Side side, const cv::Rect& roi, cv::Mat* out) const {
 
 namespace stereodist {
 
-namespace {
-
-// a minus b, as up to four disjoint rectangles appended to `out`.
-void Subtract(const cv::Rect& a, const cv::Rect& b, std::vector<cv::Rect>* out) {
+void SubtractRect(const cv::Rect& a, const cv::Rect& b, std::vector<cv::Rect>* out) {
   const cv::Rect i = a & b;
   if (i.area() <= 0) {
     out->push_back(a);
@@ -408,8 +405,6 @@ void Subtract(const cv::Rect& a, const cv::Rect& b, std::vector<cv::Rect>* out) 
   if (i.x > a.x) out->emplace_back(a.x, i.y, i.x - a.x, i.height);
   if (i.br().x < a.br().x) out->emplace_back(i.br().x, i.y, a.br().x - i.br().x, i.height);
 }
-
-}  // namespace
 
 void PartialRectification::Reset(const Rectifier* rectifier, Side side, const cv::Mat* raw) {
   rectifier_ = rectifier;
@@ -445,7 +440,7 @@ void PartialRectification::Ensure(const cv::Rect& roi) {
   if (todo_[0].area() <= 0) return;
   for (const cv::Rect& done : rects_) {
     rest_.clear();
-    for (const cv::Rect& t : todo_) Subtract(t, done, &rest_);
+    for (const cv::Rect& t : todo_) SubtractRect(t, done, &rest_);
     todo_.swap(rest_);
     if (todo_.empty()) return;
   }

@@ -423,14 +423,8 @@ bool RoiDisparityOptions::IsValid(std::string* error) const {
     if (error) *error = what;
     return false;
   };
-  if (!(inner_width_frac > 0 && inner_width_frac <= 1))
-    return fail("inner_width_frac must be in (0, 1]");
-  if (!(inner_height_frac > 0 && inner_height_frac <= 1))
-    return fail("inner_height_frac must be in (0, 1]");
-  if (!(inner_center_y_frac >= 0 && inner_center_y_frac <= 1))
-    return fail("inner_center_y_frac must be in [0, 1]");
+  if (!InnerPatchOptions::IsValid(0, error)) return false;
   if (!(center_y_frac >= 0 && center_y_frac <= 1)) return fail("center_y_frac must be in [0, 1]");
-  if (max_inner_width_px < 16) return fail("max_inner_width_px must be >= 16");
   if (window_radius_px < 1 || window_radius_px > 10)
     return fail("window_radius_px must be in [1, 10]");
   if (!(min_coarse_zncc >= -1 && min_coarse_zncc < 1))
@@ -565,8 +559,7 @@ bool PlanFaceRegion(cv::Size size, const cv::Rect2d& box, double min_disparity_p
   FaceRegionPlan& p = *plan;
   const double iw = box.width * o.inner_width_frac;
   const double ih = box.height * o.inner_height_frac;
-  int level = 0;
-  while (iw / (1 << level) > o.max_inner_width_px && level < 4) ++level;
+  const int level = o.Level(box.width, 4);
   const int s = 1 << level;
   p.level = level;
   p.scale = s;

@@ -16,18 +16,19 @@
 #include <opencv2/core.hpp>
 #include <string>
 
+#include "stereodist/stereo/inner_patch.h"
+
 namespace stereodist {
 
-struct FaceMotionOptions {
-  double inner_width_frac = 0.6;      // width of the matched inner face, fraction of box width
-  double inner_height_frac = 0.7;     // its height, fraction of box height
-  double inner_center_y_frac = 0.55;  // its vertical centre (0 box top, 1 bottom)
-  int max_inner_width_px = 40;        // px at the matching scale; larger faces are downscaled
-  double max_shift_frac = 0.35;       // largest shift searched around the guess, of box width
-  int iterations = 10;                // Gauss-Newton iterations at most
-  double presmooth_sigma_px = 0.6;    // px at the matching scale, Gaussian before matching
-  double min_zncc = 0.6;              // matched patches correlating less: no match
-  double max_scale_change = 0.15;     // |scale - 1| beyond this between frames: no match
+// The inner face matched: 0.6 x 0.7 of the box, centred at 0.55 of its height, at most 40 px
+// wide at the matching scale.
+struct FaceMotionOptions : InnerPatchOptions {
+  FaceMotionOptions() : InnerPatchOptions{0.6, 0.7, 0.55, 40} {}
+  double max_shift_frac = 0.35;     // largest shift searched around the guess, of box width
+  int iterations = 10;              // Gauss-Newton iterations at most
+  double presmooth_sigma_px = 0.6;  // px at the matching scale, Gaussian before matching
+  double min_zncc = 0.6;            // matched patches correlating less: no match
+  double max_scale_change = 0.15;   // |scale - 1| beyond this between frames: no match
 
   bool IsValid(std::string* error) const;
 };

@@ -118,6 +118,10 @@ class Rectifier {
   double valid_fraction_[2] = {0.0, 0.0};
 };
 
+// a minus b, as up to four disjoint rectangles appended to `out` (a itself when they do not
+// overlap, nothing when b covers a).
+void SubtractRect(const cv::Rect& a, const cv::Rect& b, std::vector<cv::Rect>* out);
+
 // One raw frame of one side rectified only where asked, into a full-size buffer reused from
 // frame to frame: Ensure(roi) rectifies the parts of `roi` that are not rectified yet, with
 // Rectifier::RectifyRoi (so every pixel is Rectify()'s bit for bit), and records them. The

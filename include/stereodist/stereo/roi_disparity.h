@@ -24,28 +24,28 @@
 #include <string>
 #include <vector>
 
+#include "stereodist/stereo/inner_patch.h"
 #include "stereodist/stereo/rectifier.h"
 
 namespace stereodist {
 
-struct RoiDisparityOptions {
-  double inner_width_frac = 0.56;     // width of the measured inner face, fraction of box width
-  double inner_height_frac = 0.64;    // height of the inner face, fraction of box height
-  double inner_center_y_frac = 0.56;  // vertical centre of the inner face (0 box top, 1 bottom)
-  double center_y_frac = 0.5;         // height of the reported face centre point in the box
-  int max_inner_width_px = 56;        // px at the measuring scale; larger faces are downscaled
-  int window_radius_px = 3;           // px; ZNCC window is (2r+1)^2 at the measuring scale
-  double min_coarse_zncc = 0.3;       // whole-patch ZNCC below this: no match
-  double min_zncc = 0.5;              // per-pixel matches below this ZNCC are rejected
-  double min_texture_grey = 1.5;      // grey levels; windows with less std dev are rejected
-  double lr_tolerance_px = 1.0;       // px at the measuring scale, left-right check
-  double relief_frac = 0.12;          // dense search +- this fraction of the disparity
-  int min_relief_px = 2;              // px at the measuring scale, dense search at least +- this
-  double presmooth_sigma_px = 0.7;    // px at the measuring scale, Gaussian before matching
-  int refine_iterations = 8;          // Gauss-Newton iterations (0 = dense estimate only)
-  double min_valid_fraction = 0.2;    // fraction of inner pixels that must pass all checks
-  double sigma_floor_px = 0.012;      // px (full resolution), smallest disparity sigma reported
-  double center_sigma_frac = 0.02;    // face centre position uncertainty, fraction of box width
+// The inner face measured: 0.56 x 0.64 of the box, centred at 0.56 of its height, at most
+// 56 px wide at the measuring scale.
+struct RoiDisparityOptions : InnerPatchOptions {
+  RoiDisparityOptions() : InnerPatchOptions{0.56, 0.64, 0.56, 56} {}
+  double center_y_frac = 0.5;       // height of the reported face centre point in the box
+  int window_radius_px = 3;         // px; ZNCC window is (2r+1)^2 at the measuring scale
+  double min_coarse_zncc = 0.3;     // whole-patch ZNCC below this: no match
+  double min_zncc = 0.5;            // per-pixel matches below this ZNCC are rejected
+  double min_texture_grey = 1.5;    // grey levels; windows with less std dev are rejected
+  double lr_tolerance_px = 1.0;     // px at the measuring scale, left-right check
+  double relief_frac = 0.12;        // dense search +- this fraction of the disparity
+  int min_relief_px = 2;            // px at the measuring scale, dense search at least +- this
+  double presmooth_sigma_px = 0.7;  // px at the measuring scale, Gaussian before matching
+  int refine_iterations = 8;        // Gauss-Newton iterations (0 = dense estimate only)
+  double min_valid_fraction = 0.2;  // fraction of inner pixels that must pass all checks
+  double sigma_floor_px = 0.012;    // px (full resolution), smallest disparity sigma reported
+  double center_sigma_frac = 0.02;  // face centre position uncertainty, fraction of box width
 
   bool IsValid(std::string* error) const;
 };
