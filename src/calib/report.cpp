@@ -1,5 +1,7 @@
 #include "stereodist/calib/report.h"
 
+#include <fmt/printf.h>
+
 #include <algorithm>
 #include <cstdio>
 #include <opencv2/imgproc.hpp>
@@ -10,12 +12,6 @@
 namespace stereodist {
 
 namespace {
-
-std::string F(const char* fmt, double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), fmt, v);
-  return buf;
-}
 
 double Round(double v, double q) { return std::round(v / q) * q; }
 
@@ -41,11 +37,7 @@ std::string CalibrationVerdict(const CalibrationReport& r, std::string* why) {
 
 std::string FormatCalibrationReport(const CalibrationReport& r) {
   std::string s;
-  char line[512];
-  auto add = [&](const char* fmt, auto... args) {
-    std::snprintf(line, sizeof(line), fmt, args...);
-    s += line;
-  };
+  auto add = [&](const char* format, auto... args) { s += fmt::sprintf(format, args...); };
   add("calibration: %d of %d pairs used, board %s, %.4g mm squares, %dx%d images\n", r.views_used,
       r.views_given, r.board.Name().c_str(), r.board.square_mm, r.image_size.width,
       r.image_size.height);
@@ -57,7 +49,7 @@ std::string FormatCalibrationReport(const CalibrationReport& r) {
       r.cameras[0].cy_px, r.cameras[1].cx_px, r.cameras[1].cy_px);
   for (int c = 0; c < 2; ++c) {
     std::string d;
-    for (double k : r.cameras[c].distortion) d += F(" %.4f", k);
+    for (double k : r.cameras[c].distortion) d += fmt::sprintf(" %.4f", k);
     add("  distortion %-5s     k1 k2 p1 p2 k3 =%s\n", c == 0 ? "left" : "right", d.c_str());
   }
   add("  image area covered    %8.0f %%     %8.0f %%   (cells of an 8x6 grid)\n",

@@ -1,5 +1,7 @@
 #include "stereodist/calib/stereo_calibrator.h"
 
+#include <fmt/printf.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -121,12 +123,6 @@ void CornerCoverage(const std::vector<const CalibrationView*>& used, int cam, cv
   out->grid_coverage = static_cast<double>(hit) / (kGx * kGy);
 }
 
-std::string Fmt(const char* f, double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), f, v);
-  return buf;
-}
-
 // The calibration's own uncertainty from the views it used; the assumed default (and a
 // warning) when it cannot be estimated.
 CalibrationUncertainty EstimateCalibrationUncertainty(
@@ -157,19 +153,20 @@ CalibrationUncertainty EstimateCalibrationUncertainty(
 // field of view (the right camera sees under 90 % of the left view at 1 m).
 std::vector<std::string> RigGeometryWarnings(const RectificationView& v) {
   std::vector<std::string> out;
-  const std::string rig = "toe-in " + Fmt("%.1f", v.toe_in_deg) + " deg, roll " +
-                          Fmt("%.1f", v.roll_deg) + " deg, vertical offset " +
-                          Fmt("%.1f", v.vertical_offset_mm) + " mm";
+  const std::string rig = "toe-in " + fmt::sprintf("%.1f", v.toe_in_deg) + " deg, roll " +
+                          fmt::sprintf("%.1f", v.roll_deg) + " deg, vertical offset " +
+                          fmt::sprintf("%.1f", v.vertical_offset_mm) + " mm";
   if (v.PrecisionCost() >= 0.01) {
     out.push_back("the rig's geometry (" + rig + ") costs depth precision: to keep the whole " +
-                  "shared view the rectified focal length is " + Fmt("%.1f", v.rect_focal_px) +
-                  " px against " + Fmt("%.1f", v.raw_focal_px) + " px raw, so depth sigma is " +
-                  Fmt("%.1f", 100 * v.PrecisionCost()) + " % larger; less toe-in and roll keep " +
-                  "more of it");
+                  "shared view the rectified focal length is " +
+                  fmt::sprintf("%.1f", v.rect_focal_px) + " px against " +
+                  fmt::sprintf("%.1f", v.raw_focal_px) + " px raw, so depth sigma is " +
+                  fmt::sprintf("%.1f", 100 * v.PrecisionCost()) +
+                  " % larger; less toe-in and roll keep " + "more of it");
   }
   if (v.shared_1m_frac < 0.9) {
     out.push_back("the rig's geometry (" + rig + ") costs field of view: at 1 m the right " +
-                  "camera sees " + Fmt("%.0f", 100 * v.shared_1m_frac) +
+                  "camera sees " + fmt::sprintf("%.0f", 100 * v.shared_1m_frac) +
                   " % of the left camera's view; faces elsewhere are not measured");
   }
   return out;
@@ -276,10 +273,10 @@ Result<CalibrationOutput> CalibrateStereo(const std::vector<CalibrationView>& vi
         ViewError d = e;
         d.dropped = true;
         dropped_views.push_back(d);
-        rep.dropped.push_back(e.label + " (" + Fmt("%.2f", e.rms_px) + " px RMS, above the " +
-                              Fmt("%.2f", limit) + " px limit: " + Fmt("%.3g", o.outlier_ratio) +
-                              " x the median view's, at least " + Fmt("%.2g", o.outlier_min_px) +
-                              " px)");
+        rep.dropped.push_back(
+            e.label + " (" + fmt::sprintf("%.2f", e.rms_px) + " px RMS, above the " +
+            fmt::sprintf("%.2f", limit) + " px limit: " + fmt::sprintf("%.3g", o.outlier_ratio) +
+            " x the median view's, at least " + fmt::sprintf("%.2g", o.outlier_min_px) + " px)");
       }
     }
     used = keep;
@@ -359,19 +356,20 @@ Result<CalibrationOutput> CalibrateStereo(const std::vector<CalibrationView>& vi
     std::string list;
     for (const ViewError& e : rep.views) {
       if (e.outlier && !e.dropped) {
-        list += (list.empty() ? "" : ", ") + e.label + " " + Fmt("%.2f", e.rms_px) + " px";
+        list += (list.empty() ? "" : ", ") + e.label + " " + fmt::sprintf("%.2f", e.rms_px) + " px";
       }
     }
     rep.warnings.push_back(std::to_string(outliers) + " view(s) with large errors (" + list + ")" +
                            (o.reject_outliers ? "" : "; without --keep-outliers they are dropped"));
   }
   if (rep.stereo_rms_px > 1.0) {
-    rep.warnings.push_back("stereo RMS " + Fmt("%.2f", rep.stereo_rms_px) +
+    rep.warnings.push_back("stereo RMS " + fmt::sprintf("%.2f", rep.stereo_rms_px) +
                            " px is high (good calibrations are below 0.5 px): check the board "
                            "size, its flatness and that the cameras were synchronised");
   }
   if (rep.epipolar_mean_px > 0.5) {
-    rep.warnings.push_back("rectified rows disagree by " + Fmt("%.2f", rep.epipolar_mean_px) +
+    rep.warnings.push_back("rectified rows disagree by " +
+                           fmt::sprintf("%.2f", rep.epipolar_mean_px) +
                            " px on average (should be below 0.2 px)");
   }
   rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -384,17 +382,17 @@ void FillCalibrationMetadata(const CalibrationReport& r, StereoCalibration* c) {
   m["calibrated_utc"] = UtcNowIso8601();
   m["board"] = r.board.Name();
   if (r.board.IsCharuco()) {
-    m["marker_mm"] = Fmt("%.6g", r.board.marker_mm);
+    m["marker_mm"] = fmt::sprintf("%.6g", r.board.marker_mm);
     m["aruco_dictionary"] = r.board.dictionary;
   }
-  m["square_mm"] = Fmt("%.6g", r.board.square_mm);
+  m["square_mm"] = fmt::sprintf("%.6g", r.board.square_mm);
   m["views_used"] = std::to_string(r.views_used);
-  m["rms_left_px"] = Fmt("%.4f", r.cameras[0].rms_px);
-  m["rms_right_px"] = Fmt("%.4f", r.cameras[1].rms_px);
-  m["rms_stereo_px"] = Fmt("%.4f", r.stereo_rms_px);
-  m["epipolar_mean_px"] = Fmt("%.4f", r.epipolar_mean_px);
-  m["epipolar_p95_px"] = Fmt("%.4f", r.epipolar_p95_px);
-  m["baseline_mm"] = Fmt("%.4f", r.baseline_mm);
+  m["rms_left_px"] = fmt::sprintf("%.4f", r.cameras[0].rms_px);
+  m["rms_right_px"] = fmt::sprintf("%.4f", r.cameras[1].rms_px);
+  m["rms_stereo_px"] = fmt::sprintf("%.4f", r.stereo_rms_px);
+  m["epipolar_mean_px"] = fmt::sprintf("%.4f", r.epipolar_mean_px);
+  m["epipolar_p95_px"] = fmt::sprintf("%.4f", r.epipolar_p95_px);
+  m["baseline_mm"] = fmt::sprintf("%.4f", r.baseline_mm);
   m["calibrated_by"] = "stereodist calibrate";
 }
 

@@ -1,5 +1,7 @@
 #include "stereodist/design/calculator.h"
 
+#include <fmt/printf.h>
+
 #include <cmath>
 #include <cstdio>
 #include <numbers>
@@ -13,12 +15,6 @@ namespace {
 // overflow); each flag also has an upper bound.
 constexpr double kMinDesignValue = 1e-6;
 
-std::string Fmt(const char* fmt, double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, fmt, v);
-  return buf;
-}
-
 // Checks that an optional value, if given, is finite and > 0, and at most `max` (a bound far
 // beyond any real camera, so the results stay finite and the range table short).
 bool CheckPositive(const std::optional<double>& v, const char* flag, std::string* error,
@@ -28,8 +24,8 @@ bool CheckPositive(const std::optional<double>& v, const char* flag, std::string
     return false;
   }
   if (v && !(*v >= kMinDesignValue && *v <= max)) {
-    *error = std::string(flag) + " " + Fmt("%g", *v) + " is out of range: must be in " +
-             Fmt("%g", kMinDesignValue) + ".." + Fmt("%g", max);
+    *error = std::string(flag) + " " + fmt::sprintf("%g", *v) + " is out of range: must be in " +
+             fmt::sprintf("%g", kMinDesignValue) + ".." + fmt::sprintf("%g", max);
     return false;
   }
   return true;
@@ -111,8 +107,8 @@ bool DesignInputs::IsValid(std::string* error) const {
   if (pixel_um && sensor_width_mm && width_px) {
     double derived_um = *sensor_width_mm * 1000.0 / *width_px;
     if (std::abs(derived_um - *pixel_um) > 0.01 * *pixel_um) {
-      *error = "--pixel-um " + Fmt("%g", *pixel_um) +
-               " disagrees with --sensor-width-mm/--width-px (" + Fmt("%.4g", derived_um) +
+      *error = "--pixel-um " + fmt::sprintf("%g", *pixel_um) +
+               " disagrees with --sensor-width-mm/--width-px (" + fmt::sprintf("%.4g", derived_um) +
                " um pixels)";
       return false;
     }
@@ -177,12 +173,13 @@ Result<DesignResult> ComputeDesign(const DesignInputs& in) {
     if (r.focal_source.empty()) r.focal_source = "given";
   } else if (in.pixel_um) {
     r.focal_px = *in.focal_mm * 1000.0 / *in.pixel_um;
-    r.focal_source = Fmt("%g mm lens", *in.focal_mm) + Fmt(", %g um pixels", *in.pixel_um);
+    r.focal_source =
+        fmt::sprintf("%g mm lens", *in.focal_mm) + fmt::sprintf(", %g um pixels", *in.pixel_um);
   } else {
     r.focal_px = *in.focal_mm * *in.width_px / *in.sensor_width_mm;
-    r.focal_source = Fmt("%g mm lens", *in.focal_mm) +
-                     Fmt(" on a %g mm wide sensor", *in.sensor_width_mm) +
-                     Fmt(" at %g px", *in.width_px);
+    r.focal_source = fmt::sprintf("%g mm lens", *in.focal_mm) +
+                     fmt::sprintf(" on a %g mm wide sensor", *in.sensor_width_mm) +
+                     fmt::sprintf(" at %g px", *in.width_px);
   }
   const double f = r.focal_px;
 
@@ -272,25 +269,25 @@ std::string FormatText(const DesignResult& r) {
     out << s << "\n";
   };
   const std::string na = "n/a";
-  line("focal length", Fmt("%.1f px", r.focal_px), "(" + r.focal_source + ")");
-  line("baseline", r.baseline_m ? Fmt("%.1f mm", *r.baseline_m * 1000.0) : na,
+  line("focal length", fmt::sprintf("%.1f px", r.focal_px), "(" + r.focal_source + ")");
+  line("baseline", r.baseline_m ? fmt::sprintf("%.1f mm", *r.baseline_m * 1000.0) : na,
        r.baseline_m ? "" : "(give --baseline-mm, --baseline-m or --calib)");
   if (r.disparity_px) {
-    line("disparity", Fmt("%.2f px", *r.disparity_px));
-    line("depth", Fmt("%.3f m", *r.depth_m));
-    line("depth step (1 px)", Fmt("%.3f m", *r.depth_step_m));
-    line("depth sigma", Fmt("%.3f m", *r.sigma_depth_m),
-         Fmt("(for a disparity sigma of %g px)", r.sigma_disparity_px));
+    line("disparity", fmt::sprintf("%.2f px", *r.disparity_px));
+    line("depth", fmt::sprintf("%.3f m", *r.depth_m));
+    line("depth step (1 px)", fmt::sprintf("%.3f m", *r.depth_step_m));
+    line("depth sigma", fmt::sprintf("%.3f m", *r.sigma_depth_m),
+         fmt::sprintf("(for a disparity sigma of %g px)", r.sigma_disparity_px));
   } else if (r.baseline_m) {
     line("disparity / depth", na, "(give --disparity-px or --distance-m)");
   }
-  line("horizontal fov", r.hfov_deg ? Fmt("%.2f deg", *r.hfov_deg) : na,
+  line("horizontal fov", r.hfov_deg ? fmt::sprintf("%.2f deg", *r.hfov_deg) : na,
        r.hfov_deg ? "" : "(give --width-px, or --sensor-width-mm with the pixel pitch)");
-  line("vertical fov", r.vfov_deg ? Fmt("%.2f deg", *r.vfov_deg) : na,
+  line("vertical fov", r.vfov_deg ? fmt::sprintf("%.2f deg", *r.vfov_deg) : na,
        r.vfov_deg ? "" : "(give --height-px, or --sensor-height-mm with the pixel pitch)");
   if (r.baseline_m) {
-    line("nearest depth", r.min_depth_m ? Fmt("%.3f m", *r.min_depth_m) : na,
-         r.min_depth_m ? Fmt("(disparity search range %g px)", *r.max_disparity_px)
+    line("nearest depth", r.min_depth_m ? fmt::sprintf("%.3f m", *r.min_depth_m) : na,
+         r.min_depth_m ? fmt::sprintf("(disparity search range %g px)", *r.max_disparity_px)
                        : "(give --max-disparity)");
     if (r.disparity_px && r.max_disparity_px && *r.disparity_px > *r.max_disparity_px) {
       out << "note: the disparity is beyond the search range; this distance is too near to "
@@ -301,7 +298,7 @@ std::string FormatText(const DesignResult& r) {
           << " px of disparity one pixel is more than 10% of the depth\n";
     }
     out << "\n";
-    out << "range table: disparity " << Fmt("%g", r.table_max_disparity_px) << " px"
+    out << "range table: disparity " << fmt::sprintf("%g", r.table_max_disparity_px) << " px"
         << (r.max_disparity_px ? "" : " (assumed; set --max-disparity)") << " down to "
         << kUsefulMinDisparityPx << " px (one-pixel step 10% of depth)\n";
     if (r.table.empty()) {

@@ -1,5 +1,7 @@
 #include "stereodist/design/plot.h"
 
+#include <fmt/printf.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -243,16 +245,11 @@ void DrawAxes(Canvas* c, const Panel& p, const std::string& x_label, const std::
   c->Text({p.left - 52, (p.top + p.bottom) / 2}, y_label, 15, Anchor::kMiddle, true, kBlack);
 }
 
-std::string Fmt(const char* fmt, double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, fmt, v);
-  return buf;
-}
-
 void DrawFigure(const DesignResult& r, const PlotLayout& l, int w, int h, Canvas* c) {
   const double f = r.focal_px, b = *r.baseline_m, sd = r.sigma_disparity_px;
-  std::string title = "stereo design: f = " + Fmt("%.1f px", f) +
-                      ", B = " + Fmt("%.1f mm", b * 1000.0) + ", sigma_d = " + Fmt("%g px", sd);
+  std::string title = "stereo design: f = " + fmt::sprintf("%.1f px", f) +
+                      ", B = " + fmt::sprintf("%.1f mm", b * 1000.0) +
+                      ", sigma_d = " + fmt::sprintf("%g px", sd);
   c->Text({w / 2.0, 24}, title, 17, Anchor::kMiddle, false, kBlack);
 
   const double left = 90, right = w - 30.0;
@@ -283,8 +280,8 @@ void DrawFigure(const DesignResult& r, const PlotLayout& l, int w, int h, Canvas
     c->Polyline({top.Map(0, *r.max_disparity_px), top.Map(l.x_max_m, *r.max_disparity_px)}, kBlack,
                 1, true);
     c->Text(top.Map(l.x_max_m, *r.max_disparity_px) + cv::Point2d(-6, -6),
-            "search range " + Fmt("%g px", *r.max_disparity_px) + ", nearest " +
-                Fmt("%.2f m", *r.min_depth_m),
+            "search range " + fmt::sprintf("%g px", *r.max_disparity_px) + ", nearest " +
+                fmt::sprintf("%.2f m", *r.min_depth_m),
             12, Anchor::kEnd, false, kBlack);
   }
 
@@ -315,7 +312,8 @@ void DrawFigure(const DesignResult& r, const PlotLayout& l, int w, int h, Canvas
                 kPoint, 3, false);
     c->Dot(p, 5, kPoint);
     c->Text(p + cv::Point2d(10, -10),
-            Fmt("d = %.2f px", d) + Fmt(" at Z = %.3f m", z) + Fmt(" +- %.3f m", *r.sigma_depth_m),
+            fmt::sprintf("d = %.2f px", d) + fmt::sprintf(" at Z = %.3f m", z) +
+                fmt::sprintf(" +- %.3f m", *r.sigma_depth_m),
             14, Anchor::kStart, false, kPoint);
     cv::Point2d q = bot.Map(z, std::min(*r.sigma_depth_m, l.err_max_m));
     c->Polyline({bot.Map(z, 0), bot.Map(z, std::min(l.err_max_m, *r.depth_step_m))}, kPoint, 1,

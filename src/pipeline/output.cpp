@@ -1,5 +1,7 @@
 #include "stereodist/pipeline/output.h"
 
+#include <fmt/printf.h>
+
 #include <cmath>
 #include <cstdio>
 
@@ -7,18 +9,10 @@ namespace stereodist {
 
 namespace {
 
-// printf into a std::string.
-template <typename... Args>
-std::string Fmt(const char* format, Args... args) {
-  char buf[256];
-  const int n = std::snprintf(buf, sizeof(buf), format, args...);
-  return std::string(buf, n > 0 ? static_cast<size_t>(std::min<int>(n, sizeof(buf) - 1)) : 0);
-}
-
 // Fixed-point number without a negative zero ("-0.000" would differ between runs only by
 // the sign of a rounding residue).
 std::string Num(double v, int decimals) {
-  std::string s = Fmt("%.*f", decimals, v);
+  std::string s = fmt::sprintf("%.*f", decimals, v);
   if (s[0] == '-' && s.find_first_not_of("-0.") == std::string::npos) s.erase(0, 1);
   return s;
 }
@@ -33,8 +27,8 @@ Result<OutputFormat> ParseOutputFormat(const std::string& name) {
 }
 
 std::string FormatText(const FrameResult& r) {
-  std::string s = Fmt("frame %llu  t=%s s", static_cast<unsigned long long>(r.frame),
-                      Num(r.t_ns * 1e-9, 3).c_str());
+  std::string s = fmt::sprintf("frame %llu  t=%s s", static_cast<unsigned long long>(r.frame),
+                               Num(r.t_ns * 1e-9, 3).c_str());
   if (r.faces.empty()) return s + "  no face";
   for (const FaceMeasurement& f : r.faces) {
     // A sub-millimetre sigma keeps one significant digit instead of printing "0.000".
@@ -50,15 +44,16 @@ std::string FormatText(const FrameResult& r) {
 }
 
 std::string FormatJsonl(const FrameResult& r) {
-  std::string s = Fmt("{\"frame\": %llu, \"t_ns\": %lld, \"skew_ms\": ",
-                      static_cast<unsigned long long>(r.frame), static_cast<long long>(r.t_ns));
+  std::string s = fmt::sprintf(
+      "{\"frame\": %llu, \"t_ns\": %lld, \"skew_ms\": ", static_cast<unsigned long long>(r.frame),
+      static_cast<long long>(r.t_ns));
   s += Num(r.skew_ms, 3) + ", \"faces\": [";
   const bool sync = r.sync_mode != SyncMode::kOff;
   for (size_t i = 0; i < r.faces.size(); ++i) {
     const FaceMeasurement& f = r.faces[i];
     if (i) s += ", ";
-    s += Fmt("{\"id\": %d, \"box\": [%ld, %ld, %ld, %ld], ", f.id, std::lround(f.box.x),
-             std::lround(f.box.y), std::lround(f.box.width), std::lround(f.box.height));
+    s += fmt::sprintf("{\"id\": %d, \"box\": [%ld, %ld, %ld, %ld], ", f.id, std::lround(f.box.x),
+                      std::lround(f.box.y), std::lround(f.box.width), std::lround(f.box.height));
     s += "\"disparity_px\": " + Num(f.disparity_px, 3) + ", \"depth_m\": " + Num(f.depth_m, 4) +
          ", \"sigma_m\": " + Num(f.sigma_m, 4) + ", \"xyz_m\": [" + Num(f.xyz_m[0], 4) + ", " +
          Num(f.xyz_m[1], 4) + ", " + Num(f.xyz_m[2], 4) +
@@ -96,8 +91,8 @@ const char* TimeOffsetStateName(const TimeOffsetEstimate& o) {
 
 std::string FormatTimeOffsetEvent(const FrameResult& r) {
   const TimeOffsetEstimate& o = r.time_offset;
-  return Fmt("{\"event\": \"time_offset\", \"frame\": %llu, \"t_ns\": %lld, ",
-             static_cast<unsigned long long>(r.frame), static_cast<long long>(r.t_ns)) +
+  return fmt::sprintf("{\"event\": \"time_offset\", \"frame\": %llu, \"t_ns\": %lld, ",
+                      static_cast<unsigned long long>(r.frame), static_cast<long long>(r.t_ns)) +
          "\"time_offset_ms\": " + Num(o.offset_ms, 3) +
          ", \"time_offset_sigma_ms\": " + Num(o.sigma_ms, 3) + ", \"time_offset_state\": \"" +
          TimeOffsetStateName(o) + "\", \"samples\": " + std::to_string(o.samples) + "}";
