@@ -66,12 +66,16 @@ set(STEREODIST_FIXTURE_SYNTH "stereodist-synth" CACHE STRING
 # Where opencv-data puts the Haar cascades on Debian.
 set(STEREODIST_CASCADE_DIR "/usr/share/opencv4/haarcascades" CACHE PATH "Haar cascade folder")
 
-# stereodist_add_library(NAME SRCS ... DEPS ...): one static library per module.
+# stereodist_add_library(NAME SRCS ... [PUBLIC ...] [PRIVATE ...]): one static library per
+# module. PUBLIC: what its headers need (users get it too); PRIVATE: what only its .cpp files use.
 function(stereodist_add_library name)
-  cmake_parse_arguments(ARG "" "" "SRCS;DEPS" ${ARGN})
+  cmake_parse_arguments(ARG "" "" "SRCS;PUBLIC;PRIVATE" ${ARGN})
+  if(ARG_UNPARSED_ARGUMENTS)
+    message(FATAL_ERROR "stereodist_add_library(${name}): unknown ${ARG_UNPARSED_ARGUMENTS}")
+  endif()
   add_library(stereodist_${name} STATIC ${ARG_SRCS})
   target_include_directories(stereodist_${name} PUBLIC ${PROJECT_SOURCE_DIR}/include)
-  target_link_libraries(stereodist_${name} PUBLIC ${ARG_DEPS})
+  target_link_libraries(stereodist_${name} PUBLIC ${ARG_PUBLIC} PRIVATE ${ARG_PRIVATE})
   target_compile_definitions(stereodist_${name} PRIVATE
     STEREODIST_CASCADE_DIR="${STEREODIST_CASCADE_DIR}"
     STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -1,4 +1,4 @@
 stereodist_add_library(base
   SRCS result.cpp unique_fd.cpp event.cpp files.cpp logging.cpp output.cpp quantiles.cpp
     thread_name.cpp
-  DEPS spdlog::spdlog Threads::Threads)
+  PUBLIC spdlog::spdlog Threads::Threads)

@@ -2,8 +2,8 @@
 # behind `stereodist depthmap`.
 stereodist_add_library(depthmap
   SRCS depthmap.cpp middlebury.cpp outputs.cpp score.cpp
-  DEPS stereodist_stereo stereodist_capture stereodist_io stereodist_base opencv_core
-       opencv_imgproc opencv_calib3d)
+  PUBLIC stereodist_stereo stereodist_io stereodist_base opencv_core
+  PRIVATE stereodist_capture opencv_imgproc opencv_calib3d)
 # WLS filtering needs opencv-contrib's ximgproc (libopencv-contrib-dev); optional. Its headers
 # at build time; the library is loaded (dlopen) when WLS is first used, not linked: it needs
 # imgcodecs, which brings GDAL and ~120 libraries into every run (depthmap.cpp, LoadWls).

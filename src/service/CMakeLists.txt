@@ -6,6 +6,5 @@ pkg_check_modules(LIBSYSTEMD REQUIRED IMPORTED_TARGET GLOBAL libsystemd)
 pkg_check_modules(LIBMOSQUITTO REQUIRED IMPORTED_TARGET GLOBAL libmosquitto)
 stereodist_add_library(service
   SRCS http_server.cpp metrics.cpp notify.cpp mqtt.cpp service.cpp
-  DEPS stereodist_base stereodist_capture stereodist_pipeline PkgConfig::CPP_HTTPLIB)
-target_link_libraries(stereodist_service PRIVATE PkgConfig::LIBSYSTEMD PkgConfig::LIBMOSQUITTO
-  nlohmann_json::nlohmann_json)
+  PUBLIC stereodist_base stereodist_capture stereodist_pipeline PkgConfig::CPP_HTTPLIB
+  PRIVATE PkgConfig::LIBSYSTEMD PkgConfig::LIBMOSQUITTO nlohmann_json::nlohmann_json fmt::fmt)

@@ -3,4 +3,5 @@ stereodist_add_library(stereo
   SRCS rectifier.cpp remap.cpp roi_disparity.cpp depth.cpp face_motion.cpp inner_patch.cpp
        order_statistic.cpp
        simd.cpp
-  DEPS stereodist_io stereodist_base opencv_core opencv_imgproc opencv_calib3d Eigen3::Eigen)
+  PUBLIC stereodist_io stereodist_base opencv_core
+  PRIVATE opencv_imgproc opencv_calib3d Eigen3::Eigen)

@@ -18,6 +18,7 @@ add_custom_command(
 stereodist_add_library(web
   SRCS frame_slot.cpp event_hub.cpp web_server.cpp run_monitor.cpp rect_check.cpp
        calib_assistant.cpp ${WEB_ASSETS_HEADER}
-  DEPS stereodist_service stereodist_pipeline stereodist_calib stereodist_capture stereodist_base
-       nlohmann_json::nlohmann_json)
+  PUBLIC stereodist_service stereodist_pipeline stereodist_calib stereodist_capture stereodist_base
+         nlohmann_json::nlohmann_json
+  PRIVATE opencv_imgproc opencv_calib3d fmt::fmt)
 target_include_directories(stereodist_web PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
