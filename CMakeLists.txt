@@ -81,35 +81,50 @@ function(stereodist_add_library name)
     STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endfunction()
 
-# stereodist_add_test(NAME SRCS ... DEPS ... [LABELS ...]): one GoogleTest binary.
+# stereodist_add_test(NAME SOURCES ... [LIBS ...] [LABELS ...] [TIMEOUT s] [FIXTURES name]
+#                     [NEEDS_BINARY] [NEEDS_SYNTH] [SERIAL] [OWN_MAIN]): one GoogleTest binary,
+# linked with the test support library (tests/support), each case a ctest test.
+# LABELS: unit (default), cli, accuracy, vivid. TIMEOUT: seconds per case (default 300).
+# FIXTURES: the ctest fixture every case requires (one name: gtest_discover_tests passes a
+# property's value on as one word). NEEDS_BINARY / NEEDS_SYNTH: the cases run the stereodist /
+# stereodist-synth program, built first. SERIAL: nothing else runs beside a case (a test that
+# times out or measures CPU on a loaded host). OWN_MAIN: the sources hold main().
 function(stereodist_add_test name)
   if(NOT STEREODIST_BUILD_TESTS)
     return()
   endif()
-  cmake_parse_arguments(ARG "SERIAL" "TIMEOUT" "SRCS;DEPS;LABELS" ${ARGN})
+  cmake_parse_arguments(ARG "NEEDS_BINARY;NEEDS_SYNTH;SERIAL;OWN_MAIN" "TIMEOUT;FIXTURES"
+    "SOURCES;LIBS;LABELS" ${ARGN})
+  if(ARG_UNPARSED_ARGUMENTS OR NOT ARG_SOURCES)
+    message(FATAL_ERROR "stereodist_add_test(${name}): SOURCES needed; unknown: ${ARG_UNPARSED_ARGUMENTS}")
+  endif()
   if(NOT ARG_TIMEOUT)
     set(ARG_TIMEOUT 300)
   endif()
   if(NOT ARG_LABELS)
     set(ARG_LABELS unit)
   endif()
-  add_executable(${name} ${ARG_SRCS})
-  # Tests read and write images with OpenCV's imgcodecs to check what the program wrote (the
-  # program itself has its own codecs: capture/image_codec.h).
-  target_link_libraries(${name} PRIVATE ${ARG_DEPS} opencv_imgcodecs GTest::gtest GTest::gmock
-                                        GTest::gtest_main)
-  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests)
-  target_compile_definitions(${name} PRIVATE
-    STEREODIST_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
-    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}"
-    STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  # SERIAL: nothing else runs beside it (a browser test that times out on a loaded host).
-  set(serial)
-  if(ARG_SERIAL)
-    set(serial RUN_SERIAL TRUE)
+  add_executable(${name} ${ARG_SOURCES})
+  set(main GTest::gtest_main)
+  if(ARG_OWN_MAIN)
+    set(main)
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS "${ARG_LABELS}" TIMEOUT "${ARG_TIMEOUT}" ${serial})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} stereodist_testing GTest::gtest GTest::gmock
+                                        ${main})
+  if(ARG_NEEDS_BINARY)
+    add_dependencies(${name} stereodist)
+  endif()
+  if(ARG_NEEDS_SYNTH)
+    add_dependencies(${name} stereodist-synth)
+  endif()
+  set(properties LABELS "${ARG_LABELS}" TIMEOUT "${ARG_TIMEOUT}")
+  if(ARG_FIXTURES)
+    list(APPEND properties FIXTURES_REQUIRED "${ARG_FIXTURES}")
+  endif()
+  if(ARG_SERIAL)
+    list(APPEND properties RUN_SERIAL TRUE)
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ${properties})
 endfunction()
 
 if(STEREODIST_BUILD_TESTS)
@@ -119,6 +134,7 @@ if(STEREODIST_BUILD_TESTS)
 endif()
 
 add_subdirectory(src)
+add_subdirectory(tests/support)  # also used by the benchmarks in tools/bench
 add_subdirectory(tools)
 add_subdirectory(packaging)  # install rules and the .deb (tools/package.sh)
 if(STEREODIST_BUILD_TESTS)

@@ -5,19 +5,15 @@
 #include <string>
 #include <vector>
 
+#include "test_process.h"
 #include "test_util.h"
 
 namespace stereodist {
 namespace {
 
+using testing::CountLines;
 using testing::RunCommand;
 using testing::StereodistBinary;
-
-int CountLines(const std::string& s) {
-  int n = 0;
-  for (char c : s) n += c == '\n';
-  return n;
-}
 
 TEST(Cli, NoSubcommandIsBadInput) {
   auto r = RunCommand(StereodistBinary());
@@ -50,7 +46,7 @@ TEST(Cli, StdoutWriteErrorsFailEveryCommand) {
   if (!fs::exists("/dev/full")) GTEST_SKIP() << "no /dev/full here";
   const fs::path dir = testing::TempDir("cli_stdout");
   const std::string b = StereodistBinary();
-  const std::string synth = std::string(STEREODIST_BINARY_DIR) + "/tools/synth/stereodist-synth";
+  const std::string synth = testing::SynthBinary();
   const std::string demo = std::string(STEREODIST_SOURCE_DIR) + "/config/demo";
   const std::string calib_data = std::string(STEREODIST_TEST_DATA_DIR) + "/opencv-stereo-calib";
   const std::vector<std::string> commands = {
@@ -71,7 +67,7 @@ TEST(Cli, StdoutWriteErrorsFailEveryCommand) {
   for (const std::string& c : commands) {
     auto r = RunCommand(c + " >/dev/full");
     EXPECT_NE(r.exit_code, 0) << c << "\n" << r.err;
-    EXPECT_NE(r.exit_code, -1) << c << "\n" << r.err;  // exited, not killed
+    EXPECT_LT(r.exit_code, 128) << c << "\n" << r.err;  // exited, not killed by a signal
     EXPECT_NE(r.err.find("stdout: "), std::string::npos) << c << "\n" << r.err;
   }
   // A closed stdout (EBADF) the same way.

@@ -1,12 +1,15 @@
 # Tests of module calib.
-stereodist_add_test(calib_detector_test SRCS chessboard_detector_test.cpp DEPS stereodist_calib)
-stereodist_add_test(calib_board_coverage_test SRCS board_coverage_test.cpp DEPS stereodist_calib)
-stereodist_add_test(calib_view_selector_test SRCS view_selector_test.cpp DEPS stereodist_calib)
-stereodist_add_test(calib_calibrator_test SRCS stereo_calibrator_test.cpp DEPS stereodist_calib)
-stereodist_add_test(calib_uncertainty_test SRCS uncertainty_test.cpp DEPS stereodist_calib)
-stereodist_add_test(calib_cli_test SRCS calib_cli_test.cpp DEPS stereodist_calib
-  LABELS cli TIMEOUT 300)
-add_dependencies(calib_cli_test stereodist)
+stereodist_add_test(calib_detector_test SOURCES chessboard_detector_test.cpp
+  LIBS stereodist_calib opencv_imgcodecs)
+stereodist_add_test(calib_board_coverage_test SOURCES board_coverage_test.cpp
+  LIBS stereodist_calib opencv_imgcodecs)
+stereodist_add_test(calib_view_selector_test SOURCES view_selector_test.cpp
+  LIBS stereodist_calib opencv_imgcodecs)
+stereodist_add_test(calib_calibrator_test SOURCES stereo_calibrator_test.cpp
+  LIBS stereodist_calib opencv_imgcodecs)
+stereodist_add_test(calib_uncertainty_test SOURCES uncertainty_test.cpp LIBS stereodist_calib)
+stereodist_add_test(calib_cli_test SOURCES calib_cli_test.cpp
+  LIBS stereodist_calib opencv_imgcodecs LABELS cli TIMEOUT 300 NEEDS_BINARY)
 
 # Acceptance on rendered sessions: stereodist-synth renders the chessboard session once per
 # build tree (ctest fixture); the end-to-end test also uses tests/pipeline's face sequence.
@@ -34,17 +37,9 @@ if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
             --jpeg-quality 85 --force)
   set_tests_properties(calib_synth_chessboard97 calib_synth_charuco PROPERTIES
     FIXTURES_SETUP calib_synth LABELS fixture TIMEOUT 600)
-  add_executable(calib_synth_test calib_synth_test.cpp)
-  target_link_libraries(calib_synth_test PRIVATE stereodist_io stereodist_base
-    nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
-  target_include_directories(calib_synth_test PRIVATE ${PROJECT_SOURCE_DIR}/tests)
-  target_compile_definitions(calib_synth_test PRIVATE
-    STEREODIST_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
-    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}"
-    STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  add_dependencies(calib_synth_test stereodist)
-  gtest_discover_tests(calib_synth_test DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS accuracy TIMEOUT 600 FIXTURES_REQUIRED calib_synth)
+  stereodist_add_test(calib_synth_test SOURCES calib_synth_test.cpp
+    LIBS stereodist_io stereodist_base nlohmann_json::nlohmann_json
+    LABELS accuracy TIMEOUT 600 FIXTURES calib_synth NEEDS_BINARY)
 
   # The calibration's own uncertainty end to end: eight rigs (seeds, baselines and focal
   # lengths), each with a dozen board views to calibrate from and a face sequence.
@@ -66,21 +61,7 @@ if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   endforeach()
   set_tests_properties(${SIGMA_FIXTURES} PROPERTIES
     FIXTURES_SETUP calib_sigma LABELS fixture TIMEOUT 600)
-  add_executable(calib_sigma_test calib_sigma_test.cpp)
-  target_link_libraries(calib_sigma_test PRIVATE stereodist_calib stereodist_pipeline
-    GTest::gtest GTest::gtest_main)
-  target_include_directories(calib_sigma_test PRIVATE ${PROJECT_SOURCE_DIR}/tests)
-  target_compile_definitions(calib_sigma_test PRIVATE
-    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}" STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  add_dependencies(calib_sigma_test stereodist)
-  gtest_discover_tests(calib_sigma_test DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS accuracy TIMEOUT 600 FIXTURES_REQUIRED calib_sigma)
+  stereodist_add_test(calib_sigma_test SOURCES calib_sigma_test.cpp
+    LIBS stereodist_calib stereodist_pipeline
+    LABELS accuracy TIMEOUT 600 FIXTURES calib_sigma NEEDS_BINARY)
 endif()
-
-# Benchmark (prints; not a test): build-calib/tests/calib/calib_benchmark [SESSION]
-add_executable(calib_benchmark EXCLUDE_FROM_ALL calib_benchmark.cpp)
-target_link_libraries(calib_benchmark PRIVATE stereodist_calib)
-target_include_directories(calib_benchmark PRIVATE ${PROJECT_SOURCE_DIR}/tests)
-target_compile_definitions(calib_benchmark PRIVATE
-  STEREODIST_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
-  STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}")

@@ -10,9 +10,11 @@
 #include <sstream>
 
 #include "board_render.h"
+#include "session_builder.h"
 #include "stereodist/base/files.h"
 #include "stereodist/io/calibration.h"
 #include "stereodist/io/session.h"
+#include "test_process.h"
 #include "test_util.h"
 
 namespace stereodist {
@@ -25,33 +27,20 @@ using testing::StereodistBinary;
 const std::string kData = std::string(STEREODIST_TEST_DATA_DIR) + "/opencv-stereo-calib";
 const char* kIds[] = {"01", "02", "03", "04", "05", "06", "07", "08", "09", "11", "12", "13", "14"};
 
-int CountLines(const std::string& s) {
-  int n = 0;
-  for (char c : s) n += c == '\n';
-  return n;
-}
+using testing::CountLines;
 
 std::vector<uint8_t> Bytes(const fs::path& p) { return *ReadFileBytes(p); }
 
 // A session holding OpenCV's sample pairs as recorded JPEGs.
 fs::path SampleSession(const fs::path& dir) {
-  Manifest m;
+  Manifest m = testing::TwoCameraManifest("MJPG", 640, 480, "opencv sample");
   m.kind = "calibration";
   m.timestamp_source = "synthetic";
-  for (auto& c : m.cameras) {
-    c.name = "opencv sample";
-    c.pixel_format = "MJPG";
-    c.width = 640;
-    c.height = 480;
-  }
-  auto w = SessionWriter::Create(dir, m, false);
-  EXPECT_TRUE(w) << w.error().message;
-  uint64_t id = 0;
+  testing::SessionBuilder session(dir, m, 33'000'000);
+  EXPECT_TRUE(session.ok()) << session.error();
   for (const char* i : kIds) {
-    IndexCamera l{id, static_cast<int64_t>(id) * 33'000'000, ""}, r = l;
-    EXPECT_TRUE((*w)->Append(id, l, Bytes(kData + "/left" + i + ".jpg"), "jpg", r,
-                             Bytes(kData + "/right" + i + ".jpg"), "jpg"));
-    ++id;
+    EXPECT_TRUE(session.Add(testing::OpenCvSample("left", i), testing::OpenCvSample("right", i)))
+        << session.error();
   }
   return dir;
 }

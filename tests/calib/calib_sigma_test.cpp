@@ -12,9 +12,10 @@
 #include <string>
 #include <vector>
 
-#include "pipeline/synth_eval.h"
 #include "stereodist/calib/uncertainty.h"
 #include "stereodist/io/calibration.h"
+#include "synth_eval.h"
+#include "test_process.h"
 #include "test_util.h"
 
 namespace stereodist {

@@ -14,6 +14,7 @@
 
 #include "stereodist/io/calibration.h"
 #include "stereodist/io/session.h"
+#include "test_process.h"
 #include "test_util.h"
 
 namespace stereodist {

@@ -82,25 +82,38 @@ TEST(StereoCalibrator, OpenCvSamplePairsMeetTheAcceptanceBounds) {
 }
 
 // An ideal rendered rig (no distortion) with noise and JPEG: the truth is recovered.
-TEST(StereoCalibrator, RecoversARenderedRig) {
-  const BoardSpec b = Board96();
+// The rendered rig: the right camera's intrinsics a little off the left's, turned and shifted.
+testing::RenderRig TestRig() {
   testing::RenderRig rig;
   rig.right.K = cv::Matx33d(606, 0, 322.3, 0, 605, 236.8, 0, 0, 1);
   cv::Rodrigues(cv::Vec3d(0.004, -0.008, 0.003), rig.R);
   rig.T = cv::Vec3d(-0.060, 0.0004, -0.0006);
+  return rig;
+}
+
+// View `index` of the board at `pose`, as a webcam sees it (blur, noise, JPEG), not detected yet.
+CalibrationView RenderedView(const BoardSpec& b, const testing::RenderRig& rig,
+                             const testing::BoardPose& pose, size_t index) {
+  testing::RenderStyle s;
+  s.blur_sigma_px = 0.8;
+  s.noise_sigma = 2.0;
+  s.jpeg_quality = 90;
+  s.seed = static_cast<uint32_t>(index + 1);
+  CalibrationView v;
+  v.pair_id = index;
+  v.label = "view " + std::to_string(index);
+  v.left_image = testing::RenderBoard(b, rig.left, pose, s);
+  s.seed += 100;
+  v.right_image = testing::RenderBoard(b, rig.right, rig.RightPose(pose), s);
+  return v;
+}
+
+TEST(StereoCalibrator, RecoversARenderedRig) {
+  const BoardSpec b = Board96();
+  const testing::RenderRig rig = TestRig();
   std::vector<CalibrationView> views;
   for (const auto& pose : testing::RandomStereoPoses(b, rig, 20, 5)) {
-    testing::RenderStyle s;
-    s.blur_sigma_px = 0.8;
-    s.noise_sigma = 2.0;
-    s.jpeg_quality = 90;
-    s.seed = static_cast<uint32_t>(views.size() + 1);
-    CalibrationView v;
-    v.pair_id = views.size();
-    v.label = "view " + std::to_string(views.size());
-    v.left_image = testing::RenderBoard(b, rig.left, pose, s);
-    s.seed += 100;
-    v.right_image = testing::RenderBoard(b, rig.right, rig.RightPose(pose), s);
+    CalibrationView v = RenderedView(b, rig, pose, views.size());
     auto l = DetectChessboard(v.left_image, b, DetectorOptions());
     auto r = DetectChessboard(v.right_image, b, DetectorOptions());
     ASSERT_TRUE(l.found && r.found) << v.label;
@@ -130,24 +143,11 @@ TEST(StereoCalibrator, RecoversARenderedRig) {
 // Renders `n` views of `b` on the rig of RecoversARenderedRig, detects and pairs them as
 // `calibrate` does, calibrates, and checks the truth with the same tolerances.
 void CalibratesARenderedRig(const BoardSpec& b, int n, double min_visible, int turn_every) {
-  testing::RenderRig rig;
-  rig.right.K = cv::Matx33d(606, 0, 322.3, 0, 605, 236.8, 0, 0, 1);
-  cv::Rodrigues(cv::Vec3d(0.004, -0.008, 0.003), rig.R);
-  rig.T = cv::Vec3d(-0.060, 0.0004, -0.0006);
+  const testing::RenderRig rig = TestRig();
   std::vector<CalibrationView> views;
   int partial = 0, turned = 0;
   for (const auto& pose : testing::RandomStereoPoses(b, rig, n, 7, min_visible, turn_every)) {
-    testing::RenderStyle s;
-    s.blur_sigma_px = 0.8;
-    s.noise_sigma = 2.0;
-    s.jpeg_quality = 90;
-    s.seed = static_cast<uint32_t>(views.size() + 1);
-    CalibrationView v;
-    v.pair_id = views.size();
-    v.label = "view " + std::to_string(views.size());
-    v.left_image = testing::RenderBoard(b, rig.left, pose, s);
-    s.seed += 100;
-    v.right_image = testing::RenderBoard(b, rig.right, rig.RightPose(pose), s);
+    CalibrationView v = RenderedView(b, rig, pose, views.size());
     auto l = DetectChessboard(v.left_image, b, DetectorOptions());
     auto r = DetectChessboard(v.right_image, b, DetectorOptions());
     ASSERT_TRUE(l.found && r.found) << v.label << ": " << l.failure << " / " << r.failure;

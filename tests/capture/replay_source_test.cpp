@@ -9,6 +9,7 @@
 #include <thread>
 #include <type_traits>
 
+#include "session_builder.h"
 #include "stereodist/base/files.h"
 #include "stereodist/capture/frame_decoder.h"
 #include "test_util.h"
@@ -27,21 +28,13 @@ static_assert(!std::is_copy_constructible_v<SessionWriter> &&
 
 // A recorded MJPEG session of four pairs (OpenCV's calibration photos) in `dir`, closed.
 void WriteFourPairSession(const fs::path& dir) {
-  Manifest m;
-  for (auto& c : m.cameras) {
-    c.pixel_format = "MJPG";
-    c.width = 640;
-    c.height = 480;
-    c.fps = 30;
-  }
-  auto w = SessionWriter::Create(dir, m, false);
-  ASSERT_TRUE(w);
-  for (uint64_t i = 0; i < 4; ++i) {
-    auto l = ReadFileBytes(kCalibData / cv::format("left0%d.jpg", static_cast<int>(i) + 1));
-    auto r = ReadFileBytes(kCalibData / cv::format("right0%d.jpg", static_cast<int>(i) + 1));
-    IndexCamera lm{i, static_cast<int64_t>(i) * 33000000, ""};
-    IndexCamera rm{i, static_cast<int64_t>(i) * 33000000 + 2000000, ""};
-    ASSERT_TRUE((*w)->Append(i, lm, *l, "jpg", rm, *r, "jpg"));
+  Manifest m = testing::TwoCameraManifest("MJPG", 640, 480);
+  for (auto& c : m.cameras) c.fps = 30;
+  testing::SessionBuilder session(dir, m, 33000000, 2000000);
+  ASSERT_TRUE(session.ok()) << session.error();
+  for (const char* i : {"01", "02", "03", "04"}) {
+    ASSERT_TRUE(session.Add(testing::OpenCvSample("left", i), testing::OpenCvSample("right", i)))
+        << session.error();
   }
 }
 

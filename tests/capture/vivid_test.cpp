@@ -39,6 +39,7 @@
 #include "stereodist/capture/v4l2_capture.h"
 #include "stereodist/capture/v4l2_device.h"
 #include "stereodist/io/session.h"
+#include "test_process.h"
 #include "test_util.h"
 
 namespace stereodist {

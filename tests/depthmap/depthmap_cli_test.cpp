@@ -11,19 +11,21 @@
 #include <vector>
 
 #include "depthmap/planes_scene.h"
-#include "design/cli_runner.h"
 #include "stereodist/base/files.h"
 #include "stereodist/depthmap/outputs.h"
 #include "stereodist/io/calibration.h"
+#include "stereodist/io/pfm.h"
 #include "stereodist/io/session.h"
+#include "test_process.h"
+#include "test_util.h"
 
 namespace stereodist {
 namespace {
 
 namespace fs = std::filesystem;
-using design_test::CountLines;
-using design_test::RunStereodist;
-using design_test::ScratchDir;
+using testing::CountLines;
+using testing::RunStereodist;
+using testing::TempDir;
 
 std::vector<uint8_t> PngBytes(const cv::Mat& img) {
   std::vector<uchar> b;
@@ -150,11 +152,11 @@ cv::Mat CheckPfmAndPly(const std::string& prefix, const StereoCalibration& calib
 class DepthmapCli : public ::testing::Test {
  protected:
   void SetUp() override {
-    if (!fs::exists(design_test::StereodistBinary())) {
-      GTEST_SKIP() << "the stereodist binary is not built at " << design_test::StereodistBinary();
+    if (!fs::exists(testing::StereodistBinary())) {
+      GTEST_SKIP() << "the stereodist binary is not built at " << testing::StereodistBinary();
     }
-    dir_ = ScratchDir(std::string("depthmap_cli_") +
-                      ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    dir_ = TempDir(std::string("depthmap_cli_") +
+                   ::testing::UnitTest::GetInstance()->current_test_info()->name());
   }
   void TearDown() override {
     std::error_code ec;
@@ -337,21 +339,17 @@ TEST_F(DepthmapCli, ReplaySessionFrame) {
 // against its depth_truth.pfm. `rig_flags` go to stereodist-synth; with `use_manifest` the
 // calibration comes from the session's manifest instead of --calib.
 void RunSynthPlanes(const fs::path& dir, const std::string& rig_flags, bool use_manifest) {
-  const std::string synth = std::string(STEREODIST_BINARY_DIR) + "/tools/synth/stereodist-synth";
+  const std::string synth = testing::SynthBinary();
   if (!fs::exists(synth)) GTEST_SKIP() << "stereodist-synth is not built at " << synth;
   const fs::path session = dir / "planes";
-  std::string cmd = design_test::ShellQuote(synth) + " planes --out " +
-                    design_test::ShellQuote(session.string()) + " " + rig_flags + " 2>&1";
-  std::string log;
-  FILE* p = ::popen(cmd.c_str(), "r");
-  ASSERT_NE(p, nullptr);
-  char buf[512];
-  while (std::fgets(buf, sizeof buf, p) != nullptr) log += buf;
-  const int status = ::pclose(p);
-  if (WEXITSTATUS(status) != 0 && log.find("not implemented") != std::string::npos) {
+  const auto rendered =
+      testing::RunCommand(testing::ShellQuote(synth) + " planes --out " +
+                          testing::ShellQuote(session.string()) + " " + rig_flags + " 2>&1");
+  const std::string& log = rendered.out;
+  if (rendered.exit_code != 0 && log.find("not implemented") != std::string::npos) {
     GTEST_SKIP() << "stereodist-synth planes is not implemented yet: " << log;
   }
-  ASSERT_EQ(WEXITSTATUS(status), 0) << log;
+  ASSERT_EQ(rendered.exit_code, 0) << log;
   const fs::path calib_path = session / "calibration.yaml";
   Result<StereoCalibration> calib = LoadCalibration(calib_path);
   ASSERT_TRUE(calib) << calib.error().message;

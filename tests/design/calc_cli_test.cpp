@@ -4,21 +4,22 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
-#include "design/cli_runner.h"
 #include "stereodist/io/calibration.h"
+#include "test_process.h"
+#include "test_util.h"
 
 namespace stereodist {
 namespace {
 
 namespace fs = std::filesystem;
-using design_test::CountLines;
-using design_test::RunStereodist;
+using testing::CountLines;
+using testing::RunStereodist;
 
 class CalcCli : public ::testing::Test {
  protected:
   void SetUp() override {
-    if (!fs::exists(design_test::StereodistBinary())) {
-      GTEST_SKIP() << "the stereodist binary is not built at " << design_test::StereodistBinary();
+    if (!fs::exists(testing::StereodistBinary())) {
+      GTEST_SKIP() << "the stereodist binary is not built at " << testing::StereodistBinary();
     }
   }
 };
@@ -90,7 +91,7 @@ TEST_F(CalcCli, OnlyFocalLengthPrintsNullsInJson) {
 }
 
 TEST_F(CalcCli, CalibrationFileGivesFocalAndBaseline) {
-  fs::path dir = design_test::ScratchDir("calc_cli_calib");
+  fs::path dir = testing::TempDir("calc_cli_calib");
   StereoCalibration c;
   c.image_size = cv::Size(640, 480);
   c.M1 = (cv::Mat_<double>(3, 3) << 800, 0, 320, 0, 800, 240, 0, 0, 1);
@@ -201,7 +202,7 @@ TEST_F(CalcCli, ExtremeValuesAreRefusedNamingTheFlag) {
 }
 
 TEST_F(CalcCli, PlotIsWrittenAndNotOverwrittenWithoutForce) {
-  fs::path dir = design_test::ScratchDir("calc_cli_plot");
+  fs::path dir = testing::TempDir("calc_cli_plot");
   const std::vector<std::string> base = {
       "calc", "--focal-mm", "6", "--pixel-um", "3", "--baseline-mm", "60", "--disparity-px", "30"};
   for (const char* name : {"design.png", "design.svg"}) {

@@ -5,8 +5,8 @@
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 
-#include "design/cli_runner.h"
 #include "stereodist/base/files.h"
+#include "test_util.h"
 
 namespace stereodist {
 namespace {
@@ -86,7 +86,7 @@ TEST(Plot, PngDecodesAndShowsThePoint) {
 }
 
 TEST(Plot, WriteRefusesToOverwriteAndChecksTheExtension) {
-  fs::path dir = design_test::ScratchDir("plot_test");
+  fs::path dir = testing::TempDir("plot_test");
   DesignResult r = Example();
   ASSERT_TRUE(WritePlot(dir / "a.svg", r, false));
   ASSERT_TRUE(WritePlot(dir / "a.PNG", r, false));

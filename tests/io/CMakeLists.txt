@@ -1,3 +1,3 @@
 stereodist_add_test(io_test
-  SRCS session_test.cpp calibration_test.cpp rectification_test.cpp
-  DEPS stereodist_io opencv_calib3d opencv_imgcodecs)
+  SOURCES session_test.cpp calibration_test.cpp rectification_test.cpp
+  LIBS stereodist_io opencv_calib3d opencv_imgcodecs)

@@ -1,11 +1,7 @@
-# Tests of module pipeline (and of `stereodist run`'s config file).
+# Tests of module pipeline.
 stereodist_add_test(pipeline_test
-  SRCS output_test.cpp tracker_test.cpp runner_test.cpp health_test.cpp
-  DEPS stereodist_pipeline opencv_calib3d)
-
-stereodist_add_test(run_config_test
-  SRCS config_test.cpp
-  DEPS stereodist_app)
+  SOURCES output_test.cpp tracker_test.cpp runner_test.cpp health_test.cpp
+  LIBS stereodist_pipeline opencv_calib3d)
 
 # Acceptance on rendered sequences: stereodist-synth renders them once per build tree (ctest
 # fixture), and the accuracy tests share them.
@@ -28,63 +24,20 @@ if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   endforeach()
   set_tests_properties(${SEEDED_FACES} PROPERTIES
     FIXTURES_SETUP "synth_faces;synth_all" LABELS fixture TIMEOUT 600)
-
-  add_executable(pipeline_accuracy_test accuracy_test.cpp)
-  target_link_libraries(pipeline_accuracy_test PRIVATE stereodist_pipeline
-    GTest::gtest GTest::gtest_main)
-  target_compile_definitions(pipeline_accuracy_test PRIVATE
-    STEREODIST_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
-    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}"
-    STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  gtest_discover_tests(pipeline_accuracy_test DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS accuracy TIMEOUT 600 FIXTURES_REQUIRED synth_faces)
 endif()
-
-# `stereodist run` end to end (the binary on the rendered session).
-if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
-  add_executable(run_cli_test run_cli_test.cpp)
-  target_link_libraries(run_cli_test PRIVATE stereodist_io stereodist_base nlohmann_json::nlohmann_json
-    GTest::gtest GTest::gtest_main)
-  target_compile_definitions(run_cli_test PRIVATE
-    STEREODIST_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
-    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}"
-    STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  add_dependencies(run_cli_test stereodist)
-  gtest_discover_tests(run_cli_test DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS cli TIMEOUT 300 FIXTURES_REQUIRED synth_faces)
-endif()
-
-# `stereodist run` with a closed or full stdout (needs only the binary and config/demo).
-if(STEREODIST_BUILD_TESTS)
-  add_executable(run_stdout_test run_stdout_test.cpp)
-  target_link_libraries(run_stdout_test PRIVATE GTest::gtest GTest::gtest_main)
-  target_compile_definitions(run_stdout_test PRIVATE
-    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}"
-    STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  add_dependencies(run_stdout_test stereodist)
-  gtest_discover_tests(run_stdout_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS cli TIMEOUT 120)
-endif()
-
-# The pipeline tests that read the rendered sessions, each its own executable (the
-# allocation test replaces the allocator): name, source, label, the fixture it needs. The
-# partial rectify and decode tests read the face and the sync sessions: one fixture name for
-# both (synth_all), since gtest_discover_tests passes a property's value as one word.
-function(stereodist_add_session_test name src label fixture)
-  if(NOT (STEREODIST_BUILD_TESTS AND TARGET stereodist-synth))
-    return()
-  endif()
-  add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE stereodist_pipeline GTest::gtest GTest::gtest_main)
-  target_compile_definitions(${name} PRIVATE STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS ${label} TIMEOUT 300 FIXTURES_REQUIRED ${fixture})
-endfunction()
+stereodist_add_test(pipeline_accuracy_test SOURCES accuracy_test.cpp LIBS stereodist_pipeline
+  LABELS accuracy TIMEOUT 600 FIXTURES synth_faces)
+# The partial rectify and decode tests read the face and the sync sessions: one fixture name
+# for both (synth_all).
 # The left frame rectified only where read measures as the whole frame (same JSONL).
-stereodist_add_session_test(pipeline_partial_rectify_test partial_rectify_test.cpp accuracy synth_all)
+stereodist_add_test(pipeline_partial_rectify_test SOURCES partial_rectify_test.cpp
+  LIBS stereodist_pipeline LABELS accuracy FIXTURES synth_all)
 # Partially decoded right frames measure as whole ones (same JSONL), with sync on too.
-stereodist_add_session_test(pipeline_partial_decode_test partial_decode_test.cpp accuracy synth_all)
+stereodist_add_test(pipeline_partial_decode_test SOURCES partial_decode_test.cpp
+  LIBS stereodist_pipeline LABELS accuracy FIXTURES synth_all)
 # Allocations per pair in steady state (a counting allocator: its own executable).
-stereodist_add_session_test(pipeline_allocation_test allocation_test.cpp unit synth_faces)
+stereodist_add_test(pipeline_allocation_test SOURCES allocation_test.cpp
+  LIBS stereodist_pipeline stereodist_counting_allocator FIXTURES synth_faces)
 
 # Acceptance: free-running cameras (each view rendered at its own capture instant).
 if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
@@ -115,16 +68,9 @@ if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   set_tests_properties(synth_sync_skew0 synth_sync_skew_p8 synth_sync_skew_m8 synth_sync_skew_p16
     synth_sync_drift synth_sync_offset8 synth_sync_rolling PROPERTIES
     FIXTURES_SETUP "synth_sync;synth_all" LABELS fixture TIMEOUT 600)
-
-  add_executable(pipeline_sync_test sync_accuracy_test.cpp sync_test.cpp)
-  target_link_libraries(pipeline_sync_test PRIVATE stereodist_pipeline
-    GTest::gtest GTest::gtest_main)
-  target_compile_definitions(pipeline_sync_test PRIVATE
-    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}"
-    STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  gtest_discover_tests(pipeline_sync_test DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS accuracy TIMEOUT 600 FIXTURES_REQUIRED synth_sync)
 endif()
+stereodist_add_test(pipeline_sync_test SOURCES sync_accuracy_test.cpp sync_test.cpp
+  LIBS stereodist_pipeline LABELS accuracy TIMEOUT 600 FIXTURES synth_sync)
 
 # Rigs users build: toe-in and roll, faces anywhere both cameras see them (still scenes); and
 # 15 still photo pairs through `stereodist run --left-images`.
@@ -143,7 +89,5 @@ if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   set_tests_properties(synth_toe_in20 synth_toe_in8_roll3 synth_stills15 PROPERTIES
     FIXTURES_SETUP synth_rigs LABELS fixture TIMEOUT 600)
 endif()
-stereodist_add_session_test(pipeline_rig_geometry_test rig_geometry_test.cpp accuracy synth_rigs)
-if(TARGET pipeline_rig_geometry_test)
-  add_dependencies(pipeline_rig_geometry_test stereodist)
-endif()
+stereodist_add_test(pipeline_rig_geometry_test SOURCES rig_geometry_test.cpp
+  LIBS stereodist_pipeline LABELS accuracy FIXTURES synth_rigs NEEDS_BINARY)

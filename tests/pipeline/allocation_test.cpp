@@ -21,6 +21,8 @@
 #include <opencv2/core.hpp>
 #include <vector>
 
+#include "counting_allocator.h"
+#include "stereodist/base/quantiles.h"
 #include "stereodist/capture/replay_source.h"
 #include "stereodist/io/calibration.h"
 #include "stereodist/pipeline/face_pipeline.h"
@@ -28,80 +30,19 @@
 #include "stereodist/stereo/roi_disparity.h"
 #include "synth_eval.h"
 
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-#define STEREODIST_COUNTING_ALLOCATOR 0  // the sanitizers own malloc
-#else
-#define STEREODIST_COUNTING_ALLOCATOR 1
-#endif
-
-namespace {
-thread_local bool t_counting = false;
-thread_local uint64_t t_allocations = 0;
-}  // namespace
-
-#if STEREODIST_COUNTING_ALLOCATOR
-// glibc's own entry points do the work.
-extern "C" {
-void* __libc_malloc(size_t);
-void* __libc_calloc(size_t, size_t);
-void* __libc_realloc(void*, size_t);
-void* __libc_memalign(size_t, size_t);
-void __libc_free(void*);
-
-void* malloc(size_t n) {
-  if (t_counting) ++t_allocations;
-  return __libc_malloc(n);
-}
-void* calloc(size_t n, size_t m) {
-  if (t_counting) ++t_allocations;
-  return __libc_calloc(n, m);
-}
-void* realloc(void* p, size_t n) {
-  if (t_counting) ++t_allocations;
-  return __libc_realloc(p, n);
-}
-void free(void* p) { __libc_free(p); }
-int posix_memalign(void** out, size_t align, size_t n) {
-  if (t_counting) ++t_allocations;
-  void* p = __libc_memalign(align, n);
-  if (p == nullptr) return ENOMEM;
-  *out = p;
-  return 0;
-}
-void* aligned_alloc(size_t align, size_t n) {
-  if (t_counting) ++t_allocations;
-  return __libc_memalign(align, n);
-}
-void* memalign(size_t align, size_t n) {
-  if (t_counting) ++t_allocations;
-  return __libc_memalign(align, n);
-}
-}
-#endif
-
 namespace stereodist {
 namespace {
 
 namespace fs = std::filesystem;
 
 #define REQUIRE_COUNTING()                                                             \
-  if (!STEREODIST_COUNTING_ALLOCATOR) {                                                \
+  if (!testing::CountingAllocatorActive()) {                                           \
     GTEST_SKIP() << "sanitizer build: the sanitizer's allocator cannot be interposed"; \
   }
-// Allocations on this thread while `f` runs.
-template <typename F>
-uint64_t CountAllocations(F&& f) {
-  const uint64_t before = t_allocations;
-  t_counting = true;
-  f();
-  t_counting = false;
-  return t_allocations - before;
-}
+using testing::CountAllocations;
 
 PipelineOptions Options(SyncMode mode) {
-  PipelineOptions o;
-  o.detect.min_face_px = 0;  // derived from the depth range, as `stereodist run` does
-  o.detect.max_face_px = 0;
+  PipelineOptions o = testing::RunDefaults();
   o.sync.mode = mode;
   return o;
 }
@@ -110,9 +51,8 @@ struct Counts {
   std::vector<uint64_t> per_pair;  // after the warm-up
   int faces = 0;
   uint64_t Median() const {
-    std::vector<uint64_t> v = per_pair;
-    std::sort(v.begin(), v.end());
-    return v.empty() ? 0 : v[v.size() / 2];
+    return static_cast<uint64_t>(
+        Quantile(std::vector<double>(per_pair.begin(), per_pair.end()), 0.5));
   }
   uint64_t Max() const {
     return per_pair.empty() ? 0 : *std::max_element(per_pair.begin(), per_pair.end());

@@ -11,7 +11,8 @@
 #include <regex>
 
 #include "service/mqtt_subscriber.h"
-#include "service/process_util.h"
+#include "service/service_test_util.h"
+#include "test_process.h"
 #include "test_util.h"
 
 namespace stereodist::testing {
@@ -20,8 +21,6 @@ namespace {
 namespace fs = std::filesystem;
 using std::chrono::milliseconds;
 using std::chrono::seconds;
-
-const std::string kDemo = std::string(STEREODIST_SOURCE_DIR) + "/config/demo";
 
 // A TCP listener on loopback that plays a broker badly. kSilent reads and never answers;
 // kSlowReader answers CONNACK, then reads `read_bytes_per_s` (with a small receive buffer, so
@@ -126,9 +125,7 @@ struct Printed {
 
 Printed Count(const std::string& out) {
   Printed p;
-  std::stringstream s(out);
-  for (std::string line; std::getline(s, line);) {
-    if (line.empty() || line.rfind("{\"event\": ", 0) == 0) continue;
+  for (const std::string& line : PairLines(out)) {
     ++p.pairs;
     p.with_face += line.find("\"faces\": []") == std::string::npos;
   }
@@ -146,22 +143,20 @@ class MqttFaults : public ::testing::Test {
                                 std::vector<std::string> extra) {
     const fs::path config = dir_ / "run.yaml";
     std::ofstream(config) << "mqtt:\n  rig_name: faultrig\n  max_rate_hz: 0\n" << mqtt_yaml;
-    std::vector<std::string> a = {StereodistBinary(), "run",   "--replay", kDemo,
-                                  "--format",         "jsonl", "--config", config.string(),
-                                  "--mqtt",           url};
+    std::vector<std::string> a = {"--config", config.string(), "--mqtt", url};
     a.insert(a.end(), extra.begin(), extra.end());
-    return a;
+    return RunArgs(a);
   }
   // A fast-paced run of `pairs` pairs: wall seconds until it exited, or -1.
-  double TimedRun(const std::vector<std::string>& args, Child** out) {
+  double TimedRun(const std::vector<std::string>& args, Process** out) {
     const auto t0 = std::chrono::steady_clock::now();
-    child_ = std::make_unique<Child>(args, dir_);
+    child_ = std::make_unique<Process>(args, dir_);
     *out = child_.get();
     if (child_->Wait(seconds(90)) != 0) return -1;
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   }
   fs::path dir_;
-  std::unique_ptr<Child> child_;
+  std::unique_ptr<Process> child_;
 };
 
 // The broker takes the connection and never says CONNACK: nothing is sent, the queue keeps
@@ -170,7 +165,7 @@ class MqttFaults : public ::testing::Test {
 // and the run ends promptly.
 TEST_F(MqttFaults, NeverConnackNeitherBlocksNorGrows) {
   FakeBroker broker(FakeBroker::Mode::kSilent);
-  Child* run = nullptr;
+  Process* run = nullptr;
   // Fast pace: every pair is processed, so a pipeline that waited for the broker would hang.
   const double took = TimedRun(
       Args(broker.url(), "  queue_size: 10\n", {"--pace", "fast", "--loop", "--max-frames", "150"}),
@@ -191,7 +186,7 @@ TEST_F(MqttFaults, NeverConnackNeitherBlocksNorGrows) {
 // (mqtt.queue_size, the oldest dropped). The pipeline keeps its pace and the run ends.
 TEST_F(MqttFaults, SlowReaderNeitherBlocksNorGrows) {
   FakeBroker broker(FakeBroker::Mode::kSlowReader, 2000);
-  Child* run = nullptr;
+  Process* run = nullptr;
   const double took = TimedRun(
       Args(broker.url(), "  queue_size: 10\n", {"--pace", "fast", "--loop", "--max-frames", "450"}),
       &run);
@@ -214,9 +209,9 @@ TEST_F(MqttFaults, BrokerDownForLongKeepsMeasuringAndResumes) {
   ASSERT_TRUE(broker.Start());
   Subscriber sub(broker.port(), "stereodist/faultrig/faces");
   ASSERT_TRUE(WaitUntil([&] { return sub.subscribed() > 0; }, seconds(5)));
-  Child run(Args(broker.url(), "  queue_size: 10\n  reconnect_min_s: 1\n  reconnect_max_s: 2\n",
-                 {"--pace", "realtime", "--loop", "--metrics", "127.0.0.1:0"}),
-            dir_);
+  Process run(Args(broker.url(), "  queue_size: 10\n  reconnect_min_s: 1\n  reconnect_max_s: 2\n",
+                   {"--pace", "realtime", "--loop", "--metrics", "127.0.0.1:0"}),
+              dir_);
   ASSERT_TRUE(WaitUntil([&] { return sub.messages().size() >= 10; }, seconds(30))) << run.err();
   auto lines = [&] { return Count(run.out()).pairs; };
   const size_t a = lines();

@@ -9,7 +9,8 @@
 #include <set>
 
 #include "service/mqtt_subscriber.h"
-#include "service/process_util.h"
+#include "service/service_test_util.h"
+#include "test_process.h"
 #include "test_util.h"
 
 namespace stereodist::testing {
@@ -18,24 +19,6 @@ namespace {
 namespace fs = std::filesystem;
 using std::chrono::milliseconds;
 using std::chrono::seconds;
-
-const std::string kDemo = std::string(STEREODIST_SOURCE_DIR) + "/config/demo";
-
-std::vector<std::string> RunArgs(std::vector<std::string> extra) {
-  std::vector<std::string> a = {StereodistBinary(), "run", "--replay", kDemo, "--format", "jsonl"};
-  a.insert(a.end(), extra.begin(), extra.end());
-  return a;
-}
-
-// The pairs' lines of a JSONL run (sync's status lines, `{"event": ...}`, are not pairs).
-std::vector<std::string> Lines(const std::string& text) {
-  std::vector<std::string> out;
-  std::stringstream s(text);
-  for (std::string line; std::getline(s, line);) {
-    if (!line.empty() && line.rfind("{\"event\": ", 0) != 0) out.push_back(line);
-  }
-  return out;
-}
 
 void WriteConfig(const fs::path& path, const std::string& yaml) { std::ofstream(path) << yaml; }
 
@@ -51,8 +34,8 @@ TEST(ServiceNotify, ReadyStatusWatchdogReloadStopping) {
   ASSERT_TRUE(sock.ok());
   const fs::path config = dir / "stereodist.yaml";
   WriteConfig(config, "service:\n  status_interval_s: 0.3\nsource:\n  pace: realtime\n");
-  Child run(RunArgs({"--config", config.string(), "--loop"}), dir,
-            {{"NOTIFY_SOCKET", sock.path()}, {"WATCHDOG_USEC", "400000"}});
+  Process run(RunArgs({"--config", config.string(), "--loop"}), dir,
+              {.env = {{"NOTIFY_SOCKET", sock.path()}, {"WATCHDOG_USEC", "400000"}}});
   ASSERT_TRUE(WaitUntil([&] { return !sock.With("READY=1").empty(); }, seconds(20))) << run.err();
   std::this_thread::sleep_for(milliseconds(2000));
 
@@ -108,9 +91,9 @@ TEST(ServiceNotify, ReadyStatusWatchdogReloadStopping) {
 
 TEST(ServiceNotify, NothingWithoutNotifySocket) {
   const fs::path dir = TempDir("notify_none");
-  Child run(RunArgs({"--pace", "fast", "--max-frames", "5"}), dir);
+  Process run(RunArgs({"--pace", "fast", "--max-frames", "5"}), dir);
   EXPECT_EQ(run.Wait(seconds(60)), 0) << run.err();
-  EXPECT_EQ(Lines(run.out()).size(), 5u);
+  EXPECT_EQ(PairLines(run.out()).size(), 5u);
 }
 
 // --- Prometheus ------------------------------------------------------------------------
@@ -123,7 +106,7 @@ std::map<std::string, double> ParseExposition(const std::string& text) {
   std::set<std::string> help;
   std::map<std::string, double> samples;
   const std::regex sample_re(R"(^([a-zA-Z_:][a-zA-Z0-9_:]*)(\{[^}]*\})? (\S+)$)");
-  for (const std::string& line : Lines(text)) {
+  for (const std::string& line : PairLines(text)) {
     if (line.rfind("# HELP ", 0) == 0) {
       help.insert(line.substr(7, line.find(' ', 7) - 7));
       continue;
@@ -190,7 +173,7 @@ std::map<std::string, double> ParseExposition(const std::string& text) {
 TEST(ServiceMetrics, ScrapedDuringAReplayParsesAndCountersAreMonotonic) {
   const fs::path dir = TempDir("metrics_cli");
   const int port = FreeLoopbackPort();
-  Child run(
+  Process run(
       RunArgs({"--pace", "realtime", "--loop", "--metrics", "127.0.0.1:" + std::to_string(port)}),
       dir);
   httplib::Client client("127.0.0.1", port);
@@ -242,7 +225,7 @@ TEST(ServiceMetrics, PortInUseIsOneLineNamingTheFlagExit2) {
   const int port = blocker.bind_to_any_port("127.0.0.1");
   ASSERT_GT(port, 0);
   const std::string addr = "127.0.0.1:" + std::to_string(port);
-  Child run(RunArgs({"--pace", "fast", "--max-frames", "3", "--metrics", addr}), dir);
+  Process run(RunArgs({"--pace", "fast", "--max-frames", "3", "--metrics", addr}), dir);
   EXPECT_EQ(run.Wait(seconds(30)), 2);
   EXPECT_EQ(run.err(), "stereodist run: error: --metrics " + addr + ": address in use\n");
   EXPECT_EQ(run.out(), "");
@@ -250,7 +233,7 @@ TEST(ServiceMetrics, PortInUseIsOneLineNamingTheFlagExit2) {
 
 TEST(ServiceMetrics, BadAddressIsOneLineExit2) {
   const fs::path dir = TempDir("metrics_bad");
-  Child run(RunArgs({"--pace", "fast", "--max-frames", "3", "--metrics", "9480"}), dir);
+  Process run(RunArgs({"--pace", "fast", "--max-frames", "3", "--metrics", "9480"}), dir);
   EXPECT_EQ(run.Wait(seconds(30)), 2);
   EXPECT_EQ(run.err(),
             "stereodist run: error: --metrics 9480: expected ADDR:PORT, e.g. 127.0.0.1:9480\n");
@@ -281,14 +264,14 @@ TEST_F(ServiceMqtt, MessagesArriveAndParse) {
   Subscriber sub(broker_->port(), "#");
   ASSERT_TRUE(WaitUntil([&] { return sub.subscribed() > 0; }, seconds(5)));
   // Fast pace: every pair is processed (realtime on a loaded machine would supersede some).
-  Child run(
+  Process run(
       RunArgs({"--pace", "fast", "--max-frames", "60", "--config",
                Config("  homeassistant_discovery: true\n").string(), "--mqtt", broker_->url()}),
       dir_);
   ASSERT_EQ(run.Wait(seconds(30)), 0) << run.err();
   std::this_thread::sleep_for(milliseconds(300));
 
-  const auto out = Lines(run.out());
+  const auto out = PairLines(run.out());
   ASSERT_EQ(out.size(), 60u);
   std::set<std::string> printed(out.begin(), out.end());
   const auto faces = sub.On("stereodist/testrig/faces");
@@ -346,9 +329,9 @@ TEST_F(ServiceMqtt, RateLimitedFaces) {
   ASSERT_TRUE(WaitUntil([&] { return sub.subscribed() > 0; }, seconds(5)));
   const fs::path config = dir_ / "rate.yaml";
   WriteConfig(config, "mqtt:\n  rig_name: testrig\n  max_rate_hz: 5\n");
-  Child run(RunArgs({"--pace", "realtime", "--max-frames", "60", "--config", config.string(),
-                     "--mqtt", broker_->url()}),
-            dir_);
+  Process run(RunArgs({"--pace", "realtime", "--max-frames", "60", "--config", config.string(),
+                       "--mqtt", broker_->url()}),
+              dir_);
   ASSERT_EQ(run.Wait(seconds(30)), 0) << run.err();
   std::this_thread::sleep_for(milliseconds(300));
   const auto faces = sub.messages();
@@ -362,9 +345,9 @@ TEST_F(ServiceMqtt, RateLimitedFaces) {
 TEST_F(ServiceMqtt, SigkillLeavesOfflineByLastWill) {
   Subscriber sub(broker_->port(), "stereodist/testrig/availability");
   ASSERT_TRUE(WaitUntil([&] { return sub.subscribed() > 0; }, seconds(5)));
-  Child run(RunArgs({"--pace", "realtime", "--loop", "--config", Config("").string(), "--mqtt",
-                     broker_->url()}),
-            dir_);
+  Process run(RunArgs({"--pace", "realtime", "--loop", "--config", Config("").string(), "--mqtt",
+                       broker_->url()}),
+              dir_);
   ASSERT_TRUE(WaitUntil(
       [&] {
         auto a = sub.messages();
@@ -388,21 +371,21 @@ TEST_F(ServiceMqtt, BrokerKilledAndRestartedLosesOnlyWhatTheQueueDropped) {
   ASSERT_TRUE(WaitUntil([&] { return sub.subscribed() > 0; }, seconds(5)));
   // A small queue so that seconds without a broker overflow it; the daemon retries every 4 s
   // so the test's subscriber (every 1 s) is back first and hears the flushed queue.
-  Child run(
+  Process run(
       RunArgs({"--pace", "realtime", "--loop", "--config",
                Config("  queue_size: 10\n  reconnect_min_s: 4\n  reconnect_max_s: 4\n").string(),
                "--mqtt", broker_->url()}),
       dir_);
   ASSERT_TRUE(WaitUntil([&] { return sub.messages().size() >= 10; }, seconds(20))) << run.err();
-  const size_t lines_start = Lines(run.out()).size();
+  const size_t lines_start = PairLines(run.out()).size();
   std::this_thread::sleep_for(milliseconds(2000));
-  const size_t lines_before = Lines(run.out()).size();
+  const size_t lines_before = PairLines(run.out()).size();
   broker_->Kill();
   const auto killed = std::chrono::steady_clock::now();
   std::this_thread::sleep_for(milliseconds(2000));
   // The pipeline never waited for the broker: the 2 s without it printed about as many lines as
   // the 2 s before (realtime replay; compared, not absolute, so a loaded machine passes).
-  const size_t lines_during = Lines(run.out()).size() - lines_before;
+  const size_t lines_during = PairLines(run.out()).size() - lines_before;
   EXPECT_GE(lines_during * 10, (lines_before - lines_start) * 7)
       << lines_during << " lines without the broker, " << lines_before - lines_start << " before";
   ASSERT_TRUE(broker_->Start());
@@ -424,7 +407,7 @@ TEST_F(ServiceMqtt, BrokerKilledAndRestartedLosesOnlyWhatTheQueueDropped) {
   // arrived, except what the daemon says it dropped, plus a few in flight at the kill (written
   // into the dying broker's socket).
   const auto messages = sub.messages();
-  const auto out = Lines(run.out());
+  const auto out = PairLines(run.out());
   size_t from = 0;
   while (from < out.size() && out[from] != messages.front().payload) ++from;
   ASSERT_LT(from, out.size()) << "the first message is not a printed line";
@@ -444,18 +427,18 @@ TEST_F(ServiceMqtt, BrokerKilledAndRestartedLosesOnlyWhatTheQueueDropped) {
 
 TEST_F(ServiceMqtt, UnreachableBrokerWarnsAndKeepsMeasuring) {
   const int port = FreeLoopbackPort();  // nobody listens here
-  Child run(RunArgs({"--pace", "fast", "--max-frames", "20", "--mqtt",
-                     "mqtt://127.0.0.1:" + std::to_string(port)}),
-            dir_);
+  Process run(RunArgs({"--pace", "fast", "--max-frames", "20", "--mqtt",
+                       "mqtt://127.0.0.1:" + std::to_string(port)}),
+              dir_);
   EXPECT_EQ(run.Wait(seconds(60)), 0) << run.err();
-  EXPECT_EQ(Lines(run.out()).size(), 20u);
+  EXPECT_EQ(PairLines(run.out()).size(), 20u);
   EXPECT_NE(run.err().find("broker unreachable"), std::string::npos) << run.err();
 }
 
 TEST_F(ServiceMqtt, JournalPrioritiesWhenStderrIsTheJournal) {
   const std::string url = "mqtt://127.0.0.1:" + std::to_string(FreeLoopbackPort());
-  Child journal(RunArgs({"--pace", "fast", "--max-frames", "2", "--mqtt", url}), dir_,
-                {{"JOURNAL_STREAM", "@stderr"}});
+  Process journal(RunArgs({"--pace", "fast", "--max-frames", "2", "--mqtt", url}), dir_,
+                  {.env = {{"JOURNAL_STREAM", "@stderr"}}});
   EXPECT_EQ(journal.Wait(seconds(60)), 0) << journal.err();
   EXPECT_NE(journal.err().find("\n<4>warning: --mqtt " + url + ": broker unreachable"),
             std::string::npos)
@@ -463,14 +446,14 @@ TEST_F(ServiceMqtt, JournalPrioritiesWhenStderrIsTheJournal) {
   EXPECT_NE(journal.err().find("<6>info: "), std::string::npos) << journal.err();
   EXPECT_NE(journal.err().find("\n<6>summary: 2 frames"), std::string::npos) << journal.err();
   // The run's own error line (not spdlog's) carries the error priority too.
-  Child failing(
+  Process failing(
       RunArgs({"--pace", "fast", "--max-frames", "2", "--calib", (dir_ / "missing.yaml").string()}),
-      dir_, {{"JOURNAL_STREAM", "@stderr"}});
+      dir_, {.env = {{"JOURNAL_STREAM", "@stderr"}}});
   EXPECT_EQ(failing.Wait(seconds(60)), 2) << failing.err();
   EXPECT_NE(failing.err().find("<3>stereodist run: error: "), std::string::npos) << failing.err();
   // A terminal or a file that is not the journal: unchanged.
-  Child plain(RunArgs({"--pace", "fast", "--max-frames", "2", "--mqtt", url}), dir_,
-              {{"JOURNAL_STREAM", "1:1"}});
+  Process plain(RunArgs({"--pace", "fast", "--max-frames", "2", "--mqtt", url}), dir_,
+                {.env = {{"JOURNAL_STREAM", "1:1"}}});
   EXPECT_EQ(plain.Wait(seconds(60)), 0) << plain.err();
   EXPECT_NE(plain.err().find("warning: --mqtt " + url), std::string::npos);
   EXPECT_EQ(plain.err().find("<4>"), std::string::npos) << plain.err();
@@ -504,7 +487,7 @@ TEST(ServiceMqttBadInput, OneLineNamingTheFlagExit2) {
   for (const Case& c : cases) {
     std::vector<std::string> extra = {"--pace", "fast", "--max-frames", "2"};
     extra.insert(extra.end(), c.args.begin(), c.args.end());
-    Child run(RunArgs(extra), dir);
+    Process run(RunArgs(extra), dir);
     EXPECT_EQ(run.Wait(seconds(30)), 2) << c.message;
     EXPECT_EQ(run.err(), "stereodist run: error: " + c.message + "\n");
   }

@@ -8,7 +8,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "ideal_rig.h"
-#include "service/process_util.h"
+#include "service/service_test_util.h"
 #include "stereodist/pipeline/runner.h"
 #include "stereodist/service/service.h"
 #include "test_util.h"

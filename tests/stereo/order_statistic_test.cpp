@@ -10,14 +10,12 @@
 #include <random>
 #include <vector>
 
+#include "stereo_test_util.h"
+
 namespace stereodist {
 namespace {
 
-uint64_t Bits(double x) {
-  uint64_t b;
-  std::memcpy(&b, &x, sizeof b);
-  return b;
-}
+using testing::Bits;
 
 // What the fits computed before: the element nth_element leaves at rank k of a copy.
 double NthElement(std::vector<double> v, size_t k) {

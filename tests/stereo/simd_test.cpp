@@ -22,11 +22,7 @@
 namespace stereodist {
 namespace {
 
-uint64_t Bits(double x) {
-  uint64_t b;
-  std::memcpy(&b, &x, sizeof b);
-  return b;
-}
+using testing::Bits;
 
 // Runs `f` with the SIMD paths and with the portable code; restores the switch.
 template <typename F>

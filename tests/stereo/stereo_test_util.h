@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <functional>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
@@ -12,6 +14,13 @@
 #include "stereodist/io/calibration.h"
 
 namespace stereodist::testing {
+
+// The bits of a double, to compare results to the last bit (also -0.0 and NaN).
+inline uint64_t Bits(double x) {
+  uint64_t b;
+  std::memcpy(&b, &x, sizeof b);
+  return b;
+}
 
 // A 640x480 pair, f = 600 px, baseline 60 mm, optionally with distortion and a small
 // relative rotation, rectified with stereoRectify (alpha 0).

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "stereodist/io/session.h"
+#include "test_process.h"
 #include "test_util.h"
 
 namespace stereodist {
@@ -15,13 +16,9 @@ namespace fs = std::filesystem;
 using testing::RunCommand;
 using testing::TempDir;
 
-std::string Synth() { return STEREODIST_SYNTH_BIN; }
+std::string Synth() { return testing::SynthBinary(); }
 
-int Lines(const std::string& s) {
-  int n = 0;
-  for (char c : s) n += c == '\n';
-  return n;
-}
+using testing::CountLines;
 
 TEST(SynthCli, BadArgumentsExitTwoWithOneLine) {
   const fs::path root = TempDir("synth_cli");
@@ -61,7 +58,7 @@ TEST(SynthCli, BadArgumentsExitTwoWithOneLine) {
   for (const std::string& args : cases) {
     auto r = RunCommand(Synth() + " " + args);
     EXPECT_EQ(r.exit_code, 2) << args << "\n" << r.err;
-    EXPECT_EQ(Lines(r.err), 1) << args << "\n" << r.err;
+    EXPECT_EQ(CountLines(r.err), 1) << args << "\n" << r.err;
     EXPECT_TRUE(r.out.empty()) << args;
   }
   EXPECT_FALSE(fs::exists(root / "o"));

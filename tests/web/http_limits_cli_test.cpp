@@ -16,8 +16,9 @@
 #include <cstdlib>
 #include <regex>
 
+#include "http_get.h"
+#include "test_process.h"
 #include "test_util.h"
-#include "web/web_test_util.h"
 
 namespace stereodist::testing {
 namespace {
@@ -74,19 +75,6 @@ std::vector<std::unique_ptr<Socket>> SilentEventClients(int port, int n) {
     out.back()->Send("GET /api/events HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n");
   }
   return out;
-}
-
-// Seconds for one GET on a new connection (status 200 required; +inf if none in 5 s).
-double TimeGet(int port, const std::string& path, std::string* body = nullptr) {
-  httplib::Client client("127.0.0.1", port);
-  client.set_connection_timeout(5);
-  client.set_read_timeout(5);
-  const auto t0 = Clock::now();
-  auto res = client.Get(path);
-  const double s = std::chrono::duration<double>(Clock::now() - t0).count();
-  if (!res || res->status != 200) return INFINITY;
-  if (body) *body = res->body;
-  return s;
 }
 
 double MetricValue(const std::string& text, const std::string& name) {
@@ -158,10 +146,10 @@ class HttpLimitsCli : public ::testing::Test {
   int StartRun(const std::string& http_yaml = "") {
     const fs::path config = dir_ / "run.yaml";
     std::ofstream(config) << "http:\n  listen: \"127.0.0.1:0\"\n" << http_yaml;
-    run_ = std::make_unique<Background>(StereodistBinary() + " run --replay " + kDemo +
-                                            " --loop --pace realtime --format jsonl " +
-                                            "--config " + config.string(),
-                                        dir_ / "run.out", dir_ / "run.err");
+    run_ = std::make_unique<Process>(
+        ShellArgv(StereodistBinary() + " run --replay " + kDemo +
+                  " --loop --pace realtime --format jsonl " + "--config " + config.string()),
+        dir_ / "run.out", dir_ / "run.err");
     auto url = run_->WaitForStderr(R"(web page at http://127\.0\.0\.1:([0-9]+))", 60000);
     return url ? std::stoi(*url) : 0;
   }
@@ -210,7 +198,7 @@ class HttpLimitsCli : public ::testing::Test {
   }
 
   fs::path dir_;
-  std::unique_ptr<Background> run_;
+  std::unique_ptr<Process> run_;
 };
 
 // The default caps: 200 half requests from one address exceed the per-client cap, so the

@@ -16,8 +16,10 @@
 #include <sstream>
 #include <thread>
 
+#include "session_builder.h"
 #include "stereodist/base/files.h"
 #include "stereodist/io/session.h"
+#include "test_process.h"
 #include "test_util.h"
 #include "web_test_util.h"
 
@@ -25,13 +27,13 @@ namespace stereodist {
 namespace {
 
 namespace fs = std::filesystem;
-using testing::Background;
 using testing::Chromium;
+using testing::Process;
 using testing::RunCommand;
+using testing::ShellArgv;
 using testing::StereodistBinary;
 
 const std::string kDemo = std::string(STEREODIST_SOURCE_DIR) + "/config/demo";
-const std::string kOpenCv = std::string(STEREODIST_TEST_DATA_DIR) + "/opencv-stereo-calib";
 // The demo's frames as image sequences (30 fps) with its calibration.
 const std::string kDemoImages = " --left-images '" + kDemo + "/left_*.jpg' --right-images '" +
                                 kDemo + "/right_*.jpg' --calib " + kDemo +
@@ -110,9 +112,9 @@ TEST_F(WebCli, RunPageShowsTheDistancesAChartAndTheAnnotatedVideo) {
   Chromium chrome;
   std::string why;
   if (!chrome.Start(dir_, &why)) GTEST_SKIP() << "chromium cannot start here: " << why;
-  Background run(kInSourceDir + StereodistBinary() + " run" + kDemoImages10 +
-                     " --pace realtime --loop --format jsonl --http 127.0.0.1:0",
-                 dir_ / "run.out", dir_ / "run.err");
+  Process run(ShellArgv(kInSourceDir + StereodistBinary() + " run" + kDemoImages10 +
+                        " --pace realtime --loop --format jsonl --http 127.0.0.1:0"),
+              dir_ / "run.out", dir_ / "run.err");
   auto url = run.WaitForStderr("web page at " + kUrlPattern, 60000);
   ASSERT_TRUE(url) << run.err();
   const std::string s = chrome.OpenPage(*url + "/");
@@ -187,35 +189,25 @@ TEST_F(WebCli, RunPageShowsTheDistancesAChartAndTheAnnotatedVideo) {
 // A calibration recording as a person holds the board: each of OpenCV's sample pairs three
 // times (still), then an empty frame (moving on).
 fs::path HeldOpenCvSession(const fs::path& dir) {
-  Manifest m;
+  Manifest m = testing::TwoCameraManifest("MJPG", 640, 480, "opencv sample");
   m.kind = "sequence";
   m.timestamp_source = "synthetic";
-  for (auto& c : m.cameras) {
-    c.name = "opencv sample";
-    c.pixel_format = "MJPG";
-    c.width = 640;
-    c.height = 480;
-  }
-  auto w = SessionWriter::Create(dir, m, false);
-  EXPECT_TRUE(w) << w.error().message;
+  testing::SessionBuilder session(dir, m, 33'333'333);
+  EXPECT_TRUE(session.ok()) << session.error();
   std::vector<uint8_t> blank;
   cv::imencode(".jpg", cv::Mat(480, 640, CV_8UC1, cv::Scalar(128)), blank);
-  uint64_t id = 0;
   auto add = [&](const std::vector<uint8_t>& l, const std::vector<uint8_t>& r) {
-    IndexCamera lm{id, static_cast<int64_t>(id) * 33'333'333, ""}, rm = lm;
-    EXPECT_TRUE((*w)->Append(id, lm, l, "jpg", rm, r, "jpg"));
-    ++id;
+    EXPECT_TRUE(session.Add(l, r)) << session.error();
   };
   for (const char* i :
        {"01", "02", "03", "04", "05", "06", "07", "08", "09", "11", "12", "13", "14"}) {
-    auto l = ReadFileBytes(kOpenCv + "/left" + i + ".jpg");
-    auto r = ReadFileBytes(kOpenCv + "/right" + i + ".jpg");
-    for (int k = 0; k < 3; ++k) add(*l, *r);
+    const auto l = testing::OpenCvSample("left", i), r = testing::OpenCvSample("right", i);
+    for (int k = 0; k < 3; ++k) add(l, r);
     add(blank, blank);
   }
   // Last, the first board once more (refused: seen before): the pair the page shows at the
   // end, with its corners drawn, after an empty one.
-  add(*ReadFileBytes(kOpenCv + "/left01.jpg"), *ReadFileBytes(kOpenCv + "/right01.jpg"));
+  add(testing::OpenCvSample("left", "01"), testing::OpenCvSample("right", "01"));
   return dir;
 }
 
@@ -224,10 +216,10 @@ TEST_F(WebCli, CalibrationAssistantCountsCalibratesAndNeverOverwritesUnasked) {
   std::string why;
   if (!chrome.Start(dir_, &why)) GTEST_SKIP() << "chromium cannot start here: " << why;
   const fs::path held = HeldOpenCvSession(dir_ / "held"), out = dir_ / "calib_session";
-  Background rec(StereodistBinary() + " record --calibration --board 9x6 --square-mm 25 " +
-                     "--replay " + held.string() + " --pace fast --keep-going --out " +
-                     out.string() + " --http 127.0.0.1:0",
-                 dir_ / "rec.out", dir_ / "rec.err");
+  Process rec(ShellArgv(StereodistBinary() + " record --calibration --board 9x6 --square-mm 25 " +
+                        "--replay " + held.string() + " --pace fast --keep-going --out " +
+                        out.string() + " --http 127.0.0.1:0"),
+              dir_ / "rec.out", dir_ / "rec.err");
   auto url = rec.WaitForStderr("calibration assistant at " + kUrlPattern, 30000);
   ASSERT_TRUE(url) << rec.err();
   const std::string s = chrome.OpenPage(*url + "/");
@@ -394,11 +386,11 @@ struct StreamClient {
 // runs) exceeded half the 200 ms, i.e. the host, not the page, explains the loss.
 TEST_F(WebCli, TwoLiveViewClientsCostThePipelineNoPairs) {
   constexpr double kIntervalMs = 200.0;  // --fps 5
-  Background run(StereodistBinary() + " run --left-images '" + kDemo + "/left_*.jpg' " +
-                     "--right-images '" + kDemo + "/right_*.jpg' --calib " + kDemo +
-                     "/calibration.yaml --fps 5 --pace realtime --max-frames 40 --format jsonl "
-                     "--http 127.0.0.1:0",
-                 dir_ / "run.out", dir_ / "run.err");
+  Process run(ShellArgv(StereodistBinary() + " run --left-images '" + kDemo + "/left_*.jpg' " +
+                        "--right-images '" + kDemo + "/right_*.jpg' --calib " + kDemo +
+                        "/calibration.yaml --fps 5 --pace realtime --max-frames 40 --format jsonl "
+                        "--http 127.0.0.1:0"),
+              dir_ / "run.out", dir_ / "run.err");
   auto url = run.WaitForStderr("web page at " + kUrlPattern, 60000);
   ASSERT_TRUE(url) << run.err();
   std::atomic<bool> release{false};
@@ -458,9 +450,9 @@ TEST_F(WebCli, RunServesTheContractsWithTheConfigsCaps) {
   const fs::path config = dir_ / "web.yaml";
   std::ofstream(config) << "http:\n  listen: \"127.0.0.1:0\"\n  stream_fps: 2.0\n"
                         << "  max_stream_clients: 1\n  max_event_clients: 1\n";
-  Background run(kInSourceDir + StereodistBinary() + " run --config " + config.string() +
-                     kDemoImages10 + " --pace realtime --max-frames 40 --format jsonl",
-                 dir_ / "run.out", dir_ / "run.err");
+  Process run(ShellArgv(kInSourceDir + StereodistBinary() + " run --config " + config.string() +
+                        kDemoImages10 + " --pace realtime --max-frames 40 --format jsonl"),
+              dir_ / "run.out", dir_ / "run.err");
   auto url = run.WaitForStderr("web page at " + kUrlPattern, 60000);
   ASSERT_TRUE(url) << run.err();
   const int port = Port(*url);

@@ -1,113 +1,25 @@
-// Helpers for the web tests: a background stereodist process, a headless Chromium driven over
-// the DevTools protocol (--remote-debugging-pipe), base64.
+// Helpers for the web tests: a headless Chromium driven over the DevTools protocol
+// (--remote-debugging-pipe), base64.
 #pragma once
 
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
-#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
-#include <fstream>
 #include <nlohmann/json.hpp>
 #include <optional>
-#include <regex>
-#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "test_util.h"
+
 namespace stereodist::testing {
-
-inline std::string ReadText(const std::filesystem::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-// Removes a directory tree without throwing, retrying for a second while something (a browser
-// helper that is ending) still writes into it. True if it is gone.
-inline bool RemoveTree(const std::filesystem::path& dir) {
-  for (int i = 0; i < 50; ++i) {
-    std::error_code ec;
-    std::filesystem::remove_all(dir, ec);
-    if (!ec && !std::filesystem::exists(dir, ec)) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  return false;
-}
-
-// A child process (through /bin/sh -c) with stdout and stderr in files. Killed on destruction.
-class Background {
- public:
-  Background(const std::string& command, const std::filesystem::path& out,
-             const std::filesystem::path& err)
-      : out_(out), err_(err) {
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      ::setpgid(0, 0);
-      int o = ::open(out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      int e = ::open(err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      int n = ::open("/dev/null", O_RDONLY);
-      ::dup2(n, 0);
-      ::dup2(o, 1);
-      ::dup2(e, 2);
-      ::execl("/bin/sh", "sh", "-c", ("exec " + command).c_str(), static_cast<char*>(nullptr));
-      ::_exit(127);
-    }
-  }
-  ~Background() {
-    if (pid_ > 0 && !exited_) {
-      ::kill(pid_, SIGKILL);
-      ::waitpid(pid_, nullptr, 0);
-    }
-  }
-  // Waits until stderr matches `pattern` (first group returned) or the timeout passes.
-  std::optional<std::string> WaitForStderr(const std::string& pattern, int timeout_ms) {
-    const std::regex re(pattern);
-    const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
-    while (std::chrono::steady_clock::now() < end) {
-      std::smatch m;
-      const std::string text = ReadText(err_);
-      if (std::regex_search(text, m, re)) return m.size() > 1 ? m[1].str() : m[0].str();
-      if (Exited(0)) return std::nullopt;
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    return std::nullopt;
-  }
-  // True once the process ended (waiting up to `timeout_ms`); exit_code() then holds its code.
-  bool Exited(int timeout_ms) {
-    if (exited_) return true;
-    const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
-    do {
-      int status = 0;
-      if (::waitpid(pid_, &status, WNOHANG) == pid_) {
-        exited_ = true;
-        code_ = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-        return true;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    } while (std::chrono::steady_clock::now() < end);
-    return false;
-  }
-  void Signal(int sig) {
-    if (!exited_) ::kill(pid_, sig);
-  }
-  int exit_code() const { return code_; }
-  std::string out() const { return ReadText(out_); }
-  std::string err() const { return ReadText(err_); }
-
- private:
-  std::filesystem::path out_, err_;
-  pid_t pid_ = -1;
-  bool exited_ = false;
-  int code_ = -1;
-};
 
 inline std::vector<uint8_t> Base64Decode(const std::string& in) {
   std::vector<uint8_t> out;

@@ -1,10 +1,7 @@
 // `stereodist run` as a user runs it: output on stdout, exit codes for bad input, clean
 // shutdown on SIGINT/SIGTERM, identical output from two runs.
-#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
@@ -20,96 +17,49 @@
 
 #include "stereodist/base/files.h"
 #include "stereodist/io/calibration.h"
+#include "synth_eval.h"
+#include "test_process.h"
+#include "test_util.h"
 
 namespace stereodist {
 namespace {
 
 namespace fs = std::filesystem;
 
-const fs::path kBinary = fs::path(STEREODIST_BINARY_DIR) / "src" / "app" / "stereodist";
-const fs::path kSession =
-    fs::path(STEREODIST_BINARY_DIR) / "tests" / "pipeline" / "synth" / "one_face";
+const fs::path kBinary = testing::StereodistBinary();
+const fs::path kSession = testing::SynthSession("one_face");
 
-struct Outcome {
-  int exit_code = -1;
-  std::string out, err;
-};
-
-std::string Slurp(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-fs::path TempDir(const std::string& name) {
-  const fs::path d =
-      fs::temp_directory_path() / ("stereodist_run_cli_" + std::to_string(getpid())) / name;
-  fs::create_directories(d);
-  return d;
-}
+using Outcome = testing::CommandResult;
+using testing::CountLines;
+using testing::PairLines;
+using testing::TempDir;
 
 // Runs the binary with `args`; optionally sends `signal` after `signal_after_ms` and reports
 // how long the process took to exit after it.
 Outcome RunBinary(const std::vector<std::string>& args, int signal = 0, int signal_after_ms = 0,
                   double* exit_after_signal_ms = nullptr) {
-  const fs::path dir = TempDir("io");
-  const fs::path out = dir / "out.txt", err = dir / "err.txt";
-  const pid_t pid = fork();
-  if (pid == 0) {
-    const int o = open(out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    const int e = open(err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    dup2(o, 1);
-    dup2(e, 2);
-    std::vector<char*> argv;
-    std::string bin = kBinary.string();
-    argv.push_back(bin.data());
-    std::vector<std::string> copy = args;
-    for (std::string& a : copy) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    execv(bin.c_str(), argv.data());
-    _exit(127);
-  }
-  int status = 0;
-  if (signal != 0) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(signal_after_ms));
-    // A slow start (a sanitizer build, a loaded machine) must not make the signal arrive before
-    // the run has installed its handlers: it is sent once the run has printed a line.
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-    std::error_code ec;
-    bool exited = false;
-    while (std::chrono::steady_clock::now() < deadline) {
-      const auto size = fs::file_size(out, ec);
-      if (!ec && size > 0) break;
-      if (waitpid(pid, &status, WNOHANG) == pid) {
-        exited = true;
-        break;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-    const int64_t t0 = MonotonicNowNs();
-    if (!exited) {
-      kill(pid, signal);
-      waitpid(pid, &status, 0);
-    }
-    if (exit_after_signal_ms) *exit_after_signal_ms = (MonotonicNowNs() - t0) * 1e-6;
-  } else {
-    waitpid(pid, &status, 0);
-  }
+  if (signal == 0) return testing::RunStereodist(args);
+  std::vector<std::string> argv = {kBinary.string()};
+  argv.insert(argv.end(), args.begin(), args.end());
+  testing::Process p(argv, testing::TempDir("run_cli_io"));
+  std::this_thread::sleep_for(std::chrono::milliseconds(signal_after_ms));
+  // A slow start (a sanitizer build, a loaded machine) must not make the signal arrive before
+  // the run has installed its handlers: it is sent once the run has printed a line.
+  testing::WaitUntil(
+      [&] {
+        std::error_code ec;
+        const auto size = fs::file_size(p.out_path(), ec);
+        return (!ec && size > 0) || p.Exited(0);
+      },
+      std::chrono::seconds(60));
+  const int64_t t0 = MonotonicNowNs();
+  p.Signal(signal);
   Outcome r;
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  r.out = Slurp(out);
-  r.err = Slurp(err);
+  r.exit_code = p.Wait();
+  if (exit_after_signal_ms) *exit_after_signal_ms = (MonotonicNowNs() - t0) * 1e-6;
+  r.out = p.out();
+  r.err = p.err();
   return r;
-}
-
-int Lines(const std::string& s) { return static_cast<int>(std::count(s.begin(), s.end(), '\n')); }
-// JSONL lines of pairs: sync's status lines (`{"event": ...}`) are not pairs.
-int PairLines(const std::string& s) {
-  std::istringstream in(s);
-  int n = 0;
-  for (std::string line; std::getline(in, line);) n += line.rfind("{\"event\": ", 0) != 0;
-  return n;
 }
 
 class RunCli : public ::testing::Test {
@@ -124,7 +74,7 @@ TEST_F(RunCli, PrintsOneTextLinePerPairAndASummary) {
   const Outcome r =
       RunBinary({"run", "--replay", kSession.string(), "--pace", "fast", "--max-frames", "10"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_EQ(Lines(r.out), 10);
+  EXPECT_EQ(CountLines(r.out), 10);
   EXPECT_EQ(r.out.rfind("frame 0  t=0.000 s  face 1: ", 0), 0u) << r.out;
   EXPECT_NE(r.err.find("summary: 10 frames, 10 with a face"), std::string::npos) << r.err;
 }
@@ -167,7 +117,7 @@ TEST_F(RunCli, TwoRunsPrintIdenticalOutput) {
                                          "jsonl",  "--max-frames", "40"};
   const Outcome a = RunBinary(args), b = RunBinary(args);
   ASSERT_EQ(a.exit_code, 0) << a.err;
-  EXPECT_EQ(PairLines(a.out), 40);
+  EXPECT_EQ(PairLines(a.out).size(), 40u);
   EXPECT_EQ(a.out, b.out);
 }
 
@@ -183,7 +133,7 @@ TEST_F(RunCli, SigintEndsTheRunCleanlyWithinHalfASecond) {
     EXPECT_LT(after_ms, 500.0 * (scale ? std::atof(scale) : 1.0)) << "signal " << sig;
     EXPECT_NE(r.err.find("summary: "), std::string::npos) << r.err;
     EXPECT_NE(r.err.find("(interrupted)"), std::string::npos) << r.err;
-    EXPECT_GT(Lines(r.out), 0);
+    EXPECT_GT(CountLines(r.out), 0);
   }
 }
 
@@ -193,7 +143,7 @@ TEST_F(RunCli, MissingCascadeIsExitCode2) {
   const Outcome r = RunBinary({"run", "--replay", kSession.string(), "--config", cfg.string()});
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("/nonexistent/face.xml"), std::string::npos) << r.err;
-  EXPECT_EQ(Lines(r.err), 1) << r.err;
+  EXPECT_EQ(CountLines(r.err), 1) << r.err;
 }
 
 TEST_F(RunCli, UnknownConfigKeyIsExitCode2) {

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "stereodist/base/quantiles.h"
 #include "stereodist/capture/replay_source.h"
 #include "stereodist/io/calibration.h"
 #include "stereodist/io/session.h"
@@ -60,9 +61,7 @@ struct EvalResult {
   double RelErrorQuantile(double q) const {
     std::vector<double> e;
     for (const auto& x : errors) e.push_back(x.rel_error());
-    if (e.empty()) return 1e9;
-    std::sort(e.begin(), e.end());
-    return e[std::min(e.size() - 1, static_cast<size_t>(q * e.size()))];
+    return e.empty() ? 1e9 : Quantile(e, q);
   }
   double WithinTwoSigma() const {
     int n = 0;

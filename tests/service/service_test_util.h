@@ -1,5 +1,5 @@
-// Test helpers for the service tests: a child process with its output in files, free loopback
-// ports, a real notify socket and a real mosquitto broker.
+// Test helpers for the service tests: the daemon's command line, free loopback ports, a real
+// notify socket and a real mosquitto broker.
 #pragma once
 
 #include <fcntl.h>
@@ -27,14 +27,10 @@
 #include <thread>
 #include <vector>
 
-namespace stereodist::testing {
+#include "test_process.h"
+#include "test_util.h"
 
-inline std::string ReadWholeFile(const std::filesystem::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
+namespace stereodist::testing {
 
 // A free TCP port on 127.0.0.1 (bound and released: a small race a caller retries).
 inline int FreeLoopbackPort() {
@@ -51,85 +47,14 @@ inline int FreeLoopbackPort() {
   return port;
 }
 
-// Polls `done` every 20 ms for up to `timeout`; true once it held.
-inline bool WaitUntil(const std::function<bool()>& done, std::chrono::milliseconds timeout) {
-  const auto end = std::chrono::steady_clock::now() + timeout;
-  while (std::chrono::steady_clock::now() < end) {
-    if (done()) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  return done();
+// The daemon on the demo sequence: `stereodist run --replay config/demo --format jsonl extra...`.
+inline std::vector<std::string> RunArgs(const std::vector<std::string>& extra) {
+  std::vector<std::string> a = {
+      StereodistBinary(), "run",  "--replay", std::string(STEREODIST_SOURCE_DIR) + "/config/demo",
+      "--format",         "jsonl"};
+  a.insert(a.end(), extra.begin(), extra.end());
+  return a;
 }
-
-// A child process (argv[0] is a path), stdin /dev/null, stdout and stderr into files.
-class Child {
- public:
-  Child(const std::vector<std::string>& argv, const std::filesystem::path& dir,
-        const std::map<std::string, std::string>& env = {}) {
-    out_ = dir / ("out_" + std::to_string(++counter_));
-    err_ = dir / ("err_" + std::to_string(counter_));
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      ::setpgid(0, 0);
-      int in = ::open("/dev/null", O_RDONLY);
-      int o = ::open(out_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      int e = ::open(err_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      ::dup2(in, 0);
-      ::dup2(o, 1);
-      ::dup2(e, 2);
-      for (const auto& [k, v] : env) {
-        if (v == "@stderr") {  // systemd's JOURNAL_STREAM form: DEV:INODE of our stderr
-          struct stat st {};
-          ::fstat(2, &st);
-          const std::string id = std::to_string(static_cast<unsigned long long>(st.st_dev)) + ":" +
-                                 std::to_string(static_cast<unsigned long long>(st.st_ino));
-          ::setenv(k.c_str(), id.c_str(), 1);
-        } else {
-          ::setenv(k.c_str(), v.c_str(), 1);
-        }
-      }
-      std::vector<char*> args;
-      for (const std::string& a : argv) args.push_back(const_cast<char*>(a.c_str()));
-      args.push_back(nullptr);
-      ::execv(args[0], args.data());
-      ::_exit(127);
-    }
-  }
-  ~Child() {
-    if (pid_ > 0 && !exited_) {
-      ::kill(pid_, SIGKILL);
-      Wait(std::chrono::seconds(5));
-    }
-  }
-  pid_t pid() const { return pid_; }
-  void Signal(int sig) const { ::kill(pid_, sig); }
-  std::string out() const { return ReadWholeFile(out_); }
-  std::string err() const { return ReadWholeFile(err_); }
-  // Waits for the exit; the exit code, 128+signal, or -1 on timeout.
-  int Wait(std::chrono::milliseconds timeout) {
-    if (exited_) return status_;
-    const auto end = std::chrono::steady_clock::now() + timeout;
-    for (;;) {
-      int st = 0;
-      const pid_t r = ::waitpid(pid_, &st, WNOHANG);
-      if (r == pid_) {
-        exited_ = true;
-        status_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-        return status_;
-      }
-      if (std::chrono::steady_clock::now() >= end) return -1;
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-  }
-  bool running() { return !exited_ && Wait(std::chrono::milliseconds(0)) == -1; }
-
- private:
-  static inline int counter_ = 0;
-  pid_t pid_ = -1;
-  bool exited_ = false;
-  int status_ = -1;
-  std::filesystem::path out_, err_;
-};
 
 // A real AF_UNIX datagram socket, as systemd's NOTIFY_SOCKET, recording what arrives.
 class NotifySocket {
@@ -227,7 +152,7 @@ class Broker {
   static bool Available() { return ::access("/usr/sbin/mosquitto", X_OK) == 0; }
   // Starts it and waits until it accepts connections.
   bool Start() {
-    child_ = std::make_unique<Child>(
+    child_ = std::make_unique<Process>(
         std::vector<std::string>{"/usr/sbin/mosquitto", "-c", conf_.string()}, dir_);
     return WaitUntil(
         [&] {
@@ -256,7 +181,7 @@ class Broker {
  private:
   std::filesystem::path dir_, conf_;
   int port_ = 0;
-  std::unique_ptr<Child> child_;
+  std::unique_ptr<Process> child_;
 };
 
 }  // namespace stereodist::testing

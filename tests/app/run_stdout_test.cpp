@@ -2,23 +2,21 @@
 // the run must end with a message and a non-zero exit code, not hang or die silently.
 #include <fcntl.h>
 #include <gtest/gtest.h>
-#include <signal.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
 #include <string>
-#include <thread>
+
+#include "test_process.h"
+#include "test_util.h"
 
 namespace stereodist {
 namespace {
 
 namespace fs = std::filesystem;
 
-const fs::path kBinary = fs::path(STEREODIST_BINARY_DIR) / "src" / "app" / "stereodist";
+const fs::path kBinary = testing::StereodistBinary();
 const fs::path kDemo = fs::path(STEREODIST_SOURCE_DIR) / "config" / "demo";
 
 struct Ended {
@@ -29,45 +27,22 @@ struct Ended {
 };
 
 // Starts `run --replay config/demo --loop --pace fast` with stdout on `out_fd` (closed here
-// after the fork), lets `reader` consume, and waits up to 30 s for the process to end.
+// after the start), lets `reader` consume, and waits up to 30 s for the process to end.
 template <typename Reader>
 Ended RunLoop(int out_fd, Reader reader) {
-  const fs::path err =
-      fs::temp_directory_path() / ("stereodist_run_stdout_" + std::to_string(getpid()) + ".err");
-  const pid_t pid = fork();
-  if (pid == 0) {
-    const int e = open(err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    dup2(out_fd, 1);
-    dup2(e, 2);
-    const int in = open("/dev/null", O_RDONLY);
-    dup2(in, 0);
-    // A shell's `| head` leaves SIGPIPE at its default: so does this.
-    signal(SIGPIPE, SIG_DFL);
-    execl(kBinary.c_str(), kBinary.c_str(), "run", "--replay", kDemo.c_str(), "--loop", "--pace",
-          "fast", static_cast<char*>(nullptr));
-    _exit(127);
-  }
-  close(out_fd);
+  testing::ProcessOptions options;
+  options.stdout_fd = out_fd;
+  testing::Process p(
+      {kBinary.string(), "run", "--replay", kDemo.string(), "--loop", "--pace", "fast"},
+      testing::TempDir("run_stdout"), options);
   reader();
   Ended r;
-  int status = 0;
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
-  while (waitpid(pid, &status, WNOHANG) == 0) {
-    if (std::chrono::steady_clock::now() > deadline) {
-      kill(pid, SIGKILL);
-      waitpid(pid, &status, 0);
-      return r;
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
+  const int code = p.Wait(std::chrono::seconds(30));
+  if (code == testing::Process::kTimedOut) return r;
   r.exited = true;
-  if (WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
-  if (WIFSIGNALED(status)) r.signal = WTERMSIG(status);
-  std::ifstream in(err);
-  std::stringstream s;
-  s << in.rdbuf();
-  r.err = s.str();
-  fs::remove(err);
+  if (code < 128) r.exit_code = code;
+  if (code >= 128) r.signal = code - 128;
+  r.err = p.err();
   return r;
 }
 
