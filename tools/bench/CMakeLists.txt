@@ -12,7 +12,8 @@ target_link_libraries(stereodist-bench-capture PRIVATE stereodist_capture stereo
 # --- per-pair benchmark, MJPEG bytes to the output line ---
 add_executable(stereodist-bench-pair pair_bench.cpp)
 target_link_libraries(stereodist-bench-pair PRIVATE stereodist_pipeline stereodist_capture stereodist_io
-  stereodist_base opencv_calib3d opencv_objdetect opencv_imgcodecs opencv_imgproc CLI11::CLI11)
+  stereodist_base stereodist_counting_allocator opencv_calib3d opencv_objdetect opencv_imgcodecs
+  opencv_imgproc CLI11::CLI11)
 # --- end per-pair benchmark ---
 
 # --- depth map benchmark: Middlebury scores beside OpenCV's sample SGBM ---
@@ -40,5 +41,12 @@ target_compile_definitions(stereodist-bench-full-search PRIVATE
 
 # --- HTTP load and abuse against the running daemon (tools/http_load.sh) ---
 add_executable(stereodist-http-load http_load.cpp)
-target_link_libraries(stereodist-http-load PRIVATE PkgConfig::CPP_HTTPLIB spdlog::spdlog CLI11::CLI11)
+target_link_libraries(stereodist-http-load PRIVATE stereodist_testing stereodist_base
+  PkgConfig::CPP_HTTPLIB spdlog::spdlog CLI11::CLI11)
 # --- end HTTP load ---
+
+# --- calibration: `calibrate` on 30 pairs and the detection rate `record --calibration` keeps ---
+add_executable(stereodist-bench-calib EXCLUDE_FROM_ALL calib_bench.cpp)
+target_link_libraries(stereodist-bench-calib PRIVATE stereodist_calib stereodist_testing
+  opencv_imgcodecs)
+# --- end calibration ---

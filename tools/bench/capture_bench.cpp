@@ -19,8 +19,10 @@
 #include <string>
 #include <vector>
 
+#include "bench_util.h"
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
+#include "stereodist/base/quantiles.h"
 #include "stereodist/capture/frame_decoder.h"
 #include "stereodist/capture/live_source.h"
 #include "stereodist/capture/pairer.h"
@@ -29,11 +31,7 @@ namespace sd = stereodist;
 
 namespace {
 
-double ThreadCpuMs() {
-  timespec t;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return t.tv_sec * 1e3 + t.tv_nsec * 1e-6;
-}
+using sd::bench::ThreadCpuMs;
 
 double ProcessCpuMs() {
   rusage ru{};
@@ -42,15 +40,10 @@ double ProcessCpuMs() {
          (ru.ru_utime.tv_usec + ru.ru_stime.tv_usec) / 1e3;
 }
 
-double Pct(std::vector<double> v, double q) {
-  if (v.empty()) return NAN;
-  std::sort(v.begin(), v.end());
-  return v[static_cast<size_t>(std::lround(q * (v.size() - 1)))];
-}
-
 void PrintDist(const char* what, const std::vector<double>& v) {
   std::printf("%-44s n=%zu min %.2f p50 %.2f p90 %.2f p99 %.2f max %.2f\n", what, v.size(),
-              Pct(v, 0), Pct(v, 0.5), Pct(v, 0.9), Pct(v, 0.99), Pct(v, 1));
+              sd::Quantile(v, 0), sd::Quantile(v, 0.5), sd::Quantile(v, 0.9), sd::Quantile(v, 0.99),
+              sd::Quantile(v, 1));
 }
 
 // A camera-like test image: gradients, texture and edges (JPEG size realistic).
@@ -128,8 +121,8 @@ void SyntheticBench(int pairs) {
       out.clear();
       per_pair.push_back(ThreadCpuMs() - t0);
     }
-    std::printf("  %-42s CPU %.3f ms/pair (median of %d; p90 %.3f)\n", c.name, Pct(per_pair, 0.5),
-                pairs, Pct(per_pair, 0.9));
+    std::printf("  %-42s CPU %.3f ms/pair (median of %d; p90 %.3f)\n", c.name,
+                sd::Quantile(per_pair, 0.5), pairs, sd::Quantile(per_pair, 0.9));
   }
   // The pairer alone.
   sd::PairerOptions po;

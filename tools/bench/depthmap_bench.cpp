@@ -12,21 +12,18 @@
 #include <string>
 #include <vector>
 
+#include "bench_util.h"
 #include "stereodist/depthmap/depthmap.h"
 #include "stereodist/depthmap/middlebury.h"
-#include "stereodist/depthmap/outputs.h"
 #include "stereodist/depthmap/score.h"
+#include "stereodist/io/pfm.h"
 
 namespace sd = stereodist;
 namespace fs = std::filesystem;
 
 namespace {
 
-double ThreadCpuMs() {
-  timespec t;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return t.tv_sec * 1e3 + t.tv_nsec * 1e-6;
-}
+using sd::bench::ThreadCpuMs;
 
 sd::DisparityScore Mean(const std::vector<sd::DisparityScore>& v) {
   sd::DisparityScore m;

@@ -22,6 +22,7 @@
 #include <string>
 #include <vector>
 
+#include "stereodist/base/quantiles.h"
 #include "stereodist/capture/replay_source.h"
 #include "stereodist/io/calibration.h"
 #include "stereodist/io/session.h"
@@ -33,11 +34,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-double Quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<size_t>(q * v.size()))];
-}
+using sd::Quantile;
+
 double Rms(const std::vector<double>& v) {
   double s = 0;
   for (double x : v) s += x * x;

@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_util.h"
 #include "stereodist/base/files.h"
 #include "stereodist/detect/face_detector.h"
 
@@ -23,7 +24,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-double ThreadCpuMs() { return sd::ThreadCpuNs() * 1e-6; }
+using sd::bench::ThreadCpuMs;
 
 double Iou(const cv::Rect2d& a, const cv::Rect2d& b) {
   const double i = (a & b).area();

@@ -23,6 +23,9 @@
 #include <thread>
 #include <vector>
 
+#include "http_get.h"
+#include "stereodist/base/quantiles.h"
+
 namespace {
 
 using Clock = std::chrono::steady_clock;
@@ -92,18 +95,8 @@ void MjpegReader(int port, const std::atomic<bool>& stop, std::atomic<uint64_t>*
   }
 }
 
-// GET on a new connection: seconds, or +inf when it failed or was not 200.
-double TimeGet(int port, const std::string& path, std::string* body = nullptr) {
-  httplib::Client client("127.0.0.1", port);
-  client.set_connection_timeout(5);
-  client.set_read_timeout(5);
-  const auto t0 = Clock::now();
-  auto res = client.Get(path);
-  const double s = std::chrono::duration<double>(Clock::now() - t0).count();
-  if (!res || res->status != 200) return INFINITY;
-  if (body) *body = res->body;
-  return s;
-}
+using stereodist::Quantile;
+using stereodist::testing::TimeGet;
 
 void Flood(int port, const std::atomic<bool>& stop, std::atomic<uint64_t>* answered) {
   while (!stop) {
@@ -115,12 +108,6 @@ double Metric(const std::string& text, const std::string& name) {
   std::smatch m;
   return std::regex_search(text, m, std::regex("\n" + name + " ([0-9.eE+-]+)\n")) ? std::stod(m[1])
                                                                                   : NAN;
-}
-
-double Quantile(std::vector<double> v, double q) {
-  if (v.empty()) return NAN;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())))];
 }
 
 std::string Ms(double s) { return std::isfinite(s) ? fmt::format("{:.1f}", 1000 * s) : "fail"; }
@@ -196,5 +183,5 @@ int main(int argc, char** argv) {
       delta("stereodist_http_connections_refused_total" + h),
       delta("stereodist_http_connections_dropped_idle_total" + h),
       delta("stereodist_http_connections_timed_out_total" + h), flood_n / dt, mjpeg_n / dt / 1e6);
-  return std::isfinite(Quantile(status, 0.99)) ? 0 : 1;
+  return !status.empty() && std::isfinite(Quantile(status, 0.99)) ? 0 : 1;
 }

@@ -29,56 +29,16 @@
 #include <string>
 #include <vector>
 
+#include "bench_util.h"
+#include "counting_allocator.h"
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
+#include "stereodist/base/quantiles.h"
 #include "stereodist/capture/jpeg_decoder.h"
 #include "stereodist/io/calibration.h"
 #include "stereodist/io/session.h"
 #include "stereodist/pipeline/face_pipeline.h"
 #include "stereodist/pipeline/output.h"
-
-// --- Counting allocator: every malloc-family call of the process (OpenCV's cv::fastMalloc
-// and operator new both end here) counts once. glibc's own entry points do the work.
-extern "C" {
-void* __libc_malloc(size_t);
-void* __libc_calloc(size_t, size_t);
-void* __libc_realloc(void*, size_t);
-void* __libc_memalign(size_t, size_t);
-void __libc_free(void*);
-}
-namespace {
-std::atomic<uint64_t> g_allocations{0};
-}
-extern "C" {
-void* malloc(size_t n) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  return __libc_malloc(n);
-}
-void* calloc(size_t n, size_t m) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  return __libc_calloc(n, m);
-}
-void* realloc(void* p, size_t n) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  return __libc_realloc(p, n);
-}
-void free(void* p) { __libc_free(p); }
-int posix_memalign(void** out, size_t align, size_t n) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  void* p = __libc_memalign(align, n);
-  if (p == nullptr) return ENOMEM;
-  *out = p;
-  return 0;
-}
-void* aligned_alloc(size_t align, size_t n) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  return __libc_memalign(align, n);
-}
-void* memalign(size_t align, size_t n) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  return __libc_memalign(align, n);
-}
-}
 
 namespace sd = stereodist;
 namespace fs = std::filesystem;
@@ -87,17 +47,11 @@ namespace {
 
 // CPU time of this thread (ms): on a shared machine it is what one core spends, where wall
 // time also counts waiting for the core.
-double ThreadCpuMs() {
-  timespec t;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return t.tv_sec * 1e3 + t.tv_nsec * 1e-6;
-}
-
-double Quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())))];
-}
+using sd::Quantile;
+using sd::bench::ThreadCpuMs;
+// Every malloc-family call of the process (OpenCV's cv::fastMalloc and operator new both end
+// there) counts once.
+using sd::testing::ProcessAllocations;
 
 // Faces of one pair as (box in rectified left px, depth m).
 using Faces = std::vector<std::pair<cv::Rect2d, double>>;
@@ -328,7 +282,7 @@ int main(int argc, char** argv) {
     (*pipeline)->set_keep_rectified(true);
     (*pipeline)->set_stage_cpu_times(breakdown_pass(first_pass));
     for (const Encoded& e : frames) {
-      const uint64_t a0 = g_allocations.load();
+      const uint64_t a0 = ProcessAllocations();
       const double c0 = ThreadCpuMs();
       sd::StereoFrame p = make_pair(e);
       p.left.gray = decode_gray(e.bytes[0]);
@@ -342,7 +296,7 @@ int main(int argc, char** argv) {
       line_bytes += sd::FormatJsonl(*r).size();
       if (timed_pass(first_pass)) {
         today.cpu_ms.push_back(ThreadCpuMs() - c0);
-        today.allocations.push_back(static_cast<double>(g_allocations.load() - a0));
+        today.allocations.push_back(static_cast<double>(ProcessAllocations() - a0));
       }
       if (breakdown_pass(first_pass)) {
         today.decode_ms.push_back(c1 - c0);
@@ -371,7 +325,7 @@ int main(int argc, char** argv) {
     }
     (*pipeline)->set_stage_cpu_times(breakdown_pass(first_pass));
     for (Encoded& e : frames) {
-      const uint64_t a0 = g_allocations.load();
+      const uint64_t a0 = ProcessAllocations();
       const double c0 = ThreadCpuMs();
       sd::StereoFrame p = make_pair(e);
       if (sd::Status st = decoder.DecodeGray(e.bytes[0], &gray); !st) {
@@ -401,7 +355,7 @@ int main(int argc, char** argv) {
       for (const sd::FrameResult& r : *results) line_bytes += sd::FormatJsonl(r).size();
       if (timed_pass(first_pass)) {
         ours.cpu_ms.push_back(ThreadCpuMs() - c0);
-        ours.allocations.push_back(static_cast<double>(g_allocations.load() - a0));
+        ours.allocations.push_back(static_cast<double>(ProcessAllocations() - a0));
       }
       if (breakdown_pass(first_pass)) {
         for (const sd::FrameResult& r : *results) {
@@ -452,7 +406,7 @@ int main(int argc, char** argv) {
     const size_t n = std::min(frames.size(), naive.pairs_per_pass);
     for (size_t i = 0; i < n; ++i) {
       const Encoded& e = frames[i];
-      const uint64_t a0 = g_allocations.load();
+      const uint64_t a0 = ProcessAllocations();
       const double c0 = ThreadCpuMs();
       const cv::Mat raw_l = decode_gray(e.bytes[0]), raw_r = decode_gray(e.bytes[1]);
       const double c1 = ThreadCpuMs();
@@ -490,7 +444,7 @@ int main(int argc, char** argv) {
       line_bytes += sd::FormatJsonl(res).size();
       const double c4 = ThreadCpuMs();
       naive.cpu_ms.push_back(c4 - c0);
-      naive.allocations.push_back(static_cast<double>(g_allocations.load() - a0));
+      naive.allocations.push_back(static_cast<double>(ProcessAllocations() - a0));
       naive.decode_ms.push_back(c1 - c0);
       naive.rectify_ms.push_back(c2 - c1);
       naive.detect_ms.push_back(c3 - c2);

@@ -17,8 +17,10 @@
 #include <string>
 #include <vector>
 
+#include "bench_util.h"
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
+#include "stereodist/base/quantiles.h"
 #include "stereodist/capture/replay_source.h"
 #include "stereodist/io/calibration.h"
 #include "stereodist/io/session.h"
@@ -29,28 +31,16 @@ namespace fs = std::filesystem;
 
 namespace {
 
+using sd::Quantile;
+using sd::bench::ThreadCpuMs;
+
 // CPU time of this thread (ms): on a shared machine it is what one core spends, where wall
 // time also counts waiting for the core.
-double ThreadCpuMs() {
-  timespec t;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return t.tv_sec * 1e3 + t.tv_nsec * 1e-6;
-}
 
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
 double Mean(const std::vector<double>& v) {
   double s = 0;
   for (double x : v) s += x;
   return v.empty() ? 0.0 : s / v.size();
-}
-double Quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<size_t>(q * v.size()))];
 }
 
 // Relative depth error of the face matching ground truth face `gt` (its box centre inside).
@@ -210,23 +200,23 @@ int main(int argc, char** argv) {
   std::printf(
       "pipeline: median %.2f ms per pair wall (mean %.2f, p95 %.2f); CPU median %.2f "
       "ms (mean %.2f, p95 %.2f)\n",
-      Median(total), Mean(total), Quantile(total, 0.95), Median(cpu), Mean(cpu),
+      Quantile(total, 0.5), Mean(total), Quantile(total, 0.95), Quantile(cpu, 0.5), Mean(cpu),
       Quantile(cpu, 0.95));
   std::printf(
       "  stages (median / mean ms): rectify %.2f / %.2f, detect %.2f / %.2f, disparity "
       "%.2f / %.2f, other %.3f / %.3f\n",
-      Median(rect), Mean(rect), Median(det), Mean(det), Median(disp), Mean(disp), Median(other),
-      Mean(other));
+      Quantile(rect, 0.5), Mean(rect), Quantile(det, 0.5), Mean(det), Quantile(disp, 0.5),
+      Mean(disp), Quantile(other, 0.5), Mean(other));
   std::printf(
       "  stages CPU (median / mean ms): rectify %.2f / %.2f, detect %.2f / %.2f, "
       "disparity %.2f / %.2f\n",
-      Median(rect_cpu), Mean(rect_cpu), Median(det_cpu), Mean(det_cpu), Median(disp_cpu),
-      Mean(disp_cpu));
+      Quantile(rect_cpu, 0.5), Mean(rect_cpu), Quantile(det_cpu, 0.5), Mean(det_cpu),
+      Quantile(disp_cpu, 0.5), Mean(disp_cpu));
   if (po.sync.mode != sd::SyncMode::kOff && !sync_cpu_per_face.empty()) {
     std::printf(
         "  sync (%s) CPU per face pair: median %.3f ms, mean %.3f, p95 %.3f (%zu pairs with "
         "faces)\n",
-        sd::SyncModeName(po.sync.mode), Median(sync_cpu_per_face), Mean(sync_cpu_per_face),
+        sd::SyncModeName(po.sync.mode), Quantile(sync_cpu_per_face, 0.5), Mean(sync_cpu_per_face),
         Quantile(sync_cpu_per_face, 0.95), sync_cpu_per_face.size());
   }
   ours.Print("pipeline");
@@ -284,10 +274,11 @@ int main(int argc, char** argv) {
   std::printf(
       "naive (first %zu pairs): median %.2f ms per pair wall (rectify+detect %.2f, "
       "SGBM+median %.2f); CPU median %.2f ms\n",
-      n_naive, Median(naive_total), Median(naive_det), Median(naive_sgbm), Median(naive_cpu));
+      n_naive, Quantile(naive_total, 0.5), Quantile(naive_det, 0.5), Quantile(naive_sgbm, 0.5),
+      Quantile(naive_cpu, 0.5));
   naive.Print("naive");
   std::printf("speed-up (median): %.1fx wall, %.1fx CPU\n",
-              Median(naive_total) / std::max(Median(total), 1e-9),
-              Median(naive_cpu) / std::max(Median(cpu), 1e-9));
+              Quantile(naive_total, 0.5) / std::max(Quantile(total, 0.5), 1e-9),
+              Quantile(naive_cpu, 0.5) / std::max(Quantile(cpu, 0.5), 1e-9));
   return 0;
 }

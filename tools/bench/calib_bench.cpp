@@ -1,7 +1,7 @@
 // Benchmark (prints, asserts nothing; not part of ctest): calibrating 30 pairs, and the
 // chessboard detection rate `record --calibration` sustains on one core.
-//   calib_benchmark [SESSION]   (default: the rendered chessboard session of the test fixture,
-//                                else 30 pairs rendered here)
+//   build/tools/bench/stereodist-bench-calib [SESSION]   (default: the rendered chessboard
+//       session of the test fixture, else 30 pairs rendered here)
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -9,12 +9,13 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "board_render.h"
+#include "calib/board_render.h"
 #include "stereodist/calib/collect.h"
 #include "stereodist/calib/stereo_calibrator.h"
 #include "stereodist/calib/view_selector.h"
 #include "stereodist/capture/replay_source.h"
 #include "stereodist/io/session.h"
+#include "test_process.h"
 #include "test_util.h"
 
 namespace fs = std::filesystem;
