@@ -179,7 +179,7 @@ Result<DesignResult> ComputeDesign(const DesignInputs& in) {
     r.focal_px = *in.focal_mm * *in.width_px / *in.sensor_width_mm;
     r.focal_source = fmt::sprintf("%g mm lens", *in.focal_mm) +
                      fmt::sprintf(" on a %g mm wide sensor", *in.sensor_width_mm) +
-                     fmt::sprintf(" at %g px", *in.width_px);
+                     fmt::sprintf(" at %g px", static_cast<double>(*in.width_px));
   }
   const double f = r.focal_px;
 
