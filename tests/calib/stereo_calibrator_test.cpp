@@ -108,6 +108,20 @@ CalibrationView RenderedView(const BoardSpec& b, const testing::RenderRig& rig,
   return v;
 }
 
+// The tolerances of the acceptance criteria: focal length and baseline within 0.1 %, principal
+// point within 1 px.
+void ExpectTheRig(const StereoCalibration& c, const testing::RenderRig& rig) {
+  const cv::Matx33d* K[2] = {&rig.left.K, &rig.right.K};
+  const cv::Mat* M[2] = {&c.M1, &c.M2};
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_NEAR(M[i]->at<double>(0, 0), (*K[i])(0, 0), 1e-3 * (*K[i])(0, 0)) << i;
+    EXPECT_NEAR(M[i]->at<double>(1, 1), (*K[i])(1, 1), 1e-3 * (*K[i])(1, 1)) << i;
+    EXPECT_NEAR(M[i]->at<double>(0, 2), (*K[i])(0, 2), 1.0) << i;
+    EXPECT_NEAR(M[i]->at<double>(1, 2), (*K[i])(1, 2), 1.0) << i;
+  }
+  EXPECT_NEAR(cv::norm(c.T), cv::norm(rig.T), 1e-3 * cv::norm(rig.T));
+}
+
 TEST(StereoCalibrator, RecoversARenderedRig) {
   const BoardSpec b = Board96();
   const testing::RenderRig rig = TestRig();
@@ -124,17 +138,7 @@ TEST(StereoCalibrator, RecoversARenderedRig) {
   auto out = CalibrateStereo(views, b, rig.left.size, CalibratorOptions());
   ASSERT_TRUE(out) << out.error().message;
   const StereoCalibration& c = out->calibration;
-  // Tolerances of the acceptance criteria: focal and baseline within 0.1 %, principal point
-  // within 1 px, stereo RMS below 0.1 px.
-  const cv::Matx33d* K[2] = {&rig.left.K, &rig.right.K};
-  const cv::Mat* M[2] = {&c.M1, &c.M2};
-  for (int i = 0; i < 2; ++i) {
-    EXPECT_NEAR(M[i]->at<double>(0, 0), (*K[i])(0, 0), 1e-3 * (*K[i])(0, 0)) << i;
-    EXPECT_NEAR(M[i]->at<double>(1, 1), (*K[i])(1, 1), 1e-3 * (*K[i])(1, 1)) << i;
-    EXPECT_NEAR(M[i]->at<double>(0, 2), (*K[i])(0, 2), 1.0) << i;
-    EXPECT_NEAR(M[i]->at<double>(1, 2), (*K[i])(1, 2), 1.0) << i;
-  }
-  EXPECT_NEAR(cv::norm(c.T), cv::norm(rig.T), 1e-3 * cv::norm(rig.T));
+  ExpectTheRig(c, rig);
   EXPECT_LT(out->report.stereo_rms_px, 0.1);
   EXPECT_LT(out->report.epipolar_mean_px, 0.05);
   EXPECT_EQ(out->report.fronto_parallel_views, 40);  // every view refined once more
@@ -170,21 +174,14 @@ void CalibratesARenderedRig(const BoardSpec& b, int n, double min_visible, int t
   auto out = CalibrateStereo(views, b, rig.left.size, CalibratorOptions());
   ASSERT_TRUE(out) << out.error().message;
   const StereoCalibration& c = out->calibration;
-  const cv::Matx33d* K[2] = {&rig.left.K, &rig.right.K};
+  ExpectTheRig(c, rig);
   const cv::Mat* M[2] = {&c.M1, &c.M2};
-  for (int i = 0; i < 2; ++i) {
-    EXPECT_NEAR(M[i]->at<double>(0, 0), (*K[i])(0, 0), 1e-3 * (*K[i])(0, 0)) << i;
-    EXPECT_NEAR(M[i]->at<double>(1, 1), (*K[i])(1, 1), 1e-3 * (*K[i])(1, 1)) << i;
-    EXPECT_NEAR(M[i]->at<double>(0, 2), (*K[i])(0, 2), 1.0) << i;
-    EXPECT_NEAR(M[i]->at<double>(1, 2), (*K[i])(1, 2), 1.0) << i;
-  }
   std::printf(
       "%s: %d views (%d partial, %d numbered turned), fx %.3f / %.3f (truth 600 / 606), "
       "baseline %.4f mm (truth %.4f), stereo RMS %.4f px, %d dropped\n",
       b.Name().c_str(), n, partial, turned, M[0]->at<double>(0, 0), M[1]->at<double>(0, 0),
       cv::norm(c.T) * 1e3, cv::norm(rig.T) * 1e3, out->report.stereo_rms_px,
       static_cast<int>(out->report.dropped.size()));
-  EXPECT_NEAR(cv::norm(c.T), cv::norm(rig.T), 1e-3 * cv::norm(rig.T));
   EXPECT_LT(out->report.stereo_rms_px, 0.1);
   EXPECT_LT(out->report.epipolar_mean_px, 0.05);
   EXPECT_TRUE(out->report.dropped.empty());
