@@ -19,7 +19,7 @@
 #include "stereodist/calib/collect.h"
 #include "stereodist/calib/report.h"
 #include "stereodist/calib/stereo_calibrator.h"
-#include "stereodist/capture/image_codec.h"
+#include "stereodist/io/image_codec.h"
 #include "stereodist/io/calibration.h"
 #include "stereodist/io/session.h"
 

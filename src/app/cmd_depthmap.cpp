@@ -14,7 +14,7 @@
 #include "stereodist/app/commands.h"
 #include "stereodist/base/files.h"
 #include "stereodist/base/output.h"
-#include "stereodist/capture/image_codec.h"
+#include "stereodist/io/image_codec.h"
 #include "stereodist/depthmap/depthmap.h"
 #include "stereodist/depthmap/middlebury.h"
 #include "stereodist/depthmap/outputs.h"

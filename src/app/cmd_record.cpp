@@ -24,7 +24,7 @@
 #include "stereodist/calib/board.h"
 #include "stereodist/calib/coverage.h"
 #include "stereodist/calib/view_selector.h"
-#include "stereodist/capture/image_codec.h"
+#include "stereodist/io/image_codec.h"
 #include "stereodist/io/session.h"
 #include "stereodist/web/calib_assistant.h"
 

@@ -3,8 +3,8 @@
 #include <cstring>
 #include <opencv2/imgproc.hpp>
 
-#include "stereodist/capture/image_codec.h"
-#include "stereodist/capture/jpeg_decoder.h"
+#include "stereodist/io/image_codec.h"
+#include "stereodist/io/jpeg_decoder.h"
 
 namespace stereodist {
 

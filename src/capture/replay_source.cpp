@@ -12,7 +12,7 @@
 #include "stereodist/base/logging.h"
 #include "stereodist/base/unique_fd.h"
 #include "stereodist/capture/frame_decoder.h"
-#include "stereodist/capture/image_codec.h"
+#include "stereodist/io/image_codec.h"
 
 namespace stereodist {
 

@@ -2,7 +2,7 @@
 # behind `stereodist depthmap`.
 stereodist_add_library(depthmap
   SRCS depthmap.cpp middlebury.cpp outputs.cpp score.cpp
-  DEPS stereodist_stereo stereodist_capture stereodist_io stereodist_base opencv_core
+  DEPS stereodist_stereo stereodist_io stereodist_base opencv_core
        opencv_imgproc opencv_calib3d)
 # WLS filtering needs opencv-contrib's ximgproc (libopencv-contrib-dev); optional. Its headers
 # at build time; the library is loaded (dlopen) when WLS is first used, not linked: it needs

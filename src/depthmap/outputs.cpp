@@ -10,7 +10,7 @@
 #include <sstream>
 
 #include "stereodist/base/files.h"
-#include "stereodist/capture/image_codec.h"
+#include "stereodist/io/image_codec.h"
 
 namespace stereodist {
 

@@ -6,7 +6,7 @@
 #include <vector>
 
 #include "stereodist/base/files.h"
-#include "stereodist/capture/image_codec.h"
+#include "stereodist/io/image_codec.h"
 
 namespace stereodist {
 

@@ -10,7 +10,7 @@
 #include "stereodist/base/logging.h"
 #include "stereodist/calib/collect.h"
 #include "stereodist/calib/report.h"
-#include "stereodist/capture/image_codec.h"
+#include "stereodist/io/image_codec.h"
 
 namespace stereodist::web {
 

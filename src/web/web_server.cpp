@@ -14,7 +14,7 @@
 #include <vector>
 
 #include "stereodist/base/logging.h"
-#include "stereodist/capture/image_codec.h"
+#include "stereodist/io/image_codec.h"
 #include "stereodist/service/http_server.h"
 #include "stereodist_web_assets.h"  // generated from src/web/assets at build time
 

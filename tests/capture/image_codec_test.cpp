@@ -1,4 +1,4 @@
-#include "stereodist/capture/image_codec.h"
+#include "stereodist/io/image_codec.h"
 
 #include <gtest/gtest.h>
 

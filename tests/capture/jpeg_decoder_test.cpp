@@ -1,7 +1,7 @@
 // JpegDecoder: damaged frames (truncated, corrupt bytes, hostile headers) are failures with
 // libjpeg's warning, never a silently wrong image; full, scaled, row-range and cropped decodes
 // give the same pixels as the references named in each test.
-#include "stereodist/capture/jpeg_decoder.h"
+#include "stereodist/io/jpeg_decoder.h"
 
 #include <gtest/gtest.h>
 

@@ -7,7 +7,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "stereo_test_util.h"
-#include "stereodist/capture/jpeg_decoder.h"
+#include "stereodist/io/jpeg_decoder.h"
 
 namespace stereodist {
 namespace {

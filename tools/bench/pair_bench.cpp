@@ -31,7 +31,7 @@
 
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
-#include "stereodist/capture/jpeg_decoder.h"
+#include "stereodist/io/jpeg_decoder.h"
 #include "stereodist/io/calibration.h"
 #include "stereodist/io/session.h"
 #include "stereodist/pipeline/face_pipeline.h"

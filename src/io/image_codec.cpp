@@ -1,4 +1,4 @@
-#include "stereodist/capture/image_codec.h"
+#include "stereodist/io/image_codec.h"
 
 #include <png.h>
 
@@ -13,7 +13,7 @@
 #include <jpeglib.h>
 
 #include "stereodist/base/files.h"
-#include "stereodist/capture/jpeg_decoder.h"
+#include "stereodist/io/jpeg_decoder.h"
 
 namespace stereodist {
 

@@ -1,4 +1,4 @@
-#include "stereodist/capture/jpeg_decoder.h"
+#include "stereodist/io/jpeg_decoder.h"
 
 // jpeglib.h needs size_t and FILE declared first.
 #include <jerror.h>
