@@ -57,7 +57,7 @@ Result<fs::path> FindCalibration(const RunFlags& f, const AppConfig& config,
                                  const FrameSource& source) {
   if (!f.calib.empty()) return fs::path(f.calib);
   if (!config.run.calibration.empty()) return fs::path(config.run.calibration);
-  if (const Session* s = ReplayedSession(source)) {
+  if (const Session* s = source.ReplayedSession()) {
     std::error_code ec;
     if (fs::exists(s->dir / "calibration.yaml", ec)) return s->dir / "calibration.yaml";
     if (!s->manifest.calibration.empty()) {

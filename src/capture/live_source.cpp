@@ -126,7 +126,7 @@ class LiveSource final : public FrameSource {
     ReserveFrameMemory();
     const int64_t now = MonotonicNowNs();
     {
-      // GetLiveStats() may already be polled from another thread (metrics, watchdog).
+      // LiveDetails() may already be polled from another thread (metrics, watchdog).
       std::lock_guard lock(mutex_);
       for (int i = 0; i < 2; ++i) {
         CameraState& cam = state_[i];
@@ -204,6 +204,7 @@ class LiveSource final : public FrameSource {
   }
 
   bool IsLive() const override { return true; }
+  std::optional<LiveStats> LiveDetails() const override { return Detailed(); }
 
   bool DeferRightDecoding() override {
     std::lock_guard start_lock(start_mutex_);
@@ -746,10 +747,5 @@ std::function<void(int, const Frame&)>& CaptureHook() {
   return hook;
 }
 }  // namespace testing
-
-std::optional<LiveStats> GetLiveStats(const FrameSource& source) {
-  if (auto* live = dynamic_cast<const LiveSource*>(&source)) return live->Detailed();
-  return std::nullopt;
-}
 
 }  // namespace stereodist

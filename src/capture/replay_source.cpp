@@ -215,7 +215,7 @@ class ReplaySource final : public FrameSource {
   }
   std::string Describe() const override { return description_; }
 
-  const Session* session() const { return session_ ? &*session_ : nullptr; }
+  const Session* ReplayedSession() const override { return session_ ? &*session_ : nullptr; }
 
  private:
   // Byte buffers kept for reuse: the files of the pairs in flight (a queue of a few pairs, the
@@ -410,11 +410,6 @@ Result<std::unique_ptr<FrameSource>> OpenImageListReplay(const fs::path& list,
       ReplayFolder(), ItemsFromPairs(l, r, options.fps), *cams, "synthetic",
       "image list " + list.string(), options, std::nullopt);
   return src;
-}
-
-const Session* ReplayedSession(const FrameSource& source) {
-  if (auto* r = dynamic_cast<const ReplaySource*>(&source)) return r->session();
-  return nullptr;
 }
 
 }  // namespace stereodist

@@ -119,7 +119,7 @@ std::string ServiceMetrics::Render() const {
   std::optional<LiveStats> live;
   if (source_) {
     st = source_->Stats();
-    live = GetLiveStats(*source_);
+    live = source_->LiveDetails();
   }
   Family(&out, "stereodist_frames_total", "counter",
          "Frames received per camera (a replay counts delivered pairs for both).");

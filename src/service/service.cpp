@@ -278,7 +278,7 @@ void Service::SendStatus() {
   std::optional<LiveStats> live;
   if (source_) {
     st = source_->Stats();
-    live = GetLiveStats(*source_);
+    live = source_->LiveDetails();
   }
   const uint64_t dropped = st.frames_dropped + queue_dropped.load();
   std::string face_text = last_faces == 0

@@ -189,7 +189,7 @@ void RunMonitor::OnResult(const FrameResult& r, const std::string* jsonl) {
 
 nlohmann::json RunMonitor::StatusJson() const {
   const SourceStats st = source_->Stats();
-  const std::optional<LiveStats> live = GetLiveStats(*source_);
+  const std::optional<LiveStats> live = source_->LiveDetails();
   std::lock_guard lock(mutex_);
   nlohmann::json j;
   j["mode"] = "run";

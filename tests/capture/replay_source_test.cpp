@@ -165,7 +165,7 @@ TEST(ReplaySource, SessionCutOffMidWriteReplaysCompleteFrames) {
   opt.keep_stored = true;
   auto src = OpenSessionReplay(dir, opt);
   ASSERT_TRUE(src) << src.error().message;
-  ASSERT_NE(ReplayedSession(**src), nullptr);
+  ASSERT_NE((*src)->ReplayedSession(), nullptr);
   ASSERT_TRUE((*src)->Start());
   auto frames = Drain(**src);
   ASSERT_EQ(frames.size(), 4u);

@@ -407,7 +407,7 @@ TEST(Vivid, StreamsBothCamerasWithKernelTimestampsAndPairsThem) {
   ASSERT_TRUE((*src)->Start());
   auto pairs = Collect(src->get(), 4000);
   const double cpu = CpuSeconds() - cpu0;
-  auto live = GetLiveStats(**src);
+  auto live = (*src)->LiveDetails();
   (*src)->Stop();
   ASSERT_TRUE(live);
   const double tol = live->tolerance_ms;
@@ -513,7 +513,7 @@ TEST(Vivid, CaptureThreadExceptionIsTheSourcesError) {
   EXPECT_EQ(error->message.find('\n'), std::string::npos);
 }
 
-// GetLiveStats from another thread (metrics, watchdog) while Start() runs and
+// LiveDetails() from another thread (metrics, watchdog) while Start() runs and
 // while streaming: race-free (this test is what TSan watches; without it, it checks the flags).
 TEST(Vivid, LiveStatsCanBeReadFromAnyThreadWhileStarting) {
   VIVID_TEST_BODY_IN_VM();
@@ -523,13 +523,13 @@ TEST(Vivid, LiveStatsCanBeReadFromAnyThreadWhileStarting) {
   std::atomic<int> reads{0};
   std::thread poller([&] {
     while (!done) {
-      auto s = GetLiveStats(**src);
+      auto s = (*src)->LiveDetails();
       if (s) ++reads;
     }
   });
   ASSERT_TRUE((*src)->Start());
   auto pairs = Collect(src->get(), 1000);
-  auto live = GetLiveStats(**src);
+  auto live = (*src)->LiveDetails();
   done = true;
   poller.join();
   (*src)->Stop();
@@ -549,7 +549,7 @@ TEST(Vivid, StartOfExposureTimestampsAreRecognised) {
   EXPECT_EQ((*src)->TimestampSource(), "start-of-exposure");
   ASSERT_TRUE((*src)->Start());
   auto pairs = Collect(src->get(), 2000);
-  auto live = GetLiveStats(**src);
+  auto live = (*src)->LiveDetails();
   (*src)->Stop();
   src->reset();
   SetVividControl(kLeft, "timestamp_source", 0);
@@ -573,7 +573,7 @@ TEST(Vivid, DroppedBuffersNeverMakeMixedPairs) {
   ASSERT_TRUE(src) << src.error().message;
   ASSERT_TRUE((*src)->Start());
   auto pairs = Collect(src->get(), 4000);
-  auto live = GetLiveStats(**src);
+  auto live = (*src)->LiveDetails();
   (*src)->Stop();
   src->reset();
   SetVividControl(kRight, "percentage_of_dropped_buffers", 0);
@@ -641,7 +641,7 @@ FaultRun RunWithFault(int total_ms, int at_ms, const std::function<void()>& inje
       inject();
     }
   });
-  run.stats = *GetLiveStats(**src);
+  run.stats = *(*src)->LiveDetails();
   (*src)->Stop();
   if (capture) run.log = ::testing::internal::GetCapturedStderr();
   return run;

@@ -178,7 +178,7 @@ int LiveBench(const std::string& left, const std::string& right, const std::stri
     ++i;
   }
   const double cpu = ProcessCpuMs() - cpu0;
-  auto st = sd::GetLiveStats(**src);
+  auto st = (*src)->LiveDetails();
   (*src)->Stop();
   std::printf("live %s + %s (%s):\n", left.c_str(), right.c_str(),
               (*src)->Cameras()[0].pixel_format.c_str());

@@ -3,6 +3,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string>
 
 #include "stereodist/base/result.h"
@@ -19,6 +20,34 @@ struct SourceStats {
   uint64_t wrong_size = 0;       // frames (replay: pairs) of another size than the stream's
   uint64_t device_errors = 0;    // unplug, stall, reopen events
   uint64_t pairs_skipped = 0;    // live: pairs replaced by a newer one before Next() took them
+};
+
+// Per-camera counters of a live source.
+struct LiveCameraStats {
+  uint64_t frames = 0;           // frames dequeued and decoded
+  uint64_t sequence_gaps = 0;    // frames the driver dropped (gaps in its sequence numbers)
+  uint64_t unpartnered = 0;      // frames dropped by the pairer (no partner within tolerance)
+  uint64_t discarded = 0;        // frames dropped because the camera was lost or restarted
+  uint64_t decode_failures = 0;  // truncated or corrupt frames (libjpeg warnings included)
+  uint64_t wrong_size = 0;       // frames of another size than negotiated (skipped)
+  uint64_t faults = 0;           // unplug, error or stall episodes
+  uint64_t reopens = 0;          // successful restarts after a fault
+  bool streaming = false;        // currently delivering
+};
+
+struct LiveStats {
+  std::array<LiveCameraStats, 2> cameras;  // [0] left, [1] right
+  uint64_t pairs_made = 0;                 // pairs the pairer formed
+  uint64_t pairs_delivered = 0;            // pairs Next() handed out
+  uint64_t pairs_skipped = 0;     // pairs replaced by a newer one (consumer slower than capture)
+  uint64_t pairing_restarts = 0;  // both cameras delivered but no pair came for frame_timeout_ms
+  double tolerance_ms = 0.0;      // the pair tolerance in use
+  // From the later frame's kernel timestamp to Next() handing the pair out, ms (CLOCK_MONOTONIC
+  // on both ends). Drivers stamping the end of frame in advance (vivid) make it negative. The
+  // latency to a printed line is this plus the consumer's processing; a consumer measures it as
+  // MonotonicNowNs() - max(left.timestamp_ns, right.timestamp_ns) when it prints.
+  double delivery_latency_mean_ms = 0.0;
+  double delivery_latency_max_ms = 0.0;
 };
 
 // A stream of stereo frame pairs. Next() is called from one consumer thread; Stop() is safe
@@ -48,6 +77,14 @@ class FrameSource {
 
   // True for live cameras (pairs may be dropped to stay fresh).
   virtual bool IsLive() const { return false; }
+
+  // The per-camera counters of live cameras; nullopt for a source without cameras (a replay).
+  // Any thread.
+  virtual std::optional<LiveStats> LiveDetails() const { return std::nullopt; }
+
+  // The recorded session this source replays (its ground truth, its calibration); nullptr for
+  // any other source. Valid as long as the source.
+  virtual const Session* ReplayedSession() const { return nullptr; }
 
   // Asks the source to leave each right frame's grey image undecoded (Frame::deferred, the
   // bytes as delivered), for a consumer that decodes only the rows it reads (the face

@@ -51,37 +51,6 @@ Result<std::unique_ptr<FrameSource>> OpenLiveSource(const LiveOptions& options);
 // True if both configured device paths exist (a camera is plugged in).
 bool LiveCamerasPresent(const LiveOptions& options);
 
-// Per-camera counters of a live source.
-struct LiveCameraStats {
-  uint64_t frames = 0;           // frames dequeued and decoded
-  uint64_t sequence_gaps = 0;    // frames the driver dropped (gaps in its sequence numbers)
-  uint64_t unpartnered = 0;      // frames dropped by the pairer (no partner within tolerance)
-  uint64_t discarded = 0;        // frames dropped because the camera was lost or restarted
-  uint64_t decode_failures = 0;  // truncated or corrupt frames (libjpeg warnings included)
-  uint64_t wrong_size = 0;       // frames of another size than negotiated (skipped)
-  uint64_t faults = 0;           // unplug, error or stall episodes
-  uint64_t reopens = 0;          // successful restarts after a fault
-  bool streaming = false;        // currently delivering
-};
-
-struct LiveStats {
-  std::array<LiveCameraStats, 2> cameras;  // [0] left, [1] right
-  uint64_t pairs_made = 0;                 // pairs the pairer formed
-  uint64_t pairs_delivered = 0;            // pairs Next() handed out
-  uint64_t pairs_skipped = 0;     // pairs replaced by a newer one (consumer slower than capture)
-  uint64_t pairing_restarts = 0;  // both cameras delivered but no pair came for frame_timeout_ms
-  double tolerance_ms = 0.0;      // the pair tolerance in use
-  // From the later frame's kernel timestamp to Next() handing the pair out, ms (CLOCK_MONOTONIC
-  // on both ends). Drivers stamping the end of frame in advance (vivid) make it negative. The
-  // latency to a printed line is this plus the consumer's processing; a consumer measures it as
-  // MonotonicNowNs() - max(left.timestamp_ns, right.timestamp_ns) when it prints.
-  double delivery_latency_mean_ms = 0.0;
-  double delivery_latency_max_ms = 0.0;
-};
-
-// The detailed counters if `source` is a live source; nullopt otherwise. Any thread.
-std::optional<LiveStats> GetLiveStats(const FrameSource& source);
-
 namespace testing {
 // For tests only: called on a capture thread with each decoded frame before it is paired
 // (side 0 left, 1 right). Set it before Start() and clear it after Stop(); it may throw, to

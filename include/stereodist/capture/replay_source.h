@@ -38,8 +38,4 @@ Result<std::unique_ptr<FrameSource>> OpenImageSequenceReplay(const std::string& 
 Result<std::unique_ptr<FrameSource>> OpenImageListReplay(const std::filesystem::path& list,
                                                          const ReplayOptions& options);
 
-// The session being replayed (ground truth for accuracy checks), if the source is a session
-// replay; nullptr otherwise.
-const Session* ReplayedSession(const FrameSource& source);
-
 }  // namespace stereodist

@@ -38,6 +38,8 @@ class FrameTap : public FrameSource {
   SourceStats Stats() const override { return inner_->Stats(); }
   std::string Describe() const override { return inner_->Describe(); }
   bool IsLive() const override { return inner_->IsLive(); }
+  std::optional<LiveStats> LiveDetails() const override { return inner_->LiveDetails(); }
+  const Session* ReplayedSession() const override { return inner_->ReplayedSession(); }
   // The byte buffers are not remembered (only the grey images, shared): passed on.
   void Recycle(StereoFrame pair) override { inner_->Recycle(std::move(pair)); }
 
