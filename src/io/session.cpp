@@ -682,4 +682,22 @@ Result<Session> ReadSession(const fs::path& dir) {
   return session;
 }
 
+Result<fs::path> ResolveCalibration(const std::string& explicit_path,
+                                    const std::string& config_path, const Session* session) {
+  if (!explicit_path.empty()) return fs::path(explicit_path);
+  if (!config_path.empty()) return fs::path(config_path);
+  if (session == nullptr) {
+    return MakeError(ErrorCode::kInvalidArgument, "no calibration: pass --calib FILE");
+  }
+  const fs::path own = session->dir / kSessionCalibrationFile;
+  std::error_code ec;
+  if (fs::exists(own, ec)) return own;
+  if (!session->manifest.calibration.empty()) {
+    const fs::path named(session->manifest.calibration);
+    return named.is_relative() ? session->dir / named : named;
+  }
+  return MakeError(ErrorCode::kInvalidArgument,
+                   own.string() + ": the session has no calibration; pass --calib FILE");
+}
+
 }  // namespace stereodist

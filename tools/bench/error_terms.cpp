@@ -60,8 +60,9 @@ struct Face {
 bool Evaluate(const fs::path& dir, const sd::PipelineOptions& options, std::vector<Face>* faces,
               int* expected) {
   auto session = sd::ReadSession(dir);
-  auto calib = sd::LoadCalibration(dir / "calibration.yaml");
-  if (!session || !calib) {
+  auto found = session ? sd::ResolveCalibration("", "", &*session) : session.error();
+  auto calib = found ? sd::LoadCalibration(*found) : found.error();
+  if (!calib) {
     std::fprintf(stderr, "%s: not a rendered session\n", dir.c_str());
     return false;
   }

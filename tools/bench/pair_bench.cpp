@@ -240,8 +240,12 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "%s\n", session.error().message.c_str());
     return 2;
   }
-  if (calib_path.empty()) calib_path = (fs::path(replay) / "calibration.yaml").string();
-  auto calib = sd::LoadCalibration(calib_path);
+  auto found = sd::ResolveCalibration(calib_path, "", &*session);
+  if (!found) {
+    std::fprintf(stderr, "%s\n", found.error().message.c_str());
+    return 2;
+  }
+  auto calib = sd::LoadCalibration(*found);
   if (!calib) {
     std::fprintf(stderr, "%s\n", calib.error().message.c_str());
     return 2;

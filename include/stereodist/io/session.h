@@ -147,4 +147,12 @@ struct Session {
 // width/height and pixel format checked against its first frame's header.
 Result<Session> ReadSession(const std::filesystem::path& dir);
 
+// The calibration file to use, the first that is given: `explicit_path` (a command-line flag),
+// `config_path` (a config key), or the session's own (`session` may be null): its
+// calibration.yaml if present, else the file its manifest names (relative to the session).
+// kInvalidArgument, one line saying to pass --calib, when none is.
+Result<std::filesystem::path> ResolveCalibration(const std::string& explicit_path,
+                                                 const std::string& config_path,
+                                                 const Session* session);
+
 }  // namespace stereodist
