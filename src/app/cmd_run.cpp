@@ -1,6 +1,5 @@
 // `stereodist run`: the headless daemon. Measures each face's distance on every frame pair
 // from a frame source and prints one line per pair on stdout.
-#include <fmt/format.h>
 #include <malloc.h>
 
 #include <cstdio>
@@ -8,6 +7,7 @@
 #include <memory>
 #include <opencv2/core.hpp>
 #include <string>
+#include <vector>
 
 #include "stereodist/app/commands.h"
 #include "stereodist/app/config.h"
@@ -17,9 +17,9 @@
 #include "stereodist/base/logging.h"
 #include "stereodist/base/output.h"
 #include "stereodist/io/calibration.h"
-#include "stereodist/pipeline/annotate.h"
+#include "stereodist/io/session.h"
+#include "stereodist/pipeline/consumers.h"
 #include "stereodist/pipeline/face_pipeline.h"
-#include "stereodist/pipeline/health.h"
 #include "stereodist/pipeline/output.h"
 #include "stereodist/pipeline/runner.h"
 #include "stereodist/web/run_monitor.h"
@@ -34,16 +34,41 @@ struct RunFlags {
   SourceOptions source;
   std::string calib;
   std::string config;
-  std::string format;
+  std::string format;           // --format (run.format)
   std::string annotate;
-  std::string filter;
+  std::string filter;           // --filter on|off (filter.enabled)
   std::string mqtt;             // --mqtt URL (mqtt.url)
   std::string metrics;          // --metrics ADDR:PORT (metrics.listen)
   std::string http;             // --http ADDR:PORT (http.listen)
   std::string http_token_file;  // --http-token-file FILE (http.token_file)
   bool force = false;
-  CLI::Option* pace_opt = nullptr;
-  CLI::Option* fps_opt = nullptr;
+  CLI::Option* pace_opt = nullptr;  // --pace (source.pace), when given
+  CLI::Option* fps_opt = nullptr;   // --fps (source.fps), when given
+};
+
+// What `run` does, resolved from the defaults, the config file and the flags, and validated
+// once, before anything is opened.
+struct RunPlan {
+  AppConfig config;       // the defaults, then the file, then the flags
+  AppConfig file_config;  // the file alone: what a SIGHUP reload compares the file with
+  SourceOptions source;   // the source flags, completed from the config
+  OutputFormat format = OutputFormat::kText;
+  // Image sequences and lists are still photographs (they carry no timestamps): every pair is
+  // measured (fast, unless --pace says otherwise), gets the complete face search and is
+  // measured on its own.
+  bool stills = false;
+};
+
+// What is opened for a run, in the order that refuses bad input (a port in use, a missing
+// calibration) before any camera streams.
+struct RunParts {
+  std::unique_ptr<service::Service> service;  // systemd, MQTT, /metrics
+  std::unique_ptr<web::RunPage> page;         // --http
+  std::unique_ptr<FrameSource> source;
+  fs::path calib_path;
+  StereoCalibration calib;
+  std::unique_ptr<FacePipeline> pipeline;
+  std::unique_ptr<Annotator> annotator;  // --annotate
 };
 
 int Fail(const Error& e) {
@@ -52,41 +77,171 @@ int Fail(const Error& e) {
   return ExitCodeFor(e);
 }
 
-// The calibration to use: --calib, the config's run.calibration, or the replayed session's.
-Result<fs::path> FindCalibration(const RunFlags& f, const AppConfig& config,
-                                 const FrameSource& source) {
-  if (!f.calib.empty()) return fs::path(f.calib);
-  if (!config.run.calibration.empty()) return fs::path(config.run.calibration);
-  if (const Session* s = source.ReplayedSession()) {
-    std::error_code ec;
-    if (fs::exists(s->dir / "calibration.yaml", ec)) return s->dir / "calibration.yaml";
-    if (!s->manifest.calibration.empty()) {
-      fs::path p(s->manifest.calibration);
-      return p.is_relative() ? s->dir / p : p;
-    }
-    return MakeError(ErrorCode::kInvalidArgument, (s->dir / "calibration.yaml").string() +
-                                                      ": the session has no calibration; pass "
-                                                      "--calib FILE");
-  }
-  return MakeError(ErrorCode::kInvalidArgument, "no calibration: pass --calib FILE");
+// The flags of `run` that set a config key, applied in this order over the file.
+std::vector<KeyOverride> FlagOverrides(const RunFlags& f) {
+  std::vector<KeyOverride> out;
+  auto add = [&out](const char* key, const char* flag, const std::string& value) {
+    if (!value.empty()) out.push_back({key, flag, value});
+  };
+  add("run.format", "--format", f.format);
+  add("filter.enabled", "--filter", f.filter);
+  add("mqtt.url", "--mqtt", f.mqtt);
+  add("metrics.listen", "--metrics", f.metrics);
+  add("http.listen", "--http", f.http);
+  add("http.token_file", "--http-token-file", f.http_token_file);
+  if (f.pace_opt->count() > 0) add("source.pace", "--pace", f.source.pace);
+  if (f.fps_opt->count() > 0) add("source.fps", "--fps", YamlNumber(f.source.fps));
+  return out;
 }
 
-// The annotation folder must be new or empty unless --force.
-Status PrepareAnnotateDir(const fs::path& dir, bool force) {
-  std::error_code ec;
-  if (fs::exists(dir, ec)) {
-    if (!fs::is_directory(dir, ec)) {
-      return MakeError(ErrorCode::kInvalidArgument, dir.string() + ": --annotate needs a folder");
-    }
-    if (!force && !fs::is_empty(dir, ec)) {
-      return MakeError(ErrorCode::kInvalidArgument,
-                       dir.string() + ": folder is not empty (pass --force to overwrite)");
-    }
-    return OkStatus();
+Result<RunPlan> ResolveRun(const RunFlags& f) {
+  RunPlan plan;
+  if (!f.config.empty()) {
+    auto loaded = LoadConfig(f.config);
+    if (!loaded) return loaded.error();
+    plan.file_config = std::move(*loaded);
   }
-  fs::create_directories(dir, ec);
-  if (ec) return MakeError(ErrorCode::kIo, dir.string() + ": cannot create: " + ec.message());
-  return OkStatus();
+  const std::string selected = f.source.Selected();
+  plan.stills = selected == "images" || selected == "list";
+  AppConfig base = plan.file_config;
+  if (plan.stills) base.source.pace = "fast";  // unless --pace
+  auto config = ApplyOverrides(std::move(base), FlagOverrides(f));
+  if (!config) return config.error();
+  plan.config = std::move(*config);
+  auto format = ParseOutputFormat(plan.config.run.format);
+  if (!format) return format.error();
+  plan.format = *format;
+  plan.source = f.source;
+  plan.source.pace = plan.config.source.pace;
+  plan.source.fps = plan.config.source.fps;
+  plan.source.live = plan.config.capture;
+  plan.source.fallback_replay = plan.config.source.replay;
+  return plan;
+}
+
+// The pipeline's options: the config's, the calibration's time offset unless the config fixes
+// one (sync.time_offset_ms: a number), and the complete search on every still.
+PipelineOptions PipelineOptionsFor(const RunPlan& plan, const StereoCalibration& calib) {
+  PipelineOptions o = plan.config.pipeline;
+  if (!o.sync.time_offset_ms && calib.time_offset_ms) o.sync.time_offset_ms = calib.time_offset_ms;
+  if (plan.stills) o.detect.search_every_frame = true;
+  return o;
+}
+
+// The service, the web page, the source, the calibration, the pipeline and the annotation
+// folder; each failure is one line (exit 2 for bad input).
+Result<RunParts> OpenRunParts(const RunPlan& plan, const RunFlags& f) {
+  RunParts parts;
+  // systemd, MQTT and /metrics; binds the metrics port now (in use: exit 2 before any camera).
+  auto service = CreateRunService(plan.config);
+  if (!service) return service.error();
+  parts.service = std::move(*service);
+  // The web page (--http): binds now too; serves once the run is attached.
+  if (!plan.config.http.listen.empty()) {
+    service::Service* svc = parts.service.get();
+    auto page = web::RunPage::Create(plan.config.http, [svc] { return svc->metrics().Render(); });
+    if (!page) return page.error();
+    parts.page = std::move(*page);
+    svc->metrics().add_http("http", parts.page->server().http_stats());
+  }
+  auto source = OpenSource(plan.source);
+  if (!source) return source.error();
+  parts.source = std::move(*source);
+  auto calib_path = ResolveCalibration(f.calib, plan.config.run.calibration,
+                                       parts.source->ReplayedSession());
+  if (!calib_path) return calib_path.error();
+  parts.calib_path = *calib_path;
+  auto calib = LoadCalibration(parts.calib_path);
+  if (!calib) return calib.error();
+  parts.calib = std::move(*calib);
+  if (plan.config.run.opencv_threads > 0) cv::setNumThreads(plan.config.run.opencv_threads);
+  auto pipeline = FacePipeline::Create(parts.calib, PipelineOptionsFor(plan, parts.calib));
+  if (!pipeline) return pipeline.error();
+  parts.pipeline = std::move(*pipeline);
+  if (!f.annotate.empty()) {
+    auto annotator = Annotator::Create(f.annotate, f.force);
+    if (!annotator) return annotator.error();
+    parts.annotator = std::move(*annotator);
+    parts.pipeline->set_keep_rectified(true);
+  }
+  return parts;
+}
+
+// The closing lines on stderr: the summary, the time offset found, the calibration's share of
+// sigma and the service's counts.
+void PrintRunReport(const RunSummary& summary, const RunParts& parts) {
+  const char* info = JournalPrefix(spdlog::level::info);
+  std::fprintf(stderr, "%s%s\n", info, FormatSummary(summary).c_str());
+  const PipelineOptions& po = parts.pipeline->options();
+  if (po.sync.mode != SyncMode::kOff) {
+    const TimeOffsetEstimate& o = parts.pipeline->time_offset();
+    std::fprintf(stderr, "%ssync: mode %s, time_offset_ms %.3f +- %.3f (%s, %d face samples)\n",
+                 info, SyncModeName(po.sync.mode), o.offset_ms, o.sigma_ms, TimeOffsetStateName(o),
+                 o.samples);
+  }
+  // The calibration's share of sigma is systematic: every pair of this run has the same error
+  // from it, which no averaging over pairs removes.
+  const StereoCalibration& calib = parts.calib;
+  const CalibrationUncertainty& cu = calib.uncertainty;
+  std::fprintf(stderr,
+               "%scalibration: %s (%s): +- %.1f mm at 1 m, +- %.1f mm at 2 m (1 sigma, the same "
+               "for every pair; in sigma_m, and alone in sigma_calib_m)\n",
+               info, cu.SourceName(), cu.method.empty() ? "no estimate needed" : cu.method.c_str(),
+               1e3 * cu.DepthSigmaM(1.0, calib.FocalPx() * calib.BaselineM()),
+               1e3 * cu.DepthSigmaM(2.0, calib.FocalPx() * calib.BaselineM()));
+  if (const std::string s = parts.service->Summary(); !s.empty()) {
+    std::fprintf(stderr, "%s%s\n", info, s.c_str());
+  }
+}
+
+// Wires the parts together, runs the pipeline until the source ends or a signal, and reports.
+int RunWired(const RunPlan& plan, const RunFlags& f, RunParts& parts) {
+  const FacePipeline& pipeline = *parts.pipeline;
+  const PipelineOptions& po = pipeline.options();
+  spdlog::info(
+      "run: {}; calibration {}; depth {:.2f}..{:.2f} m (disparity {:.1f}..{:.1f} px), "
+      "faces {}..{} px, filter {}",
+      parts.source->Describe(), parts.calib_path.string(), po.depth.min_m, po.depth.max_m,
+      pipeline.min_disparity_px(), pipeline.max_disparity_px(), po.detect.min_face_px,
+      po.detect.max_face_px, po.filter.enabled ? "on" : "off");
+  // Each pair reaches its consumers in this order: its line (and time offset event) on stdout
+  // first, then the service (READY=1 on the first), the warning, the page, the annotation.
+  OutputLines lines(plan.format);
+  TimeOffsetEvents offsets;
+  HealthWarning health(po.depth.min_m, po.depth.max_m, pipeline.min_disparity_px(),
+                       pipeline.max_disparity_px());
+  std::vector<ResultConsumer*> consumers = {&lines};
+  if (plan.format == OutputFormat::kJsonl) consumers.push_back(&offsets);
+  consumers.push_back(parts.service.get());
+  consumers.push_back(&health);
+  if (parts.page) consumers.push_back(parts.page.get());
+  if (parts.annotator) consumers.push_back(parts.annotator.get());
+
+  StopEvent stop;
+  StopOnSignals(&stop);
+  service::Service& service = *parts.service;
+  RunOptions ro;
+  ro.newest_only = parts.source->IsLive() || plan.source.pace == "realtime";
+  ro.max_frames = plan.source.max_frames;
+  ro.on_idle = [&service] { service.OnIdle(); };
+  ro.queue_depth = &service.queue_depth;
+  ro.queue_dropped = &service.queue_dropped;
+  EnableConfigReload(&service, f.config, plan.file_config);
+  service.Start(parts.source.get(), stop.fd());
+  FrameSource* run_source = parts.source.get();
+  if (parts.page) run_source = parts.page->Attach(run_source, parts.calib, pipeline.rectifier());
+  // To save CPU the pipeline decodes only the rows of the right frames it reads, and the left
+  // frames into its own reused buffer (where the source can leave them: a replay). The web
+  // page's frame tap does not pass this on: with --http its live view gets whole frames.
+  run_source->DeferRightDecoding();
+  run_source->DeferLeftDecoding();
+  auto summary = RunPipeline(run_source, parts.pipeline.get(), ro, consumers, &stop);
+  if (parts.page) parts.page->Stop();
+  service.Stop();
+  if (!summary) return Fail(summary.error());
+  PrintRunReport(*summary, parts);
+  if (summary->error) return Fail(*summary->error);
+  return 0;
 }
 
 int Run(const RunFlags& f) {
@@ -98,172 +253,11 @@ int Run(const RunFlags& f) {
   // 720p daemon's peak RSS was 10 MB higher. Per pair almost nothing is that large (the
   // workspaces keep their buffers), so this costs no page faults in steady state.
   mallopt(M_MMAP_THRESHOLD, 256 * 1024);
-  // Configuration: defaults, the file, then flags.
-  AppConfig config;
-  if (!f.config.empty()) {
-    auto loaded = LoadConfig(f.config);
-    if (!loaded) return Fail(loaded.error());
-    config = std::move(*loaded);
-  }
-  // Before any flag: what a SIGHUP reload compares the file with (after --format, the unit's
-  // `--format jsonl` read as a change of run.format at every reload).
-  const AppConfig file_config = config;
-  if (!f.format.empty()) config.run.format = f.format;
-  if (!f.filter.empty()) config.pipeline.filter.enabled = f.filter == "on";
-  if (!f.mqtt.empty()) {
-    if (auto u = service::ParseMqttUrl(f.mqtt, "--mqtt"); !u) return Fail(u.error());
-    config.mqtt.url = f.mqtt;
-  }
-  if (!f.metrics.empty()) {
-    if (auto a = service::ParseListenAddress(f.metrics, "--metrics"); !a) return Fail(a.error());
-    config.metrics.listen = f.metrics;
-  }
-  if (!f.http.empty()) {
-    if (auto a = service::ParseListenAddress(f.http, "--http"); !a) return Fail(a.error());
-    config.http.listen = f.http;
-  }
-  if (!f.http_token_file.empty()) config.http.token_file = f.http_token_file;
-  SourceOptions src = f.source;
-  // Image sequences and lists are still photographs (they carry no timestamps): every pair is
-  // measured (fast, unless --pace says otherwise), gets the complete face search and is measured
-  // on its own.
-  const std::string selected = src.Selected();
-  const bool stills = selected == "images" || selected == "list";
-  if (f.pace_opt->count() == 0) src.pace = stills ? "fast" : config.source.pace;
-  if (f.fps_opt->count() == 0) src.fps = config.source.fps;
-  config.source.pace = src.pace;
-  config.source.fps = src.fps;
-  if (Status s = ValidateConfig(config); !s) return Fail(s.error());
-  // systemd, MQTT and /metrics; binds the metrics port now (in use: exit 2 before any camera).
-  auto service = CreateRunService(config);
-  if (!service) return Fail(service.error());
-  // The web page (--http): binds now too; serves once the run is attached below.
-  std::unique_ptr<web::RunPage> page;
-  if (!config.http.listen.empty()) {
-    service::Service* svc = service->get();
-    auto p = web::RunPage::Create(config.http, [svc] { return svc->metrics().Render(); });
-    if (!p) return Fail(p.error());
-    page = std::move(*p);
-    svc->metrics().add_http("http", page->server().http_stats());
-  }
-  auto format = ParseOutputFormat(config.run.format);
-  if (!format) return Fail(format.error());
-  src.live = config.capture;
-  src.fallback_replay = config.source.replay;
-
-  auto source = OpenSource(src);
-  if (!source) return Fail(source.error());
-  auto calib_path = FindCalibration(f, config, **source);
-  if (!calib_path) return Fail(calib_path.error());
-  auto calib = LoadCalibration(*calib_path);
-  if (!calib) return Fail(calib.error());
-  if (config.run.opencv_threads > 0) cv::setNumThreads(config.run.opencv_threads);
-  // The timestamps' offset stored with the calibration (time_offset_ms) is used unless the
-  // config fixes one (sync.time_offset_ms: a number).
-  PipelineOptions pipeline_options = config.pipeline;
-  if (!pipeline_options.sync.time_offset_ms && calib->time_offset_ms) {
-    pipeline_options.sync.time_offset_ms = calib->time_offset_ms;
-  }
-  if (stills) pipeline_options.detect.search_every_frame = true;
-  auto pipeline = FacePipeline::Create(*calib, pipeline_options);
-  if (!pipeline) return Fail(pipeline.error());
-  if (!f.annotate.empty()) {
-    if (Status s = PrepareAnnotateDir(f.annotate, f.force); !s) return Fail(s.error());
-    (*pipeline)->set_keep_rectified(true);
-  }
-  const auto& po = (*pipeline)->options();
-  spdlog::info(
-      "run: {}; calibration {}; depth {:.2f}..{:.2f} m (disparity {:.1f}..{:.1f} px), "
-      "faces {}..{} px, filter {}",
-      (*source)->Describe(), calib_path->string(), po.depth.min_m, po.depth.max_m,
-      (*pipeline)->min_disparity_px(), (*pipeline)->max_disparity_px(), po.detect.min_face_px,
-      po.detect.max_face_px, po.filter.enabled ? "on" : "off");
-
-  StopEvent stop;
-  StopOnSignals(&stop);
-  RunOptions ro;
-  ro.newest_only = (*source)->IsLive() || src.pace == "realtime";
-  ro.max_frames = src.max_frames;
-  ro.on_idle = [&] { (*service)->OnIdle(); };
-  ro.queue_depth = &(*service)->queue_depth;
-  ro.queue_dropped = &(*service)->queue_dropped;
-  const bool publish_jsonl = (*service)->mqtt() != nullptr;
-  bool ready = false;
-  bool annotate_failed = false;
-  // JSONL with sync on: a time offset event first, at once when it is put to use (or fixed),
-  // and every 2 s while it changes.
-  std::string offset_printed, offset_state;
-  int64_t offset_event_ns = 0;
-  DisparityHealthWatch health;
-  auto sink = [&](const FrameResult& r) -> Status {
-    // A closed or full stdout (| head, > /dev/full) ends the run with "stdout: ..." and exit 1.
-    const std::string line = FormatResult(r, *format);
-    if (Status s = WriteStdoutLine(line); !s) return s;
-    if (*format == OutputFormat::kJsonl && r.sync_mode != SyncMode::kOff) {
-      const TimeOffsetEstimate& o = r.time_offset;
-      const std::string now =
-          fmt::format("{:.3f} {:.3f} {}", o.offset_ms, o.sigma_ms, TimeOffsetStateName(o));
-      if (offset_printed.empty() || offset_state != TimeOffsetStateName(o) ||
-          (now != offset_printed && r.t_ns - offset_event_ns >= 2'000'000'000)) {
-        if (Status s = WriteStdoutLine(FormatTimeOffsetEvent(r)); !s) return s;
-        offset_printed = now;
-        offset_state = TimeOffsetStateName(o);
-        offset_event_ns = r.t_ns;
-      }
-    }
-    if (!ready) {
-      (*service)->Ready();  // the first pair: both cameras stream, or the replay is open
-      ready = true;
-    }
-    if (health.Observe(r)) {
-      spdlog::warn("{}", NoDisparityWarning(health.pairs(), health.measured(), po.depth.min_m,
-                                            po.depth.max_m, (*pipeline)->min_disparity_px(),
-                                            (*pipeline)->max_disparity_px()));
-    }
-    (*service)->OnPair(r, publish_jsonl ? FormatJsonl(r) : std::string());
-    if (page) page->OnResult(r, *format == OutputFormat::kJsonl ? &line : nullptr);
-    if (!f.annotate.empty() && !annotate_failed) {
-      if (Status s = WriteAnnotation(f.annotate, r, f.force); !s) {
-        spdlog::error("--annotate: {} (no more annotations written)", s.error().message);
-        annotate_failed = true;
-      }
-    }
-    return OkStatus();
-  };
-  EnableConfigReload(service->get(), f.config, file_config);
-  (*service)->Start(source->get(), stop.fd());
-  FrameSource* run_source = source->get();
-  if (page) run_source = page->Attach(source->get(), *calib, (*pipeline)->rectifier());
-  // To save CPU the pipeline decodes only the rows of the right frames it reads, and the left
-  // frames into its own reused buffer (where the source can leave them: a replay). The web
-  // page's frame tap does not pass this on: with --http its live view gets whole frames.
-  run_source->DeferRightDecoding();
-  run_source->DeferLeftDecoding();
-  auto summary = RunPipeline(run_source, pipeline->get(), ro, sink, &stop);
-  if (page) page->Stop();
-  (*service)->Stop();
-  if (!summary) return Fail(summary.error());
-  const char* info = JournalPrefix(spdlog::level::info);
-  std::fprintf(stderr, "%s%s\n", info, FormatSummary(*summary).c_str());
-  if (po.sync.mode != SyncMode::kOff) {
-    const TimeOffsetEstimate& o = (*pipeline)->time_offset();
-    std::fprintf(stderr, "%ssync: mode %s, time_offset_ms %.3f +- %.3f (%s, %d face samples)\n",
-                 info, SyncModeName(po.sync.mode), o.offset_ms, o.sigma_ms, TimeOffsetStateName(o),
-                 o.samples);
-  }
-  // The calibration's share of sigma is systematic: every pair of this run has the same error
-  // from it, which no averaging over pairs removes.
-  const CalibrationUncertainty& cu = calib->uncertainty;
-  std::fprintf(stderr,
-               "%scalibration: %s (%s): +- %.1f mm at 1 m, +- %.1f mm at 2 m (1 sigma, the same "
-               "for every pair; in sigma_m, and alone in sigma_calib_m)\n",
-               info, cu.SourceName(), cu.method.empty() ? "no estimate needed" : cu.method.c_str(),
-               1e3 * cu.DepthSigmaM(1.0, calib->FocalPx() * calib->BaselineM()),
-               1e3 * cu.DepthSigmaM(2.0, calib->FocalPx() * calib->BaselineM()));
-  if (const std::string s = (*service)->Summary(); !s.empty())
-    std::fprintf(stderr, "%s%s\n", info, s.c_str());
-  if (summary->error) return Fail(*summary->error);
-  return 0;
+  auto plan = ResolveRun(f);
+  if (!plan) return Fail(plan.error());
+  auto parts = OpenRunParts(*plan, f);
+  if (!parts) return Fail(parts.error());
+  return RunWired(*plan, f, *parts);
 }
 
 }  // namespace

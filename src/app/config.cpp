@@ -299,7 +299,10 @@ std::map<std::string, std::string> ConfigValues(const AppConfig& config) {
   return out;
 }
 
-Status ValidateConfig(const AppConfig& c) {
+namespace {
+
+// ValidateConfig where `name(key)` says how a message names a key (the flag that set it).
+Status Validate(const AppConfig& c, const std::function<std::string(const char*)>& name) {
   std::string e;
   // Derived face sizes (0) are checked with a stand-in value; the pipeline checks them again
   // once the calibration is known.
@@ -311,15 +314,15 @@ Status ValidateConfig(const AppConfig& c) {
   if (!c.run.IsValid(&e)) return MakeError(ErrorCode::kInvalidArgument, "run." + e);
   if (!c.mqtt.IsValid(&e)) return MakeError(ErrorCode::kInvalidArgument, e);
   if (!c.mqtt.url.empty()) {
-    if (auto u = service::ParseMqttUrl(c.mqtt.url, "mqtt.url"); !u) return u.error();
+    if (auto u = service::ParseMqttUrl(c.mqtt.url, name("mqtt.url")); !u) return u.error();
   }
   if (!c.metrics.listen.empty()) {
-    auto a = service::ParseListenAddress(c.metrics.listen, "metrics.listen");
+    auto a = service::ParseListenAddress(c.metrics.listen, name("metrics.listen"));
     if (!a) return a.error();
   }
   if (!c.http.IsValid(&e)) return MakeError(ErrorCode::kInvalidArgument, e);
   if (!c.http.listen.empty()) {
-    auto a = service::ParseListenAddress(c.http.listen, "http.listen");
+    auto a = service::ParseListenAddress(c.http.listen, name("http.listen"));
     if (!a) return a.error();
   }
   if (!(c.service.status_interval_s >= 0.2 && c.service.status_interval_s <= 3600)) {
@@ -334,6 +337,44 @@ Status ValidateConfig(const AppConfig& c) {
   // LiveOptions' messages already name the key (capture.width ...).
   if (!live.IsValid(&e)) return MakeError(ErrorCode::kInvalidArgument, e);
   return OkStatus();
+}
+
+}  // namespace
+
+Status ValidateConfig(const AppConfig& c) {
+  return Validate(c, [](const char* key) { return std::string(key); });
+}
+
+Result<AppConfig> ApplyOverrides(AppConfig config, const std::vector<KeyOverride>& overrides) {
+  std::map<std::string, const Key*> by_name;
+  for (const Key& k : Keys()) by_name[k.name] = &k;
+  std::map<std::string, std::string> flag_of;
+  for (const KeyOverride& o : overrides) {
+    auto it = by_name.find(o.key);
+    if (it == by_name.end()) {
+      return MakeError(ErrorCode::kInvalidArgument, o.flag + ": unknown config key " + o.key);
+    }
+    if (std::string why = it->second->set(YAML::Node(o.value), &config); !why.empty()) {
+      return MakeError(ErrorCode::kInvalidArgument,
+                       o.flag + " " + MessageText(o.value) + ": " + MessageText(why, 160));
+    }
+    flag_of[o.key] = o.flag;
+  }
+  if (Status s = Validate(config,
+                          [&flag_of](const char* key) {
+                            auto it = flag_of.find(key);
+                            return it == flag_of.end() ? std::string(key) : it->second;
+                          });
+      !s) {
+    return s.error();
+  }
+  return config;
+}
+
+std::string YamlNumber(double value) {
+  YAML::Node n;
+  n = value;
+  return YAML::Dump(n);
 }
 
 Result<AppConfig> ParseConfig(const std::string& yaml, const std::string& where,

@@ -1,5 +1,6 @@
 # Module pipeline: the per-pair face distance pipeline, its thread, output and summary.
 stereodist_add_library(pipeline
   SRCS face_pipeline.cpp tracker.cpp output.cpp runner.cpp annotate.cpp sync.cpp health.cpp
+       consumers.cpp
   DEPS stereodist_stereo stereodist_detect stereodist_capture stereodist_io stereodist_base
        opencv_core opencv_imgproc)

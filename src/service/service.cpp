@@ -13,6 +13,7 @@
 #include "stereodist/base/logging.h"
 #include "stereodist/base/thread_name.h"
 #include "stereodist/capture/live_source.h"
+#include "stereodist/pipeline/output.h"
 
 namespace stereodist::service {
 namespace {
@@ -117,6 +118,15 @@ void Service::Start(const FrameSource* source, int stop_fd) {
 void Service::Ready() {
   notifier_.Ready();
   SendStatus();
+}
+
+Status Service::OnResult(const FrameResult& r) {
+  if (!ready_) {
+    Ready();
+    ready_ = true;
+  }
+  OnPair(r, mqtt_ ? FormatJsonl(r) : std::string());
+  return OkStatus();
 }
 
 void Service::OnPair(const FrameResult& r, const std::string& jsonl) {

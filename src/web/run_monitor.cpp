@@ -150,7 +150,7 @@ void RunMonitor::Stop() {
   if (checker_.joinable()) checker_.join();
 }
 
-void RunMonitor::OnResult(const FrameResult& r, const std::string* jsonl) {
+void RunMonitor::OnResult(const FrameResult& r) {
   const int64_t now = MonotonicNowNs();
   {
     std::lock_guard lock(mutex_);
@@ -171,7 +171,7 @@ void RunMonitor::OnResult(const FrameResult& r, const std::string* jsonl) {
     Sample(&rate_, now, processed_);
   }
   if (web_->events().has_subscribers()) {
-    web_->events().Publish(jsonl ? *jsonl : FormatJsonl(r));
+    web_->events().Publish(FormatJsonl(r));
   }
   if (web_->frames().watched()) {
     cv::Mat l, rr;
@@ -306,8 +306,9 @@ FrameSource* RunPage::Attach(FrameSource* source, const StereoCalibration& calib
   return tap_.get();
 }
 
-void RunPage::OnResult(const FrameResult& result, const std::string* jsonl) {
-  if (monitor_) monitor_->OnResult(result, jsonl);
+Status RunPage::OnResult(const FrameResult& result) {
+  if (monitor_) monitor_->OnResult(result);
+  return OkStatus();
 }
 
 void RunPage::Stop() {

@@ -72,7 +72,23 @@ Result<AppConfig> LoadConfig(const std::filesystem::path& path);
 Result<AppConfig> ParseConfig(const std::string& yaml, const std::string& where,
                               const std::filesystem::path& base_dir = {});
 
-// Checks every section of `config` (also for values set by flags); the error names the key.
+// Checks every section of `config`; the error names the key.
 Status ValidateConfig(const AppConfig& config);
+
+// A command-line flag that sets a config key (`--mqtt URL` sets mqtt.url): the value is read
+// as the file's would be.
+struct KeyOverride {
+  std::string key;    // dotted, one of ConfigKeys()
+  std::string flag;   // the flag that gave it, for messages: "--mqtt"
+  std::string value;  // YAML scalar text: "mqtt://broker", "on", "12.5" (see YamlNumber)
+};
+
+// `config` with `overrides` applied in order, then validated once (ValidateConfig). Errors are
+// one line (kInvalidArgument): a value the key cannot take names the flag, and so does a bad
+// address or URL of a key a flag set ("--mqtt URL: ..."); other checks name the key.
+Result<AppConfig> ApplyOverrides(AppConfig config, const std::vector<KeyOverride>& overrides);
+
+// A number as YAML text that reads back exactly (.inf and .nan as YAML spells them).
+std::string YamlNumber(double value);
 
 }  // namespace stereodist

@@ -1,5 +1,6 @@
 // The pipeline thread: a reader thread pulls pairs from the frame source into a bounded
-// queue, the pipeline thread takes them out, processes them and hands each result to a sink.
+// queue, the pipeline thread takes them out, processes them and hands each result to the run's
+// consumers.
 #pragma once
 
 #include <atomic>
@@ -7,12 +8,13 @@
 #include <functional>
 #include <optional>
 #include <string>
-#include <type_traits>
+#include <vector>
 
 #include "stereodist/base/event.h"
 #include "stereodist/base/result.h"
 #include "stereodist/capture/frame_source.h"
 #include "stereodist/pipeline/face_pipeline.h"
+#include "stereodist/pipeline/result_consumer.h"
 
 namespace stereodist {
 
@@ -74,33 +76,18 @@ struct RunSummary {
   std::optional<Error> error;  // the fatal error that ended the run, if any
 };
 
-// Called on the pipeline thread for every processed pair, in order. A sink returning a failed
-// Status (stdout closed: EPIPE) ends the run with that error; a sink returning void cannot.
-class ResultSink {
- public:
-  template <typename F>
-  requires std::is_invocable_v<F&, const FrameResult&> ResultSink(
-      F f) {  // NOLINT(google-explicit-constructor): lambdas convert
-    if constexpr (std::is_void_v<std::invoke_result_t<F&, const FrameResult&>>) {
-      fn_ = [f = std::move(f)](const FrameResult& r) mutable {
-        f(r);
-        return OkStatus();
-      };
-    } else {
-      fn_ = std::move(f);
-    }
-  }
-  Status operator()(const FrameResult& r) const { return fn_(r); }
-
- private:
-  std::function<Status(const FrameResult&)> fn_;
-};
-
 // Starts `source`, runs until it ends, `stop` is signalled, max_frames is reached or a fatal
-// error happens; joins both threads before returning. Returns an error only if the source
-// cannot start; a fatal error later is in RunSummary::error (the summary is still valid): the
-// source's, the pipeline's, the sink's, or an exception caught at the top of the reader or the
-// pipeline thread (cv::Exception, std::bad_alloc, ...: kInternal, naming the pair).
+// error happens; joins both threads before returning. Every processed pair goes to each of
+// `consumers` in turn (none may be null; they must outlive the call). Returns an error only if
+// the source cannot start; a fatal error later is in RunSummary::error (the summary is still
+// valid): the source's, the pipeline's, a consumer's, or an exception caught at the top of the
+// reader or the pipeline thread (cv::Exception, std::bad_alloc, ...: kInternal, naming the pair).
+Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
+                               const RunOptions& options,
+                               const std::vector<ResultConsumer*>& consumers,
+                               const StopEvent* stop);
+
+// The same with one consumer made of a function.
 Result<RunSummary> RunPipeline(FrameSource* source, FacePipeline* pipeline,
                                const RunOptions& options, const ResultSink& sink,
                                const StopEvent* stop);

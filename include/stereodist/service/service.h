@@ -14,6 +14,7 @@
 #include "stereodist/base/unique_fd.h"
 #include "stereodist/capture/frame_source.h"
 #include "stereodist/pipeline/face_pipeline.h"
+#include "stereodist/pipeline/result_consumer.h"
 #include "stereodist/service/http_limits.h"
 #include "stereodist/service/http_server.h"
 #include "stereodist/service/metrics.h"
@@ -35,10 +36,10 @@ struct ServiceOptions {
 // Re-reads the configuration (on the status thread, after SIGHUP).
 using ReloadFunction = std::function<void()>;
 
-// Threads: Create/Start/Stop/Ready from the main thread. OnPair/OnIdle from the pipeline
+// Threads: Create/Start/Stop from the main thread. OnResult/OnPair/OnIdle from the pipeline
 // thread only (they are what the systemd watchdog vouches for). A status thread of its own
 // sends STATUS=, MQTT .../status and runs reloads; HTTP handlers run on the server's workers.
-class Service {
+class Service : public ResultConsumer {
  public:
   // Validates, binds the metrics address and checks the MQTT settings. Errors are one line
   // naming the flag or key (kInvalidArgument, exit 2). Connects nothing yet.
@@ -56,6 +57,9 @@ class Service {
 
   // One processed pair, its JSONL object: metrics, MQTT, WATCHDOG=1.
   void OnPair(const FrameResult& result, const std::string& jsonl);
+  // As one of the run's consumers: Ready() on the first pair (both cameras stream, or the
+  // replay is open), then OnPair() with the pair's JSONL object if MQTT publishes it.
+  Status OnResult(const FrameResult& result) override;
   // The pipeline thread waited for a pair and none came (a camera unplugged, a stopped
   // replay): it is alive, so the watchdog is fed; a stalled pipeline calls neither.
   void OnIdle();
@@ -103,6 +107,7 @@ class Service {
   std::thread status_;
   bool started_ = false;
   bool stopped_ = false;
+  bool ready_ = false;  // READY=1 sent by OnResult (pipeline thread only)
   std::atomic<double> status_interval_s_;
 
   // Interval statistics for STATUS= (pipeline thread writes, status thread reads).

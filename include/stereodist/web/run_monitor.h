@@ -17,6 +17,7 @@
 #include "stereodist/capture/frame_source.h"
 #include "stereodist/io/calibration.h"
 #include "stereodist/pipeline/face_pipeline.h"
+#include "stereodist/pipeline/result_consumer.h"
 #include "stereodist/stereo/rectifier.h"
 #include "stereodist/web/web_server.h"
 
@@ -91,9 +92,9 @@ class RunMonitor {
              const StereoCalibration& calib, const Rectifier& rectifier);
   ~RunMonitor();
 
-  // Publishes the result: its JSONL object (`jsonl` if already formatted, else formatted
-  // here, only if someone listens) to event clients, the frame to live-view clients.
-  void OnResult(const FrameResult& result, const std::string* jsonl);
+  // Publishes the result: its JSONL object (formatted only if someone listens) to event
+  // clients, the frame to live-view clients.
+  void OnResult(const FrameResult& result);
 
   nlohmann::json StatusJson() const;
   void Stop();
@@ -127,7 +128,7 @@ class RunMonitor {
 
 // The page of `stereodist run --http`, wired in two steps so that the address is bound (and a
 // bad one refused, exit 2) before any camera is opened. Controlled from the main thread.
-class RunPage {
+class RunPage : public ResultConsumer {
  public:
   // Checks the options and the token file, binds; serves nothing until Attach().
   // `metrics`: the Prometheus text for /metrics (empty: no /metrics route).
@@ -140,7 +141,7 @@ class RunPage {
   FrameSource* Attach(FrameSource* source, const StereoCalibration& calib,
                       const Rectifier& rectifier);
   // Pipeline thread, per result (see RunMonitor::OnResult).
-  void OnResult(const FrameResult& result, const std::string* jsonl);
+  Status OnResult(const FrameResult& result) override;
   void Stop();
   WebServer& server() { return *server_; }
 
