@@ -29,7 +29,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct CalibrateArgs {
+struct CalibrateFlags {
   SourceOptions source;
   std::string session;     // positional or --session: same as --replay
   std::string board = "";  // --board COLSxROWS or charuco:COLSxROWS (default: the manifest)
@@ -51,9 +51,7 @@ void Fail(int* exit_code, const Error& e) {
 }
 
 // Bad input: a flag, a file, a recording that cannot give a calibration.
-void Usage(int* exit_code, const std::string& message) {
-  Fail(exit_code, MakeError(ErrorCode::kInvalidArgument, message));
-}
+Error Bad(const std::string& message) { return MakeError(ErrorCode::kInvalidArgument, message); }
 
 // A ChArUco board's marker size and dictionary from a manifest object, where not given.
 void CharucoFromJson(const nlohmann::json& o, double* marker_mm, std::string* dictionary) {
@@ -169,136 +167,152 @@ Status CheckComplete(const SourceOptions& s, std::vector<std::string>* labels) {
   return OkStatus();
 }
 
-void RunCalibrate(CalibrateArgs a, int* exit_code) {
-  // Input checks first: nothing is read or written on bad input.
-  if (!a.session.empty()) {
-    if (!a.source.replay_dir.empty() && a.source.replay_dir != a.session) {
-      return Usage(exit_code, "give the session once (positional, --session or --replay)");
+// The input and the board the flags (or the session's manifest) name. Nothing is read but the
+// session's manifest, nothing written; one-line errors (exit 2).
+Result<BoardSpec> CheckFlags(CalibrateFlags* a) {
+  if (!a->session.empty()) {
+    if (!a->source.replay_dir.empty() && a->source.replay_dir != a->session) {
+      return Bad("give the session once (positional, --session or --replay)");
     }
-    a.source.replay_dir = a.session;
+    a->source.replay_dir = a->session;
   }
-  const std::string sel = a.source.Selected();
+  const std::string sel = a->source.Selected();
   if (sel.empty() || sel == "live") {
-    return Usage(exit_code,
-                 "no input: give a session (DIR, --session or --replay), --left-images and "
-                 "--right-images, or --image-list (record one with `stereodist record "
-                 "--calibration`)");
+    return Bad(
+        "no input: give a session (DIR, --session or --replay), --left-images and "
+        "--right-images, or --image-list (record one with `stereodist record --calibration`)");
   }
   if (sel == "replay") {
     // A missing or broken session is the first thing to say, before any missing flag.
-    auto session = ReadSession(a.source.replay_dir);
-    if (!session) return Fail(exit_code, session.error());
-    BoardFromManifest(session->manifest, &a.board, &a.square_mm, &a.marker_mm, &a.dictionary);
+    auto session = ReadSession(a->source.replay_dir);
+    if (!session) return session.error();
+    BoardFromManifest(session->manifest, &a->board, &a->square_mm, &a->marker_mm, &a->dictionary);
   }
-  if (a.board.empty()) {
-    return Usage(exit_code,
-                 "--board COLSxROWS (inner corners, e.g. 9x6) or charuco:COLSxROWS (squares) is "
-                 "required");
+  if (a->board.empty()) {
+    return Bad(
+        "--board COLSxROWS (inner corners, e.g. 9x6) or charuco:COLSxROWS (squares) is "
+        "required");
   }
-  if (a.reject_outliers && a.keep_outliers) {
-    return Usage(exit_code, "--reject-outliers and --keep-outliers contradict each other");
+  if (a->reject_outliers && a->keep_outliers) {
+    return Bad("--reject-outliers and --keep-outliers contradict each other");
   }
-  auto board = ParseBoardSize(a.board);
-  if (!board) return Fail(exit_code, board.error());
+  auto board = ParseBoardSize(a->board);
+  if (!board) return board.error();
   if (board->IsCharuco()) {
-    if (std::isnan(a.marker_mm)) {
-      return Usage(exit_code,
-                   "--marker-mm is required for a ChArUco board (side of one marker in "
-                   "millimetres)");
+    if (std::isnan(a->marker_mm)) {
+      return Bad(
+          "--marker-mm is required for a ChArUco board (side of one marker in millimetres)");
     }
-    board->marker_mm = a.marker_mm;
-    if (!a.dictionary.empty()) board->dictionary = a.dictionary;
-  } else if (!std::isnan(a.marker_mm) || !a.dictionary.empty()) {
-    return Usage(exit_code,
-                 "--marker-mm and --aruco-dict need a ChArUco --board (charuco:COLSxROWS)");
+    board->marker_mm = a->marker_mm;
+    if (!a->dictionary.empty()) board->dictionary = a->dictionary;
+  } else if (!std::isnan(a->marker_mm) || !a->dictionary.empty()) {
+    return Bad("--marker-mm and --aruco-dict need a ChArUco --board (charuco:COLSxROWS)");
   }
-  if (std::isnan(a.square_mm)) {
-    return Usage(exit_code, "--square-mm is required (side of one square in millimetres)");
+  if (std::isnan(a->square_mm)) {
+    return Bad("--square-mm is required (side of one square in millimetres)");
   }
   // A real board's squares are millimetres to decimetres; outside that the unit is wrong and
   // so would be every length of the calibration.
-  if (!(a.square_mm >= 1.0 && a.square_mm <= 500.0)) {
-    return Usage(exit_code, "--square-mm " + std::to_string(a.square_mm) +
-                                ": must be the side of one square in millimetres, 1..500");
+  if (!(a->square_mm >= 1.0 && a->square_mm <= 500.0)) {
+    return Bad("--square-mm " + std::to_string(a->square_mm) +
+               ": must be the side of one square in millimetres, 1..500");
   }
-  board->square_mm = a.square_mm;
+  board->square_mm = a->square_mm;
   std::string why;
-  if (!board->IsValid(&why, true)) return Usage(exit_code, why);
+  if (!board->IsValid(&why, true)) return Bad(why);
+  return *board;
+}
+
+// --out and --report: new (or --force), in an existing folder, different, and apart from the
+// input.
+Status CheckOutputFiles(const CalibrateFlags& a) {
   std::error_code ec;
   for (const std::string* path : {&a.out, &a.report_png}) {
     if (path->empty()) continue;
     fs::path p(*path);
-    if (fs::exists(p, ec) && !a.force) {
-      return Usage(exit_code, *path + ": exists; pass --force to replace it");
-    }
-    if (fs::is_directory(p, ec)) return Usage(exit_code, *path + ": is a directory");
+    if (fs::exists(p, ec) && !a.force) return Bad(*path + ": exists; pass --force to replace it");
+    if (fs::is_directory(p, ec)) return Bad(*path + ": is a directory");
     fs::path parent = p.has_parent_path() ? p.parent_path() : fs::path(".");
     if (!fs::is_directory(parent, ec)) {
-      return Usage(exit_code, *path + ": folder " + parent.string() + " does not exist");
+      return Bad(*path + ": folder " + parent.string() + " does not exist");
     }
   }
   if (!a.out.empty() && a.out == a.report_png) {
-    return Usage(exit_code, "--out and --report must be different files");
+    return Bad("--out and --report must be different files");
   }
   for (auto [path, flag] :
        {std::pair<const std::string*, const char*>{&a.out, "--out"}, {&a.report_png, "--report"}}) {
     if (path->empty()) continue;
-    if (Status s = CheckOutputApartFromSource(a.source, *path, flag); !s) {
-      return Fail(exit_code, s.error());
-    }
+    if (Status s = CheckOutputApartFromSource(a.source, *path, flag); !s) return s;
   }
-  std::vector<std::string> labels;
-  if (Status s = CheckComplete(a.source, &labels); !s) return Fail(exit_code, s.error());
+  return OkStatus();
+}
 
-  a.source.pace = "fast";
-  a.source.loop = false;
-  a.source.keep_stored = false;
-  auto source = OpenSource(a.source);
-  if (!source) return Fail(exit_code, source.error());
+// The board views of a recording, and what its source said about its cameras.
+struct Recorded {
+  CollectedViews got;
+  std::array<CameraInfo, 2> cameras;
+  std::string described;
+};
+
+// Reads the whole recording and finds the board in it. A pair with an unreadable frame, no
+// frames or no view of the board in both cameras is an error naming the recording.
+Result<Recorded> CollectRecording(SourceOptions source_options, const BoardSpec& board,
+                                  const std::vector<std::string>& labels) {
+  source_options.pace = "fast";
+  source_options.loop = false;
+  source_options.keep_stored = false;
+  auto source = OpenSource(source_options);
+  if (!source) return source.error();
   if ((*source)->IsLive()) {
-    return Usage(exit_code,
-                 "calibrate reads recordings; record one with `stereodist record "
-                 "--calibration --board ...` first");
+    return Bad(
+        "calibrate reads recordings; record one with `stereodist record --calibration --board "
+        "...` first");
   }
-  if (Status s = (*source)->Start(); !s) return Fail(exit_code, s.error());
+  if (Status s = (*source)->Start(); !s) return s.error();
   static StopEvent stop;  // outlives the signal handler that points at it
   StopOnSignals(&stop);
   auto collected =
-      CollectViews(source->get(), *board, OfflineDetectorOptions(), labels, &stop, true);
+      CollectViews(source->get(), board, OfflineDetectorOptions(), labels, &stop, true);
   const SourceStats stats = (*source)->Stats();
-  const std::array<CameraInfo, 2> cameras = (*source)->Cameras();
-  const std::string described = (*source)->Describe();
+  Recorded rec;
+  rec.cameras = (*source)->Cameras();
+  rec.described = (*source)->Describe();
   (*source)->Stop();
-  if (!collected) return Fail(exit_code, collected.error());
-  if (stop.IsSignalled()) {
-    return Fail(exit_code, MakeError(ErrorCode::kCancelled, "interrupted; nothing written"));
-  }
+  if (!collected) return collected.error();
+  if (stop.IsSignalled()) return MakeError(ErrorCode::kCancelled, "interrupted; nothing written");
+  const std::string& described = rec.described;
   if (stats.decode_failures > 0) {
-    return Usage(exit_code,
-                 described + ": " + std::to_string(stats.decode_failures) +
-                     " pair(s) with an unreadable frame; a calibration needs both views of "
-                     "every pair");
+    return Bad(described + ": " + std::to_string(stats.decode_failures) +
+               " pair(s) with an unreadable frame; a calibration needs both views of every pair");
   }
   CollectedViews& got = *collected;
-  if (got.pairs_seen == 0) return Usage(exit_code, described + ": no frames");
+  if (got.pairs_seen == 0) return Bad(described + ": no frames");
   if (got.views.empty()) {
     std::string detail;
     if (got.left_found + got.right_found == 0) {
-      detail = "no " + board->Name() + " board (inner corners) found in any of " +
+      detail = "no " + board.Name() + " board (inner corners) found in any of " +
                std::to_string(got.pairs_seen) + " pairs; check --board";
     } else {
-      detail = "the " + board->Name() + " board is never seen by both cameras at once (left " +
+      detail = "the " + board.Name() + " board is never seen by both cameras at once (left " +
                std::to_string(got.left_found) + ", right " + std::to_string(got.right_found) +
                " of " + std::to_string(got.pairs_seen) + " pairs; check --board)";
     }
-    return Usage(exit_code, described + ": " + detail);
+    return Bad(described + ": " + detail);
   }
   for (const std::string& s : got.skipped) spdlog::debug("skipped {}", s);
+  rec.got = std::move(got);
+  return rec;
+}
 
+// The calibration of the recorded views, its report's warnings and the file's metadata.
+Result<CalibrationOutput> Calibrate(const CalibrateFlags& a, const Recorded& rec,
+                                    const BoardSpec& board) {
+  const CollectedViews& got = rec.got;
   CalibratorOptions copt;
   copt.reject_outliers = !a.keep_outliers;
-  auto result = CalibrateStereo(got.views, *board, got.image_size, copt);
-  if (!result) return Fail(exit_code, result.error());
+  auto result = CalibrateStereo(got.views, board, got.image_size, copt);
+  if (!result) return result.error();
   CalibrationReport& rep = result->report;
   if (!got.skipped.empty()) {
     rep.warnings.insert(
@@ -308,49 +322,72 @@ void RunCalibrate(CalibrateArgs a, int* exit_code) {
   }
   StereoCalibration& calib = result->calibration;
   // `run` refuses such a file; say why now, and write nothing.
-  if (Status s = CheckRigGeometry(calib, described,
+  if (Status s = CheckRigGeometry(calib, rec.described,
                                   "; check --square-mm (the side of one square in millimetres)");
       !s) {
-    return Fail(exit_code, s.error());
+    return s.error();
   }
   FillCalibrationMetadata(rep, &calib);
-  calib.metadata["source"] = described;
+  calib.metadata["source"] = rec.described;
   for (int i = 0; i < 2; ++i) {
     const std::string side = i == 0 ? "left" : "right";
-    calib.metadata["camera_" + side + "_name"] = cameras[i].name;
-    calib.metadata["camera_" + side + "_device"] = cameras[i].device;
-    if (!cameras[i].bus.empty()) calib.metadata["camera_" + side + "_bus"] = cameras[i].bus;
+    calib.metadata["camera_" + side + "_name"] = rec.cameras[i].name;
+    calib.metadata["camera_" + side + "_device"] = rec.cameras[i].device;
+    if (!rec.cameras[i].bus.empty()) {
+      calib.metadata["camera_" + side + "_bus"] = rec.cameras[i].bus;
+    }
   }
+  return result;
+}
 
+// The --report picture: the views the calibration kept, and the first pair rectified.
+Status WriteReportPicture(const CalibrateFlags& a, const CalibrationOutput& result,
+                          const CollectedViews& got, const BoardSpec& board) {
+  std::vector<CalibrationView> used;
+  for (const CalibrationView& v : got.views) {
+    bool dropped = false;
+    for (const ViewError& e : result.report.views) dropped |= e.dropped && e.pair_id == v.pair_id;
+    if (!dropped) used.push_back(v);
+  }
+  cv::Mat pic =
+      RenderCalibrationPicture(result.calibration, used, board, got.first_left, got.first_right);
+  std::vector<uint8_t> png;
+  if (!EncodePng(pic, &png, 3)) {
+    return MakeError(ErrorCode::kInternal, "cannot encode the report");
+  }
+  return WriteFileAtomic(a.report_png,
+                         std::string_view(reinterpret_cast<const char*>(png.data()), png.size()),
+                         a.force);
+}
+
+void RunCalibrate(CalibrateFlags a, int* exit_code) {
+  // Input checks first: nothing is read or written on bad input.
+  auto board = CheckFlags(&a);
+  if (!board) return Fail(exit_code, board.error());
+  if (Status s = CheckOutputFiles(a); !s) return Fail(exit_code, s.error());
+  std::vector<std::string> labels;
+  if (Status s = CheckComplete(a.source, &labels); !s) return Fail(exit_code, s.error());
+  auto rec = CollectRecording(a.source, *board, labels);
+  if (!rec) return Fail(exit_code, rec.error());
+  auto result = Calibrate(a, *rec, *board);
+  if (!result) return Fail(exit_code, result.error());
   if (!a.report_png.empty()) {
-    std::vector<CalibrationView> used;
-    for (const CalibrationView& v : got.views) {
-      bool dropped = false;
-      for (const ViewError& e : rep.views) dropped |= e.dropped && e.pair_id == v.pair_id;
-      if (!dropped) used.push_back(v);
-    }
-    cv::Mat pic = RenderCalibrationPicture(calib, used, *board, got.first_left, got.first_right);
-    std::vector<uint8_t> png;
-    if (!EncodePng(pic, &png, 3)) {
-      return Fail(exit_code, MakeError(ErrorCode::kInternal, "cannot encode the report"));
-    }
-    if (Status s = WriteFileAtomic(
-            a.report_png, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()),
-            a.force);
-        !s) {
+    if (Status s = WriteReportPicture(a, *result, rec->got, *board); !s) {
       return Fail(exit_code, s.error());
     }
   }
-  if (Status s = SaveCalibration(a.out, calib, a.force); !s) return Fail(exit_code, s.error());
+  if (Status s = SaveCalibration(a.out, result->calibration, a.force); !s) {
+    return Fail(exit_code, s.error());
+  }
   std::string out;
   if (a.format == "json") {
-    nlohmann::json j = CalibrationReportToJson(rep);
+    nlohmann::json j = CalibrationReportToJson(result->report);
     j["calibration_file"] = a.out;
     if (!a.report_png.empty()) j["report_png"] = a.report_png;
-    j["skipped"] = got.skipped;
+    j["skipped"] = rec->got.skipped;
     out = j.dump() + "\n";
   } else {
-    out = FormatCalibrationReport(rep) + "wrote " + a.out +
+    out = FormatCalibrationReport(result->report) + "wrote " + a.out +
           (a.report_png.empty() ? "" : " and " + a.report_png) + "\n";
   }
   // A closed pipe or a full disk is reported, not lost.
@@ -361,7 +398,7 @@ void RunCalibrate(CalibrateArgs a, int* exit_code) {
 }  // namespace
 
 void RegisterCalibrateCommand(CLI::App& app, int* exit_code) {
-  auto args = std::make_shared<CalibrateArgs>();
+  auto args = std::make_shared<CalibrateFlags>();
   auto* sub = app.add_subcommand(
       "calibrate", "Calibrate the camera pair from chessboard views (a session or images)");
   AddSourceFlags(sub, &args->source);

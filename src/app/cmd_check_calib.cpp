@@ -4,6 +4,7 @@
 #include <fmt/printf.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -28,7 +29,7 @@ namespace stereodist {
 
 namespace {
 
-struct CheckArgs {
+struct CheckCalibFlags {
   SourceOptions source;
   std::string session;
   std::string calib;
@@ -82,37 +83,251 @@ DriftCheck CheckDrift(const std::vector<double>& dy, int pairs, const Calibratio
 // A given --ok-px / --fail-px: a mean |dy| in px, finite, above 0, at most 100.
 bool ValidThreshold(double px) { return std::isfinite(px) && px > 0.0 && px <= 100.0; }
 
-void RunCheck(CheckArgs a, int* exit_code) {
-  if (!a.session.empty()) {
-    if (!a.source.replay_dir.empty() && a.source.replay_dir != a.session) {
-      return Usage(exit_code, "give the session once (positional, --session or --replay)");
+// The flags' values and combinations; a bad one is a one-line error (exit 2).
+Status CheckFlags(CheckCalibFlags* a) {
+  auto bad = [](const std::string& message) { return MakeError(ErrorCode::kInvalidArgument, message); };
+  if (!a->session.empty()) {
+    if (!a->source.replay_dir.empty() && a->source.replay_dir != a->session) {
+      return bad("give the session once (positional, --session or --replay)");
     }
-    a.source.replay_dir = a.session;
+    a->source.replay_dir = a->session;
   }
-  if (a.pairs < 1) return Usage(exit_code, "--pairs must be at least 1");
-  if (a.ok_given && !ValidThreshold(a.ok_px)) {
-    return Usage(exit_code, "--ok-px " + std::to_string(a.ok_px) +
-                                ": must be a mean |dy| in pixels, above 0 and at most 100");
+  if (a->pairs < 1) return bad("--pairs must be at least 1");
+  if (a->ok_given && !ValidThreshold(a->ok_px)) {
+    return bad("--ok-px " + std::to_string(a->ok_px) +
+               ": must be a mean |dy| in pixels, above 0 and at most 100");
   }
-  if (a.fail_given && !ValidThreshold(a.fail_px)) {
-    return Usage(exit_code, "--fail-px " + std::to_string(a.fail_px) +
-                                ": must be a mean |dy| in pixels, above 0 and at most 100");
+  if (a->fail_given && !ValidThreshold(a->fail_px)) {
+    return bad("--fail-px " + std::to_string(a->fail_px) +
+               ": must be a mean |dy| in pixels, above 0 and at most 100");
   }
-  if (a.ok_given && a.fail_given && a.ok_px > a.fail_px) {
-    return Usage(exit_code, "--ok-px " + std::to_string(a.ok_px) + " is above --fail-px " +
-                                std::to_string(a.fail_px) + ": OK must not need a larger |dy|");
+  if (a->ok_given && a->fail_given && a->ok_px > a->fail_px) {
+    return bad("--ok-px " + std::to_string(a->ok_px) + " is above --fail-px " +
+               std::to_string(a->fail_px) + ": OK must not need a larger |dy|");
   }
-  std::optional<BoardSpec> board;
-  if (!a.board.empty()) {
-    auto b = ParseBoardSize(a.board);
-    if (!b) return Fail(exit_code, b.error());
-    if (b->IsCharuco()) {
-      return Usage(exit_code,
-                   "--board " + a.board +
-                       ": check-calib takes a chessboard (or no --board: features of the scene)");
+  return OkStatus();
+}
+
+// The --board chessboard, if given (a ChArUco board is refused).
+Result<std::optional<BoardSpec>> BoardFrom(const CheckCalibFlags& a) {
+  if (a.board.empty()) return std::optional<BoardSpec>();
+  auto b = ParseBoardSize(a.board);
+  if (!b) return b.error();
+  if (b->IsCharuco()) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     "--board " + a.board +
+                         ": check-calib takes a chessboard (or no --board: features of the scene)");
+  }
+  return std::optional<BoardSpec>(*b);
+}
+
+// Identity check: a calibration made for other cameras is not a shifted rig, but it is worth
+// saying.
+std::vector<std::string> IdentityNotes(const StereoCalibration& calib,
+                                       const std::array<CameraInfo, 2>& cams) {
+  std::vector<std::string> notes;
+  for (int i = 0; i < 2; ++i) {
+    const std::string side = i == 0 ? "left" : "right";
+    auto it = calib.metadata.find("camera_" + side + "_name");
+    if (it != calib.metadata.end() && !cams[i].name.empty() && it->second != cams[i].name) {
+      notes.push_back(side + " camera is '" + cams[i].name +
+                      "' but the calibration was made with '" + it->second + "'");
     }
-    board = *b;
   }
+  return notes;
+}
+
+// What the pairs gave: the rectified dy of every point, and the timestamps' offset when faces
+// were seen.
+struct DyMeasurement {
+  std::vector<double> dy;
+  int measured = 0;     // pairs that gave points
+  int board_pairs = 0;  // of them, by board corners
+  uint64_t seen = 0;    // pairs read
+  std::optional<TimeOffsetEstimate> offset;
+};
+
+// Reads up to `pairs` measurable pairs from the started `source` (or until a signal): board
+// corners with `board`, otherwise matched features, pooled and kept where consistent. The
+// timestamps' offset (sync) comes from faces moving sideways: the face pipeline runs on every
+// pair, and past `pairs` only while a face is in view and the offset is not yet estimated (at
+// most kOffsetPairs pairs). Without a cascade there is no estimate, and no error.
+Result<DyMeasurement> MeasureDy(FrameSource* source, const StereoCalibration& calib,
+                                const std::optional<BoardSpec>& board, int pairs,
+                                const std::string& calib_flag, const StopEvent& stop) {
+  DyMeasurement m;
+  std::vector<DyMatch> matches;  // feature method: all pairs together
+  const DetectorOptions det = OfflineDetectorOptions();
+  constexpr uint64_t kOffsetPairs = 600;
+  PipelineOptions face_options;
+  face_options.detect.min_face_px = 0;  // from the depth range, as `run` does
+  face_options.detect.max_face_px = 0;
+  face_options.sync.mode = SyncMode::kExtrapolate;
+  auto face_pipeline = FacePipeline::Create(calib, face_options);
+  uint64_t face_pairs = 0;
+  auto want_offset = [&] {
+    if (!face_pipeline || m.seen >= kOffsetPairs) return false;
+    const TimeOffsetEstimate& o = (*face_pipeline)->time_offset();
+    return face_pairs + 30 > m.seen && !o.determined;  // faces in view lately
+  };
+  while ((m.measured < pairs || want_offset()) && !stop.IsSignalled()) {
+    auto next = source->Next(2000);
+    if (!next) {
+      ErrorCode c = next.error().code;
+      if (c == ErrorCode::kTimeout) continue;
+      if (c == ErrorCode::kEndOfStream || c == ErrorCode::kCancelled) break;
+      return next.error();
+    }
+    ++m.seen;
+    if (Status s = CheckImageSize(calib, next->left.gray.size(), source->Describe()); !s) {
+      return MakeError(s.error().code, s.error().message + " (--calib " + calib_flag + ")");
+    }
+    if (face_pipeline) {
+      auto fr = (*face_pipeline)->Process(*next);
+      if (fr && !fr->faces.empty()) ++face_pairs;
+    }
+    if (m.measured >= pairs) continue;  // only the offset still wanted
+    if (!board) {
+      auto found = MatchRectifiedFeatures(calib, next->left.gray, next->right.gray);
+      if (found.size() >= 10) {
+        matches.insert(matches.end(), found.begin(), found.end());
+        ++m.measured;
+      }
+      continue;
+    }
+    ChessboardDetection l = DetectChessboard(next->left.gray, *board, det);
+    ChessboardDetection r =
+        l.found ? DetectChessboard(next->right.gray, *board, det) : ChessboardDetection{};
+    if (!l.found || !r.found || !PairDetections(*board, &l, &r, nullptr)) continue;
+    std::vector<double> d = RectifiedDy(calib, l.corners, r.corners);
+    ++m.board_pairs;
+    if (d.empty()) continue;
+    m.dy.insert(m.dy.end(), d.begin(), d.end());
+    ++m.measured;
+  }
+  source->Stop();
+  if (!board) {
+    m.dy = ConsistentDy(matches);
+    if (m.dy.empty()) m.measured = 0;
+  }
+  if (face_pipeline && face_pairs > 0) m.offset = (*face_pipeline)->time_offset();
+  return m;
+}
+
+// The verdict on mean |dy| and its thresholds.
+struct Verdict {
+  double ok_px = 0.0, fail_px = 0.0;
+  std::string verdict, advice;
+};
+
+Verdict Judge(const CheckCalibFlags& a, double mean_px, bool by_board) {
+  Verdict v;
+  // Board corners are located to ~0.05 px, matched features only to ~0.3 px, so their bands
+  // differ.
+  v.ok_px = a.ok_given ? a.ok_px : (by_board ? 0.3 : 0.5);
+  v.fail_px = a.fail_given ? a.fail_px : (by_board ? 1.0 : 1.2);
+  // One threshold given: the default of the other must not contradict it.
+  if (a.ok_given && !a.fail_given) v.fail_px = std::max(v.fail_px, v.ok_px);
+  if (a.fail_given && !a.ok_given) v.ok_px = std::min(v.ok_px, v.fail_px);
+  if (mean_px <= v.ok_px) {
+    v.verdict = "OK";
+    v.advice = "rows line up; the calibration still fits this rig";
+  } else if (mean_px <= v.fail_px) {
+    v.verdict = "DEGRADED";
+    v.advice = "rows are off a little; depth is still usable but recalibrate soon";
+  } else {
+    v.verdict = "RECALIBRATE";
+    v.advice =
+        "the rig has shifted since calibration (or this is a different rig); run "
+        "`stereodist record --calibration` and `stereodist calibrate` again";
+  }
+  return v;
+}
+
+// Everything the report says, for both formats.
+struct CheckReport {
+  std::string calib, source;
+  const DyMeasurement* m = nullptr;
+  bool by_board = false;
+  EpipolarStats st;
+  Verdict v;
+  DriftCheck drift;
+  const char* uncertainty = "";  // CalibrationUncertainty::SourceName()
+  std::vector<std::string> notes;
+};
+
+std::string FormatJson(const CheckReport& r) {
+  nlohmann::json j = {{"calibration", r.calib},
+                      {"source", r.source},
+                      {"method", r.by_board ? "board" : "features"},
+                      {"pairs_seen", r.m->seen},
+                      {"pairs_measured", r.m->measured},
+                      {"points", r.st.points},
+                      {"dy_px",
+                       {{"mean", r.st.mean_px},
+                        {"median", r.st.median_px},
+                        {"p95", r.st.p95_px},
+                        {"max", r.st.max_px},
+                        {"mean_signed", r.st.mean_signed_px}}},
+                      {"ok_px", r.v.ok_px},
+                      {"fail_px", r.v.fail_px},
+                      {"verdict", r.v.verdict},
+                      {"advice", r.v.advice},
+                      {"notes", r.notes},
+                      {"drift",
+                       {{"dy_bias_px", r.drift.bias_px},
+                        {"calibration_sigma_px", r.drift.calib_sigma_px},
+                        {"calibration_uncertainty", r.uncertainty},
+                        {"measurement_sigma_px", r.drift.measure_sigma_px},
+                        {"sigmas", r.drift.sigmas},
+                        {"state", r.drift.drifted ? "drift" : "noise"}}}};
+  if (const auto& offset = r.m->offset) {
+    j["time_offset_ms"] = {{"value", offset->offset_ms},
+                           {"sigma", offset->sigma_ms},
+                           {"state", TimeOffsetStateName(*offset)},
+                           {"samples", offset->samples}};
+  }
+  return j.dump() + "\n";
+}
+
+std::string FormatText(const CheckReport& r) {
+  const EpipolarStats& st = r.st;
+  std::string out;
+  out += fmt::sprintf("check-calib: %s against %s\n", r.calib.c_str(), r.source.c_str());
+  out += fmt::sprintf("measured on %d of %llu pairs, %d %s\n", r.m->measured,
+                      static_cast<unsigned long long>(r.m->seen), st.points,
+                      r.by_board ? "board corners" : "matched features");
+  out += fmt::sprintf("rectified |dy|   mean %.3f px, median %.3f px, 95%% %.3f px, max %.2f px\n",
+                      st.mean_px, st.median_px, st.p95_px, st.max_px);
+  out += fmt::sprintf("signed dy bias   %+.3f px (y_left - y_right)\n", st.mean_signed_px);
+  out += fmt::sprintf("thresholds       OK <= %.2f px < DEGRADED <= %.2f px < RECALIBRATE\n",
+                      r.v.ok_px, r.v.fail_px);
+  const auto& offset = r.m->offset;
+  if (offset && offset->determined) {
+    out += fmt::sprintf(
+        "time offset      %+.2f ms +- %.2f (right stamps' skew minus the true skew, from %d face "
+        "measurements; store it as time_offset_ms in the calibration file)\n",
+        offset->offset_ms, offset->sigma_ms, offset->samples);
+  } else if (offset) {
+    out += fmt::sprintf(
+        "time offset      not determined (%d face measurements; needs a face moving "
+        "sideways for about 3 s)\n",
+        offset->samples);
+  }
+  out += fmt::sprintf(
+      "drift or noise   %s: the dy bias is %.1f sigma of the calibration's own uncertainty "
+      "(%.3f px, %s) and the measurement's (%.3f px)\n",
+      r.drift.drifted ? "DRIFT, the rig has moved since calibration" : "noise", r.drift.sigmas,
+      r.drift.calib_sigma_px, r.uncertainty, r.drift.measure_sigma_px);
+  for (const auto& n : r.notes) out += fmt::sprintf("note: %s\n", n.c_str());
+  out += fmt::sprintf("verdict: %s: %s\n", r.v.verdict.c_str(), r.v.advice.c_str());
+  return out;
+}
+
+void RunCheck(CheckCalibFlags a, int* exit_code) {
+  if (Status s = CheckFlags(&a); !s) return Fail(exit_code, s.error());
+  auto board = BoardFrom(a);
+  if (!board) return Fail(exit_code, board.error());
   auto calib = LoadCalibration(a.calib);
   if (!calib) {
     return Fail(exit_code, MakeError(calib.error().code, "--calib " + calib.error().message));
@@ -124,192 +339,35 @@ void RunCheck(CheckArgs a, int* exit_code) {
   if (Status s = (*source)->Start(); !s) return Fail(exit_code, s.error());
   static StopEvent stop;  // outlives the signal handler that points at it
   StopOnSignals(&stop);
-
-  // Identity check: a calibration made for other cameras is not a shifted rig, but it is
-  // worth saying.
-  std::vector<std::string> notes;
-  const auto cams = (*source)->Cameras();
-  for (int i = 0; i < 2; ++i) {
-    const std::string side = i == 0 ? "left" : "right";
-    auto it = calib->metadata.find("camera_" + side + "_name");
-    if (it != calib->metadata.end() && !cams[i].name.empty() && it->second != cams[i].name) {
-      notes.push_back(side + " camera is '" + cams[i].name +
-                      "' but the calibration was made with '" + it->second + "'");
-    }
-  }
-
-  std::vector<double> dy;
-  std::vector<DyMatch> matches;  // feature method: all pairs together
-  int measured = 0, board_pairs = 0, feature_pairs = 0;
-  uint64_t seen = 0;
-  const DetectorOptions det = OfflineDetectorOptions();
-  // The timestamps' offset (sync) from faces moving sideways: the face pipeline on
-  // every pair; past --pairs only while a face is in view and the offset is not yet estimated
-  // (at most kOffsetPairs pairs). Without a cascade there is no estimate, and no error.
-  constexpr uint64_t kOffsetPairs = 600;
-  PipelineOptions face_options;
-  face_options.detect.min_face_px = 0;  // from the depth range, as `run` does
-  face_options.detect.max_face_px = 0;
-  face_options.sync.mode = SyncMode::kExtrapolate;
-  auto face_pipeline = FacePipeline::Create(*calib, face_options);
-  uint64_t face_pairs = 0;
-  auto want_offset = [&] {
-    if (!face_pipeline || seen >= kOffsetPairs) return false;
-    const TimeOffsetEstimate& o = (*face_pipeline)->time_offset();
-    return face_pairs + 30 > seen && !o.determined;  // faces in view lately
-  };
-  while ((measured < a.pairs || want_offset()) && !stop.IsSignalled()) {
-    auto next = (*source)->Next(2000);
-    if (!next) {
-      ErrorCode c = next.error().code;
-      if (c == ErrorCode::kTimeout) continue;
-      if (c == ErrorCode::kEndOfStream || c == ErrorCode::kCancelled) break;
-      return Fail(exit_code, next.error());
-    }
-    ++seen;
-    if (Status s = CheckImageSize(*calib, next->left.gray.size(), (*source)->Describe()); !s) {
-      return Fail(exit_code,
-                  MakeError(s.error().code, s.error().message + " (--calib " + a.calib + ")"));
-    }
-    if (face_pipeline) {
-      auto fr = (*face_pipeline)->Process(*next);
-      if (fr && !fr->faces.empty()) ++face_pairs;
-    }
-    if (measured >= a.pairs) continue;  // only the offset still wanted
-    std::vector<double> d;
-    if (board) {
-      ChessboardDetection l = DetectChessboard(next->left.gray, *board, det);
-      ChessboardDetection r =
-          l.found ? DetectChessboard(next->right.gray, *board, det) : ChessboardDetection{};
-      if (l.found && r.found && PairDetections(*board, &l, &r, nullptr)) {
-        d = RectifiedDy(*calib, l.corners, r.corners);
-        ++board_pairs;
-      }
-    }
-    if (!board) {
-      auto m = MatchRectifiedFeatures(*calib, next->left.gray, next->right.gray);
-      if (m.size() >= 10) {
-        matches.insert(matches.end(), m.begin(), m.end());
-        ++feature_pairs;
-        ++measured;
-      }
-      continue;
-    }
-    if (d.empty()) continue;
-    dy.insert(dy.end(), d.begin(), d.end());
-    ++measured;
-  }
-  (*source)->Stop();
-  if (!board) {
-    dy = ConsistentDy(matches);
-    if (dy.empty()) measured = 0;
-  }
-  if (seen == 0) return Usage(exit_code, (*source)->Describe() + ": no frames");
-  if (measured == 0) {
+  CheckReport r;
+  r.notes = IdentityNotes(*calib, (*source)->Cameras());
+  auto m = MeasureDy(source->get(), *calib, *board, a.pairs, a.calib, stop);
+  if (!m) return Fail(exit_code, m.error());
+  r.source = (*source)->Describe();
+  if (m->seen == 0) return Usage(exit_code, r.source + ": no frames");
+  if (m->measured == 0) {
     return Usage(exit_code,
-                 board ? "no pair with the " + board->Name() + " board whole in both views"
-                       : "no pair with enough texture to match (try --board with a chessboard "
-                         "in view)");
+                 *board ? "no pair with the " + (*board)->Name() + " board whole in both views"
+                        : "no pair with enough texture to match (try --board with a chessboard "
+                          "in view)");
   }
-  const bool by_board = board_pairs > 0;
-  // Reported when faces were seen.
-  std::optional<TimeOffsetEstimate> offset;
-  if (face_pipeline && face_pairs > 0) offset = (*face_pipeline)->time_offset();
-  // Thresholds on mean |dy|: board corners are located to ~0.05 px, matched features only to
-  // ~0.3 px, so their bands differ.
-  double ok_px = a.ok_given ? a.ok_px : (by_board ? 0.3 : 0.5);
-  double fail_px = a.fail_given ? a.fail_px : (by_board ? 1.0 : 1.2);
-  // One threshold given: the default of the other must not contradict it.
-  if (a.ok_given && !a.fail_given) fail_px = std::max(fail_px, ok_px);
-  if (a.fail_given && !a.ok_given) ok_px = std::min(ok_px, fail_px);
-  EpipolarStats st = ComputeEpipolarStats(dy);
-  std::string verdict, advice;
-  if (st.mean_px <= ok_px) {
-    verdict = "OK";
-    advice = "rows line up; the calibration still fits this rig";
-  } else if (st.mean_px <= fail_px) {
-    verdict = "DEGRADED";
-    advice = "rows are off a little; depth is still usable but recalibrate soon";
-  } else {
-    verdict = "RECALIBRATE";
-    advice =
-        "the rig has shifted since calibration (or this is a different rig); run "
-        "`stereodist record --calibration` and `stereodist calibrate` again";
-  }
-  const std::string method = by_board ? "board corners" : "matched features";
-  const DriftCheck drift = CheckDrift(dy, std::max(measured, 1), calib->uncertainty);
-  std::string out;
-  if (a.format == "json") {
-    nlohmann::json j = {{"calibration", a.calib},
-                        {"source", (*source)->Describe()},
-                        {"method", by_board ? "board" : "features"},
-                        {"pairs_seen", seen},
-                        {"pairs_measured", measured},
-                        {"points", st.points},
-                        {"dy_px",
-                         {{"mean", st.mean_px},
-                          {"median", st.median_px},
-                          {"p95", st.p95_px},
-                          {"max", st.max_px},
-                          {"mean_signed", st.mean_signed_px}}},
-                        {"ok_px", ok_px},
-                        {"fail_px", fail_px},
-                        {"verdict", verdict},
-                        {"advice", advice},
-                        {"notes", notes},
-                        {"drift",
-                         {{"dy_bias_px", drift.bias_px},
-                          {"calibration_sigma_px", drift.calib_sigma_px},
-                          {"calibration_uncertainty", calib->uncertainty.SourceName()},
-                          {"measurement_sigma_px", drift.measure_sigma_px},
-                          {"sigmas", drift.sigmas},
-                          {"state", drift.drifted ? "drift" : "noise"}}}};
-    if (offset) {
-      j["time_offset_ms"] = {{"value", offset->offset_ms},
-                             {"sigma", offset->sigma_ms},
-                             {"state", TimeOffsetStateName(*offset)},
-                             {"samples", offset->samples}};
-    }
-    out = j.dump() + "\n";
-  } else {
-    out += fmt::sprintf("check-calib: %s against %s\n", a.calib.c_str(),
-                        (*source)->Describe().c_str());
-    out += fmt::sprintf("measured on %d of %llu pairs, %d %s\n", measured,
-                        static_cast<unsigned long long>(seen), st.points, method.c_str());
-    out +=
-        fmt::sprintf("rectified |dy|   mean %.3f px, median %.3f px, 95%% %.3f px, max %.2f px\n",
-                     st.mean_px, st.median_px, st.p95_px, st.max_px);
-    out += fmt::sprintf("signed dy bias   %+.3f px (y_left - y_right)\n", st.mean_signed_px);
-    out += fmt::sprintf("thresholds       OK <= %.2f px < DEGRADED <= %.2f px < RECALIBRATE\n",
-                        ok_px, fail_px);
-    if (offset && offset->determined) {
-      out += fmt::sprintf(
-          "time offset      %+.2f ms +- %.2f (right stamps' skew minus the true skew, from %d face "
-          "measurements; store it as time_offset_ms in the calibration file)\n",
-          offset->offset_ms, offset->sigma_ms, offset->samples);
-    } else if (offset) {
-      out += fmt::sprintf(
-          "time offset      not determined (%d face measurements; needs a face moving "
-          "sideways for about 3 s)\n",
-          offset->samples);
-    }
-    out += fmt::sprintf(
-        "drift or noise   %s: the dy bias is %.1f sigma of the calibration's own uncertainty "
-        "(%.3f px, %s) and the measurement's (%.3f px)\n",
-        drift.drifted ? "DRIFT, the rig has moved since calibration" : "noise", drift.sigmas,
-        drift.calib_sigma_px, calib->uncertainty.SourceName(), drift.measure_sigma_px);
-    for (const auto& n : notes) out += fmt::sprintf("note: %s\n", n.c_str());
-    out += fmt::sprintf("verdict: %s: %s\n", verdict.c_str(), advice.c_str());
-  }
+  r.calib = a.calib;
+  r.m = &*m;
+  r.by_board = m->board_pairs > 0;
+  r.st = ComputeEpipolarStats(m->dy);
+  r.v = Judge(a, r.st.mean_px, r.by_board);
+  r.drift = CheckDrift(m->dy, std::max(m->measured, 1), calib->uncertainty);
+  r.uncertainty = calib->uncertainty.SourceName();
+  const std::string out = a.format == "json" ? FormatJson(r) : FormatText(r);
   // A closed pipe or a full disk is reported, not lost.
   if (Status s = WriteStdout(out); !s) return Fail(exit_code, s.error());
-  *exit_code = verdict == "RECALIBRATE" ? 1 : 0;
+  *exit_code = r.v.verdict == "RECALIBRATE" ? 1 : 0;
 }
 
 }  // namespace
 
 void RegisterCheckCalibCommand(CLI::App& app, int* exit_code) {
-  auto args = std::make_shared<CheckArgs>();
+  auto args = std::make_shared<CheckCalibFlags>();
   auto* sub = app.add_subcommand(
       "check-calib",
       "Check that a calibration still rectifies the rig (exit 1 if it must be redone)");
