@@ -44,6 +44,86 @@ void Sample(std::string* out, const std::string& name, const std::string& labels
   }
 }
 
+// The per-camera families: live counters, or for a replay what its source counts.
+void RenderCameraFamilies(std::string* out_ptr, const SourceStats& st,
+                          const std::optional<LiveStats>& live, bool has_source) {
+  std::string& out = *out_ptr;
+  Family(&out, "stereodist_frames_total", "counter",
+         "Frames received per camera (a replay counts delivered pairs for both).");
+  for (int c = 0; c < 2; ++c) {
+    const uint64_t n = live ? live->cameras[c].frames : st.pairs_delivered;
+    Sample(&out, "stereodist_frames_total", c == 0 ? "camera=\"left\"" : "camera=\"right\"", n);
+  }
+  Family(&out, "stereodist_frames_dropped_total", "counter",
+         "Frames dropped per camera: driver sequence gaps, no partner in time, camera lost.");
+  for (int c = 0; c < 2; ++c) {
+    uint64_t n = 0;
+    if (live) {
+      n = live->cameras[c].sequence_gaps + live->cameras[c].unpartnered +
+          live->cameras[c].discarded;
+    }
+    Sample(&out, "stereodist_frames_dropped_total", c == 0 ? "camera=\"left\"" : "camera=\"right\"",
+           n);
+  }
+  Family(&out, "stereodist_decode_failures_total", "counter",
+         "Frames that could not be decoded (skipped).");
+  for (int c = 0; c < 2; ++c) {
+    const uint64_t n = live ? live->cameras[c].decode_failures : (c == 0 ? st.decode_failures : 0);
+    Sample(&out, "stereodist_decode_failures_total",
+           c == 0 ? "camera=\"left\"" : "camera=\"right\"", n);
+  }
+  Family(&out, "stereodist_camera_reopens_total", "counter",
+         "Successful camera restarts after an unplug, error or stall.");
+  for (int c = 0; c < 2; ++c) {
+    Sample(&out, "stereodist_camera_reopens_total", c == 0 ? "camera=\"left\"" : "camera=\"right\"",
+           live ? live->cameras[c].reopens : uint64_t{0});
+  }
+  Family(&out, "stereodist_camera_streaming", "gauge", "1 while the camera delivers frames.");
+  for (int c = 0; c < 2; ++c) {
+    const uint64_t on = live ? live->cameras[c].streaming : (has_source ? 1 : 0);
+    Sample(&out, "stereodist_camera_streaming", c == 0 ? "camera=\"left\"" : "camera=\"right\"",
+           on);
+  }
+}
+
+// The HTTP servers' connection and request counters, one sample per server.
+void RenderHttpFamilies(
+    std::string* out_ptr,
+    const std::vector<std::pair<std::string, std::shared_ptr<const HttpStats>>>& http) {
+  std::string& out = *out_ptr;
+  struct HttpFamily {
+    const char* name;
+    const char* type;
+    const char* help;
+    const std::atomic<uint64_t> HttpStats::*field;
+  };
+  static constexpr HttpFamily kHttp[] = {
+      {"stereodist_http_connections_open", "gauge", "HTTP connections open now.", &HttpStats::open},
+      {"stereodist_http_connections_accepted_total", "counter", "HTTP connections accepted.",
+       &HttpStats::accepted},
+      {"stereodist_http_connections_refused_total", "counter",
+       "HTTP connections refused at once: a connection cap was reached and none was idle.",
+       &HttpStats::refused},
+      {"stereodist_http_connections_dropped_idle_total", "counter",
+       "Idle HTTP connections closed to make room for a new one (a connection cap).",
+       &HttpStats::dropped_idle},
+      {"stereodist_http_connections_timed_out_total", "counter",
+       "HTTP connections closed because their request did not arrive within "
+       "http.header_timeout_ms.",
+       &HttpStats::timed_out},
+      {"stereodist_http_requests_total", "counter", "HTTP requests handed to a handler thread.",
+       &HttpStats::requests},
+  };
+  if (!http.empty()) {
+    for (const HttpFamily& f : kHttp) {
+      Family(&out, f.name, f.type, f.help);
+      for (const auto& [server, stats] : http) {
+        Sample(&out, f.name, fmt::format("server=\"{}\"", server), ((*stats).*f.field).load());
+      }
+    }
+  }
+}
+
 }  // namespace
 
 Histogram::Histogram(std::vector<double> upper_bounds)
@@ -121,42 +201,7 @@ std::string ServiceMetrics::Render() const {
     st = source_->Stats();
     live = source_->LiveDetails();
   }
-  Family(&out, "stereodist_frames_total", "counter",
-         "Frames received per camera (a replay counts delivered pairs for both).");
-  for (int c = 0; c < 2; ++c) {
-    const uint64_t n = live ? live->cameras[c].frames : st.pairs_delivered;
-    Sample(&out, "stereodist_frames_total", c == 0 ? "camera=\"left\"" : "camera=\"right\"", n);
-  }
-  Family(&out, "stereodist_frames_dropped_total", "counter",
-         "Frames dropped per camera: driver sequence gaps, no partner in time, camera lost.");
-  for (int c = 0; c < 2; ++c) {
-    uint64_t n = 0;
-    if (live) {
-      n = live->cameras[c].sequence_gaps + live->cameras[c].unpartnered +
-          live->cameras[c].discarded;
-    }
-    Sample(&out, "stereodist_frames_dropped_total", c == 0 ? "camera=\"left\"" : "camera=\"right\"",
-           n);
-  }
-  Family(&out, "stereodist_decode_failures_total", "counter",
-         "Frames that could not be decoded (skipped).");
-  for (int c = 0; c < 2; ++c) {
-    const uint64_t n = live ? live->cameras[c].decode_failures : (c == 0 ? st.decode_failures : 0);
-    Sample(&out, "stereodist_decode_failures_total",
-           c == 0 ? "camera=\"left\"" : "camera=\"right\"", n);
-  }
-  Family(&out, "stereodist_camera_reopens_total", "counter",
-         "Successful camera restarts after an unplug, error or stall.");
-  for (int c = 0; c < 2; ++c) {
-    Sample(&out, "stereodist_camera_reopens_total", c == 0 ? "camera=\"left\"" : "camera=\"right\"",
-           live ? live->cameras[c].reopens : uint64_t{0});
-  }
-  Family(&out, "stereodist_camera_streaming", "gauge", "1 while the camera delivers frames.");
-  for (int c = 0; c < 2; ++c) {
-    const uint64_t on = live ? live->cameras[c].streaming : (source_ ? 1 : 0);
-    Sample(&out, "stereodist_camera_streaming", c == 0 ? "camera=\"left\"" : "camera=\"right\"",
-           on);
-  }
+  RenderCameraFamilies(&out, st, live, source_ != nullptr);
   Family(&out, "stereodist_pairs_dropped_total", "counter",
          "Pairs dropped before processing: by the source and by the pipeline queue.");
   const uint64_t queue_dropped = external_.queue_dropped ? external_.queue_dropped() : 0;
@@ -204,37 +249,7 @@ std::string ServiceMetrics::Render() const {
   Family(&out, "stereodist_mqtt_connected", "gauge", "1 while connected to the MQTT broker.");
   Sample(&out, "stereodist_mqtt_connected", "",
          static_cast<uint64_t>(external_.mqtt_connected && external_.mqtt_connected()));
-  struct HttpFamily {
-    const char* name;
-    const char* type;
-    const char* help;
-    const std::atomic<uint64_t> HttpStats::*field;
-  };
-  static constexpr HttpFamily kHttp[] = {
-      {"stereodist_http_connections_open", "gauge", "HTTP connections open now.", &HttpStats::open},
-      {"stereodist_http_connections_accepted_total", "counter", "HTTP connections accepted.",
-       &HttpStats::accepted},
-      {"stereodist_http_connections_refused_total", "counter",
-       "HTTP connections refused at once: a connection cap was reached and none was idle.",
-       &HttpStats::refused},
-      {"stereodist_http_connections_dropped_idle_total", "counter",
-       "Idle HTTP connections closed to make room for a new one (a connection cap).",
-       &HttpStats::dropped_idle},
-      {"stereodist_http_connections_timed_out_total", "counter",
-       "HTTP connections closed because their request did not arrive within "
-       "http.header_timeout_ms.",
-       &HttpStats::timed_out},
-      {"stereodist_http_requests_total", "counter", "HTTP requests handed to a handler thread.",
-       &HttpStats::requests},
-  };
-  if (!http_.empty()) {
-    for (const HttpFamily& f : kHttp) {
-      Family(&out, f.name, f.type, f.help);
-      for (const auto& [server, stats] : http_) {
-        Sample(&out, f.name, fmt::format("server=\"{}\"", server), ((*stats).*f.field).load());
-      }
-    }
-  }
+  RenderHttpFamilies(&out, http_);
   return out;
 }
 
