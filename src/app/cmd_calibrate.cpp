@@ -19,8 +19,8 @@
 #include "stereodist/calib/collect.h"
 #include "stereodist/calib/report.h"
 #include "stereodist/calib/stereo_calibrator.h"
-#include "stereodist/io/image_codec.h"
 #include "stereodist/io/calibration.h"
+#include "stereodist/io/image_codec.h"
 #include "stereodist/io/session.h"
 
 namespace stereodist {
@@ -200,8 +200,7 @@ Result<BoardSpec> CheckFlags(CalibrateFlags* a) {
   if (!board) return board.error();
   if (board->IsCharuco()) {
     if (std::isnan(a->marker_mm)) {
-      return Bad(
-          "--marker-mm is required for a ChArUco board (side of one marker in millimetres)");
+      return Bad("--marker-mm is required for a ChArUco board (side of one marker in millimetres)");
     }
     board->marker_mm = a->marker_mm;
     if (!a->dictionary.empty()) board->dictionary = a->dictionary;

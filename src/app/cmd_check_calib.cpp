@@ -85,7 +85,9 @@ bool ValidThreshold(double px) { return std::isfinite(px) && px > 0.0 && px <= 1
 
 // The flags' values and combinations; a bad one is a one-line error (exit 2).
 Status CheckFlags(CheckCalibFlags* a) {
-  auto bad = [](const std::string& message) { return MakeError(ErrorCode::kInvalidArgument, message); };
+  auto bad = [](const std::string& message) {
+    return MakeError(ErrorCode::kInvalidArgument, message);
+  };
   if (!a->session.empty()) {
     if (!a->source.replay_dir.empty() && a->source.replay_dir != a->session) {
       return bad("give the session once (positional, --session or --replay)");

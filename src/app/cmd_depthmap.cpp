@@ -15,11 +15,11 @@
 #include "stereodist/app/commands.h"
 #include "stereodist/base/files.h"
 #include "stereodist/base/output.h"
-#include "stereodist/io/image_codec.h"
 #include "stereodist/depthmap/depthmap.h"
 #include "stereodist/depthmap/middlebury.h"
 #include "stereodist/depthmap/outputs.h"
 #include "stereodist/io/calibration.h"
+#include "stereodist/io/image_codec.h"
 #include "stereodist/io/session.h"
 
 namespace stereodist {
@@ -79,11 +79,14 @@ void Percentiles(const cv::Mat& depth_m, double* p5, double* p50, double* p95) {
 // The flags' combinations and the options they give; one-line errors (exit 2).
 Status CheckFlags(const CLI::App& cmd, DepthmapFlags* f) {
   auto given = [&cmd](const char* name) { return cmd.count(name) > 0; };
-  auto bad = [](const std::string& message) { return MakeError(ErrorCode::kInvalidArgument, message); };
+  auto bad = [](const std::string& message) {
+    return MakeError(ErrorCode::kInvalidArgument, message);
+  };
   if (f->out.empty()) return bad("--out PREFIX is required");
   const bool pair = given("--left") || given("--right");
   if (pair && given("--replay")) return bad("give either --left/--right or --replay, not both");
-  if (!pair && !given("--replay")) return bad("missing input: give --left and --right, or --replay");
+  if (!pair && !given("--replay"))
+    return bad("missing input: give --left and --right, or --replay");
   if (pair && (f->left.empty() || f->right.empty())) {
     return bad(given("--left") ? "--right is missing" : "--left is missing");
   }
@@ -128,7 +131,7 @@ Status CheckOutputs(const DepthmapFlags& f, const DepthMapOutputPaths& paths,
 // The pair to measure: two image files, or one pair of a recorded session.
 struct DepthmapInput {
   cv::Mat left, right;
-  std::string source;           // for the report: "L + R" or "SESSION pair N"
+  std::string source;              // for the report: "L + R" or "SESSION pair N"
   std::optional<Session> session;  // with --replay
 };
 

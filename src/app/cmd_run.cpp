@@ -34,7 +34,7 @@ struct RunFlags {
   SourceOptions source;
   std::string calib;
   std::string config;
-  std::string format;           // --format (run.format)
+  std::string format;  // --format (run.format)
   std::string annotate;
   std::string filter;           // --filter on|off (filter.enabled)
   std::string mqtt;             // --mqtt URL (mqtt.url)
@@ -147,8 +147,8 @@ Result<RunParts> OpenRunParts(const RunPlan& plan, const RunFlags& f) {
   auto source = OpenSource(plan.source);
   if (!source) return source.error();
   parts.source = std::move(*source);
-  auto calib_path = ResolveCalibration(f.calib, plan.config.run.calibration,
-                                       parts.source->ReplayedSession());
+  auto calib_path =
+      ResolveCalibration(f.calib, plan.config.run.calibration, parts.source->ReplayedSession());
   if (!calib_path) return calib_path.error();
   parts.calib_path = *calib_path;
   auto calib = LoadCalibration(parts.calib_path);

@@ -31,8 +31,8 @@
 
 #include "stereodist/base/files.h"
 #include "stereodist/base/logging.h"
-#include "stereodist/io/jpeg_decoder.h"
 #include "stereodist/io/calibration.h"
+#include "stereodist/io/jpeg_decoder.h"
 #include "stereodist/io/session.h"
 #include "stereodist/pipeline/face_pipeline.h"
 #include "stereodist/pipeline/output.h"
