@@ -374,5 +374,36 @@ TEST(Session, SigkilledWriterLeavesReplayableSession) {
   }
 }
 
+// The calibration to use: the flag, else the config key, else the session's own file, else
+// the file its manifest names (relative to the session).
+TEST(ResolveCalibration, FlagThenConfigThenSession) {
+  const fs::path dir = TempDir("resolve_calib");
+  Session session;
+  session.dir = dir;
+  EXPECT_EQ(*ResolveCalibration("flag.yaml", "config.yaml", &session), fs::path("flag.yaml"));
+  EXPECT_EQ(*ResolveCalibration("", "config.yaml", &session), fs::path("config.yaml"));
+  // The manifest's file, relative to the session; an absolute one as it is.
+  session.manifest.calibration = "rig.yaml";
+  EXPECT_EQ(*ResolveCalibration("", "", &session), dir / "rig.yaml");
+  session.manifest.calibration = "/etc/rig.yaml";
+  EXPECT_EQ(*ResolveCalibration("", "", &session), fs::path("/etc/rig.yaml"));
+  // The session's own calibration.yaml comes before the manifest's name.
+  ASSERT_TRUE(WriteFileAtomic(dir / kSessionCalibrationFile, "%YAML:1.0\n", false));
+  EXPECT_EQ(*ResolveCalibration("", "", &session), dir / kSessionCalibrationFile);
+}
+
+TEST(ResolveCalibration, NoneIsAnErrorSayingToPassCalib) {
+  auto none = ResolveCalibration("", "", nullptr);
+  ASSERT_FALSE(none.has_value());
+  EXPECT_EQ(none.error().code, ErrorCode::kInvalidArgument);
+  EXPECT_EQ(none.error().message, "no calibration: pass --calib FILE");
+  Session session;
+  session.dir = TempDir("resolve_calib_none");
+  auto empty = ResolveCalibration("", "", &session);
+  ASSERT_FALSE(empty.has_value());
+  EXPECT_EQ(empty.error().message, (session.dir / "calibration.yaml").string() +
+                                       ": the session has no calibration; pass --calib FILE");
+}
+
 }  // namespace
 }  // namespace stereodist

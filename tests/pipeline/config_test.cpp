@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -121,6 +122,69 @@ TEST(Config, MissingFileIsAnError) {
   auto c = LoadConfig("/nonexistent/stereodist.yaml");
   ASSERT_FALSE(c.has_value());
   EXPECT_NE(c.error().message.find("/nonexistent/stereodist.yaml"), std::string::npos);
+}
+
+// Flags set keys through the same table as the file, over what the file said.
+TEST(ConfigOverrides, SetKeysAsTheFileWould) {
+  auto base = ParseConfig("run:\n  format: text\nsource:\n  fps: 15\n", "x.yaml");
+  ASSERT_TRUE(base.has_value());
+  auto c = ApplyOverrides(*base, {{"run.format", "--format", "jsonl"},
+                                  {"filter.enabled", "--filter", "on"},
+                                  {"source.fps", "--fps", YamlNumber(12.5)},
+                                  {"mqtt.url", "--mqtt", "mqtt://broker:1884"},
+                                  {"http.listen", "--http", "127.0.0.1:8480"}});
+  ASSERT_TRUE(c.has_value()) << c.error().message;
+  EXPECT_EQ(c->run.format, "jsonl");
+  EXPECT_TRUE(c->pipeline.filter.enabled);
+  EXPECT_EQ(c->source.fps, 12.5);
+  EXPECT_EQ(c->mqtt.url, "mqtt://broker:1884");
+  EXPECT_EQ(c->http.listen, "127.0.0.1:8480");
+  // Keys no flag named keep the file's value.
+  EXPECT_EQ(c->source.pace, base->source.pace);
+  // Applied in order: the last one wins.
+  auto twice = ApplyOverrides(
+      AppConfig{}, {{"filter.enabled", "--filter", "on"}, {"filter.enabled", "--filter", "off"}});
+  ASSERT_TRUE(twice.has_value());
+  EXPECT_FALSE(twice->pipeline.filter.enabled);
+}
+
+// A bad address or URL given by a flag names the flag; given by the file, the key.
+TEST(ConfigOverrides, ErrorsNameTheFlagThatGaveTheValue) {
+  auto mqtt = ApplyOverrides(AppConfig{}, {{"mqtt.url", "--mqtt", "http://x"}});
+  ASSERT_FALSE(mqtt.has_value());
+  EXPECT_EQ(mqtt.error().message,
+            "--mqtt http://x: expected mqtt://HOST[:PORT] or mqtts://HOST[:PORT]");
+  auto metrics = ApplyOverrides(AppConfig{}, {{"metrics.listen", "--metrics", "nope"}});
+  ASSERT_FALSE(metrics.has_value());
+  EXPECT_EQ(metrics.error().message, "--metrics nope: expected ADDR:PORT, e.g. 127.0.0.1:9480");
+  AppConfig from_file;
+  from_file.http.listen = "1.2.3.4:99999";
+  auto http = ApplyOverrides(from_file, {});
+  ASSERT_FALSE(http.has_value());
+  EXPECT_EQ(http.error().message, "http.listen 1.2.3.4:99999: port must be 0..65535");
+  // Range checks name the key, as for the file.
+  auto fps = ApplyOverrides(AppConfig{}, {{"source.fps", "--fps", YamlNumber(0.0)}});
+  ASSERT_FALSE(fps.has_value());
+  EXPECT_EQ(fps.error().message, "source.fps must be in (0, 1000]");
+  // A value the key cannot take names the flag and the value.
+  auto bool_value = ApplyOverrides(AppConfig{}, {{"filter.enabled", "--filter", "maybe"}});
+  ASSERT_FALSE(bool_value.has_value());
+  EXPECT_EQ(bool_value.error().message, "--filter maybe: expected true or false, got 'maybe'");
+  auto unknown = ApplyOverrides(AppConfig{}, {{"no.such_key", "--x", "1"}});
+  ASSERT_FALSE(unknown.has_value());
+  EXPECT_EQ(unknown.error().message, "--x: unknown config key no.such_key");
+}
+
+TEST(ConfigOverrides, YamlNumberReadsBackExactly) {
+  for (double v : {30.0, 12.5, 0.1, 1e-7, 2.0 / 3.0, 999.999999999}) {
+    auto c = ApplyOverrides(AppConfig{}, {{"source.fps", "--fps", YamlNumber(v)}});
+    ASSERT_TRUE(c.has_value()) << c.error().message;
+    EXPECT_EQ(c->source.fps, v) << YamlNumber(v);
+  }
+  // Not a number: the range check refuses it (as a NaN given any other way).
+  auto nan = ApplyOverrides(AppConfig{}, {{"source.fps", "--fps", YamlNumber(std::nan(""))}});
+  ASSERT_FALSE(nan.has_value());
+  EXPECT_EQ(nan.error().message, "source.fps must be in (0, 1000]");
 }
 
 }  // namespace
