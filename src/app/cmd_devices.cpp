@@ -12,14 +12,14 @@
 namespace stereodist {
 
 namespace {
-struct DevicesArgs {
+struct DevicesFlags {
   std::string format = "text";
   std::string dev_dir = "/dev";
 };
 }  // namespace
 
 void RegisterDevicesCommand(CLI::App& app, int* exit_code) {
-  auto args = std::make_shared<DevicesArgs>();
+  auto args = std::make_shared<DevicesFlags>();
   auto* sub = app.add_subcommand(
       "devices", "List the video capture devices with their formats, sizes and frame rates");
   sub->add_option("--format", args->format, "Output: text or json")
