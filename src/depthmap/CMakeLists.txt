@@ -3,7 +3,7 @@
 stereodist_add_library(depthmap
   SRCS depthmap.cpp middlebury.cpp outputs.cpp score.cpp
   PUBLIC stereodist_stereo stereodist_io stereodist_base opencv_core
-  PRIVATE stereodist_capture opencv_imgproc opencv_calib3d)
+  PRIVATE opencv_imgproc opencv_calib3d)
 # WLS filtering needs opencv-contrib's ximgproc (libopencv-contrib-dev); optional. Its headers
 # at build time; the library is loaded (dlopen) when WLS is first used, not linked: it needs
 # imgcodecs, which brings GDAL and ~120 libraries into every run (depthmap.cpp, LoadWls).

@@ -2,4 +2,4 @@
 stereodist_add_library(design
   SRCS calculator.cpp plot.cpp
   PUBLIC stereodist_io stereodist_base nlohmann_json::nlohmann_json
-  PRIVATE stereodist_capture opencv_core opencv_imgproc fmt::fmt)
+  PRIVATE opencv_core opencv_imgproc fmt::fmt)

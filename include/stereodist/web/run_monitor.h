@@ -17,6 +17,7 @@
 #include "stereodist/capture/frame_source.h"
 #include "stereodist/io/calibration.h"
 #include "stereodist/pipeline/face_pipeline.h"
+#include "stereodist/pipeline/result_consumer.h"
 #include "stereodist/stereo/rectifier.h"
 #include "stereodist/web/web_server.h"
 
@@ -38,6 +39,8 @@ class FrameTap : public FrameSource {
   SourceStats Stats() const override { return inner_->Stats(); }
   std::string Describe() const override { return inner_->Describe(); }
   bool IsLive() const override { return inner_->IsLive(); }
+  std::optional<LiveStats> LiveDetails() const override { return inner_->LiveDetails(); }
+  const Session* ReplayedSession() const override { return inner_->ReplayedSession(); }
   // The byte buffers are not remembered (only the grey images, shared): passed on.
   void Recycle(StereoFrame pair) override { inner_->Recycle(std::move(pair)); }
 
@@ -89,9 +92,9 @@ class RunMonitor {
              const StereoCalibration& calib, const Rectifier& rectifier);
   ~RunMonitor();
 
-  // Publishes the result: its JSONL object (`jsonl` if already formatted, else formatted
-  // here, only if someone listens) to event clients, the frame to live-view clients.
-  void OnResult(const FrameResult& result, const std::string* jsonl);
+  // Publishes the result: its JSONL object (formatted only if someone listens) to event
+  // clients, the frame to live-view clients.
+  void OnResult(const FrameResult& result);
 
   nlohmann::json StatusJson() const;
   void Stop();
@@ -125,7 +128,7 @@ class RunMonitor {
 
 // The page of `stereodist run --http`, wired in two steps so that the address is bound (and a
 // bad one refused, exit 2) before any camera is opened. Controlled from the main thread.
-class RunPage {
+class RunPage : public ResultConsumer {
  public:
   // Checks the options and the token file, binds; serves nothing until Attach().
   // `metrics`: the Prometheus text for /metrics (empty: no /metrics route).
@@ -138,7 +141,7 @@ class RunPage {
   FrameSource* Attach(FrameSource* source, const StereoCalibration& calib,
                       const Rectifier& rectifier);
   // Pipeline thread, per result (see RunMonitor::OnResult).
-  void OnResult(const FrameResult& result, const std::string* jsonl);
+  Status OnResult(const FrameResult& result) override;
   void Stop();
   WebServer& server() { return *server_; }
 
