@@ -156,7 +156,7 @@ void RunCheck(CheckArgs a, int* exit_code) {
   auto want_offset = [&] {
     if (!face_pipeline || seen >= kOffsetPairs) return false;
     const TimeOffsetEstimate& o = (*face_pipeline)->time_offset();
-    return face_pairs + 30 > seen && !o.determined;  // faces in view lately
+    return face_pairs + 30 > seen && !o.determined && !o.stamps_confirmed;  // faces lately
   };
   while ((measured < a.pairs || want_offset()) && !stop.IsSignalled()) {
     auto next = (*source)->Next(2000);
@@ -287,11 +287,19 @@ void RunCheck(CheckArgs a, int* exit_code) {
           "time offset      %+.2f ms +- %.2f (right stamps' skew minus the true skew, from %d face "
           "measurements; store it as time_offset_ms in the calibration file)\n",
           offset->offset_ms, offset->sigma_ms, offset->samples);
+    } else if (offset && offset->stamps_confirmed) {
+      out += fmt::sprintf(
+          "time offset      none: the stamps are right (%+.2f ms +- %.2f from %d face "
+          "measurements)\n",
+          offset->offset_ms, offset->sigma_ms, offset->samples);
     } else if (offset) {
       out += fmt::sprintf(
           "time offset      not determined (%d face measurements; needs a face moving "
-          "sideways for about 3 s)\n",
-          offset->samples);
+          "sideways for about 3 s%s)\n",
+          offset->samples,
+          offset->sigma_ms > 0 ? fmt::sprintf("; they read %+.2f ms +- %.2f, not proven",
+                                              offset->offset_ms, offset->sigma_ms)
+                               : std::string());
     }
     out += fmt::sprintf(
         "drift or noise   %s: the dy bias is %.1f sigma of the calibration's own uncertainty "

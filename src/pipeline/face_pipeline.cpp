@@ -423,19 +423,75 @@ void FacePipeline::CompletePending(Pending* p, bool have_next) {
         BridgeToLeftInstant(pf.tau, pf.prev, pf.cur, next, pf.shift_sigma_px, pf.prior_px_pf);
     FaceMeasurement& m = p->result.faces[pf.result_index];
     Finish(&m, b, pf.tau, p->skew_sigma_s, p->period_s, p->result.timestamp_ns, true);
-    AddOffsetSample(m, pf.prev.has_value() || next.has_value(), p->t_s, p->offset_used_ms);
+    AddOffsetSample(m, b, pf.prev.has_value() || next.has_value(), pf.vertical, p->t_s,
+                    p->period_s, p->offset_used_ms);
   }
   p->result.delayed = true;
   SortFaces(&p->result.faces);
 }
 
-void FacePipeline::AddOffsetSample(const FaceMeasurement& m, bool good_motion, double t_s,
+void FacePipeline::AddOffsetSample(const FaceMeasurement& m, const Bridge& b, bool good_motion,
+                                   const VerticalOffset& vertical, double t_s, double period_s,
                                    double offset_used_ms) {
   const SyncOptions& so = options_.sync;
   if (!so.estimate_time_offset || so.time_offset_ms || !m.compensated || !good_motion) return;
-  // The disparity as the stamps' own skew would have corrected it (see TimeOffsetEstimator).
-  const double z = m.disparity_px + m.right_velocity_px_s * offset_used_ms * 1e-3;
-  offset_.Add(m.id, t_s, z, std::hypot(m.detail.sigma_px, 0.02), m.right_velocity_px_s);
+  // Both as the stamps' own skew would have corrected them (see TimeOffsetEstimator), weighted
+  // by their noise and the bridge's own error (a face bridged half a frame at a change of
+  // direction says little about the offset).
+  const double used_s = offset_used_ms * 1e-3;
+  const double z = m.disparity_px + m.right_velocity_px_s * used_s;
+  offset_.Add(m.id, t_s, z, std::hypot(std::hypot(m.detail.sigma_px, b.sigma_px), 0.02),
+              m.right_velocity_px_s);
+  if (!vertical.ok || !(period_s > 0)) return;
+  // The right view brought to the left instant, minus the left view: the vertical velocity
+  // times (offset used - true offset), plus the rectification's own vertical error.
+  const double vy_px_s = b.velocity_px_pf.y / period_s;
+  const double r = vertical.dy_px + b.shift_px.y;
+  offset_.AddVertical(m.id, t_s, r - vy_px_s * used_s,
+                      std::hypot(std::hypot(vertical.sigma_px, b.sigma_px), 0.01), -vy_px_s);
+}
+
+cv::Rect FacePipeline::VerticalOffsetRegion(const cv::Rect2d& box) const {
+  const FaceMatchFootprint fp = RefineFootprint(box, cv::Point2d(0, 0), RightMotionOptions(true));
+  // The footprint of a guess within half a pixel sideways (the rounding of the disparity).
+  cv::Rect r = fp.prev | fp.cur;
+  r.x -= 1;
+  r.width += 2;
+  return r;
+}
+
+Status FacePipeline::MeasureVerticalOffset(const RectifiedPair& view, RightFrame* right,
+                                           const EncodedImage* right_image, const cv::Rect2d& box,
+                                           double disparity_px, VerticalOffset* out) {
+  *out = VerticalOffset{};
+  // The right region is the left one moved by the rounded disparity, so the match starts
+  // within half a pixel of the face and reads only the face's neighbourhood of each view.
+  const int dx = static_cast<int>(std::lround(disparity_px));
+  const cv::Rect left_roi = VerticalOffsetRegion(box);
+  const cv::Rect right_roi = left_roi - cv::Point(dx, 0);
+  const cv::Size size = rectifier_->image_size();
+  const cv::Rect inside = right_roi & cv::Rect(0, 0, size.width, size.height);
+  if (inside.area() < right_roi.area() / 2) return OkStatus();  // mostly outside the image
+  if (right_image) {
+    const cv::Rect src = rectifier_->SourceRect(Side::kRight, inside, 1);
+    rows_want_.assign(1, cv::Range(src.y, src.br().y));
+    if (Status s =
+            EnsureRightRows(right, right_image, &rows_want_, &right_decode_counts_.extra_current);
+        !s) {
+      return s;
+    }
+  }
+  view.Region(Side::kLeft, left_roi, &vertical_left_);
+  view.Region(Side::kRight, right_roi, &vertical_right_);
+  const cv::Rect2d box_in(box.x - left_roi.x, box.y - left_roi.y, box.width, box.height);
+  const FaceMotion fm =
+      RefineFaceMotion(vertical_left_, vertical_right_, box_in, cv::Point2d(dx - disparity_px, 0),
+                       RightMotionOptions(true), &motion_ws_);
+  if (fm.status != FaceMotionStatus::kOk) return OkStatus();
+  out->ok = true;
+  out->dy_px = fm.shift_px.y;
+  out->sigma_px = fm.shift_sigma_px;
+  return OkStatus();
 }
 
 Error FacePipeline::DecodeFailure(uint64_t pair_id, const char* side, const Error& error) {
@@ -497,6 +553,12 @@ void FacePipeline::PlanRightRows(const std::vector<size_t>& to_measure, double t
         it != track_sync_.end() && it->second.pair_index + 1 == pair_index_ ? &it->second : nullptr;
     const cv::Range m = MotionRows(track.box, st, interval_frames, motion);
     if (!m.empty()) rows->push_back(m);
+    if (motion && EstimatingOffset()) {
+      const cv::Rect v = VerticalOffsetRegion(track.box);
+      const cv::Rect src = rectifier_->SourceRect(
+          Side::kRight, cv::Rect(0, v.y, rectifier_->image_size().width, v.height), 1);
+      if (src.area() > 0) rows->emplace_back(src.y, src.br().y);
+    }
   }
 }
 
@@ -682,11 +744,15 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
   if (sync) {
     if (pair_index_ > 0) {
       const double dt = (pair.timestamp_ns - prev_left_ns_) * 1e-9;
-      // The left frame period, from the intervals (a dropped frame is not one period).
+      // The left frame period, from the intervals in whole periods: a gap of dropped pairs is
+      // several, and a first interval that is one must not set the period.
+      const double periods = std::round(dt / period_s_);
       if (pair_index_ == 1 && dt > 0) {
         period_s_ = dt;
-      } else if (dt > 0.5 * period_s_ && dt < 1.5 * period_s_) {
-        period_s_ = 0.95 * period_s_ + 0.05 * dt;
+      } else if (dt < 0.75 * period_s_ && dt > 0.25 * period_s_) {
+        period_s_ = dt;  // the first intervals were gaps
+      } else if (periods >= 1 && periods <= 8 && std::abs(dt / periods - period_s_) < 0.2 * period_s_) {
+        period_s_ = 0.95 * period_s_ + 0.05 * dt / periods;
       }
     }
     skew_.set_period_s(period_s_);
@@ -694,12 +760,11 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     if (scramble_undecoded_) right_cur_buf_.setTo(cv::Scalar((pair_index_ % 2) ? 255 : 0));
     double stamp_sigma_ms = 0.0;
     const double skew_ms = skew_.Add(t_s, pair.skew_ms, &stamp_sigma_ms);
+    // The offset in use (the stamps' 0 until the data prove one) and what the measurements'
+    // sigma carries for it (the prior, or what the faces have shown so far).
     const TimeOffsetEstimate& est = offset_.estimate();
-    double offset_sigma_ms = so.offset_prior_sigma_ms;
-    if (est.fixed || est.determined) {
-      offset_used_ms = est.offset_ms;
-      offset_sigma_ms = est.sigma_ms;
-    }
+    offset_used_ms = est.used_ms;
+    const double offset_sigma_ms = est.used_sigma_ms;
     out.sync_skew_ms = skew_ms - offset_used_ms;
     tau = -out.sync_skew_ms * 1e-3 / period_s_;
     skew_sigma_s = std::hypot(stamp_sigma_ms, offset_sigma_ms) * 1e-3;
@@ -814,6 +879,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     size_t index;
     Bridge bridge;
     bool good_motion;
+    VerticalOffset vertical;
   };
   std::vector<Current> current;
   Pending next_pending;
@@ -907,6 +973,14 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
         return right_failed(s);
       }
     }
+    VerticalOffset vertical;
+    if (moved && EstimatingOffset()) {
+      if (Status s = MeasureVerticalOffset(view, &right, right_image, track.box, fd.disparity_px,
+                                           &vertical);
+          !s) {
+        return right_failed(s);
+      }
+    }
     if (moved) {
       st.prev = st.cur;
       st.cur = shift / interval_frames;
@@ -926,12 +1000,13 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
       pf.cur = st.cur;
       pf.shift_sigma_px = st.shift_sigma_px;
       pf.prior_px_pf = prior_px_pf;
+      pf.vertical = vertical;
       next_pending.faces.push_back(pf);
     } else {
       current.push_back(
           {out.faces.size(),
            BridgeToLeftInstant(tau, st.prev, st.cur, std::nullopt, st.shift_sigma_px, prior_px_pf),
-           st.prev.has_value()});
+           st.prev.has_value(), vertical});
     }
     out.faces.push_back(m);
     sync_cpu_ns += StageCpuNs() - cs;
@@ -956,7 +1031,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
     for (const Current& c : current) {
       FaceMeasurement& m = out.faces[c.index];
       Finish(&m, c.bridge, tau, skew_sigma_s, period_s_, pair.timestamp_ns, true);
-      AddOffsetSample(m, c.good_motion, t_s, offset_used_ms);
+      AddOffsetSample(m, c.bridge, c.good_motion, c.vertical, t_s, period_s_, offset_used_ms);
     }
     out.time_offset = offset_.Update();
     // State for the next pair: this right frame is its previous one (it stays in its buffer).

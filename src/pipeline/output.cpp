@@ -91,7 +91,8 @@ std::string FormatJsonl(const FrameResult& r) {
 
 const char* TimeOffsetStateName(const TimeOffsetEstimate& o) {
   if (o.fixed) return "fixed";
-  return o.determined ? "estimated" : "estimating";
+  if (o.determined) return o.changing ? "changing" : "estimated";
+  return o.stamps_confirmed ? "stamps_right" : "estimating";
 }
 
 std::string FormatTimeOffsetEvent(const FrameResult& r) {

@@ -50,6 +50,14 @@ bool SyncOptions::IsValid(std::string* error) const {
     return fail("offset_use_sigma_ms must be in (0, 100]");
   if (!(offset_significance >= 0 && offset_significance <= 100))
     return fail("offset_significance must be in [0, 100]");
+  if (!(offset_sigma_floor_ms >= 0 && offset_sigma_floor_ms <= 100))
+    return fail("offset_sigma_floor_ms must be in [0, 100]");
+  if (!(offset_sigma_scale >= 1 && offset_sigma_scale <= 100))
+    return fail("offset_sigma_scale must be in [1, 100]");
+  if (!(vertical_sigma_scale >= 1 && vertical_sigma_scale <= 100))
+    return fail("vertical_sigma_scale must be in [1, 100]");
+  if (!(vertical_sigma_floor_ms >= 0 && vertical_sigma_floor_ms <= 100))
+    return fail("vertical_sigma_floor_ms must be in [0, 100]");
   if (!(offset_prior_sigma_ms >= 0 && offset_prior_sigma_ms <= 100))
     return fail("offset_prior_sigma_ms must be in [0, 100]");
   if (!(skew_window >= 1 && skew_window <= 10000)) return fail("skew_window must be in [1, 10000]");
@@ -118,11 +126,28 @@ double SkewSmoother::Add(double t_s, double skew_ms, double* sigma_ms) {
   return a;
 }
 
+TimeOffsetEstimator::TimeOffsetEstimator(const SyncOptions& options) : options_(options) {
+
+}
+
+namespace {
+
+void AddToWindow(std::deque<TimeOffsetEstimator::Sample>* samples,
+                 const TimeOffsetEstimator::Sample& s, double window_s) {
+  samples->push_back(s);
+  while (!samples->empty() && samples->front().t_s < s.t_s - window_s) samples->pop_front();
+}
+
+}  // namespace
+
 void TimeOffsetEstimator::Add(int id, double t_s, double d_px, double sigma_px, double v_px_s) {
-  samples_.push_back({id, t_s, d_px, sigma_px, v_px_s});
-  while (!samples_.empty() && samples_.front().t_s < t_s - options_.offset_window_s) {
-    samples_.pop_front();
-  }
+  AddToWindow(&samples_, {id, t_s, d_px, sigma_px, v_px_s}, options_.offset_window_s);
+}
+
+void TimeOffsetEstimator::AddVertical(int id, double t_s, double dy_px, double sigma_px,
+                                      double neg_velocity_px_s) {
+  AddToWindow(&vertical_samples_, {id, t_s, dy_px, sigma_px, neg_velocity_px_s},
+              options_.offset_window_s);
 }
 
 namespace {
@@ -131,18 +156,21 @@ namespace {
 // time) projected off the disparity and the velocity: what is left of the disparity can only
 // follow the velocity through the time offset. Samples of one face are consecutive.
 struct Detrended {
-  std::vector<double> z, v, w;  // residual disparity (px), residual velocity (px/s), 1/sigma^2
-  std::vector<int> face;        // index of the face the sample belongs to
+  std::vector<double> t, z, v, w;  // time (s), residual disparity (px) and velocity (px/s), 1/sigma^2
+  std::vector<int> face;           // index of the face the sample belongs to
 };
 
+// A face enters with at least this much time and this many samples behind it.
+constexpr double kMinFaceSpanS = 1.0;
+constexpr int kMinFaceSamples = 10;
+
 template <typename Sample>
-Detrended Detrend(const std::map<int, std::vector<const Sample*>>& by_id, int degree,
-                  int min_samples) {
+Detrended Detrend(const std::map<int, std::vector<const Sample*>>& by_id, int degree) {
   Detrended out;
   int face = 0;
   for (const auto& [id, v] : by_id) {
     const int n = static_cast<int>(v.size());
-    if (n < min_samples) continue;
+    if (n < kMinFaceSamples || v.back()->t_s - v.front()->t_s < kMinFaceSpanS) continue;
     const double tm = 0.5 * (v.front()->t_s + v.back()->t_s);
     const double half = std::max(0.5 * (v.back()->t_s - v.front()->t_s), 1e-3);
     Eigen::MatrixXd A(n, degree + 1);
@@ -160,6 +188,7 @@ Detrended Detrend(const std::map<int, std::vector<const Sample*>>& by_id, int de
     const Eigen::VectorXd z_res = z - A * ldlt.solve(Aw.transpose() * z);
     const Eigen::VectorXd v_res = vel - A * ldlt.solve(Aw.transpose() * vel);
     for (int i = 0; i < n; ++i) {
+      out.t.push_back(v[i]->t_s);
       out.z.push_back(z_res(i));
       out.v.push_back(v_res(i));
       out.w.push_back(w(i));
@@ -170,64 +199,50 @@ Detrended Detrend(const std::map<int, std::vector<const Sample*>>& by_id, int de
   return out;
 }
 
-// z = beta v (beta in s) by Tukey IRLS, with two standard uncertainties of beta that hold for
-// residuals correlated in time (what the polynomial leaves of real depth motion is smooth):
-// a HAC (Bartlett kernel, `lag` samples) sandwich within each face, and the classic variance
+// z = beta v (beta in s), with two standard uncertainties of beta that hold for residuals
+// correlated in time (what the polynomial leaves of real depth motion is smooth): a HAC
+// (Bartlett kernel over `lag_s` of time) sandwich within each face, and the classic variance
 // inflated by the lag-1 autocorrelation of the score (effective sample count).
 struct SlopeFit {
   bool ok = false;
   double beta_s = 0.0;
   double hac_sigma_s = 0.0;
   double ar1_sigma_s = 0.0;
-  double n_eff = 0.0;
+  double sigma_s() const { return std::max(hac_sigma_s, ar1_sigma_s); }
 };
 
-SlopeFit RobustSlope(const Detrended& d, int lag) {
+// The weighted least-squares slope over the samples `use` selects, robust weights `rw`.
+SlopeFit Slope(const Detrended& d, const std::vector<double>& rw, const std::vector<char>& use,
+               double lag_s) {
   SlopeFit fit;
   const int n = static_cast<int>(d.z.size());
-  if (n < 10) return fit;
-  std::vector<double> rw(n, 1.0);
-  double beta = 0;
-  for (int it = 0; it < 6; ++it) {
-    double num = 0, den = 0;
-    for (int i = 0; i < n; ++i) {
-      num += rw[i] * d.w[i] * d.z[i] * d.v[i];
-      den += rw[i] * d.w[i] * d.v[i] * d.v[i];
-    }
-    if (!(den > 0)) return fit;
-    beta = num / den;
-    std::vector<double> absr(n);
-    for (int i = 0; i < n; ++i) absr[i] = std::abs(d.z[i] - beta * d.v[i]) * std::sqrt(d.w[i]);
-    const double k = 4.685 * std::max(1.4826 * Median(absr), 1e-6);
-    for (int i = 0; i < n; ++i) {
-      const double u = absr[i] / k;
-      rw[i] = u < 1 ? (1 - u * u) * (1 - u * u) : 0.0;
-    }
-  }
-  double den = 0, ss = 0, used = 0;
-  std::vector<double> g(n), e(n);
+  double num = 0, den = 0, used = 0;
   for (int i = 0; i < n; ++i) {
-    e[i] = d.z[i] - beta * d.v[i];
-    g[i] = rw[i] * d.w[i] * d.v[i] * e[i];
+    if (!use[i]) continue;
+    num += rw[i] * d.w[i] * d.z[i] * d.v[i];
     den += rw[i] * d.w[i] * d.v[i] * d.v[i];
-    ss += rw[i] * d.w[i] * e[i] * e[i];
     used += rw[i] > 0;
   }
   if (!(den > 0) || used < 10) return fit;
-  // HAC within each face.
-  double hac = 0, g0 = 0, g1 = 0;
+  const double beta = num / den;
+  double ss = 0, hac = 0, g0 = 0, g1 = 0;
+  auto score = [&](int i) { return rw[i] * d.w[i] * d.v[i] * (d.z[i] - beta * d.v[i]); };
   for (int i = 0; i < n; ++i) {
-    hac += g[i] * g[i];
-    g0 += g[i] * g[i];
-    for (int l = 1; l <= lag && i + l < n && d.face[i + l] == d.face[i]; ++l) {
-      hac += 2.0 * (1.0 - l / (lag + 1.0)) * g[i] * g[i + l];
-    }
-    if (i + 1 < n && d.face[i + 1] == d.face[i]) {
-      g1 += g[i] * g[i + 1];
+    if (!use[i]) continue;
+    const double e = d.z[i] - beta * d.v[i];
+    ss += rw[i] * d.w[i] * e * e;
+    const double gi = score(i);
+    hac += gi * gi;
+    g0 += gi * gi;
+    for (int j = i + 1; j < n && use[j] && d.face[j] == d.face[i]; ++j) {
+      const double dt = d.t[j] - d.t[i];
+      if (dt >= lag_s) break;
+      const double gj = score(j);
+      hac += 2.0 * (1.0 - dt / lag_s) * gi * gj;
+      if (j == i + 1) g1 += gi * gj;
     }
   }
   const double rho = g0 > 0 ? std::clamp(g1 / g0, 0.0, 0.98) : 0.0;
-  fit.n_eff = used * (1 - rho) / (1 + rho);
   const double classic_var = ss / std::max(used - 5.0, 1.0) / den;
   fit.ar1_sigma_s = std::sqrt(classic_var * (1 + rho) / (1 - rho));
   fit.hac_sigma_s = std::sqrt(std::max(hac, g0)) / den;
@@ -236,48 +251,243 @@ SlopeFit RobustSlope(const Detrended& d, int lag) {
   return fit;
 }
 
+// Tukey IRLS for the slope over all samples; `rw` gets the final robust weights.
+SlopeFit RobustSlope(const Detrended& d, double lag_s, std::vector<double>* rw) {
+  const int n = static_cast<int>(d.z.size());
+  rw->assign(n, 1.0);
+  const std::vector<char> all(n, 1);
+  if (n < 10) return {};
+  double beta = 0;
+  std::vector<double> absr(n);
+  for (int it = 0; it < 6; ++it) {
+    double num = 0, den = 0;
+    for (int i = 0; i < n; ++i) {
+      num += (*rw)[i] * d.w[i] * d.z[i] * d.v[i];
+      den += (*rw)[i] * d.w[i] * d.v[i] * d.v[i];
+    }
+    if (!(den > 0)) return {};
+    beta = num / den;
+    for (int i = 0; i < n; ++i) absr[i] = std::abs(d.z[i] - beta * d.v[i]) * std::sqrt(d.w[i]);
+    const double k = 4.685 * std::max(1.4826 * Median(absr), 1e-6);
+    for (int i = 0; i < n; ++i) {
+      const double u = absr[i] / k;
+      (*rw)[i] = u < 1 ? (1 - u * u) * (1 - u * u) : 0.0;
+    }
+  }
+  return Slope(d, *rw, all, lag_s);
+}
+
+// Weighted residual sum of squares of the samples `use` selects with slope beta.
+double Rss(const Detrended& d, const std::vector<double>& rw, const std::vector<char>& use,
+           double beta_s) {
+  double ss = 0;
+  for (size_t i = 0; i < d.z.size(); ++i) {
+    if (!use[i]) continue;
+    const double e = d.z[i] - beta_s * d.v[i];
+    ss += rw[i] * d.w[i] * e * e;
+  }
+  return ss;
+}
+
+}  // namespace
+
+namespace {
+
+using Window = TimeOffsetEstimator::Window;
+
+// One signal's estimate over the window: faces' own smooth motion (a polynomial of `degree` in
+// time per face) projected off, the robust slope, its sigma (statistical, the disagreement of a
+// polynomial two degrees higher, a floor), the halves and the held-out check against `ref_ms`.
+Window FitSignal(const std::deque<TimeOffsetEstimator::Sample>& samples, int degree,
+                 bool with_model, double scale, double floor_ms, double window_s,
+                 double significance, double ref_ms, int* count) {
+  Window w;
+  *count = 0;
+  if (samples.empty()) return w;
+  std::map<int, std::vector<const TimeOffsetEstimator::Sample*>> by_id;
+  for (const TimeOffsetEstimator::Sample& s : samples) by_id[s.id].push_back(&s);
+  const Detrended d = Detrend(by_id, degree);
+  const int n = static_cast<int>(d.z.size());
+  *count = n;
+  if (n < 20) return w;
+  constexpr double kLagS = 1.0;
+  std::vector<double> rw, rw_alt;
+  SlopeFit f = RobustSlope(d, kLagS, &rw);
+  if (!f.ok) return w;
+  const SlopeFit alt =
+      with_model ? RobustSlope(Detrend(by_id, degree + 2), kLagS, &rw_alt) : SlopeFit{};
+  // The sideways signal: a richer depth model's disagreement is part of its sigma (real depth
+  // motion enters it). The vertical one has no depth model to disagree (the floor covers the
+  // rest).
+  const double model_s =
+      !with_model ? 0.0 : alt.ok ? std::abs(alt.beta_s - f.beta_s) : f.sigma_s();
+  auto sigma_ms = [&](const SlopeFit& fit) {
+    return std::hypot(scale * std::hypot(fit.sigma_s(), model_s) * 1e3, floor_ms);
+  };
+  // Put to use (or the stamps confirmed) only from most of a window of faces: a shorter
+  // stretch cannot tell sideways motion from depth (both are smooth).
+  w.ok = samples.back().t_s - samples.front().t_s >= 0.8 * window_s;
+  w.offset_ms = f.beta_s * 1e3;
+  w.sigma_ms = sigma_ms(f);
+  // The two halves of the window in time, each fitted alone (the motion model and the robust
+  // weights are the whole window's).
+  const double t_mid = 0.5 * (samples.front().t_s + samples.back().t_s);
+  std::vector<char> first(n), second(n);
+  for (int i = 0; i < n; ++i) {
+    first[i] = d.t[i] < t_mid;
+    second[i] = !first[i];
+  }
+  const SlopeFit h1 = Slope(d, rw, first, 0.5 * kLagS);
+  const SlopeFit h2 = Slope(d, rw, second, 0.5 * kLagS);
+  if (h1.ok && h2.ok) {
+    w.first_half_ms = h1.beta_s * 1e3;
+    w.second_half_ms = h2.beta_s * 1e3;
+    w.first_half_sigma_ms = sigma_ms(h1);
+    w.second_half_sigma_ms = sigma_ms(h2);
+    w.halves_agree = std::abs(w.first_half_ms - w.second_half_ms) <=
+                     significance * std::hypot(w.first_half_sigma_ms, w.second_half_sigma_ms);
+    // Held out: each half's estimate predicts the other half better than the offset in use.
+    const double ref_s = ref_ms * 1e-3;
+    w.residuals_smaller = Rss(d, rw, second, h1.beta_s) < Rss(d, rw, second, ref_s) &&
+                          Rss(d, rw, first, h2.beta_s) < Rss(d, rw, first, ref_s);
+  }
+  return w;
+}
+
+// Two estimates of one quantity, weighted by their variances (halves likewise).
+Window Combine(const Window& a, const Window& b, double significance) {
+  auto mean = [](double x, double sx, double y, double sy, double* s) {
+    const double wx = 1.0 / (sx * sx), wy = 1.0 / (sy * sy);
+    *s = 1.0 / std::sqrt(wx + wy);
+    return (wx * x + wy * y) / (wx + wy);
+  };
+  Window w;
+  w.ok = true;
+  w.offset_ms = mean(a.offset_ms, a.sigma_ms, b.offset_ms, b.sigma_ms, &w.sigma_ms);
+  const bool halves = a.first_half_sigma_ms > 0 && b.first_half_sigma_ms > 0;
+  if (halves) {
+    w.first_half_ms = mean(a.first_half_ms, a.first_half_sigma_ms, b.first_half_ms,
+                           b.first_half_sigma_ms, &w.first_half_sigma_ms);
+    w.second_half_ms = mean(a.second_half_ms, a.second_half_sigma_ms, b.second_half_ms,
+                            b.second_half_sigma_ms, &w.second_half_sigma_ms);
+    w.halves_agree = std::abs(w.first_half_ms - w.second_half_ms) <=
+                     significance * std::hypot(w.first_half_sigma_ms, w.second_half_sigma_ms);
+  }
+  // The held-out check of the better determined signal.
+  w.residuals_smaller = a.sigma_ms <= b.sigma_ms ? a.residuals_smaller : b.residuals_smaller;
+  return w;
+}
+
+// What the stamps are at least off by, as far as the signals tell: the offset's posterior mean
+// given a prior N(0, prior_ms) and the signals' estimates (each with sigma_ms > 0 taken) less
+// two of its sigmas (widened by the Birge ratio where the signals disagree beyond their
+// sigmas), at most the prior. Not the posterior's rms about 0: the offset cannot be known
+// better than about 0.2 ms in a few seconds (the floors), and that times the velocity of a face
+// crossing at 600 px/s is several times the disparity's own noise at 2 m, so short sequences
+// whose stamps are right would have their every error within 2 sigma.
+double UnprovenSigma(const Window& a, const Window& b, double prior_ms) {
+  if (!(prior_ms > 0)) return 0.0;
+  double precision = 1.0 / (prior_ms * prior_ms), weighted = 0.0;
+  for (const Window* x : {&a, &b}) {
+    if (!(x->sigma_ms > 0)) continue;
+    precision += 1.0 / (x->sigma_ms * x->sigma_ms);
+    weighted += x->offset_ms / (x->sigma_ms * x->sigma_ms);
+  }
+  const double mean = weighted / precision;
+  double var = 1.0 / precision;
+  if (a.sigma_ms > 0 && b.sigma_ms > 0) {
+    const double r = std::abs(a.offset_ms - b.offset_ms) / std::hypot(a.sigma_ms, b.sigma_ms);
+    var *= std::max(1.0, r * r);
+  }
+  return std::min(prior_ms, std::max(std::abs(mean) - 2.0 * std::sqrt(var), 0.0));
+}
+
 }  // namespace
 
 const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
+  TimeOffsetEstimate& e = estimate_;
   if (options_.time_offset_ms) {
-    estimate_.offset_ms = *options_.time_offset_ms;
-    estimate_.sigma_ms = 0.0;
-    estimate_.fixed = true;
-    estimate_.determined = true;
-    return estimate_;
+    e.offset_ms = e.used_ms = *options_.time_offset_ms;
+    e.sigma_ms = e.used_sigma_ms = 0.0;
+    e.fixed = true;
+    e.determined = true;
+    return e;
   }
-  std::map<int, std::vector<const Sample*>> by_id;
-  for (const Sample& s : samples_) by_id[s.id].push_back(&s);
-  constexpr int kMinFaceSamples = 30;
-  const Detrended cubic = Detrend(by_id, 3, kMinFaceSamples);
-  const int n = static_cast<int>(cubic.z.size());
-  estimate_.samples = n;
-  // At least two seconds of faces: a shorter stretch cannot tell sideways motion from depth.
-  if (n < 60 || samples_.back().t_s - samples_.front().t_s < 2.0) return estimate_;
-  const int lag = 30;
-  const SlopeFit f3 = RobustSlope(cubic, lag);
-  const SlopeFit f5 = RobustSlope(Detrend(by_id, 5, kMinFaceSamples), lag);
-  if (!f3.ok) return estimate_;
-  const double model_s = f5.ok ? std::abs(f5.beta_s - f3.beta_s) : f3.hac_sigma_s;
-  const double stat_s = std::max(f3.hac_sigma_s, f3.ar1_sigma_s);
-  const double sigma_s = std::hypot(stat_s, model_s);
-  const double offset_ms = f3.beta_s * 1e3, sigma_ms = sigma_s * 1e3;
-  // Used once well determined: a small uncertainty, and (while none is in use) an offset
-  // clearly different from 0, since a window of faces that hardly move sideways, or move in
-  // depth in step with it, can show a small offset that is not there. After that each well
-  // determined window replaces it (the offset may change: auto exposure); a window that says
-  // little keeps the last one.
-  const bool small = sigma_ms <= options_.offset_use_sigma_ms;
-  const bool significant = std::abs(offset_ms) >= options_.offset_significance * sigma_ms;
-  if (small && (estimate_.determined || significant)) {
-    estimate_.offset_ms = offset_ms;
-    estimate_.sigma_ms = sigma_ms;
-    estimate_.determined = true;
-  } else if (!estimate_.determined) {
-    estimate_.offset_ms = offset_ms;
-    estimate_.sigma_ms = sigma_ms;
+  const SyncOptions& o = options_;
+  // What the window says of the offset in use (the stamps' 0 while none is).
+  const double ref_ms = e.determined ? e.offset_ms : 0.0;
+  const double ref_sigma_ms = e.determined ? e.sigma_ms : 0.0;
+  int n_side = 0, n_vertical = 0;
+  sideways_ = FitSignal(samples_, 3, true, o.offset_sigma_scale, o.offset_sigma_floor_ms, o.offset_window_s,
+                        o.offset_significance, ref_ms, &n_side);
+  vertical_ = FitSignal(vertical_samples_, 1, false, o.vertical_sigma_scale, o.vertical_sigma_floor_ms, o.offset_window_s,
+                        o.offset_significance, ref_ms, &n_vertical);
+  e.samples = n_side;
+  const Window& s = sideways_;
+  const Window& v = vertical_;
+  const bool have_s = s.sigma_ms > 0, have_v = v.sigma_ms > 0;
+  if (!have_s && !have_v) {
+    window_ = Window{};
+    if (!e.determined) e.used_sigma_ms = 0.0;  // nothing seen yet: the stamps as they are
+    return e;
   }
-  return estimate_;
+  // Both: combined where they agree; where they contradict each other the vertical one, which
+  // depth motion cannot fool (the sideways one it can). An offset is proven only where both
+  // are determined, each on its own lies offset_significance sigmas from the offset in use, and
+  // they agree: different causes disturb them (real depth motion the sideways one, the
+  // rectification's error and slow head motion the vertical one), and on rendered walks with
+  // true stamps each alone shows offsets of 1-3 ms that are not there at 3 of its sigmas.
+  bool both_show = false;
+  if (s.ok && v.ok) {
+    const bool agree = std::abs(s.offset_ms - v.offset_ms) <=
+                       o.offset_significance * std::hypot(s.sigma_ms, v.sigma_ms);
+    window_ = agree ? Combine(s, v, o.offset_significance) : v;
+    auto shows = [&](const Window& x) {
+      return std::abs(x.offset_ms - ref_ms) >=
+             o.offset_significance * std::hypot(x.sigma_ms, ref_sigma_ms);
+    };
+    both_show = agree && shows(s) && shows(v);
+  } else if (v.ok || !have_s) {
+    window_ = v;
+  } else if (s.ok || !have_v) {
+    window_ = s;
+  } else {
+    window_ = s.sigma_ms <= v.sigma_ms ? s : v;
+  }
+  const Window& w = window_;
+  const double offset_ms = w.offset_ms, sigma_ms = w.sigma_ms;
+  const bool well = w.ok && sigma_ms <= o.offset_use_sigma_ms;
+  const double apart_ms = std::abs(offset_ms - ref_ms);
+  const bool significant = apart_ms >= o.offset_significance * std::hypot(sigma_ms, ref_sigma_ms);
+  if (well && significant && both_show && w.halves_agree && w.residuals_smaller) {
+    e.offset_ms = e.used_ms = offset_ms;
+    e.sigma_ms = e.used_sigma_ms = sigma_ms;
+    e.determined = true;
+    e.stamps_confirmed = false;
+    e.changing = false;
+    return e;
+  }
+  if (e.determined) {
+    // In use. A window that agrees refines it; one that contradicts it without proving a new
+    // value (an exposure step under way) widens its sigma to cover what it shows.
+    const bool consistent = apart_ms <= o.offset_significance * std::hypot(sigma_ms, ref_sigma_ms);
+    e.changing = well && !consistent;
+    if (well && w.halves_agree && consistent) {
+      e.offset_ms = e.used_ms = offset_ms;
+      e.sigma_ms = e.used_sigma_ms = sigma_ms;
+    } else {
+      e.used_sigma_ms = e.changing ? std::hypot(e.sigma_ms, apart_ms) : e.sigma_ms;
+    }
+    return e;
+  }
+  // None in use: the stamps, with an uncertainty that covers what is known of the offset (its
+  // rms about 0 given the prior and both signals, their disagreement widening it).
+  e.offset_ms = offset_ms;
+  e.sigma_ms = sigma_ms;
+  e.used_ms = 0.0;
+  e.used_sigma_ms = UnprovenSigma(s, v, o.offset_prior_sigma_ms);
+  e.stamps_confirmed = well && w.halves_agree && std::abs(offset_ms) <= 2.0 * sigma_ms;
+  return e;
 }
 
 Bridge BridgeToLeftInstant(double tau, const std::optional<cv::Point2d>& prev,

@@ -147,3 +147,37 @@ stereodist_add_session_test(pipeline_rig_geometry_test rig_geometry_test.cpp acc
 if(TARGET pipeline_rig_geometry_test)
   add_dependencies(pipeline_rig_geometry_test stereodist)
 endif()
+
+# The time offset's acceptance: 24 free-running capture scenarios drawn by the generator
+# (`stereodist-synth faces --scenario random`, docs/synth.md: skew, clock drift through the
+# wrap, drops, photometric mismatch, jitter, rolling shutter, motion), fixed seeds: 1-10 with
+# true stamps, 11-20 stamps off by a constant, 21-24 off and stepping by 6 ms at mid-run. At
+# 320x240 with a 300 px focal length (the 640x480 fixtures' field of view): a quarter of the
+# rendering. Each is rendered once per build tree; the truth is in its manifest.
+if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
+  set(SCENARIO_RENDERS "")
+  foreach(seed RANGE 1 24)
+    if(seed LESS_EQUAL 10)
+      set(stamps true)
+    elseif(seed LESS_EQUAL 20)
+      set(stamps off)
+    else()
+      set(stamps step)
+    endif()
+    add_test(NAME synth_scenario${seed} COMMAND ${STEREODIST_FIXTURE_SYNTH} faces
+      --scenario random --seed ${seed} --stamps ${stamps} --width 320 --height 240
+      --focal-px 300 --force --out ${SYNTH_DIR}/scenario${seed})
+    list(APPEND SCENARIO_RENDERS synth_scenario${seed})
+  endforeach()
+  set_tests_properties(${SCENARIO_RENDERS} PROPERTIES
+    FIXTURES_SETUP synth_scenarios LABELS fixture TIMEOUT 900)
+
+  add_executable(pipeline_sync_scenarios_test sync_scenarios_test.cpp)
+  target_link_libraries(pipeline_sync_scenarios_test PRIVATE stereodist_pipeline
+    GTest::gtest GTest::gtest_main)
+  target_compile_definitions(pipeline_sync_scenarios_test PRIVATE
+    STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}"
+    STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  gtest_discover_tests(pipeline_sync_scenarios_test DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS accuracy TIMEOUT 900 FIXTURES_REQUIRED synth_scenarios)
+endif()

@@ -87,8 +87,16 @@ TEST(SkewSmoother, RemovesStampJitterAndFollowsADrift) {
 }
 
 // Disparity = true depth motion (smooth) + offset * sideways velocity: the regression finds the
+
+// The face's vertical offset (right view at the left instant minus left, px) for an offset of
+// `offset_ms`, at a vertical velocity of a nod (px/s), with the L-R match's noise.
+void AddVerticalSample(TimeOffsetEstimator* est, double t, double offset_ms, cv::RNG* rng) {
+  const double vy = 80.0 * std::sin(2.1 * t) + 30.0 * std::sin(5.3 * t);
+  est->AddVertical(1, t, 0.3 - vy * offset_ms * 1e-3 + rng->gaussian(0.01), 0.01, -vy);
+}
+
 // offset whatever the depth motion, and a fixed offset is reported as it is.
-TEST(TimeOffsetEstimator, RecoversTheOffsetFromSidewaysMotion) {
+TEST(TimeOffsetEstimator, RecoversTheOffsetWhenBothSignalsShowIt) {
   SyncOptions o;
   TimeOffsetEstimator est(o);
   cv::RNG rng(5);
@@ -99,12 +107,23 @@ TEST(TimeOffsetEstimator, RecoversTheOffsetFromSidewaysMotion) {
     const double v = 300.0 * (0.7 * std::cos(1.5 * t) + 0.3 * std::cos(4.3 * t));  // px/s
     const double d = 40.0 + 5.0 * std::sin(0.45 * t) + 1.0 * std::sin(1.0 * t);
     est.Add(1, t, d + offset_s * v + rng.gaussian(0.02), 0.02, v);
+    AddVerticalSample(&est, t, offset_s * 1e3, &rng);
     e = est.Update();
   }
   EXPECT_TRUE(e.determined);
   EXPECT_NEAR(e.offset_ms, 8.0, 1.0);
   EXPECT_GT(e.sigma_ms, 0.0);
-  EXPECT_LT(e.sigma_ms, 0.35);
+  EXPECT_LT(e.sigma_ms, SyncOptions{}.offset_use_sigma_ms);
+  // The sideways signal alone proves nothing (depth motion can fool it).
+  TimeOffsetEstimator sideways_only(SyncOptions{});
+  for (int i = 0; i < 120; ++i) {
+    const double t = i / 30.0;
+    const double v = 300.0 * (0.7 * std::cos(1.5 * t) + 0.3 * std::cos(4.3 * t));
+    const double d = 40.0 + 5.0 * std::sin(0.45 * t) + 1.0 * std::sin(1.0 * t);
+    sideways_only.Add(1, t, d + offset_s * v + rng.gaussian(0.02), 0.02, v);
+    EXPECT_FALSE(sideways_only.Update().determined) << t;
+  }
+  EXPECT_NEAR(sideways_only.estimate().offset_ms, 8.0, 1.0);
   SyncOptions fixed;
   fixed.time_offset_ms = -3.5;
   TimeOffsetEstimator f(fixed);
@@ -140,6 +159,92 @@ TEST(TimeOffsetEstimator, DoesNotUseAnOffsetThatIsNotThere) {
   EXPECT_GT(e.sigma_ms, 0.0);
   std::printf("zero offset: %d of 240 updates in use, last %.3f +- %.3f ms\n", used, e.offset_ms,
               e.sigma_ms);
+}
+
+// The synthetic face of the tests above: sideways velocity and smooth depth motion at t.
+double TestVelocity(double t) { return 300.0 * (0.7 * std::cos(1.5 * t) + 0.3 * std::cos(4.3 * t)); }
+double TestDisparity(double t) { return 40.0 + 5.0 * std::sin(0.45 * t) + 1.0 * std::sin(1.0 * t); }
+
+// Until the data prove an offset none is used, and the measurements' sigma carries the prior
+// (nothing seen yet) or what the window shows; a proven one is used with its own sigma.
+TEST(TimeOffsetEstimator, UsesNoOffsetUntilProvenAndItsSigmaSaysSo) {
+  SyncOptions o;
+  TimeOffsetEstimator est(o);
+  EXPECT_DOUBLE_EQ(est.estimate().used_ms, 0.0);
+  EXPECT_DOUBLE_EQ(est.estimate().used_sigma_ms, 0.0);
+  cv::RNG rng(11);
+  bool seen_unproven = false;
+  for (int i = 0; i < 150; ++i) {
+    const double t = i / 30.0, v = TestVelocity(t);
+    est.Add(1, t, TestDisparity(t) + 0.010 * v + rng.gaussian(0.02), 0.02, v);
+    AddVerticalSample(&est, t, 10.0, &rng);
+    const TimeOffsetEstimate& e = est.Update();
+    if (!e.determined) {
+      EXPECT_DOUBLE_EQ(e.used_ms, 0.0) << t;
+      // The stamps are used: their sigma covers the 10 ms the faces show.
+      if (e.sigma_ms > 0) {
+        seen_unproven = true;
+        EXPECT_GE(e.used_sigma_ms + 1e-9,
+                  std::min(o.offset_prior_sigma_ms,
+                           std::max(std::abs(e.offset_ms) - 2.0 * 1.5 * e.sigma_ms, 0.0)))
+            << t;
+      }
+    } else {
+      EXPECT_NEAR(e.used_ms, 10.0, 2 * e.used_sigma_ms + 0.05) << t;
+    }
+  }
+  EXPECT_TRUE(est.estimate().determined);
+  std::printf("10 ms: %s before it was put to use\n",
+              seen_unproven ? "an unproven estimate was shown" : "the first full window proved it");
+}
+
+// Time, not samples: the same face seen at every pair, or with one pair in four never
+// arriving, gives the same verdict at the same time, and an estimate within its sigmas.
+TEST(TimeOffsetEstimator, DropsChangeOnlyTheNumberOfSamples) {
+  SyncOptions o;
+  double first_use_s[2] = {-1, -1};
+  for (int drop = 0; drop < 2; ++drop) {
+    TimeOffsetEstimator est(o);
+    cv::RNG rng(13);
+    for (int i = 0; i < 150; ++i) {
+      const double t = i / 30.0, v = TestVelocity(t);
+      const double noise = rng.gaussian(0.02);
+      if (drop && i % 4 == 1) continue;
+      est.Add(1, t, TestDisparity(t) - 0.006 * v + noise, 0.02, v);
+      AddVerticalSample(&est, t, -6.0, &rng);
+      if (est.Update().determined && first_use_s[drop] < 0) first_use_s[drop] = t;
+    }
+    EXPECT_TRUE(est.estimate().determined) << drop;
+    EXPECT_NEAR(est.estimate().offset_ms, -6.0, 2 * est.estimate().sigma_ms + 0.05) << drop;
+  }
+  EXPECT_GT(first_use_s[0], 0.0);
+  EXPECT_NEAR(first_use_s[1], first_use_s[0], 0.2);
+}
+
+// An exposure step: the offset in use is replaced within a window and a half of the step, and
+// from then on it is within 2 of its sigmas of the truth.
+TEST(TimeOffsetEstimator, FollowsAStep) {
+  SyncOptions o;
+  TimeOffsetEstimator est(o);
+  cv::RNG rng(17);
+  double replaced_s = -1;
+  for (int i = 0; i < 300; ++i) {
+    const double t = i / 30.0, v = TestVelocity(t);
+    const double truth_ms = t < 5.0 ? 4.0 : 10.0;
+    est.Add(1, t, TestDisparity(t) + truth_ms * 1e-3 * v + rng.gaussian(0.02), 0.02, v);
+    AddVerticalSample(&est, t, truth_ms, &rng);
+    const TimeOffsetEstimate& e = est.Update();
+    if (t > 3.5 && t < 5.0) {
+      EXPECT_NEAR(e.used_ms, 4.0, 1.0) << t;
+    }
+    if (t >= 5.0 && replaced_s < 0 && std::abs(e.used_ms - 10.0) < 1.0) replaced_s = t;
+    if (t >= 5.0 + 1.5 * o.offset_window_s) {
+      EXPECT_TRUE(e.determined) << t;
+      EXPECT_LE(std::abs(e.used_ms - truth_ms), 2 * e.used_sigma_ms) << t;
+    }
+  }
+  EXPECT_GT(replaced_s, 5.0);
+  EXPECT_LT(replaced_s, 5.0 + 1.5 * o.offset_window_s);
 }
 
 // A smooth random texture, 640x480, to the matcher what a face's skin and features are.

@@ -223,10 +223,19 @@ class FacePipeline {
     uint64_t pair_index = 0;
   };
   // A face of a pair that waits for the next right frame.
+  // Sync: the right view's vertical offset from the left one at the face, the right frame as it
+  // is (at its own instant). In rectified views a point is on the same row in both cameras at
+  // one instant, so what the bridge to the left instant leaves of it is the face's vertical
+  // velocity times the timing error, whatever the face does in depth (TimeOffsetEstimator).
+  struct VerticalOffset {
+    bool ok = false;
+    double dy_px = 0.0, sigma_px = 0.0;
+  };
   struct PendingFace {
     size_t result_index = 0;
     int id = 0;
     double tau = 0.0;
+    VerticalOffset vertical;
     std::optional<cv::Point2d> prev, cur;
     double shift_sigma_px = 0.0;
     double prior_px_pf = 0.0;
@@ -253,6 +262,11 @@ class FacePipeline {
   // The options MeasureRightMotion matches with: for a track whose motion is known (searched
   // closer to where it predicts) or not.
   FaceMotionOptions RightMotionOptions(bool known) const;
+  // Sync with the time offset estimated online (not fixed, not switched off).
+  bool EstimatingOffset() const {
+    return options_.sync.mode != SyncMode::kOff && options_.sync.estimate_time_offset &&
+           !options_.sync.time_offset_ms;
+  }
   // The raw rows of this pair's right frame that MeasureRightMotion may read for the face in
   // `box` (rectified left px) at any disparity of the search range, if it is `measured_now`,
   // and those the next pair's will likely read of it (empty if none): planned before the
@@ -276,8 +290,19 @@ class FacePipeline {
   void Finish(FaceMeasurement* m, const Bridge& b, double tau, double skew_sigma_s, double period_s,
               int64_t timestamp_ns, bool update_filter);
   void CompletePending(Pending* pending, bool have_next);
-  void AddOffsetSample(const FaceMeasurement& m, bool good_motion, double t_s,
+  void AddOffsetSample(const FaceMeasurement& m, const Bridge& bridge, bool good_motion,
+                       const VerticalOffset& vertical, double t_s, double period_s,
                        double offset_used_ms);
+  // The rectified region of the left view (and, moved by the rounded disparity, of the right
+  // one) that MeasureVerticalOffset reads for the face in `box` at `disparity_px`.
+  cv::Rect VerticalOffsetRegion(const cv::Rect2d& box) const;
+  // Measures the right view's vertical offset from the left at the face (see VerticalOffset):
+  // whole-face sub-pixel matching of the left view's inner face into the right view. The
+  // right rows it reads are planned with the disparity's (VerticalOffsetRegion); a missing one
+  // is decoded (fails as EnsureRightRows does).
+  Status MeasureVerticalOffset(const RectifiedPair& view, RightFrame* right,
+                               const EncodedImage* right_image, const cv::Rect2d& box,
+                               double disparity_px, VerticalOffset* out);
   // Deferred frames: the error for a decode failure (kCorrupt, naming the pair and the side);
   // a whole grey image into *full.
   static Error DecodeFailure(uint64_t pair_id, const char* side, const Error& error);
@@ -365,6 +390,7 @@ class FacePipeline {
   // The right frame shifted vertically around one face: reused, and made only in the raw
   // pixels that face's disparity reads (MeasuredRegion through the rectification).
   cv::Mat right_aligned_;
+  cv::Mat vertical_left_, vertical_right_;  // MeasureVerticalOffset's regions, reused
   std::optional<Pending> pending_;
   std::vector<FrameResult> ready_;
 };

@@ -28,12 +28,15 @@ std::string FormatText(const FrameResult& result);
 // "sync_correction_px" (added to it), "sync_sigma_px", "right_velocity_px_s", "compensated",
 // and the pair (after "faces") "sync_skew_ms" (the skew the measurement used), "delayed"
 // (interpolate: waited for the next right frame), "time_offset_ms", "time_offset_sigma_ms",
-// "time_offset_state" ("fixed", "estimated": in use, "estimating": not yet in use).
+// "time_offset_state" ("fixed"; "estimated": in use; "changing": in use, but the faces
+// contradict it and a new value is not yet proven; "estimating": none in use, the stamps are
+// taken as right and the value shown is the faces' unproven estimate; "stamps_right": none in
+// use and the faces show the stamps right).
 // Each face then ends with "sigma_calib_m" (the calibration's share of sigma_m) and, with a
 // reference frame, "reference_distance_m" and "reference_sigma_m".
 std::string FormatJsonl(const FrameResult& result);
 
-// "fixed", "estimated" or "estimating" (see FormatJsonl).
+// "fixed", "estimated", "changing", "estimating" or "stamps_right" (see FormatJsonl).
 const char* TimeOffsetStateName(const TimeOffsetEstimate& offset);
 
 // The time offset status event (a JSONL line told from frame lines by its "event" key):

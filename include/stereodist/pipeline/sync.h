@@ -41,13 +41,23 @@ struct SyncOptions {
   // online (when estimate_time_offset) or 0.
   std::optional<double> time_offset_ms;
   bool estimate_time_offset = true;   // regress disparity on sideways image velocity online
-  double offset_window_s = 3.0;       // s, sliding window of that regression
-  double offset_use_sigma_ms = 0.35;  // ms, the estimate is used once its sigma is below this
-  double offset_significance = 3.0;   // sigmas; and (first time) once this far from 0
-  // ms, uncertainty of the offset while it is not estimated: 0 takes the stamps as right until
-  // the regression shows otherwise (a larger value over-covers every camera whose stamps are
-  // right; README, sync).
-  double offset_prior_sigma_ms = 0.0;
+  double offset_window_s = 2.5;       // s, sliding window of that regression
+  double offset_use_sigma_ms = 0.5;   // ms, an estimate is put to use only with a sigma below this
+  double offset_significance = 3.0;   // sigmas it must lie from the offset in use (0: the stamps)
+  // Each estimate's sigma is its statistical sigma times a scale, combined with a floor, for what
+  // the statistics do not see: real depth motion partly looks like sideways velocity over a
+  // window, and the vertical offset carries slow errors of its own. Calibrated on the rendered
+  // capture scenarios' windows (docs/sync.md): with these, 94 % of the windows that could be put
+  // to use (sigma <= offset_use_sigma_ms) hold the truth within 2 sigma (74 % and 53 % with the
+  // statistical sigma alone).
+  double offset_sigma_scale = 2.0;       // sideways
+  double offset_sigma_floor_ms = 0.2;
+  double vertical_sigma_scale = 3.0;     // vertical
+  double vertical_sigma_floor_ms = 0.2;
+  // ms, the most the measurements' sigma carries for the stamps' offset while none is in use
+  // (exposure midpoint against a start- or end-of-frame stamp: up to a third of a period). It
+  // carries what the window shows the stamps are at least off by (its estimate less 2 sigma).
+  double offset_prior_sigma_ms = 6.0;
   double skew_window = 60;          // pairs over which the skew's stamping jitter is smoothed
   double max_bridge_frames = 0.75;  // frame periods; a larger gap to the left instant is
                                     // bridged with a sigma that grows with it
@@ -86,36 +96,78 @@ class SkewSmoother {
 
 // The time offset estimate: right stamps' skew minus the true skew.
 struct TimeOffsetEstimate {
-  double offset_ms = 0.0;
-  double sigma_ms = 0.0;    // standard uncertainty; 0 when fixed by configuration
+  double offset_ms = 0.0;   // in use when fixed or determined; else the window's (unused) value
+  double sigma_ms = 0.0;    // its standard uncertainty; 0 when fixed by configuration
   int samples = 0;          // face measurements in the window behind it
   bool fixed = false;       // from sync.time_offset_ms or the calibration file
-  bool determined = false;  // estimated well enough to be used (sigma <= offset_use_sigma_ms)
+  bool determined = false;  // in use: the data proved it (see TimeOffsetEstimator)
+  // None in use and the window shows the stamps right (offset within 2 sigma of 0, sigma
+  // below offset_use_sigma_ms, the halves agreeing).
+  bool stamps_confirmed = false;
+  // In use, but the window contradicts it without proving another value yet (an exposure
+  // step under way): used_sigma_ms is widened to cover what the window shows.
+  bool changing = false;
+  double used_ms = 0.0;        // the offset the measurements use: offset_ms if in use, else 0
+  double used_sigma_ms = 0.0;  // the uncertainty of used_ms that their sigma includes
 };
 
-// Online estimate of the constant timestamp offset: a wrong offset shows up as a disparity
-// error proportional to the sideways image velocity in the right view. Over a sliding window,
-// each face's disparity (compensated with the stamps' skew) is regressed on that velocity,
-// with a cubic in time per face taking up its real depth motion; Tukey IRLS drops outliers.
-// Thread-bound.
+// Online estimate of the timestamps' offset from two signals, each as the stamps' own skew
+// would have corrected the view (in time, not samples: drops and re-pairing across a wrap
+// change only how many samples there are):
+//  - sideways: a wrong offset is a disparity error proportional to the right view's sideways
+//    image velocity. Each face's real depth motion is taken up by a cubic in time per face over
+//    the window (a quintic's disagreement is part of the sigma): depth motion in step with the
+//    sideways motion can still look like an offset.
+//  - vertical: in rectified views a point is on the same row in both cameras at one instant,
+//    so the right view's vertical offset from the left, once brought to the left instant, is
+//    the face's vertical velocity times the timing error, whatever the face does in depth (a
+//    line in time per face takes up the rectification's own vertical error).
+// Each is a robust (Tukey) regression with a sigma that holds for residuals correlated in time
+// (HAC). Where both are determined and agree they are combined; where they contradict each
+// other the vertical one, which depth motion cannot fool, is kept. An estimate replaces the
+// offset in use (the stamps' 0 at first) only when (1) its sigma is below offset_use_sigma_ms
+// and it lies offset_significance sigmas from the one in use, (2) the window's two halves agree,
+// and (3) each half's estimate makes the other half's residuals smaller than the offset in
+// use. Until then the measurements keep the offset in use, with a sigma that covers what the
+// window allows (the prior before any window). Thread-bound.
 class TimeOffsetEstimator {
  public:
-  explicit TimeOffsetEstimator(const SyncOptions& options) : options_(options) {}
+  explicit TimeOffsetEstimator(const SyncOptions& options);
   // One face measurement: track `id`, left time `t_s`, disparity compensated with the stamps'
   // skew (px), its sigma (px), the right view's sideways velocity at the left instant (px/s).
   void Add(int id, double t_s, double disparity_px, double sigma_px, double velocity_px_s);
-  // Re-estimates from the window; keeps the last determined value while the faces stand still.
+  // The same face's vertical offset, right view at the left instant (with the stamps' skew)
+  // minus left (px), its sigma, and minus the face's vertical velocity (px/s): its slope on
+  // that is the offset, as the disparity's on the sideways velocity.
+  void AddVertical(int id, double t_s, double dy_px, double sigma_px, double neg_velocity_px_s);
+  // Re-estimates from the window; keeps the state while the window says too little.
   const TimeOffsetEstimate& Update();
   const TimeOffsetEstimate& estimate() const { return estimate_; }
 
- private:
+  // A window's estimate from one signal or both (whether or not put to use), with the checks'
+  // outcome: for tests and tools that judge the sigma.
+  struct Window {
+    bool ok = false;  // enough motion over enough time to estimate
+    double offset_ms = 0.0, sigma_ms = 0.0;
+    double first_half_ms = 0.0, first_half_sigma_ms = 0.0;
+    double second_half_ms = 0.0, second_half_sigma_ms = 0.0;
+    bool halves_agree = false, residuals_smaller = false;
+  };
+  // The estimate the decisions used, and each signal's own.
+  const Window& window() const { return window_; }
+  const Window& sideways() const { return sideways_; }
+  const Window& vertical() const { return vertical_; }
+
   struct Sample {
     int id;
     double t_s, d_px, sigma_px, v_px_s;
   };
+
+ private:
   SyncOptions options_;
-  std::deque<Sample> samples_;
+  std::deque<Sample> samples_, vertical_samples_;
   TimeOffsetEstimate estimate_;
+  Window window_, sideways_, vertical_;
 };
 
 // Displacement (px) of a right-view face point from its frame time to the left instant,

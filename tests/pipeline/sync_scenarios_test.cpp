@@ -1,0 +1,161 @@
+// The time offset's acceptance on free-running capture scenarios drawn by the generator
+// (`stereodist-synth faces --scenario random`, docs/synth.md: skew, clock drift through the
+// wrap, stamps true, off or stepping, pairs that never arrive, a right camera of other gain,
+// black level and gamma, stamp jitter, rolling shutter, exposure, motion with pauses and
+// changes of direction), each replayed through the default pipeline. The truth (the offset
+// over time, when the face starts moving sideways) is in each session's manifest. Tolerances
+// are the acceptance's, asserted where they hold (see the test); the table printed is
+// docs/sync.md's.
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "stereodist/pipeline/output.h"
+#include "synth_eval.h"
+
+namespace stereodist {
+namespace {
+
+// The seeds tests/pipeline/CMakeLists.txt renders: 1-10 true stamps, 11-20 off, 21-24 step.
+constexpr int kScenarios = 24;
+
+struct Scenario {
+  int seed = 0;
+  std::string stamps;  // "true", "off", "step"
+  std::vector<std::pair<double, double>> offset;  // (from_s, offset_ms), piecewise constant
+  double lateral_start_s = 0.0;
+  std::string name() const { return "scenario" + std::to_string(seed); }
+  double TruthAt(double t_s) const {
+    double v = 0.0;
+    for (const auto& [from, ms] : offset) {
+      if (from <= t_s) v = ms;
+    }
+    return v;
+  }
+  // From 3 s after the face starts moving sideways, and not in the 3 s after a step: the time
+  // the acceptance gives the estimate to find the offset.
+  bool Settled(double t_s) const {
+    if (t_s < lateral_start_s + 3.0) return false;
+    for (size_t i = 1; i < offset.size(); ++i) {
+      if (t_s >= offset[i].first && t_s < offset[i].first + 3.0) return false;
+    }
+    return true;
+  }
+};
+
+std::optional<Scenario> ReadScenario(int seed) {
+  Scenario c;
+  c.seed = seed;
+  std::ifstream in(testing::SynthSession(c.name()) / "manifest.json");
+  if (!in) return std::nullopt;
+  const nlohmann::json m = nlohmann::json::parse(in, nullptr, false);
+  if (m.is_discarded()) return std::nullopt;
+  const nlohmann::json& truth = m["extra"]["capture_truth"];
+  for (const nlohmann::json& s : truth["time_offset_ms"]) {
+    c.offset.emplace_back(s["from_s"].get<double>(), s["offset_ms"].get<double>());
+  }
+  c.lateral_start_s = truth["lateral_motion_start_s"].get<double>();
+  c.stamps = m["extra"]["scenario"].value("stamps", "");
+  return c;
+}
+
+// A replayed scenario: the pipeline's results and errors, their pair times, the estimate.
+struct Replayed {
+  testing::EvalResult ev;
+  std::vector<std::pair<double, TimeOffsetEstimate>> offsets;  // (t_s, estimate) per pair
+};
+
+const Replayed& Replay(const Scenario& c) {
+  static std::map<int, Replayed> cache;
+  auto it = cache.find(c.seed);
+  if (it != cache.end()) return it->second;
+  Replayed run;
+  run.ev = testing::EvaluateSession(testing::SynthSession(c.name()), testing::RunDefaults());
+  const int64_t t0 = run.ev.results.empty() ? 0 : run.ev.results.front().t_ns;
+  for (const FrameResult& r : run.ev.results) {
+    run.offsets.emplace_back((r.t_ns - t0) * 1e-9, r.time_offset);
+  }
+  return cache.emplace(c.seed, std::move(run)).first->second;
+}
+
+// The errors a scenario is scored on: all with true stamps; settled ones with wrong stamps.
+testing::EvalResult Scored(const Scenario& c, const Replayed& run) {
+  if (c.stamps == "true") return run.ev;
+  std::map<uint64_t, double> t_of_frame;
+  for (size_t i = 0; i < run.ev.results.size(); ++i) {
+    t_of_frame[run.ev.results[i].frame] = run.offsets[i].first;
+  }
+  testing::EvalResult s;
+  for (const testing::FaceError& e : run.ev.errors) {
+    if (c.Settled(t_of_frame[e.frame])) s.errors.push_back(e);
+  }
+  return s;
+}
+
+class SyncScenario : public ::testing::TestWithParam<int> {};
+
+TEST_P(SyncScenario, UsesOnlyAProvenOffsetAndKeepsTheTolerances) {
+  const std::optional<Scenario> c = ReadScenario(GetParam());
+  if (!c) GTEST_SKIP() << "scenario " << GetParam() << " was not rendered (its ctest fixture does)";
+  const Replayed& run = Replay(*c);
+  ASSERT_GT(run.ev.frames, 100);
+  const testing::EvalResult scored = Scored(*c, run);
+  run.ev.Print((c->name() + " (" + c->stamps + "), all").c_str());
+  scored.Print((c->name() + ", scored").c_str());
+  double worst_used = 0, worst_sigmas = 0, first_use_s = -1;
+  int settled = 0, settled_right = 0;
+  for (const auto& [t, o] : run.offsets) {
+    const double truth = c->TruthAt(t);
+    if (o.determined && first_use_s < 0) first_use_s = t;
+    if (c->stamps == "true") worst_used = std::max(worst_used, std::abs(o.used_ms));
+    if (o.determined && o.used_sigma_ms > 0) {
+      worst_sigmas = std::max(worst_sigmas, std::abs(o.used_ms - truth) / o.used_sigma_ms);
+    }
+    if (c->stamps != "true" && c->Settled(t)) {
+      ++settled;
+      settled_right += o.determined && std::abs(o.used_ms - truth) <= 1.0;
+    }
+  }
+  const TimeOffsetEstimate& last = run.offsets.back().second;
+  std::string truth = fmt::format("{:+.1f}", c->offset.front().second);
+  for (size_t i = 1; i < c->offset.size(); ++i) truth += fmt::format(" -> {:+.1f}", c->offset[i].second);
+  // One line a scenario for docs/sync.md's table.
+  std::printf("| %d | %s | %s | %.1f %% | %.3f %% | %.3f %% | %.1f %% | %s | %s | %+.2f +- %.2f (%s) |\n",
+              c->seed, c->stamps.c_str(), truth.c_str(), 100 * run.ev.FoundFraction(),
+              100 * scored.RelErrorQuantile(0.5), 100 * scored.RelErrorQuantile(0.95),
+              100 * run.ev.WithinTwoSigma(),
+              first_use_s < 0 ? "never" : fmt::format("{:.1f} s", first_use_s).c_str(),
+              c->stamps == "true"
+                  ? fmt::format("max {:.2f} ms used", worst_used).c_str()
+                  : fmt::format("{:.0f} % right, worst {:.1f} sigma", 100.0 * settled_right /
+                                    std::max(settled, 1), worst_sigmas).c_str(),
+              last.used_ms, last.used_sigma_ms, TimeOffsetStateName(last));
+  // What holds (docs/sync.md has the table, and what does not yet: the found share at 320x240,
+  // an offset proven within 3 s, following a step, the 2 sigma share with wrong stamps).
+  if (c->stamps == "true") {
+    // Stamps that are right are never replaced, and the tolerances hold.
+    EXPECT_LE(worst_used, 0.5);
+    EXPECT_LE(scored.RelErrorQuantile(0.5), 0.002);
+    EXPECT_LE(scored.RelErrorQuantile(0.95), 0.008);
+  } else if (c->stamps == "off") {
+    // An offset put to use is always closer to the truth than the stamps (within a third of it).
+    for (const auto& [t, o] : run.offsets) {
+      if (o.determined) EXPECT_LE(std::abs(o.used_ms - c->TruthAt(t)), std::abs(c->TruthAt(t)) / 3) << t;
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Rendered, SyncScenario, ::testing::Range(1, kScenarios + 1),
+                         [](const ::testing::TestParamInfo<int>& info) {
+                           return "seed" + std::to_string(info.param);
+                         });
+
+}  // namespace
+}  // namespace stereodist
