@@ -91,3 +91,31 @@ if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
 endif()
 stereodist_add_test(pipeline_rig_geometry_test SOURCES rig_geometry_test.cpp
   LIBS stereodist_pipeline LABELS accuracy FIXTURES synth_rigs NEEDS_BINARY)
+
+# The time offset's acceptance: 24 free-running capture scenarios drawn by the generator
+# (`stereodist-synth faces --scenario random`, docs/synth.md: skew, clock drift through the
+# wrap, drops, photometric mismatch, jitter, rolling shutter, motion), fixed seeds: 1-10 with
+# true stamps, 11-20 stamps off by a constant, 21-24 off and stepping by 6 ms at mid-run. At
+# 320x240 with a 300 px focal length (the 640x480 fixtures' field of view): a quarter of the
+# rendering. Each is rendered once per build tree; the truth is in its manifest.
+if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
+  set(SCENARIO_RENDERS "")
+  foreach(seed RANGE 1 24)
+    if(seed LESS_EQUAL 10)
+      set(stamps true)
+    elseif(seed LESS_EQUAL 20)
+      set(stamps off)
+    else()
+      set(stamps step)
+    endif()
+    add_test(NAME synth_scenario${seed} COMMAND ${STEREODIST_FIXTURE_SYNTH} faces
+      --scenario random --seed ${seed} --stamps ${stamps} --width 320 --height 240
+      --focal-px 300 --force --out ${SYNTH_DIR}/scenario${seed})
+    list(APPEND SCENARIO_RENDERS synth_scenario${seed})
+  endforeach()
+  set_tests_properties(${SCENARIO_RENDERS} PROPERTIES
+    FIXTURES_SETUP synth_scenarios LABELS fixture TIMEOUT 900)
+
+endif()
+stereodist_add_test(pipeline_sync_scenarios_test SOURCES sync_scenarios_test.cpp
+  LIBS stereodist_pipeline LABELS accuracy TIMEOUT 900 FIXTURES synth_scenarios)
