@@ -410,8 +410,8 @@ void FacePipeline::CompletePending(Pending* p, bool have_next) {
         BridgeToLeftInstant(pf.tau, pf.prev, pf.cur, next, pf.shift_sigma_px, pf.prior_px_pf);
     FaceMeasurement& m = p->result.faces[pf.result_index];
     Finish(&m, b, pf.tau, p->skew_sigma_s, p->period_s, p->result.timestamp_ns, true);
-    AddOffsetSample(m, b, pf.prev.has_value() || next.has_value(), pf.vertical, p->t_s,
-                    p->period_s, p->offset_used_ms);
+    AddOffsetSample(m, b, pf.prev.has_value() || next.has_value(), pf.vertical, p->t_s, p->period_s,
+                    p->offset_used_ms);
   }
   p->result.delayed = true;
   SortFaces(&p->result.faces);
@@ -738,7 +738,8 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
         period_s_ = dt;
       } else if (dt < 0.75 * period_s_ && dt > 0.25 * period_s_) {
         period_s_ = dt;  // the first intervals were gaps
-      } else if (periods >= 1 && periods <= 8 && std::abs(dt / periods - period_s_) < 0.2 * period_s_) {
+      } else if (periods >= 1 && periods <= 8 &&
+                 std::abs(dt / periods - period_s_) < 0.2 * period_s_) {
         period_s_ = 0.95 * period_s_ + 0.05 * dt / periods;
       }
     }

@@ -126,9 +126,7 @@ double SkewSmoother::Add(double t_s, double skew_ms, double* sigma_ms) {
   return a;
 }
 
-TimeOffsetEstimator::TimeOffsetEstimator(const SyncOptions& options) : options_(options) {
-
-}
+TimeOffsetEstimator::TimeOffsetEstimator(const SyncOptions& options) : options_(options) {}
 
 namespace {
 
@@ -156,8 +154,9 @@ namespace {
 // time) projected off the disparity and the velocity: what is left of the disparity can only
 // follow the velocity through the time offset. Samples of one face are consecutive.
 struct Detrended {
-  std::vector<double> t, z, v, w;  // time (s), residual disparity (px) and velocity (px/s), 1/sigma^2
-  std::vector<int> face;           // index of the face the sample belongs to
+  std::vector<double> t, z, v,
+      w;                  // time (s), residual disparity (px) and velocity (px/s), 1/sigma^2
+  std::vector<int> face;  // index of the face the sample belongs to
 };
 
 // A face enters with at least this much time and this many samples behind it.
@@ -319,8 +318,7 @@ Window FitSignal(const std::deque<TimeOffsetEstimator::Sample>& samples, int deg
   // The sideways signal: a richer depth model's disagreement is part of its sigma (real depth
   // motion enters it). The vertical one has no depth model to disagree (the floor covers the
   // rest).
-  const double model_s =
-      !with_model ? 0.0 : alt.ok ? std::abs(alt.beta_s - f.beta_s) : f.sigma_s();
+  const double model_s = !with_model ? 0.0 : alt.ok ? std::abs(alt.beta_s - f.beta_s) : f.sigma_s();
   auto sigma_ms = [&](const SlopeFit& fit) {
     return std::hypot(scale * std::hypot(fit.sigma_s(), model_s) * 1e3, floor_ms);
   };
@@ -418,10 +416,11 @@ const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
   const double ref_ms = e.determined ? e.offset_ms : 0.0;
   const double ref_sigma_ms = e.determined ? e.sigma_ms : 0.0;
   int n_side = 0, n_vertical = 0;
-  sideways_ = FitSignal(samples_, 3, true, o.offset_sigma_scale, o.offset_sigma_floor_ms, o.offset_window_s,
-                        o.offset_significance, ref_ms, &n_side);
-  vertical_ = FitSignal(vertical_samples_, 1, false, o.vertical_sigma_scale, o.vertical_sigma_floor_ms, o.offset_window_s,
-                        o.offset_significance, ref_ms, &n_vertical);
+  sideways_ = FitSignal(samples_, 3, true, o.offset_sigma_scale, o.offset_sigma_floor_ms,
+                        o.offset_window_s, o.offset_significance, ref_ms, &n_side);
+  vertical_ =
+      FitSignal(vertical_samples_, 1, false, o.vertical_sigma_scale, o.vertical_sigma_floor_ms,
+                o.offset_window_s, o.offset_significance, ref_ms, &n_vertical);
   e.samples = n_side;
   const Window& s = sideways_;
   const Window& v = vertical_;

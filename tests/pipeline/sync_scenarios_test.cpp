@@ -28,7 +28,7 @@ constexpr int kScenarios = 24;
 
 struct Scenario {
   int seed = 0;
-  std::string stamps;  // "true", "off", "step"
+  std::string stamps;                             // "true", "off", "step"
   std::vector<std::pair<double, double>> offset;  // (from_s, offset_ms), piecewise constant
   double lateral_start_s = 0.0;
   std::string name() const { return "scenario" + std::to_string(seed); }
@@ -125,18 +125,20 @@ TEST_P(SyncScenario, UsesOnlyAProvenOffsetAndKeepsTheTolerances) {
   }
   const TimeOffsetEstimate& last = run.offsets.back().second;
   std::string truth = fmt::format("{:+.1f}", c->offset.front().second);
-  for (size_t i = 1; i < c->offset.size(); ++i) truth += fmt::format(" -> {:+.1f}", c->offset[i].second);
+  for (size_t i = 1; i < c->offset.size(); ++i)
+    truth += fmt::format(" -> {:+.1f}", c->offset[i].second);
   // One line a scenario for docs/sync.md's table.
-  std::printf("| %d | %s | %s | %.1f %% | %.3f %% | %.3f %% | %.1f %% | %s | %s | %+.2f +- %.2f (%s) |\n",
-              c->seed, c->stamps.c_str(), truth.c_str(), 100 * run.ev.FoundFraction(),
-              100 * scored.RelErrorQuantile(0.5), 100 * scored.RelErrorQuantile(0.95),
-              100 * run.ev.WithinTwoSigma(),
-              first_use_s < 0 ? "never" : fmt::format("{:.1f} s", first_use_s).c_str(),
-              c->stamps == "true"
-                  ? fmt::format("max {:.2f} ms used", worst_used).c_str()
-                  : fmt::format("{:.0f} % right, worst {:.1f} sigma", 100.0 * settled_right /
-                                    std::max(settled, 1), worst_sigmas).c_str(),
-              last.used_ms, last.used_sigma_ms, TimeOffsetStateName(last));
+  std::printf(
+      "| %d | %s | %s | %.1f %% | %.3f %% | %.3f %% | %.1f %% | %s | %s | %+.2f +- %.2f (%s) |\n",
+      c->seed, c->stamps.c_str(), truth.c_str(), 100 * run.ev.FoundFraction(),
+      100 * scored.RelErrorQuantile(0.5), 100 * scored.RelErrorQuantile(0.95),
+      100 * run.ev.WithinTwoSigma(),
+      first_use_s < 0 ? "never" : fmt::format("{:.1f} s", first_use_s).c_str(),
+      c->stamps == "true" ? fmt::format("max {:.2f} ms used", worst_used).c_str()
+                          : fmt::format("{:.0f} % right, worst {:.1f} sigma",
+                                        100.0 * settled_right / std::max(settled, 1), worst_sigmas)
+                                .c_str(),
+      last.used_ms, last.used_sigma_ms, TimeOffsetStateName(last));
   // What holds (docs/sync.md has the table, and what does not yet: the found share at 320x240,
   // an offset proven within 3 s, following a step, the 2 sigma share with wrong stamps).
   if (c->stamps == "true") {
@@ -147,7 +149,8 @@ TEST_P(SyncScenario, UsesOnlyAProvenOffsetAndKeepsTheTolerances) {
   } else if (c->stamps == "off") {
     // An offset put to use is always closer to the truth than the stamps (within a third of it).
     for (const auto& [t, o] : run.offsets) {
-      if (o.determined) EXPECT_LE(std::abs(o.used_ms - c->TruthAt(t)), std::abs(c->TruthAt(t)) / 3) << t;
+      if (o.determined)
+        EXPECT_LE(std::abs(o.used_ms - c->TruthAt(t)), std::abs(c->TruthAt(t)) / 3) << t;
     }
   }
 }

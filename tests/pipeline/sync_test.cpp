@@ -162,7 +162,9 @@ TEST(TimeOffsetEstimator, DoesNotUseAnOffsetThatIsNotThere) {
 }
 
 // The synthetic face of the tests above: sideways velocity and smooth depth motion at t.
-double TestVelocity(double t) { return 300.0 * (0.7 * std::cos(1.5 * t) + 0.3 * std::cos(4.3 * t)); }
+double TestVelocity(double t) {
+  return 300.0 * (0.7 * std::cos(1.5 * t) + 0.3 * std::cos(4.3 * t));
+}
 double TestDisparity(double t) { return 40.0 + 5.0 * std::sin(0.45 * t) + 1.0 * std::sin(1.0 * t); }
 
 // Until the data prove an offset none is used, and the measurements' sigma carries the prior

@@ -40,19 +40,19 @@ struct SyncOptions {
   // ms, a known error of the timestamps (right stamp skew minus true skew); unset: estimated
   // online (when estimate_time_offset) or 0.
   std::optional<double> time_offset_ms;
-  bool estimate_time_offset = true;   // regress disparity on sideways image velocity online
-  double offset_window_s = 2.5;       // s, sliding window of that regression
-  double offset_use_sigma_ms = 0.5;   // ms, an estimate is put to use only with a sigma below this
-  double offset_significance = 3.0;   // sigmas it must lie from the offset in use (0: the stamps)
+  bool estimate_time_offset = true;  // regress disparity on sideways image velocity online
+  double offset_window_s = 2.5;      // s, sliding window of that regression
+  double offset_use_sigma_ms = 0.5;  // ms, an estimate is put to use only with a sigma below this
+  double offset_significance = 3.0;  // sigmas it must lie from the offset in use (0: the stamps)
   // Each estimate's sigma is its statistical sigma times a scale, combined with a floor, for what
   // the statistics do not see: real depth motion partly looks like sideways velocity over a
   // window, and the vertical offset carries slow errors of its own. Calibrated on the rendered
   // capture scenarios' windows (docs/sync.md): with these, 94 % of the windows that could be put
   // to use (sigma <= offset_use_sigma_ms) hold the truth within 2 sigma (74 % and 53 % with the
   // statistical sigma alone).
-  double offset_sigma_scale = 2.0;       // sideways
+  double offset_sigma_scale = 2.0;  // sideways
   double offset_sigma_floor_ms = 0.2;
-  double vertical_sigma_scale = 3.0;     // vertical
+  double vertical_sigma_scale = 3.0;  // vertical
   double vertical_sigma_floor_ms = 0.2;
   // ms, the most the measurements' sigma carries for the stamps' offset while none is in use
   // (exposure midpoint against a start- or end-of-frame stamp: up to a third of a period). It
