@@ -131,8 +131,8 @@ std::vector<std::string> ShellArgv(const std::string& command) {
 }
 
 CommandResult Run(const std::vector<std::string>& argv) {
-  const std::string name = "stereodist_cmd_" + std::to_string(::getpid()) + "_" +
-                           std::to_string(++g_files);
+  const std::string name =
+      "stereodist_cmd_" + std::to_string(::getpid()) + "_" + std::to_string(++g_files);
   const fs::path out = fs::temp_directory_path() / (name + ".out");
   const fs::path err = fs::temp_directory_path() / (name + ".err");
   CommandResult r;
