@@ -416,17 +416,14 @@ const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
   const double ref_ms = e.determined ? e.offset_ms : 0.0;
   const double ref_sigma_ms = e.determined ? e.sigma_ms : 0.0;
   int n_side = 0, n_vertical = 0;
-  sideways_ = FitSignal(samples_, 3, true, o.offset_sigma_scale, o.offset_sigma_floor_ms,
-                        o.offset_window_s, o.offset_significance, ref_ms, &n_side);
-  vertical_ =
+  const Window s = FitSignal(samples_, 3, true, o.offset_sigma_scale, o.offset_sigma_floor_ms,
+                             o.offset_window_s, o.offset_significance, ref_ms, &n_side);
+  const Window v =
       FitSignal(vertical_samples_, 1, false, o.vertical_sigma_scale, o.vertical_sigma_floor_ms,
                 o.offset_window_s, o.offset_significance, ref_ms, &n_vertical);
   e.samples = n_side;
-  const Window& s = sideways_;
-  const Window& v = vertical_;
   const bool have_s = s.sigma_ms > 0, have_v = v.sigma_ms > 0;
   if (!have_s && !have_v) {
-    window_ = Window{};
     if (!e.determined) e.used_sigma_ms = 0.0;  // nothing seen yet: the stamps as they are
     return e;
   }
@@ -436,24 +433,24 @@ const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
   // they agree: different causes disturb them (real depth motion the sideways one, the
   // rectification's error and slow head motion the vertical one), and on rendered walks with
   // true stamps each alone shows offsets of 1-3 ms that are not there at 3 of its sigmas.
+  Window w;
   bool both_show = false;
   if (s.ok && v.ok) {
     const bool agree = std::abs(s.offset_ms - v.offset_ms) <=
                        o.offset_significance * std::hypot(s.sigma_ms, v.sigma_ms);
-    window_ = agree ? Combine(s, v, o.offset_significance) : v;
+    w = agree ? Combine(s, v, o.offset_significance) : v;
     auto shows = [&](const Window& x) {
       return std::abs(x.offset_ms - ref_ms) >=
              o.offset_significance * std::hypot(x.sigma_ms, ref_sigma_ms);
     };
     both_show = agree && shows(s) && shows(v);
   } else if (v.ok || !have_s) {
-    window_ = v;
+    w = v;
   } else if (s.ok || !have_v) {
-    window_ = s;
+    w = s;
   } else {
-    window_ = s.sigma_ms <= v.sigma_ms ? s : v;
+    w = s.sigma_ms <= v.sigma_ms ? s : v;
   }
-  const Window& w = window_;
   const double offset_ms = w.offset_ms, sigma_ms = w.sigma_ms;
   const bool well = w.ok && sigma_ms <= o.offset_use_sigma_ms;
   const double apart_ms = std::abs(offset_ms - ref_ms);

@@ -145,7 +145,7 @@ class TimeOffsetEstimator {
   const TimeOffsetEstimate& estimate() const { return estimate_; }
 
   // A window's estimate from one signal or both (whether or not put to use), with the checks'
-  // outcome: for tests and tools that judge the sigma.
+  // outcome.
   struct Window {
     bool ok = false;  // enough motion over enough time to estimate
     double offset_ms = 0.0, sigma_ms = 0.0;
@@ -153,10 +153,6 @@ class TimeOffsetEstimator {
     double second_half_ms = 0.0, second_half_sigma_ms = 0.0;
     bool halves_agree = false, residuals_smaller = false;
   };
-  // The estimate the decisions used, and each signal's own.
-  const Window& window() const { return window_; }
-  const Window& sideways() const { return sideways_; }
-  const Window& vertical() const { return vertical_; }
 
   struct Sample {
     int id;
@@ -167,7 +163,6 @@ class TimeOffsetEstimator {
   SyncOptions options_;
   std::deque<Sample> samples_, vertical_samples_;
   TimeOffsetEstimate estimate_;
-  Window window_, sideways_, vertical_;
 };
 
 // Displacement (px) of a right-view face point from its frame time to the left instant,
