@@ -1,5 +1,7 @@
 #include "stereodist/depthmap/outputs.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <bit>
 #include <cmath>
@@ -243,7 +245,33 @@ std::string EncodePly(const PointCloud& cloud) {
   return out;
 }
 
-Result<PointCloud> DecodePly(const std::string& bytes, const std::string& where) {
+namespace {
+
+// What a PLY header says about its vertices.
+struct PlyHeader {
+  struct Property {
+    std::string name, type;
+    int size = 0;
+  };
+  std::string format;
+  long long count = -1;
+  std::vector<Property> properties;
+  std::vector<std::string> comments;
+  size_t data = 0;  // offset of the first vertex
+};
+
+int PlyTypeSize(const std::string& t) {
+  if (t == "char" || t == "uchar" || t == "int8" || t == "uint8") return 1;
+  if (t == "short" || t == "ushort" || t == "int16" || t == "uint16") return 2;
+  if (t == "int" || t == "uint" || t == "float" || t == "int32" || t == "uint32" ||
+      t == "float32") {
+    return 4;
+  }
+  if (t == "double" || t == "float64") return 8;
+  return 0;
+}
+
+Result<PlyHeader> ParsePlyHeader(const std::string& bytes, const std::string& where) {
   auto corrupt = [&where](const std::string& what) {
     return MakeError(ErrorCode::kCorrupt, where + ": " + what);
   };
@@ -251,36 +279,21 @@ Result<PointCloud> DecodePly(const std::string& bytes, const std::string& where)
   if (bytes.rfind("ply\n", 0) != 0 || end == std::string::npos) {
     return corrupt("not a PLY file (no 'ply' ... 'end_header')");
   }
+  PlyHeader h;
+  h.data = end + std::strlen("end_header\n");
   std::istringstream header(bytes.substr(0, end));
-  std::string line, format;
-  long long count = -1;
+  std::string line;
   bool in_vertex = false;
-  struct Prop {
-    std::string name, type;
-    int size;
-  };
-  std::vector<Prop> props;
-  std::vector<std::string> cloud_comments;
-  auto type_size = [](const std::string& t) {
-    if (t == "char" || t == "uchar" || t == "int8" || t == "uint8") return 1;
-    if (t == "short" || t == "ushort" || t == "int16" || t == "uint16") return 2;
-    if (t == "int" || t == "uint" || t == "float" || t == "int32" || t == "uint32" ||
-        t == "float32") {
-      return 4;
-    }
-    if (t == "double" || t == "float64") return 8;
-    return 0;
-  };
   while (std::getline(header, line)) {
     std::istringstream ls(line);
     std::string kw;
     ls >> kw;
     if (kw == "comment") {
       if (line.size() > 8 && line.rfind("comment stereodist depthmap:", 0) != 0) {
-        cloud_comments.push_back(line.substr(8));
+        h.comments.push_back(line.substr(8));
       }
     } else if (kw == "format") {
-      ls >> format;
+      ls >> h.format;
     } else if (kw == "element") {
       std::string name;
       long long n = 0;
@@ -288,24 +301,66 @@ Result<PointCloud> DecodePly(const std::string& bytes, const std::string& where)
       if (name != "vertex")
         return corrupt("only vertex elements are supported, found '" + name + "'");
       in_vertex = true;
-      count = n;
+      h.count = n;
     } else if (kw == "property") {
       std::string type, name;
       ls >> type >> name;
       if (!in_vertex) return corrupt("property before 'element vertex'");
       if (type == "list") return corrupt("list properties are not supported");
-      int size = type_size(type);
+      const int size = PlyTypeSize(type);
       if (size == 0) return corrupt("unknown property type '" + type + "'");
-      props.push_back({name, type, size});
+      h.properties.push_back({name, type, size});
     }
   }
-  if (count < 0) return corrupt("no 'element vertex' line");
-  if (format != "binary_little_endian" && format != "ascii") {
-    return corrupt("format '" + format + "' is not supported (ascii or binary_little_endian)");
+  if (h.count < 0) return corrupt("no 'element vertex' line");
+  if (h.format != "binary_little_endian" && h.format != "ascii") {
+    return corrupt("format '" + h.format + "' is not supported (ascii or binary_little_endian)");
   }
+  // The count is untrusted: it must fit the bytes that follow (an ascii vertex takes at least
+  // two bytes per property, a binary one its stride) before anything is reserved for it, so
+  // no stride * count can wrap and no huge count allocates.
+  const size_t body_bytes = bytes.size() - h.data;
+  size_t stride = 0;
+  for (const PlyHeader::Property& p : h.properties) stride += p.size;
+  const bool ascii = h.format == "ascii";
+  const size_t min_vertex_bytes = std::max<size_t>(1, ascii ? 2 * h.properties.size() : stride);
+  const size_t room = ascii ? body_bytes + 1 : body_bytes;  // last '\n' optional
+  if (static_cast<unsigned long long>(h.count) > room / min_vertex_bytes) {
+    return corrupt("'element vertex " + std::to_string(h.count) + "' needs more data than the " +
+                   std::to_string(body_bytes) + " bytes after the header");
+  }
+  return h;
+}
+
+// One binary little-endian value of a PLY type, as a double.
+double ReadPlyValue(const std::string& t, const char* p) {
+  auto read = [p]<typename T>(T) {
+    T value;
+    std::memcpy(&value, p, sizeof value);
+    return static_cast<double>(value);
+  };
+  if (t == "float" || t == "float32") return read(float{});
+  if (t == "double" || t == "float64") return read(double{});
+  if (t == "uchar" || t == "uint8") return read(uint8_t{});
+  if (t == "char" || t == "int8") return read(int8_t{});
+  if (t == "short" || t == "int16") return read(int16_t{});
+  if (t == "ushort" || t == "uint16") return read(uint16_t{});
+  if (t == "int" || t == "int32") return read(int32_t{});
+  return read(uint32_t{});
+}
+
+}  // namespace
+
+Result<PointCloud> DecodePly(const std::string& bytes, const std::string& where) {
+  Result<PlyHeader> header = ParsePlyHeader(bytes, where);
+  if (!header) return header.error();
+  const PlyHeader& h = *header;
+  auto corrupt = [&where](const std::string& what) {
+    return MakeError(ErrorCode::kCorrupt, where + ": " + what);
+  };
   int ix = -1, iy = -1, iz = -1, ir = -1, ig = -1, ib = -1;
-  for (int i = 0; i < static_cast<int>(props.size()); ++i) {
-    const std::string& n = props[i].name;
+  for (int i = 0; i < static_cast<int>(h.properties.size()); ++i) {
+    const std::string& n = h.properties[i].name;
     if (n == "x") ix = i;
     if (n == "y") iy = i;
     if (n == "z") iz = i;
@@ -316,69 +371,32 @@ Result<PointCloud> DecodePly(const std::string& bytes, const std::string& where)
   if (ix < 0 || iy < 0 || iz < 0) return corrupt("vertex has no x, y, z properties");
   const bool has_color = ir >= 0 && ig >= 0 && ib >= 0;
 
-  // The count is untrusted: it must fit the bytes that follow (an ascii vertex takes at least
-  // two bytes per property, a binary one its stride) before anything is reserved for it, so
-  // no stride * count can wrap and no huge count allocates.
-  const size_t data = end + std::strlen("end_header\n");
-  const size_t body_bytes = bytes.size() - data;
-  size_t stride = 0;
-  for (const Prop& p : props) stride += p.size;
-  const size_t min_vertex_bytes = format == "ascii" ? 2 * props.size() : stride;
-  const size_t room = format == "ascii" ? body_bytes + 1 : body_bytes;  // last '\n' optional
-  if (static_cast<unsigned long long>(count) > room / min_vertex_bytes) {
-    return corrupt("'element vertex " + std::to_string(count) + "' needs more data than the " +
-                   std::to_string(body_bytes) + " bytes after the header");
-  }
   PointCloud c;
-  c.comments = std::move(cloud_comments);
-  c.xyz_m.reserve(static_cast<size_t>(count));
-  std::vector<double> v(props.size());
-  if (format == "ascii") {
-    std::istringstream body(bytes.substr(data));
-    for (long long k = 0; k < count; ++k) {
-      for (double& x : v) {
-        if (!(body >> x)) return corrupt("vertex " + std::to_string(k) + " is cut short");
-      }
-      c.xyz_m.emplace_back(v[ix], v[iy], v[iz]);
-      if (has_color) c.rgb.emplace_back(v[ir], v[ig], v[ib]);
-    }
-    return c;
-  }
-  const char* p = bytes.data() + data;
-  for (long long k = 0; k < count; ++k) {
-    for (size_t i = 0; i < props.size(); ++i) {
-      const std::string& t = props[i].type;
-      if (t == "float" || t == "float32") {
-        float f;
-        std::memcpy(&f, p, 4);
-        v[i] = f;
-      } else if (t == "double" || t == "float64") {
-        std::memcpy(&v[i], p, 8);
-      } else if (t == "uchar" || t == "uint8") {
-        v[i] = static_cast<uint8_t>(*p);
-      } else if (t == "char" || t == "int8") {
-        v[i] = static_cast<int8_t>(*p);
-      } else if (t == "short" || t == "int16") {
-        int16_t s;
-        std::memcpy(&s, p, 2);
-        v[i] = s;
-      } else if (t == "ushort" || t == "uint16") {
-        uint16_t s;
-        std::memcpy(&s, p, 2);
-        v[i] = s;
-      } else if (t == "int" || t == "int32") {
-        int32_t s;
-        std::memcpy(&s, p, 4);
-        v[i] = s;
+  c.comments = h.comments;
+  c.xyz_m.reserve(static_cast<size_t>(h.count));
+  std::vector<double> v(h.properties.size());
+  std::istringstream ascii(h.format == "ascii" ? bytes.substr(h.data) : std::string());
+  const char* p = bytes.data() + h.data;
+  for (long long k = 0; k < h.count; ++k) {
+    for (size_t i = 0; i < v.size(); ++i) {
+      if (h.format == "ascii") {
+        if (!(ascii >> v[i])) return corrupt("vertex " + std::to_string(k) + " is cut short");
       } else {
-        uint32_t s;
-        std::memcpy(&s, p, 4);
-        v[i] = s;
+        v[i] = ReadPlyValue(h.properties[i].type, p);
+        p += h.properties[i].size;
       }
-      p += props[i].size;
     }
     c.xyz_m.emplace_back(v[ix], v[iy], v[iz]);
-    if (has_color) c.rgb.emplace_back(v[ir], v[ig], v[ib]);
+    if (!has_color) continue;
+    for (int channel : {ir, ig, ib}) {
+      // Converting a value outside 0..255 to a byte is undefined: such a colour is corrupt.
+      if (!(v[channel] >= 0 && v[channel] <= 255)) {
+        return corrupt("vertex " + std::to_string(k) + ": " + h.properties[channel].name + " " +
+                       fmt::format("{:g}", v[channel]) + " is outside 0..255");
+      }
+    }
+    c.rgb.emplace_back(static_cast<uint8_t>(v[ir]), static_cast<uint8_t>(v[ig]),
+                       static_cast<uint8_t>(v[ib]));
   }
   return c;
 }

@@ -174,6 +174,29 @@ TEST(Ply, ReadsAsciiAndRejectsWhatItCannotRead) {
   EXPECT_NE(be.error().message.find("be.ply"), std::string::npos);
 }
 
+// A colour outside 0..255 (ascii 355, a signed char -5) is an error naming the vertex and the
+// channel: converting it to a byte would be undefined (tools/fuzz.sh found the ascii case).
+TEST(Ply, ColourOutsideAByteIsAnError) {
+  const std::string header = "property float x\nproperty float y\nproperty float z\n";
+  Result<PointCloud> ascii =
+      DecodePly("ply\nformat ascii 1.0\nelement vertex 2\n" + header +
+                    "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n"
+                    "0.1 0.2 0.8 255 0 0\n0.1 0.2 0.8 355 0 0\n",
+                "colour.ply");
+  ASSERT_FALSE(ascii);
+  EXPECT_EQ(ascii.error().code, ErrorCode::kCorrupt);
+  EXPECT_EQ(ascii.error().message, "colour.ply: vertex 1: red 355 is outside 0..255");
+  std::string binary = "ply\nformat binary_little_endian 1.0\nelement vertex 1\n" + header +
+                       "property uchar red\nproperty char green\nproperty uchar blue\n"
+                       "end_header\n";
+  const float xyz[3] = {0.f, 0.f, 1.f};
+  binary.append(reinterpret_cast<const char*>(xyz), sizeof xyz);
+  binary += std::string{'\x10', '\xfb', '\x20'};  // green is -5
+  Result<PointCloud> negative = DecodePly(binary, "signed.ply");
+  ASSERT_FALSE(negative);
+  EXPECT_EQ(negative.error().message, "signed.ply: vertex 0: green -5 is outside 0..255");
+}
+
 // A vertex count larger than the data (here one whose stride * count wraps
 // to 0 on 64 bits) is an error naming the file, not a huge reserve() that throws.
 TEST(Ply, VertexCountBeyondTheDataIsAnError) {
