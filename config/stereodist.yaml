@@ -71,6 +71,7 @@ sync:
   mode: interpolate        # interpolate (up to one frame later), extrapolate (no latency) or off (cameras triggered together): bring the right view of each face to the left frame's instant (free-running webcams; README, sync)
   time_offset_ms: auto     # ms; the timestamps' constant error (right stamp skew minus true skew); auto = the calibration file's time_offset_ms if it has one, else estimated online
   estimate_time_offset: true  # regress the disparity on the sideways image velocity to estimate time_offset_ms
+  vertical_every_pairs: 1  # count; the estimate's second signal (the faces' vertical offset) is measured on every Nth pair: its errors are slow, so fewer lose little and save CPU
 
 capture:
   left_device: ""          # path; /dev/v4l/by-id/... (stable), /dev/v4l/by-path/... or /dev/videoN

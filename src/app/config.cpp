@@ -175,6 +175,7 @@ const std::vector<Key>& Keys() {
       SyncModeKey(),
       TimeOffsetKey(),
       SD_KEY("sync.estimate_time_offset", pipeline.sync.estimate_time_offset),
+      SD_KEY("sync.vertical_every_pairs", pipeline.sync.vertical_every_pairs),
       SD_KEY("capture.left_device", capture.left_device),
       SD_KEY("capture.right_device", capture.right_device),
       SD_KEY("capture.pixel_format", capture.pixel_format),

@@ -540,7 +540,7 @@ void FacePipeline::PlanRightRows(const std::vector<size_t>& to_measure, double t
         it != track_sync_.end() && it->second.pair_index + 1 == pair_index_ ? &it->second : nullptr;
     const cv::Range m = MotionRows(track.box, st, interval_frames, motion);
     if (!m.empty()) rows->push_back(m);
-    if (motion && EstimatingOffset()) {
+    if (motion && MeasuringVerticalOffset()) {
       const cv::Rect v = VerticalOffsetRegion(track.box);
       const cv::Rect src = rectifier_->SourceRect(
           Side::kRight, cv::Rect(0, v.y, rectifier_->image_size().width, v.height), 1);
@@ -962,7 +962,7 @@ Status FacePipeline::ProcessPair(const StereoFrame& pair, bool may_wait) {
       }
     }
     VerticalOffset vertical;
-    if (moved && EstimatingOffset()) {
+    if (moved && MeasuringVerticalOffset()) {
       if (Status s = MeasureVerticalOffset(view, &right, right_image, track.box, fd.disparity_px,
                                            &vertical);
           !s) {

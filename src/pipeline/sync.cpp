@@ -50,6 +50,8 @@ bool SyncOptions::IsValid(std::string* error) const {
     return fail("offset_use_sigma_ms must be in (0, 100]");
   if (!(offset_significance >= 0 && offset_significance <= 100))
     return fail("offset_significance must be in [0, 100]");
+  if (!(vertical_alone_significance >= offset_significance && vertical_alone_significance <= 100))
+    return fail("vertical_alone_significance must be in [offset_significance, 100]");
   if (!(offset_sigma_floor_ms >= 0 && offset_sigma_floor_ms <= 100))
     return fail("offset_sigma_floor_ms must be in [0, 100]");
   if (!(offset_sigma_scale >= 1 && offset_sigma_scale <= 100))
@@ -58,6 +60,8 @@ bool SyncOptions::IsValid(std::string* error) const {
     return fail("vertical_sigma_scale must be in [1, 100]");
   if (!(vertical_sigma_floor_ms >= 0 && vertical_sigma_floor_ms <= 100))
     return fail("vertical_sigma_floor_ms must be in [0, 100]");
+  if (vertical_every_pairs < 1 || vertical_every_pairs > 30)
+    return fail("vertical_every_pairs must be in [1, 30]");
   if (!(offset_prior_sigma_ms >= 0 && offset_prior_sigma_ms <= 100))
     return fail("offset_prior_sigma_ms must be in [0, 100]");
   if (!(skew_window >= 1 && skew_window <= 10000)) return fail("skew_window must be in [1, 10000]");
@@ -428,24 +432,39 @@ const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
     return e;
   }
   // Both: combined where they agree; where they contradict each other the vertical one, which
-  // depth motion cannot fool (the sideways one it can). An offset is proven only where both
-  // are determined, each on its own lies offset_significance sigmas from the offset in use, and
+  // depth motion cannot fool (the sideways one it can). An offset is proven where both are
+  // determined, each on its own lies offset_significance sigmas from the offset in use, and
   // they agree: different causes disturb them (real depth motion the sideways one, the
   // rectification's error and slow head motion the vertical one), and on rendered walks with
-  // true stamps each alone shows offsets of 1-3 ms that are not there at 3 of its sigmas.
+  // true stamps each alone shows offsets of 1-3 ms that are not there at 3 of its sigmas. Or
+  // where the vertical one alone lies vertical_alone_significance sigmas from it and the
+  // sideways one does not contradict it: small faces moving little sideways leave the sideways
+  // signal undetermined for good.
   Window w;
-  bool both_show = false;
+  auto shows = [&](const Window& x, double significance) {
+    return std::abs(x.offset_ms - ref_ms) >= significance * std::hypot(x.sigma_ms, ref_sigma_ms);
+  };
+  // How many sigmas the estimate must lie from the offset in use to prove it (none: it cannot).
+  double proof_significance = 0.0;
   if (s.ok && v.ok) {
     const bool agree = std::abs(s.offset_ms - v.offset_ms) <=
                        o.offset_significance * std::hypot(s.sigma_ms, v.sigma_ms);
     w = agree ? Combine(s, v, o.offset_significance) : v;
-    auto shows = [&](const Window& x) {
-      return std::abs(x.offset_ms - ref_ms) >=
-             o.offset_significance * std::hypot(x.sigma_ms, ref_sigma_ms);
-    };
-    both_show = agree && shows(s) && shows(v);
+    if (agree && shows(s, o.offset_significance) && shows(v, o.offset_significance)) {
+      proof_significance = o.offset_significance;
+    } else if (agree && shows(v, o.vertical_alone_significance)) {
+      proof_significance = o.vertical_alone_significance;
+    }
   } else if (v.ok || !have_s) {
     w = v;
+    // The sideways signal has too little behind it to prove anything: the vertical one alone,
+    // if the sideways one does not contradict it.
+    const bool contradicted =
+        have_s && std::abs(s.offset_ms - v.offset_ms) >
+                      o.offset_significance * std::hypot(s.sigma_ms, v.sigma_ms);
+    if (v.ok && !contradicted && shows(v, o.vertical_alone_significance)) {
+      proof_significance = o.vertical_alone_significance;
+    }
   } else if (s.ok || !have_v) {
     w = s;
   } else {
@@ -454,8 +473,9 @@ const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
   const double offset_ms = w.offset_ms, sigma_ms = w.sigma_ms;
   const bool well = w.ok && sigma_ms <= o.offset_use_sigma_ms;
   const double apart_ms = std::abs(offset_ms - ref_ms);
-  const bool significant = apart_ms >= o.offset_significance * std::hypot(sigma_ms, ref_sigma_ms);
-  if (well && significant && both_show && w.halves_agree && w.residuals_smaller) {
+  const bool proven =
+      proof_significance > 0 && apart_ms >= proof_significance * std::hypot(sigma_ms, ref_sigma_ms);
+  if (well && proven && w.halves_agree && w.residuals_smaller) {
     e.offset_ms = e.used_ms = offset_ms;
     e.sigma_ms = e.used_sigma_ms = sigma_ms;
     e.determined = true;
@@ -465,9 +485,11 @@ const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
   }
   if (e.determined) {
     // In use. A window that agrees refines it; one that contradicts it without proving a new
-    // value (an exposure step under way) widens its sigma to cover what it shows.
+    // value (an exposure step under way: its halves straddle the step, so it cannot prove one
+    // for a window's length) widens its sigma to cover what it shows, however loosely it is
+    // determined: a contradiction beyond its own sigmas is one.
     const bool consistent = apart_ms <= o.offset_significance * std::hypot(sigma_ms, ref_sigma_ms);
-    e.changing = well && !consistent;
+    e.changing = w.ok && !consistent;
     if (well && w.halves_agree && consistent) {
       e.offset_ms = e.used_ms = offset_ms;
       e.sigma_ms = e.used_sigma_ms = sigma_ms;

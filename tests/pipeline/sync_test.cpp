@@ -86,8 +86,6 @@ TEST(SkewSmoother, RemovesStampJitterAndFollowsADrift) {
   EXPECT_DOUBLE_EQ(after, 20.0 - 33.3);
 }
 
-// Disparity = true depth motion (smooth) + offset * sideways velocity: the regression finds the
-
 // The face's vertical offset (right view at the left instant minus left, px) for an offset of
 // `offset_ms`, at a vertical velocity of a nod (px/s), with the L-R match's noise.
 void AddVerticalSample(TimeOffsetEstimator* est, double t, double offset_ms, cv::RNG* rng) {
@@ -95,6 +93,7 @@ void AddVerticalSample(TimeOffsetEstimator* est, double t, double offset_ms, cv:
   est->AddVertical(1, t, 0.3 - vy * offset_ms * 1e-3 + rng->gaussian(0.01), 0.01, -vy);
 }
 
+// Disparity = true depth motion (smooth) + offset * sideways velocity: the regression finds the
 // offset whatever the depth motion, and a fixed offset is reported as it is.
 TEST(TimeOffsetEstimator, RecoversTheOffsetWhenBothSignalsShowIt) {
   SyncOptions o;
@@ -166,6 +165,40 @@ double TestVelocity(double t) {
   return 300.0 * (0.7 * std::cos(1.5 * t) + 0.3 * std::cos(4.3 * t));
 }
 double TestDisparity(double t) { return 40.0 + 5.0 * std::sin(0.45 * t) + 1.0 * std::sin(1.0 * t); }
+
+// A small face moving little sideways: the sideways signal stays undetermined (its sigma tens of
+// ms), and the vertical one alone proves a 6 ms offset once it lies 4 of its sigmas from 0.
+// With true stamps it proves nothing, and a sideways signal that contradicts it (a determined
+// one that shows 0: three times the velocity, a quarter of the noise) blocks it.
+TEST(TimeOffsetEstimator, TheVerticalSignalAloneProvesAnOffsetTheSidewaysOneCannotSee) {
+  for (const char* c : {"offset", "true stamps", "contradicted"}) {
+    const std::string what = c;
+    const double truth_ms = what == "true stamps" ? 0.0 : 6.0;
+    TimeOffsetEstimator est{SyncOptions{}};
+    cv::RNG rng(19);
+    double first_use_s = -1;
+    for (int i = 0; i < 180; ++i) {
+      const double t = i / 30.0;
+      if (what == "contradicted") {
+        est.Add(1, t, TestDisparity(t) + rng.gaussian(0.005), 0.005, 3 * TestVelocity(t));
+      } else {
+        const double v = 15.0 * std::cos(1.5 * t);  // px/s: 6 ms is 0.09 px at most
+        est.Add(1, t, 40.0 + truth_ms * 1e-3 * v + rng.gaussian(0.3), 0.3, v);
+      }
+      AddVerticalSample(&est, t, truth_ms, &rng);
+      const TimeOffsetEstimate& e = est.Update();
+      if (e.determined && first_use_s < 0) first_use_s = t;
+      if (e.determined) EXPECT_NEAR(e.used_ms, truth_ms, 2 * e.used_sigma_ms + 0.05) << what << t;
+    }
+    if (what == "offset") {
+      EXPECT_TRUE(est.estimate().determined);
+      EXPECT_GT(first_use_s, 0.0);
+      EXPECT_LT(first_use_s, 3.0);
+    } else {
+      EXPECT_LT(first_use_s, 0.0) << what << ": put to use at " << first_use_s << " s";
+    }
+  }
+}
 
 // Until the data prove an offset none is used, and the measurements' sigma carries the prior
 // (nothing seen yet) or what the window shows; a proven one is used with its own sigma.

@@ -267,6 +267,10 @@ class FacePipeline {
     return options_.sync.mode != SyncMode::kOff && options_.sync.estimate_time_offset &&
            !options_.sync.time_offset_ms;
   }
+  // This pair measures the faces' vertical offset (MeasureVerticalOffset) for the estimate.
+  bool MeasuringVerticalOffset() const {
+    return EstimatingOffset() && pair_index_ % options_.sync.vertical_every_pairs == 0;
+  }
   // The raw rows of this pair's right frame that MeasureRightMotion may read for the face in
   // `box` (rectified left px) at any disparity of the search range, if it is `measured_now`,
   // and those the next pair's will likely read of it (empty if none): planned before the

@@ -44,6 +44,10 @@ struct SyncOptions {
   double offset_window_s = 2.5;      // s, sliding window of that regression
   double offset_use_sigma_ms = 0.5;  // ms, an estimate is put to use only with a sigma below this
   double offset_significance = 3.0;  // sigmas it must lie from the offset in use (0: the stamps)
+  // The same for the vertical signal alone, while the sideways one is not determined (small
+  // faces, little sideways motion) or agrees without showing it: on the rendered capture
+  // scenarios with true stamps no window reaches it (3 sigmas: a few do).
+  double vertical_alone_significance = 4.0;
   // Each estimate's sigma is its statistical sigma times a scale, combined with a floor, for what
   // the statistics do not see: real depth motion partly looks like sideways velocity over a
   // window, and the vertical offset carries slow errors of its own. Calibrated on the rendered
@@ -54,6 +58,10 @@ struct SyncOptions {
   double offset_sigma_floor_ms = 0.2;
   double vertical_sigma_scale = 3.0;  // vertical
   double vertical_sigma_floor_ms = 0.2;
+  // The vertical offset is measured on every this many pairs of a face (1: every pair). Its
+  // errors are slow (correlated over about a second), so a sparser measurement loses little of
+  // what the window knows, and each is a whole-face match (most of the estimator's CPU).
+  int vertical_every_pairs = 1;
   // ms, the most the measurements' sigma carries for the stamps' offset while none is in use
   // (exposure midpoint against a start- or end-of-frame stamp: up to a third of a period). It
   // carries what the window shows the stamps are at least off by (its estimate less 2 sigma).
