@@ -167,7 +167,7 @@ double TestVelocity(double t) {
 double TestDisparity(double t) { return 40.0 + 5.0 * std::sin(0.45 * t) + 1.0 * std::sin(1.0 * t); }
 
 // A small face moving little sideways: the sideways signal stays undetermined (its sigma tens of
-// ms), and the vertical one alone proves a 6 ms offset once it lies 4 of its sigmas from 0.
+// ms), and the vertical one alone proves a 6 ms offset once it lies 5 of its sigmas from 0.
 // With true stamps it proves nothing, and a sideways signal that contradicts it (a determined
 // one that shows 0: three times the velocity, a quarter of the noise) blocks it.
 TEST(TimeOffsetEstimator, TheVerticalSignalAloneProvesAnOffsetTheSidewaysOneCannotSee) {

@@ -45,9 +45,10 @@ struct SyncOptions {
   double offset_use_sigma_ms = 0.5;  // ms, an estimate is put to use only with a sigma below this
   double offset_significance = 3.0;  // sigmas it must lie from the offset in use (0: the stamps)
   // The same for the vertical signal alone, while the sideways one is not determined (small
-  // faces, little sideways motion) or agrees without showing it: on the rendered capture
-  // scenarios with true stamps no window reaches it (3 sigmas: a few do).
-  double vertical_alone_significance = 4.0;
+  // faces, little sideways motion) or agrees without showing it. The vertical signal has slow
+  // errors of its own (a right camera whose gamma drifts: a rendered sequence with true stamps
+  // reaches 4.1 sigmas, a false 1.1 ms); no rendered sequence with true stamps reaches 5.
+  double vertical_alone_significance = 5.0;
   // Each estimate's sigma is its statistical sigma times a scale, combined with a floor, for what
   // the statistics do not see: real depth motion partly looks like sideways velocity over a
   // window, and the vertical offset carries slow errors of its own. Calibrated on the rendered
