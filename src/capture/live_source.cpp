@@ -454,7 +454,7 @@ class LiveSource final : public FrameSource {
                                      : stats_.cameras[side].decode_failures);
         return true;
       }
-      if (const auto& hook = testing::CaptureHook()) hook(side, *frame);
+      if (options_.on_frame) options_.on_frame(side, *frame);
       Deliver(side, std::move(*frame));
       return true;
     }
@@ -740,12 +740,5 @@ Result<std::unique_ptr<FrameSource>> OpenLiveSource(const LiveOptions& options) 
   source->SetTimestampSource(TimestampSourceName(ts0));
   return std::unique_ptr<FrameSource>(std::move(source));
 }
-
-namespace testing {
-std::function<void(int, const Frame&)>& CaptureHook() {
-  static std::function<void(int, const Frame&)> hook;
-  return hook;
-}
-}  // namespace testing
 
 }  // namespace stereodist

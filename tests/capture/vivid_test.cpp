@@ -483,15 +483,16 @@ TEST(Vivid, DeferredRightFramesCarryTheYuyvBytes) {
 // source, and Next() returns it as one line naming the camera and the frame.
 TEST(Vivid, CaptureThreadExceptionIsTheSourcesError) {
   VIVID_TEST_BODY_IN_VM();
-  auto src = OpenLiveSource(VividOptions());
-  ASSERT_TRUE(src) << src.error().message;
   std::atomic<int> right_frames{0};
-  stereodist::testing::CaptureHook() = [&](int side, const Frame&) {
+  LiveOptions options = VividOptions();
+  options.on_frame = [&](int side, const Frame&) {
     if (side == 1 && ++right_frames == 10) {
       cv::Mat a(2, 2, CV_8U), b(3, 3, CV_8U), c;
       cv::add(a, b, c);  // throws cv::Exception
     }
   };
+  auto src = OpenLiveSource(options);
+  ASSERT_TRUE(src) << src.error().message;
   ASSERT_TRUE((*src)->Start());
   std::optional<Error> error;
   int pairs = 0;
@@ -505,7 +506,6 @@ TEST(Vivid, CaptureThreadExceptionIsTheSourcesError) {
     }
   }
   (*src)->Stop();
-  stereodist::testing::CaptureHook() = nullptr;
   ASSERT_TRUE(error.has_value()) << "no error after " << pairs << " pairs";
   EXPECT_EQ(error->code, ErrorCode::kInternal);
   EXPECT_EQ(error->message.rfind(std::string("right camera ") + kRight + ": at frame ", 0), 0u)

@@ -40,6 +40,9 @@ struct LiveOptions {
   bool keep_stored = false;           // keep the delivered bytes (for recording)
   int64_t max_pairs = 0;              // Next() gives kEndOfStream after this many; 0 = no limit
   CameraControls controls;
+  // Called on a capture thread with each decoded frame before it is paired (side 0 left, 1
+  // right); empty: nothing. It may throw (tests exercise the capture threads' exception guard).
+  std::function<void(int side, const Frame& frame)> on_frame;
 
   bool IsValid(std::string* error) const;
 };
@@ -50,12 +53,5 @@ Result<std::unique_ptr<FrameSource>> OpenLiveSource(const LiveOptions& options);
 
 // True if both configured device paths exist (a camera is plugged in).
 bool LiveCamerasPresent(const LiveOptions& options);
-
-namespace testing {
-// For tests only: called on a capture thread with each decoded frame before it is paired
-// (side 0 left, 1 right). Set it before Start() and clear it after Stop(); it may throw, to
-// exercise the capture threads' exception guard.
-std::function<void(int side, const Frame& frame)>& CaptureHook();
-}  // namespace testing
 
 }  // namespace stereodist
