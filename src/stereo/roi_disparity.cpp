@@ -965,62 +965,53 @@ bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const 
 
 namespace {
 
-// RefineFaceDisparity; `levels_fetched`: lim and rim were fetched into the workspace's
-// fetch[0] and fetch[1] (by MeasureFaceDisparity, for this pair), whose rectified regions the
-// full-resolution fetches then cut from.
-bool Refine(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPlan& p,
-            const LevelImage& lim, const LevelImage& rim, const std::vector<DenseSample>& samples,
-            const std::vector<char>& inlier, const std::vector<double>& coef, int nb, int rel,
-            double dc, double dense_scale, const RoiDisparityOptions& o, FaceDisparity* out,
-            RoiDisparityWorkspace* workspace, bool levels_fetched) {
-  std::unique_ptr<RoiDisparityWorkspace> temporary;
-  if (workspace == nullptr)
-    workspace = (temporary = std::make_unique<RoiDisparityWorkspace>()).get();
-  RoiDisparityWorkspace::Buffers& ws = workspace->buffers();
-  const bool simd = UseSimd();
-  // --- Refinement: Gauss-Newton on L = a R(x - d(x, y)) + b over the inlier pixels, at full
-  // resolution (sampled every 2^level px): the downscaled images alias a little, and aliased
-  // texture does not move with the disparity, which biases a subpixel estimate by a few
-  // hundredths of a pixel. Smoothing grows with the stride so that every pixel still counts.
+// The refinement's images at full resolution (sampled every 2^level px): the downscaled images
+// alias a little, and aliased texture does not move with the disparity, which biases a subpixel
+// estimate by a few hundredths of a pixel. Smoothing grows with the stride so that every pixel
+// still counts. At level 0 the level images are these. `levels_fetched`: see Refine.
+void FetchFullResolution(const RectifiedPair& pair, const FaceRegionPlan& p, int rel, double dc,
+                         const RoiDisparityOptions& o, bool levels_fetched,
+                         RoiDisparityWorkspace::Buffers& ws, LevelImage* lfull, LevelImage* rfull) {
   const int s = p.scale;
-  const int x0 = p.x0, y0 = p.y0, x1 = p.x1, y1 = p.y1;
-  const double hw = p.hw, hh = p.hh;
+  if (s <= 1) return;
   const int dci = static_cast<int>(std::lround(dc));
-  LevelImage lfull = lim, rfull = rim;
-  if (s > 1) {
-    const double sigma_full = o.presmooth_sigma_px * s;
-    // Cut from the rectified regions the level images were made of (they hold these: their
-    // padding at the level is the wider, as MeasuredRegion shows), rectified once.
-    lfull = FetchLevelInto(pair, Side::kLeft, 0, RefineLeftRect(p), sigma_full, &ws.fetch[2],
-                           levels_fetched ? &ws.fetch[0] : nullptr);
-    rfull = FetchLevelInto(pair, Side::kRight, 0, RefineRightRect(p, dci, rel), sigma_full,
-                           &ws.fetch[3], levels_fetched ? &ws.fetch[1] : nullptr);
-  }
-  using Pixel = RefinePixel;
-  std::vector<Pixel>& pix = ws.pix;
+  const double sigma_full = o.presmooth_sigma_px * s;
+  // Cut from the rectified regions the level images were made of (they hold these: their
+  // padding at the level is the wider, as MeasuredRegion shows), rectified once.
+  *lfull = FetchLevelInto(pair, Side::kLeft, 0, RefineLeftRect(p), sigma_full, &ws.fetch[2],
+                          levels_fetched ? &ws.fetch[0] : nullptr);
+  *rfull = FetchLevelInto(pair, Side::kRight, 0, RefineRightRect(p, dci, rel), sigma_full,
+                          &ws.fetch[3], levels_fetched ? &ws.fetch[1] : nullptr);
+}
+
+// The inlier samples as refinement pixels at full resolution (scale `s`), with their left values.
+void CollectRefinePixels(const std::vector<DenseSample>& samples, const std::vector<char>& inlier,
+                         int s, const LevelImage& lfull, std::vector<RefinePixel>* pix_out) {
+  std::vector<RefinePixel>& pix = *pix_out;
   pix.clear();
   pix.reserve(samples.size());
   for (size_t i = 0; i < samples.size(); ++i) {
     if (!inlier[i]) continue;
-    Pixel p;
+    RefinePixel p;
     p.x = samples[i].x * s;
     p.y = samples[i].y * s;
     Basis(samples[i].xn, samples[i].yn, p.phi);
     p.l = lfull.Row(p.y)[p.x];
     pix.push_back(p);
   }
-  const int np = nb + 2;
-  ParamVec param(np);
-  for (int a = 0; a < nb; ++a) param(a) = coef[static_cast<size_t>(a)] * s;
-  param(nb) = 1.0;
-  param(nb + 1) = 0.0;
-  const int rcols = rfull.img.cols;
+}
 
-  // Samples the right image at x - d(x, y) with Catmull-Rom cubic interpolation, and the
-  // interpolant's exact derivative, so Gauss-Newton works on one consistent model. Linear
-  // interpolation would blur by an amount that depends on the fractional disparity (t(1-t)),
-  // which biases the estimate by a few hundredths of a pixel.
-  auto sample_right = [&](const Pixel& p, const ParamVec& prm, double* rv, double* gv) {
+// Samples the right image at x - d(x, y) with Catmull-Rom cubic interpolation, and the
+// interpolant's exact derivative, so Gauss-Newton works on one consistent model. Linear
+// interpolation would blur by an amount that depends on the fractional disparity (t(1-t)),
+// which biases the estimate by a few hundredths of a pixel.
+struct RightSampler {
+  const LevelImage& rfull;
+  int nb;     // basis functions of the disparity surface
+  int rcols;  // rfull's columns
+
+  // False where x - d(x, y) has no four pixels around it.
+  bool operator()(const RefinePixel& p, const ParamVec& prm, double* rv, double* gv) const {
     const double* c = prm.data();
     const double d = nb == 6   ? SurfaceAt<6>(c, p.phi, nb)
                      : nb == 3 ? SurfaceAt<3>(c, p.phi, nb)
@@ -1039,57 +1030,77 @@ bool Refine(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPl
     *rv = p1 + 0.5 * t * (c1 + t * (c2 + t * c3));
     *gv = 0.5 * (c1 + t * (2.0 * c2 + 3.0 * t * c3));
     return true;
-  };
+  }
+};
 
-  // Photometric gain/offset from the dense surface as the starting point.
-  {
-    double sx = 0, sy = 0, sxx = 0, sxy = 0;
-    int cnt = 0;
-    for (const Pixel& p : pix) {
-      double rv = 0.0, gv = 0.0;
-      if (!sample_right(p, param, &rv, &gv)) continue;
-      sx += rv;
-      sy += p.l;
-      sxx += rv * rv;
-      sxy += rv * p.l;
-      ++cnt;
-    }
-    if (cnt > 2) {
-      const double var = sxx - sx * sx / cnt;
-      if (var > 1e-6) {
-        param(nb) = (sxy - sx * sy / cnt) / var;
-        param(nb + 1) = (sy - param(nb) * sx) / cnt;
-      }
+// The starting parameters: the dense surface `coef` (level px) at full resolution, and the
+// photometric gain and offset that best map the right values onto the left ones there.
+ParamVec StartingParams(const std::vector<RefinePixel>& pix, const std::vector<double>& coef,
+                        int nb, int s, const RightSampler& sample_right) {
+  ParamVec param(nb + 2);
+  for (int a = 0; a < nb; ++a) param(a) = coef[static_cast<size_t>(a)] * s;
+  param(nb) = 1.0;
+  param(nb + 1) = 0.0;
+  double sx = 0, sy = 0, sxx = 0, sxy = 0;
+  int cnt = 0;
+  for (const RefinePixel& p : pix) {
+    double rv = 0.0, gv = 0.0;
+    if (!sample_right(p, param, &rv, &gv)) continue;
+    sx += rv;
+    sy += p.l;
+    sxx += rv * rv;
+    sxy += rv * p.l;
+    ++cnt;
+  }
+  if (cnt > 2) {
+    const double var = sxx - sx * sx / cnt;
+    if (var > 1e-6) {
+      param(nb) = (sxy - sx * sy / cnt) / var;
+      param(nb + 1) = (sy - param(nb) * sx) / cnt;
     }
   }
+  return param;
+}
 
-  const ParamVec dense_param = param;
-  ParamMat hess(np, np);
-  double res_scale = 0.0;  // robust photometric residual scale (grey levels)
-  bool refined = false;
-  std::vector<double>& res = ws.res;
-  std::vector<double>& wts = ws.wts;
-  std::vector<char>& used = ws.used;
-  res.assign(pix.size(), 0.0);
-  wts.assign(pix.size(), 0.0);
-  used.assign(pix.size(), 0);
-  // The right image's value and slope at each pixel for the parameters of the last
-  // accumulate (sampled once, read by both its passes and by the covariance below).
-  std::vector<double>& rvs = ws.rvs;
-  std::vector<double>& gvs = ws.gvs;
-  rvs.assign(pix.size(), 0.0);
-  gvs.assign(pix.size(), 0.0);
-  auto accumulate = [&](const ParamVec& prm, ParamMat* h, ParamVec* g) {
+// The Huber-weighted Gauss-Newton normal equations of the photometric model over the pixels.
+// Each Accumulate samples the right image once for its parameters and leaves, per pixel, whether
+// it was used, the right value and slope, the residual and the weight in the workspace (the
+// covariance reads them after the last one).
+class PhotometricNormals {
+ public:
+  PhotometricNormals(RoiDisparityWorkspace::Buffers& ws, const RightSampler& sample_right, int nb,
+                     bool simd)
+      : ws_(ws), sample_right_(sample_right), nb_(nb), simd_(simd) {
+    const size_t n = ws.pix.size();
+    ws.res.assign(n, 0.0);
+    ws.wts.assign(n, 0.0);
+    ws.used.assign(n, 0);
+    ws.rvs.assign(n, 0.0);
+    ws.gvs.assign(n, 0.0);
+  }
+
+  // The lower-and-upper Hessian `h` and gradient `g` at `prm`.
+  void Accumulate(const ParamVec& prm, ParamMat* h, ParamVec* g) {
+    RoiDisparityWorkspace::Buffers& ws = ws_;
+    const int nb = nb_, np = nb + 2;
+    const bool simd = simd_;
+    const std::vector<RefinePixel>& pix = ws.pix;
+    std::vector<double>& res = ws.res;
+    std::vector<double>& wts = ws.wts;
+    std::vector<char>& used = ws.used;
+    std::vector<double>& rvs = ws.rvs;
+    std::vector<double>& gvs = ws.gvs;
     std::vector<double>& absr = ws.abs_photo;
     absr.clear();
     absr.reserve(pix.size());
     for (size_t i = 0; i < pix.size(); ++i) {
-      used[i] = sample_right(pix[i], prm, &rvs[i], &gvs[i]);
+      used[i] = sample_right_(pix[i], prm, &rvs[i], &gvs[i]);
       if (!used[i]) continue;
       res[i] = prm(nb) * rvs[i] + prm(nb + 1) - pix[i].l;
       absr.push_back(std::abs(res[i]));
     }
-    res_scale = std::max(1.4826 * Median(absr.data(), absr.size(), &ws.select), 0.05);
+    // Robust photometric residual scale (grey levels).
+    const double res_scale = std::max(1.4826 * Median(absr.data(), absr.size(), &ws.select), 0.05);
     const double k = 2.0 * res_scale;  // Huber
     // Sums of their own, from 0 in pixel order (Eigen's h and g may alias anything as far as the
     // compiler knows); h's rows padded to kMaxParams, the Jacobian's unused tail 0.
@@ -1148,63 +1159,94 @@ bool Refine(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPl
     }
     const ParamMat full = h->selfadjointView<Eigen::Lower>();
     *h = full;
-  };
+  }
 
-  ParamVec grad_vec(np);
-  for (int it = 0; it < o.refine_iterations && pix.size() >= 12; ++it) {
-    accumulate(param, &hess, &grad_vec);
-    ParamMat damped = hess;
+ private:
+  RoiDisparityWorkspace::Buffers& ws_;
+  const RightSampler& sample_right_;
+  const int nb_;
+  const bool simd_;
+};
+
+// Gauss-Newton from `dense_param` into *param (*hess and *grad: the last accumulate's); true when
+// it refined, false when it ran no step or walked away from the dense estimate (`dense_scale`:
+// its robust spread, level px), which has lost the match. Sets out->iterations.
+bool GaussNewton(PhotometricNormals& normals, const ParamVec& dense_param, size_t n_pixels, int nb,
+                 int s, double dense_scale, const RoiDisparityOptions& o, ParamVec* param,
+                 ParamMat* hess, ParamVec* grad, FaceDisparity* out) {
+  bool refined = false;
+  for (int it = 0; it < o.refine_iterations && n_pixels >= 12; ++it) {
+    normals.Accumulate(*param, hess, grad);
+    ParamMat damped = *hess;
     damped.diagonal() *= 1.0 + 1e-6;
-    const ParamVec step = damped.ldlt().solve(-grad_vec);
+    const ParamVec step = damped.ldlt().solve(-*grad);
     if (!step.allFinite()) break;
-    param += step;
+    *param += step;
     out->iterations = it + 1;
     refined = true;
-    // A refinement that walks away from the dense estimate has lost the match.
-    if (std::abs(param(0) - dense_param(0)) > s * std::max(1.0, 3.0 * dense_scale) ||
-        !(param(nb) > 0.2 && param(nb) < 5.0)) {
+    if (std::abs((*param)(0) - dense_param(0)) > s * std::max(1.0, 3.0 * dense_scale) ||
+        !((*param)(nb) > 0.2 && (*param)(nb) < 5.0)) {
       refined = false;
       break;
     }
     if (std::abs(step(0)) < 1e-4) break;
   }
-  if (!refined) param = dense_param;
-  accumulate(param, &hess, &grad_vec);
+  return refined;
+}
 
-  // Cluster-robust covariance: residuals are summed over blocks of pixels so that noise
-  // correlated inside a block (smoothing, JPEG 8x8 blocks, interpolation) is accounted for.
-  // The blocks tile the inner face from its corner; summed in row-major order, as a map keyed by
-  // (row, column) would.
+// Sums over the used pixels of the left value l and the modelled one m = a R + b, for their
+// normalised correlation.
+struct MatchSums {
+  int n = 0;
+  double l = 0, m = 0, ll = 0, mm = 0, lm = 0;
+
+  double Zncc() const {
+    const double nu = static_cast<double>(n);
+    const double vl = ll - l * l / nu, vr = mm - m * m / nu;
+    return vl > 0 && vr > 0 ? (lm - l * m / nu) / std::sqrt(vl * vr) : 0.0;
+  }
+};
+
+// Each block's weighted gradient (ws.block_grad, ws.block_used) at `param` from the last
+// accumulate's samples, and the match's sums. Residuals are summed over blocks of pixels so that
+// noise correlated inside a block (smoothing, JPEG 8x8 blocks, interpolation) is accounted for.
+// The blocks tile the inner face from its corner; summed in row-major order, as a map keyed by
+// (row, column) would.
+MatchSums BlockGradients(const FaceRegionPlan& p, const ParamVec& param, int nb,
+                         RoiDisparityWorkspace::Buffers& ws) {
+  const int s = p.scale, np = nb + 2;
   const int block = std::max(8, 4 * s);  // full-resolution px
-  const int block_cols = (x1 - x0) * s / block + 1, block_rows = (y1 - y0) * s / block + 1;
+  const int block_cols = (p.x1 - p.x0) * s / block + 1, block_rows = (p.y1 - p.y0) * s / block + 1;
   ws.block_grad.assign(static_cast<size_t>(block_rows * block_cols), ParamVec::Zero(np));
   ws.block_used.assign(static_cast<size_t>(block_rows * block_cols), 0);
+  const std::vector<RefinePixel>& pix = ws.pix;
   ParamVec jac(np);
-  int n_used = 0;
-  double sum_l = 0, sum_r = 0, sum_ll = 0, sum_rr = 0, sum_lr = 0;
+  MatchSums sums;
   for (size_t i = 0; i < pix.size(); ++i) {
-    if (!used[i]) continue;
-    const double rv = rvs[i], gv = gvs[i];  // accumulate(param, ...) just sampled them
+    if (!ws.used[i]) continue;
+    const double rv = ws.rvs[i], gv = ws.gvs[i];  // accumulate(param, ...) just sampled them
     for (int a = 0; a < nb; ++a) jac(a) = -param(nb) * gv * pix[i].phi[a];
     jac(nb) = rv;
     jac(nb + 1) = 1.0;
-    const size_t b = static_cast<size_t>(((pix[i].y - y0 * s) / block) * block_cols +
-                                         (pix[i].x - x0 * s) / block);
+    const size_t b = static_cast<size_t>(((pix[i].y - p.y0 * s) / block) * block_cols +
+                                         (pix[i].x - p.x0 * s) / block);
     ws.block_used[b] = 1;
-    ws.block_grad[b] += wts[i] * res[i] * jac;
-    ++n_used;
+    ws.block_grad[b] += ws.wts[i] * ws.res[i] * jac;
+    ++sums.n;
     const double w = param(nb) * rv + param(nb + 1);
-    sum_l += pix[i].l;
-    sum_r += w;
-    sum_ll += pix[i].l * pix[i].l;
-    sum_rr += w * w;
-    sum_lr += pix[i].l * w;
+    sums.l += pix[i].l;
+    sums.m += w;
+    sums.ll += pix[i].l * pix[i].l;
+    sums.mm += w * w;
+    sums.lm += pix[i].l * w;
   }
-  out->samples = n_used;
-  if (n_used < 12) {
-    out->status = DisparityStatus::kNoTexture;
-    return false;
-  }
+  return sums;
+}
+
+// The cluster-robust (block sandwich) variance of the disparity parameter from the blocks'
+// gradients and the Hessian `hess`.
+double BlockSandwichVariance(const ParamMat& hess, int np,
+                             const RoiDisparityWorkspace::Buffers& ws) {
   ParamMat meat = ParamMat::Zero(np, np);
   int blocks_used = 0;
   for (size_t b = 0; b < ws.block_grad.size(); ++b) {
@@ -1216,24 +1258,68 @@ bool Refine(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPl
   const double correction = nblocks > 1 ? nblocks / (nblocks - 1) : 1.0;
   const ParamMat hinv = hess.ldlt().solve(ParamMat::Identity(np, np));
   const ParamMat cov = correction * hinv * meat * hinv;
-  double var_d = cov(0, 0);
-  if (!refined) {
-    var_d = std::max(var_d, dense_scale * dense_scale * s * s / static_cast<double>(n_used));
-  }
-  out->noise_sigma_px = std::sqrt(std::max(var_d, 0.0));
+  return cov(0, 0);
+}
 
+// The result from the final parameters and the disparity's noise variance `var_d`: the
+// disparity and slopes at the face centre, the sigma with the centre's position uncertainty and
+// the floor added, the correlation and the confidence.
+void ReportRefinement(const cv::Rect2d& box, const FaceRegionPlan& p, const ParamVec& param,
+                      double var_d, const MatchSums& sums, const RoiDisparityOptions& o,
+                      FaceDisparity* out) {
+  const int s = p.scale;
+  out->noise_sigma_px = std::sqrt(std::max(var_d, 0.0));
   out->disparity_px = param(0);
-  out->slope_x = param(1) / (hw * s);
-  out->slope_y = param(2) / (hh * s);
+  out->slope_x = param(1) / (p.hw * s);
+  out->slope_y = param(2) / (p.hh * s);
   const double center_sigma = o.center_sigma_frac * box.width;
   const double sigma_center = center_sigma * std::hypot(out->slope_x, out->slope_y);
   out->sigma_px = std::sqrt(out->noise_sigma_px * out->noise_sigma_px +
                             sigma_center * sigma_center + o.sigma_floor_px * o.sigma_floor_px);
-  const double nu = static_cast<double>(n_used);
-  const double vl = sum_ll - sum_l * sum_l / nu, vr = sum_rr - sum_r * sum_r / nu;
-  out->zncc = vl > 0 && vr > 0 ? (sum_lr - sum_l * sum_r / nu) / std::sqrt(vl * vr) : 0.0;
+  out->zncc = sums.Zncc();
   out->confidence = std::clamp(out->zncc, 0.0, 1.0) * std::sqrt(out->valid_fraction);
   out->status = DisparityStatus::kOk;
+}
+
+// RefineFaceDisparity; `levels_fetched`: lim and rim were fetched into the workspace's
+// fetch[0] and fetch[1] (by MeasureFaceDisparity, for this pair), whose rectified regions the
+// full-resolution fetches then cut from.
+bool Refine(const RectifiedPair& pair, const cv::Rect2d& box, const FaceRegionPlan& p,
+            const LevelImage& lim, const LevelImage& rim, const std::vector<DenseSample>& samples,
+            const std::vector<char>& inlier, const std::vector<double>& coef, int nb, int rel,
+            double dc, double dense_scale, const RoiDisparityOptions& o, FaceDisparity* out,
+            RoiDisparityWorkspace* workspace, bool levels_fetched) {
+  std::unique_ptr<RoiDisparityWorkspace> temporary;
+  if (workspace == nullptr)
+    workspace = (temporary = std::make_unique<RoiDisparityWorkspace>()).get();
+  RoiDisparityWorkspace::Buffers& ws = workspace->buffers();
+  // Gauss-Newton on L = a R(x - d(x, y)) + b over the inlier pixels, at full resolution.
+  const int s = p.scale, np = nb + 2;
+  LevelImage lfull = lim, rfull = rim;
+  FetchFullResolution(pair, p, rel, dc, o, levels_fetched, ws, &lfull, &rfull);
+  CollectRefinePixels(samples, inlier, s, lfull, &ws.pix);
+  const RightSampler sample_right{rfull, nb, rfull.img.cols};
+  ParamVec param = StartingParams(ws.pix, coef, nb, s, sample_right);
+  const ParamVec dense_param = param;
+  PhotometricNormals normals(ws, sample_right, nb, UseSimd());
+  ParamMat hess(np, np);
+  ParamVec grad_vec(np);
+  const bool refined = GaussNewton(normals, dense_param, ws.pix.size(), nb, s, dense_scale, o,
+                                   &param, &hess, &grad_vec, out);
+  if (!refined) param = dense_param;
+  normals.Accumulate(param, &hess, &grad_vec);
+
+  const MatchSums sums = BlockGradients(p, param, nb, ws);
+  out->samples = sums.n;
+  if (sums.n < 12) {
+    out->status = DisparityStatus::kNoTexture;
+    return false;
+  }
+  double var_d = BlockSandwichVariance(hess, np, ws);
+  if (!refined) {
+    var_d = std::max(var_d, dense_scale * dense_scale * s * s / static_cast<double>(sums.n));
+  }
+  ReportRefinement(box, p, param, var_d, sums, o, out);
   return true;
 }
 
