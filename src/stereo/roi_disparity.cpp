@@ -772,74 +772,121 @@ bool CoarseFaceMatch(const FaceRegionPlan& p, const LevelImage& lim, const Level
   return true;
 }
 
-bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const LevelImage& rim,
-                          double dc, const RoiDisparityOptions& o,
-                          std::vector<DenseSample>* samples_out, int* rel_out, FaceDisparity* out,
-                          RoiDisparityWorkspace* workspace) {
-  std::unique_ptr<RoiDisparityWorkspace> temporary;
-  if (workspace == nullptr)
-    workspace = (temporary = std::make_unique<RoiDisparityWorkspace>()).get();
-  RoiDisparityWorkspace::Buffers& ws = workspace->buffers();
-  [[maybe_unused]] const bool simd = UseSimd();
-  const int x0 = p.x0, y0 = p.y0, nrow = p.rows(), ncol = p.cols();
-  const int r = o.window_radius_px;
-  const int wl = p.level_width;
-  const int rel =
+namespace {
+
+// The dense stage's cost volume for one coarse disparity: nd planes (disparities dlo..dhi, level
+// px) of nrow x vcols per-pixel ZNCCs, over volume columns vx0.. of the left image (the inner
+// face and 2 rel on each side, for the left-right check), with the window sums it is made of.
+struct DenseVolume {
+  int rel = 0;               // relief searched, level px
+  int dlo = 0, dhi = 0;      // disparities of the first and last plane, level px
+  int nd = 0;                // planes
+  int vx0 = 0, vcols = 0;    // first volume column (level px, left image) and their count
+  int rvcols = 0;            // right columns the planes read: vcols + nd - 1
+  size_t plane = 0;          // floats a plane
+  float n_win = 0;           // pixels a window
+  LevelImage lv, rv;         // the columns of the level images the volume reads
+  cv::Mat lz, rz;            // those less the level image's mean
+  cv::Mat sl, sll, sr, srr;  // their windows' sums and sums of squares
+  float* vol = nullptr;      // the planes
+  float* lvar = nullptr;     // the left windows' variances (times n_win), nrow x vcols
+  float* rvar = nullptr;     // and the right ones, nrow x rvcols from right column vx0 - dhi
+
+  float Cost(int k, int y, int x) const {
+    return vol[k * plane + static_cast<size_t>(y * vcols + x)];
+  }
+};
+
+// The volume's geometry for coarse disparity `dc`, and the columns of the level images it reads.
+void PlanDenseVolume(const FaceRegionPlan& p, const LevelImage& lim, const LevelImage& rim,
+                     double dc, const RoiDisparityOptions& o, DenseVolume* v) {
+  const int r = o.window_radius_px, ncol = p.cols();
+  v->rel =
       std::min(p.rmax, std::max(o.min_relief_px, static_cast<int>(std::ceil(o.relief_frac * dc))));
+  const int rel = v->rel;
   const int dci = static_cast<int>(std::lround(dc));
-  const int dlo = dci - rel, nd = 2 * rel + 1;
-  const int vx0 = x0 - 2 * rel, vcols = ncol + 4 * rel;  // volume columns (left image)
-  const float n_win = static_cast<float>((2 * r + 1) * (2 * r + 1));
-  const double mean_l = cv::mean(lim.img)[0], mean_r = cv::mean(rim.img)[0];
+  v->dlo = dci - rel;
+  v->nd = 2 * rel + 1;
+  v->vx0 = p.x0 - 2 * rel;
+  v->vcols = ncol + 4 * rel;
+  v->n_win = static_cast<float>((2 * r + 1) * (2 * r + 1));
   // Only the columns the volume reads: its windows for the relief searched, far less than the
   // plan's (made for any disparity in the range). A window's box sum does not depend on the
   // columns around it that are summed too (in double the running sums of these floats are
   // exact), so this gives the same volume.
-  const int dhi = dlo + nd - 1, rvcols = vcols + nd - 1;
-  LevelImage lv, rv;
-  lv.img = lim.img(cv::Rect(vx0 - r - lim.x0, 0, vcols + 2 * r, lim.img.rows));
-  lv.x0 = vx0 - r;
-  lv.y0 = lim.y0;
-  rv.img = rim.img(cv::Rect(vx0 - dhi - r - rim.x0, 0, rvcols + 2 * r, rim.img.rows));
-  rv.x0 = vx0 - dhi - r;
-  rv.y0 = rim.y0;
-  const cv::Mat lz = ws.lz.Take(lv.img.size(), CV_32F), rz = ws.rz.Take(rv.img.size(), CV_32F);
-  lv.img.convertTo(lz, CV_32F, 1.0, -mean_l);
-  rv.img.convertTo(rz, CV_32F, 1.0, -mean_r);
-  const cv::Mat sl = ws.sl.Take(lz.size(), CV_32F), sll = ws.sll.Take(lz.size(), CV_32F);
-  const cv::Mat sr = ws.sr.Take(rz.size(), CV_32F), srr = ws.srr.Take(rz.size(), CV_32F);
-  BoxSums(lz, r, sl, &ws.box);
+  v->dhi = v->dlo + v->nd - 1;
+  v->rvcols = v->vcols + v->nd - 1;
+  v->lv.img = lim.img(cv::Rect(v->vx0 - r - lim.x0, 0, v->vcols + 2 * r, lim.img.rows));
+  v->lv.x0 = v->vx0 - r;
+  v->lv.y0 = lim.y0;
+  v->rv.img = rim.img(cv::Rect(v->vx0 - v->dhi - r - rim.x0, 0, v->rvcols + 2 * r, rim.img.rows));
+  v->rv.x0 = v->vx0 - v->dhi - r;
+  v->rv.y0 = rim.y0;
+  v->plane = static_cast<size_t>(p.rows()) * static_cast<size_t>(v->vcols);
+}
+
+// The zero-mean images (less the means `mean_l`, `mean_r` of the whole level images) and their
+// windows' sums and sums of squares.
+void DenseWindowSums(double mean_l, double mean_r, int r, RoiDisparityWorkspace::Buffers& ws,
+                     DenseVolume* v) {
+  v->lz = ws.lz.Take(v->lv.img.size(), CV_32F);
+  v->rz = ws.rz.Take(v->rv.img.size(), CV_32F);
+  const cv::Mat &lz = v->lz, &rz = v->rz;
+  v->lv.img.convertTo(lz, CV_32F, 1.0, -mean_l);
+  v->rv.img.convertTo(rz, CV_32F, 1.0, -mean_r);
+  v->sl = ws.sl.Take(lz.size(), CV_32F);
+  v->sll = ws.sll.Take(lz.size(), CV_32F);
+  v->sr = ws.sr.Take(rz.size(), CV_32F);
+  v->srr = ws.srr.Take(rz.size(), CV_32F);
+  BoxSums(lz, r, v->sl, &ws.box);
   cv::Mat sq = ws.sq.Take(lz.size(), CV_32F);
   cv::multiply(lz, lz, sq);
-  BoxSums(sq, r, sll, &ws.box);
-  BoxSums(rz, r, sr, &ws.box);
+  BoxSums(sq, r, v->sll, &ws.box);
+  BoxSums(rz, r, v->sr, &ws.box);
   sq = ws.sq.Take(rz.size(), CV_32F);
   cv::multiply(rz, rz, sq);
-  BoxSums(sq, r, srr, &ws.box);
-  const float min_var = static_cast<float>(o.min_texture_grey * o.min_texture_grey) * n_win;
-  // The cost volume: nd planes of nrow x vcols.
-  float* const vol = ws.vol.Take(nd * nrow, vcols, CV_32F).ptr<float>();
-  const size_t plane = static_cast<size_t>(nrow) * static_cast<size_t>(vcols);
-  auto cost = [&](int k, int y, int x) {
-    return vol[k * plane + static_cast<size_t>(y * vcols + x)];
-  };
-  // The windows' variances, once: every plane reads the same left ones, and the right ones
-  // shifted (right columns vx0 - dhi on).
-  float* const lvar = ws.lvar.Take(nrow, vcols, CV_32F).ptr<float>();
-  float* const rvar = ws.rvar.Take(nrow, rvcols, CV_32F).ptr<float>();
+  BoxSums(sq, r, v->srr, &ws.box);
+}
+
+// The windows' variances, once: every plane reads the same left ones, and the right ones
+// shifted (right columns vx0 - dhi on).
+void DenseWindowVariances(const FaceRegionPlan& p, RoiDisparityWorkspace::Buffers& ws,
+                          DenseVolume* v) {
+  const int nrow = p.rows(), y0 = p.y0, vx0 = v->vx0, vcols = v->vcols, rvcols = v->rvcols;
+  const int dhi = v->dhi;
+  const float n_win = v->n_win;
+  const LevelImage &lv = v->lv, &rv = v->rv;
+  float* const lvar = v->lvar = ws.lvar.Take(nrow, vcols, CV_32F).ptr<float>();
+  float* const rvar = v->rvar = ws.rvar.Take(nrow, rvcols, CV_32F).ptr<float>();
   for (int y = 0; y < nrow; ++y) {
     const int ly = y + y0 - lv.y0, ry = y + y0 - rv.y0;
-    const float* psl = sl.ptr<float>(ly) + (vx0 - lv.x0);
-    const float* psll = sll.ptr<float>(ly) + (vx0 - lv.x0);
+    const float* psl = v->sl.ptr<float>(ly) + (vx0 - lv.x0);
+    const float* psll = v->sll.ptr<float>(ly) + (vx0 - lv.x0);
     float* pl = lvar + static_cast<size_t>(y) * vcols;
     for (int x = 0; x < vcols; ++x) pl[x] = psll[x] - psl[x] * psl[x] / n_win;
-    const float* psr = sr.ptr<float>(ry) + (vx0 - dhi - rv.x0);
-    const float* psrr = srr.ptr<float>(ry) + (vx0 - dhi - rv.x0);
+    const float* psr = v->sr.ptr<float>(ry) + (vx0 - dhi - rv.x0);
+    const float* psrr = v->srr.ptr<float>(ry) + (vx0 - dhi - rv.x0);
     float* pr = rvar + static_cast<size_t>(y) * rvcols;
     for (int x = 0; x < rvcols; ++x) pr[x] = psrr[x] - psr[x] * psr[x] / n_win;
   }
-  for (int k = 0; k < nd; ++k) {
-    const int d = dlo + k;
+}
+
+// The volume's planes: per-pixel ZNCC from the window sums, -2 where a window has less texture
+// than `min_var` (variance times n_win) or where the right window leaves the level image.
+void DenseCostPlanes(const FaceRegionPlan& p, int r, float min_var,
+                     RoiDisparityWorkspace::Buffers& ws, DenseVolume* v) {
+  [[maybe_unused]] const bool simd = UseSimd();
+  const int nrow = p.rows(), y0 = p.y0, wl = p.level_width;
+  const int vx0 = v->vx0, vcols = v->vcols, rvcols = v->rvcols, dhi = v->dhi;
+  const float n_win = v->n_win;
+  const size_t plane = v->plane;
+  const LevelImage &lv = v->lv, &rv = v->rv;
+  const cv::Mat &lz = v->lz, &rz = v->rz, &sl = v->sl, &sr = v->sr;
+  const float* const lvar = v->lvar;
+  const float* const rvar = v->rvar;
+  float* const vol = v->vol = ws.vol.Take(v->nd * nrow, vcols, CV_32F).ptr<float>();
+  for (int k = 0; k < v->nd; ++k) {
+    const int d = v->dlo + k;
     const cv::Rect lr(vx0 - r - lv.x0, y0 - r - lv.y0, vcols + 2 * r, nrow + 2 * r);
     const cv::Rect rr(vx0 - d - r - rv.x0, y0 - r - rv.y0, vcols + 2 * r, nrow + 2 * r);
     const cv::Mat prod = ws.prod.Take(lr.size(), CV_32F);
@@ -886,76 +933,115 @@ bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const 
       }
     }
   }
+}
+
+// Row y's best plane for each inner column (the first of the highest ZNCC) into best[], and
+// its ZNCC into bv[]. `simd`: UseSimd(), read once by the caller.
+void RowWinners(const DenseVolume& v, int y, int ncol, [[maybe_unused]] bool simd, int* best_out,
+                float* bv_out) {
+  const int nd = v.nd;
+  const size_t plane = v.plane;
+  const float* c0 = v.vol + static_cast<size_t>(y * v.vcols + 2 * v.rel);
+  int j = 0;
+#if defined(__SSE2__)
+  // Four columns at a time, the planes read along the row instead of one column down them:
+  // the same comparisons (max_ps(v, bv) is v > bv ? v : bv), the best index selected.
+  for (; simd && j + 4 <= ncol; j += 4) {
+    __m128 bv = _mm_loadu_ps(c0 + j);
+    __m128i best = _mm_setzero_si128();
+    for (int k = 1; k < nd; ++k) {
+      const __m128 c = _mm_loadu_ps(c0 + k * plane + j);
+      const __m128i gt = _mm_castps_si128(_mm_cmpgt_ps(c, bv));
+      bv = _mm_max_ps(c, bv);
+      best = _mm_or_si128(_mm_and_si128(gt, _mm_set1_epi32(k)), _mm_andnot_si128(gt, best));
+    }
+    _mm_storeu_ps(bv_out + j, bv);
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(best_out + j), best);
+  }
+#endif
+  for (; j < ncol; ++j) {
+    int best = 0;
+    float bv = c0[j];
+    for (int k = 1; k < nd; ++k) {
+      const float c = c0[k * plane + j];
+      if (c > bv) {
+        bv = c;
+        best = k;
+      }
+    }
+    best_out[j] = best;
+    bv_out[j] = bv;
+  }
+}
+
+// The samples of row y: each column whose best match (`best`, `bv`: RowWinners') is clear
+// (ZNCC at least min_zncc, not at an end of the relief) and passes the left-right check (its
+// plane and the right pixel's best differ by at most `lr_tol`), with its subpixel disparity.
+void RowSamples(const FaceRegionPlan& p, const DenseVolume& v, int y, const int* row_best,
+                const float* row_bv, int lr_tol, const RoiDisparityOptions& o,
+                std::vector<DenseSample>* samples) {
+  const int rel = v.rel, nd = v.nd, vcols = v.vcols, ncol = p.cols();
+  for (int x = 2 * rel; x < 2 * rel + ncol; ++x) {
+    const int best = row_best[x - 2 * rel];
+    const float bv = row_bv[x - 2 * rel];
+    if (bv < o.min_zncc || best == 0 || best == nd - 1) continue;
+    // Right-to-left: the right pixel x - d* picks its own best disparity.
+    int rbest = 0;
+    float rbv = -3.f;
+    for (int k = 0; k < nd; ++k) {
+      const int xl = x - best + k;
+      if (xl < 0 || xl >= vcols) continue;
+      const float c = v.Cost(k, y, xl);
+      if (c > rbv) {
+        rbv = c;
+        rbest = k;
+      }
+    }
+    if (std::abs(rbest - best) > lr_tol) continue;
+    const double sub = ParabolaPeak(v.Cost(best - 1, y, x), bv, v.Cost(best + 1, y, x));
+    DenseSample smp;
+    smp.x = v.vx0 + x;
+    smp.y = p.y0 + y;
+    smp.xn = (smp.x - p.ucl) / p.hw;
+    smp.yn = (smp.y - p.vcl) / p.hh;
+    smp.d = v.dlo + best + sub;
+    samples->push_back(smp);
+  }
+}
+
+}  // namespace
+
+bool DenseFaceDisparities(const FaceRegionPlan& p, const LevelImage& lim, const LevelImage& rim,
+                          double dc, const RoiDisparityOptions& o,
+                          std::vector<DenseSample>* samples_out, int* rel_out, FaceDisparity* out,
+                          RoiDisparityWorkspace* workspace) {
+  std::unique_ptr<RoiDisparityWorkspace> temporary;
+  if (workspace == nullptr)
+    workspace = (temporary = std::make_unique<RoiDisparityWorkspace>()).get();
+  RoiDisparityWorkspace::Buffers& ws = workspace->buffers();
+  const int nrow = p.rows(), ncol = p.cols();
+  const int r = o.window_radius_px;
+  DenseVolume v;
+  PlanDenseVolume(p, lim, rim, dc, o, &v);
+  const double mean_l = cv::mean(lim.img)[0], mean_r = cv::mean(rim.img)[0];
+  DenseWindowSums(mean_l, mean_r, r, ws, &v);
+  const float min_var = static_cast<float>(o.min_texture_grey * o.min_texture_grey) * v.n_win;
+  DenseWindowVariances(p, ws, &v);
+  DenseCostPlanes(p, r, min_var, ws, &v);
   std::vector<DenseSample>& samples = *samples_out;
   samples.clear();
   samples.reserve(static_cast<size_t>(nrow * ncol));
   const int lr_tol = static_cast<int>(std::floor(o.lr_tolerance_px));
-  // Each column's best disparity (the first of the highest ZNCC) and its ZNCC, a row at a time.
-  std::vector<int>& row_best = ws.row_best;
-  std::vector<float>& row_bv = ws.row_bv;
-  row_best.resize(static_cast<size_t>(ncol));
-  row_bv.resize(static_cast<size_t>(ncol));
+  const bool simd = UseSimd();
+  // Each column's best disparity and its ZNCC, a row at a time.
+  ws.row_best.resize(static_cast<size_t>(ncol));
+  ws.row_bv.resize(static_cast<size_t>(ncol));
   for (int y = 0; y < nrow; ++y) {
-    const float* c0 = vol + static_cast<size_t>(y * vcols + 2 * rel);
-    int j = 0;
-#if defined(__SSE2__)
-    // Four columns at a time, the planes read along the row instead of one column down them:
-    // the same comparisons (max_ps(v, bv) is v > bv ? v : bv), the best index selected.
-    for (; simd && j + 4 <= ncol; j += 4) {
-      __m128 bv = _mm_loadu_ps(c0 + j);
-      __m128i best = _mm_setzero_si128();
-      for (int k = 1; k < nd; ++k) {
-        const __m128 v = _mm_loadu_ps(c0 + k * plane + j);
-        const __m128i gt = _mm_castps_si128(_mm_cmpgt_ps(v, bv));
-        bv = _mm_max_ps(v, bv);
-        best = _mm_or_si128(_mm_and_si128(gt, _mm_set1_epi32(k)), _mm_andnot_si128(gt, best));
-      }
-      _mm_storeu_ps(&row_bv[static_cast<size_t>(j)], bv);
-      _mm_storeu_si128(reinterpret_cast<__m128i*>(&row_best[static_cast<size_t>(j)]), best);
-    }
-#endif
-    for (; j < ncol; ++j) {
-      int best = 0;
-      float bv = c0[j];
-      for (int k = 1; k < nd; ++k) {
-        const float v = c0[k * plane + j];
-        if (v > bv) {
-          bv = v;
-          best = k;
-        }
-      }
-      row_best[static_cast<size_t>(j)] = best;
-      row_bv[static_cast<size_t>(j)] = bv;
-    }
-    for (int x = 2 * rel; x < 2 * rel + ncol; ++x) {
-      const int best = row_best[static_cast<size_t>(x - 2 * rel)];
-      const float bv = row_bv[static_cast<size_t>(x - 2 * rel)];
-      if (bv < o.min_zncc || best == 0 || best == nd - 1) continue;
-      // Right-to-left: the right pixel x - d* picks its own best disparity.
-      int rbest = 0;
-      float rbv = -3.f;
-      for (int k = 0; k < nd; ++k) {
-        const int xl = x - best + k;
-        if (xl < 0 || xl >= vcols) continue;
-        const float v = cost(k, y, xl);
-        if (v > rbv) {
-          rbv = v;
-          rbest = k;
-        }
-      }
-      if (std::abs(rbest - best) > lr_tol) continue;
-      const double sub = ParabolaPeak(cost(best - 1, y, x), bv, cost(best + 1, y, x));
-      DenseSample smp;
-      smp.x = vx0 + x;
-      smp.y = y0 + y;
-      smp.xn = (smp.x - p.ucl) / p.hw;
-      smp.yn = (smp.y - p.vcl) / p.hh;
-      smp.d = dlo + best + sub;
-      samples.push_back(smp);
-    }
+    RowWinners(v, y, ncol, simd, ws.row_best.data(), ws.row_bv.data());
+    RowSamples(p, v, y, ws.row_best.data(), ws.row_bv.data(), lr_tol, o, &samples);
   }
   out->valid_fraction = static_cast<double>(samples.size()) / static_cast<double>(nrow * ncol);
-  *rel_out = rel;
+  *rel_out = v.rel;
   if (out->valid_fraction < o.min_valid_fraction || samples.size() < 12) {
     out->status = DisparityStatus::kNoTexture;
     return false;
