@@ -291,189 +291,227 @@ bool FaceMotionOptions::IsValid(std::string* error) const {
 
 namespace {
 
-// Steps (2) and (3) from the shift (tx, ty) (full resolution px) on the reductions of `prev`
-// and `cur`, into *out (its centre and level set). `strict`: a match that did not converge, or
-// that left part of the patch outside the region of `cur` it read, is no match.
-void Refine(const Regions& g, const Reduced& prev_r, const Reduced& cur_r, double tx, double ty,
-            const FaceMotionOptions& o, bool strict, FaceMotionWorkspace::Buffers& ws,
-            FaceMotion* result) {
-  FaceMotion& out = *result;
-  const int s = 1 << g.level;
-  const double search = g.search;
-  const double sigma = o.presmooth_sigma_px;
-  // (2) Gauss-Newton at `level` on the whole inner patch.
-  const Level P = Cut(prev_r, g.p_r, sigma, &ws.cut, &ws.patch);
-  if (strict) {  // the search's texture check was on its template; this one on the patch
-    cv::Scalar mean, stddev;
-    cv::meanStdDev(P.img, mean, stddev);
-    if (stddev[0] < 1.5) {
-      out.status = FaceMotionStatus::kNoTexture;
-      return;
-    }
-  }
-  const Level C = Cut(cur_r, FineCurRect(g, tx, ty), sigma, &ws.cut, &ws.target);
+// Whether `img` has the texture a match needs: a grey-level standard deviation of 1.5 or more.
+bool HasTexture(const cv::Mat& img) {
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(img, mean, stddev);
+  return !(stddev[0] < 1.5);
+}
+
+// The target `C` and its gradients, interleaved for Level::At3.
+cv::Mat InterleavedTarget(const Level& C, FaceMotionWorkspace::Buffers& ws) {
   cv::Mat gx = ws.gx.Take(C.img.size(), CV_32F), gy = ws.gy.Take(C.img.size(), CV_32F);
   cv::Sobel(C.img, gx, CV_32F, 1, 0, 3, 1.0 / 8.0);
   cv::Sobel(C.img, gy, CV_32F, 0, 1, 3, 1.0 / 8.0);
   cv::Mat vxy = ws.vxy.Take(C.img.rows, C.img.cols, CV_32FC4);
   Interleave(C.img, gx, gy, &vxy);
-  const double cxl = out.center_px.x / s, cyl = out.center_px.y / s;
-  std::vector<MatchPixel>& px = ws.px;
-  px.clear();
-  px.reserve(static_cast<size_t>(P.img.total()));
-  const int bcols = (P.img.cols + 3) / 4;
+  return vxy;
+}
+
+// Columns of 4x4 level-pixel covariance blocks over the patch `P`.
+int BlockCols(const Level& P) { return (P.img.cols + 3) / 4; }
+
+// The patch's pixels in row-major order, as offsets from the face centre (cxl, cyl) (level px).
+void PatchPixels(const Level& P, double cxl, double cyl, std::vector<MatchPixel>* px) {
+  px->clear();
+  px->reserve(static_cast<size_t>(P.img.total()));
+  const int bcols = BlockCols(P);
   for (int y = 0; y < P.img.rows; ++y) {
     for (int x = 0; x < P.img.cols; ++x) {
-      px.push_back(
+      px->push_back(
           {P.x0 + x - cxl, P.y0 + y - cyl, P.img.at<float>(y, x), (y / 4) * bcols + x / 4});
     }
   }
-  const int n = static_cast<int>(px.size());
-  // Parameters: t (level px, 2), log scale, gain, offset.
-  Eigen::Matrix<double, 5, 1> q;
-  q << tx / s, ty / s, 0.0, 1.0, 0.0;
+}
+
+// The fine step's Gauss-Newton state.
+struct FineFit {
+  Vec5 q;                         // t (level px, 2), log scale, gain, offset
+  Eigen::Matrix<double, 5, 5> H;  // the last iteration's normal matrix, damped
+  int used = 0;                   // pixels of the last iteration inside the target
+  bool converged = false;
+};
+
+// Samples the target `C` (its interleaved values and gradients `vxy`) where the patch's pixels
+// land for the parameters `q` about the centre (cxl, cyl): per pixel the residual, the
+// Jacobian's first three terms and weight 1 (0 outside the target) in the workspace, and the
+// inside pixels' absolute residuals in the first entries of ws.absr. Returns how many are inside.
+int SampleTarget(const Level& C, const cv::Mat& vxy, double cxl, double cyl, const Vec5& q,
+                 bool simd, FaceMotionWorkspace::Buffers& ws) {
+  const std::vector<MatchPixel>& px = ws.px;
   std::vector<double>& r = ws.r;
   std::vector<double>& w = ws.w;
   std::vector<Vec5>& J = ws.jac;
-  r.assign(n, 0.0);
-  w.assign(n, 1.0);
+  const int n = static_cast<int>(px.size());
+  const double sc_ = std::exp(q(2));
+  // Locals: the stores below could alias q as far as the compiler knows.
+  const double q0 = q(0), q1 = q(1), q3 = q(3), q4 = q(4);
+  std::vector<double>& absr = ws.absr;
+  absr.resize(n);
+  int used = 0;
+  // X and Y grow with dx and dy (also as rounded), which are smallest at the patch's first
+  // pixel and largest at its last: if those two are inside, every pixel is.
+  const bool all_inside = C.Inside(cxl + sc_ * px[0].dx + q0, cyl + sc_ * px[0].dy + q1) &&
+                          C.Inside(cxl + sc_ * px[n - 1].dx + q0, cyl + sc_ * px[n - 1].dy + q1);
+  for (int i = 0; i < n; ++i) {
+    const double X = cxl + sc_ * px[i].dx + q0, Y = cyl + sc_ * px[i].dy + q1;
+    if (!all_inside && !C.Inside(X, Y)) {
+      w[i] = 0.0;
+      continue;
+    }
+    float I, Ix, Iy;
+    C.At3(vxy, X, Y, simd, &I, &Ix, &Iy);
+    r[i] = I - (q3 * px[i].p + q4);
+    J[i].head<3>() << Ix, Iy, sc_ * (Ix * px[i].dx + Iy * px[i].dy);
+    w[i] = 1.0;  // inside; the Huber weight below
+    absr[used++] = std::abs(r[i]);
+  }
+  return used;
+}
+
+// The Huber-weighted normal equations (threshold `k`) over the sampled pixels into *H and *g,
+// each pixel's weight into ws.w. Accumulated term by term (J(4) is -1): a 5x5 outer product per
+// pixel is most of the matcher's cost.
+void HuberNormalEquations(double k, bool simd, FaceMotionWorkspace::Buffers& ws,
+                          Eigen::Matrix<double, 5, 5>* H, Vec5* grad) {
+  const std::vector<double>& r = ws.r;
+  std::vector<double>& w = ws.w;
+  const std::vector<Vec5>& J = ws.jac;
+  const int n = static_cast<int>(ws.px.size());
+  Vec5& g = *grad;
+  g = Vec5::Zero();
+  double h00 = 0, h01 = 0, h02 = 0, h03 = 0, h04 = 0, h11 = 0, h12 = 0, h13 = 0, h14 = 0;
+  double h22 = 0, h23 = 0, h24 = 0, h33 = 0, h34 = 0, h44 = 0;
+#if defined(__SSE2__)
+  if (simd) {
+    // Two sums per register, each summing the same products in the same order as one at a time
+    // (the results are the same to the bit): the 20 sums no longer spill out of the registers.
+    __m128d a00_01 = _mm_setzero_pd(), a02_03 = _mm_setzero_pd(), a11_12 = _mm_setzero_pd();
+    __m128d a13_23 = _mm_setzero_pd(), a22_33 = _mm_setzero_pd(), a04_14 = _mm_setzero_pd();
+    __m128d a24_34 = _mm_setzero_pd(), g01 = _mm_setzero_pd(), g23 = _mm_setzero_pd();
+    double g4 = 0;
+    for (int i = 0; i < n; ++i) {
+      if (w[i] <= 0) continue;
+      const double wi = HuberWeight(std::abs(r[i]), k, true);
+      w[i] = wi;
+      const double* j = J[i].data();
+      const __m128d j01 = _mm_loadu_pd(j), j23 = _mm_loadu_pd(j + 2), j12 = _mm_loadu_pd(j + 1);
+      const __m128d wv = _mm_set1_pd(wi);
+      const __m128d w01 = _mm_mul_pd(wv, j01), w23 = _mm_mul_pd(wv, j23);  // (w0, w1), (w2, w3)
+      const __m128d w00 = _mm_unpacklo_pd(w01, w01), w11 = _mm_unpackhi_pd(w01, w01);
+      const __m128d w12 = _mm_shuffle_pd(w01, w23, 1);  // (w1, w2)
+      a00_01 = _mm_add_pd(a00_01, _mm_mul_pd(w00, j01));
+      a02_03 = _mm_add_pd(a02_03, _mm_mul_pd(w00, j23));
+      a11_12 = _mm_add_pd(a11_12, _mm_mul_pd(w11, j12));
+      a13_23 = _mm_add_pd(a13_23, _mm_mul_pd(w12, _mm_unpackhi_pd(j23, j23)));
+      a22_33 = _mm_add_pd(a22_33, _mm_mul_pd(w23, j23));
+      a04_14 = _mm_sub_pd(a04_14, w01);
+      a24_34 = _mm_sub_pd(a24_34, w23);
+      h44 += wi;
+      const double ri = r[i];
+      const __m128d rv = _mm_set1_pd(ri);
+      g01 = _mm_add_pd(g01, _mm_mul_pd(w01, rv));
+      g23 = _mm_add_pd(g23, _mm_mul_pd(w23, rv));
+      g4 -= wi * ri;
+    }
+    auto lo = [](__m128d v) { return _mm_cvtsd_f64(v); };
+    auto hi = [](__m128d v) { return _mm_cvtsd_f64(_mm_unpackhi_pd(v, v)); };
+    h00 = lo(a00_01), h01 = hi(a00_01), h02 = lo(a02_03), h03 = hi(a02_03);
+    h11 = lo(a11_12), h12 = hi(a11_12), h13 = lo(a13_23), h23 = hi(a13_23);
+    h22 = lo(a22_33), h33 = hi(a22_33), h04 = lo(a04_14), h14 = hi(a04_14);
+    h24 = lo(a24_34), h34 = hi(a24_34);
+    g << lo(g01), hi(g01), lo(g23), hi(g23), g4;
+  } else
+#endif
+    for (int i = 0; i < n; ++i) {
+      if (w[i] <= 0) continue;
+      const double wi = HuberWeight(std::abs(r[i]), k, false);
+      w[i] = wi;
+      const double j0 = J[i](0), j1 = J[i](1), j2 = J[i](2), j3 = J[i](3);
+      const double w0 = wi * j0, w1 = wi * j1, w2 = wi * j2, w3 = wi * j3;
+      h00 += w0 * j0;
+      h01 += w0 * j1;
+      h02 += w0 * j2;
+      h03 += w0 * j3;
+      h04 -= w0;
+      h11 += w1 * j1;
+      h12 += w1 * j2;
+      h13 += w1 * j3;
+      h14 -= w1;
+      h22 += w2 * j2;
+      h23 += w2 * j3;
+      h24 -= w2;
+      h33 += w3 * j3;
+      h34 -= w3;
+      h44 += wi;
+      const double ri = r[i];
+      g(0) += w0 * ri;
+      g(1) += w1 * ri;
+      g(2) += w2 * ri;
+      g(3) += w3 * ri;
+      g(4) -= wi * ri;
+    }
+  *H << h00, h01, h02, h03, h04, h01, h11, h12, h13, h14, h02, h12, h22, h23, h24, h03, h13, h23,
+      h33, h34, h04, h14, h24, h34, h44;
+}
+
+// Gauss-Newton of the patch's pixels (ws.px) on the target from the shift (tx, ty) (full
+// resolution px) into *fit, at most o.iterations steps. False (out->status set) when too much
+// of the patch left the target or the match ran past the scale change or the search allowed.
+// Sets out->iterations.
+bool FineGaussNewton(const Regions& g, const Level& C, const cv::Mat& vxy, double cxl, double cyl,
+                     double tx, double ty, const FaceMotionOptions& o,
+                     FaceMotionWorkspace::Buffers& ws, FineFit* fit, FaceMotion* out) {
+  const int s = 1 << g.level;
+  const int n = static_cast<int>(ws.px.size());
+  Vec5& q = fit->q;
+  q << tx / s, ty / s, 0.0, 1.0, 0.0;
+  ws.r.assign(n, 0.0);
+  ws.w.assign(n, 1.0);
   // The gain's and offset's terms are the same every iteration; those of t and the scale are
   // set before they are read.
-  J.resize(n);
-  for (int i = 0; i < n; ++i) J[i].tail<2>() << -px[i].p, -1.0;
-  Eigen::Matrix<double, 5, 5> H;
-  double res_scale = 1.0;
-  int used = 0;
-  bool converged = false;
+  ws.jac.resize(n);
+  for (int i = 0; i < n; ++i) ws.jac[i].tail<2>() << -ws.px[i].p, -1.0;
   const bool simd = UseSimd();
   for (int it = 0; it < o.iterations; ++it) {
-    out.iterations = it + 1;
-    const double sc_ = std::exp(q(2));
-    Eigen::Matrix<double, 5, 1> g = Eigen::Matrix<double, 5, 1>::Zero();
-    std::vector<double>& absr = ws.absr;
-    absr.resize(n);  // the first `used` entries are the inside pixels' absolute residuals
-    used = 0;
-    // X and Y grow with dx and dy (also as rounded), which are smallest at the patch's first
-    // pixel and largest at its last: if those two are inside, every pixel is.
-    const bool all_inside =
-        C.Inside(cxl + sc_ * px[0].dx + q(0), cyl + sc_ * px[0].dy + q(1)) &&
-        C.Inside(cxl + sc_ * px[n - 1].dx + q(0), cyl + sc_ * px[n - 1].dy + q(1));
-    for (int i = 0; i < n; ++i) {
-      const double X = cxl + sc_ * px[i].dx + q(0), Y = cyl + sc_ * px[i].dy + q(1);
-      if (!all_inside && !C.Inside(X, Y)) {
-        w[i] = 0.0;
-        continue;
-      }
-      float I, Ix, Iy;
-      C.At3(vxy, X, Y, simd, &I, &Ix, &Iy);
-      r[i] = I - (q(3) * px[i].p + q(4));
-      J[i].head<3>() << Ix, Iy, sc_ * (Ix * px[i].dx + Iy * px[i].dy);
-      w[i] = 1.0;  // inside; the Huber weight below
-      absr[used++] = std::abs(r[i]);
+    out->iterations = it + 1;
+    fit->used = SampleTarget(C, vxy, cxl, cyl, q, simd, ws);
+    if (fit->used < std::max(30, n / 2)) {
+      out->status = FaceMotionStatus::kOutsideImage;
+      return false;
     }
-    if (used < std::max(30, n / 2)) {
-      out.status = FaceMotionStatus::kOutsideImage;
-      return;
-    }
-    res_scale = std::max(1.4826 * Median(absr.data(), static_cast<size_t>(used), &ws.select), 0.3);
+    const double res_scale =
+        std::max(1.4826 * Median(ws.absr.data(), static_cast<size_t>(fit->used), &ws.select), 0.3);
     const double k = 1.345 * res_scale;  // Huber
-    // The normal equations accumulated term by term (J(4) is -1): a 5x5 outer product per pixel
-    // is most of the matcher's cost.
-    double h00 = 0, h01 = 0, h02 = 0, h03 = 0, h04 = 0, h11 = 0, h12 = 0, h13 = 0, h14 = 0;
-    double h22 = 0, h23 = 0, h24 = 0, h33 = 0, h34 = 0, h44 = 0;
-#if defined(__SSE2__)
-    if (simd) {
-      // Two sums per register, each summing the same products in the same order as one at a time
-      // (the results are the same to the bit): the 20 sums no longer spill out of the registers.
-      __m128d a00_01 = _mm_setzero_pd(), a02_03 = _mm_setzero_pd(), a11_12 = _mm_setzero_pd();
-      __m128d a13_23 = _mm_setzero_pd(), a22_33 = _mm_setzero_pd(), a04_14 = _mm_setzero_pd();
-      __m128d a24_34 = _mm_setzero_pd(), g01 = _mm_setzero_pd(), g23 = _mm_setzero_pd();
-      double g4 = 0;
-      for (int i = 0; i < n; ++i) {
-        if (w[i] <= 0) continue;
-        const double wi = HuberWeight(std::abs(r[i]), k, true);
-        w[i] = wi;
-        const double* j = J[i].data();
-        const __m128d j01 = _mm_loadu_pd(j), j23 = _mm_loadu_pd(j + 2), j12 = _mm_loadu_pd(j + 1);
-        const __m128d wv = _mm_set1_pd(wi);
-        const __m128d w01 = _mm_mul_pd(wv, j01), w23 = _mm_mul_pd(wv, j23);  // (w0, w1), (w2, w3)
-        const __m128d w00 = _mm_unpacklo_pd(w01, w01), w11 = _mm_unpackhi_pd(w01, w01);
-        const __m128d w12 = _mm_shuffle_pd(w01, w23, 1);  // (w1, w2)
-        a00_01 = _mm_add_pd(a00_01, _mm_mul_pd(w00, j01));
-        a02_03 = _mm_add_pd(a02_03, _mm_mul_pd(w00, j23));
-        a11_12 = _mm_add_pd(a11_12, _mm_mul_pd(w11, j12));
-        a13_23 = _mm_add_pd(a13_23, _mm_mul_pd(w12, _mm_unpackhi_pd(j23, j23)));
-        a22_33 = _mm_add_pd(a22_33, _mm_mul_pd(w23, j23));
-        a04_14 = _mm_sub_pd(a04_14, w01);
-        a24_34 = _mm_sub_pd(a24_34, w23);
-        h44 += wi;
-        const double ri = r[i];
-        const __m128d rv = _mm_set1_pd(ri);
-        g01 = _mm_add_pd(g01, _mm_mul_pd(w01, rv));
-        g23 = _mm_add_pd(g23, _mm_mul_pd(w23, rv));
-        g4 -= wi * ri;
-      }
-      auto lo = [](__m128d v) { return _mm_cvtsd_f64(v); };
-      auto hi = [](__m128d v) { return _mm_cvtsd_f64(_mm_unpackhi_pd(v, v)); };
-      h00 = lo(a00_01), h01 = hi(a00_01), h02 = lo(a02_03), h03 = hi(a02_03);
-      h11 = lo(a11_12), h12 = hi(a11_12), h13 = lo(a13_23), h23 = hi(a13_23);
-      h22 = lo(a22_33), h33 = hi(a22_33), h04 = lo(a04_14), h14 = hi(a04_14);
-      h24 = lo(a24_34), h34 = hi(a24_34);
-      g << lo(g01), hi(g01), lo(g23), hi(g23), g4;
-    } else
-#endif
-      for (int i = 0; i < n; ++i) {
-        if (w[i] <= 0) continue;
-        const double wi = HuberWeight(std::abs(r[i]), k, false);
-        w[i] = wi;
-        const double j0 = J[i](0), j1 = J[i](1), j2 = J[i](2), j3 = J[i](3);
-        const double w0 = wi * j0, w1 = wi * j1, w2 = wi * j2, w3 = wi * j3;
-        h00 += w0 * j0;
-        h01 += w0 * j1;
-        h02 += w0 * j2;
-        h03 += w0 * j3;
-        h04 -= w0;
-        h11 += w1 * j1;
-        h12 += w1 * j2;
-        h13 += w1 * j3;
-        h14 -= w1;
-        h22 += w2 * j2;
-        h23 += w2 * j3;
-        h24 -= w2;
-        h33 += w3 * j3;
-        h34 -= w3;
-        h44 += wi;
-        const double ri = r[i];
-        g(0) += w0 * ri;
-        g(1) += w1 * ri;
-        g(2) += w2 * ri;
-        g(3) += w3 * ri;
-        g(4) -= wi * ri;
-      }
-    H << h00, h01, h02, h03, h04, h01, h11, h12, h13, h14, h02, h12, h22, h23, h24, h03, h13, h23,
-        h33, h34, h04, h14, h24, h34, h44;
-    H.diagonal().array() += 1e-6;
-    const Eigen::Matrix<double, 5, 1> step = -H.ldlt().solve(g);
+    Vec5 grad;
+    HuberNormalEquations(k, simd, ws, &fit->H, &grad);
+    fit->H.diagonal().array() += 1e-6;
+    const Vec5 step = -fit->H.ldlt().solve(grad);
     q += step;
     if (!(std::abs(q(2)) < std::log1p(o.max_scale_change)) ||
-        std::hypot(q(0) * s - tx, q(1) * s - ty) > search + 2.0 * s) {
-      out.status = FaceMotionStatus::kNoMatch;
-      return;
+        std::hypot(q(0) * s - tx, q(1) * s - ty) > g.search + 2.0 * s) {
+      out->status = FaceMotionStatus::kNoMatch;
+      return false;
     }
     if (std::abs(step(0)) < 1e-4 && std::abs(step(1)) < 1e-4 && std::abs(step(2)) < 1e-5) {
-      converged = true;
+      fit->converged = true;
       break;
     }
   }
-  // A slow last step still gives a usable estimate (sigma says how good), but not where the
-  // search was skipped: there the caller searches instead.
-  if (strict && (!converged || used < n)) {
-    out.status = FaceMotionStatus::kNoMatch;
-    return;
-  }
+  return true;
+}
 
-  // (3) Cluster-robust covariance over 4x4 level-pixel blocks, and the final correlation.
-  const int nblocks = bcols * ((P.img.rows + 3) / 4);
+// (3) Cluster-robust covariance over 4x4 level-pixel blocks of the patch `P` and the final
+// correlation, into *out: the shift, scale and their sigmas, or kNoMatch below o.min_zncc.
+void FineCovariance(const Level& P, const FineFit& fit, int s, const FaceMotionOptions& o,
+                    FaceMotionWorkspace::Buffers& ws, FaceMotion* out) {
+  const std::vector<MatchPixel>& px = ws.px;
+  const std::vector<double>& r = ws.r;
+  const std::vector<double>& w = ws.w;
+  const std::vector<Vec5>& J = ws.jac;
+  const Vec5& q = fit.q;
+  const int n = static_cast<int>(px.size());
+  const int nblocks = BlockCols(P) * ((P.img.rows + 3) / 4);
   std::vector<Vec5>& gb = ws.block_grad;
   gb.assign(nblocks, Vec5::Zero());
   double sp = 0, sc2 = 0, spp = 0, scc = 0, spc = 0;
@@ -496,20 +534,51 @@ void Refine(const Regions& g, const Reduced& prev_r, const Reduced& cur_r, doubl
     meat += b * b.transpose();
     ++nb_used;
   }
-  const Eigen::Matrix<double, 5, 5> Hinv = H.inverse();
+  const Eigen::Matrix<double, 5, 5> Hinv = fit.H.inverse();
   Eigen::Matrix<double, 5, 5> cov = Hinv * meat * Hinv;
   if (nb_used > 6) cov *= static_cast<double>(nb_used) / (nb_used - 5);
   const double vp = spp - sp * sp / m, vc = scc - sc2 * sc2 / m;
-  out.zncc = vp > 0 && vc > 0 ? (spc - sp * sc2 / m) / std::sqrt(vp * vc) : 0.0;
-  if (!(out.zncc >= o.min_zncc)) {
+  out->zncc = vp > 0 && vc > 0 ? (spc - sp * sc2 / m) / std::sqrt(vp * vc) : 0.0;
+  if (!(out->zncc >= o.min_zncc)) {
+    out->status = FaceMotionStatus::kNoMatch;
+    return;
+  }
+  out->shift_px = cv::Point2d(q(0) * s, q(1) * s);
+  out->scale = std::exp(q(2));
+  out->shift_sigma_px = s * std::sqrt(std::max(0.5 * (cov(0, 0) + cov(1, 1)), 0.0));
+  out->scale_sigma = out->scale * std::sqrt(std::max(cov(2, 2), 0.0));
+  out->status = FaceMotionStatus::kOk;
+}
+
+// Steps (2) and (3) from the shift (tx, ty) (full resolution px) on the reductions of `prev`
+// and `cur`, into *out (its centre and level set). `strict`: a match that did not converge, or
+// that left part of the patch outside the region of `cur` it read, is no match.
+void Refine(const Regions& g, const Reduced& prev_r, const Reduced& cur_r, double tx, double ty,
+            const FaceMotionOptions& o, bool strict, FaceMotionWorkspace::Buffers& ws,
+            FaceMotion* result) {
+  FaceMotion& out = *result;
+  const int s = 1 << g.level;
+  const double sigma = o.presmooth_sigma_px;
+  // (2) Gauss-Newton at `level` on the whole inner patch.
+  const Level P = Cut(prev_r, g.p_r, sigma, &ws.cut, &ws.patch);
+  // The search's texture check was on its template; this one on the patch.
+  if (strict && !HasTexture(P.img)) {
+    out.status = FaceMotionStatus::kNoTexture;
+    return;
+  }
+  const Level C = Cut(cur_r, FineCurRect(g, tx, ty), sigma, &ws.cut, &ws.target);
+  const cv::Mat vxy = InterleavedTarget(C, ws);
+  const double cxl = out.center_px.x / s, cyl = out.center_px.y / s;
+  PatchPixels(P, cxl, cyl, &ws.px);
+  FineFit fit;
+  if (!FineGaussNewton(g, C, vxy, cxl, cyl, tx, ty, o, ws, &fit, &out)) return;
+  // A slow last step still gives a usable estimate (sigma says how good), but not where the
+  // search was skipped: there the caller searches instead.
+  if (strict && (!fit.converged || fit.used < static_cast<int>(ws.px.size()))) {
     out.status = FaceMotionStatus::kNoMatch;
     return;
   }
-  out.shift_px = cv::Point2d(q(0) * s, q(1) * s);
-  out.scale = std::exp(q(2));
-  out.shift_sigma_px = s * std::sqrt(std::max(0.5 * (cov(0, 0) + cov(1, 1)), 0.0));
-  out.scale_sigma = out.scale * std::sqrt(std::max(cov(2, 2), 0.0));
-  out.status = FaceMotionStatus::kOk;
+  FineCovariance(P, fit, s, o, ws, &out);
 }
 
 // The full resolution pixels a Reduce at `level` of the level rectangle `need` reads.
@@ -565,9 +634,7 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const
       Reduce(cur, level, CutNeed(FineCurBound(g), sigma, false) | CutNeed(g.win_r, sigma, true),
              &ws.cur_reduced);
   const Level win = Cut(Down(cur_r, &ws.cur_down), g.win_r, sigma, &ws.cut, &ws.win);
-  cv::Scalar mean, stddev;
-  cv::meanStdDev(tpl.img, mean, stddev);
-  if (stddev[0] < 1.5) {
+  if (!HasTexture(tpl.img)) {
     out.status = FaceMotionStatus::kNoTexture;
     return out;
   }
