@@ -172,12 +172,9 @@ std::vector<std::string> RigGeometryWarnings(const RectificationView& v) {
   return out;
 }
 
-}  // namespace
-
-Result<CalibrationOutput> CalibrateStereo(const std::vector<CalibrationView>& views,
-                                          const BoardSpec& board, cv::Size image_size,
-                                          const CalibratorOptions& o) {
-  const auto t0 = std::chrono::steady_clock::now();
+// The options, the board, the image size and every view's corner count; enough views.
+Status CheckCalibrationInput(const std::vector<CalibrationView>& views, const BoardSpec& board,
+                             cv::Size image_size, const CalibratorOptions& o) {
   std::string err;
   if (!o.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, "calibrator: " + err);
   if (!board.IsValid(&err, true)) return MakeError(ErrorCode::kInvalidArgument, err);
@@ -197,47 +194,52 @@ Result<CalibrationOutput> CalibrateStereo(const std::vector<CalibrationView>& vi
                          " pair(s) with the whole board in both views; need at least " +
                          std::to_string(o.min_views));
   }
+  return OkStatus();
+}
 
-  CalibrationOutput out;
-  // Fronto-parallel corner refinement: a first calibration gives each view's pose, the corners
-  // are found again where perspective and distortion no longer bias them.
-  std::vector<CalibrationView> refined_views;
-  const std::vector<CalibrationView>* work = &views;
+// Fronto-parallel corner refinement, when every view has its images: a first calibration gives
+// each view's pose, the corners are found again where perspective and distortion no longer bias
+// them, o.fronto_parallel_rounds times. *refined gets the views with the corners found again
+// (empty when there was no refinement), *camera_views how many camera views moved.
+Status RefineFrontoParallel(const std::vector<CalibrationView>& views, const BoardSpec& board,
+                            cv::Size image_size, const CalibratorOptions& o,
+                            std::vector<CalibrationView>* refined, int* camera_views) {
   bool have_images = o.fronto_parallel_rounds > 0;
   for (const auto& v : views) have_images &= !v.left_image.empty() && !v.right_image.empty();
-  if (have_images) {
-    refined_views = views;
-    DetectorOptions det;
-    // In the resampled view all squares are equal and square, so a larger window is safe; on
-    // rendered boards 0.4 gives lower corner noise than the 0.3 needed in perspective views.
-    det.refine_window_fraction = 0.4;
-    for (int round = 0; round < o.fronto_parallel_rounds; ++round) {
-      std::vector<const CalibrationView*> all;
-      for (const auto& v : refined_views) all.push_back(&v);
-      auto first = Solve(all, board, image_size, o);
-      if (!first) return first.error();
-      int n = 0;
-      for (auto& v : refined_views) {
-        n += RefineCornersFrontoParallel(v.left_image, board, first->calib.M1, first->calib.D1, det,
-                                         &v.left, v.ids);
-        n += RefineCornersFrontoParallel(v.right_image, board, first->calib.M2, first->calib.D2,
-                                         det, &v.right, v.ids);
-      }
-      out.report.fronto_parallel_views = n;
+  if (!have_images) return OkStatus();
+  *refined = views;
+  DetectorOptions det;
+  // In the resampled view all squares are equal and square, so a larger window is safe; on
+  // rendered boards 0.4 gives lower corner noise than the 0.3 needed in perspective views.
+  det.refine_window_fraction = 0.4;
+  for (int round = 0; round < o.fronto_parallel_rounds; ++round) {
+    std::vector<const CalibrationView*> all;
+    for (const auto& v : *refined) all.push_back(&v);
+    auto first = Solve(all, board, image_size, o);
+    if (!first) return first.error();
+    int n = 0;
+    for (auto& v : *refined) {
+      n += RefineCornersFrontoParallel(v.left_image, board, first->calib.M1, first->calib.D1, det,
+                                       &v.left, v.ids);
+      n += RefineCornersFrontoParallel(v.right_image, board, first->calib.M2, first->calib.D2, det,
+                                       &v.right, v.ids);
     }
-    work = &refined_views;
+    *camera_views = n;
   }
-  std::vector<const CalibrationView*> used;
-  for (const auto& v : *work) used.push_back(&v);
-  CalibrationReport& rep = out.report;
-  rep.board = board;
-  rep.image_size = image_size;
-  rep.views_given = static_cast<int>(views.size());
-  std::vector<ViewError> dropped_views;
+  return OkStatus();
+}
 
+// Solves with the views `used`, drops the views whose error is far above the median view's and
+// solves again, until none is (or o.max_rejection_rounds, or too few views would be left).
+// *used keeps the views of the last solve; rep gets every view's error (the dropped ones
+// marked, in pair order), the dropped views' descriptions and a warning when outliers were kept.
+Result<Solved> SolveRejectingOutliers(std::vector<const CalibrationView*>* used,
+                                      const BoardSpec& board, cv::Size image_size,
+                                      const CalibratorOptions& o, CalibrationReport* rep) {
+  std::vector<ViewError> dropped_views;
   Solved s;
   for (int round = 0;; ++round) {
-    auto solved = Solve(used, board, image_size, o);
+    auto solved = Solve(*used, board, image_size, o);
     if (!solved) return solved.error();
     s = std::move(*solved);
     std::vector<double> rms;
@@ -246,51 +248,57 @@ Result<CalibrationOutput> CalibrateStereo(const std::vector<CalibrationView>& vi
       rms.push_back(std::sqrt(0.5 * (l * l + r * r)));
     }
     const double limit = std::max(o.outlier_ratio * Median(rms), o.outlier_min_px);
-    rep.views.clear();
+    rep->views.clear();
     std::vector<const CalibrationView*> keep;
-    for (size_t i = 0; i < used.size(); ++i) {
+    for (size_t i = 0; i < used->size(); ++i) {
       ViewError e;
-      e.pair_id = used[i]->pair_id;
-      e.label = used[i]->label;
+      e.pair_id = (*used)[i]->pair_id;
+      e.label = (*used)[i]->label;
       e.left_px = s.per_view.at<double>(static_cast<int>(i), 0);
       e.right_px = s.per_view.at<double>(static_cast<int>(i), 1);
       e.rms_px = rms[i];
       e.outlier = rms[i] > limit;
-      rep.views.push_back(e);
-      if (!e.outlier) keep.push_back(used[i]);
+      rep->views.push_back(e);
+      if (!e.outlier) keep.push_back((*used)[i]);
     }
-    const bool any = keep.size() < used.size();
+    const bool any = keep.size() < used->size();
     if (!o.reject_outliers || !any || round + 1 >= o.max_rejection_rounds ||
         static_cast<int>(keep.size()) < std::max(o.min_views, 3)) {
       if (o.reject_outliers && any && static_cast<int>(keep.size()) < o.min_views) {
-        rep.warnings.push_back("outliers kept: dropping them would leave fewer than " +
-                               std::to_string(o.min_views) + " views");
+        rep->warnings.push_back("outliers kept: dropping them would leave fewer than " +
+                                std::to_string(o.min_views) + " views");
       }
       break;
     }
-    for (const ViewError& e : rep.views) {
+    for (const ViewError& e : rep->views) {
       if (e.outlier) {
         ViewError d = e;
         d.dropped = true;
         dropped_views.push_back(d);
-        rep.dropped.push_back(
+        rep->dropped.push_back(
             e.label + " (" + fmt::sprintf("%.2f", e.rms_px) + " px RMS, above the " +
             fmt::sprintf("%.2f", limit) + " px limit: " + fmt::sprintf("%.3g", o.outlier_ratio) +
             " x the median view's, at least " + fmt::sprintf("%.2g", o.outlier_min_px) + " px)");
       }
     }
-    used = keep;
+    *used = keep;
   }
-  for (const ViewError& d : dropped_views) rep.views.push_back(d);
-  std::sort(rep.views.begin(), rep.views.end(),
+  for (const ViewError& d : dropped_views) rep->views.push_back(d);
+  std::sort(rep->views.begin(), rep->views.end(),
             [](const ViewError& a, const ViewError& b) { return a.pair_id < b.pair_id; });
+  return s;
+}
 
-  rep.views_used = static_cast<int>(used.size());
-  rep.stereo_rms_px = s.stereo_rms;
+// The solution's cameras (errors, intrinsics, distortion, corner coverage of the views `used`),
+// rectified focal length and baseline.
+void SummariseCameras(const Solved& s, const std::vector<const CalibrationView*>& used,
+                      cv::Size image_size, CalibrationReport* rep) {
+  rep->views_used = static_cast<int>(used.size());
+  rep->stereo_rms_px = s.stereo_rms;
   const cv::Mat* K[2] = {&s.calib.M1, &s.calib.M2};
   const cv::Mat* D[2] = {&s.calib.D1, &s.calib.D2};
   for (int c = 0; c < 2; ++c) {
-    CameraSummary& cs = rep.cameras[c];
+    CameraSummary& cs = rep->cameras[c];
     cs.rms_px = s.rms[c];
     cs.fx_px = K[c]->at<double>(0, 0);
     cs.fy_px = K[c]->at<double>(1, 1);
@@ -299,79 +307,121 @@ Result<CalibrationOutput> CalibrateStereo(const std::vector<CalibrationView>& vi
     cs.distortion.assign(D[c]->begin<double>(), D[c]->end<double>());
     CornerCoverage(used, c, image_size, &cs);
   }
-  rep.rect_focal_px = s.calib.FocalPx();
-  rep.baseline_mm = s.calib.BaselineM() * 1e3;
+  rep->rect_focal_px = s.calib.FocalPx();
+  rep->baseline_mm = s.calib.BaselineM() * 1e3;
+}
 
+// How far apart the rectified rows of the corners of the views `used` are.
+void MeasureEpipolarError(const StereoCalibration& calib,
+                          const std::vector<const CalibrationView*>& used, CalibrationReport* rep) {
   std::vector<double> dy;
   for (const CalibrationView* v : used) {
-    std::vector<double> d = RectifiedDy(s.calib, v->left, v->right);
+    std::vector<double> d = RectifiedDy(calib, v->left, v->right);
     dy.insert(dy.end(), d.begin(), d.end());
   }
   EpipolarStats es = ComputeEpipolarStats(dy);
-  rep.epipolar_mean_px = es.mean_px;
-  rep.epipolar_p95_px = es.p95_px;
-  rep.epipolar_max_px = es.max_px;
+  rep->epipolar_mean_px = es.mean_px;
+  rep->epipolar_p95_px = es.p95_px;
+  rep->epipolar_max_px = es.max_px;
+}
 
-  s.calib.uncertainty = EstimateCalibrationUncertainty(used, board, image_size, o, s.calib, &rep);
-  const double fb = rep.rect_focal_px * std::abs(s.calib.BaselineM());
+// The depth sigma at each of o.uncertainty_depths_m, from the disparity noise and from the
+// calibration's own uncertainty (rep's rectified focal length set).
+void DepthUncertaintyTable(const StereoCalibration& calib, const CalibratorOptions& o,
+                           CalibrationReport* rep) {
+  const double fb = rep->rect_focal_px * std::abs(calib.BaselineM());
   for (double z : o.uncertainty_depths_m) {
     DepthUncertainty u;
     u.depth_m = z;
     u.sigma_mm = fb > 0 ? z * z * o.sigma_disparity_px / fb * 1e3 : 0.0;
     u.percent = u.sigma_mm / (z * 1e3) * 100.0;
-    u.calib_sigma_mm = s.calib.uncertainty.DepthSigmaM(z, fb) * 1e3;
-    rep.uncertainty.push_back(u);
+    u.calib_sigma_mm = calib.uncertainty.DepthSigmaM(z, fb) * 1e3;
+    rep->uncertainty.push_back(u);
   }
+}
 
-  rep.rectification = MeasureRectificationView(s.calib);
-  for (std::string& w : RigGeometryWarnings(rep.rectification)) rep.warnings.push_back(w);
-
-  // Warnings a person can act on.
-  if (rep.views_used < o.recommended_views) {
-    rep.warnings.push_back("only " + std::to_string(rep.views_used) + " views used; " +
-                           std::to_string(o.recommended_views) +
-                           " or more (board at several distances and tilts) give a stabler "
-                           "calibration");
+// Warnings a person can act on: too few views, image corners no board corner reached, views
+// with large errors kept, a high stereo error, rectified rows that disagree.
+void AddActionableWarnings(const CalibratorOptions& o, CalibrationReport* rep) {
+  if (rep->views_used < o.recommended_views) {
+    rep->warnings.push_back("only " + std::to_string(rep->views_used) + " views used; " +
+                            std::to_string(o.recommended_views) +
+                            " or more (board at several distances and tilts) give a stabler "
+                            "calibration");
   }
   static const char* kCornerNames[4] = {"top-left", "top-right", "bottom-left", "bottom-right"};
   for (int c = 0; c < 2; ++c) {
     std::string missing;
     for (int k = 0; k < 4; ++k) {
-      if (!rep.cameras[c].corner_cells_hit[k]) {
+      if (!rep->cameras[c].corner_cells_hit[k]) {
         missing += (missing.empty() ? "" : ", ") + std::string(kCornerNames[k]);
       }
     }
     if (!missing.empty()) {
-      rep.warnings.push_back(std::string(c == 0 ? "left" : "right") +
-                             " camera: poor coverage of the image corners (no board corner in "
-                             "the " +
-                             missing +
-                             " sixteenth of the image); lens distortion there is "
-                             "extrapolated");
+      rep->warnings.push_back(std::string(c == 0 ? "left" : "right") +
+                              " camera: poor coverage of the image corners (no board corner in "
+                              "the " +
+                              missing +
+                              " sixteenth of the image); lens distortion there is "
+                              "extrapolated");
     }
   }
   int outliers = 0;
-  for (const ViewError& e : rep.views) outliers += e.outlier && !e.dropped;
+  for (const ViewError& e : rep->views) outliers += e.outlier && !e.dropped;
   if (outliers > 0) {
     std::string list;
-    for (const ViewError& e : rep.views) {
+    for (const ViewError& e : rep->views) {
       if (e.outlier && !e.dropped) {
         list += (list.empty() ? "" : ", ") + e.label + " " + fmt::sprintf("%.2f", e.rms_px) + " px";
       }
     }
-    rep.warnings.push_back(std::to_string(outliers) + " view(s) with large errors (" + list + ")" +
-                           (o.reject_outliers ? "" : "; without --keep-outliers they are dropped"));
+    rep->warnings.push_back(
+        std::to_string(outliers) + " view(s) with large errors (" + list + ")" +
+        (o.reject_outliers ? "" : "; without --keep-outliers they are dropped"));
   }
-  if (rep.stereo_rms_px > 1.0) {
-    rep.warnings.push_back("stereo RMS " + fmt::sprintf("%.2f", rep.stereo_rms_px) +
-                           " px is high (good calibrations are below 0.5 px): check the board "
-                           "size, its flatness and that the cameras were synchronised");
+  if (rep->stereo_rms_px > 1.0) {
+    rep->warnings.push_back("stereo RMS " + fmt::sprintf("%.2f", rep->stereo_rms_px) +
+                            " px is high (good calibrations are below 0.5 px): check the board "
+                            "size, its flatness and that the cameras were synchronised");
   }
-  if (rep.epipolar_mean_px > 0.5) {
-    rep.warnings.push_back("rectified rows disagree by " +
-                           fmt::sprintf("%.2f", rep.epipolar_mean_px) +
-                           " px on average (should be below 0.2 px)");
+  if (rep->epipolar_mean_px > 0.5) {
+    rep->warnings.push_back("rectified rows disagree by " +
+                            fmt::sprintf("%.2f", rep->epipolar_mean_px) +
+                            " px on average (should be below 0.2 px)");
   }
+}
+
+}  // namespace
+
+Result<CalibrationOutput> CalibrateStereo(const std::vector<CalibrationView>& views,
+                                          const BoardSpec& board, cv::Size image_size,
+                                          const CalibratorOptions& o) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (Status s = CheckCalibrationInput(views, board, image_size, o); !s) return s.error();
+  CalibrationOutput out;
+  CalibrationReport& rep = out.report;
+  std::vector<CalibrationView> refined_views;
+  if (Status s = RefineFrontoParallel(views, board, image_size, o, &refined_views,
+                                      &rep.fronto_parallel_views);
+      !s) {
+    return s.error();
+  }
+  const std::vector<CalibrationView>* work = refined_views.empty() ? &views : &refined_views;
+  std::vector<const CalibrationView*> used;
+  for (const auto& v : *work) used.push_back(&v);
+  rep.board = board;
+  rep.image_size = image_size;
+  rep.views_given = static_cast<int>(views.size());
+  auto solved = SolveRejectingOutliers(&used, board, image_size, o, &rep);
+  if (!solved) return solved.error();
+  Solved& s = *solved;
+  SummariseCameras(s, used, image_size, &rep);
+  MeasureEpipolarError(s.calib, used, &rep);
+  s.calib.uncertainty = EstimateCalibrationUncertainty(used, board, image_size, o, s.calib, &rep);
+  DepthUncertaintyTable(s.calib, o, &rep);
+  rep.rectification = MeasureRectificationView(s.calib);
+  for (std::string& w : RigGeometryWarnings(rep.rectification)) rep.warnings.push_back(w);
+  AddActionableWarnings(o, &rep);
   rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   out.calibration = std::move(s.calib);
   return out;
