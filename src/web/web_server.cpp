@@ -191,13 +191,12 @@ std::string WebServer::BaseUrl() const { return http_->BaseUrl(); }
 bool WebServer::HasToken() const { return http_->HasToken(); }
 std::shared_ptr<const service::HttpStats> WebServer::http_stats() const { return http_->stats(); }
 
-void WebServer::RegisterRoutes() {
-  httplib::Server& s = http_->server();
-  service::HttpServer* http = http_.get();
-  const bool loopback = http_->IsLoopback();
+namespace {
 
-  // Every request: the Host check on loopback binds, then the token. Runs before routing, so
-  // a missing token gets 401 even on paths that do not exist.
+// Every request: the Host check on loopback binds, then the token. Runs before routing, so
+// a missing token gets 401 even on paths that do not exist. Errors get a plain-text body.
+void RegisterGuards(httplib::Server& s, service::HttpServer* http) {
+  const bool loopback = http->IsLoopback();
   s.set_pre_routing_handler([http, loopback](const Request& req, Response& res) {
     CommonHeaders(res);
     if (loopback && !service::IsLoopbackHost(HostPart(req.get_header_value("Host")))) {
@@ -216,7 +215,10 @@ void WebServer::RegisterRoutes() {
       res.set_content(res.status == 404 ? "not found\n" : "error\n", "text/plain");
     }
   });
+}
 
+// The page and the two files it loads.
+void RegisterAssets(httplib::Server& s) {
   auto asset = [](std::string_view body, const char* type) {
     return [body, type](const Request&, Response& res) {
       res.set_header("Content-Security-Policy", kPagePolicy);
@@ -226,135 +228,31 @@ void WebServer::RegisterRoutes() {
   s.Get("/", asset(assets::kIndexHtml, "text/html; charset=utf-8"));
   s.Get("/app.js", asset(assets::kAppJs, "text/javascript; charset=utf-8"));
   s.Get("/style.css", asset(assets::kStyleCss, "text/css; charset=utf-8"));
+}
 
-  s.Get("/api/status", [this](const Request&, Response& res) {
-    nlohmann::json j = handlers_.status ? handlers_.status() : nlohmann::json::object();
-    j["server"] = {{"mode", handlers_.mode},
-                   {"stream_clients", stream_clients_.load()},
-                   {"event_clients", events_.subscribers()},
-                   {"view_frames", frames_.put_count()},
-                   {"view_frames_dropped", frames_.dropped()},
-                   {"jpeg_parts_sent", parts_sent_.load()},
-                   {"token_required", http_->HasToken()},
-                   {"stream_fps", options_.stream_fps},
-                   {"stream_width", options_.stream_width}};
-    JsonReply(res, 200, j);
-  });
-
-  s.Get("/api/events", [this, http](const Request&, Response& res) {
-    auto sub = events_.Subscribe(options_.max_event_clients);
-    if (!sub) {
-      JsonReply(res, 503, {{"error", "too many event clients"}});
-      return;
-    }
-    res.set_header("X-Accel-Buffering", "no");
-    auto last_write =
-        std::make_shared<std::chrono::steady_clock::time_point>(std::chrono::steady_clock::now());
-    res.set_chunked_content_provider(
-        "text/event-stream",
-        [http, sub, last_write](size_t, httplib::DataSink& sink) {
-          if (http->stopping()) return false;
-          std::vector<std::string> lines;
-          if (sub->Wait(kWaitMs, &lines)) {
-            std::string out;
-            for (const std::string& l : lines) out += "data: " + l + "\n\n";
-            *last_write = std::chrono::steady_clock::now();
-            return sink.write(out.data(), out.size());
-          }
-          if (http->stopping()) return false;
-          // A comment now and then finds clients that went away.
-          if (std::chrono::steady_clock::now() - *last_write > std::chrono::seconds(2)) {
-            *last_write = std::chrono::steady_clock::now();
-            static const std::string ping = ": ping\n\n";
-            return sink.write(ping.data(), ping.size());
-          }
-          return true;
-        },
-        [this, sub](bool) { events_.Unsubscribe(sub); });
-  });
-
-  s.Get("/stream.mjpg", [this, http](const Request& req, Response& res) {
-    const ViewSide side = ParseSide(req.get_param_value("side"));
-    int width = options_.stream_width;
-    if (req.has_param("width")) {
-      try {
-        width = std::stoi(req.get_param_value("width"));
-      } catch (const std::exception&) {
-        JsonReply(res, 400, {{"error", "width must be a number of pixels"}});
-        return;
-      }
-      width = std::clamp(width, 160, 1920);
-    }
-    if (stream_clients_.fetch_add(1) >= options_.max_stream_clients) {
-      stream_clients_.fetch_sub(1);
-      JsonReply(res, 503, {{"error", "too many live-view clients"}});
-      return;
-    }
-    struct State {
-      explicit State(FrameSlot* slot) : watch(slot) {}
-      FrameSlot::Watch watch;
-      uint64_t seq = 0;
-      std::chrono::steady_clock::time_point next{}, sent{};
-      bool opened = false;                             // the first boundary is out
-      std::shared_ptr<const std::vector<uchar>> jpeg;  // the last part sent, and its frame
-      uint64_t frame_id = 0;
-    };
-    auto st = std::make_shared<State>(&frames_);
-    const auto period = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-        std::chrono::duration<double>(1.0 / options_.stream_fps));
-    res.set_chunked_content_provider(
-        "multipart/x-mixed-replace; boundary=stereodistframe",
-        [this, http, st, side, width, period](size_t, httplib::DataSink& sink) {
-          if (http->stopping()) return false;
-          if (!st->opened) {
-            st->opened = true;
-            static const std::string open = "--stereodistframe\r\n";
-            if (!sink.write(open.data(), open.size())) return false;
-          }
-          // Rate cap: a client gets at most stream_fps frames; the pipeline is never waited on.
-          const auto now = std::chrono::steady_clock::now();
-          if (now < st->next) {
-            std::this_thread::sleep_for(std::min<std::chrono::steady_clock::duration>(
-                st->next - now, std::chrono::milliseconds(kWaitMs)));
-            return true;
-          }
-          uint64_t seq = 0;
-          auto frame = frames_.WaitNewer(st->seq, kWaitMs, &seq);
-          if (http->stopping()) return false;
-          if (frame) {
-            auto jpeg = cache_->Get(*frame, seq, side, width, options_.jpeg_quality);
-            st->seq = seq;
-            if (!jpeg) return true;
-            st->jpeg = std::move(jpeg);
-            st->frame_id = frame->id();
-          } else if (!st->jpeg || std::chrono::steady_clock::now() - st->sent < kRepeatAfter) {
-            return true;
-          }
-          // Chromium draws a part only when the next part's headers arrive, so with no new
-          // frame (a finished recording, a paused source) the last one is sent again: the
-          // page then shows it, not the one before.
-          st->next = std::chrono::steady_clock::now() + period;
-          st->sent = std::chrono::steady_clock::now();
-          const std::string head = fmt::format(
-              "Content-Type: image/jpeg\r\nContent-Length: {}\r\nX-Frame-Id: {}\r\n\r\n",
-              st->jpeg->size(), st->frame_id);
-          if (!sink.write(head.data(), head.size())) return false;
-          if (!sink.write(reinterpret_cast<const char*>(st->jpeg->data()), st->jpeg->size())) {
-            return false;
-          }
-          parts_sent_.fetch_add(1);
-          static const std::string close = "\r\n--stereodistframe\r\n";
-          return sink.write(close.data(), close.size());
-        },
-        [this](bool) { stream_clients_.fetch_sub(1); });
-  });
-
-  if (handlers_.metrics) {
-    s.Get("/metrics", [this](const Request&, Response& res) {
-      res.set_content(handlers_.metrics(), "text/plain; version=0.0.4; charset=utf-8");
-    });
+// An event client's next chunk: the lines published since the last one, or after 2 s without
+// any a comment that finds clients that went away. False ends the stream.
+bool WriteEvents(const service::HttpServer& http, EventHub::Subscription& sub,
+                 std::chrono::steady_clock::time_point* last_write, httplib::DataSink& sink) {
+  if (http.stopping()) return false;
+  std::vector<std::string> lines;
+  if (sub.Wait(kWaitMs, &lines)) {
+    std::string out;
+    for (const std::string& l : lines) out += "data: " + l + "\n\n";
+    *last_write = std::chrono::steady_clock::now();
+    return sink.write(out.data(), out.size());
   }
+  if (http.stopping()) return false;
+  if (std::chrono::steady_clock::now() - *last_write > std::chrono::seconds(2)) {
+    *last_write = std::chrono::steady_clock::now();
+    static const std::string ping = ": ping\n\n";
+    return sink.write(ping.data(), ping.size());
+  }
+  return true;
+}
 
+// The assistant's actions: POST runs the handler (when there is one), GET is 405.
+void RegisterActions(httplib::Server& s, const WebHandlers& handlers) {
   auto action = [](const std::function<ActionReply(const nlohmann::json&)>* fn) {
     return [fn](const Request& req, Response& res) {
       // A cross-site page can make a browser POST here, but not with a custom header (that
@@ -379,14 +277,154 @@ void WebServer::RegisterRoutes() {
     res.set_header("Allow", "POST");
     JsonReply(res, 405, {{"error", "POST only"}});
   };
-  if (handlers_.calibrate) {
-    s.Post("/api/calibrate", action(&handlers_.calibrate));
+  if (handlers.calibrate) {
+    s.Post("/api/calibrate", action(&handlers.calibrate));
     s.Get("/api/calibrate", post_only);
   }
-  if (handlers_.save) {
-    s.Post("/api/save", action(&handlers_.save));
+  if (handlers.save) {
+    s.Post("/api/save", action(&handlers.save));
     s.Get("/api/save", post_only);
   }
+}
+
+}  // namespace
+
+// One live-view client: the frames it has seen, its rate cap and the last part it was sent.
+struct WebServer::StreamClient {
+  StreamClient(WebServer* server, ViewSide side, int width)
+      : server(server),
+        side(side),
+        width(width),
+        period(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+            std::chrono::duration<double>(1.0 / server->options_.stream_fps))),
+        watch(&server->frames_) {}
+
+  // Writes the client's next part (or waits a little for one). False ends the stream.
+  bool WritePart(httplib::DataSink& sink);
+
+  WebServer* const server;
+  const ViewSide side;
+  const int width;                                   // px of the parts
+  const std::chrono::steady_clock::duration period;  // between parts: at most stream_fps a second
+  FrameSlot::Watch watch;
+  uint64_t seq = 0;
+  std::chrono::steady_clock::time_point next{}, sent{};
+  bool opened = false;                             // the first boundary is out
+  std::shared_ptr<const std::vector<uchar>> jpeg;  // the last part sent, and its frame
+  uint64_t frame_id = 0;
+};
+
+bool WebServer::StreamClient::WritePart(httplib::DataSink& sink) {
+  const service::HttpServer* http = server->http_.get();
+  if (http->stopping()) return false;
+  if (!opened) {
+    opened = true;
+    static const std::string open = "--stereodistframe\r\n";
+    if (!sink.write(open.data(), open.size())) return false;
+  }
+  // Rate cap: a client gets at most stream_fps frames; the pipeline is never waited on.
+  const auto now = std::chrono::steady_clock::now();
+  if (now < next) {
+    std::this_thread::sleep_for(std::min<std::chrono::steady_clock::duration>(
+        next - now, std::chrono::milliseconds(kWaitMs)));
+    return true;
+  }
+  uint64_t newer = 0;
+  auto frame = server->frames_.WaitNewer(seq, kWaitMs, &newer);
+  if (http->stopping()) return false;
+  if (frame) {
+    auto part = server->cache_->Get(*frame, newer, side, width, server->options_.jpeg_quality);
+    seq = newer;
+    if (!part) return true;
+    jpeg = std::move(part);
+    frame_id = frame->id();
+  } else if (!jpeg || std::chrono::steady_clock::now() - sent < kRepeatAfter) {
+    return true;
+  }
+  // Chromium draws a part only when the next part's headers arrive, so with no new
+  // frame (a finished recording, a paused source) the last one is sent again: the
+  // page then shows it, not the one before.
+  next = std::chrono::steady_clock::now() + period;
+  sent = std::chrono::steady_clock::now();
+  const std::string head =
+      fmt::format("Content-Type: image/jpeg\r\nContent-Length: {}\r\nX-Frame-Id: {}\r\n\r\n",
+                  jpeg->size(), frame_id);
+  if (!sink.write(head.data(), head.size())) return false;
+  if (!sink.write(reinterpret_cast<const char*>(jpeg->data()), jpeg->size())) return false;
+  server->parts_sent_.fetch_add(1);
+  static const std::string close = "\r\n--stereodistframe\r\n";
+  return sink.write(close.data(), close.size());
+}
+
+void WebServer::RegisterRoutes() {
+  httplib::Server& s = http_->server();
+  RegisterGuards(s, http_.get());
+  RegisterAssets(s);
+  s.Get("/api/status", [this](const Request&, Response& res) { JsonReply(res, 200, Status()); });
+  s.Get("/api/events", [this](const Request&, Response& res) { ServeEvents(res); });
+  s.Get("/stream.mjpg", [this](const Request& req, Response& res) { ServeStream(req, res); });
+  if (handlers_.metrics) {
+    s.Get("/metrics", [this](const Request&, Response& res) {
+      res.set_content(handlers_.metrics(), "text/plain; version=0.0.4; charset=utf-8");
+    });
+  }
+  RegisterActions(s, handlers_);
+}
+
+nlohmann::json WebServer::Status() const {
+  nlohmann::json j = handlers_.status ? handlers_.status() : nlohmann::json::object();
+  j["server"] = {{"mode", handlers_.mode},
+                 {"stream_clients", stream_clients_.load()},
+                 {"event_clients", events_.subscribers()},
+                 {"view_frames", frames_.put_count()},
+                 {"view_frames_dropped", frames_.dropped()},
+                 {"jpeg_parts_sent", parts_sent_.load()},
+                 {"token_required", http_->HasToken()},
+                 {"stream_fps", options_.stream_fps},
+                 {"stream_width", options_.stream_width}};
+  return j;
+}
+
+void WebServer::ServeEvents(Response& res) {
+  auto sub = events_.Subscribe(options_.max_event_clients);
+  if (!sub) {
+    JsonReply(res, 503, {{"error", "too many event clients"}});
+    return;
+  }
+  res.set_header("X-Accel-Buffering", "no");
+  auto last_write =
+      std::make_shared<std::chrono::steady_clock::time_point>(std::chrono::steady_clock::now());
+  const service::HttpServer* http = http_.get();
+  res.set_chunked_content_provider(
+      "text/event-stream",
+      [http, sub, last_write](size_t, httplib::DataSink& sink) {
+        return WriteEvents(*http, *sub, last_write.get(), sink);
+      },
+      [this, sub](bool) { events_.Unsubscribe(sub); });
+}
+
+void WebServer::ServeStream(const Request& req, Response& res) {
+  const ViewSide side = ParseSide(req.get_param_value("side"));
+  int width = options_.stream_width;
+  if (req.has_param("width")) {
+    try {
+      width = std::stoi(req.get_param_value("width"));
+    } catch (const std::exception&) {
+      JsonReply(res, 400, {{"error", "width must be a number of pixels"}});
+      return;
+    }
+    width = std::clamp(width, 160, 1920);
+  }
+  if (stream_clients_.fetch_add(1) >= options_.max_stream_clients) {
+    stream_clients_.fetch_sub(1);
+    JsonReply(res, 503, {{"error", "too many live-view clients"}});
+    return;
+  }
+  auto client = std::make_shared<StreamClient>(this, side, width);
+  res.set_chunked_content_provider(
+      "multipart/x-mixed-replace; boundary=stereodistframe",
+      [client](size_t, httplib::DataSink& sink) { return client->WritePart(sink); },
+      [this](bool) { stream_clients_.fetch_sub(1); });
 }
 
 }  // namespace stereodist::web

@@ -29,6 +29,11 @@
 #include "stereodist/web/frame_slot.h"
 #include "stereodist/web/web_options.h"
 
+namespace httplib {
+struct Request;
+struct Response;
+}  // namespace httplib
+
 namespace stereodist::service {
 class HttpServer;
 }
@@ -84,6 +89,10 @@ class WebServer {
  private:
   WebServer() = default;
   void RegisterRoutes();
+  nlohmann::json Status() const;                                          // GET /api/status
+  void ServeEvents(httplib::Response& res);                               // GET /api/events
+  void ServeStream(const httplib::Request& req, httplib::Response& res);  // GET /stream.mjpg
+  struct StreamClient;
 
   WebOptions options_;
   WebHandlers handlers_;
