@@ -483,24 +483,30 @@ Status ReadReference(const cv::FileStorage& fs, const std::string& file,
   return OkStatus();
 }
 
-Result<StereoCalibration> LoadCalibrationKeys(const cv::FileStorage& fs, const std::string& file) {
-  StereoCalibration c;
-  cv::Mat* mats[] = {&c.M1, &c.D1, &c.M2, &c.D2, &c.R, &c.T, &c.R1, &c.R2, &c.P1, &c.P2, &c.Q};
+// The matrices of the keys M1..Q (M1..T required, the rectification's optional), and the
+// checks of the camera and rig matrices.
+Status ReadMatrices(const cv::FileStorage& fs, const std::string& file, StereoCalibration* c) {
+  cv::Mat* mats[] = {&c->M1, &c->D1, &c->M2, &c->D2, &c->R, &c->T,
+                     &c->R1, &c->R2, &c->P1, &c->P2, &c->Q};
   for (int i = 0; i < 11; ++i) {
-    if (Status s = ReadMatrix(fs, file, kMatrixKeys[i], i < 6, mats[i]); !s) return s.error();
+    if (Status s = ReadMatrix(fs, file, kMatrixKeys[i], i < 6, mats[i]); !s) return s;
   }
-  if (Status s = CheckIntrinsics(file, "M1", c.M1); !s) return s.error();
-  if (Status s = CheckIntrinsics(file, "M2", c.M2); !s) return s.error();
-  if (Status s = CheckDistortion(file, "D1", &c.D1); !s) return s.error();
-  if (Status s = CheckDistortion(file, "D2", &c.D2); !s) return s.error();
-  if (Status s = CheckRotation(file, "R", c.R); !s) return s.error();
-  if (c.T.total() != 3) {
-    return MakeError(ErrorCode::kCorrupt, file + ": key 'T' must be 3x1, found " + Shape(c.T));
+  if (Status s = CheckIntrinsics(file, "M1", c->M1); !s) return s;
+  if (Status s = CheckIntrinsics(file, "M2", c->M2); !s) return s;
+  if (Status s = CheckDistortion(file, "D1", &c->D1); !s) return s;
+  if (Status s = CheckDistortion(file, "D2", &c->D2); !s) return s;
+  if (Status s = CheckRotation(file, "R", c->R); !s) return s;
+  if (c->T.total() != 3) {
+    return MakeError(ErrorCode::kCorrupt, file + ": key 'T' must be 3x1, found " + Shape(c->T));
   }
-  c.T = c.T.reshape(1, 3);
-  if (cv::norm(c.T) <= 0)
+  c->T = c->T.reshape(1, 3);
+  if (cv::norm(c->T) <= 0)
     return MakeError(ErrorCode::kCorrupt, file + ": key 'T' is zero (no baseline)");
+  return OkStatus();
+}
 
+// The keys image_width and image_height.
+Status ReadImageSize(const cv::FileStorage& fs, const std::string& file, cv::Size* size) {
   auto read_int = [&](const char* key, int* out) -> Status {
     cv::FileNode n = fs[key];
     if (n.empty() || n.isNone()) {
@@ -515,47 +521,49 @@ Result<StereoCalibration> LoadCalibrationKeys(const cv::FileStorage& fs, const s
     *out = static_cast<int>(n);
     return OkStatus();
   };
-  if (Status s = read_int("image_width", &c.image_size.width); !s) return s.error();
-  if (Status s = read_int("image_height", &c.image_size.height); !s) return s.error();
+  if (Status s = read_int("image_width", &size->width); !s) return s;
+  return read_int("image_height", &size->height);
+}
 
-  double to_m = 1.0;
+// The optional key units (m or mm) as the factor from the file's lengths to metres.
+Status ReadUnits(const cv::FileStorage& fs, const std::string& file, double* to_m) {
+  *to_m = 1.0;
   cv::FileNode units = fs["units"];
   if (!units.empty() && !units.isNone()) {
     std::string u = units.isString() ? static_cast<std::string>(units) : "";
     if (u == "mm") {
-      to_m = 1e-3;
+      *to_m = 1e-3;
     } else if (u != "m") {
       return MakeError(ErrorCode::kCorrupt, file + ": key 'units' must be 'm' or 'mm'");
     }
   }
+  return OkStatus();
+}
 
-  const bool has_rect =
-      !c.R1.empty() || !c.R2.empty() || !c.P1.empty() || !c.P2.empty() || !c.Q.empty();
-  if (has_rect) {
-    for (int i = 6; i < 11; ++i) {
-      if (mats[i]->empty()) {
-        return MakeError(
-            ErrorCode::kCorrupt,
-            file + ": key '" + kMatrixKeys[i] + "' is missing (give all of R1 R2 P1 P2 Q or none)");
-      }
+// Whether the file gives a rectification (any of R1 R2 P1 P2 Q).
+bool HasRectification(const StereoCalibration& c) {
+  return !c.R1.empty() || !c.R2.empty() || !c.P1.empty() || !c.P2.empty() || !c.Q.empty();
+}
+
+// A given rectification: all five keys, of their shapes.
+Status CheckGivenRectification(const std::string& file, const StereoCalibration& c) {
+  const cv::Mat* rect[] = {&c.R1, &c.R2, &c.P1, &c.P2, &c.Q};
+  for (int i = 6; i < 11; ++i) {
+    if (rect[i - 6]->empty()) {
+      return MakeError(ErrorCode::kCorrupt, file + ": key '" + kMatrixKeys[i] +
+                                                "' is missing (give all of R1 R2 P1 P2 Q or none)");
     }
-    if (Status s = CheckRotation(file, "R1", c.R1); !s) return s.error();
-    if (Status s = CheckRotation(file, "R2", c.R2); !s) return s.error();
-    if (Status s = ExpectShape(file, "P1", c.P1, 3, 4); !s) return s.error();
-    if (Status s = ExpectShape(file, "P2", c.P2, 3, 4); !s) return s.error();
-    if (Status s = ExpectShape(file, "Q", c.Q, 4, 4); !s) return s.error();
   }
-  // Scale lengths to metres.
-  c.T *= to_m;
-  if (Status s = CheckRigGeometry(
-          c, file,
-          to_m == 1.0 ? "; if the file's lengths are in millimetres, add the key `units: mm`"
-                      : "; the file says `units: mm`: if its lengths are in metres, remove it");
-      !s) {
-    return s.error();
-  }
-  // A focal length no lens has (the fuzzer's 6e42 px) is refused as it is, before any
-  // rectification is computed from it.
+  if (Status s = CheckRotation(file, "R1", c.R1); !s) return s;
+  if (Status s = CheckRotation(file, "R2", c.R2); !s) return s;
+  if (Status s = ExpectShape(file, "P1", c.P1, 3, 4); !s) return s;
+  if (Status s = ExpectShape(file, "P2", c.P2, 3, 4); !s) return s;
+  return ExpectShape(file, "Q", c.Q, 4, 4);
+}
+
+// A focal length no lens has (the fuzzer's 6e42 px) is refused as it is, before any
+// rectification is computed from it.
+Status CheckRawFocalLengths(const std::string& file, const StereoCalibration& c) {
   const double max_raw_focal_px =
       kMaxFocalImageWidths * std::max(c.image_size.width, c.image_size.height);
   for (const char* key : {"M1", "M2"}) {
@@ -568,21 +576,31 @@ Result<StereoCalibration> LoadCalibrationKeys(const cv::FileStorage& fs, const s
                            " times the image width)");
     }
   }
+  return OkStatus();
+}
+
+// The given rectification's lengths scaled to metres (`to_m`), or one computed from M1..T.
+Status RectificationInMetres(const std::string& file, bool has_rect, double to_m,
+                             StereoCalibration* c) {
   if (has_rect) {
-    c.P1.at<double>(0, 3) *= to_m;
-    c.P1.at<double>(1, 3) *= to_m;
-    c.P2.at<double>(0, 3) *= to_m;
-    c.P2.at<double>(1, 3) *= to_m;
-    c.Q.at<double>(3, 2) /= to_m;
-    c.Q.at<double>(3, 3) /= to_m;
-  } else if (Status s = ComputeRectification(&c); !s) {
+    c->P1.at<double>(0, 3) *= to_m;
+    c->P1.at<double>(1, 3) *= to_m;
+    c->P2.at<double>(0, 3) *= to_m;
+    c->P2.at<double>(1, 3) *= to_m;
+    c->Q.at<double>(3, 2) /= to_m;
+    c->Q.at<double>(3, 3) /= to_m;
+  } else if (Status s = ComputeRectification(c); !s) {
     return MakeError(ErrorCode::kCorrupt, file +
                                               ": keys M1 D1 M2 D2 R T cannot be rectified "
                                               "(cv::stereoRectify failed); check them");
   }
-  // Given or computed by cv::stereoRectify from M1..T, whose values can overflow it (a focal
-  // length of 6e42 px reads as a number): every rectification value finite, the focal length
-  // plausible.
+  return OkStatus();
+}
+
+// The rectification, given or computed by cv::stereoRectify from M1..T, whose values can
+// overflow it (a focal length of 6e42 px reads as a number): every value finite, the focal
+// length plausible, the cameras side by side, left and right in order.
+Status CheckRectification(const std::string& file, bool has_rect, const StereoCalibration& c) {
   const char* rect_keys[] = {"R1", "R2", "P1", "P2", "Q"};
   const cv::Mat* rect_mats[] = {&c.R1, &c.R2, &c.P1, &c.P2, &c.Q};
   const std::string from = has_rect ? "" : " (computed from M1 D1 M2 D2 R T)";
@@ -619,30 +637,28 @@ Result<StereoCalibration> LoadCalibrationKeys(const cv::FileStorage& fs, const s
                          ": key 'P2' has a positive P2[0][3]: the rectified right camera is "
                          "left of the left one (cameras swapped?); calibrate again");
   }
+  return OkStatus();
+}
 
-  // A file written before the view-keeping projections (or by another tool) may hold an
-  // rectification that magnifies and crops a rotated pair's view (stereoRectify's alpha 0 on
-  // a toe-in rig): its P1 P2 Q are replaced, R1 R2 kept (positions keep their frame).
-  if (has_rect && !RectificationKeepsView(MeasureRectificationView(c))) {
-    if (Status s = KeepViewProjections(&c); !s) {
-      return MakeError(ErrorCode::kInvalidArgument, file + ": " + s.error().message);
-    }
+// Optional: the right timestamps' constant error (ms), for sync (README, sync).
+Status ReadTimeOffset(const cv::FileStorage& fs, const std::string& file,
+                      std::optional<double>* time_offset_ms) {
+  const cv::FileNode n = fs["time_offset_ms"];
+  if (n.empty()) return OkStatus();
+  if (!n.isReal() && !n.isInt()) {
+    return MakeError(ErrorCode::kCorrupt, file + ": key 'time_offset_ms' must be a number (ms)");
   }
+  const double v = static_cast<double>(n);
+  if (!(std::abs(v) <= 1000)) {
+    return MakeError(ErrorCode::kInvalidArgument,
+                     file + ": key 'time_offset_ms' must be within +-1000 ms");
+  }
+  *time_offset_ms = v;
+  return OkStatus();
+}
 
-  // Optional: the right timestamps' constant error (ms), for sync (README, sync).
-  if (const cv::FileNode n = fs["time_offset_ms"]; !n.empty()) {
-    if (!n.isReal() && !n.isInt()) {
-      return MakeError(ErrorCode::kCorrupt, file + ": key 'time_offset_ms' must be a number (ms)");
-    }
-    const double v = static_cast<double>(n);
-    if (!(std::abs(v) <= 1000)) {
-      return MakeError(ErrorCode::kInvalidArgument,
-                       file + ": key 'time_offset_ms' must be within +-1000 ms");
-    }
-    c.time_offset_ms = v;
-  }
-  if (Status s = ReadUncertainty(fs, file, &c.uncertainty); !s) return s.error();
-  if (Status s = ReadReference(fs, file, &c.reference); !s) return s.error();
+// The other top-level keys, kept as metadata: strings, numbers (%.9g) and integers.
+void ReadMetadata(const cv::FileStorage& fs, std::map<std::string, std::string>* metadata) {
   for (cv::FileNodeIterator it = fs.root().begin(); it != fs.root().end(); ++it) {
     cv::FileNode n = *it;
     std::string name = n.name();
@@ -654,13 +670,49 @@ Result<StereoCalibration> LoadCalibrationKeys(const cv::FileStorage& fs, const s
     // '_', then letters, digits, '-' and '_'. Other keys are not stereodist's and not kept.
     if (!IsWritableKey(name)) continue;
     if (n.isString()) {
-      c.metadata[name] = static_cast<std::string>(n);
+      (*metadata)[name] = static_cast<std::string>(n);
     } else if (n.isReal()) {
-      c.metadata[name] = cv::format("%.9g", static_cast<double>(n));
+      (*metadata)[name] = cv::format("%.9g", static_cast<double>(n));
     } else if (n.isInt()) {
-      c.metadata[name] = std::to_string(static_cast<int>(n));
+      (*metadata)[name] = std::to_string(static_cast<int>(n));
     }
   }
+}
+
+Result<StereoCalibration> LoadCalibrationKeys(const cv::FileStorage& fs, const std::string& file) {
+  StereoCalibration c;
+  if (Status s = ReadMatrices(fs, file, &c); !s) return s.error();
+  if (Status s = ReadImageSize(fs, file, &c.image_size); !s) return s.error();
+  double to_m = 1.0;
+  if (Status s = ReadUnits(fs, file, &to_m); !s) return s.error();
+  const bool has_rect = HasRectification(c);
+  if (has_rect) {
+    if (Status s = CheckGivenRectification(file, c); !s) return s.error();
+  }
+  // Scale lengths to metres.
+  c.T *= to_m;
+  if (Status s = CheckRigGeometry(
+          c, file,
+          to_m == 1.0 ? "; if the file's lengths are in millimetres, add the key `units: mm`"
+                      : "; the file says `units: mm`: if its lengths are in metres, remove it");
+      !s) {
+    return s.error();
+  }
+  if (Status s = CheckRawFocalLengths(file, c); !s) return s.error();
+  if (Status s = RectificationInMetres(file, has_rect, to_m, &c); !s) return s.error();
+  if (Status s = CheckRectification(file, has_rect, c); !s) return s.error();
+  // A file written before the view-keeping projections (or by another tool) may hold an
+  // rectification that magnifies and crops a rotated pair's view (stereoRectify's alpha 0 on
+  // a toe-in rig): its P1 P2 Q are replaced, R1 R2 kept (positions keep their frame).
+  if (has_rect && !RectificationKeepsView(MeasureRectificationView(c))) {
+    if (Status s = KeepViewProjections(&c); !s) {
+      return MakeError(ErrorCode::kInvalidArgument, file + ": " + s.error().message);
+    }
+  }
+  if (Status s = ReadTimeOffset(fs, file, &c.time_offset_ms); !s) return s.error();
+  if (Status s = ReadUncertainty(fs, file, &c.uncertainty); !s) return s.error();
+  if (Status s = ReadReference(fs, file, &c.reference); !s) return s.error();
+  ReadMetadata(fs, &c.metadata);
   return c;
 }
 
