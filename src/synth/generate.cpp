@@ -901,64 +901,100 @@ Status RenderPair(const Scene& scene, const Renderer (&renderers)[2], const Comm
 
 }  // namespace
 
-Result<GenerateSummary> GenerateChessboard(const ChessboardOptions& o) {
-  std::string err;
-  if (!o.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, err);
-  if (Status s = internal::CheckOutputFree(o.common); !s) return s.error();
-  auto t_start = Clock::now();
-  auto rig = StereoRig::Create(o.common.rig);
-  if (!rig) return rig.error();
-  const RigSpec& spec = rig->spec();
-  const double f = rig->rect_focal_px(), cx = rig->rect_cx_px(), cy = rig->rect_cy_px();
+namespace {
+
+// The board's outline in its own frame (OpenCV: inner corner (i, j) at (i * sq, j * sq, 0), z
+// away from the viewer): the outer corners of its white border and points along its edges.
+struct BoardOutline {
+  Eigen::Vector3d grid_centre;  // centre of the inner corners
+  Eigen::Vector2d outer_min, outer_max;
+  std::vector<Eigen::Vector3d> edge;
+};
+
+BoardOutline OutlineOf(const ChessboardOptions& o) {
   const double sq = o.square_m;
   const double b = o.border_squares;
-  // Board frame (OpenCV): inner corner (i, j) at (i * sq, j * sq, 0), z away from the viewer.
-  const Eigen::Vector3d grid_centre((o.cols - 1) * sq / 2, (o.rows - 1) * sq / 2, 0.0);
-  const Eigen::Vector2d outer_min(-(1 + b) * sq, -(1 + b) * sq);
-  const Eigen::Vector2d outer_max((o.cols + b) * sq, (o.rows + b) * sq);
-  std::vector<Eigen::Vector3d> outline;
+  BoardOutline g;
+  g.grid_centre = Eigen::Vector3d((o.cols - 1) * sq / 2, (o.rows - 1) * sq / 2, 0.0);
+  g.outer_min = Eigen::Vector2d(-(1 + b) * sq, -(1 + b) * sq);
+  g.outer_max = Eigen::Vector2d((o.cols + b) * sq, (o.rows + b) * sq);
   const int n_edge = 24;
   for (int k = 0; k <= n_edge; ++k) {
     const double a = static_cast<double>(k) / n_edge;
-    const double x = outer_min.x() + a * (outer_max.x() - outer_min.x());
-    const double y = outer_min.y() + a * (outer_max.y() - outer_min.y());
-    outline.emplace_back(x, outer_min.y(), 0);
-    outline.emplace_back(x, outer_max.y(), 0);
-    outline.emplace_back(outer_min.x(), y, 0);
-    outline.emplace_back(outer_max.x(), y, 0);
+    const double x = g.outer_min.x() + a * (g.outer_max.x() - g.outer_min.x());
+    const double y = g.outer_min.y() + a * (g.outer_max.y() - g.outer_min.y());
+    g.edge.emplace_back(x, g.outer_min.y(), 0);
+    g.edge.emplace_back(x, g.outer_max.y(), 0);
+    g.edge.emplace_back(g.outer_min.x(), y, 0);
+    g.edge.emplace_back(g.outer_max.x(), y, 0);
   }
+  return g;
+}
+
+// Whether image point `p` is inside the image with a 3 px margin.
+bool InsideImage(const RigSpec& spec, const Eigen::Vector2d& p) {
   const double margin_px = 3.0;
-  auto inside = [&](const Eigen::Vector2d& p) {
-    return p.x() >= margin_px && p.y() >= margin_px && p.x() <= spec.width - 1 - margin_px &&
-           p.y() <= spec.height - 1 - margin_px;
-  };
+  return p.x() >= margin_px && p.y() >= margin_px && p.x() <= spec.width - 1 - margin_px &&
+         p.y() <= spec.height - 1 - margin_px;
+}
 
-  // The turned views, spread evenly: view v is turned when the running count of
-  // turned_fraction * views steps up at it.
-  auto turned = [&](int v) {
-    return std::floor((v + 1) * o.turned_fraction) > std::floor(v * o.turned_fraction);
-  };
-  // A ChArUco board's share of inner corners inside both images.
-  auto visible_in_both = [&](const Eigen::Matrix3d& r, const Eigen::Vector3d& t) {
-    int n = 0;
-    for (int j = 0; j < o.rows; ++j) {
-      for (int i = 0; i < o.cols; ++i) {
-        bool in = true;
-        for (int c = 0; c < 2 && in; ++c) {
-          auto p = rig->camera(c).Project(r * Eigen::Vector3d(i * sq, j * sq, 0) + t);
-          in = p.has_value() && inside(*p);
-        }
-        n += in;
+// The turned views, spread evenly: view v is turned when the running count of
+// turned_fraction * views steps up at it.
+bool TurnedView(const ChessboardOptions& o, int v) {
+  return std::floor((v + 1) * o.turned_fraction) > std::floor(v * o.turned_fraction);
+}
+
+// A ChArUco board's share of inner corners inside both images at pose (r, t).
+double VisibleInBoth(const ChessboardOptions& o, const StereoRig& rig, const Eigen::Matrix3d& r,
+                     const Eigen::Vector3d& t) {
+  const double sq = o.square_m;
+  int n = 0;
+  for (int j = 0; j < o.rows; ++j) {
+    for (int i = 0; i < o.cols; ++i) {
+      bool in = true;
+      for (int c = 0; c < 2 && in; ++c) {
+        auto p = rig.camera(c).Project(r * Eigen::Vector3d(i * sq, j * sq, 0) + t);
+        in = p.has_value() && InsideImage(rig.spec(), *p);
       }
+      n += in;
     }
-    return static_cast<double>(n) / (o.cols * o.rows);
-  };
+  }
+  return static_cast<double>(n) / (o.cols * o.rows);
+}
 
-  // Random poses that keep the whole board (with its white border) in both views (a ChArUco
-  // board: enough of it).
-  cv::RNG rng(MixSeed(o.common.seed, 0xC4E55));
+// Whether the board at pose (r, t) (its centre at `centre`) shows its printed side to both
+// cameras, not too obliquely, and is in both views: wholly with its white border, or a ChArUco
+// board enough of it.
+bool PoseKeepsBoardInView(const ChessboardOptions& o, const StereoRig& rig,
+                          const BoardOutline& board, const Eigen::Vector3d& centre,
+                          const Eigen::Matrix3d& r, const Eigen::Vector3d& t) {
+  bool ok = true;
+  for (int c = 0; c < 2 && ok; ++c) {
+    const Eigen::Vector3d view = (centre - rig.camera(c).CentreWorld()).normalized();
+    ok = view.dot(r.col(2)) > std::cos(70.0 * kDeg);
+    if (o.charuco) continue;
+    for (size_t k = 0; k < board.edge.size() && ok; ++k) {
+      auto p = rig.camera(c).Project(r * board.edge[k] + t);
+      ok = p.has_value() && InsideImage(rig.spec(), *p);
+    }
+  }
+  if (ok && o.charuco) ok = VisibleInBoth(o, rig, r, t) >= o.min_visible_fraction;
+  return ok;
+}
+
+// The board's poses (world frame, board from world: X = R X_board + t), one per view.
+struct BoardPoses {
   std::vector<Eigen::Matrix3d> rots;
   std::vector<Eigen::Vector3d> trans;
+};
+
+// Random poses that keep the board in both views (PoseKeepsBoardInView), o.views of them.
+Result<BoardPoses> DrawBoardPoses(const ChessboardOptions& o, const StereoRig& rig,
+                                  const BoardOutline& board) {
+  const RigSpec& spec = rig.spec();
+  const double f = rig.rect_focal_px(), cx = rig.rect_cx_px(), cy = rig.rect_cy_px();
+  cv::RNG rng(MixSeed(o.common.seed, 0xC4E55));
+  BoardPoses poses;
   for (int v = 0; v < o.views; ++v) {
     bool ok = false;
     for (int attempt = 0; attempt < 20000 && !ok; ++attempt) {
@@ -969,27 +1005,16 @@ Result<GenerateSummary> GenerateChessboard(const ChessboardOptions& o) {
       const double tilt = rng.uniform(0.0, o.max_tilt_deg) * kDeg;
       const double psi = rng.uniform(0.0, 2 * M_PI);
       const double roll = rng.uniform(-20.0, 20.0) * kDeg;
-      const double turn = turned(v) ? M_PI : 0.0;
+      const double turn = TurnedView(o, v) ? M_PI : 0.0;
       const Eigen::Matrix3d r =
           (Eigen::AngleAxisd(tilt, Eigen::Vector3d(std::cos(psi), std::sin(psi), 0)) *
            Eigen::AngleAxisd(roll + turn, Eigen::Vector3d::UnitZ()))
               .toRotationMatrix();
-      const Eigen::Vector3d t = centre - r * grid_centre;
-      ok = true;
-      for (int c = 0; c < 2 && ok; ++c) {
-        // The printed side faces the camera, not too obliquely.
-        const Eigen::Vector3d view = (centre - rig->camera(c).CentreWorld()).normalized();
-        ok = view.dot(r.col(2)) > std::cos(70.0 * kDeg);
-        if (o.charuco) continue;
-        for (size_t k = 0; k < outline.size() && ok; ++k) {
-          auto p = rig->camera(c).Project(r * outline[k] + t);
-          ok = p.has_value() && inside(*p);
-        }
-      }
-      if (ok && o.charuco) ok = visible_in_both(r, t) >= o.min_visible_fraction;
+      const Eigen::Vector3d t = centre - r * board.grid_centre;
+      ok = PoseKeepsBoardInView(o, rig, board, centre, r, t);
       if (ok) {
-        rots.push_back(r);
-        trans.push_back(t);
+        poses.rots.push_back(r);
+        poses.trans.push_back(t);
       }
     }
     if (!ok) {
@@ -998,13 +1023,16 @@ Result<GenerateSummary> GenerateChessboard(const ChessboardOptions& o) {
                        "--square-mm or board, or a wider view");
     }
   }
+  return poses;
+}
 
-  GenerateSummary summary;
-  summary.out_dir = o.common.out_dir;
-  nlohmann::json poses = nlohmann::json::array();
-  for (size_t v = 0; v < rots.size(); ++v) {
-    const Eigen::Matrix3d rl = rig->left_from_world() * rots[v];
-    const Eigen::Vector3d tl = rig->left_from_world() * trans[v];
+// The poses in the left camera's frame (rvec, tvec), into *board_poses and as manifest JSON.
+nlohmann::json LeftCameraPoses(const StereoRig& rig, const BoardPoses& poses,
+                               std::vector<BoardPose>* board_poses) {
+  nlohmann::json json = nlohmann::json::array();
+  for (size_t v = 0; v < poses.rots.size(); ++v) {
+    const Eigen::Matrix3d rl = rig.left_from_world() * poses.rots[v];
+    const Eigen::Vector3d tl = rig.left_from_world() * poses.trans[v];
     cv::Mat rl_cv, rvec;
     cv::eigen2cv(rl, rl_cv);
     cv::Rodrigues(rl_cv, rvec);
@@ -1013,66 +1041,102 @@ Result<GenerateSummary> GenerateChessboard(const ChessboardOptions& o) {
       bp.rvec_left[k] = rvec.at<double>(k);
       bp.tvec_left_m[k] = tl[k];
     }
-    summary.board_poses.push_back(bp);
-    poses.push_back({{"pair_id", v}, {"rvec_left", bp.rvec_left}, {"tvec_left_m", bp.tvec_left_m}});
+    board_poses->push_back(bp);
+    json.push_back({{"pair_id", v}, {"rvec_left", bp.rvec_left}, {"tvec_left_m", bp.tvec_left_m}});
   }
+  return json;
+}
 
-  Manifest m = internal::BaseManifest(o.common, "calibration");
-  m.extra = {{"generator", "stereodist-synth"},
-             {"mode", "chessboard"},
-             {"board",
-              o.charuco ? "charuco:" + std::to_string(o.cols + 1) + "x" + std::to_string(o.rows + 1)
-                        : std::to_string(o.cols) + "x" + std::to_string(o.rows)},
-             {"board_cols", o.cols},
-             {"board_rows", o.rows},
-             {"square_mm", o.square_m * 1000.0},
-             {"square_m", o.square_m},
-             {"border_squares", o.border_squares},
-             {"views", o.views},
-             {"distance_m", {o.min_distance_m, o.max_distance_m}},
-             {"max_tilt_deg", o.max_tilt_deg},
-             {"board_poses",
-              "X_left = R(rvec_left) * X_board + tvec_left_m; inner corner (i, j) at "
-              "(i * square_m, j * square_m, 0)"},
-             {"poses", poses},
-             {"rig", internal::RigJson(o.common, *rig)}};
+// manifest.extra of a chessboard session: the board, the views and their poses, the rig.
+nlohmann::json ChessboardManifestExtra(const ChessboardOptions& o, const nlohmann::json& poses,
+                                       const StereoRig& rig) {
+  nlohmann::json extra = {
+      {"generator", "stereodist-synth"},
+      {"mode", "chessboard"},
+      {"board", o.charuco
+                    ? "charuco:" + std::to_string(o.cols + 1) + "x" + std::to_string(o.rows + 1)
+                    : std::to_string(o.cols) + "x" + std::to_string(o.rows)},
+      {"board_cols", o.cols},
+      {"board_rows", o.rows},
+      {"square_mm", o.square_m * 1000.0},
+      {"square_m", o.square_m},
+      {"border_squares", o.border_squares},
+      {"views", o.views},
+      {"distance_m", {o.min_distance_m, o.max_distance_m}},
+      {"max_tilt_deg", o.max_tilt_deg},
+      {"board_poses",
+       "X_left = R(rvec_left) * X_board + tvec_left_m; inner corner (i, j) at "
+       "(i * square_m, j * square_m, 0)"},
+      {"poses", poses},
+      {"rig", internal::RigJson(o.common, rig)}};
   if (o.turned_fraction > 0) {
     nlohmann::json turned_views = nlohmann::json::array();
     for (int v = 0; v < o.views; ++v) {
-      if (turned(v)) turned_views.push_back(v);
+      if (TurnedView(o, v)) turned_views.push_back(v);
     }
-    m.extra["turned_views"] = turned_views;
+    extra["turned_views"] = turned_views;
   }
   if (o.charuco) {
-    m.extra["marker_mm"] = o.marker_m * 1000.0;
-    m.extra["aruco_dictionary"] = o.aruco_dictionary_name;
-    m.extra["min_visible_fraction"] = o.min_visible_fraction;
+    extra["marker_mm"] = o.marker_m * 1000.0;
+    extra["aruco_dictionary"] = o.aruco_dictionary_name;
+    extra["min_visible_fraction"] = o.min_visible_fraction;
   }
-  auto out = FrameOutput::Open(o.common, m, rig->calibration());
-  if (!out) return out.error();
+  return extra;
+}
 
+// Renders and writes a pair per pose: the board (chessboard or ChArUco texture) before a
+// wall. Adds the times taken to *render_ms, *sensor_ms.
+Status RenderBoards(const ChessboardOptions& o, const StereoRig& rig, const BoardOutline& board,
+                    const BoardPoses& poses, FrameOutput* out, double* render_ms,
+                    double* sensor_ms) {
+  const double sq = o.square_m;
   const int px = 64;
   auto board_tex = std::make_shared<MipTexture>(
-      o.charuco ? MakeCharucoTexture(o.cols, o.rows, px, b, o.marker_m / sq, o.aruco_dictionary)
-                : MakeChessboardTexture(o.cols, o.rows, px, b),
+      o.charuco ? MakeCharucoTexture(o.cols, o.rows, px, o.border_squares, o.marker_m / sq,
+                                     o.aruco_dictionary)
+                : MakeChessboardTexture(o.cols, o.rows, px, o.border_squares),
       sq / px);
-  auto wall = MakeWall(*rig, o.background_depth_m, MixSeed(o.common.seed, 12), 0.6);
-  const Renderer renderers[2] = {Renderer(rig->camera(0)), Renderer(rig->camera(1))};
-  double render_ms = 0, sensor_ms = 0;
-  for (size_t v = 0; v < rots.size(); ++v) {
+  auto wall = MakeWall(rig, o.background_depth_m, MixSeed(o.common.seed, 12), 0.6);
+  const Renderer renderers[2] = {Renderer(rig.camera(0)), Renderer(rig.camera(1))};
+  for (size_t v = 0; v < poses.rots.size(); ++v) {
     Scene scene;
     scene.Add(wall);
+    const Eigen::Matrix3d& r = poses.rots[v];
     const Eigen::Vector3d origin =
-        rots[v] * Eigen::Vector3d(outer_min.x(), outer_min.y(), 0) + trans[v];
-    scene.Add(
-        std::make_shared<TexturedPlane>(board_tex, origin, rots[v].col(0), rots[v].col(1), false));
-    if (Status s = RenderPair(scene, renderers, o.common, v, out->get(), &render_ms, &sensor_ms);
-        !s) {
-      return s.error();
+        r * Eigen::Vector3d(board.outer_min.x(), board.outer_min.y(), 0) + poses.trans[v];
+    scene.Add(std::make_shared<TexturedPlane>(board_tex, origin, r.col(0), r.col(1), false));
+    if (Status s = RenderPair(scene, renderers, o.common, v, out, render_ms, sensor_ms); !s) {
+      return s;
     }
   }
+  return OkStatus();
+}
+
+}  // namespace
+
+Result<GenerateSummary> GenerateChessboard(const ChessboardOptions& o) {
+  std::string err;
+  if (!o.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, err);
+  if (Status s = internal::CheckOutputFree(o.common); !s) return s.error();
+  auto t_start = Clock::now();
+  auto rig = StereoRig::Create(o.common.rig);
+  if (!rig) return rig.error();
+  const BoardOutline board = OutlineOf(o);
+  auto poses = DrawBoardPoses(o, *rig, board);
+  if (!poses) return poses.error();
+
+  GenerateSummary summary;
+  summary.out_dir = o.common.out_dir;
+  Manifest m = internal::BaseManifest(o.common, "calibration");
+  m.extra = ChessboardManifestExtra(o, LeftCameraPoses(*rig, *poses, &summary.board_poses), *rig);
+  auto out = FrameOutput::Open(o.common, m, rig->calibration());
+  if (!out) return out.error();
+  double render_ms = 0, sensor_ms = 0;
+  if (Status s = RenderBoards(o, *rig, board, *poses, out->get(), &render_ms, &sensor_ms); !s) {
+    return s.error();
+  }
   if (Status s = (*out)->Finish(); !s) return s.error();
-  summary.frames = static_cast<int>(rots.size());
+  summary.frames = static_cast<int>(poses->rots.size());
   summary.render_ms_per_camera = render_ms / (2.0 * summary.frames);
   summary.sensor_encode_ms_per_camera = (sensor_ms + (*out)->encode_ms()) / (2.0 * summary.frames);
   summary.total_s = MsSince(t_start) / 1000.0;
