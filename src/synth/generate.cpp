@@ -708,22 +708,15 @@ void AddCaptureTruth(const FacesOptions& o, const std::array<int, 2>& lost, int 
 
 }  // namespace
 
-Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
-  std::string err;
-  if (!o.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, err);
-  if (Status s = internal::CheckOutputFree(o.common); !s) return s.error();
-  auto t_start = Clock::now();
-  auto rig = StereoRig::Create(o.common.rig);
-  if (!rig) return rig.error();
+namespace {
 
+// The face photos: one per face, or for stills every photo (pair j shows photo j % n).
+Result<std::vector<FacePhoto>> LoadFacePhotos(const FacesOptions& o, bool stills) {
   std::vector<fs::path> files = o.face_files.empty() ? BundledFacePhotos() : o.face_files;
   if (files.empty()) {
     return MakeError(ErrorCode::kNotFound,
                      "no face photos: pass --face FILE (bundled set missing)");
   }
-  // Stills show another photo in every pair (pair j the photo j % n), the other motions one per
-  // face.
-  const bool stills = o.motion == "stills";
   const int n_photos = stills ? static_cast<int>(files.size()) : o.faces;
   std::vector<FacePhoto> photos;
   for (int i = 0; i < n_photos; ++i) {
@@ -734,8 +727,13 @@ Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
     }
     photos.push_back(*p);
   }
+  return photos;
+}
 
-  Manifest m = internal::BaseManifest(o.common, "sequence");
+// manifest.extra of a faces session: the options, the photos, the ground truth's meaning, the
+// rig.
+nlohmann::json FacesManifestExtra(const FacesOptions& o, const std::vector<FacePhoto>& photos,
+                                  const StereoRig& rig) {
   nlohmann::json faces_json = nlohmann::json::array();
   for (const FacePhoto& p : photos) {
     faces_json.push_back(
@@ -745,27 +743,145 @@ Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
          {"detected", p.detected},
          {"texel_m", p.texel_m}});
   }
-  m.extra = {{"generator", "stereodist-synth"},
-             {"mode", "faces"},
-             {"frames", o.frames},
-             {"faces", o.faces},
-             {"min_depth_m", o.min_depth_m},
-             {"max_depth_m", o.max_depth_m},
-             {"face_width_m", o.face_width_m},
-             {"card", "vertical cylinder section, convex to the viewer"},
-             {"card_radius_m", o.card_radius_m},
-             {"background_depth_m", o.background_depth_m},
-             {"max_yaw_deg", o.max_yaw_deg},
-             {"face_photos", faces_json},
-             {"ground_truth",
-              "rectified left frame of calibration.yaml; point = face centre on the card "
-              "(centre of the photo's Haar face box); box = that face box projected with P1; "
-              "time = the LEFT frame's capture instant (its timestamp without the stamping "
-              "jitter); each camera is rendered at its own capture instant"},
-             {"motion", o.motion},
-             {"lateral_speed_mps", o.motion == "walk" ? o.lateral_speed_mps : 0.0},
-             {"depth_speed_mps", o.motion == "walk" ? o.depth_speed_mps : 0.0},
-             {"rig", internal::RigJson(o.common, *rig)}};
+  return {{"generator", "stereodist-synth"},
+          {"mode", "faces"},
+          {"frames", o.frames},
+          {"faces", o.faces},
+          {"min_depth_m", o.min_depth_m},
+          {"max_depth_m", o.max_depth_m},
+          {"face_width_m", o.face_width_m},
+          {"card", "vertical cylinder section, convex to the viewer"},
+          {"card_radius_m", o.card_radius_m},
+          {"background_depth_m", o.background_depth_m},
+          {"max_yaw_deg", o.max_yaw_deg},
+          {"face_photos", faces_json},
+          {"ground_truth",
+           "rectified left frame of calibration.yaml; point = face centre on the card "
+           "(centre of the photo's Haar face box); box = that face box projected with P1; "
+           "time = the LEFT frame's capture instant (its timestamp without the stamping "
+           "jitter); each camera is rendered at its own capture instant"},
+          {"motion", o.motion},
+          {"lateral_speed_mps", o.motion == "walk" ? o.lateral_speed_mps : 0.0},
+          {"depth_speed_mps", o.motion == "walk" ? o.depth_speed_mps : 0.0},
+          {"rig", internal::RigJson(o.common, rig)}};
+}
+
+// The scene of a faces session at any instant: the wall and a card per face, each showing its
+// photo, posed along the session's trajectory.
+class FacesScene {
+ public:
+  FacesScene(const FacesOptions& o, const StereoRig& rig, std::vector<FacePhoto> photos,
+             bool stills)
+      : o_(o),
+        rig_(rig),
+        photos_(std::move(photos)),
+        stills_(stills),
+        wall_(MakeWall(rig, o.background_depth_m, MixSeed(o.common.seed, 11), 1.0)) {
+    for (const FacePhoto& p : photos_) geometry_.push_back(CardFor(p, o));
+  }
+
+  // The photo face `k` shows at time `frame`.
+  const FacePhoto& PhotoOf(double frame, int k) const { return photos_[PhotoIndex(frame, k)]; }
+
+  // The scene as it is at time `frame` (left frame periods); `cards` gets the face cards.
+  Scene At(double frame, std::vector<std::shared_ptr<CylinderCard>>* cards) const {
+    Scene scene;
+    scene.Add(wall_);
+    for (int k = 0; k < o_.faces; ++k) {
+      const FacePose pose = FaceTrajectory(o_, rig_, frame, k);
+      const Eigen::Matrix3d rot =
+          Eigen::AngleAxisd(pose.yaw_rad, Eigen::Vector3d::UnitY()).toRotationMatrix();
+      const size_t i = PhotoIndex(frame, k);
+      auto card =
+          std::make_shared<CylinderCard>(photos_[i].texture, geometry_[i], rot, pose.centre_world);
+      scene.Add(card);
+      if (cards) cards->push_back(card);
+    }
+    return scene;
+  }
+
+ private:
+  size_t PhotoIndex(double frame, int k) const {
+    return stills_ ? static_cast<size_t>(std::lround(frame)) % photos_.size()
+                   : static_cast<size_t>(k);
+  }
+
+  const FacesOptions& o_;
+  const StereoRig& rig_;
+  const std::vector<FacePhoto> photos_;
+  const bool stills_;
+  const std::shared_ptr<TexturedPlane> wall_;
+  std::vector<CardGeometry> geometry_;
+};
+
+// Ground truth of face `k` of pair `pair_id`: its centre, and the face box outline of `photo`
+// on its `card`, projected into the rectified left view.
+GroundTruthFace FaceGroundTruth(const StereoRig& rig, const FacePhoto& photo,
+                                const CylinderCard& card, const FacePose& pose, size_t pair_id,
+                                int k) {
+  const double bw = photo.face_box_px.width * photo.texel_m;
+  const double bh = photo.face_box_px.height * photo.texel_m;
+  double x0 = 1e18, y0 = 1e18, x1 = -1e18, y1 = -1e18;
+  const int n = 24;
+  for (int e = 0; e <= n; ++e) {
+    const double a = -0.5 + static_cast<double>(e) / n;
+    const Eigen::Vector3d pts[4] = {
+        card.SurfacePoint(a * bw, -bh / 2), card.SurfacePoint(a * bw, bh / 2),
+        card.SurfacePoint(-bw / 2, a * bh), card.SurfacePoint(bw / 2, a * bh)};
+    for (const auto& q : pts) {
+      Eigen::Vector2d px = rig.ProjectRectifiedLeft(q);
+      x0 = std::min(x0, px.x());
+      y0 = std::min(y0, px.y());
+      x1 = std::max(x1, px.x());
+      y1 = std::max(y1, px.y());
+    }
+  }
+  GroundTruthFace gt;
+  gt.pair_id = static_cast<uint64_t>(pair_id);
+  gt.face = k;
+  gt.depth_m = pose.centre_world.z();
+  gt.xyz_m = {pose.centre_world.x(), pose.centre_world.y(), pose.centre_world.z()};
+  gt.box_px = {x0, y0, x1 - x0, y1 - y0};
+  return gt;
+}
+
+// Both cameras' images of pair `pair_id`, each rendered at its own capture instant and through
+// its sensor (the right one ramped when asked). Adds the times taken to *render_ms, *sensor_ms.
+void RenderFacePair(const FacesOptions& o, const FacesScene& scene, const Renderer (&renderers)[2],
+                    const PairCapture& cap, size_t pair_id, cv::Mat (&img)[2], double* render_ms,
+                    double* sensor_ms) {
+  const SensorSpec* sensors[2] = {&o.common.left_sensor, &o.common.right_sensor};
+  const double capture_s[2] = {cap.left_s, cap.right_s};
+  for (int c = 0; c < 2; ++c) {
+    auto t0 = Clock::now();
+    const cv::Mat radiance =
+        RenderAtCapture(renderers[c], o.common, capture_s[c] * o.common.fps,
+                        [&](double frame) { return scene.At(frame, nullptr); });
+    *render_ms += MsSince(t0);
+    t0 = Clock::now();
+    const SensorSpec sensor =
+        c == 1 && o.right_sensor_end ? RightSensorAt(o, cap.right_s) : *sensors[c];
+    img[c] = ApplySensor(radiance, sensor, MixSeed(o.common.seed, pair_id, 100 + c));
+    *sensor_ms += MsSince(t0);
+  }
+}
+
+}  // namespace
+
+Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
+  std::string err;
+  if (!o.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, err);
+  if (Status s = internal::CheckOutputFree(o.common); !s) return s.error();
+  auto t_start = Clock::now();
+  auto rig = StereoRig::Create(o.common.rig);
+  if (!rig) return rig.error();
+  // Stills show another photo in every pair, the other motions one per face.
+  const bool stills = o.motion == "stills";
+  auto photos = LoadFacePhotos(o, stills);
+  if (!photos) return photos.error();
+
+  Manifest m = internal::BaseManifest(o.common, "sequence");
+  m.extra = FacesManifestExtra(o, *photos, *rig);
   std::array<int, 2> lost{};
   const std::vector<PairCapture> captures =
       o.faults.Active() ? LivePairCaptures(o.common, o.faults, o.frames, &lost)
@@ -777,33 +893,8 @@ Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
   auto out = FrameOutput::Open(o.common, m, rig->calibration());
   if (!out) return out.error();
 
-  auto wall = MakeWall(*rig, o.background_depth_m, MixSeed(o.common.seed, 11), 1.0);
+  const FacesScene scene(o, *rig, std::move(*photos), stills);
   Renderer renderers[2] = {Renderer(rig->camera(0)), Renderer(rig->camera(1))};
-  const SensorSpec* sensors[2] = {&o.common.left_sensor, &o.common.right_sensor};
-  std::vector<CardGeometry> geometry;
-  for (const FacePhoto& p : photos) geometry.push_back(CardFor(p, o));
-  // The photo face `k` shows at time `frame`.
-  auto photo_of = [&](double frame, int k) {
-    return stills ? static_cast<size_t>(std::lround(frame)) % photos.size()
-                  : static_cast<size_t>(k);
-  };
-  // The scene as it is at time `frame` (left frame periods); `cards` gets the face cards.
-  auto scene_at = [&](double frame, std::vector<std::shared_ptr<CylinderCard>>* cards) {
-    Scene scene;
-    scene.Add(wall);
-    for (int k = 0; k < o.faces; ++k) {
-      const FacePose pose = FaceTrajectory(o, *rig, frame, k);
-      const Eigen::Matrix3d rot =
-          Eigen::AngleAxisd(pose.yaw_rad, Eigen::Vector3d::UnitY()).toRotationMatrix();
-      const size_t i = photo_of(frame, k);
-      auto card =
-          std::make_shared<CylinderCard>(photos[i].texture, geometry[i], rot, pose.centre_world);
-      scene.Add(card);
-      if (cards) cards->push_back(card);
-    }
-    return scene;
-  };
-
   GenerateSummary summary;
   summary.out_dir = o.common.out_dir;
   double render_ms = 0, sensor_ms = 0;
@@ -812,52 +903,14 @@ Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
     const PairCapture& cap = captures[j];
     const double frame_left = cap.left_s * o.common.fps;
     std::vector<std::shared_ptr<CylinderCard>> cards;
-    scene_at(frame_left, &cards);
+    scene.At(frame_left, &cards);
     std::vector<GroundTruthFace> gts;
     for (int k = 0; k < o.faces; ++k) {
-      const FacePose pose = FaceTrajectory(o, *rig, frame_left, k);
-      const CylinderCard* card = cards[k].get();
-      // Ground truth: the face box outline on the card, projected into the rectified left view.
-      const FacePhoto& photo = photos[photo_of(frame_left, k)];
-      const double bw = photo.face_box_px.width * photo.texel_m;
-      const double bh = photo.face_box_px.height * photo.texel_m;
-      double x0 = 1e18, y0 = 1e18, x1 = -1e18, y1 = -1e18;
-      const int n = 24;
-      for (int e = 0; e <= n; ++e) {
-        const double a = -0.5 + static_cast<double>(e) / n;
-        const Eigen::Vector3d pts[4] = {
-            card->SurfacePoint(a * bw, -bh / 2), card->SurfacePoint(a * bw, bh / 2),
-            card->SurfacePoint(-bw / 2, a * bh), card->SurfacePoint(bw / 2, a * bh)};
-        for (const auto& q : pts) {
-          Eigen::Vector2d px = rig->ProjectRectifiedLeft(q);
-          x0 = std::min(x0, px.x());
-          y0 = std::min(y0, px.y());
-          x1 = std::max(x1, px.x());
-          y1 = std::max(y1, px.y());
-        }
-      }
-      GroundTruthFace gt;
-      gt.pair_id = static_cast<uint64_t>(j);
-      gt.face = k;
-      gt.depth_m = pose.centre_world.z();
-      gt.xyz_m = {pose.centre_world.x(), pose.centre_world.y(), pose.centre_world.z()};
-      gt.box_px = {x0, y0, x1 - x0, y1 - y0};
-      gts.push_back(gt);
+      gts.push_back(FaceGroundTruth(*rig, scene.PhotoOf(frame_left, k), *cards[k],
+                                    FaceTrajectory(o, *rig, frame_left, k), j, k));
     }
     cv::Mat img[2];
-    const double capture_s[2] = {cap.left_s, cap.right_s};
-    for (int c = 0; c < 2; ++c) {
-      auto t0 = Clock::now();
-      const cv::Mat radiance =
-          RenderAtCapture(renderers[c], o.common, capture_s[c] * o.common.fps,
-                          [&](double frame) { return scene_at(frame, nullptr); });
-      render_ms += MsSince(t0);
-      t0 = Clock::now();
-      const SensorSpec sensor =
-          c == 1 && o.right_sensor_end ? RightSensorAt(o, cap.right_s) : *sensors[c];
-      img[c] = ApplySensor(radiance, sensor, MixSeed(o.common.seed, j, 100 + c));
-      sensor_ms += MsSince(t0);
-    }
+    RenderFacePair(o, scene, renderers, cap, j, img, &render_ms, &sensor_ms);
     if (gts.size() == 2 && gts[0].box_px[0] + gts[0].box_px[2] > gts[1].box_px[0] && !warned) {
       spdlog::warn(
           "faces: the two faces overlap from frame {} on; the view is too narrow for "
