@@ -92,7 +92,7 @@ class RoiDisparityWorkspace {
   RoiDisparityWorkspace(RoiDisparityWorkspace&&) noexcept;
   RoiDisparityWorkspace& operator=(RoiDisparityWorkspace&&) noexcept;
 
-  struct Buffers;  // defined in roi_disparity.cpp
+  struct Buffers;  // defined in roi_disparity_stages.h (private to the module)
   Buffers& buffers() { return *buffers_; }
 
  private:
