@@ -4,18 +4,9 @@
 #include <algorithm>
 #include <cmath>
 
+#include "stereodist/base/quantiles.h"
+
 namespace stereodist {
-
-namespace {
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  const size_t mid = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + static_cast<long>(mid), v.end());
-  return v[mid];
-}
-
-}  // namespace
 
 Result<SyncMode> ParseSyncMode(const std::string& name) {
   if (name == "off") return SyncMode::kOff;
@@ -121,7 +112,7 @@ double SkewSmoother::Add(double t_s, double skew_ms, double* sigma_ms) {
       res[i] = samples_[i].second - (a + b * (samples_[i].first - t0));
       absr[i] = std::abs(res[i]);
     }
-    scale = std::max(1.4826 * Median(absr), 0.01);
+    scale = std::max(1.4826 * Quantile(absr, 0.5), 0.01);
     const double k = 1.345 * scale;
     for (int i = 0; i < n; ++i) w[i] = absr[i] <= k ? 1.0 : k / absr[i];
   }
@@ -271,7 +262,7 @@ SlopeFit RobustSlope(const Detrended& d, double lag_s, std::vector<double>* rw) 
     if (!(den > 0)) return {};
     beta = num / den;
     for (int i = 0; i < n; ++i) absr[i] = std::abs(d.z[i] - beta * d.v[i]) * std::sqrt(d.w[i]);
-    const double k = 4.685 * std::max(1.4826 * Median(absr), 1e-6);
+    const double k = 4.685 * std::max(1.4826 * Quantile(absr, 0.5), 1e-6);
     for (int i = 0; i < n; ++i) {
       const double u = absr[i] / k;
       (*rw)[i] = u < 1 ? (1 - u * u) * (1 - u * u) : 0.0;
