@@ -84,7 +84,9 @@ endfunction()
 # stereodist_add_test(NAME SOURCES ... [LIBS ...] [LABELS ...] [TIMEOUT s] [FIXTURES name]
 #                     [NEEDS_BINARY] [NEEDS_SYNTH] [SERIAL] [OWN_MAIN]): one GoogleTest binary,
 # linked with the test support library (tests/support), each case a ctest test.
-# LABELS: unit (default), cli, accuracy, vivid. TIMEOUT: seconds per case (default 300).
+# LABELS: unit (default), cli, accuracy, vivid; a unit test's program is built by target
+# stereodist_unit_tests. TIMEOUT: seconds per case natively (default 300; times
+# STEREODIST_TEST_TIMEOUT_FACTOR).
 # FIXTURES: the ctest fixture every case requires (one name: gtest_discover_tests passes a
 # property's value on as one word). NEEDS_BINARY / NEEDS_SYNTH: the cases run the stereodist /
 # stereodist-synth program, built first. SERIAL: nothing else runs beside a case (a test that
@@ -101,10 +103,14 @@ function(stereodist_add_test name)
   if(NOT ARG_TIMEOUT)
     set(ARG_TIMEOUT 300)
   endif()
+  math(EXPR ARG_TIMEOUT "${ARG_TIMEOUT} * ${STEREODIST_TEST_TIMEOUT_FACTOR}")
   if(NOT ARG_LABELS)
     set(ARG_LABELS unit)
   endif()
   add_executable(${name} ${ARG_SOURCES})
+  if("unit" IN_LIST ARG_LABELS)
+    add_dependencies(stereodist_unit_tests ${name})
+  endif()
   set(main GTest::gtest_main)
   if(ARG_OWN_MAIN)
     set(main)
@@ -131,6 +137,14 @@ if(STEREODIST_BUILD_TESTS)
   find_package(GTest REQUIRED)
   include(GoogleTest)
   enable_testing()
+  # Every program that holds `ctest -L unit` tests (a cross build builds and runs only these).
+  add_custom_target(stereodist_unit_tests)
+endif()
+# The tests' ctest timeouts and the timing bounds of a few tests (test_process.h TimeFactor)
+# are this many times the native ones: a cross build's tests run under qemu-user, many times
+# slower (packaging/toolchain-arm64.cmake sets it).
+if(NOT STEREODIST_TEST_TIMEOUT_FACTOR)
+  set(STEREODIST_TEST_TIMEOUT_FACTOR 1)
 endif()
 
 add_subdirectory(src)

@@ -26,3 +26,6 @@ set(ENV{PKG_CONFIG_LIBDIR}
 # it emulates a Raspberry Pi 4's core (the oldest one targeted: no instruction of a newer core
 # is taken, by this build or by the libraries' run-time dispatch).
 set(CMAKE_CROSSCOMPILING_EMULATOR qemu-aarch64-static -cpu cortex-a72 -L "${STEREODIST_SYSROOT}")
+# The tests run under that emulator, many times slower than natively: their ctest timeouts and
+# the timing bounds of a few tests are this many times the native ones.
+set(STEREODIST_TEST_TIMEOUT_FACTOR 10)

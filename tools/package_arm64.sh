@@ -7,10 +7,10 @@
 # crossbuild-essential-arm64's g++ compiles against and qemu-user runs from.
 #
 # Environment: STEREODIST_ARM64_DIR (default build-arm64: debs/, sysroot/, build/ and the
-# .deb), STEREODIST_ARM64_TESTS (test programs to build, default all), STEREODIST_ARM64_CTEST
-# (ctest arguments, default -L unit), STEREODIST_HOST_BUILD (the
-# x86-64 build whose stereodist-synth renders the test fixtures and whose stereodist the demo
-# JSONL is compared against, default build).
+# .deb), STEREODIST_ARM64_TESTS (test programs to build, default every unit test program),
+# STEREODIST_ARM64_CTEST (ctest arguments, default -L unit), STEREODIST_HOST_BUILD (the x86-64
+# build whose stereodist-synth renders the test fixtures and whose stereodist the demo JSONL is
+# compared against, default build).
 
 ARM64_DIR=${STEREODIST_ARM64_DIR:-$ROOT/build-arm64}
 ARM64_SYSROOT=$ARM64_DIR/sysroot
@@ -203,14 +203,13 @@ arm64_demo() {
   fi
 }
 
-# The unit tests under qemu: every one (the build's default target), or only the test programs
-# STEREODIST_ARM64_TESTS names (ctest runs the built ones; an unbuilt program's placeholder
-# has no label).
+# The unit tests under qemu: every program that holds one (target stereodist_unit_tests), or
+# only the test programs STEREODIST_ARM64_TESTS names (ctest runs the built ones; an unbuilt
+# program's placeholder has no label).
 arm64_tests() {
-  local targets=()
   # shellcheck disable=SC2206
-  [ -z "${STEREODIST_ARM64_TESTS:-}" ] || targets=(--target $STEREODIST_ARM64_TESTS)
-  cmake --build "$ARM64_BUILD" -j"$JOBS" "${targets[@]}"
+  local targets=(${STEREODIST_ARM64_TESTS:-stereodist_unit_tests})
+  cmake --build "$ARM64_BUILD" -j"$JOBS" --target "${targets[@]}"
   local start
   start=$(date +%s)
   # shellcheck disable=SC2086

@@ -12,25 +12,28 @@ namespace stereodist {
 namespace {
 
 using testing::CountLines;
+using testing::ProgramCommand;
 using testing::RunCommand;
-using testing::StereodistBinary;
+
+// The program as the start of a command line (behind a cross build's emulator).
+std::string Stereodist() { return ProgramCommand(testing::StereodistBinary()); }
 
 TEST(Cli, NoSubcommandIsBadInput) {
-  auto r = RunCommand(StereodistBinary());
+  auto r = RunCommand(Stereodist());
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_EQ(CountLines(r.err), 1) << r.err;
   EXPECT_TRUE(r.out.empty());
 }
 
 TEST(Cli, UnknownFlagIsOneLineNamingIt) {
-  auto r = RunCommand(StereodistBinary() + " calc --no-such-flag 3");
+  auto r = RunCommand(Stereodist() + " calc --no-such-flag 3");
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_EQ(CountLines(r.err), 1) << r.err;
   EXPECT_NE(r.err.find("--no-such-flag"), std::string::npos) << r.err;
 }
 
 TEST(Cli, HelpListsEverySubcommand) {
-  auto r = RunCommand(StereodistBinary() + " --help");
+  auto r = RunCommand(Stereodist() + " --help");
   EXPECT_EQ(r.exit_code, 0);
   for (const char* sub :
        {"run", "record", "calibrate", "check-calib", "devices", "calc", "depthmap"}) {
@@ -45,8 +48,8 @@ TEST(Cli, StdoutWriteErrorsFailEveryCommand) {
   namespace fs = std::filesystem;
   if (!fs::exists("/dev/full")) GTEST_SKIP() << "no /dev/full here";
   const fs::path dir = testing::TempDir("cli_stdout");
-  const std::string b = StereodistBinary();
-  const std::string synth = testing::SynthBinary();
+  const std::string b = Stereodist();
+  const std::string synth = ProgramCommand(testing::SynthBinary());
   const std::string demo = std::string(STEREODIST_SOURCE_DIR) + "/config/demo";
   const std::string calib_data = std::string(STEREODIST_TEST_DATA_DIR) + "/opencv-stereo-calib";
   const std::vector<std::string> commands = {

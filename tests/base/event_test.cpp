@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "stereodist/base/logging.h"
+#include "test_process.h"
 
 namespace stereodist {
 namespace {
@@ -36,7 +37,7 @@ TEST(StopEvent, WorksWithoutAnEventfd) {
   GTEST_SKIP() << "under UBSan: its vptr check probes memory through a pipe, and this test "
                   "leaves no descriptor free for one (a false report, not a defect)";
 #endif
-  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  GTEST_FLAG_SET(death_test_style, testing::ThreadsafeDeathTestStyle());
   EXPECT_EXIT(
       {
         // Descriptors 0-2 are open, so with a limit of 3 no new one can be made (EMFILE).

@@ -8,6 +8,8 @@
 #include <csignal>
 #include <cstdio>
 
+#include "test_process.h"
+
 namespace stereodist {
 namespace {
 
@@ -22,7 +24,7 @@ namespace {
 }
 
 TEST(WriteStdout, ClosedPipeIsBrokenPipeErrorNotSignal) {
-  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  GTEST_FLAG_SET(death_test_style, testing::ThreadsafeDeathTestStyle());
   EXPECT_EXIT(
       {
         // Default SIGPIPE disposition, as a fresh process has: WriteStdout must ignore it.
@@ -36,7 +38,7 @@ TEST(WriteStdout, ClosedPipeIsBrokenPipeErrorNotSignal) {
 }
 
 TEST(WriteStdout, FullDeviceIsNoSpaceError) {
-  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  GTEST_FLAG_SET(death_test_style, testing::ThreadsafeDeathTestStyle());
   EXPECT_EXIT(
       {
         int fd = ::open("/dev/full", O_WRONLY);
@@ -47,7 +49,7 @@ TEST(WriteStdout, FullDeviceIsNoSpaceError) {
 }
 
 TEST(WriteStdout, LaterWritesFailWithTheFirstError) {
-  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  GTEST_FLAG_SET(death_test_style, testing::ThreadsafeDeathTestStyle());
   EXPECT_EXIT(
       {
         int fd = ::open("/dev/full", O_WRONLY);

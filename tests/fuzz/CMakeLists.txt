@@ -17,7 +17,9 @@ function(stereodist_add_fuzz_target name)
   target_link_libraries(fuzz_${name} PRIVATE ${ARG_DEPS})
   add_test(NAME fuzz_replay_${name}
     COMMAND fuzz_${name} ${replay_args} ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${name})
-  set_tests_properties(fuzz_replay_${name} PROPERTIES LABELS unit TIMEOUT 60)
+  math(EXPR timeout "60 * ${STEREODIST_TEST_TIMEOUT_FACTOR}")
+  set_tests_properties(fuzz_replay_${name} PROPERTIES LABELS unit TIMEOUT ${timeout})
+  add_dependencies(stereodist_unit_tests fuzz_${name})
 endfunction()
 
 stereodist_add_fuzz_target(index DEPS stereodist_io)

@@ -10,6 +10,7 @@
 
 #include "ideal_rig.h"
 #include "stereodist/base/files.h"
+#include "test_process.h"
 
 namespace stereodist {
 namespace {
@@ -169,7 +170,10 @@ TEST(RunPipeline, StopEventEndsTheRunWithinHalfASecond) {
   ASSERT_TRUE(s.has_value());
   EXPECT_TRUE(s->interrupted);
   EXPECT_FALSE(s->error.has_value());
-  EXPECT_LT(returned_ns - signalled_ns, 500'000'000) << "threads were not joined in time";
+  // The source never ends: only the stop ends the run, after the pair in progress. Under an
+  // emulator that pair takes several times as long (TimeFactor).
+  EXPECT_LT(returned_ns - signalled_ns, 500'000'000LL * testing::TimeFactor())
+      << "threads were not joined in time";
 }
 
 TEST(RunPipeline, FramesThatDoNotMatchTheCalibrationAreFatal) {

@@ -11,6 +11,7 @@
 #include "service/service_test_util.h"
 #include "stereodist/pipeline/runner.h"
 #include "stereodist/service/service.h"
+#include "test_process.h"
 #include "test_util.h"
 
 namespace stereodist::service {
@@ -61,17 +62,22 @@ size_t CountIn(const std::vector<NotifySocket::Message>& ms,
 }
 
 TEST(Watchdog, FedByThePipelineThreadStopsWhenStalledGoesOnWhenIdle) {
+  // Every interval of the test is this many times its native length: under an emulator a pair
+  // takes longer than the native ping interval, so the pings would follow the pairs instead.
+  const int f = stereodist::testing::TimeFactor();
+  const auto ms = [f](int n) { return milliseconds(n * f); };
   const auto dir = stereodist::testing::TempDir("watchdog");
   NotifySocket sock(dir / "notify.sock");
   ASSERT_TRUE(sock.ok());
   ::setenv("NOTIFY_SOCKET", sock.path().c_str(), 1);
-  ::setenv("WATCHDOG_USEC", "200000", 1);  // ping at most every 100 ms
+  const std::string watchdog_usec = std::to_string(200000 * f);
+  ::setenv("WATCHDOG_USEC", watchdog_usec.c_str(), 1);  // ping at most every 100 ms (times f)
   ::unsetenv("WATCHDOG_PID");
   ServiceOptions so;
-  so.status_interval_s = 0.2;
+  so.status_interval_s = 0.2 * f;
   auto service = Service::Create(so);
   ASSERT_TRUE(service) << service.error().message;
-  ASSERT_EQ((*service)->notifier().watchdog_usec(), 200000u);
+  ASSERT_EQ((*service)->notifier().watchdog_usec(), 200000u * f);
 
   auto pipeline = FacePipeline::Create(Calibration(), PipelineOptions{});
   ASSERT_TRUE(pipeline) << pipeline.error().message;
@@ -96,13 +102,13 @@ TEST(Watchdog, FedByThePipelineThreadStopsWhenStalledGoesOnWhenIdle) {
   });
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
-  std::this_thread::sleep_for(milliseconds(800));  // processing
+  std::this_thread::sleep_for(ms(800));  // processing
   const auto t1 = Clock::now();
   {
     std::lock_guard lock(mutex);
     stall = true;
   }
-  std::this_thread::sleep_for(milliseconds(1000));  // stalled
+  std::this_thread::sleep_for(ms(1000));  // stalled
   const auto t2 = Clock::now();
   {
     std::lock_guard lock(mutex);
@@ -110,7 +116,7 @@ TEST(Watchdog, FedByThePipelineThreadStopsWhenStalledGoesOnWhenIdle) {
   }
   cv.notify_all();
   source.delivering = false;  // idle: no pairs come
-  std::this_thread::sleep_for(milliseconds(800));
+  std::this_thread::sleep_for(ms(800));
   const auto t3 = Clock::now();
   stop.Signal();
   run.join();
@@ -126,13 +132,13 @@ TEST(Watchdog, FedByThePipelineThreadStopsWhenStalledGoesOnWhenIdle) {
   EXPECT_LE(CountIn(pings, t0, t1), 9u);
   for (size_t i = 1; i < pings.size(); ++i) {
     // Sender-side limit 100 ms; the receiving thread stamps arrival with some jitter.
-    EXPECT_GE(std::chrono::duration<double>(pings[i].at - pings[i - 1].at).count(), 0.08);
+    EXPECT_GE(std::chrono::duration<double>(pings[i].at - pings[i - 1].at).count(), 0.08 * f);
   }
   // Stalled: silence after the pair in progress (allow 150 ms for it), STATUS= goes on.
-  EXPECT_EQ(CountIn(pings, t1 + milliseconds(150), t2), 0u);
+  EXPECT_EQ(CountIn(pings, t1 + ms(150), t2), 0u);
   EXPECT_GE(CountIn(status, t1, t2), 3u);
   // Idle (no pairs, the thread alive): the watchdog is fed.
-  EXPECT_GE(CountIn(pings, t2 + milliseconds(150), t3), 4u);
+  EXPECT_GE(CountIn(pings, t2 + ms(150), t3), 4u);
   EXPECT_EQ(sock.With("STOPPING=1").size(), 1u);
 }
 

@@ -10,6 +10,11 @@ target_compile_definitions(stereodist_testing PUBLIC
   STEREODIST_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
   STEREODIST_BINARY_DIR="${PROJECT_BINARY_DIR}"
   STEREODIST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# A cross build's programs run behind its emulator, slower by the timeout factor
+# (test_process.h: ProgramCommand, TimeFactor).
+list(JOIN CMAKE_CROSSCOMPILING_EMULATOR " " emulator)
+target_compile_definitions(stereodist_testing PRIVATE STEREODIST_TEST_EMULATOR="${emulator}"
+  STEREODIST_TEST_TIMEOUT_FACTOR=${STEREODIST_TEST_TIMEOUT_FACTOR})
 
 # Counts every malloc-family call (counting_allocator.h); an object library, since it replaces
 # malloc for the whole program that links it.

@@ -164,4 +164,15 @@ bool WaitUntil(const std::function<bool()>& done, std::chrono::milliseconds time
   return done();
 }
 
+std::string ProgramCommand(const std::string& program) {
+  const std::string emulator = STEREODIST_TEST_EMULATOR;
+  return emulator.empty() ? program : emulator + " " + program;
+}
+
+const char* ThreadsafeDeathTestStyle() {
+  return std::string(STEREODIST_TEST_EMULATOR).empty() ? "threadsafe" : "fast";
+}
+
+int TimeFactor() { return STEREODIST_TEST_TIMEOUT_FACTOR; }
+
 }  // namespace stereodist::testing

@@ -89,4 +89,20 @@ CommandResult RunStereodist(const std::vector<std::string>& args);
 // Polls `done` every 20 ms for up to `timeout`; true once it held.
 bool WaitUntil(const std::function<bool()>& done, std::chrono::milliseconds timeout);
 
+// A cross build's tests run under its emulator (qemu-user with the target's libraries, no
+// binfmt_misc handler assumed); natively the first two change nothing.
+//
+// A program of this build as the start of a shell command line: behind the emulator, since
+// neither the shell nor the kernel can start a foreign binary.
+std::string ProgramCommand(const std::string& program);
+// gtest's death test style for a test that wants "threadsafe" (the child re-executes the test
+// program). The kernel cannot re-execute it under the emulator, so there the child is only
+// forked ("fast").
+const char* ThreadsafeDeathTestStyle();
+// How many times slower than natively the code may run here: the build's
+// STEREODIST_TEST_TIMEOUT_FACTOR (1; 10 in the arm64 cross build, under qemu-user). A bound on how
+// promptly something happens (a stop, a watchdog ping) is a multiple of the time the code itself
+// takes, so it is scaled by this; what the code computes is not.
+int TimeFactor();
+
 }  // namespace stereodist::testing

@@ -16,7 +16,7 @@ namespace fs = std::filesystem;
 using testing::RunCommand;
 using testing::TempDir;
 
-std::string Synth() { return testing::SynthBinary(); }
+std::string Synth() { return testing::ProgramCommand(testing::SynthBinary()); }
 
 using testing::CountLines;
 
