@@ -529,8 +529,10 @@ FacePose StillPose(const FacesOptions& o, const StereoRig& rig, int pair) {
   FacePose pose;
   for (int attempt = 0; attempt < 10000; ++attempt) {
     const double z = rng.uniform(o.min_depth_m, o.max_depth_m);
-    const Eigen::Vector2d px(rng.uniform(0.0, spec.width - 1.0),
-                             rng.uniform(0.0, spec.height - 1.0));
+    // One draw per statement, row first: x86-64's order of the arguments this was drawn as (a
+    // call's argument order is the compiler's; arm64's GCC takes the column first).
+    const double py = rng.uniform(0.0, spec.height - 1.0);
+    const Eigen::Vector2d px(rng.uniform(0.0, spec.width - 1.0), py);
     const auto ray = rig.camera(0).RayWorld(px);
     if (!ray || !(ray->z() > 0)) continue;
     const Eigen::Vector3d c = *ray * (z / ray->z());

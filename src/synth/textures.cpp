@@ -72,10 +72,16 @@ cv::Mat MakeProceduralTexture(int width, int height, uint64_t seed, double contr
   for (int i = 0; i < n_shapes; ++i) {
     // Muted colours around a random grey: a room, not a cartoon.
     const int grey = rng.uniform(30, 226);
-    cv::Scalar col(std::clamp(grey + rng.uniform(-35, 36), 0, 255),
-                   std::clamp(grey + rng.uniform(-35, 36), 0, 255),
-                   std::clamp(grey + rng.uniform(-35, 36), 0, 255));
-    cv::Point c(rng.uniform(0, width), rng.uniform(0, height));
+    // One draw per statement: the compiler picks the order of a call's arguments (GCC takes
+    // them last to first on x86-64, first to last on arm64), and a seed's texture must be the
+    // same everywhere. The order is x86-64's, so the textures rendered so far stay as they are.
+    const int d2 = rng.uniform(-35, 36);
+    const int d1 = rng.uniform(-35, 36);
+    const int d0 = rng.uniform(-35, 36);
+    const cv::Scalar col(std::clamp(grey + d0, 0, 255), std::clamp(grey + d1, 0, 255),
+                         std::clamp(grey + d2, 0, 255));
+    const int cy = rng.uniform(0, height);
+    const cv::Point c(rng.uniform(0, width), cy);
     const int size = static_cast<int>(std::exp(rng.uniform(std::log(4.0), std::log(width / 16.0))));
     static const int kKind[10] = {0, 0, 0, 0, 1, 1, 1, 2, 2, 3};
     switch (kKind[rng.uniform(0, 10)]) {
@@ -86,10 +92,12 @@ cv::Mat MakeProceduralTexture(int width, int height, uint64_t seed, double contr
       case 1:
         cv::circle(img, c, std::max(2, size / 2), col, cv::FILLED, cv::LINE_AA);
         break;
-      case 2:
-        cv::line(img, c, c + cv::Point(rng.uniform(-size, size), rng.uniform(-size, size)) * 2, col,
-                 std::max(1, size / 12), cv::LINE_AA);
+      case 2: {
+        const int dy = rng.uniform(-size, size);
+        const cv::Point d(rng.uniform(-size, size), dy);
+        cv::line(img, c, c + d * 2, col, std::max(1, size / 12), cv::LINE_AA);
         break;
+      }
       default: {
         static const char* kWords[] = {"stereo", "depth", "face",  "0.4m",   "2.5m",
                                        "ROI",    "JPEG",  "calib", "webcam", "V4L2"};

@@ -174,12 +174,16 @@ inline std::vector<BoardPose> RandomStereoPoses(const BoardSpec& b, const Render
   std::vector<BoardPose> poses;
   const double inset = min_visible < 1.0 ? 0.0 : 60.0;
   while (static_cast<int>(poses.size()) < n) {
-    cv::Point2d c(inset + u01(rng) * (rig.left.size.width - 2 * inset),
-                  inset + u01(rng) * (rig.left.size.height - 2 * inset));
-    double z = 0.35 + u01(rng) * 0.6;
+    // One draw per statement, in the order x86-64's GCC drew them as call arguments (last to
+    // first; arm64's GCC goes first to last): the same poses on every platform.
+    const double v = u01(rng), u = u01(rng);
+    const cv::Point2d c(inset + u * (rig.left.size.width - 2 * inset),
+                        inset + v * (rig.left.size.height - 2 * inset));
+    const double z = 0.35 + u01(rng) * 0.6;
     const bool turn = turn_every > 0 && static_cast<int>(poses.size()) % turn_every == 0;
-    BoardPose p = PoseLookingAt(b, rig.left, c, z, (u01(rng) - 0.5) * 60, (u01(rng) - 0.5) * 60,
-                                (u01(rng) - 0.5) * 40 + (turn ? 180 : 0));
+    const double rz = u01(rng), ry = u01(rng), rx = u01(rng);
+    BoardPose p = PoseLookingAt(b, rig.left, c, z, (rx - 0.5) * 60, (ry - 0.5) * 60,
+                                (rz - 0.5) * 40 + (turn ? 180 : 0));
     const auto l = ProjectCorners(b, rig.left, p);
     const auto r = ProjectCorners(b, rig.right, rig.RightPose(p));
     const bool ok = min_visible < 1.0

@@ -113,8 +113,9 @@ TEST(Rectifier, RoiIsTheWholeFrameBitForBitAnywhere) {
                                       cv::Rect(313, 0, 3, size.height)};
         for (int i = 0; i < 40; ++i) {
           const int x = rng.uniform(0, size.width - 1), y = rng.uniform(0, size.height - 1);
-          rois.emplace_back(x, y, rng.uniform(1, size.width - x + 1),
-                            rng.uniform(1, size.height - y + 1));
+          // Height drawn first (x86-64's order of these arguments; a call's is the compiler's).
+          const int h = rng.uniform(1, size.height - y + 1);
+          rois.emplace_back(x, y, rng.uniform(1, size.width - x + 1), h);
         }
         for (const cv::Rect& r : rois) {
           SCOPED_TRACE(::testing::Message() << "side " << static_cast<int>(side) << " roi " << r);
@@ -154,8 +155,10 @@ TEST(PartialRectification, EnsuredRegionsAreTheWholeFrameAndRectifiedOnce) {
     EXPECT_TRUE(part.rects().empty());
     cv::Mat covered = cv::Mat::zeros(size, CV_8U);
     for (int i = 0; i < 30; ++i) {
-      const cv::Rect r(rng.uniform(-50, size.width), rng.uniform(-50, size.height),
-                       rng.uniform(1, 200), rng.uniform(1, 160));
+      // Drawn last to first (x86-64's order of these arguments; a call's is the compiler's).
+      const int h = rng.uniform(1, 160), w = rng.uniform(1, 200);
+      const int y = rng.uniform(-50, size.height);
+      const cv::Rect r(rng.uniform(-50, size.width), y, w, h);
       cv::Mat a, b;
       part.Region(r, &a);
       whole.Region(Side::kLeft, r, &b);

@@ -90,8 +90,9 @@ TEST(Simd, RemapBilinearSameBothPaths) {
       }
       // Rows of points all inside too, where the four-pixel path runs.
       for (int x = 0; x < size.width; ++x) {
-        map1.at<cv::Vec2s>(0, x) = cv::Vec2s(static_cast<int16_t>(rng.uniform(0, src.cols)),
-                                             static_cast<int16_t>(rng.uniform(0, src.rows)));
+        // y drawn first (x86-64's order of these arguments; a call's is the compiler's).
+        const auto y = static_cast<int16_t>(rng.uniform(0, src.rows));
+        map1.at<cv::Vec2s>(0, x) = cv::Vec2s(static_cast<int16_t>(rng.uniform(0, src.cols)), y);
       }
       for (const int border : {cv::BORDER_REPLICATE, cv::BORDER_CONSTANT}) {
         const auto [simd, portable] = BothPaths([&] {
