@@ -437,9 +437,11 @@ const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
   };
   // How many sigmas the estimate must lie from the offset in use to prove it (none: it cannot).
   double proof_significance = 0.0;
+  // The signals agree unless both have an estimate and those lie apart beyond their sigmas.
+  const bool agree = !have_s || !have_v ||
+                     std::abs(s.offset_ms - v.offset_ms) <=
+                         o.offset_significance * std::hypot(s.sigma_ms, v.sigma_ms);
   if (s.ok && v.ok) {
-    const bool agree = std::abs(s.offset_ms - v.offset_ms) <=
-                       o.offset_significance * std::hypot(s.sigma_ms, v.sigma_ms);
     w = agree ? Combine(s, v, o.offset_significance) : v;
     if (agree && shows(s, o.offset_significance) && shows(v, o.offset_significance)) {
       proof_significance = o.offset_significance;
@@ -450,10 +452,7 @@ const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
     w = v;
     // The sideways signal has too little behind it to prove anything: the vertical one alone,
     // if the sideways one does not contradict it.
-    const bool contradicted =
-        have_s && std::abs(s.offset_ms - v.offset_ms) >
-                      o.offset_significance * std::hypot(s.sigma_ms, v.sigma_ms);
-    if (v.ok && !contradicted && shows(v, o.vertical_alone_significance)) {
+    if (v.ok && agree && shows(v, o.vertical_alone_significance)) {
       proof_significance = o.vertical_alone_significance;
     }
   } else if (s.ok || !have_v) {
