@@ -317,6 +317,7 @@ Window FitSignal(const std::deque<TimeOffsetEstimator::Sample>& samples, int deg
   auto sigma_ms = [&](const SlopeFit& fit) {
     return std::hypot(scale * std::hypot(fit.sigma_s(), model_s) * 1e3, floor_ms);
   };
+  w.floor_ms = floor_ms;
   // Put to use (or the stamps confirmed) only from most of a window of faces: a shorter
   // stretch cannot tell sideways motion from depth (both are smooth).
   w.ok = samples.back().t_s - samples.front().t_s >= 0.8 * window_s;
@@ -357,6 +358,8 @@ Window Combine(const Window& a, const Window& b, double significance) {
   Window w;
   w.ok = true;
   w.offset_ms = mean(a.offset_ms, a.sigma_ms, b.offset_ms, b.sigma_ms, &w.sigma_ms);
+  double unused;
+  w.floor_ms = mean(a.floor_ms, a.sigma_ms, b.floor_ms, b.sigma_ms, &unused);
   const bool halves = a.first_half_sigma_ms > 0 && b.first_half_sigma_ms > 0;
   if (halves) {
     w.first_half_ms = mean(a.first_half_ms, a.first_half_sigma_ms, b.first_half_ms,
@@ -374,10 +377,9 @@ Window Combine(const Window& a, const Window& b, double significance) {
 // What the stamps are at least off by, as far as the signals tell: the offset's posterior mean
 // given a prior N(0, prior_ms) and the signals' estimates (each with sigma_ms > 0 taken) less
 // two of its sigmas (widened by the Birge ratio where the signals disagree beyond their
-// sigmas), at most the prior. Not the posterior's rms about 0: the offset cannot be known
-// better than about 0.2 ms in a few seconds (the floors), and that times the velocity of a face
-// crossing at 600 px/s is several times the disparity's own noise at 2 m, so short sequences
-// whose stamps are right would have their every error within 2 sigma.
+// sigmas), at most the prior. Not what is known of the offset (the posterior's root mean square
+// about 0): on sequences of a few seconds whose stamps are right that holds every error within 2
+// sigma (docs/sync.md has both measured).
 double UnprovenSigma(const Window& a, const Window& b, double prior_ms) {
   if (!(prior_ms > 0)) return 0.0;
   double precision = 1.0 / (prior_ms * prior_ms), weighted = 0.0;
@@ -461,11 +463,17 @@ const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
     w = s.sigma_ms <= v.sigma_ms ? s : v;
   }
   const double offset_ms = w.offset_ms, sigma_ms = w.sigma_ms;
-  const bool well = w.ok && sigma_ms <= o.offset_use_sigma_ms;
+  const double t_s = std::max(samples_.empty() ? 0.0 : samples_.back().t_s,
+                              vertical_samples_.empty() ? 0.0 : vertical_samples_.back().t_s);
   const double apart_ms = std::abs(offset_ms - ref_ms);
   const bool proven =
       proof_significance > 0 && apart_ms >= proof_significance * std::hypot(sigma_ms, ref_sigma_ms);
-  if (well && proven && w.halves_agree && w.residuals_smaller) {
+  // Precise enough to be put to use: offset_use_sigma_ms, or a fifth of the error it corrects
+  // (the stamps or an offset in use shown off by five of its sigmas or more: a step of the
+  // exposure, a face whose motion determines it only loosely).
+  const double use_sigma_ms = std::max(o.offset_use_sigma_ms, apart_ms / 5.0);
+  if (w.ok && sigma_ms <= use_sigma_ms && proven && w.halves_agree && w.residuals_smaller) {
+    blocks_.assign(1, {t_s, offset_ms, sigma_ms, w.floor_ms});
     e.offset_ms = e.used_ms = offset_ms;
     e.sigma_ms = e.used_sigma_ms = sigma_ms;
     e.determined = true;
@@ -473,19 +481,19 @@ const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
     e.changing = false;
     return e;
   }
+  const bool well = w.ok && sigma_ms <= o.offset_use_sigma_ms;
   if (e.determined) {
-    // In use. A window that agrees refines it; one that contradicts it without proving a new
-    // value (an exposure step under way: its halves straddle the step, so it cannot prove one
-    // for a window's length) widens its sigma to cover what it shows, however loosely it is
-    // determined: a contradiction beyond its own sigmas is one.
+    // In use. A window that agrees and no longer overlaps the last one taken joins the offset's
+    // estimate; one that contradicts it without proving a new value (an exposure step under
+    // way: its halves straddle the step, so it cannot prove one for a window's length) widens
+    // its sigma to cover what it shows, however loosely it is determined: a contradiction
+    // beyond its own sigmas is one.
     const bool consistent = apart_ms <= o.offset_significance * std::hypot(sigma_ms, ref_sigma_ms);
     e.changing = w.ok && !consistent;
-    if (well && w.halves_agree && consistent) {
-      e.offset_ms = e.used_ms = offset_ms;
-      e.sigma_ms = e.used_sigma_ms = sigma_ms;
-    } else {
-      e.used_sigma_ms = e.changing ? std::hypot(e.sigma_ms, apart_ms) : e.sigma_ms;
-    }
+    if (w.ok && w.halves_agree && consistent) TakeWindow({t_s, offset_ms, sigma_ms, w.floor_ms});
+    CombineBlocks(&e.offset_ms, &e.sigma_ms);
+    e.used_ms = e.offset_ms;
+    e.used_sigma_ms = e.changing ? std::hypot(e.sigma_ms, apart_ms) : e.sigma_ms;
     return e;
   }
   // None in use: the stamps, with an uncertainty that covers what is known of the offset (its
@@ -493,9 +501,40 @@ const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
   e.offset_ms = offset_ms;
   e.sigma_ms = sigma_ms;
   e.used_ms = 0.0;
-  e.used_sigma_ms = UnprovenSigma(s, v, o.offset_prior_sigma_ms);
   e.stamps_confirmed = well && w.halves_agree && std::abs(offset_ms) <= 2.0 * sigma_ms;
+  e.used_sigma_ms = UnprovenSigma(s, v, o.offset_prior_sigma_ms);
   return e;
+}
+
+void TimeOffsetEstimator::TakeWindow(const OffsetBlock& b) {
+  // Windows a window's length apart do not overlap: their errors are independent (up to the
+  // floors, which CombineBlocks keeps).
+  if (!blocks_.empty() && b.t_s - blocks_.back().t_s < options_.offset_window_s) return;
+  blocks_.push_back(b);
+  if (static_cast<int>(blocks_.size()) > kMaxOffsetBlocks) blocks_.erase(blocks_.begin());
+}
+
+void TimeOffsetEstimator::CombineBlocks(double* offset_ms, double* sigma_ms) const {
+  // Weighted by their variances; the statistical parts average down, the floors (errors that
+  // persist over a sequence) do not; the spread beyond their sigmas (Birge ratio) widens it.
+  if (blocks_.empty()) return;
+  double sw = 0, swx = 0, swf = 0, s_stat = 0;
+  for (const OffsetBlock& b : blocks_) {
+    const double w = 1.0 / (b.sigma_ms * b.sigma_ms);
+    sw += w;
+    swx += w * b.offset_ms;
+    swf += w * b.floor_ms;
+    const double stat =
+        std::sqrt(std::max(b.sigma_ms * b.sigma_ms - b.floor_ms * b.floor_ms, 1e-6));
+    s_stat += 1.0 / (stat * stat);
+  }
+  const double mean = swx / sw;
+  double chi2 = 0;
+  for (const OffsetBlock& b : blocks_) chi2 += std::pow((b.offset_ms - mean) / b.sigma_ms, 2);
+  const int n = static_cast<int>(blocks_.size());
+  const double birge = n > 1 ? std::max(1.0, std::sqrt(chi2 / (n - 1))) : 1.0;
+  *offset_ms = mean;
+  *sigma_ms = std::hypot(birge / std::sqrt(s_stat), swf / sw);
 }
 
 Bridge BridgeToLeftInstant(double tau, const std::optional<cv::Point2d>& prev,

@@ -156,7 +156,7 @@ TEST(CalibSynth, FaceSequenceWithTheCalibrationMadeHere) {
   std::string line;
   while (std::getline(in, line)) {
     auto j = nlohmann::json::parse(line, nullptr, false);
-    if (j.is_discarded() || !j.contains("frame")) continue;
+    if (j.is_discarded() || !j.contains("frame") || j.contains("event")) continue;  // pairs only
     auto gt = session->ground_truth.find(j["frame"].get<uint64_t>());
     if (gt == session->ground_truth.end()) continue;
     for (const GroundTruthFace& g : gt->second) {

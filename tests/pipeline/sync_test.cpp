@@ -188,7 +188,9 @@ TEST(TimeOffsetEstimator, TheVerticalSignalAloneProvesAnOffsetTheSidewaysOneCann
       AddVerticalSample(&est, t, truth_ms, &rng);
       const TimeOffsetEstimate& e = est.Update();
       if (e.determined && first_use_s < 0) first_use_s = t;
-      if (e.determined) EXPECT_NEAR(e.used_ms, truth_ms, 2 * e.used_sigma_ms + 0.05) << what << t;
+      if (e.determined) {
+        EXPECT_NEAR(e.used_ms, truth_ms, 2 * e.used_sigma_ms + 0.05) << what << t;
+      }
     }
     if (what == "offset") {
       EXPECT_TRUE(est.estimate().determined);

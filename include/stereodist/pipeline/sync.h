@@ -42,7 +42,9 @@ struct SyncOptions {
   std::optional<double> time_offset_ms;
   bool estimate_time_offset = true;  // regress disparity on sideways image velocity online
   double offset_window_s = 2.5;      // s, sliding window of that regression
-  double offset_use_sigma_ms = 0.5;  // ms, an estimate is put to use only with a sigma below this
+  // ms, an estimate is put to use only with a sigma below this, or below a fifth of how far it
+  // lies from the offset in use (one that far off is corrected even by a loose estimate)
+  double offset_use_sigma_ms = 0.5;
   double offset_significance = 3.0;  // sigmas it must lie from the offset in use (0: the stamps)
   // The same for the vertical signal alone, while the sideways one is not determined (small
   // faces, little sideways motion) or agrees without showing it. The vertical signal has slow
@@ -51,14 +53,14 @@ struct SyncOptions {
   double vertical_alone_significance = 5.0;
   // Each estimate's sigma is its statistical sigma times a scale, combined with a floor, for what
   // the statistics do not see: real depth motion partly looks like sideways velocity over a
-  // window, and the vertical offset carries slow errors of its own. Calibrated on the rendered
-  // capture scenarios' windows (docs/sync.md): with these, 94 % of the windows that could be put
-  // to use (sigma <= offset_use_sigma_ms) hold the truth within 2 sigma (74 % and 53 % with the
-  // statistical sigma alone).
+  // window, and the vertical offset carries errors of its own that persist over a sequence
+  // (0.5-1 ms on many rendered scenarios at 640x480, docs/sync.md): the floors do not average
+  // down over windows. Calibrated on the rendered capture scenarios' windows: with these, 97-98 %
+  // of the windows with a sigma up to 2 ms hold the truth within 2 sigma.
   double offset_sigma_scale = 2.0;  // sideways
   double offset_sigma_floor_ms = 0.2;
   double vertical_sigma_scale = 3.0;  // vertical
-  double vertical_sigma_floor_ms = 0.2;
+  double vertical_sigma_floor_ms = 0.5;
   // The vertical offset is measured on every this many pairs of a face (1: every pair). Its
   // errors are slow (correlated over about a second), so a sparser measurement loses little of
   // what the window knows, and each is a whole-face match (most of the estimator's CPU).
@@ -134,11 +136,14 @@ struct TimeOffsetEstimate {
 // Each is a robust (Tukey) regression with a sigma that holds for residuals correlated in time
 // (HAC). Where both are determined and agree they are combined; where they contradict each
 // other the vertical one, which depth motion cannot fool, is kept. An estimate replaces the
-// offset in use (the stamps' 0 at first) only when (1) its sigma is below offset_use_sigma_ms
-// and it lies offset_significance sigmas from the one in use, (2) the window's two halves agree,
-// and (3) each half's estimate makes the other half's residuals smaller than the offset in
-// use. Until then the measurements keep the offset in use, with a sigma that covers what the
-// window allows (the prior before any window). Thread-bound.
+// offset in use (the stamps' 0 at first) only when (1) it lies offset_significance sigmas from
+// the one in use (both signals, or the vertical one alone vertical_alone_significance) with a
+// sigma below offset_use_sigma_ms or a fifth of that distance, (2) the window's two halves
+// agree, and (3) each half's estimate makes the other half's residuals smaller than the offset
+// in use. The offset in use is then the mean of the windows that agree with it a window apart
+// (the last kMaxOffsetBlocks); a window that contradicts it widens its sigma. Until one is in
+// use the measurements keep the stamps, with a sigma that covers what the window shows they are
+// at least off by (UnprovenSigma in sync.cpp). Thread-bound.
 class TimeOffsetEstimator {
  public:
   explicit TimeOffsetEstimator(const SyncOptions& options);
@@ -158,6 +163,7 @@ class TimeOffsetEstimator {
   struct Window {
     bool ok = false;  // enough motion over enough time to estimate
     double offset_ms = 0.0, sigma_ms = 0.0;
+    double floor_ms = 0.0;  // the part of sigma_ms that persists over a sequence
     double first_half_ms = 0.0, first_half_sigma_ms = 0.0;
     double second_half_ms = 0.0, second_half_sigma_ms = 0.0;
     bool halves_agree = false, residuals_smaller = false;
@@ -169,8 +175,19 @@ class TimeOffsetEstimator {
   };
 
  private:
+  // A window taken into the offset in use: windows a window's length apart, so independent.
+  struct OffsetBlock {
+    double t_s, offset_ms, sigma_ms, floor_ms;
+  };
+  static constexpr int kMaxOffsetBlocks = 4;  // the offset in use: the last 10 s of windows
+  // Takes a window that agrees with the offset in use into blocks_ (see sync.cpp).
+  void TakeWindow(const OffsetBlock& b);
+  // The offset in use and its sigma from blocks_.
+  void CombineBlocks(double* offset_ms, double* sigma_ms) const;
+
   SyncOptions options_;
   std::deque<Sample> samples_, vertical_samples_;
+  std::vector<OffsetBlock> blocks_;  // since the offset in use was proven
   TimeOffsetEstimate estimate_;
 };
 
