@@ -281,6 +281,8 @@ bool FaceMotionOptions::IsValid(std::string* error) const {
   if (!InnerPatchOptions::IsValid(256, error)) return false;
   if (!(max_shift_frac > 0 && max_shift_frac <= 1)) return fail("max_shift_frac must be in (0, 1]");
   if (iterations < 1 || iterations > 100) return fail("iterations must be in [1, 100]");
+  if (!(min_step_px > 0 && min_step_px <= 0.1)) return fail("min_step_px must be in (0, 0.1]");
+  if (pixel_stride < 1 || pixel_stride > 4) return fail("pixel_stride must be in [1, 4]");
   if (!(presmooth_sigma_px >= 0 && presmooth_sigma_px <= 5))
     return fail("presmooth_sigma_px must be in [0, 5]");
   if (!(min_zncc >= -1 && min_zncc < 1)) return fail("min_zncc must be in [-1, 1)");
@@ -311,13 +313,14 @@ cv::Mat InterleavedTarget(const Level& C, FaceMotionWorkspace::Buffers& ws) {
 // Columns of 4x4 level-pixel covariance blocks over the patch `P`.
 int BlockCols(const Level& P) { return (P.img.cols + 3) / 4; }
 
-// The patch's pixels in row-major order, as offsets from the face centre (cxl, cyl) (level px).
-void PatchPixels(const Level& P, double cxl, double cyl, std::vector<MatchPixel>* px) {
+// The patch's pixels in row-major order, as offsets from the face centre (cxl, cyl) (level px):
+// every `stride`-th of each row, staggered from row to row.
+void PatchPixels(const Level& P, double cxl, double cyl, int stride, std::vector<MatchPixel>* px) {
   px->clear();
   px->reserve(static_cast<size_t>(P.img.total()));
   const int bcols = BlockCols(P);
   for (int y = 0; y < P.img.rows; ++y) {
-    for (int x = 0; x < P.img.cols; ++x) {
+    for (int x = y % stride; x < P.img.cols; x += stride) {
       px->push_back(
           {P.x0 + x - cxl, P.y0 + y - cyl, P.img.at<float>(y, x), (y / 4) * bcols + x / 4});
     }
@@ -493,7 +496,8 @@ bool FineGaussNewton(const Regions& g, const Level& C, const cv::Mat& vxy, doubl
       out->status = FaceMotionStatus::kNoMatch;
       return false;
     }
-    if (std::abs(step(0)) < 1e-4 && std::abs(step(1)) < 1e-4 && std::abs(step(2)) < 1e-5) {
+    if (std::abs(step(0)) < o.min_step_px && std::abs(step(1)) < o.min_step_px &&
+        std::abs(step(2)) < o.min_step_px / 10) {
       fit->converged = true;
       break;
     }
@@ -569,7 +573,7 @@ void Refine(const Regions& g, const Reduced& prev_r, const Reduced& cur_r, doubl
   const Level C = Cut(cur_r, FineCurRect(g, tx, ty), sigma, &ws.cut, &ws.target);
   const cv::Mat vxy = InterleavedTarget(C, ws);
   const double cxl = out.center_px.x / s, cyl = out.center_px.y / s;
-  PatchPixels(P, cxl, cyl, &ws.px);
+  PatchPixels(P, cxl, cyl, o.pixel_stride, &ws.px);
   FineFit fit;
   if (!FineGaussNewton(g, C, vxy, cxl, cyl, tx, ty, o, ws, &fit, &out)) return;
   // A slow last step still gives a usable estimate (sigma says how good), but not where the

@@ -29,6 +29,10 @@ struct FaceMotionOptions : InnerPatchOptions {
   double presmooth_sigma_px = 0.6;  // px at the matching scale, Gaussian before matching
   double min_zncc = 0.6;            // matched patches correlating less: no match
   double max_scale_change = 0.15;   // |scale - 1| beyond this between frames: no match
+  // Level px: Gauss-Newton has converged once the shift's step is below this (the log scale's
+  // below a tenth of it).
+  double min_step_px = 1e-4;
+  int pixel_stride = 1;  // of each patch row's pixels every this many (staggered by row) are fit
 
   bool IsValid(std::string* error) const;
 };
