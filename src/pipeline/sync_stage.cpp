@@ -22,6 +22,7 @@ SyncStage::SyncStage(const SyncOptions& options, const Rectifier* rectifier,
   if (options.mode != SyncMode::kOff) {  // only sync matches the right view's motion
     right_cur_buf_ = cv::Mat::zeros(rectifier->image_size(), CV_8UC1);
     right_prev_buf_ = cv::Mat::zeros(rectifier->image_size(), CV_8UC1);
+    vertical_left_ = cv::Mat::zeros(rectifier->image_size(), CV_8UC1);
   }
 }
 
@@ -52,7 +53,10 @@ void SyncStage::Begin(const StereoFrame& pair, int64_t t_ns, uint64_t pair_index
   skew_next_ = skew_;  // capacity reused: no allocation
   skew_next_.set_period_s(period_s);
   right_cur_valid_.clear();  // nothing of this pair's right frame is rectified yet
-  if (scramble_) right_cur_buf_.setTo(cv::Scalar((pair_index % 2) ? 255 : 0));
+  if (scramble_) {
+    right_cur_buf_.setTo(cv::Scalar((pair_index % 2) ? 255 : 0));
+    vertical_left_.setTo(cv::Scalar((pair_index % 2) ? 0 : 255));
+  }
   double stamp_sigma_ms = 0.0;
   const double skew_ms = skew_next_.Add(t_s_, pair.skew_ms, &stamp_sigma_ms);
   // The offset in use (the stamps' 0 until the data prove one) and what the measurements'
@@ -78,7 +82,7 @@ void SyncStage::AppendRows(const Track& track, std::vector<cv::Range>* rows) con
   const cv::Range m = MotionRows(track.box, LastSync(track.id), motion);
   if (!m.empty()) rows->push_back(m);
   if (motion && MeasuringVerticalOffset()) {
-    const cv::Rect v = VerticalOffsetRegion(track.box);
+    const cv::Rect v = VerticalFootprint(track.box, 0.0).cur;
     const cv::Rect src = rectifier_->SourceRect(
         Side::kRight, cv::Rect(0, v.y, rectifier_->image_size().width, v.height), 1);
     if (src.area() > 0) rows->emplace_back(src.y, src.br().y);
@@ -481,39 +485,59 @@ void SyncStage::AddOffsetSample(const FaceMeasurement& m, const Bridge& b, bool 
                       std::hypot(std::hypot(vertical.sigma_px, b.sigma_px), 0.01), -vy_px_s);
 }
 
-cv::Rect SyncStage::VerticalOffsetRegion(const cv::Rect2d& box) const {
-  const FaceMatchFootprint fp = RefineFootprint(box, cv::Point2d(0, 0), RightMotionOptions(true));
-  // The footprint of a guess within half a pixel sideways (the rounding of the disparity).
-  cv::Rect r = fp.prev | fp.cur;
-  r.x -= 1;
-  r.width += 2;
-  return r;
+FaceMotionOptions SyncStage::VerticalOptions() const {
+  // The right-view motion's scale: one coarser doubled the vertical samples' error against the
+  // rendered truth (their slope's systematic error over the 24 capture scenarios, 0.39 ->
+  // 0.93 ms). The samples' error is mostly that systematic part (its random part is a fifth of
+  // it), so the fit is made cheaper where that does not show: it starts within half a pixel,
+  // and a step of 3e-3 level px is far below the shift's sigma (0.01 - 0.05 px), and half the
+  // patch's pixels (every other, staggered) still carry the face's rows (the same 0.39 - 0.40
+  // ms). Callgrind, demo: 1.34 M -> 0.67 M instructions per face pair.
+  FaceMotionOptions mo = RightMotionOptions(true);
+  mo.min_step_px = 3e-3;
+  mo.pixel_stride = 2;
+  return mo;
+}
+
+FaceMatchFootprint SyncStage::VerticalFootprint(const cv::Rect2d& box, double disparity_px) const {
+  return RefineFootprint(box, cv::Point2d(-disparity_px, 0), VerticalOptions());
 }
 
 Status SyncStage::MeasureVerticalOffset(const RectifiedPair& view, LazyFrameHistory* frames,
                                         const cv::Rect2d& box, double disparity_px,
                                         VerticalOffset* out) {
-  LazyFrame* right = &frames->current();
   *out = VerticalOffset{};
-  // The right region is the left one moved by the rounded disparity, so the match starts
-  // within half a pixel of the face and reads only the face's neighbourhood of each view.
-  const int dx = static_cast<int>(std::lround(disparity_px));
-  const cv::Rect left_roi = VerticalOffsetRegion(box);
-  const cv::Rect right_roi = left_roi - cv::Point(dx, 0);
   const cv::Size size = rectifier_->image_size();
-  const cv::Rect inside = right_roi & cv::Rect(0, 0, size.width, size.height);
-  if (inside.area() < right_roi.area() / 2) return OkStatus();  // mostly outside the image
-  if (right->deferred()) {
-    const cv::Rect src = rectifier_->SourceRect(Side::kRight, inside, 1);
-    rows_want_.assign(1, cv::Range(src.y, src.br().y));
-    if (Status s = right->Need(&rows_want_, &frames->passes().extra_current); !s) return s;
+  // The left view's face matched into the right view where the disparity puts it. The right
+  // view's motion match rectified this frame around the face already (at the same scale), so
+  // only what it did not read is rectified here, and the left view's region is cut from what
+  // the finder rectified. One view is seen moved sideways by the rounded disparity, so that
+  // the matching scale's pixels fall on the same places of the face in both (with them a
+  // fractional pixel apart, the vertical samples' error against the rendered truth grew:
+  // mean slope error over the 24 capture scenarios 0.39 -> 0.40 ms, and more bad pairs in two).
+  const int dx = static_cast<int>(std::lround(disparity_px));
+  const int left_x0 = std::max(dx, 0), right_x0 = std::max(-dx, 0);
+  const cv::Mat left = vertical_left_.colRange(left_x0, size.width);
+  const cv::Mat right = right_cur_buf_.colRange(right_x0, size.width);
+  const cv::Rect2d box_in(box.x - left_x0, box.y, box.width, box.height);
+  const cv::Point2d guess(dx - disparity_px, 0);
+  const FaceMatchFootprint fp = RefineFootprint(box_in, guess, VerticalOptions());
+  const cv::Rect left_roi =
+      (fp.prev & cv::Rect(0, 0, left.cols, left.rows)) + cv::Point(left_x0, 0);
+  const cv::Rect right_roi =
+      (fp.cur & cv::Rect(0, 0, right.cols, right.rows)) + cv::Point(right_x0, 0);
+  if (right_roi.area() < fp.cur.area() / 2 || left_roi.area() <= 0) return OkStatus();
+  if (Status s = FillRightView(&frames->current(), &frames->passes().extra_current, right_roi,
+                               &right_cur_buf_, &right_cur_valid_);
+      !s) {
+    return s;
   }
-  view.Region(Side::kLeft, left_roi, &vertical_left_);
-  view.Region(Side::kRight, right_roi, &vertical_right_);
-  const cv::Rect2d box_in(box.x - left_roi.x, box.y - left_roi.y, box.width, box.height);
+  const cv::Mat dst = vertical_left_(left_roi);
+  cv::Mat region = dst;  // Region writes into it (same size and type), else it is copied there
+  view.Region(Side::kLeft, left_roi, &region);
+  if (region.data != dst.data) region.copyTo(dst);
   const FaceMotion fm =
-      RefineFaceMotion(vertical_left_, vertical_right_, box_in, cv::Point2d(dx - disparity_px, 0),
-                       RightMotionOptions(true), &motion_ws_);
+      RefineFaceMotion(left, right, box_in, guess, VerticalOptions(), &motion_ws_);
   if (fm.status != FaceMotionStatus::kOk) return OkStatus();
   out->ok = true;
   out->dy_px = fm.shift_px.y;

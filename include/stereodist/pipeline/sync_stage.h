@@ -167,12 +167,15 @@ class SyncStage {
   void AddOffsetSample(const FaceMeasurement& m, const Bridge& bridge, bool good_motion,
                        const VerticalOffset& vertical, double t_s, double period_s,
                        double offset_used_ms);
-  // The rectified region of the left view (and, moved by the rounded disparity, of the right
-  // one) that MeasureVerticalOffset reads for the face in `box` at `disparity_px`.
-  cv::Rect VerticalOffsetRegion(const cv::Rect2d& box) const;
+  // The options MeasureVerticalOffset matches with.
+  FaceMotionOptions VerticalOptions() const;
+  // The rectified pixels MeasureVerticalOffset reads for the face in `box` (left view px) at
+  // `disparity_px`: `prev` of the left view, `cur` of the right one (its rows do not depend on
+  // the disparity).
+  FaceMatchFootprint VerticalFootprint(const cv::Rect2d& box, double disparity_px) const;
   // Measures the right view's vertical offset from the left at the face (see VerticalOffset):
   // whole-face sub-pixel matching of the left view's inner face into the right view. The
-  // right rows it reads are planned with the disparity's (VerticalOffsetRegion); a missing one
+  // right rows it reads are planned with the disparity's (VerticalFootprint); a missing one
   // is decoded (fails as LazyFrame::Need does).
   Status MeasureVerticalOffset(const RectifiedPair& view, LazyFrameHistory* right,
                                const cv::Rect2d& box, double disparity_px, VerticalOffset* out);
@@ -210,10 +213,10 @@ class SyncStage {
   int64_t cpu_ns_ = 0;
 
   // Reused buffers: the right frame shifted vertically around one face (made only in the raw
-  // pixels that face's disparity reads), MeasureVerticalOffset's regions, the matching's, and
-  // FillRightView's rows.
-  cv::Mat right_aligned_;
-  cv::Mat vertical_left_, vertical_right_;
+  // pixels that face's disparity reads), the rectified left view where MeasureVerticalOffset
+  // reads it (full size, filled only there: it matches in image coordinates, on the right
+  // view's grid), the matching's, and FillRightView's rows.
+  cv::Mat right_aligned_, vertical_left_;
   FaceMotionWorkspace motion_ws_;
   std::vector<cv::Range> rows_fill_, rows_want_;
 };
