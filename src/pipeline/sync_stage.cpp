@@ -487,12 +487,12 @@ void SyncStage::AddOffsetSample(const FaceMeasurement& m, const Bridge& b, bool 
 
 FaceMotionOptions SyncStage::VerticalOptions() const {
   // The right-view motion's scale: one coarser doubled the vertical samples' error against the
-  // rendered truth (their slope's systematic error over the 24 capture scenarios, 0.39 ->
-  // 0.93 ms). The samples' error is mostly that systematic part (its random part is a fifth of
-  // it), so the fit is made cheaper where that does not show: it starts within half a pixel,
-  // and a step of 3e-3 level px is far below the shift's sigma (0.01 - 0.05 px), and half the
-  // patch's pixels (every other, staggered) still carry the face's rows (the same 0.39 - 0.40
-  // ms). Callgrind, demo: 1.34 M -> 0.67 M instructions per face pair.
+  // rendered truth (the systematic error of their slope over the 24 capture scenarios, 0.39 ->
+  // 0.93 ms). That error is mostly systematic (its random part is a fifth of it), so the fit is
+  // made cheaper where that does not show: it starts within half a pixel, a step of 3e-3 level
+  // px is far below the shift's sigma (0.01 - 0.05 px), and every other pixel of the patch
+  // still carries the face's rows (0.39 ms all the same). Callgrind, demo, per face pair: 1.33 M
+  // instructions -> 0.66 M (0.37 M of it preparing the images: reduction, smoothing, gradients).
   FaceMotionOptions mo = RightMotionOptions(true);
   mo.min_step_px = 3e-3;
   mo.pixel_stride = 2;
@@ -511,10 +511,10 @@ Status SyncStage::MeasureVerticalOffset(const RectifiedPair& view, LazyFrameHist
   // The left view's face matched into the right view where the disparity puts it. The right
   // view's motion match rectified this frame around the face already (at the same scale), so
   // only what it did not read is rectified here, and the left view's region is cut from what
-  // the finder rectified. One view is seen moved sideways by the rounded disparity, so that
-  // the matching scale's pixels fall on the same places of the face in both (with them a
-  // fractional pixel apart, the vertical samples' error against the rendered truth grew:
-  // mean slope error over the 24 capture scenarios 0.39 -> 0.40 ms, and more bad pairs in two).
+  // the finder rectified. One view is seen moved sideways by the rounded disparity, so that the
+  // matching scale's pixels fall on the same places of the face in both: matched a fraction of
+  // a pixel apart, the 24 capture scenarios had more pairs off after settling in two of them
+  // and a wrong proof in a third.
   const int dx = static_cast<int>(std::lround(disparity_px));
   const int left_x0 = std::max(dx, 0), right_x0 = std::max(-dx, 0);
   const cv::Mat left = vertical_left_.colRange(left_x0, size.width);
