@@ -96,8 +96,9 @@ stereodist_add_test(pipeline_rig_geometry_test SOURCES rig_geometry_test.cpp
 # (`stereodist-synth faces --scenario random`, docs/synth.md: skew, clock drift through the
 # wrap, drops, photometric mismatch, jitter, rolling shutter, motion), fixed seeds: 1-10 with
 # true stamps, 11-20 stamps off by a constant, 21-24 off and stepping by 6 ms at mid-run. At
-# 320x240 with a 300 px focal length (the 640x480 fixtures' field of view): a quarter of the
-# rendering. Each is rendered once per build tree; the truth is in its manifest.
+# 640x480 (at 320x240 the Haar cascade misses up to a third of the small far faces: 68-94 % found
+# on 7 seeds; ~13 min of CPU for all 24 instead of ~3). Each is rendered once per build tree;
+# the truth is in its manifest.
 if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
   set(SCENARIO_RENDERS "")
   foreach(seed RANGE 1 24)
@@ -109,8 +110,8 @@ if(STEREODIST_BUILD_TESTS AND TARGET stereodist-synth)
       set(stamps step)
     endif()
     add_test(NAME synth_scenario${seed} COMMAND ${STEREODIST_FIXTURE_SYNTH} faces
-      --scenario random --seed ${seed} --stamps ${stamps} --width 320 --height 240
-      --focal-px 300 --force --out ${SYNTH_DIR}/scenario${seed})
+      --scenario random --seed ${seed} --stamps ${stamps} --force
+      --out ${SYNTH_DIR}/scenario${seed})
     list(APPEND SCENARIO_RENDERS synth_scenario${seed})
   endforeach()
   set_tests_properties(${SCENARIO_RENDERS} PROPERTIES
