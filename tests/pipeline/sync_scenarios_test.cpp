@@ -186,13 +186,20 @@ TEST_P(SyncScenario, UsesOnlyAProvenOffsetAndKeepsTheTolerances) {
 // Over all the scenarios, at most 99 % of the errors within their 2 sigma (the acceptance: 90-99
 // %).
 TEST(SyncScenarios, PooledSigmaIsHonest) {
-  testing::EvalResult pooled;
+  testing::EvalResult pooled, true_stamps;
   for (int seed = 1; seed <= kScenarios; ++seed) {
     const std::optional<Scenario> c = ReadScenario(seed);
     if (!c) GTEST_SKIP() << "scenario " << seed << " was not rendered (its ctest fixture does)";
     const testing::EvalResult& ev = Replay(*c).ev;
     pooled.errors.insert(pooled.errors.end(), ev.errors.begin(), ev.errors.end());
+    if (c->stamps == "true") {  // the README's row
+      true_stamps.frames += ev.frames;
+      true_stamps.faces_expected += ev.faces_expected;
+      true_stamps.faces_found += ev.faces_found;
+      true_stamps.errors.insert(true_stamps.errors.end(), ev.errors.begin(), ev.errors.end());
+    }
   }
+  true_stamps.Print("the scenarios with true stamps, pooled");
   std::printf("pooled over %d scenarios: %.1f %% of %zu errors within 2 sigma\n", kScenarios,
               100 * pooled.WithinTwoSigma(), pooled.errors.size());
   EXPECT_LE(pooled.WithinTwoSigma(), 0.99);
