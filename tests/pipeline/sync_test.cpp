@@ -202,6 +202,51 @@ TEST(TimeOffsetEstimator, TheVerticalSignalAloneProvesAnOffsetTheSidewaysOneCann
   }
 }
 
+// The offset in use is the mean of the windows that agree with it a window apart: over 12 s its
+// sigma shrinks (their statistical parts average down) but not below the floors, and it stays
+// within 2 of its sigmas of the truth. A loose estimate (the vertical signal alone, noisy) far
+// from the stamps is put to use although its sigma is above offset_use_sigma_ms.
+TEST(TimeOffsetEstimator, TheOffsetInUseAveragesIndependentWindows) {
+  for (const char* c : {"both signals", "vertical alone, loose"}) {
+    const std::string what = c;
+    const bool loose = what != "both signals";
+    SyncOptions o;
+    TimeOffsetEstimator est(o);
+    cv::RNG rng(23);
+    const double truth_ms = 8.0;
+    double first_sigma = -1, last_sigma = -1, first_use_s = -1;
+    for (int i = 0; i < 360; ++i) {
+      const double t = i / 30.0;
+      if (loose) {
+        const double v = 15.0 * std::cos(1.5 * t);  // the sideways signal sees nothing
+        est.Add(1, t, 40.0 + truth_ms * 1e-3 * v + rng.gaussian(0.3), 0.3, v);
+        const double vy = 80.0 * std::sin(2.1 * t) + 30.0 * std::sin(5.3 * t);
+        est.AddVertical(1, t, 0.3 - vy * truth_ms * 1e-3 + rng.gaussian(0.08), 0.08, -vy);
+      } else {
+        const double v = TestVelocity(t);
+        est.Add(1, t, TestDisparity(t) + truth_ms * 1e-3 * v + rng.gaussian(0.05), 0.05, v);
+        AddVerticalSample(&est, t, truth_ms, &rng);
+      }
+      const TimeOffsetEstimate& e = est.Update();
+      if (!e.determined) continue;
+      if (first_use_s < 0) {
+        first_use_s = t;
+        first_sigma = e.used_sigma_ms;
+      }
+      last_sigma = e.used_sigma_ms;
+      EXPECT_NEAR(e.used_ms, truth_ms, 2 * e.used_sigma_ms) << what << " " << t;
+      EXPECT_GE(e.used_sigma_ms, o.offset_sigma_floor_ms) << what << " " << t;
+    }
+    std::printf("%s: in use from %.2f s, sigma %.3f ms then, %.3f ms at 12 s\n", c, first_use_s,
+                first_sigma, last_sigma);
+    ASSERT_GT(first_use_s, 0.0) << what;
+    EXPECT_LT(last_sigma, first_sigma) << what;
+    if (loose) {
+      EXPECT_GT(first_sigma, o.offset_use_sigma_ms) << what;
+    }
+  }
+}
+
 // Until the data prove an offset none is used, and the measurements' sigma carries the prior
 // (nothing seen yet) or what the window shows; a proven one is used with its own sigma.
 TEST(TimeOffsetEstimator, UsesNoOffsetUntilProvenAndItsSigmaSaysSo) {
