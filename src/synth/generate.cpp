@@ -389,7 +389,11 @@ bool ChessboardOptions::IsValid(std::string* error) const {
   return true;
 }
 
-bool PlanesOptions::IsValid(std::string* error) const { return common.IsValid(error); }
+bool PlanesOptions::IsValid(std::string* error) const {
+  if (!common.IsValid(error)) return false;
+  if (common.images) return Fail(error, "planes: --images is not supported");
+  return true;
+}
 
 namespace {
 
@@ -868,14 +872,22 @@ void RenderFacePair(const FacesOptions& o, const FacesScene& scene, const Render
   }
 }
 
-}  // namespace
-
-Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
+// What every generator does first: its options checked, the output folder free (nothing a user
+// made is overwritten without --force), the clock started, the rig made.
+template <typename Options>
+Result<StereoRig> StartGenerating(const Options& o, Clock::time_point* t_start) {
   std::string err;
   if (!o.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, err);
   if (Status s = internal::CheckOutputFree(o.common); !s) return s.error();
-  auto t_start = Clock::now();
-  auto rig = StereoRig::Create(o.common.rig);
+  *t_start = Clock::now();
+  return StereoRig::Create(o.common.rig);
+}
+
+}  // namespace
+
+Result<GenerateSummary> GenerateFaces(const FacesOptions& o) {
+  Clock::time_point t_start;
+  auto rig = StartGenerating(o, &t_start);
   if (!rig) return rig.error();
   // Stills show another photo in every pair, the other motions one per face.
   const bool stills = o.motion == "stills";
@@ -1170,11 +1182,8 @@ Status RenderBoards(const ChessboardOptions& o, const StereoRig& rig, const Boar
 }  // namespace
 
 Result<GenerateSummary> GenerateChessboard(const ChessboardOptions& o) {
-  std::string err;
-  if (!o.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, err);
-  if (Status s = internal::CheckOutputFree(o.common); !s) return s.error();
-  auto t_start = Clock::now();
-  auto rig = StereoRig::Create(o.common.rig);
+  Clock::time_point t_start;
+  auto rig = StartGenerating(o, &t_start);
   if (!rig) return rig.error();
   const BoardOutline board = OutlineOf(o);
   auto poses = DrawBoardPoses(o, *rig, board);
@@ -1199,13 +1208,8 @@ Result<GenerateSummary> GenerateChessboard(const ChessboardOptions& o) {
 }
 
 Result<GenerateSummary> GeneratePlanes(const PlanesOptions& o) {
-  std::string err;
-  if (!o.IsValid(&err)) return MakeError(ErrorCode::kInvalidArgument, err);
-  if (o.common.images)
-    return MakeError(ErrorCode::kInvalidArgument, "planes: --images is not supported");
-  if (Status s = internal::CheckOutputFree(o.common); !s) return s.error();
-  auto t_start = Clock::now();
-  auto rig = StereoRig::Create(o.common.rig);
+  Clock::time_point t_start;
+  auto rig = StartGenerating(o, &t_start);
   if (!rig) return rig.error();
   const RigSpec& spec = rig->spec();
   const double f = rig->rect_focal_px(), cx = rig->rect_cx_px(), cy = rig->rect_cy_px();
