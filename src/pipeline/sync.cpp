@@ -490,14 +490,16 @@ const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
     // beyond its own sigmas is one.
     const bool consistent = apart_ms <= o.offset_significance * std::hypot(sigma_ms, ref_sigma_ms);
     e.changing = w.ok && !consistent;
-    if (w.ok && w.halves_agree && consistent) TakeWindow({t_s, offset_ms, sigma_ms, w.floor_ms});
-    CombineBlocks(&e.offset_ms, &e.sigma_ms);
-    e.used_ms = e.offset_ms;
+    if (w.ok && w.halves_agree && consistent &&
+        TakeWindow({t_s, offset_ms, sigma_ms, w.floor_ms})) {
+      CombineBlocks(&e.offset_ms, &e.sigma_ms);
+      e.used_ms = e.offset_ms;
+    }
     e.used_sigma_ms = e.changing ? std::hypot(e.sigma_ms, apart_ms) : e.sigma_ms;
     return e;
   }
-  // None in use: the stamps, with an uncertainty that covers what is known of the offset (its
-  // rms about 0 given the prior and both signals, their disagreement widening it).
+  // None in use: the stamps, with an uncertainty that covers what the signals show they are at
+  // least off by (UnprovenSigma).
   e.offset_ms = offset_ms;
   e.sigma_ms = sigma_ms;
   e.used_ms = 0.0;
@@ -506,12 +508,13 @@ const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
   return e;
 }
 
-void TimeOffsetEstimator::TakeWindow(const OffsetBlock& b) {
+bool TimeOffsetEstimator::TakeWindow(const OffsetBlock& b) {
   // Windows a window's length apart do not overlap: their errors are independent (up to the
   // floors, which CombineBlocks keeps).
-  if (!blocks_.empty() && b.t_s - blocks_.back().t_s < options_.offset_window_s) return;
+  if (!blocks_.empty() && b.t_s - blocks_.back().t_s < options_.offset_window_s) return false;
   blocks_.push_back(b);
   if (static_cast<int>(blocks_.size()) > kMaxOffsetBlocks) blocks_.erase(blocks_.begin());
+  return true;
 }
 
 void TimeOffsetEstimator::CombineBlocks(double* offset_ms, double* sigma_ms) const {

@@ -129,14 +129,25 @@ TEST_P(SyncScenario, UsesOnlyAProvenOffsetAndKeepsTheTolerances) {
   const testing::EvalResult scored = Scored(*c, run);
   run.ev.Print((c->name() + " (" + c->stamps + "), all").c_str());
   scored.Print((c->name() + ", scored").c_str());
-  double worst_used = 0, worst_sigmas = 0, first_use_s = -1;
+  // worst_sigmas: how far an offset in use is from the truth, in its sigmas, over the sequence;
+  // worst_settled_sigmas the same where the acceptance holds it to 2 (after a step, from 3 s on:
+  // until a window has seen the step it cannot know).
+  double worst_used = 0, worst_sigmas = 0, worst_settled_sigmas = 0, first_use_s = -1;
   int settled = 0, settled_right = 0;
   for (const auto& [t, o] : run.offsets) {
     const double truth = c->TruthAt(t);
     if (o.determined && first_use_s < 0) first_use_s = t;
     if (c->stamps == "true") worst_used = std::max(worst_used, std::abs(o.used_ms));
     if (o.determined && o.used_sigma_ms > 0) {
-      worst_sigmas = std::max(worst_sigmas, std::abs(o.used_ms - truth) / o.used_sigma_ms);
+      const double sigmas = std::abs(o.used_ms - truth) / o.used_sigma_ms;
+      worst_sigmas = std::max(worst_sigmas, sigmas);
+      if (c->stamps == "off" || c->Settled(t)) {
+        worst_settled_sigmas = std::max(worst_settled_sigmas, sigmas);
+        // An offset put to use is closer to the truth than the stamps.
+        if (c->stamps != "true") {
+          EXPECT_LT(std::abs(o.used_ms - truth), std::abs(truth)) << t;
+        }
+      }
     }
     if (c->stamps != "true" && c->Settled(t)) {
       ++settled;
@@ -166,16 +177,6 @@ TEST_P(SyncScenario, UsesOnlyAProvenOffsetAndKeepsTheTolerances) {
   if (c->stamps == "true") {
     EXPECT_LE(worst_used, 0.5);  // stamps that are right are never replaced
   } else {
-    // An offset put to use is closer to the truth than the stamps, and within 2 of its sigmas
-    // of it (after a step, from 3 s on: until a window has seen the step it cannot know).
-    double worst_settled_sigmas = 0;
-    for (const auto& [t, o] : run.offsets) {
-      if (o.determined && (c->stamps == "off" || c->Settled(t))) {
-        const double error_ms = std::abs(o.used_ms - c->TruthAt(t));
-        EXPECT_LT(error_ms, std::abs(c->TruthAt(t))) << t;
-        worst_settled_sigmas = std::max(worst_settled_sigmas, error_ms / o.used_sigma_ms);
-      }
-    }
     Criterion(*c, kShortfalls.offset_sigmas, worst_settled_sigmas <= 2.0,
               "the offset in use within 2 of its sigmas");
   }

@@ -180,8 +180,9 @@ class TimeOffsetEstimator {
     double t_s, offset_ms, sigma_ms, floor_ms;
   };
   static constexpr int kMaxOffsetBlocks = 4;  // the offset in use: the last 10 s of windows
-  // Takes a window that agrees with the offset in use into blocks_ (see sync.cpp).
-  void TakeWindow(const OffsetBlock& b);
+  // Takes a window that agrees with the offset in use into blocks_ if it does not overlap the
+  // last one taken; true if it did.
+  bool TakeWindow(const OffsetBlock& b);
   // The offset in use and its sigma from blocks_.
   void CombineBlocks(double* offset_ms, double* sigma_ms) const;
 
