@@ -51,6 +51,8 @@ bool SyncOptions::IsValid(std::string* error) const {
     return fail("vertical_sigma_scale must be in [1, 100]");
   if (!(vertical_sigma_floor_ms >= 0 && vertical_sigma_floor_ms <= 100))
     return fail("vertical_sigma_floor_ms must be in [0, 100]");
+  if (!(vertical_skew_error >= 0 && vertical_skew_error <= 1))
+    return fail("vertical_skew_error must be in [0, 1]");
   if (vertical_every_pairs < 1 || vertical_every_pairs > 30)
     return fail("vertical_every_pairs must be in [1, 30]");
   if (!(offset_prior_sigma_ms >= 0 && offset_prior_sigma_ms <= 100))
@@ -138,8 +140,8 @@ void TimeOffsetEstimator::Add(int id, double t_s, double d_px, double sigma_px, 
 }
 
 void TimeOffsetEstimator::AddVertical(int id, double t_s, double dy_px, double sigma_px,
-                                      double neg_velocity_px_s) {
-  AddToWindow(&vertical_samples_, {id, t_s, dy_px, sigma_px, neg_velocity_px_s},
+                                      double neg_velocity_px_s, double skew_ms) {
+  AddToWindow(&vertical_samples_, {id, t_s, dy_px, sigma_px, neg_velocity_px_s, skew_ms},
               options_.offset_window_s);
 }
 
@@ -154,9 +156,11 @@ struct Detrended {
   std::vector<int> face;  // index of the face the sample belongs to
 };
 
-// A face enters with at least this much time and this many samples behind it.
-constexpr double kMinFaceSpanS = 1.0;
+// A face enters with at least this many samples and this much time behind it: a second where
+// a cubic takes up its depth motion (sideways), 0.4 s where a line takes up the rectification's
+// vertical error (vertical: the sigma carries the stamps' prior for 0.6 s less).
 constexpr int kMinFaceSamples = 10;
+double MinFaceSpanS(int degree) { return degree >= 3 ? 1.0 : 0.4; }
 
 template <typename Sample>
 Detrended Detrend(const std::map<int, std::vector<const Sample*>>& by_id, int degree) {
@@ -164,7 +168,7 @@ Detrended Detrend(const std::map<int, std::vector<const Sample*>>& by_id, int de
   int face = 0;
   for (const auto& [id, v] : by_id) {
     const int n = static_cast<int>(v.size());
-    if (n < kMinFaceSamples || v.back()->t_s - v.front()->t_s < kMinFaceSpanS) continue;
+    if (n < kMinFaceSamples || v.back()->t_s - v.front()->t_s < MinFaceSpanS(degree)) continue;
     const double tm = 0.5 * (v.front()->t_s + v.back()->t_s);
     const double half = std::max(0.5 * (v.back()->t_s - v.front()->t_s), 1e-3);
     Eigen::MatrixXd A(n, degree + 1);
@@ -415,8 +419,13 @@ const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
   int n_side = 0, n_vertical = 0;
   const Window s = FitSignal(samples_, 3, true, o.offset_sigma_scale, o.offset_sigma_floor_ms,
                              o.offset_window_s, o.offset_significance, ref_ms, &n_side);
+  double skew2 = 0.0;
+  for (const Sample& x : vertical_samples_) skew2 += x.skew_ms * x.skew_ms;
+  const double rms_skew_ms =
+      vertical_samples_.empty() ? 0.0 : std::sqrt(skew2 / vertical_samples_.size());
   const Window v =
-      FitSignal(vertical_samples_, 1, false, o.vertical_sigma_scale, o.vertical_sigma_floor_ms,
+      FitSignal(vertical_samples_, 1, false, o.vertical_sigma_scale,
+                std::hypot(o.vertical_sigma_floor_ms, o.vertical_skew_error * rms_skew_ms),
                 o.offset_window_s, o.offset_significance, ref_ms, &n_vertical);
   e.samples = n_side;
   const bool have_s = s.sigma_ms > 0, have_v = v.sigma_ms > 0;

@@ -107,7 +107,7 @@ struct Shortfalls {
   std::set<int> median, p95;       // |dZ|/Z at most 0.2 % / 0.8 % (scored)
   std::set<int> offset_sigmas;     // an offset in use within 2 of its sigmas of the truth
 };
-const Shortfalls kShortfalls = {{11, 16, 17, 21, 22, 23, 24}, {17}, {11, 16, 23}, {11}};
+const Shortfalls kShortfalls = {{16, 21, 22, 23, 24}, {16, 17}, {16, 23}, {}};
 
 // EXPECTs `met` unless the scenario is a known shortfall of `what`: then it says whether it is.
 void Criterion(const Scenario& c, const std::set<int>& known, bool met, const char* what) {

@@ -90,7 +90,7 @@ TEST(SkewSmoother, RemovesStampJitterAndFollowsADrift) {
 // `offset_ms`, at a vertical velocity of a nod (px/s), with the L-R match's noise.
 void AddVerticalSample(TimeOffsetEstimator* est, double t, double offset_ms, cv::RNG* rng) {
   const double vy = 80.0 * std::sin(2.1 * t) + 30.0 * std::sin(5.3 * t);
-  est->AddVertical(1, t, 0.3 - vy * offset_ms * 1e-3 + rng->gaussian(0.01), 0.01, -vy);
+  est->AddVertical(1, t, 0.3 - vy * offset_ms * 1e-3 + rng->gaussian(0.01), 0.01, -vy, 0.0);
 }
 
 // Disparity = true depth motion (smooth) + offset * sideways velocity: the regression finds the
@@ -221,7 +221,7 @@ TEST(TimeOffsetEstimator, TheOffsetInUseAveragesIndependentWindows) {
         const double v = 15.0 * std::cos(1.5 * t);  // the sideways signal sees nothing
         est.Add(1, t, 40.0 + truth_ms * 1e-3 * v + rng.gaussian(0.3), 0.3, v);
         const double vy = 80.0 * std::sin(2.1 * t) + 30.0 * std::sin(5.3 * t);
-        est.AddVertical(1, t, 0.3 - vy * truth_ms * 1e-3 + rng.gaussian(0.08), 0.08, -vy);
+        est.AddVertical(1, t, 0.3 - vy * truth_ms * 1e-3 + rng.gaussian(0.08), 0.08, -vy, 0.0);
       } else {
         const double v = TestVelocity(t);
         est.Add(1, t, TestDisparity(t) + truth_ms * 1e-3 * v + rng.gaussian(0.05), 0.05, v);

@@ -60,7 +60,12 @@ struct SyncOptions {
   double offset_sigma_scale = 2.0;  // sideways
   double offset_sigma_floor_ms = 0.2;
   double vertical_sigma_scale = 3.0;  // vertical
-  double vertical_sigma_floor_ms = 0.5;
+  double vertical_sigma_floor_ms = 0.2;
+  // The vertical match reads the face's vertical displacement between the views a few per cent
+  // off (its bilinear sampling: 1.01-1.07 x on the rendered scenarios with true stamps), so its
+  // offset is off by that fraction of the skew the match spans: the floor grows by this times
+  // the window's rms skew (0.5-1 ms at 10-16 ms before the match's smoothing was raised).
+  double vertical_skew_error = 0.05;
   // The vertical offset is measured on every this many pairs of a face (1: every pair). Its
   // errors are slow (correlated over about a second), so a sparser measurement loses little of
   // what the window knows, and each is a whole-face match (most of the estimator's CPU).
@@ -153,7 +158,9 @@ class TimeOffsetEstimator {
   // The same face's vertical offset, right view at the left instant (with the stamps' skew)
   // minus left (px), its sigma, and minus the face's vertical velocity (px/s): its slope on
   // that is the offset, as the disparity's on the sideways velocity.
-  void AddVertical(int id, double t_s, double dy_px, double sigma_px, double neg_velocity_px_s);
+  // skew_ms is the time between the views the match spans (the pair's skew as used).
+  void AddVertical(int id, double t_s, double dy_px, double sigma_px, double neg_velocity_px_s,
+                   double skew_ms);
   // Re-estimates from the window; keeps the state while the window says too little.
   const TimeOffsetEstimate& Update();
   const TimeOffsetEstimate& estimate() const { return estimate_; }
@@ -172,6 +179,7 @@ class TimeOffsetEstimator {
   struct Sample {
     int id;
     double t_s, d_px, sigma_px, v_px_s;
+    double skew_ms = 0.0;  // vertical samples: the skew the match spanned
   };
 
  private:

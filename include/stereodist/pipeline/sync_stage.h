@@ -166,7 +166,7 @@ class SyncStage {
                        const FaceMeasurer& measurer);
   void AddOffsetSample(const FaceMeasurement& m, const Bridge& bridge, bool good_motion,
                        const VerticalOffset& vertical, double t_s, double period_s,
-                       double offset_used_ms);
+                       double offset_used_ms, double skew_ms);
   // The options MeasureVerticalOffset matches with.
   FaceMotionOptions VerticalOptions() const;
   // The rectified pixels MeasureVerticalOffset reads for the face in `box` (left view px) at
