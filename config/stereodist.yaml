@@ -72,6 +72,7 @@ sync:
   time_offset_ms: auto     # ms; the timestamps' constant error (right stamp skew minus true skew); auto = the calibration file's time_offset_ms if it has one, else estimated online
   estimate_time_offset: true  # regress the disparity on the sideways image velocity to estimate time_offset_ms
   vertical_every_pairs: 1  # count; the estimate's second signal (the faces' vertical offset) is measured on every Nth pair: its errors are slow, so fewer lose little and save CPU
+  offset_prior_in_sigma: false  # true: while no offset is proven, sigma carries its prior (stamps right, or at even odds off by N(0, 6 ms)) instead of what the faces show the stamps are at least off by: honest where they are off, over-cautious in the first second where they are right
 
 capture:
   left_device: ""          # path; /dev/v4l/by-id/... (stable), /dev/v4l/by-path/... or /dev/videoN

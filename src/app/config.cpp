@@ -176,6 +176,7 @@ const std::vector<Key>& Keys() {
       TimeOffsetKey(),
       SD_KEY("sync.estimate_time_offset", pipeline.sync.estimate_time_offset),
       SD_KEY("sync.vertical_every_pairs", pipeline.sync.vertical_every_pairs),
+      SD_KEY("sync.offset_prior_in_sigma", pipeline.sync.offset_prior_in_sigma),
       SD_KEY("capture.left_device", capture.left_device),
       SD_KEY("capture.right_device", capture.right_device),
       SD_KEY("capture.pixel_format", capture.pixel_format),

@@ -378,27 +378,49 @@ Window Combine(const Window& a, const Window& b, double significance) {
   return w;
 }
 
-// What the stamps are at least off by, as far as the signals tell: the offset's posterior mean
-// given a prior N(0, prior_ms) and the signals' estimates (each with sigma_ms > 0 taken) less
-// two of its sigmas (widened by the Birge ratio where the signals disagree beyond their
-// sigmas), at most the prior. Not what is known of the offset (the posterior's root mean square
-// about 0): on sequences of a few seconds whose stamps are right that holds every error within 2
-// sigma (docs/sync.md has both measured).
-double UnprovenSigma(const Window& a, const Window& b, double prior_ms) {
-  if (!(prior_ms > 0)) return 0.0;
-  double precision = 1.0 / (prior_ms * prior_ms), weighted = 0.0;
+// The signals' estimates (each with sigma_ms > 0 taken) weighted by their variances, with a
+// prior N(0, prior_ms) when prior_ms > 0; the variance widened by the Birge ratio where the two
+// disagree beyond their sigmas. False when neither has an estimate (and no prior).
+bool CombineSignals(const Window& a, const Window& b, double prior_ms, double* mean, double* var) {
+  double precision = prior_ms > 0 ? 1.0 / (prior_ms * prior_ms) : 0.0, weighted = 0.0;
   for (const Window* x : {&a, &b}) {
     if (!(x->sigma_ms > 0)) continue;
     precision += 1.0 / (x->sigma_ms * x->sigma_ms);
     weighted += x->offset_ms / (x->sigma_ms * x->sigma_ms);
   }
-  const double mean = weighted / precision;
-  double var = 1.0 / precision;
+  if (!(precision > 0)) return false;
+  *mean = weighted / precision;
+  *var = 1.0 / precision;
   if (a.sigma_ms > 0 && b.sigma_ms > 0) {
     const double r = std::abs(a.offset_ms - b.offset_ms) / std::hypot(a.sigma_ms, b.sigma_ms);
-    var *= std::max(1.0, r * r);
+    *var *= std::max(1.0, r * r);
   }
-  return std::min(prior_ms, std::max(std::abs(mean) - 2.0 * std::sqrt(var), 0.0));
+  return true;
+}
+
+// The sigma the measurements carry for the stamps' offset while none is in use.
+//  - Without the prior: what the signals show the stamps are at least off by: the offset's
+//    posterior mean (prior N(0, prior_ms)) less two of its sigmas, at most the prior; 0 before
+//    any estimate. It covers the stamps' error only once the data show it.
+//  - With it (offset_prior_in_sigma): what is known of the offset, the root mean square about 0
+//    of its posterior under the prior "the stamps are right, or (even odds) off by
+//    N(0, prior_ms)": sqrt(1/2) prior_ms before any estimate, ~0.04 ms once both signals read
+//    0 +- 0.2 ms.
+double UnprovenSigma(const Window& a, const Window& b, double prior_ms, bool with_prior) {
+  if (!(prior_ms > 0)) return 0.0;
+  double x = 0.0, v = 0.0;
+  if (!with_prior) {
+    if (!CombineSignals(a, b, prior_ms, &x, &v)) return 0.0;
+    return std::min(prior_ms, std::max(std::abs(x) - 2.0 * std::sqrt(v), 0.0));
+  }
+  if (!CombineSignals(a, b, 0.0, &x, &v)) return std::sqrt(0.5) * prior_ms;
+  const double P = prior_ms * prior_ms;
+  auto density = [](double x, double var) { return std::exp(-0.5 * x * x / var) / std::sqrt(var); };
+  const double off = density(x, v + P), right = density(x, v);
+  const double p_off = off / (off + right);
+  // The offset's posterior if the stamps are off: N(m, w).
+  const double m = x * P / (P + v), w = v * P / (P + v);
+  return std::min(prior_ms, std::sqrt(p_off * (m * m + w)));
 }
 
 }  // namespace
@@ -430,7 +452,10 @@ const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
   e.samples = n_side;
   const bool have_s = s.sigma_ms > 0, have_v = v.sigma_ms > 0;
   if (!have_s && !have_v) {
-    if (!e.determined) e.used_sigma_ms = 0.0;  // nothing seen yet: the stamps as they are
+    // Nothing seen yet: the stamps as they are.
+    if (!e.determined) {
+      e.used_sigma_ms = UnprovenSigma(s, v, o.offset_prior_sigma_ms, o.offset_prior_in_sigma);
+    }
     return e;
   }
   // Both: combined where they agree; where they contradict each other the vertical one, which
@@ -513,7 +538,7 @@ const TimeOffsetEstimate& TimeOffsetEstimator::Update() {
   e.sigma_ms = sigma_ms;
   e.used_ms = 0.0;
   e.stamps_confirmed = well && w.halves_agree && std::abs(offset_ms) <= 2.0 * sigma_ms;
-  e.used_sigma_ms = UnprovenSigma(s, v, o.offset_prior_sigma_ms);
+  e.used_sigma_ms = UnprovenSigma(s, v, o.offset_prior_sigma_ms, o.offset_prior_in_sigma);
   return e;
 }
 

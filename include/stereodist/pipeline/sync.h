@@ -74,6 +74,12 @@ struct SyncOptions {
   // (exposure midpoint against a start- or end-of-frame stamp: up to a third of a period). It
   // carries what the window shows the stamps are at least off by (its estimate less 2 sigma).
   double offset_prior_sigma_ms = 6.0;
+  // Whether that sigma carries the prior itself (what is known of the offset: the stamps right
+  // or, at even odds, off by N(0, offset_prior_sigma_ms)) rather than what the window shows
+  // they are at least off by. Honest where the stamps are off (24 capture scenarios: 95.8 % of
+  // the errors within 2 sigma instead of 87.8 %); on sequences of a few seconds with true stamps
+  // it covers every error in their first second (docs/sync.md).
+  bool offset_prior_in_sigma = false;
   double skew_window = 60;          // pairs over which the skew's stamping jitter is smoothed
   double max_bridge_frames = 0.75;  // frame periods; a larger gap to the left instant is
                                     // bridged with a sigma that grows with it
