@@ -105,16 +105,20 @@ Status SyncStage::MeasureFace(LazyFrameHistory* right, const RectifiedPair& view
   const cv::Rect2d box_r(track.box.x - disparity_px, track.box.y, track.box.width,
                          track.box.height);
   bool moved = false;
+  right_reduced_.Clear();
+  const bool measure_vertical = CanMeasureMotion() && MeasuringVerticalOffset();
+  const VerticalPlan plan =
+      measure_vertical ? PlanVertical(track.box, disparity_px) : VerticalPlan{};
   if (CanMeasureMotion()) {
-    if (Status s = MeasureRightMotion(right, box_r, st, &shift, &shift_sigma, &moved); !s) {
+    if (Status s = MeasureRightMotion(right, box_r, st, measure_vertical ? &plan : nullptr, &shift,
+                                      &shift_sigma, &moved);
+        !s) {
       return s;
     }
   }
   VerticalOffset vertical;
-  if (moved && MeasuringVerticalOffset()) {
-    if (Status s = MeasureVerticalOffset(view, right, track.box, disparity_px, &vertical); !s) {
-      return s;
-    }
+  if (moved && measure_vertical) {
+    if (Status s = MeasureVerticalOffset(view, right, plan, &vertical); !s) return s;
   }
   if (moved) {
     st.prev = st.cur;
@@ -238,8 +242,8 @@ FaceMotionOptions SyncStage::RightMotionOptions(bool known) const {
 }
 
 Status SyncStage::MeasureRightMotion(LazyFrameHistory* right, const cv::Rect2d& box_r,
-                                     const TrackSync& st, cv::Point2d* shift, double* sigma_px,
-                                     bool* measured) {
+                                     const TrackSync& st, const VerticalPlan* vertical,
+                                     cv::Point2d* shift, double* sigma_px, bool* measured) {
   const double interval_frames = interval_frames_;
   *measured = false;
   const FaceMotionOptions mo = RightMotionOptions(st.cur.has_value());
@@ -278,9 +282,25 @@ Status SyncStage::MeasureRightMotion(LazyFrameHistory* right, const cv::Rect2d& 
   };
   FaceMotion fm;
   if (st.cur) {
-    if (Status s = fill(RefineFootprint(box_r, -guess, mo)); !s) return s;
+    const FaceMatchFootprint fp = RefineFootprint(box_r, -guess, mo);
+    if (Status s = fill(fp); !s) return s;
     if (unmeasured) return OkStatus();
-    fm = RefineFaceMotion(right_cur_buf_, right_prev_buf_, box_r, -guess, mo, &motion_ws_);
+    // The vertical match reads this frame around the face too, at the same level unless its
+    // options differ (and on the same grid unless its view starts at another column): reduced
+    // once for both. (Callgrind, demo, per face pair: the vertical match 0.62 M -> 0.55 M
+    // instructions, this match 0.02 M more.)
+    const ReducedRegion* reduced = nullptr;
+    if (vertical != nullptr && vertical->usable && vertical->right_x0 == 0 &&
+        vertical->level == mo.Level(box_r.width, 5)) {
+      if (Status s = FillRightView(cur, &right->passes().extra_current, vertical->right_roi,
+                                   &right_cur_buf_, &right_cur_valid_);
+          !s) {
+        return s;
+      }
+      right_reduced_.Reduce(right_cur_buf_, vertical->level, fp.prev | vertical->right_px);
+      reduced = &right_reduced_;
+    }
+    fm = RefineFaceMotion(right_cur_buf_, right_prev_buf_, box_r, -guess, mo, &motion_ws_, reduced);
   }
   if (fm.status != FaceMotionStatus::kOk) {
     if (Status s = fill(MatchFootprint(box_r, -guess, mo)); !s) return s;
@@ -503,41 +523,53 @@ FaceMatchFootprint SyncStage::VerticalFootprint(const cv::Rect2d& box, double di
   return RefineFootprint(box, cv::Point2d(-disparity_px, 0), VerticalOptions());
 }
 
+SyncStage::VerticalPlan SyncStage::PlanVertical(const cv::Rect2d& box, double disparity_px) const {
+  // One view is seen moved sideways by the rounded disparity, so that the matching scale's
+  // pixels fall on the same places of the face in both: matched a fraction of a pixel apart,
+  // the 24 capture scenarios had more pairs off after settling in two of them and a wrong
+  // proof in a third.
+  const cv::Size size = rectifier_->image_size();
+  VerticalPlan p;
+  const int dx = static_cast<int>(std::lround(disparity_px));
+  p.left_x0 = std::max(dx, 0);
+  p.right_x0 = std::max(-dx, 0);
+  p.box_in = cv::Rect2d(box.x - p.left_x0, box.y, box.width, box.height);
+  p.guess = cv::Point2d(dx - disparity_px, 0);
+  const FaceMotionOptions vo = VerticalOptions();
+  p.level = vo.Level(box.width, 5);
+  const FaceMatchFootprint fp = RefineFootprint(p.box_in, p.guess, vo);
+  const int left_cols = size.width - p.left_x0, right_cols = size.width - p.right_x0;
+  p.left_roi = (fp.prev & cv::Rect(0, 0, left_cols, size.height)) + cv::Point(p.left_x0, 0);
+  p.right_px = fp.cur + cv::Point(p.right_x0, 0);
+  p.right_roi = (fp.cur & cv::Rect(0, 0, right_cols, size.height)) + cv::Point(p.right_x0, 0);
+  p.usable = p.right_roi.area() >= fp.cur.area() / 2 && p.left_roi.area() > 0;
+  return p;
+}
+
 Status SyncStage::MeasureVerticalOffset(const RectifiedPair& view, LazyFrameHistory* frames,
-                                        const cv::Rect2d& box, double disparity_px,
-                                        VerticalOffset* out) {
+                                        const VerticalPlan& plan, VerticalOffset* out) {
   *out = VerticalOffset{};
+  if (!plan.usable) return OkStatus();
   const cv::Size size = rectifier_->image_size();
   // The left view's face matched into the right view where the disparity puts it. The right
-  // view's motion match rectified this frame around the face already (at the same scale), so
-  // only what it did not read is rectified here, and the left view's region is cut from what
-  // the finder rectified. One view is seen moved sideways by the rounded disparity, so that the
-  // matching scale's pixels fall on the same places of the face in both: matched a fraction of
-  // a pixel apart, the 24 capture scenarios had more pairs off after settling in two of them
-  // and a wrong proof in a third.
-  const int dx = static_cast<int>(std::lround(disparity_px));
-  const int left_x0 = std::max(dx, 0), right_x0 = std::max(-dx, 0);
-  const cv::Mat left = vertical_left_.colRange(left_x0, size.width);
-  const cv::Mat right = right_cur_buf_.colRange(right_x0, size.width);
-  const cv::Rect2d box_in(box.x - left_x0, box.y, box.width, box.height);
-  const cv::Point2d guess(dx - disparity_px, 0);
-  const FaceMatchFootprint fp = RefineFootprint(box_in, guess, VerticalOptions());
-  const cv::Rect left_roi =
-      (fp.prev & cv::Rect(0, 0, left.cols, left.rows)) + cv::Point(left_x0, 0);
-  const cv::Rect right_roi =
-      (fp.cur & cv::Rect(0, 0, right.cols, right.rows)) + cv::Point(right_x0, 0);
-  if (right_roi.area() < fp.cur.area() / 2 || left_roi.area() <= 0) return OkStatus();
-  if (Status s = FillRightView(&frames->current(), &frames->passes().extra_current, right_roi,
+  // view's motion match rectified this frame around the face already (at the same scale; and
+  // reduced it to that scale where the vertical match reads it, right_reduced_), so only what
+  // it did not read is rectified here, and the left view's region is cut from what the finder
+  // rectified.
+  const cv::Mat left = vertical_left_.colRange(plan.left_x0, size.width);
+  const cv::Mat right = right_cur_buf_.colRange(plan.right_x0, size.width);
+  if (Status s = FillRightView(&frames->current(), &frames->passes().extra_current, plan.right_roi,
                                &right_cur_buf_, &right_cur_valid_);
       !s) {
     return s;
   }
-  const cv::Mat dst = vertical_left_(left_roi);
+  const cv::Mat dst = vertical_left_(plan.left_roi);
   cv::Mat region = dst;  // Region writes into it (same size and type), else it is copied there
-  view.Region(Side::kLeft, left_roi, &region);
+  view.Region(Side::kLeft, plan.left_roi, &region);
   if (region.data != dst.data) region.copyTo(dst);
   const FaceMotion fm =
-      RefineFaceMotion(left, right, box_in, guess, VerticalOptions(), &motion_ws_);
+      RefineFaceMotion(left, right, plan.box_in, plan.guess, VerticalOptions(), &motion_ws_,
+                       nullptr, plan.right_x0 == 0 ? &right_reduced_ : nullptr);
   if (fm.status != FaceMotionStatus::kOk) return OkStatus();
   out->ok = true;
   out->dy_px = fm.shift_px.y;

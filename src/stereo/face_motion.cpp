@@ -148,6 +148,9 @@ Reduced Down(const Reduced& r, ImageBuffer* buf) {
   return out;
 }
 
+// The kernel size GaussianBlur picks itself for a float image and `sigma`.
+int GaussianSize(double sigma) { return cvRound(sigma * 8 + 1) | 1; }
+
 // The level image of `lroi` (level coordinates, with its padding inside `r`), smoothed, into
 // `out_buf` (an image of its own: filters on it see its border, not its neighbours).
 Level Cut(const Reduced& r, const cv::Rect& lroi, double sigma, CutBuffers* cb,
@@ -156,6 +159,22 @@ Level Cut(const Reduced& r, const cv::Rect& lroi, double sigma, CutBuffers* cb,
   const cv::Rect padded(lroi.x - pad - r.x0, lroi.y - pad - r.y0, lroi.width + 2 * pad,
                         lroi.height + 2 * pad);
   const cv::Rect avail = padded & cv::Rect(0, 0, r.f.cols, r.f.rows);
+  Level out;
+  out.img = out_buf->Take(lroi.height, lroi.width, CV_32F);
+  out.x0 = lroi.x;
+  out.y0 = lroi.y;
+  const int ksize = GaussianSize(sigma);
+  if (avail == padded && (sigma <= 0 || ksize / 2 <= pad)) {
+    // Smoothed in place of `r`: the filter reads the padding around the rectangle from it, as
+    // it read it from a copy of the padded region (the same values, a third of the work).
+    const cv::Mat in = r.f(cv::Rect(lroi.x - r.x0, lroi.y - r.y0, lroi.width, lroi.height));
+    if (sigma > 0) {
+      cv::GaussianBlur(in, out.img, cv::Size(ksize, ksize), sigma, sigma, cv::BORDER_REPLICATE);
+    } else {
+      in.copyTo(out.img);
+    }
+    return out;
+  }
   cv::Mat f = cb->copy.Take(avail.size(), CV_32F);
   r.f(avail).copyTo(f);
   if (f.size() != padded.size()) {  // not expected: the caller reduced what CutNeed asked for
@@ -169,11 +188,7 @@ Level Cut(const Reduced& r, const cv::Rect& lroi, double sigma, CutBuffers* cb,
     cv::GaussianBlur(f, smooth, cv::Size(0, 0), sigma, sigma, cv::BORDER_REPLICATE);
     f = smooth;
   }
-  Level out;
-  out.img = out_buf->Take(lroi.height, lroi.width, CV_32F);
   f(cv::Rect(pad, pad, lroi.width, lroi.height)).copyTo(out.img);
-  out.x0 = lroi.x;
-  out.y0 = lroi.y;
   return out;
 }
 
@@ -253,6 +268,28 @@ struct FaceMotionWorkspace::Buffers {
   std::vector<double> select;  // the median's working memory
   std::vector<Vec5> jac, block_grad;
 };
+
+struct ReducedRegion::Data {
+  ReduceBuffers buffers;
+  Reduced reduced;
+  int level = -1;  // none held
+};
+
+ReducedRegion::ReducedRegion() : data_(std::make_unique<Data>()) {}
+ReducedRegion::~ReducedRegion() = default;
+ReducedRegion::ReducedRegion(ReducedRegion&&) noexcept = default;
+ReducedRegion& ReducedRegion::operator=(ReducedRegion&&) noexcept = default;
+
+void ReducedRegion::Reduce(const cv::Mat& image, int level, const cv::Rect& full_px) {
+  const int s = 1 << level;
+  const auto down = [s](int v) { return v >= 0 ? v / s : -((-v + s - 1) / s); };
+  const int x0 = down(full_px.x), y0 = down(full_px.y);
+  const cv::Rect need(x0, y0, down(full_px.br().x + s - 1) - x0, down(full_px.br().y + s - 1) - y0);
+  data_->reduced = stereodist::Reduce(image, level, need, &data_->buffers);
+  data_->level = level;
+}
+
+void ReducedRegion::Clear() { data_->level = -1; }
 
 FaceMotionWorkspace::FaceMotionWorkspace() : buffers_(std::make_unique<Buffers>()) {}
 FaceMotionWorkspace::~FaceMotionWorkspace() = default;
@@ -615,6 +652,20 @@ bool CanMatch(const cv::Mat& prev, const cv::Mat& cur, const cv::Rect2d& box, co
   return true;
 }
 
+// The level `level` image of the level rectangle `need` of `img`: cut from `shared` (a
+// ReducedRegion of `img`) where that holds it, else reduced into `rb`. Shared only where the
+// cuts read no pixel within 2 of `need`'s border (the smoothing's reach inside the padding),
+// which a reduction of that rectangle alone has from its border: elsewhere they are the same.
+Reduced ReduceOrShare(const cv::Mat& img, int level, const cv::Rect& need, double sigma,
+                      const ReducedRegion* shared, ReduceBuffers* rb) {
+  if (shared != nullptr && shared->data().level == level &&
+      PadOf(sigma) - (sigma > 0 ? GaussianSize(sigma) / 2 : 0) >= 2) {
+    const Reduced& r = shared->data().reduced;
+    if ((need & cv::Rect(r.x0, r.y0, r.f.cols, r.f.rows)) == need) return r;
+  }
+  return Reduce(img, level, need, rb);
+}
+
 }  // namespace
 
 FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const cv::Rect2d& box,
@@ -671,7 +722,8 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const
 
 FaceMotion RefineFaceMotion(const cv::Mat& prev, const cv::Mat& cur, const cv::Rect2d& box,
                             const cv::Point2d& guess, const FaceMotionOptions& o,
-                            FaceMotionWorkspace* workspace) {
+                            FaceMotionWorkspace* workspace, const ReducedRegion* prev_reduced,
+                            const ReducedRegion* cur_reduced) {
   FaceMotion out;
   const Regions g = MatchRegions(box, guess, o);
   if (!CanMatch(prev, cur, box, g, guess, &out)) return out;
@@ -680,9 +732,11 @@ FaceMotion RefineFaceMotion(const cv::Mat& prev, const cv::Mat& cur, const cv::R
   FaceMotionWorkspace::Buffers& ws = workspace->buffers();
   const double sigma = o.presmooth_sigma_px;
   // Only what the fine step reads: the patch, and the target around the guess.
-  const Reduced prev_r = Reduce(prev, g.level, CutNeed(g.p_r, sigma, false), &ws.prev_reduced);
-  const Reduced cur_r = Reduce(
-      cur, g.level, CutNeed(FineCurRect(g, guess.x, guess.y), sigma, false), &ws.cur_reduced);
+  const Reduced prev_r = ReduceOrShare(prev, g.level, CutNeed(g.p_r, sigma, false), sigma,
+                                       prev_reduced, &ws.prev_reduced);
+  const Reduced cur_r =
+      ReduceOrShare(cur, g.level, CutNeed(FineCurRect(g, guess.x, guess.y), sigma, false), sigma,
+                    cur_reduced, &ws.cur_reduced);
   Refine(g, prev_r, cur_r, guess.x, guess.y, o, true, ws, &out);
   return out;
 }

@@ -133,9 +133,12 @@ class SyncStage {
   // previous right frame and this one; *measured is false if it could not be measured. Fails
   // only if rows of this frame that it reads cannot be decoded (rows of the previous frame that
   // cannot be decoded leave the motion unmeasured: that pair was already accepted).
+  // `vertical`: where the vertical match will read this frame (or null), reduced with the face
+  // if it matches at the same level (right_reduced_).
+  struct VerticalPlan;
   Status MeasureRightMotion(LazyFrameHistory* right, const cv::Rect2d& box_right,
-                            const TrackSync& state, cv::Point2d* shift, double* sigma_px,
-                            bool* measured);
+                            const TrackSync& state, const VerticalPlan* vertical,
+                            cv::Point2d* shift, double* sigma_px, bool* measured);
   // The options MeasureRightMotion matches with: for a track whose motion is known (searched
   // closer to where it predicts) or not.
   FaceMotionOptions RightMotionOptions(bool known) const;
@@ -173,12 +176,26 @@ class SyncStage {
   // `disparity_px`: `prev` of the left view, `cur` of the right one (its rows do not depend on
   // the disparity).
   FaceMatchFootprint VerticalFootprint(const cv::Rect2d& box, double disparity_px) const;
+  // How MeasureVerticalOffset matches the face in `box` (left view px) at `disparity_px`: the
+  // left view's inner face into the right view where the disparity puts it, each view seen
+  // from a column (so that the matching level's pixels fall on the same places of the face in
+  // both), and the rectified pixels each reads.
+  struct VerticalPlan {
+    int left_x0 = 0, right_x0 = 0;  // first column of each view as the match sees it
+    cv::Rect2d box_in;              // the face in the left view so seen
+    cv::Point2d guess;              // where the match starts, px
+    int level = 0;                  // the matching level
+    cv::Rect right_px;              // the right view's pixels it reads (image coordinates)
+    cv::Rect left_roi, right_roi;   // of those of each view, what is inside the image
+    bool usable = false;            // enough of the face inside both views
+  };
+  VerticalPlan PlanVertical(const cv::Rect2d& box, double disparity_px) const;
   // Measures the right view's vertical offset from the left at the face (see VerticalOffset):
   // whole-face sub-pixel matching of the left view's inner face into the right view. The
   // right rows it reads are planned with the disparity's (VerticalFootprint); a missing one
   // is decoded (fails as LazyFrame::Need does).
   Status MeasureVerticalOffset(const RectifiedPair& view, LazyFrameHistory* right,
-                               const cv::Rect2d& box, double disparity_px, VerticalOffset* out);
+                               const VerticalPlan& plan, VerticalOffset* out);
 
   SyncOptions options_;
   const Rectifier* rectifier_;
@@ -218,6 +235,9 @@ class SyncStage {
   // view's grid), the matching's, and FillRightView's rows.
   cv::Mat right_aligned_, vertical_left_;
   FaceMotionWorkspace motion_ws_;
+  // The current right view reduced around one face for its motion match and its vertical match
+  // (MeasureRightMotion), both of which read it at one level; cleared for each face.
+  ReducedRegion right_reduced_;
   std::vector<cv::Range> rows_fill_, rows_want_;
 };
 

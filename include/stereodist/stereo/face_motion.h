@@ -83,6 +83,33 @@ class FaceMotionWorkspace {
   std::unique_ptr<Buffers> buffers_;
 };
 
+// One region of an image reduced to a matching level (not yet smoothed): what a match cuts its
+// level images from. Matches that read the same image at the same level can share one (the
+// right view's motion match and the vertical match both read the current right frame around
+// the face): given one that holds the region it reads, a match cuts from it instead of reducing
+// the image again, with the same result to the bit (a reduced pixel depends only on the pixels
+// under it, but within 2 px of the region's border, closer than any cut reads). Thread-bound;
+// keeps its memory from face to face.
+class ReducedRegion {
+ public:
+  ReducedRegion();
+  ~ReducedRegion();
+  ReducedRegion(ReducedRegion&&) noexcept;
+  ReducedRegion& operator=(ReducedRegion&&) noexcept;
+
+  // Reduces the full resolution pixels `full_px` of `image` (CV_8UC1, its pixel coordinates;
+  // outside it its border is replicated) to `level`, as a match at that level would. A match
+  // given it must see those pixels unchanged.
+  void Reduce(const cv::Mat& image, int level, const cv::Rect& full_px);
+  void Clear();  // holds nothing
+
+  struct Data;  // defined in face_motion.cpp
+  const Data& data() const { return *data_; }
+
+ private:
+  std::unique_ptr<Data> data_;
+};
+
 // Matches the face in `box_prev` (px of `prev`) into `cur`; `shift_guess_px` is where it is
 // expected to have moved (e.g. the last motion), the search covers max_shift_frac of the box
 // around it. `prev` and `cur` are CV_8UC1 images in the same pixel coordinates (whole frames,
@@ -98,10 +125,14 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur,
 // It reads far less (RefineFootprint). kOk only if it converged with the whole patch inside what
 // it read, at least min_zncc; otherwise the caller searches with MatchFaceBetweenFrames. Where
 // both converge they agree to about 1e-3 px (their stopping test, from different starts; 2e-5
-// px typical on the bench sessions). Thread-safety as above.
+// px typical on the bench sessions). Thread-safety as above. `prev_reduced`, `cur_reduced`:
+// reductions of `prev` and `cur` (ReducedRegion) it cuts from where they hold its level and
+// region; the result is the same without them.
 FaceMotion RefineFaceMotion(const cv::Mat& prev, const cv::Mat& cur, const cv::Rect2d& box_prev,
                             const cv::Point2d& shift_guess_px, const FaceMotionOptions& options,
-                            FaceMotionWorkspace* workspace = nullptr);
+                            FaceMotionWorkspace* workspace = nullptr,
+                            const ReducedRegion* prev_reduced = nullptr,
+                            const ReducedRegion* cur_reduced = nullptr);
 
 // The full resolution pixels of `prev` and of `cur` that MatchFaceBetweenFrames reads for these
 // arguments (before clipping to the image; outside it the border is replicated): a caller that
