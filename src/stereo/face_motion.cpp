@@ -29,9 +29,9 @@ struct Level {
     return x >= x0 && y >= y0 && x <= x0 + img.cols - 1.001 && y <= y0 + img.rows - 1.001;
   }
   // Bilinear samples at level coordinates (must be Inside) of img and of its two gradients,
-  // from `vxy`: the three interleaved per pixel (CV_32FC4: value, d/dx, d/dy, 0; Interleave),
-  // so that one 4-lane interpolation does all three with the arithmetic of one. `simd`:
-  // UseSimd(), read once by the caller.
+  // from `vxy`: the three interleaved per pixel (CV_32FC4: value, d/dx, d/dy, 0;
+  // InterleaveWithGradients), so that one 4-lane interpolation does all three with the arithmetic
+  // of one. `simd`: UseSimd(), read once by the caller.
   void At3(const cv::Mat& vxy, double x, double y, bool simd, float* v, float* vx,
            float* vy) const {
     const double fx = x - x0, fy = y - y0;
@@ -65,18 +65,61 @@ struct Level {
   }
 };
 
-// `img` and its gradients gx, gy (CV_32F, one size) interleaved into `out` (CV_32FC4) for
-// Level::At3.
-void Interleave(const cv::Mat& img, const cv::Mat& gx, const cv::Mat& gy, cv::Mat* out) {
-  for (int y = 0; y < img.rows; ++y) {
-    const float *a = img.ptr<float>(y), *b = gx.ptr<float>(y), *c = gy.ptr<float>(y);
+// `img` (CV_32F) and its gradients interleaved into `out` (CV_32FC4, its size)
+// for Level::At3. The gradients are cv::Sobel's 3x3 ones scaled by 1/8 (reflected at the
+// border) to the bit, in the same IEEE operations in the same order: across, each row's
+// difference over 8 and then (above + below) + 2 x middle; down, each row's (left + right) +
+// 2 x middle and then the difference of those below and above, over 8. One pass instead of two
+// filters and an interleave (a sixth of the vertical match's cost: the OpenCV filters' set-up
+// and border handling outweigh their arithmetic on a patch). `simd`: UseSimd().
+void InterleaveWithGradients(const cv::Mat& img, bool simd, cv::Mat* out) {
+  const int rows = img.rows, cols = img.cols;
+  for (int y = 0; y < rows; ++y) {
+    // Reflected about the border pixel (a single one is its own neighbour), as cv::Sobel does.
+    const float* a = img.ptr<float>(rows == 1 ? 0 : y == 0 ? 1 : y - 1);
+    const float* b = img.ptr<float>(y);
+    const float* c = img.ptr<float>(rows == 1 ? 0 : y == rows - 1 ? rows - 2 : y + 1);
     float* o = out->ptr<float>(y);
-    for (int x = 0; x < img.cols; ++x, o += 4) {
-      o[0] = a[x];
-      o[1] = b[x];
-      o[2] = c[x];
-      o[3] = 0.0f;
+    auto one = [&](int x) {
+      const int l = cols == 1 ? 0 : x == 0 ? 1 : x - 1;
+      const int r = cols == 1 ? 0 : x == cols - 1 ? cols - 2 : x + 1;
+      const float d0 = (a[r] - a[l]) * 0.125f, d1 = (b[r] - b[l]) * 0.125f;
+      const float d2 = (c[r] - c[l]) * 0.125f;
+      const float s0 = (a[l] + a[r]) + a[x] * 2.0f, s2 = (c[l] + c[r]) + c[x] * 2.0f;
+      o[4 * x] = b[x];
+      o[4 * x + 1] = (d0 + d2) + d1 * 2.0f;
+      o[4 * x + 2] = (s2 - s0) * 0.125f;
+      o[4 * x + 3] = 0.0f;
+    };
+    one(0);
+    int x = 1;
+#if defined(__SSE2__)
+    if (simd) {
+      const __m128 eighth = _mm_set1_ps(0.125f), two = _mm_set1_ps(2.0f);
+      for (; x + 4 <= cols - 1; x += 4) {
+        const __m128 al = _mm_loadu_ps(a + x - 1), am = _mm_loadu_ps(a + x);
+        const __m128 ar = _mm_loadu_ps(a + x + 1), bl = _mm_loadu_ps(b + x - 1);
+        const __m128 bm = _mm_loadu_ps(b + x), br = _mm_loadu_ps(b + x + 1);
+        const __m128 cl = _mm_loadu_ps(c + x - 1), cm = _mm_loadu_ps(c + x);
+        const __m128 cr = _mm_loadu_ps(c + x + 1);
+        const __m128 d0 = _mm_mul_ps(_mm_sub_ps(ar, al), eighth);
+        const __m128 d1 = _mm_mul_ps(_mm_sub_ps(br, bl), eighth);
+        const __m128 d2 = _mm_mul_ps(_mm_sub_ps(cr, cl), eighth);
+        const __m128 s0 = _mm_add_ps(_mm_add_ps(al, ar), _mm_mul_ps(am, two));
+        const __m128 s2 = _mm_add_ps(_mm_add_ps(cl, cr), _mm_mul_ps(cm, two));
+        __m128 v = bm, gx = _mm_add_ps(_mm_add_ps(d0, d2), _mm_mul_ps(d1, two));
+        __m128 gy = _mm_mul_ps(_mm_sub_ps(s2, s0), eighth), zero = _mm_setzero_ps();
+        _MM_TRANSPOSE4_PS(v, gx, gy, zero);  // now one pixel's four values each
+        _mm_storeu_ps(o + 4 * x, v);
+        _mm_storeu_ps(o + 4 * x + 4, gx);
+        _mm_storeu_ps(o + 4 * x + 8, gy);
+        _mm_storeu_ps(o + 4 * x + 12, zero);
+      }
     }
+#else
+    (void)simd;
+#endif
+    for (; x < cols; ++x) one(x);
   }
 }
 
@@ -262,7 +305,7 @@ struct FaceMotionWorkspace::Buffers {
   ImageBuffer prev_down, cur_down;      // one level further down, for the coarse step
   CutBuffers cut;                       // shared by every Cut
   ImageBuffer tpl, win, patch, target;  // the cut level images
-  ImageBuffer zncc, gx, gy, vxy;
+  ImageBuffer zncc, vxy;
   std::vector<MatchPixel> px;
   std::vector<double> r, w, absr;
   std::vector<double> select;  // the median's working memory
@@ -339,11 +382,8 @@ bool HasTexture(const cv::Mat& img) {
 
 // The target `C` and its gradients, interleaved for Level::At3.
 cv::Mat InterleavedTarget(const Level& C, FaceMotionWorkspace::Buffers& ws) {
-  cv::Mat gx = ws.gx.Take(C.img.size(), CV_32F), gy = ws.gy.Take(C.img.size(), CV_32F);
-  cv::Sobel(C.img, gx, CV_32F, 1, 0, 3, 1.0 / 8.0);
-  cv::Sobel(C.img, gy, CV_32F, 0, 1, 3, 1.0 / 8.0);
   cv::Mat vxy = ws.vxy.Take(C.img.rows, C.img.cols, CV_32FC4);
-  Interleave(C.img, gx, gy, &vxy);
+  InterleaveWithGradients(C.img, UseSimd(), &vxy);
   return vxy;
 }
 
