@@ -151,6 +151,10 @@ struct ReduceBuffers {
 // A Cut's scratch (the padded region and its smoothing), shared by every Cut of a match.
 struct CutBuffers {
   ImageBuffer copy, blur;
+  // GaussianBlur's own kernel for `kernel_sigma` (as it makes it for a float image), kept:
+  // making it (in OpenCV's soft float) cost a sixth of a smoothing.
+  double kernel_sigma = -1.0;
+  cv::Mat kernel;
 };
 
 Reduced Reduce(const cv::Mat& src, int level, const cv::Rect& need, ReduceBuffers* rb) {
@@ -212,7 +216,13 @@ Level Cut(const Reduced& r, const cv::Rect& lroi, double sigma, CutBuffers* cb,
     // it read it from a copy of the padded region (the same values, a third of the work).
     const cv::Mat in = r.f(cv::Rect(lroi.x - r.x0, lroi.y - r.y0, lroi.width, lroi.height));
     if (sigma > 0) {
-      cv::GaussianBlur(in, out.img, cv::Size(ksize, ksize), sigma, sigma, cv::BORDER_REPLICATE);
+      if (cb->kernel_sigma != sigma) {
+        cb->kernel = cv::getGaussianKernel(ksize, sigma, CV_32F);
+        cb->kernel_sigma = sigma;
+      }
+      // GaussianBlur of a float image is this filter with that kernel (the same bits).
+      cv::sepFilter2D(in, out.img, CV_32F, cb->kernel, cb->kernel, cv::Point(-1, -1), 0,
+                      cv::BORDER_REPLICATE);
     } else {
       in.copyTo(out.img);
     }
