@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <opencv2/imgproc.hpp>
 #include <utility>
 #include <vector>
@@ -14,6 +15,9 @@
 
 #if defined(__SSE2__)
 #include <emmintrin.h>
+#endif
+#if defined(__x86_64__)
+#include <immintrin.h>
 #endif
 
 namespace stereodist {
@@ -148,14 +152,129 @@ struct ReduceBuffers {
   ImageBuffer region, a, b;
 };
 
-// A Cut's scratch (the padded region and its smoothing), shared by every Cut of a match.
-struct CutBuffers {
-  ImageBuffer copy, blur;
-  // GaussianBlur's own kernel for `kernel_sigma` (as it makes it for a float image), kept:
-  // making it (in OpenCV's soft float) cost a sixth of a smoothing.
-  double kernel_sigma = -1.0;
-  cv::Mat kernel;
+// The kernel size GaussianBlur picks itself for a float image and `sigma`.
+int GaussianSize(double sigma) { return cvRound(sigma * 8 + 1) | 1; }
+
+// A smoothing kernel: GaussianBlur's own for `sigma` (as it makes it for a float image), kept
+// (making it, in OpenCV's soft float, cost a sixth of a smoothing).
+struct SmoothKernel {
+  double sigma = 0.0;
+  cv::Mat kernel;           // CV_32F, odd size
+  std::vector<float> taps;  // the same
+  bool own = false;         // SmoothFma gives sepFilter2D's bits with it (tried once)
 };
+
+// A Cut's scratch (the padded region and its smoothing), shared by every Cut of a match, and
+// the kernels of the sigmas it has smoothed with.
+struct CutBuffers {
+  ImageBuffer copy, blur, rows;
+  std::vector<SmoothKernel> kernels;
+};
+
+#if defined(__x86_64__)
+// cv::sepFilter2D's smoothing of a float image with a symmetric kernel of 7 taps or more, as it
+// runs on a CPU with AVX2 and FMA (its AVX2 code), to the bit: per row the taps left to right, the
+// first a product and each further one fused-multiply-added; then per column the middle row's
+// product, and the sums of the rows one, two, ... above and below fused-multiply-added in turn.
+// `in` is a rectangle of an image that has the kernel's radius of pixels around it (read from
+// it, as the filter reads them); `out` its size. Without the filter's set-up, which cost more
+// than its arithmetic on a face patch (GaussianBlur was a quarter of the vertical match).
+__attribute__((target("avx2,fma"))) void SmoothFma(const cv::Mat& in, const std::vector<float>& k,
+                                                   ImageBuffer* rows, cv::Mat* out) {
+  const int taps = static_cast<int>(k.size()), r = taps / 2, w = in.cols, h = in.rows;
+  cv::Mat t = rows->Take(h + 2 * r, w, CV_32F);
+  __m256 kv[64];  // the taps broadcast (GaussianSize: at most 41 for the sigmas allowed)
+  for (int j = 0; j < taps; ++j) kv[j] = _mm256_set1_ps(k[j]);
+  // Eight pixels at a time (rows of fewer one at a time); a row's last ones with the pixels
+  // before them again, which come out the same.
+  const int vec_end = w >= 8 ? w : 0;
+  for (int y = 0; y < h + 2 * r; ++y) {
+    const float* src = reinterpret_cast<const float*>(in.data + (y - r) * in.step[0]) - r;
+    float* d = t.ptr<float>(y);
+    for (int x0 = 0; x0 < vec_end; x0 += 8) {
+      const int x = std::min(x0, w - 8);
+      __m256 acc = _mm256_mul_ps(_mm256_loadu_ps(src + x), kv[0]);
+      for (int j = 1; j < taps; ++j) {
+        acc = _mm256_fmadd_ps(_mm256_loadu_ps(src + x + j), kv[j], acc);
+      }
+      _mm256_storeu_ps(d + x, acc);
+    }
+    for (int x = vec_end; x < w; ++x) {
+      float acc = src[x] * k[0];
+      for (int j = 1; j < taps; ++j) acc = std::fma(src[x + j], k[j], acc);
+      d[x] = acc;
+    }
+  }
+  for (int y = 0; y < h; ++y) {
+    const float* c = t.ptr<float>(y + r);
+    float* d = out->ptr<float>(y);
+    for (int x0 = 0; x0 < vec_end; x0 += 8) {
+      const int x = std::min(x0, w - 8);
+      __m256 acc = _mm256_mul_ps(_mm256_loadu_ps(c + x), kv[r]);
+      for (int j = 1; j <= r; ++j) {
+        const __m256 sum =
+            _mm256_add_ps(_mm256_loadu_ps(c + x + j * w), _mm256_loadu_ps(c + x - j * w));
+        acc = _mm256_fmadd_ps(sum, kv[r + j], acc);
+      }
+      _mm256_storeu_ps(d + x, acc);
+    }
+    for (int x = vec_end; x < w; ++x) {
+      float acc = c[x] * k[r];
+      for (int j = 1; j <= r; ++j) acc = std::fma(c[x + j * w] + c[x - j * w], k[r + j], acc);
+      d[x] = acc;
+    }
+  }
+}
+
+// Whether SmoothFma gives sepFilter2D's bits with `k` here: tried once on a noise image (OpenCV
+// picks its code by the CPU and the kernel; where it is not the one SmoothFma copies, the
+// results differ in the last bits of most pixels).
+bool SmoothFmaIsOpenCvs(const SmoothKernel& k, ImageBuffer* rows) {
+  if (!__builtin_cpu_supports("avx2") || !__builtin_cpu_supports("fma") || k.taps.size() < 7 ||
+      k.taps.size() > 64) {
+    return false;
+  }
+  const int r = static_cast<int>(k.taps.size()) / 2;
+  cv::Mat noise(2 * r + 19, 2 * r + 23, CV_32F);
+  cv::RNG rng(1);
+  rng.fill(noise, cv::RNG::UNIFORM, 0.0, 255.0);
+  const cv::Mat in = noise(cv::Rect(r, r, 23, 19));
+  cv::Mat theirs(in.size(), CV_32F), mine(in.size(), CV_32F);
+  cv::sepFilter2D(in, theirs, CV_32F, k.kernel, k.kernel, cv::Point(-1, -1), 0,
+                  cv::BORDER_REPLICATE);
+  SmoothFma(in, k.taps, rows, &mine);
+  return std::memcmp(theirs.data, mine.data, theirs.total() * sizeof(float)) == 0;
+}
+#endif
+
+// `in` (a rectangle of a float image with the kernel's radius of pixels around it) smoothed
+// with GaussianBlur's kernel for `sigma` into `out` (its size), as GaussianBlur smooths it (a
+// float image's is sepFilter2D with that kernel): by SmoothFma where that gives its bits.
+void Smooth(const cv::Mat& in, double sigma, CutBuffers* cb, cv::Mat* out) {
+  SmoothKernel* k = nullptr;
+  for (SmoothKernel& e : cb->kernels) {
+    if (e.sigma == sigma) k = &e;
+  }
+  if (k == nullptr) {
+    SmoothKernel e;
+    e.sigma = sigma;
+    e.kernel = cv::getGaussianKernel(GaussianSize(sigma), sigma, CV_32F);
+    e.taps.assign(e.kernel.begin<float>(), e.kernel.end<float>());
+#if defined(__x86_64__)
+    e.own = SmoothFmaIsOpenCvs(e, &cb->rows);
+#endif
+    cb->kernels.push_back(std::move(e));
+    k = &cb->kernels.back();
+  }
+#if defined(__x86_64__)
+  if (k->own && UseSimd()) {
+    SmoothFma(in, k->taps, &cb->rows, out);
+    return;
+  }
+#endif
+  cv::sepFilter2D(in, *out, CV_32F, k->kernel, k->kernel, cv::Point(-1, -1), 0,
+                  cv::BORDER_REPLICATE);
+}
 
 Reduced Reduce(const cv::Mat& src, int level, const cv::Rect& need, ReduceBuffers* rb) {
   const int s = 1 << level;
@@ -195,9 +314,6 @@ Reduced Down(const Reduced& r, ImageBuffer* buf) {
   return out;
 }
 
-// The kernel size GaussianBlur picks itself for a float image and `sigma`.
-int GaussianSize(double sigma) { return cvRound(sigma * 8 + 1) | 1; }
-
 // The level image of `lroi` (level coordinates, with its padding inside `r`), smoothed, into
 // `out_buf` (an image of its own: filters on it see its border, not its neighbours).
 Level Cut(const Reduced& r, const cv::Rect& lroi, double sigma, CutBuffers* cb,
@@ -216,13 +332,7 @@ Level Cut(const Reduced& r, const cv::Rect& lroi, double sigma, CutBuffers* cb,
     // it read it from a copy of the padded region (the same values, a third of the work).
     const cv::Mat in = r.f(cv::Rect(lroi.x - r.x0, lroi.y - r.y0, lroi.width, lroi.height));
     if (sigma > 0) {
-      if (cb->kernel_sigma != sigma) {
-        cb->kernel = cv::getGaussianKernel(ksize, sigma, CV_32F);
-        cb->kernel_sigma = sigma;
-      }
-      // GaussianBlur of a float image is this filter with that kernel (the same bits).
-      cv::sepFilter2D(in, out.img, CV_32F, cb->kernel, cb->kernel, cv::Point(-1, -1), 0,
-                      cv::BORDER_REPLICATE);
+      Smooth(in, sigma, cb, &out.img);
     } else {
       in.copyTo(out.img);
     }
