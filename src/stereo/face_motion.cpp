@@ -189,7 +189,10 @@ __attribute__((target("avx2,fma"))) void SmoothFma(const cv::Mat& in, const std:
   // before them again, which come out the same.
   const int vec_end = w >= 8 ? w : 0;
   for (int y = 0; y < h + 2 * r; ++y) {
-    const float* src = reinterpret_cast<const float*>(in.data + (y - r) * in.step[0]) - r;
+    const float* src =
+        reinterpret_cast<const float*>(in.data + static_cast<ptrdiff_t>(y - r) *
+                                                     static_cast<ptrdiff_t>(in.step[0])) -
+        r;
     float* d = t.ptr<float>(y);
     for (int x0 = 0; x0 < vec_end; x0 += 8) {
       const int x = std::min(x0, w - 8);
