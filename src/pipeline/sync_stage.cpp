@@ -287,8 +287,8 @@ Status SyncStage::MeasureRightMotion(LazyFrameHistory* right, const cv::Rect2d& 
     if (unmeasured) return OkStatus();
     // The vertical match reads this frame around the face too, at the same level unless its
     // options differ (and on the same grid unless its view starts at another column): reduced
-    // once for both. (Callgrind, demo, per face pair: the vertical match 0.62 M -> 0.55 M
-    // instructions, this match 0.02 M more.)
+    // once for both. (Callgrind, demo, per face pair: the vertical match 0.06 M instructions
+    // less, this match 0.02 M more.)
     const ReducedRegion* reduced = nullptr;
     if (vertical != nullptr && vertical->usable && vertical->right_x0 == 0 &&
         vertical->level == mo.Level(box_r.width, 5)) {

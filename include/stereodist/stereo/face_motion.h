@@ -65,10 +65,11 @@ struct FaceMotion {
 };
 
 // The buffers the matcher reuses from face to face and frame to frame: the reduced and
-// smoothed regions, their gradients, the per-pixel terms. They grow to the largest face seen
-// and stay, so that in steady state the matcher allocates nothing itself (the OpenCV filters it
-// calls, GaussianBlur, Sobel, matchTemplate, still allocate their own scratch). Results never
-// depend on it. Thread-bound: one per thread and caller; never used by two calls at once.
+// smoothed regions, their gradients, the per-pixel terms, the smoothing kernels. They grow to
+// the largest face seen and stay, so that in steady state the matcher allocates nothing itself
+// (the OpenCV functions it calls, pyrDown, matchTemplate and the smoothing where OpenCV's filter
+// does it, still allocate their own scratch). Results never depend on it. Thread-bound: one per
+// thread and caller; never used by two calls at once.
 class FaceMotionWorkspace {
  public:
   FaceMotionWorkspace();
