@@ -310,5 +310,33 @@ TEST(Simd, FaceMotionSameBothPaths) {
   EXPECT_GE(ok, 4);
 }
 
+// The smoothing (SmoothFma beside OpenCV's filter) and the gradients at other smoothings and
+// patch sizes than the default: their kernels of 5 (OpenCV's other filter: not SmoothFma's) to
+// 41 taps, patches narrower than eight pixels.
+TEST(Simd, FaceMotionSmoothingsSameBothPaths) {
+  SKIP_WITHOUT_SIMD();
+  const cv::Mat tex32 = testing::MakeTexture(cv::Size(640, 480), 5, 2.0);
+  cv::Mat prev, cur;
+  tex32.convertTo(prev, CV_8U);
+  const cv::Mat m = (cv::Mat_<double>(2, 3) << 1.01, 0, -4.2, 0, 1.01, 0.8);
+  cv::warpAffine(prev, cur, m, prev.size(), cv::INTER_CUBIC, cv::BORDER_REPLICATE);
+  int ok = 0;
+  for (const double sigma : {0.5, 1.0, 1.5, 2.2, 5.0}) {
+    for (const int width : {16, 40, 90}) {
+      FaceMotionOptions o;
+      o.presmooth_sigma_px = sigma;
+      o.max_inner_width_px = width;
+      const cv::Rect2d box(240, 160, 150, 165);
+      FaceMotionWorkspace ws;  // one per path: the kernels are tried once per workspace
+      const auto [simd, portable] = BothPaths([&] {
+        return RefineFaceMotion(prev, cur, box, {-4.0, 1.0}, o, &ws);
+      });
+      ExpectSame(simd, portable);
+      ok += simd.status == FaceMotionStatus::kOk;
+    }
+  }
+  EXPECT_GE(ok, 10);
+}
+
 }  // namespace
 }  // namespace stereodist

@@ -89,8 +89,8 @@ class FaceMotionWorkspace {
 // right view's motion match and the vertical match both read the current right frame around
 // the face): given one that holds the region it reads, a match cuts from it instead of reducing
 // the image again, with the same result to the bit (a reduced pixel depends only on the pixels
-// under it, but within 2 px of the region's border, closer than any cut reads). Thread-bound;
-// keeps its memory from face to face.
+// under it, but within 2 px of the region's border: shared only where the match reads nothing
+// that close to the border of its own region). Thread-bound; keeps its memory from face to face.
 class ReducedRegion {
  public:
   ReducedRegion();
