@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <opencv2/imgproc.hpp>
 #include <utility>
 #include <vector>
@@ -14,6 +15,9 @@
 
 #if defined(__SSE2__)
 #include <emmintrin.h>
+#endif
+#if defined(__x86_64__)
+#include <immintrin.h>
 #endif
 
 namespace stereodist {
@@ -29,9 +33,9 @@ struct Level {
     return x >= x0 && y >= y0 && x <= x0 + img.cols - 1.001 && y <= y0 + img.rows - 1.001;
   }
   // Bilinear samples at level coordinates (must be Inside) of img and of its two gradients,
-  // from `vxy`: the three interleaved per pixel (CV_32FC4: value, d/dx, d/dy, 0; Interleave),
-  // so that one 4-lane interpolation does all three with the arithmetic of one. `simd`:
-  // UseSimd(), read once by the caller.
+  // from `vxy`: the three interleaved per pixel (CV_32FC4: value, d/dx, d/dy, 0;
+  // InterleaveWithGradients), so that one 4-lane interpolation does all three with the arithmetic
+  // of one. `simd`: UseSimd(), read once by the caller.
   void At3(const cv::Mat& vxy, double x, double y, bool simd, float* v, float* vx,
            float* vy) const {
     const double fx = x - x0, fy = y - y0;
@@ -65,18 +69,61 @@ struct Level {
   }
 };
 
-// `img` and its gradients gx, gy (CV_32F, one size) interleaved into `out` (CV_32FC4) for
-// Level::At3.
-void Interleave(const cv::Mat& img, const cv::Mat& gx, const cv::Mat& gy, cv::Mat* out) {
-  for (int y = 0; y < img.rows; ++y) {
-    const float *a = img.ptr<float>(y), *b = gx.ptr<float>(y), *c = gy.ptr<float>(y);
+// `img` (CV_32F) and its gradients interleaved into `out` (CV_32FC4, its size)
+// for Level::At3. The gradients are cv::Sobel's 3x3 ones scaled by 1/8 (reflected at the
+// border) to the bit, in the same IEEE operations in the same order: across, each row's
+// difference over 8 and then (above + below) + 2 x middle; down, each row's (left + right) +
+// 2 x middle and then the difference of those below and above, over 8. One pass instead of two
+// filters and an interleave (a sixth of the vertical match's cost: the OpenCV filters' set-up
+// and border handling outweigh their arithmetic on a patch). `simd`: UseSimd().
+void InterleaveWithGradients(const cv::Mat& img, bool simd, cv::Mat* out) {
+  const int rows = img.rows, cols = img.cols;
+  for (int y = 0; y < rows; ++y) {
+    // Reflected about the border pixel (a single one is its own neighbour), as cv::Sobel does.
+    const float* a = img.ptr<float>(rows == 1 ? 0 : y == 0 ? 1 : y - 1);
+    const float* b = img.ptr<float>(y);
+    const float* c = img.ptr<float>(rows == 1 ? 0 : y == rows - 1 ? rows - 2 : y + 1);
     float* o = out->ptr<float>(y);
-    for (int x = 0; x < img.cols; ++x, o += 4) {
-      o[0] = a[x];
-      o[1] = b[x];
-      o[2] = c[x];
-      o[3] = 0.0f;
+    auto one = [&](int x) {
+      const int l = cols == 1 ? 0 : x == 0 ? 1 : x - 1;
+      const int r = cols == 1 ? 0 : x == cols - 1 ? cols - 2 : x + 1;
+      const float d0 = (a[r] - a[l]) * 0.125f, d1 = (b[r] - b[l]) * 0.125f;
+      const float d2 = (c[r] - c[l]) * 0.125f;
+      const float s0 = (a[l] + a[r]) + a[x] * 2.0f, s2 = (c[l] + c[r]) + c[x] * 2.0f;
+      o[4 * x] = b[x];
+      o[4 * x + 1] = (d0 + d2) + d1 * 2.0f;
+      o[4 * x + 2] = (s2 - s0) * 0.125f;
+      o[4 * x + 3] = 0.0f;
+    };
+    one(0);
+    int x = 1;
+#if defined(__SSE2__)
+    if (simd) {
+      const __m128 eighth = _mm_set1_ps(0.125f), two = _mm_set1_ps(2.0f);
+      for (; x + 4 <= cols - 1; x += 4) {
+        const __m128 al = _mm_loadu_ps(a + x - 1), am = _mm_loadu_ps(a + x);
+        const __m128 ar = _mm_loadu_ps(a + x + 1), bl = _mm_loadu_ps(b + x - 1);
+        const __m128 bm = _mm_loadu_ps(b + x), br = _mm_loadu_ps(b + x + 1);
+        const __m128 cl = _mm_loadu_ps(c + x - 1), cm = _mm_loadu_ps(c + x);
+        const __m128 cr = _mm_loadu_ps(c + x + 1);
+        const __m128 d0 = _mm_mul_ps(_mm_sub_ps(ar, al), eighth);
+        const __m128 d1 = _mm_mul_ps(_mm_sub_ps(br, bl), eighth);
+        const __m128 d2 = _mm_mul_ps(_mm_sub_ps(cr, cl), eighth);
+        const __m128 s0 = _mm_add_ps(_mm_add_ps(al, ar), _mm_mul_ps(am, two));
+        const __m128 s2 = _mm_add_ps(_mm_add_ps(cl, cr), _mm_mul_ps(cm, two));
+        __m128 v = bm, gx = _mm_add_ps(_mm_add_ps(d0, d2), _mm_mul_ps(d1, two));
+        __m128 gy = _mm_mul_ps(_mm_sub_ps(s2, s0), eighth), zero = _mm_setzero_ps();
+        _MM_TRANSPOSE4_PS(v, gx, gy, zero);  // now one pixel's four values each
+        _mm_storeu_ps(o + 4 * x, v);
+        _mm_storeu_ps(o + 4 * x + 4, gx);
+        _mm_storeu_ps(o + 4 * x + 8, gy);
+        _mm_storeu_ps(o + 4 * x + 12, zero);
+      }
     }
+#else
+    (void)simd;
+#endif
+    for (; x < cols; ++x) one(x);
   }
 }
 
@@ -105,10 +152,132 @@ struct ReduceBuffers {
   ImageBuffer region, a, b;
 };
 
-// A Cut's scratch (the padded region and its smoothing), shared by every Cut of a match.
-struct CutBuffers {
-  ImageBuffer copy, blur;
+// The kernel size GaussianBlur picks itself for a float image and `sigma`.
+int GaussianSize(double sigma) { return cvRound(sigma * 8 + 1) | 1; }
+
+// A smoothing kernel: GaussianBlur's own for `sigma` (as it makes it for a float image), kept
+// (making it, in OpenCV's soft float, cost a sixth of a smoothing).
+struct SmoothKernel {
+  double sigma = 0.0;
+  cv::Mat kernel;           // CV_32F, odd size
+  std::vector<float> taps;  // the same
+  bool own = false;         // SmoothFma gives sepFilter2D's bits with it (tried once)
 };
+
+// A Cut's scratch (the padded region and its smoothing), shared by every Cut of a match, and
+// the kernels of the sigmas it has smoothed with.
+struct CutBuffers {
+  ImageBuffer copy, blur, rows;
+  std::vector<SmoothKernel> kernels;
+};
+
+#if defined(__x86_64__)
+// cv::sepFilter2D's smoothing of a float image with a symmetric kernel of 7 taps or more, as it
+// runs on a CPU with AVX2 and FMA (its AVX2 code), to the bit: per row the taps left to right, the
+// first a product and each further one fused-multiply-added; then per column the middle row's
+// product, and the sums of the rows one, two, ... above and below fused-multiply-added in turn.
+// `in` is a rectangle of an image that has the kernel's radius of pixels around it (read from
+// it, as the filter reads them); `out` its size. Without the filter's set-up, which cost more
+// than its arithmetic on a face patch (GaussianBlur was a quarter of the vertical match).
+__attribute__((target("avx2,fma"))) void SmoothFma(const cv::Mat& in, const std::vector<float>& k,
+                                                   ImageBuffer* rows, cv::Mat* out) {
+  const int taps = static_cast<int>(k.size()), r = taps / 2, w = in.cols, h = in.rows;
+  cv::Mat t = rows->Take(h + 2 * r, w, CV_32F);
+  __m256 kv[64];  // the taps broadcast (GaussianSize: at most 41 for the sigmas allowed)
+  for (int j = 0; j < taps; ++j) kv[j] = _mm256_set1_ps(k[j]);
+  // Eight pixels at a time (rows of fewer one at a time); a row's last ones with the pixels
+  // before them again, which come out the same.
+  const int vec_end = w >= 8 ? w : 0;
+  for (int y = 0; y < h + 2 * r; ++y) {
+    const float* src =
+        reinterpret_cast<const float*>(in.data + static_cast<ptrdiff_t>(y - r) *
+                                                     static_cast<ptrdiff_t>(in.step[0])) -
+        r;
+    float* d = t.ptr<float>(y);
+    for (int x0 = 0; x0 < vec_end; x0 += 8) {
+      const int x = std::min(x0, w - 8);
+      __m256 acc = _mm256_mul_ps(_mm256_loadu_ps(src + x), kv[0]);
+      for (int j = 1; j < taps; ++j) {
+        acc = _mm256_fmadd_ps(_mm256_loadu_ps(src + x + j), kv[j], acc);
+      }
+      _mm256_storeu_ps(d + x, acc);
+    }
+    for (int x = vec_end; x < w; ++x) {
+      float acc = src[x] * k[0];
+      for (int j = 1; j < taps; ++j) acc = std::fma(src[x + j], k[j], acc);
+      d[x] = acc;
+    }
+  }
+  for (int y = 0; y < h; ++y) {
+    const float* c = t.ptr<float>(y + r);
+    float* d = out->ptr<float>(y);
+    for (int x0 = 0; x0 < vec_end; x0 += 8) {
+      const int x = std::min(x0, w - 8);
+      __m256 acc = _mm256_mul_ps(_mm256_loadu_ps(c + x), kv[r]);
+      for (int j = 1; j <= r; ++j) {
+        const __m256 sum =
+            _mm256_add_ps(_mm256_loadu_ps(c + x + j * w), _mm256_loadu_ps(c + x - j * w));
+        acc = _mm256_fmadd_ps(sum, kv[r + j], acc);
+      }
+      _mm256_storeu_ps(d + x, acc);
+    }
+    for (int x = vec_end; x < w; ++x) {
+      float acc = c[x] * k[r];
+      for (int j = 1; j <= r; ++j) acc = std::fma(c[x + j * w] + c[x - j * w], k[r + j], acc);
+      d[x] = acc;
+    }
+  }
+}
+
+// Whether SmoothFma gives sepFilter2D's bits with `k` here: tried once on a noise image (OpenCV
+// picks its code by the CPU and the kernel; where it is not the one SmoothFma copies, the
+// results differ in the last bits of most pixels).
+bool SmoothFmaIsOpenCvs(const SmoothKernel& k, ImageBuffer* rows) {
+  if (!__builtin_cpu_supports("avx2") || !__builtin_cpu_supports("fma") || k.taps.size() < 7 ||
+      k.taps.size() > 64) {
+    return false;
+  }
+  const int r = static_cast<int>(k.taps.size()) / 2;
+  cv::Mat noise(2 * r + 19, 2 * r + 23, CV_32F);
+  cv::RNG rng(1);
+  rng.fill(noise, cv::RNG::UNIFORM, 0.0, 255.0);
+  const cv::Mat in = noise(cv::Rect(r, r, 23, 19));
+  cv::Mat theirs(in.size(), CV_32F), mine(in.size(), CV_32F);
+  cv::sepFilter2D(in, theirs, CV_32F, k.kernel, k.kernel, cv::Point(-1, -1), 0,
+                  cv::BORDER_REPLICATE);
+  SmoothFma(in, k.taps, rows, &mine);
+  return std::memcmp(theirs.data, mine.data, theirs.total() * sizeof(float)) == 0;
+}
+#endif
+
+// `in` (a rectangle of a float image with the kernel's radius of pixels around it) smoothed
+// with GaussianBlur's kernel for `sigma` into `out` (its size), as GaussianBlur smooths it (a
+// float image's is sepFilter2D with that kernel): by SmoothFma where that gives its bits.
+void Smooth(const cv::Mat& in, double sigma, CutBuffers* cb, cv::Mat* out) {
+  SmoothKernel* k = nullptr;
+  for (SmoothKernel& e : cb->kernels) {
+    if (e.sigma == sigma) k = &e;
+  }
+  if (k == nullptr) {
+    SmoothKernel e;
+    e.sigma = sigma;
+    e.kernel = cv::getGaussianKernel(GaussianSize(sigma), sigma, CV_32F);
+    e.taps.assign(e.kernel.begin<float>(), e.kernel.end<float>());
+#if defined(__x86_64__)
+    e.own = SmoothFmaIsOpenCvs(e, &cb->rows);
+#endif
+    cb->kernels.push_back(std::move(e));
+    k = &cb->kernels.back();
+  }
+#if defined(__x86_64__)
+  if (k->own && UseSimd()) {
+    SmoothFma(in, k->taps, &cb->rows, out);
+    return;
+  }
+#endif
+  cv::sepFilter2D(in, *out, CV_32F, k->kernel, k->kernel, cv::Point(-1, -1), 0,
+                  cv::BORDER_REPLICATE);
+}
 
 Reduced Reduce(const cv::Mat& src, int level, const cv::Rect& need, ReduceBuffers* rb) {
   const int s = 1 << level;
@@ -156,6 +325,22 @@ Level Cut(const Reduced& r, const cv::Rect& lroi, double sigma, CutBuffers* cb,
   const cv::Rect padded(lroi.x - pad - r.x0, lroi.y - pad - r.y0, lroi.width + 2 * pad,
                         lroi.height + 2 * pad);
   const cv::Rect avail = padded & cv::Rect(0, 0, r.f.cols, r.f.rows);
+  Level out;
+  out.img = out_buf->Take(lroi.height, lroi.width, CV_32F);
+  out.x0 = lroi.x;
+  out.y0 = lroi.y;
+  const int ksize = GaussianSize(sigma);
+  if (avail == padded && (sigma <= 0 || ksize / 2 <= pad)) {
+    // Smoothed in place of `r`: the filter reads the padding around the rectangle from it, as
+    // it read it from a copy of the padded region (the same values, a third of the work).
+    const cv::Mat in = r.f(cv::Rect(lroi.x - r.x0, lroi.y - r.y0, lroi.width, lroi.height));
+    if (sigma > 0) {
+      Smooth(in, sigma, cb, &out.img);
+    } else {
+      in.copyTo(out.img);
+    }
+    return out;
+  }
   cv::Mat f = cb->copy.Take(avail.size(), CV_32F);
   r.f(avail).copyTo(f);
   if (f.size() != padded.size()) {  // not expected: the caller reduced what CutNeed asked for
@@ -169,11 +354,7 @@ Level Cut(const Reduced& r, const cv::Rect& lroi, double sigma, CutBuffers* cb,
     cv::GaussianBlur(f, smooth, cv::Size(0, 0), sigma, sigma, cv::BORDER_REPLICATE);
     f = smooth;
   }
-  Level out;
-  out.img = out_buf->Take(lroi.height, lroi.width, CV_32F);
   f(cv::Rect(pad, pad, lroi.width, lroi.height)).copyTo(out.img);
-  out.x0 = lroi.x;
-  out.y0 = lroi.y;
   return out;
 }
 
@@ -247,12 +428,34 @@ struct FaceMotionWorkspace::Buffers {
   ImageBuffer prev_down, cur_down;      // one level further down, for the coarse step
   CutBuffers cut;                       // shared by every Cut
   ImageBuffer tpl, win, patch, target;  // the cut level images
-  ImageBuffer zncc, gx, gy, vxy;
+  ImageBuffer zncc, vxy;
   std::vector<MatchPixel> px;
   std::vector<double> r, w, absr;
   std::vector<double> select;  // the median's working memory
   std::vector<Vec5> jac, block_grad;
 };
+
+struct ReducedRegion::Data {
+  ReduceBuffers buffers;
+  Reduced reduced;
+  int level = -1;  // none held
+};
+
+ReducedRegion::ReducedRegion() : data_(std::make_unique<Data>()) {}
+ReducedRegion::~ReducedRegion() = default;
+ReducedRegion::ReducedRegion(ReducedRegion&&) noexcept = default;
+ReducedRegion& ReducedRegion::operator=(ReducedRegion&&) noexcept = default;
+
+void ReducedRegion::Reduce(const cv::Mat& image, int level, const cv::Rect& full_px) {
+  const int s = 1 << level;
+  const auto down = [s](int v) { return v >= 0 ? v / s : -((-v + s - 1) / s); };
+  const int x0 = down(full_px.x), y0 = down(full_px.y);
+  const cv::Rect need(x0, y0, down(full_px.br().x + s - 1) - x0, down(full_px.br().y + s - 1) - y0);
+  data_->reduced = stereodist::Reduce(image, level, need, &data_->buffers);
+  data_->level = level;
+}
+
+void ReducedRegion::Clear() { data_->level = -1; }
 
 FaceMotionWorkspace::FaceMotionWorkspace() : buffers_(std::make_unique<Buffers>()) {}
 FaceMotionWorkspace::~FaceMotionWorkspace() = default;
@@ -302,11 +505,8 @@ bool HasTexture(const cv::Mat& img) {
 
 // The target `C` and its gradients, interleaved for Level::At3.
 cv::Mat InterleavedTarget(const Level& C, FaceMotionWorkspace::Buffers& ws) {
-  cv::Mat gx = ws.gx.Take(C.img.size(), CV_32F), gy = ws.gy.Take(C.img.size(), CV_32F);
-  cv::Sobel(C.img, gx, CV_32F, 1, 0, 3, 1.0 / 8.0);
-  cv::Sobel(C.img, gy, CV_32F, 0, 1, 3, 1.0 / 8.0);
   cv::Mat vxy = ws.vxy.Take(C.img.rows, C.img.cols, CV_32FC4);
-  Interleave(C.img, gx, gy, &vxy);
+  InterleaveWithGradients(C.img, UseSimd(), &vxy);
   return vxy;
 }
 
@@ -615,6 +815,20 @@ bool CanMatch(const cv::Mat& prev, const cv::Mat& cur, const cv::Rect2d& box, co
   return true;
 }
 
+// The level `level` image of the level rectangle `need` of `img`: cut from `shared` (a
+// ReducedRegion of `img`) where that holds it, else reduced into `rb`. Shared only where the
+// cuts read no pixel within 2 of `need`'s border (the smoothing's reach inside the padding),
+// which a reduction of that rectangle alone has from its border: elsewhere they are the same.
+Reduced ReduceOrShare(const cv::Mat& img, int level, const cv::Rect& need, double sigma,
+                      const ReducedRegion* shared, ReduceBuffers* rb) {
+  if (shared != nullptr && shared->data().level == level &&
+      PadOf(sigma) - (sigma > 0 ? GaussianSize(sigma) / 2 : 0) >= 2) {
+    const Reduced& r = shared->data().reduced;
+    if ((need & cv::Rect(r.x0, r.y0, r.f.cols, r.f.rows)) == need) return r;
+  }
+  return Reduce(img, level, need, rb);
+}
+
 }  // namespace
 
 FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const cv::Rect2d& box,
@@ -671,7 +885,8 @@ FaceMotion MatchFaceBetweenFrames(const cv::Mat& prev, const cv::Mat& cur, const
 
 FaceMotion RefineFaceMotion(const cv::Mat& prev, const cv::Mat& cur, const cv::Rect2d& box,
                             const cv::Point2d& guess, const FaceMotionOptions& o,
-                            FaceMotionWorkspace* workspace) {
+                            FaceMotionWorkspace* workspace, const ReducedRegion* prev_reduced,
+                            const ReducedRegion* cur_reduced) {
   FaceMotion out;
   const Regions g = MatchRegions(box, guess, o);
   if (!CanMatch(prev, cur, box, g, guess, &out)) return out;
@@ -680,9 +895,11 @@ FaceMotion RefineFaceMotion(const cv::Mat& prev, const cv::Mat& cur, const cv::R
   FaceMotionWorkspace::Buffers& ws = workspace->buffers();
   const double sigma = o.presmooth_sigma_px;
   // Only what the fine step reads: the patch, and the target around the guess.
-  const Reduced prev_r = Reduce(prev, g.level, CutNeed(g.p_r, sigma, false), &ws.prev_reduced);
-  const Reduced cur_r = Reduce(
-      cur, g.level, CutNeed(FineCurRect(g, guess.x, guess.y), sigma, false), &ws.cur_reduced);
+  const Reduced prev_r = ReduceOrShare(prev, g.level, CutNeed(g.p_r, sigma, false), sigma,
+                                       prev_reduced, &ws.prev_reduced);
+  const Reduced cur_r =
+      ReduceOrShare(cur, g.level, CutNeed(FineCurRect(g, guess.x, guess.y), sigma, false), sigma,
+                    cur_reduced, &ws.cur_reduced);
   Refine(g, prev_r, cur_r, guess.x, guess.y, o, true, ws, &out);
   return out;
 }
