@@ -514,7 +514,8 @@ FaceMotionOptions SyncStage::VerticalOptions() const {
   // made cheaper where that does not show: it starts within half a pixel, a step of 3e-3 level
   // px is far below the shift's sigma (0.01 - 0.05 px), and every other pixel of the patch
   // still carries the face's rows (0.39 ms all the same). Callgrind, demo, per face pair: 1.33 M
-  // instructions -> 0.66 M (0.37 M of it preparing the images: reduction, smoothing, gradients).
+  // instructions -> 0.66 M; 0.39 M with the right view's reduction shared with the motion match
+  // and the smoothing and gradients made without OpenCV's per-call set-up.
   FaceMotionOptions mo = RightMotionOptions(true);
   mo.min_step_px = 3e-3;
   mo.pixel_stride = 2;
