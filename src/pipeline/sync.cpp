@@ -362,8 +362,8 @@ Window Combine(const Window& a, const Window& b, double significance) {
   Window w;
   w.ok = true;
   w.offset_ms = mean(a.offset_ms, a.sigma_ms, b.offset_ms, b.sigma_ms, &w.sigma_ms);
-  double unused;
-  w.floor_ms = mean(a.floor_ms, a.sigma_ms, b.floor_ms, b.sigma_ms, &unused);
+  double floor_sigma;  // the floors are weighted as the estimates are
+  w.floor_ms = mean(a.floor_ms, a.sigma_ms, b.floor_ms, b.sigma_ms, &floor_sigma);
   const bool halves = a.first_half_sigma_ms > 0 && b.first_half_sigma_ms > 0;
   if (halves) {
     w.first_half_ms = mean(a.first_half_ms, a.first_half_sigma_ms, b.first_half_ms,

@@ -82,7 +82,7 @@ void SyncStage::AppendRows(const Track& track, std::vector<cv::Range>* rows) con
   const cv::Range m = MotionRows(track.box, LastSync(track.id), motion);
   if (!m.empty()) rows->push_back(m);
   if (motion && MeasuringVerticalOffset()) {
-    const cv::Rect v = VerticalFootprint(track.box, 0.0).cur;
+    const cv::Rect v = PlanVertical(track.box, 0.0).right_px;  // its rows: any disparity's
     const cv::Rect src = rectifier_->SourceRect(
         Side::kRight, cv::Rect(0, v.y, rectifier_->image_size().width, v.height), 1);
     if (src.area() > 0) rows->emplace_back(src.y, src.br().y);
@@ -526,10 +526,6 @@ FaceMotionOptions SyncStage::VerticalOptions() const {
   // with an offset 1 ms off after settling on seeds 17, 19 and 22.
   mo.presmooth_sigma_px = 1.0;
   return mo;
-}
-
-FaceMatchFootprint SyncStage::VerticalFootprint(const cv::Rect2d& box, double disparity_px) const {
-  return RefineFootprint(box, cv::Point2d(-disparity_px, 0), VerticalOptions());
 }
 
 SyncStage::VerticalPlan SyncStage::PlanVertical(const cv::Rect2d& box, double disparity_px) const {

@@ -447,10 +447,8 @@ ReducedRegion::ReducedRegion(ReducedRegion&&) noexcept = default;
 ReducedRegion& ReducedRegion::operator=(ReducedRegion&&) noexcept = default;
 
 void ReducedRegion::Reduce(const cv::Mat& image, int level, const cv::Rect& full_px) {
-  const int s = 1 << level;
-  const auto down = [s](int v) { return v >= 0 ? v / s : -((-v + s - 1) / s); };
-  const int x0 = down(full_px.x), y0 = down(full_px.y);
-  const cv::Rect need(x0, y0, down(full_px.br().x + s - 1) - x0, down(full_px.br().y + s - 1) - y0);
+  const cv::Rect need =
+      LevelRect(full_px.x, full_px.y, full_px.br().x - 1, full_px.br().y - 1, 1 << level);
   data_->reduced = stereodist::Reduce(image, level, need, &data_->buffers);
   data_->level = level;
 }

@@ -54,17 +54,17 @@ struct SyncOptions {
   // Each estimate's sigma is its statistical sigma times a scale, combined with a floor, for what
   // the statistics do not see: real depth motion partly looks like sideways velocity over a
   // window, and the vertical offset carries errors of its own that persist over a sequence
-  // (0.5-1 ms on many rendered scenarios at 640x480, docs/sync.md): the floors do not average
-  // down over windows. Calibrated on the rendered capture scenarios' windows: with these, 97-98 %
-  // of the windows with a sigma up to 2 ms hold the truth within 2 sigma.
+  // (below): the floors do not average down over windows. Calibrated on the rendered capture
+  // scenarios' windows: with these, 98.7 % (sideways) and 97.0 % (vertical) of the windows with
+  // a sigma up to 2 ms hold the truth within 2 sigma (docs/sync.md).
   double offset_sigma_scale = 2.0;  // sideways
   double offset_sigma_floor_ms = 0.2;
   double vertical_sigma_scale = 3.0;  // vertical
   double vertical_sigma_floor_ms = 0.2;
   // The vertical match reads the face's vertical displacement between the views a few per cent
-  // off (its bilinear sampling: 1.01-1.07 x on the rendered scenarios with true stamps), so its
-  // offset is off by that fraction of the skew the match spans: the floor grows by this times
-  // the window's rms skew (0.5-1 ms at 10-16 ms before the match's smoothing was raised).
+  // off (its bilinear sampling: 1.01-1.03 x the truth on the rendered scenarios with true
+  // stamps; 1.02-1.10 x before its smoothing was raised), so its offset is off by that fraction
+  // of the skew the match spans: the floor grows by this times the window's rms skew in use.
   double vertical_skew_error = 0.05;
   // The vertical offset is measured on every this many pairs of a face (1: every pair). Its
   // errors are slow (correlated over about a second), so a sparser measurement loses little of
@@ -76,7 +76,7 @@ struct SyncOptions {
   double offset_prior_sigma_ms = 6.0;
   // Whether that sigma carries the prior itself (what is known of the offset: the stamps right
   // or, at even odds, off by N(0, offset_prior_sigma_ms)) rather than what the window shows
-  // they are at least off by. Honest where the stamps are off (24 capture scenarios: 95.8 % of
+  // they are at least off by. Honest where the stamps are off (24 capture scenarios: 95.9 % of
   // the errors within 2 sigma instead of 87.8 %); on sequences of a few seconds with true stamps
   // it covers every error in their first second (docs/sync.md).
   bool offset_prior_in_sigma = false;
@@ -154,7 +154,8 @@ struct TimeOffsetEstimate {
 // in use. The offset in use is then the mean of the windows that agree with it a window apart
 // (the last kMaxOffsetBlocks); a window that contradicts it widens its sigma. Until one is in
 // use the measurements keep the stamps, with a sigma that covers what the window shows they are
-// at least off by (UnprovenSigma in sync.cpp). Thread-bound.
+// at least off by, or the offset's prior (offset_prior_in_sigma; UnprovenSigma in sync.cpp).
+// Thread-bound.
 class TimeOffsetEstimator {
  public:
   explicit TimeOffsetEstimator(const SyncOptions& options);

@@ -172,10 +172,6 @@ class SyncStage {
                        double offset_used_ms, double skew_ms);
   // The options MeasureVerticalOffset matches with.
   FaceMotionOptions VerticalOptions() const;
-  // The rectified pixels MeasureVerticalOffset reads for the face in `box` (left view px) at
-  // `disparity_px`: `prev` of the left view, `cur` of the right one (its rows do not depend on
-  // the disparity).
-  FaceMatchFootprint VerticalFootprint(const cv::Rect2d& box, double disparity_px) const;
   // How MeasureVerticalOffset matches the face in `box` (left view px) at `disparity_px`: the
   // left view's inner face into the right view where the disparity puts it, each view seen
   // from a column (so that the matching level's pixels fall on the same places of the face in
@@ -192,7 +188,7 @@ class SyncStage {
   VerticalPlan PlanVertical(const cv::Rect2d& box, double disparity_px) const;
   // Measures the right view's vertical offset from the left at the face (see VerticalOffset):
   // whole-face sub-pixel matching of the left view's inner face into the right view. The
-  // right rows it reads are planned with the disparity's (VerticalFootprint); a missing one
+  // right rows it reads are planned with the disparity's (PlanVertical); a missing one
   // is decoded (fails as LazyFrame::Need does).
   Status MeasureVerticalOffset(const RectifiedPair& view, LazyFrameHistory* right,
                                const VerticalPlan& plan, VerticalOffset* out);
